@@ -83,7 +83,8 @@ def link_centres(spec: CobraSpec, T_world_link: ArrayLike) -> NDArray[np.float64
     """(..., n_modules, 3) world positions of the link centres (= centres of mass)."""
     T = np.asarray(T_world_link, dtype=np.float64)
     off = np.array([centre_offset_m(spec, i) for i in range(spec.n_modules)])
-    return T[..., :3, 3] + T[..., :3, 0] * off[:, None]
+    result: NDArray[np.float64] = T[..., :3, 3] + T[..., :3, 0] * off[:, None]
+    return result
 
 
 def face_points(spec: CobraSpec, T_world_link: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -184,7 +184,8 @@ class ServoModel:
 
     def applied_voltage_v(self, i_a: ArrayLike, dq_radps: ArrayLike) -> NDArray[np.float64]:
         """Winding terminal voltage (V): R i + ke dq."""
-        return self._r * np.asarray(i_a, dtype=np.float64) + self._ke * np.asarray(dq_radps)
+        result: NDArray[np.float64] = self._r * np.asarray(i_a, dtype=np.float64) + self._ke * np.asarray(dq_radps)
+        return result
 
     def electrical_power_w(self, tau_nm: ArrayLike, dq_radps: ArrayLike,
                            v_bus_v: ArrayLike = RATED_VOLTAGE_V, *,

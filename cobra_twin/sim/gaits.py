@@ -47,7 +47,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -72,11 +72,18 @@ class Gait(Protocol):
     name : registry name (``gait1``, ``hex_ring``, ...).
     freq_hz : temporal frequency; 0 for a static posture (``hex_ring``).
     latched : True when the twin must close the head-tail latch.
+
+    The attributes are read-only properties so that frozen dataclasses satisfy the protocol.
     """
 
-    name: str
-    freq_hz: float
-    latched: bool
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def freq_hz(self) -> float: ...
+
+    @property
+    def latched(self) -> bool: ...
 
     def targets(self, t_s: ArrayLike) -> NDArray[np.float64]:
         """Joint goal positions, shape (N, n_joints), rad, for times ``t_s`` (N,) in s."""
@@ -187,7 +194,8 @@ class SerpenoidGait:
         q = bias[None, :] + amp[None, :] * np.sin(phase + phi[None, :])
         q = q * smooth_ramp(t, self.ramp_s)[:, None]
         lim = self.spec.joint_limit_rad
-        return np.clip(q, -lim, lim)
+        clipped: NDArray[np.float64] = np.clip(q, -lim, lim)
+        return clipped
 
     def describe(self) -> dict[str, float | str | bool]:
         """Parameters in the units of the field-log metadata (deg, Hz), for trial records."""
@@ -251,7 +259,8 @@ class HexRingGait:
         corner = self.direction * self.corner_rad * smooth_ramp(t, self.ramp_s)
         q[:, list(self.spec.pitch_joint_indices())] = corner[:, None]
         lim = self.spec.joint_limit_rad
-        return np.clip(q, -lim, lim)
+        clipped: NDArray[np.float64] = np.clip(q, -lim, lim)
+        return clipped
 
     def describe(self) -> dict[str, float | str | bool]:
         return {
@@ -407,7 +416,10 @@ def _degrees_to_radians(params: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _build(cls: type[Any], base: dict[str, Any], params: dict[str, Any]) -> Any:
+_G = TypeVar("_G", SerpenoidGait, HexRingGait)
+
+
+def _build(cls: type[_G], base: dict[str, Any], params: dict[str, Any]) -> _G:
     allowed = {f.name for f in fields(cls)} - {"latched"}
     unknown = sorted(set(params) - allowed)
     if unknown:

@@ -119,7 +119,8 @@ def com_positions(run: Any, spec: CobraSpec = COBRA) -> NDArray[np.float64]:
     links = getattr(run, "links", None)
     if links is None or not _columns(links, r"x_\d\d_m"):
         head = run.head
-        return head[["x_m", "y_m", "z_m"]].to_numpy(dtype=np.float64)
+        result: NDArray[np.float64] = head[["x_m", "y_m", "z_m"]].to_numpy(dtype=np.float64)
+        return result
     xs = _matrix(links, r"x_\d\d_m", "link x")
     ys = _matrix(links, r"y_\d\d_m", "link y")
     zs = _matrix(links, r"z_\d\d_m", "link z")
@@ -216,7 +217,8 @@ def _elec_power_w(
         p = r * i * i + ke * dq * i
     else:
         p = np.asarray(servo.electrical_power_w(tau, dq, v_bus_v), dtype=np.float64)
-    return np.clip(p, 0.0, None).sum(axis=1)
+    result: NDArray[np.float64] = np.clip(p, 0.0, None).sum(axis=1)
+    return result
 
 
 def _over_envelope_frac(tau: NDArray[np.float64], dq: NDArray[np.float64], servo: Any,

@@ -43,7 +43,8 @@ def shell_points(spec: CobraSpec, T_world_link: NDArray[np.float64]) -> NDArray[
     v = shell_vertices(spec)  # about the link centre
     centres = link_centres(spec, T_world_link)
     R = T_world_link[:, :3, :3]
-    return (centres[:, None, :] + np.einsum("lij,vj->lvi", R, v)).reshape(-1, 3)
+    result: NDArray[np.float64] = (centres[:, None, :] + np.einsum("lij,vj->lvi", R, v)).reshape(-1, 3)
+    return result
 
 
 def _lift_onto(points: NDArray[np.float64], terrain: Terrain, clearance_m: float) -> float:
@@ -87,14 +88,14 @@ def _ring_in_plane(spec: CobraSpec, q0: NDArray[np.float64]) -> NDArray[np.float
 def _hull_2d(pts: NDArray[np.float64]) -> NDArray[np.float64]:
     """Convex hull (H, 2), counter-clockwise in (x, z), Andrew's monotone chain."""
     P = sorted(map(tuple, np.round(pts, 9)))
-    def cross(o: tuple, a: tuple, b: tuple) -> float:
+    def cross(o: tuple[float, ...], a: tuple[float, ...], b: tuple[float, ...]) -> float:
         return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-    lower: list[tuple] = []
+    lower: list[tuple[float, ...]] = []
     for q in P:
         while len(lower) >= 2 and cross(lower[-2], lower[-1], q) <= 0:
             lower.pop()
         lower.append(q)
-    upper: list[tuple] = []
+    upper: list[tuple[float, ...]] = []
     for q in reversed(P):
         while len(upper) >= 2 and cross(upper[-2], upper[-1], q) <= 0:
             upper.pop()
@@ -175,4 +176,5 @@ def shell_penetration_m(spec: CobraSpec, T_world_link: NDArray[np.float64],
     centres = link_centres(spec, T)
     pts = centres[..., None, :] + np.einsum("...lij,vj->...lvi", T[..., :3, :3], v)
     h = terrain.height_at(pts[..., 0], pts[..., 1])
-    return (h - pts[..., 2]).max(axis=-1).reshape(lead + (spec.n_modules,))
+    result: NDArray[np.float64] = (h - pts[..., 2]).max(axis=-1).reshape(lead + (spec.n_modules,))
+    return result

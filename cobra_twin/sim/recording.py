@@ -107,7 +107,7 @@ class Recorder:
                qcmd: NDArray[np.float64]) -> SimRun:
         every, n_steps = self.every, self.q.shape[0]
         idx = np.arange(0, n_steps, every)
-        t = idx * self.dt_s
+        t = idx.astype(np.float64) * self.dt_s
         jn = [name.split("_")[1] for name in spec.joint_names]
         ln = [name.split("_")[1] for name in spec.link_names]
         head = pd.DataFrame(self.head, columns=["x_m", "y_m", "z_m", "qx", "qy", "qz", "qw",
@@ -147,7 +147,8 @@ class Recorder:
 
         def interval_mean(x: NDArray[np.float64]) -> NDArray[np.float64]:
             xp = np.concatenate([x, np.full(pad, np.nan)])
-            return np.nanmean(xp.reshape(-1, every), axis=1)
+            result: NDArray[np.float64] = np.nanmean(xp.reshape(-1, every), axis=1)
+            return result
 
         return pd.DataFrame({
             "t_s": t,

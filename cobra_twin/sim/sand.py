@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pybullet as p
@@ -118,6 +118,9 @@ class SandTerrain(FlatGround):
     drag_scale: float = 1.0  # multiplies the RFT drag (1 = the model as documented)
     name: str = "sand"
     has_drag: bool = True
+    # per-instance cache of face_alpha_n_per_m3, set in __post_init__ with object.__setattr__;
+    # declared ClassVar so that it stays out of the dataclass fields (init, repr, eq)
+    _face_alpha: ClassVar[float]
 
     def __post_init__(self) -> None:
         _check_positive(self.name, zeta=self.zeta, mu=self.mu, damping_ratio=self.damping_ratio,

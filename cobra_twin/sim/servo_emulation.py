@@ -23,7 +23,7 @@ two methods.
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Protocol, cast, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -66,7 +66,7 @@ class PidServo:
         self._integral = np.zeros(0)
         self._dt = 1e-3
         self._i_max = np.inf
-        self._kd_mat = np.zeros((0, 0))
+        self._kd_mat: NDArray[np.float64] = np.zeros((0, 0))
         self._kp = float(self.gains.kp)
         self._ki = float(self.gains.ki)
 
@@ -74,7 +74,9 @@ class PidServo:
         """Refresh A (n_joints, n_joints), 1/(kg m^2), for the implicit derivative term."""
         n = joint_mobility.shape[0]
         kd = self.gains.kd
-        self._kd_mat = np.linalg.solve(np.eye(n) + self._dt * kd * joint_mobility, kd * np.eye(n))
+        # float64 operands give a float64 solution; numpy's stubs only promise floating[Any]
+        self._kd_mat = cast(NDArray[np.float64],
+                            np.linalg.solve(np.eye(n) + self._dt * kd * joint_mobility, kd * np.eye(n)))
 
     def reset(self, n_joints: int, dt_s: float, rng: np.random.Generator) -> None:
         self._integral = np.zeros(n_joints)

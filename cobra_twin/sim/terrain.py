@@ -65,11 +65,19 @@ class LinkForces(NamedTuple):
 
 @runtime_checkable
 class Terrain(Protocol):
-    """A ground the twin can stand the robot on."""
+    """A ground the twin can stand the robot on.
 
-    name: str
-    mu: float
-    has_drag: bool
+    The attributes are read-only properties so that frozen dataclasses satisfy the protocol.
+    """
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def mu(self) -> float: ...
+
+    @property
+    def has_drag(self) -> bool: ...
 
     def build(self, client_id: int, points_per_link: int = CONTACT_POINTS_PER_LINK) -> int:
         """Create the ground body in ``client_id``; return its body id.
@@ -101,7 +109,8 @@ class Terrain(Protocol):
 
 def _plane_body(client_id: int, quat_xyzw: tuple[float, float, float, float] = (0, 0, 0, 1)) -> int:
     shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client_id)
-    return p.createMultiBody(0.0, shape, -1, [0, 0, 0], list(quat_xyzw), physicsClientId=client_id)
+    body: int = p.createMultiBody(0.0, shape, -1, [0, 0, 0], list(quat_xyzw), physicsClientId=client_id)
+    return body
 
 
 def _set_ground_contact(client_id: int, body: int, mu: float, k: float | None, d: float | None) -> None:
@@ -136,7 +145,8 @@ class FlatGround:
         return _flat_normal(x_m, y_m)
 
     @staticmethod
-    def _build_plane(client_id: int, mu: float, stiffness_n_per_m: float, damping_ns_per_m: float) -> int:
+    def _build_plane(client_id: int, mu: float, stiffness_n_per_m: float | None,
+                     damping_ns_per_m: float | None) -> int:
         body = _plane_body(client_id)
         _set_ground_contact(client_id, body, mu, stiffness_n_per_m, damping_ns_per_m)
         return body
@@ -210,7 +220,8 @@ class SlopeTerrain:
 
     def height_at(self, x_m: ArrayLike, y_m: ArrayLike) -> NDArray[np.float64]:
         x = np.asarray(x_m, dtype=np.float64)
-        return -np.tan(self.angle_rad) * np.broadcast_to(x, np.broadcast(x, np.asarray(y_m)).shape)
+        h: NDArray[np.float64] = -np.tan(self.angle_rad) * np.broadcast_to(x, np.broadcast(x, np.asarray(y_m)).shape)
+        return h
 
     def normal_at(self, x_m: ArrayLike, y_m: ArrayLike) -> NDArray[np.float64]:
         a = self.angle_rad
@@ -284,7 +295,7 @@ class HeightfieldTerrain:
         # Bullet centres the field on its bounding box: shift it so grid (0,0) lands at (x0,y0)
         pos = [x0 + (nx - 1) * self.cell_m / 2.0, y0 + (ny - 1) * self.cell_m / 2.0,
                (float(grid.min()) + float(grid.max())) / 2.0]
-        body = p.createMultiBody(0.0, shape, -1, pos, [0, 0, 0, 1], physicsClientId=client_id)
+        body: int = p.createMultiBody(0.0, shape, -1, pos, [0, 0, 0, 1], physicsClientId=client_id)
         kd = RigidTerrain(self.mu, self.stiffness_n_per_m, self.damping_ns_per_m)._point_kd(points_per_link)
         _set_ground_contact(client_id, body, self.mu, *kd)
         return body
@@ -317,7 +328,8 @@ class HeightfieldTerrain:
         dhdx = np.where(lower, h10 - h00, h11 - h01) / self.cell_m
         dhdy = np.where(lower, h01 - h00, h11 - h10) / self.cell_m
         n = np.stack([-dhdx, -dhdy, np.ones_like(dhdx)], axis=-1)
-        return n / np.linalg.norm(n, axis=-1, keepdims=True)
+        unit: NDArray[np.float64] = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        return unit
 
     def drag_forces(self, centre_m: NDArray[np.float64], R_world_link: NDArray[np.float64],
                     v_mps: NDArray[np.float64], w_radps: NDArray[np.float64],

@@ -159,7 +159,7 @@ class Twin:
                  config: SimConfig | None = None, servo: ServoEmulator | None = None,
                  servo_model: ServoModel | None = None) -> None:
         self.spec = spec
-        self.terrain = terrain if terrain is not None else RigidTerrain()
+        self.terrain: Terrain = terrain if terrain is not None else RigidTerrain()
         self.config = config if config is not None else SimConfig()
         self.servo = servo
         self.servo_model = servo_model if servo_model is not None else ServoModel()
