@@ -129,7 +129,8 @@ class _State:
 
     @property
     def n(self) -> int:
-        return self.P.shape[0]
+        result: int = self.P.shape[0]
+        return result
 
 
 def _static_init(imu: ImuArrays, cfg: EskfConfig) -> tuple[F64, F64, dict[str, object]]:
@@ -315,7 +316,7 @@ def run_eskf(
             t_ev, is_clone, m = ev[ei]
             _advance(prop, x, acc[k], gyr[k], t_ev - t_now, nominal_dt, cfg, t_next - t[k])
             t_now = t_ev
-            if is_clone:
+            if is_clone or m is None:  # clone events carry no measurement
                 _make_clone(x, t_ev)
             else:
                 nis, dof, ok, why = _update(x, m, cfg, rejected.get(m.kind, 0))

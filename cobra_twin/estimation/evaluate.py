@@ -12,9 +12,10 @@ from __future__ import annotations
 import copy
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal, Protocol
 
 import numpy as np
+import pandas as pd
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
@@ -63,7 +64,7 @@ def angular_speed(traj: Trajectory) -> tuple[NDArray[np.float64], NDArray[np.flo
     rot = Rotation.from_quat(traj.quat_xyzw)
     dt = np.diff(traj.t_s)
     keep = dt > 1e-9
-    rel = (rot[:-1].inv() * rot[1:]).magnitude()
+    rel = np.asarray((rot[:-1].inv() * rot[1:]).magnitude())  # (N-1,): several rotations
     t_mid = 0.5 * (traj.t_s[:-1] + traj.t_s[1:])
     return t_mid[keep], rel[keep] / dt[keep]
 
@@ -131,19 +132,20 @@ def _ape_offset(est: Trajectory, ref: Trajectory, max_offset_s: float) -> float:
     return 0.0
 
 
-def associate(est: Trajectory, ref: Trajectory, *, max_diff_s: float, offset_s: float):
+def associate(est: Trajectory, ref: Trajectory, *, max_diff_s: float, offset_s: float) -> tuple[Any, Any]:
     """evo nearest-time association; returns (ref_sync, est_sync) evo trajectories."""
     from evo.core import sync
 
     try:
-        return sync.associate_trajectories(
+        ref_sync, est_sync = sync.associate_trajectories(
             to_evo(ref), to_evo(est), max_diff=max_diff_s, offset_2=offset_s
         )
+        return ref_sync, est_sync
     except sync.SyncException as err:
         raise EstimationError(f"association failed: {err}") from err
 
 
-def _rpe_rmse(ref_sync, est_sync, *, delta: float, unit: str) -> float | None:
+def _rpe_rmse(ref_sync: Any, est_sync: Any, *, delta: float, unit: str) -> float | None:
     from evo import main_rpe
     from evo.core import metrics
     from evo.core.units import Unit
@@ -260,10 +262,18 @@ def export_tum_pair(
     return ref_path, est_path
 
 
+class TrialTables(Protocol):
+    """What reference lookup needs of a trial (``cobra_twin.ingest.Trial`` has it)."""
+
+    def table(self, role: str) -> pd.DataFrame:
+        """The decoded table of ``role``; raises ``MissingRoleError`` when the log lacks it."""
+        ...
+
+
 REFERENCE_ROLES = {"mocap": "mocap", "groundtruth": "groundtruth_head_pose"}
 
 
-def reference_from_trial(trial, which: str) -> Trajectory:
+def reference_from_trial(trial: TrialTables, which: str) -> Trajectory:
     """The reference head trajectory of a Trial: ``"mocap"`` or ``"groundtruth"`` (scoring only).
 
     This is the one place in estimation that reads ``/groundtruth/*`` (hence this module's name).
@@ -286,7 +296,7 @@ def reference_from_trial(trial, which: str) -> Trajectory:
     return Trajectory.from_table(table, name=which)
 
 
-def resolve_reference(trial, reference: str) -> Trajectory | None:
+def resolve_reference(trial: TrialTables, reference: str) -> Trajectory | None:
     """The reference trajectory a user asked for: ``auto`` (mocap, else the simulated log's
     exact pose, for scoring only, else none), ``mocap``, ``groundtruth``, ``none``, or a TUM file.
 

@@ -27,17 +27,52 @@ CP_, CTH_ = slice(15, 18), slice(18, 21)  # clone blocks, when a clone exists
 
 
 class StateView(Protocol):
-    """What a measurement model may read of the nominal state (never write)."""
+    """What a measurement model may read of the nominal state (never write).
 
-    p: F64  # (3,) position of the body in the world, m
-    v: F64  # (3,) velocity in the world, m/s
-    R: F64  # (3, 3) body -> world
-    ba: F64  # (3,) accelerometer bias, m/s^2
-    bg: F64  # (3,) gyroscope bias, rad/s
-    clone_t_s: float | None  # stamp of the cloned pose, if any
-    clone_p: F64
-    clone_R: F64
-    n: int  # error-state dimension (15, or 21 with a clone)
+    Read-only properties, so that the filter's state satisfies it with plain attributes or
+    properties alike.
+    """
+
+    @property
+    def p(self) -> F64:
+        """(3,) position of the body in the world, m."""
+        ...
+
+    @property
+    def v(self) -> F64:
+        """(3,) velocity in the world, m/s."""
+        ...
+
+    @property
+    def R(self) -> F64:
+        """(3, 3) body -> world."""
+        ...
+
+    @property
+    def ba(self) -> F64:
+        """(3,) accelerometer bias, m/s^2."""
+        ...
+
+    @property
+    def bg(self) -> F64:
+        """(3,) gyroscope bias, rad/s."""
+        ...
+
+    @property
+    def clone_t_s(self) -> float | None:
+        """Stamp of the cloned pose, s, if any."""
+        ...
+
+    @property
+    def clone_p(self) -> F64: ...
+
+    @property
+    def clone_R(self) -> F64: ...
+
+    @property
+    def n(self) -> int:
+        """Error-state dimension (15, or 21 with a clone)."""
+        ...
 
 
 class Linearized(NamedTuple):
@@ -49,10 +84,16 @@ class Linearized(NamedTuple):
 
 
 class Measurement(Protocol):
-    """A measurement plug-in: ``linearize`` returns a reason string when it cannot apply."""
+    """A measurement plug-in: ``linearize`` returns a reason string when it cannot apply.
 
-    t_s: float
-    kind: str
+    ``t_s`` and ``kind`` are read-only properties so that frozen dataclasses satisfy it.
+    """
+
+    @property
+    def t_s(self) -> float: ...
+
+    @property
+    def kind(self) -> str: ...
 
     def linearize(self, x: StateView) -> Linearized | str: ...
 
@@ -190,7 +231,8 @@ class ContactKinematics:
         if self.stance is not None:
             return np.asarray(self.stance, dtype=bool)
         z = (x.R @ self.r_body_m.T)[2]
-        return z <= z.min() + self.stance_band_m
+        result: NDArray[np.bool_] = z <= z.min() + self.stance_band_m
+        return result
 
     def linearize(self, x: StateView) -> Linearized | str:
         stance = self.stance_links(x)

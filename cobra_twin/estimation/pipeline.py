@@ -8,7 +8,7 @@ obtained with ``T_head_imu`` from the calibration. Sensors: ``imu`` (process inp
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -106,7 +106,7 @@ def vo_from_trial(trial: Any, cfg: VoConfig, t0_ns: int, progress: Any = None) -
         )
     rig = StereoRig.from_K(np.asarray(cal.K_left), float(cal.baseline_m), int(cal.width), int(cal.height))
 
-    def frames():
+    def frames() -> Iterator[tuple[float, NDArray[np.uint8], NDArray[np.uint8]]]:
         for i in range(len(images)):
             try:
                 left, right = images.left(i), images.right(i)
@@ -122,10 +122,10 @@ def _mono(img: NDArray[Any]) -> NDArray[np.uint8]:
 
     img = np.asarray(img)
     if img.ndim == 3:
-        img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+        img = np.asarray(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
     if img.dtype != np.uint8:
-        img = cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0))
-    return img
+        img = np.asarray(cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0)))
+    return np.asarray(img, np.uint8)  # already uint8 here: no copy
 
 
 def cam_imu_offset(vo: VoResult, imu: ImuArrays, max_offset_s: float, R_imu_cam: F64 | None = None) -> float:
@@ -192,7 +192,7 @@ def contact_measurements(trial: Any, imu: ImuArrays, t0_ns: int, T_head_imu: F64
         s_t = (stance["t_ns"].to_numpy(np.int64) - t0_ns) * 1e-9
         idx = np.clip(np.searchsorted(s_t, t), 0, len(s_t) - 1)
         st = stance[scols].to_numpy(bool)[idx]
-    sigma = cfg.contact_sigma_mps + cfg.contact_sigma_growth_mps * np.arange(COBRA.n_modules)
+    sigma = cfg.contact_sigma_mps + cfg.contact_sigma_growth_mps * np.arange(COBRA.n_modules, dtype=np.float64)
     return [ContactKinematics(float(t[i]), r[i], rdot[i], gyro[i], None if st is None else st[i],
                               sigma_mps=sigma) for i in range(0, len(t), step)]
 

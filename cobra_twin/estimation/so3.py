@@ -81,7 +81,8 @@ def matrix_to_quat(R: F64) -> F64:
         s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
         q = np.array([(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s])
     q = q / np.linalg.norm(q)
-    return -q if q[3] < 0 else q
+    result: NDArray[np.float64] = -q if q[3] < 0 else q
+    return result
 
 
 def gravity_aligned(f_body_mps2: F64, yaw_rad: float = 0.0) -> F64:

@@ -70,7 +70,8 @@ def _covered(t: F64, stamps: F64) -> NDArray[np.bool_]:
     dt = np.diff(stamps)
     limit = 3.0 * float(np.median(dt))
     i = np.clip(np.searchsorted(stamps, t), 1, len(stamps) - 1)
-    return (t >= stamps[0]) & (t <= stamps[-1]) & (dt[i - 1] <= limit)
+    result: NDArray[np.bool_] = (t >= stamps[0]) & (t <= stamps[-1]) & (dt[i - 1] <= limit)
+    return result
 
 
 def _interp(t: F64, stamps: F64, x: F64) -> F64:

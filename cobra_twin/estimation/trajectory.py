@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -80,7 +81,7 @@ class Trajectory:
         return cls(np.asarray(t_s, np.float64), p, q, name)
 
 
-def to_evo(traj: Trajectory):  # -> evo.core.trajectory.PoseTrajectory3D
+def to_evo(traj: Trajectory) -> Any:  # evo.core.trajectory.PoseTrajectory3D (evo is untyped)
     """Convert to evo's ``PoseTrajectory3D`` (quaternion reordered xyzw -> wxyz here)."""
     from evo.core.trajectory import PoseTrajectory3D
 
@@ -94,7 +95,7 @@ def to_evo(traj: Trajectory):  # -> evo.core.trajectory.PoseTrajectory3D
     return evo_traj
 
 
-def from_evo(evo_traj, name: str | None = None) -> Trajectory:
+def from_evo(evo_traj: Any, name: str | None = None) -> Trajectory:
     """Convert an evo ``PoseTrajectory3D`` back (quaternion reordered wxyz -> xyzw here)."""
     return Trajectory(
         np.array(evo_traj.timestamps, dtype=np.float64),

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, Protocol, TypedDict
 
 import cv2
 import numpy as np
@@ -50,6 +50,20 @@ class StereoRig:
                    int(width), int(height))
 
 
+class _LkParams(TypedDict):
+    """Keyword arguments of ``cv2.calcOpticalFlowPyrLK`` shared by all tracking calls."""
+
+    winSize: tuple[int, int]
+    maxLevel: int
+    criteria: tuple[int, int, float]
+
+
+class Progress(Protocol):
+    """A progress bar (``tqdm`` has it): ``update`` is called once per frame."""
+
+    def update(self, n: int = 1) -> object: ...
+
+
 class Rectification(NamedTuple):
     """Undistort-rectify maps for both cameras and the rectified rig."""
 
@@ -60,8 +74,8 @@ class Rectification(NamedTuple):
 
     def apply(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
         """Rectify a raw pair."""
-        return (cv2.remap(left, *self.map_left, cv2.INTER_LINEAR),
-                cv2.remap(right, *self.map_right, cv2.INTER_LINEAR))
+        return (np.asarray(cv2.remap(left, *self.map_left, cv2.INTER_LINEAR), np.uint8),
+                np.asarray(cv2.remap(right, *self.map_right, cv2.INTER_LINEAR), np.uint8))
 
 
 def stereo_rectification(K_left: F64, dist_left: F64, K_right: F64, dist_right: F64,
@@ -75,11 +89,14 @@ def stereo_rectification(K_left: F64, dist_left: F64, K_right: F64, dist_right: 
         K_left, np.asarray(dist_left, float), K_right, np.asarray(dist_right, float), size_wh,
         np.ascontiguousarray(T_rl[:3, :3]), np.ascontiguousarray(T_rl[:3, 3:4]),
         flags=cv2.CALIB_ZERO_DISPARITY, alpha=0)
-    ml = cv2.initUndistortRectifyMap(K_left, dist_left, R1, P1, size_wh, cv2.CV_32FC1)
-    mr = cv2.initUndistortRectifyMap(K_right, dist_right, R2, P2, size_wh, cv2.CV_32FC1)
+    # CV_32FC1 maps are float32 and the rectifying rotation float64: np.asarray only types them
+    ml1, ml2 = cv2.initUndistortRectifyMap(K_left, dist_left, R1, P1, size_wh, cv2.CV_32FC1)
+    mr1, mr2 = cv2.initUndistortRectifyMap(K_right, dist_right, R2, P2, size_wh, cv2.CV_32FC1)
+    ml = (np.asarray(ml1, np.float32), np.asarray(ml2, np.float32))
+    mr = (np.asarray(mr1, np.float32), np.asarray(mr2, np.float32))
     baseline = -P2[0, 3] / P2[0, 0]
     rig = StereoRig(P1[0, 0], P1[1, 1], P1[0, 2], P1[1, 2], float(baseline), size_wh[0], size_wh[1])
-    return Rectification(ml, mr, rig, R1)
+    return Rectification(ml, mr, rig, np.asarray(R1, np.float64))
 
 
 @dataclass(frozen=True)
@@ -179,8 +196,9 @@ class StereoVO:
         self.rig = rig
         self.cfg = config or VoConfig()
         self._prev: tuple[float, NDArray[np.uint8], F64, F64] | None = None  # t, img, pts (N,2), X (N,3)
-        self._lk = dict(winSize=(self.cfg.klt_window_px,) * 2, maxLevel=self.cfg.klt_levels,
-                        criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
+        win = self.cfg.klt_window_px
+        self._lk = _LkParams(winSize=(win, win), maxLevel=self.cfg.klt_levels,
+                             criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
         self.last_stats: dict[str, float] = {}
         self._bm: cv2.StereoBM | None = None
 
@@ -236,12 +254,12 @@ class StereoVO:
         scale = 2 if cfg.stereo_half_res else 1  # half resolution: 4x less work; KLT refines at full
         if self._bm is None:
             n_disp = int(np.ceil(cfg.max_disparity_px / scale / 16.0)) * 16
-            self._bm = cv2.StereoBM_create(numDisparities=n_disp, blockSize=2 * cfg.match_half_px + 1)
+            self._bm = cv2.StereoBM.create(numDisparities=n_disp, blockSize=2 * cfg.match_half_px + 1)
             self._bm.setUniquenessRatio(cfg.match_uniqueness)
             self._bm.setTextureThreshold(5)
             self._bm.setDisp12MaxDiff(1)
         if scale == 2:
-            left, right = cv2.pyrDown(left), cv2.pyrDown(right)
+            left, right = np.asarray(cv2.pyrDown(left), np.uint8), np.asarray(cv2.pyrDown(right), np.uint8)
         disp = self._bm.compute(left, right).astype(np.float32) * (scale / 16.0)
         disp[disp <= 0] = np.nan
         h, w = left.shape
@@ -259,11 +277,11 @@ class StereoVO:
         p1, st, _ = cv2.calcOpticalFlowPyrLK(img0, img1, p0, None, **self._lk)
         pb, stb, _ = cv2.calcOpticalFlowPyrLK(img1, img0, p1, None, **self._lk)
         fb = np.linalg.norm(pb.reshape(-1, 2) - pts, axis=1)
-        p1 = p1.reshape(-1, 2).astype(np.float64)
+        uv1 = p1.reshape(-1, 2).astype(np.float64)
         h, w = img1.shape
-        inside = (p1[:, 0] >= 0) & (p1[:, 0] < w) & (p1[:, 1] >= 0) & (p1[:, 1] < h)
-        ok = (st.ravel() == 1) & (stb.ravel() == 1) & (fb < self.cfg.fb_max_px) & inside
-        return p1, ok
+        inside = (uv1[:, 0] >= 0) & (uv1[:, 0] < w) & (uv1[:, 1] >= 0) & (uv1[:, 1] < h)
+        ok: NDArray[np.bool_] = (st.ravel() == 1) & (stb.ravel() == 1) & (fb < self.cfg.fb_max_px) & inside
+        return uv1, ok
 
     def process(self, t_s: float, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> RelativePoseEstimate | VoGap | None:
         """Feed one rectified pair; returns the step from the previous frame, a gap, or None (first frame)."""
@@ -285,7 +303,8 @@ class StereoVO:
         self._prev = (t_s, left, pts, X)
         return out
 
-    def _step(self, t0, img0, pts0, X0, t_s, img1, stats) -> tuple[RelativePoseEstimate | VoGap, F64]:
+    def _step(self, t0: float, img0: NDArray[np.uint8], pts0: F64, X0: F64, t_s: float, img1: NDArray[np.uint8],
+              stats: dict[str, float]) -> tuple[RelativePoseEstimate | VoGap, F64]:
         cfg = self.cfg
         if len(pts0) < cfg.min_inliers:
             return VoGap(t0, t_s, f"only {len(pts0)} stereo points in the previous frame"), np.zeros((0, 2))
@@ -302,14 +321,15 @@ class StereoVO:
         if not found or n_in < cfg.min_inliers:
             return VoGap(t0, t_s, f"PnP found {n_in} inliers (< {cfg.min_inliers})"), np.zeros((0, 2))
         inl = inl.ravel()
-        rvec, tvec = cv2.solvePnPRefineLM(X[inl], uv[inl], self.rig.K, None, rvec, tvec)
-        cov = _pose_cov(X[inl], rvec, tvec, self.rig.K, cfg)
-        step = RelativePoseEstimate(t0, t_s, _inv_pose(rvec, tvec), cov, int(ok.sum()), n_in)
+        rvec_lm, tvec_lm = cv2.solvePnPRefineLM(X[inl], uv[inl], self.rig.K, None, rvec, tvec)
+        r_lm, t_lm = np.asarray(rvec_lm, np.float64), np.asarray(tvec_lm, np.float64)  # CV_64F already
+        cov = _pose_cov(X[inl], r_lm, t_lm, self.rig.K, cfg)
+        step = RelativePoseEstimate(t0, t_s, _inv_pose(r_lm, t_lm), cov, int(ok.sum()), n_in)
         return step, uv[inl]
 
 
 def run_vo(frames: Iterable[tuple[float, NDArray[np.uint8], NDArray[np.uint8]]], rig: StereoRig,
-           config: VoConfig | None = None, progress=None) -> VoResult:
+           config: VoConfig | None = None, progress: Progress | None = None) -> VoResult:
     """Run :class:`StereoVO` over ``(t_s, left, right)`` rectified pairs; chain the camera track.
 
     After a gap the chain continues from the last pose (the gap's motion is unknown and
