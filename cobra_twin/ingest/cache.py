@@ -98,7 +98,7 @@ def _calib_to(c: Calibration | None) -> dict[str, Any] | None:
 def _calib_from(d: dict[str, Any] | None) -> Calibration | None:
     if d is None:
         return None
-    arr = {k: (np.asarray(v, dtype=np.float64) if isinstance(v, list) else v) for k, v in d.items()}
+    arr: dict[str, Any] = {k: (np.asarray(v, dtype=np.float64) if isinstance(v, list) else v) for k, v in d.items()}
     return Calibration(**arr)
 
 

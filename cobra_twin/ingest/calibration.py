@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import numpy.typing as npt
@@ -55,10 +56,12 @@ def lookup(tf: pd.DataFrame, target: str, source: str) -> Mat | None:
     if target == source:
         return np.eye(4)
     edges: dict[str, list[tuple[str, Mat]]] = {}
-    for r in tf.itertuples(index=False):
-        T = transform_matrix(r.x_m, r.y_m, r.z_m, r.qx, r.qy, r.qz, r.qw)  # T_parent_child
-        edges.setdefault(str(r.parent), []).append((str(r.child), T))
-        edges.setdefault(str(r.child), []).append((str(r.parent), np.linalg.inv(T)))
+    poses = tf[["x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"]].to_numpy(np.float64)
+    for parent, child, (x, y, z, qx, qy, qz, qw) in zip(tf["parent"], tf["child"], poses, strict=True):
+        T = transform_matrix(x, y, z, qx, qy, qz, qw)  # T_parent_child
+        edges.setdefault(str(parent), []).append((str(child), T))
+        # the inverse of a float64 matrix is float64; numpy's stubs only promise floating[Any]
+        edges.setdefault(str(child), []).append((str(parent), cast(Mat, np.linalg.inv(T))))
     seen = {target: np.eye(4)}
     todo = deque([target])
     while todo:

@@ -25,7 +25,7 @@ IMAGE_TYPES = frozenset({"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedIma
 def stamp_ns(header: Any) -> int:
     """Header stamp in int64 ns (ROS 2 ``nanosec``, ROS 1/JSON ``nsec`` both accepted)."""
     st = header.stamp
-    nsec = getattr(st, "nanosec", None)
+    nsec: Any = getattr(st, "nanosec", None)
     if nsec is None:
         nsec = getattr(st, "nsec", 0)
     return int(st.sec) * 1_000_000_000 + int(nsec)
@@ -129,8 +129,8 @@ def _battery(m: Any) -> list[Row]:
 
 
 def _camera_info(m: Any) -> list[Row]:
-    k = [float(v) for v in (getattr(m, "k", None) if hasattr(m, "k") else m.K)]
-    p = [float(v) for v in (getattr(m, "p", None) if hasattr(m, "p") else m.P)]
+    k = [float(v) for v in (m.k if hasattr(m, "k") else m.K)]
+    p = [float(v) for v in (m.p if hasattr(m, "p") else m.P)]
     row: Row = {"t_ns": stamp_ns(m.header), "frame_id": str(m.header.frame_id),
                 "width": int(m.width), "height": int(m.height)}
     row.update({f"k_{i}": v for i, v in enumerate(k)})

@@ -26,7 +26,8 @@ class TopicInfo(NamedTuple):
     """
 
     msgtype: str
-    count: int
+    # the field shadows tuple.count (mypy: incompatible override); renaming it would break callers
+    count: int  # type: ignore[assignment]
     t_first_ns: int | None
     t_last_ns: int | None
 
@@ -100,7 +101,8 @@ class Trial:
                                     for c in df.columns if (m := _Q.match(c))})
             return df.drop(columns=[c for c in df.columns if c.startswith(("dq_", "i_"))])
         if role == "joint_states" and self._torque is not None:
-            return self._torque(df, self._battery_voltage(df))
+            result: pd.DataFrame = self._torque(df, self._battery_voltage(df))
+            return result
         return df
 
     def _battery_voltage(self, joints: pd.DataFrame) -> np.ndarray | None:
@@ -108,5 +110,6 @@ class Trial:
         if topic is None or topic not in self._tables or not len(self._tables[topic]):
             return None
         bat = self._tables[topic].sort_values("t_ns")
-        return np.interp(joints["t_ns"].to_numpy(np.float64), bat["t_ns"].to_numpy(np.float64),
-                         bat["voltage_v"].to_numpy(np.float64))
+        volts: np.ndarray = np.interp(joints["t_ns"].to_numpy(np.float64), bat["t_ns"].to_numpy(np.float64),
+                                      bat["voltage_v"].to_numpy(np.float64))
+        return volts

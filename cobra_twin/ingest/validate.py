@@ -90,6 +90,7 @@ def stream_stats(
 ) -> StreamStats:
     """Statistics of one stream from its per-message stamps (log order) and table."""
     n = int(len(t_ns))
+    gaps: tuple[tuple[int, int], ...]
     rate, dur, gaps, n_gaps, ooo, dup, jumps = 0.0, 0.0, (), 0, 0, 0, 0
     if n >= 2:
         order = np.argsort(t_ns, kind="stable")

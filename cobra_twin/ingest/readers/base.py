@@ -22,7 +22,8 @@ class Loss(NamedTuple):
     """
 
     topic: str
-    count: int
+    # the field shadows tuple.count (mypy: incompatible override); renaming it would break callers
+    count: int  # type: ignore[assignment]
     t_first_ns: int | None
     t_last_ns: int | None
     reason: str

@@ -57,7 +57,7 @@ def T_BS(data: Mapping[str, Any]) -> npt.NDArray[np.float64] | None:
 def _table(path: Path) -> pd.DataFrame:
     """A EuRoC data.csv (first line: '#'-prefixed column names) by column position."""
     df = pd.read_csv(path, header=0, skipinitialspace=True, dtype={0: np.int64})
-    df.columns = range(df.shape[1])
+    df.columns = pd.RangeIndex(df.shape[1])
     return df
 
 

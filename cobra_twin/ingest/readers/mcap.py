@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Iterator, Mapping
+from collections.abc import Generator, Iterator, Mapping
 from pathlib import Path
 from typing import BinaryIO
 
@@ -220,7 +220,7 @@ class McapSource:
         self._seen[cid] = self._seen.get(cid, 0) + 1
         yield RawMessage(cid, log_t, data, ref)
 
-    def _chunk(self, pos: int, body: memoryview) -> Iterator[RawMessage]:
+    def _chunk(self, pos: int, body: memoryview) -> Generator[RawMessage, None, _FailedChunk | None]:
         try:
             chunk = rec.parse_chunk(body)
         except rec.ParseError as err:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import bz2
 import struct
-from collections.abc import Iterator, Mapping
+from collections.abc import Generator, Iterator, Mapping
 from pathlib import Path
 from typing import BinaryIO
 
@@ -241,7 +241,7 @@ class Rosbag1Source:
             self._index_pos = 0
 
     def _chunk(self, pos: int, hdr: dict[str, bytes], dstart: int, dlen: int
-               ) -> Iterator[RawMessage]:
+               ) -> Generator[RawMessage, None, tuple[int, str, int | None, int | None] | None]:
         comp = hdr.get("compression", b"none").decode("ascii", "replace")
         try:
             size = _u32(hdr["size"]) if "size" in hdr else None
