@@ -15,7 +15,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
@@ -282,6 +282,7 @@ def terrain_losses(analyses: Sequence[TrialAnalysis]) -> list[TerrainLoss]:
     for (gait, freq), g in df.groupby(["gait", "freq_hz"]):
         by = g.groupby("terrain")["d"].mean()
         if "rigid" in by and "sand" in by and by["rigid"] > 0:
-            out.append(TerrainLoss(str(gait), float(freq), float(by["rigid"]), float(by["sand"])))
+            # groupby keys are typed Hashable; the freq_hz column holds floats
+            out.append(TerrainLoss(str(gait), float(cast(float, freq)), float(by["rigid"]), float(by["sand"])))
     return out
 

@@ -20,8 +20,8 @@ from typing import Literal
 import yaml
 from mcap.exceptions import McapError
 from mcap.reader import McapReader, make_reader
-from mcap.records import Channel, Schema
-from rosbags.interfaces import Nodetype, QosDurability
+from mcap.records import Channel, Message, Schema
+from rosbags.interfaces import Connection, Nodetype, QosDurability
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
@@ -87,7 +87,7 @@ def export_ros2(
                 for name in (TRIAL_METADATA_NAME, GENERATION_METADATA_NAME):
                     for key, value in records.get(name, {}).items():
                         writer.set_custom_data(f"{name}.{key}", value)
-                connections: dict[int, object] = {}
+                connections: dict[int, Connection] = {}
                 for schema, channel, message in _messages(reader, mcap_path):
                     if channel.id not in connections:
                         connections[channel.id] = writer.add_connection(
@@ -98,7 +98,7 @@ def export_ros2(
                             serialization_format=channel.message_encoding,
                             offered_qos_profiles=parse_qos(channel.metadata.get("offered_qos_profiles", "")),
                         )
-                    writer.write(connections[channel.id], message.log_time, message.data)  # type: ignore[arg-type]
+                    writer.write(connections[channel.id], message.log_time, message.data)
         except DatasetError:
             shutil.rmtree(out, ignore_errors=True)
             raise
@@ -140,12 +140,12 @@ def export_ros1(
             if compression != "none":
                 writer.set_compression(Writer1.CompressionFormat[compression.upper()])
             with writer:
-                connections: dict[int, tuple[object, Callable[[bytes], memoryview]]] = {}
+                connections: dict[int, tuple[Connection, Callable[[bytes], memoryview]]] = {}
                 for schema, channel, message in _messages(reader, mcap_path):
                     if channel.id not in connections:
                         connections[channel.id] = _ros1_connection(writer, dst, schema, channel)
                     conn, convert = connections[channel.id]
-                    writer.write(conn, message.log_time, convert(message.data))  # type: ignore[arg-type]
+                    writer.write(conn, message.log_time, convert(message.data))
         except DatasetError:
             out.unlink(missing_ok=True)
             raise
@@ -203,7 +203,7 @@ def _ros2_store(schema: Schema) -> Typestore:
 
 def _ros1_connection(
     writer: Writer1, dst: Typestore, schema: Schema, channel: Channel
-) -> tuple[object, Callable[[bytes], memoryview]]:
+) -> tuple[Connection, Callable[[bytes], memoryview]]:
     src = _ros2_store(schema)
     msgtype = schema.name
     if msgtype not in dst.fielddefs:
@@ -258,7 +258,7 @@ def _open_mcap(path: str | os.PathLike[str]) -> Iterator[tuple[McapReader, dict[
         yield reader, records
 
 
-def _messages(reader: McapReader, path: str | os.PathLike[str]) -> Iterator[tuple[Schema, Channel, object]]:
+def _messages(reader: McapReader, path: str | os.PathLike[str]) -> Iterator[tuple[Schema, Channel, Message]]:
     try:
         for schema, channel, message in reader.iter_messages(log_time_order=True):
             if schema is None or schema.encoding != rosmsg.SCHEMA_ENCODING:

@@ -12,7 +12,7 @@ import heapq
 import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Literal
+from typing import Literal, Protocol, cast
 
 import cv2
 import numpy as np
@@ -359,8 +359,19 @@ def _joints(
         yield t_ns, rank, serialize(msg)
 
 
+class _BatteryConstants(Protocol):
+    """The ``sensor_msgs/msg/BatteryState`` constants this writer uses."""
+
+    POWER_SUPPLY_STATUS_DISCHARGING: int
+    POWER_SUPPLY_HEALTH_UNKNOWN: int
+    POWER_SUPPLY_TECHNOLOGY_LIPO: int
+
+
 def _battery(recording: TrialRecording, store: Typestore) -> Iterator[_Item]:
     Battery = store.types[rosmsg.BATTERY_STATE]
+    # rosbags generates the message class with the .msg constants as class attributes; its
+    # MsgType protocol does not declare them
+    consts = cast(_BatteryConstants, Battery)
     serialize = _cdr(store, rosmsg.BATTERY_STATE)
     bat = recording.battery
     nan = float("nan")  # REP / message doc: unmeasured quantities are NaN
@@ -374,9 +385,9 @@ def _battery(recording: TrialRecording, store: Typestore) -> Iterator[_Item]:
             capacity=nan,
             design_capacity=nan,
             percentage=nan,
-            power_supply_status=Battery.POWER_SUPPLY_STATUS_DISCHARGING,
-            power_supply_health=Battery.POWER_SUPPLY_HEALTH_UNKNOWN,
-            power_supply_technology=Battery.POWER_SUPPLY_TECHNOLOGY_LIPO,
+            power_supply_status=consts.POWER_SUPPLY_STATUS_DISCHARGING,
+            power_supply_health=consts.POWER_SUPPLY_HEALTH_UNKNOWN,
+            power_supply_technology=consts.POWER_SUPPLY_TECHNOLOGY_LIPO,
             present=True,
             cell_voltage=np.zeros(0, dtype=np.float32),
             cell_temperature=np.zeros(0, dtype=np.float32),

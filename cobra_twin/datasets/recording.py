@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +37,7 @@ WORLD_FRAME = "world"
 IMU_FRAME = "camera_imu_optical_frame"
 LEFT_FRAME = "camera_infra1_optical_frame"
 RIGHT_FRAME = "camera_infra2_optical_frame"
+_LINK_NAMES = link_names()  # ContactStream default: its field of that name hides the function
 
 
 class ImuStream(NamedTuple):
@@ -126,7 +127,7 @@ class ContactStream(NamedTuple):
     t_ns: NDArray[np.int64]
     in_contact: NDArray[np.bool_]
     normal_force_n: NDArray[np.float64]
-    link_names: tuple[str, ...] = link_names()
+    link_names: tuple[str, ...] = _LINK_NAMES
     frame_id: str = WORLD_FRAME
 
 
@@ -303,22 +304,22 @@ class TrialRecording:
 
 
 def _stamps(t_ns: NDArray[np.int64], what: str) -> NDArray[np.int64]:
-    arr = np.asarray(t_ns)
-    if arr.ndim != 1 or arr.size == 0:
-        raise DatasetError(f"{what}: t_ns must be a non-empty 1-D array, got shape {arr.shape}")
-    if not np.issubdtype(arr.dtype, np.integer):
-        raise DatasetError(f"{what}: t_ns must be integer nanoseconds, got dtype {arr.dtype}")
-    arr = arr.astype(np.int64)
+    raw: NDArray[Any] = np.asarray(t_ns)  # any dtype until checked
+    if raw.ndim != 1 or raw.size == 0:
+        raise DatasetError(f"{what}: t_ns must be a non-empty 1-D array, got shape {raw.shape}")
+    if not np.issubdtype(raw.dtype, np.integer):
+        raise DatasetError(f"{what}: t_ns must be integer nanoseconds, got dtype {raw.dtype}")
+    arr = raw.astype(np.int64)
     if arr[0] < 0 or np.any(np.diff(arr) <= 0):
         raise DatasetError(f"{what}: t_ns must be >= 0 and strictly increasing")
     return arr
 
 
-def _matrix(a: NDArray[np.generic], n: int, cols: int, what: str, dtype: type = np.float64) -> NDArray[np.generic]:
-    arr = np.asarray(a, dtype=dtype)
+def _matrix(a: NDArray[np.generic], n: int, cols: int, what: str) -> NDArray[np.float64]:
+    arr = np.asarray(a, dtype=np.float64)
     if arr.shape != (n, cols):
         raise DatasetError(f"{what}: shape {arr.shape}, expected ({n}, {cols})")
-    if dtype is np.float64 and not np.all(np.isfinite(arr)):
+    if not np.all(np.isfinite(arr)):
         raise DatasetError(f"{what}: contains non-finite values")
     return arr
 
@@ -412,7 +413,7 @@ def _tf_static(tfs: Iterable[StaticTransform]) -> tuple[StaticTransform, ...]:
         p = np.asarray(tf.translation_m, dtype=np.float64)
         if q.shape != (4,) or p.shape != (3,) or abs(np.linalg.norm(q) - 1.0) > 1e-6:
             raise DatasetError(f"tf_static {tf.parent}->{tf.child}: needs translation (3,) and unit quat_xyzw (4,)")
-        out.append(StaticTransform(str(tf.parent), str(tf.child), tuple(p.tolist()), tuple(q.tolist())))  # type: ignore[arg-type]
+        out.append(StaticTransform(str(tf.parent), str(tf.child), tuple(p.tolist()), tuple(q.tolist())))
     if not out:
         raise DatasetError("tf_static: at least the camera and IMU transforms are required")
     return tuple(out)

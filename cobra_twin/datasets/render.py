@@ -135,7 +135,8 @@ def _pink_noise(rng: np.random.Generator, n: int, exponent: float) -> NDArray[np
     spec = (rng.normal(size=(n, n)) + 1j * rng.normal(size=(n, n))) / r**exponent
     spec[0, 0] = 0.0
     img = np.real(np.fft.ifft2(spec))
-    return (img - img.mean()) / img.std()
+    result: NDArray[np.float64] = (img - img.mean()) / img.std()
+    return result
 
 
 def _speckles(rng: np.random.Generator, n: int, count: int, r_px: tuple[int, int]) -> NDArray[np.float64]:
@@ -177,7 +178,7 @@ def make_texture(kind: str, seed: int, size_px: int = 1024) -> NDArray[np.uint8]
     elif kind == "wall":
         # stretched once over a whole wall (never tiled: repeats would fool a stereo matcher);
         # content coarser than a pixel's footprint at wall range, so it does not alias
-        g = cv2.GaussianBlur(_pink_noise(rng, n, 1.0), (0, 0), 3.0) * 0.6
+        g = np.asarray(cv2.GaussianBlur(_pink_noise(rng, n, 1.0), (0, 0), 3.0), np.float64) * 0.6
         for _ in range(220):  # posters, boxes, pipes, rocks: flat tones with sharp edges
             x0, y0 = rng.integers(0, n - 40, 2)
             w, h = rng.integers(12, 120, 2)
@@ -188,7 +189,7 @@ def make_texture(kind: str, seed: int, size_px: int = 1024) -> NDArray[np.uint8]
     # The CPU renderer samples textures without mip-mapping: detail finer than a pixel's
     # footprint aliases differently in the two cameras and gives corners that match
     # nowhere. Band-limit every texture (a lens blurs as much anyway).
-    g = cv2.GaussianBlur(g, (0, 0), _TEXTURE_BLUR_TEXELS[kind])
+    g = np.asarray(cv2.GaussianBlur(g, (0, 0), _TEXTURE_BLUR_TEXELS[kind]), np.float64)  # float64 in, out
     g = g / max(float(g.std()), 1e-9)
     grey = base + contrast * g
     rgb = np.stack([grey * t for t in tint], axis=-1)
@@ -281,7 +282,7 @@ def _rock_mesh(rng: np.random.Generator, centres: NDArray[np.float64], radii: ND
     unit, faces = _icosphere(fine)
     verts, idx, uvs, normals = [], [], [], []
     for k, (c, r) in enumerate(zip(centres, radii)):
-        lumps = 1.0 + 0.25 * rng.normal(size=unit.shape[0]).clip(-2, 2)
+        lumps = 1.0 + 0.25 * rng.normal(size=int(unit.shape[0])).clip(-2, 2)
         scale = r * np.array([1.0, rng.uniform(0.6, 1.0), rng.uniform(0.6, 1.0)])
         pts = unit * lumps[:, None] * scale + c
         verts.append(pts)
@@ -340,7 +341,8 @@ class RenderScene:
     def _texture(self, kind: str, seed: int) -> int:
         path = os.path.join(self._tmp.name, f"{kind}_{seed}.png")
         cv2.imwrite(path, cv2.cvtColor(make_texture(kind, seed), cv2.COLOR_RGB2BGR))
-        return p.loadTexture(path, physicsClientId=self.client)
+        result: int = p.loadTexture(path, physicsClientId=self.client)
+        return result
 
     def _mesh_body(self, verts: list[list[float]], idx: list[int], uvs: list[list[float]],
                    normals: list[list[float]], texture: int) -> int:
@@ -349,7 +351,8 @@ class RenderScene:
                                   physicsClientId=cid)
         body = p.createMultiBody(0, -1, vis, physicsClientId=cid)
         p.changeVisualShape(body, -1, textureUniqueId=texture, rgbaColor=[1, 1, 1, 1], physicsClientId=cid)
-        return body
+        result: int = body
+        return result
 
     def _build(self, path_xy: NDArray[np.float64], keepout_xy: NDArray[np.float64], radius: float, length: float,
                n_links: int) -> None:
@@ -396,7 +399,7 @@ class RenderScene:
             (x0, y0), (x1, y1) = corners[k], corners[(k + 1) % 4]
             span = math.hypot(x1 - x0, y1 - y0)
             verts = [[x0, y0, 0.0], [x1, y1, 0.0], [x1, y1, height], [x0, y0, height]]
-            uv = [[0, 0], [1, 0], [1, 1], [0, 1]]
+            uv: list[list[float]] = [[0, 0], [1, 0], [1, 1], [0, 1]]
             nrm = [-(y1 - y0) / span, (x1 - x0) / span, 0.0]  # inward for counter-clockwise corners
             texture = self._texture("wall", self.config.seed + 10 + k)
             self._mesh_body(verts, [0, 1, 2, 0, 2, 3, 0, 2, 1, 0, 3, 2], uv, [nrm] * 4, texture)
@@ -444,7 +447,7 @@ class RenderScene:
                                                flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=cid)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3]
         grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
-        return grey, np.asarray(zbuf, dtype=np.float64).reshape(h, w)
+        return np.asarray(grey, np.uint8), np.asarray(zbuf, dtype=np.float64).reshape(h, w)
 
 
 def replay_scene(rig: CameraRig, config: SceneConfig, T_world_head: NDArray[np.float64],

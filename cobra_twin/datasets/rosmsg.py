@@ -9,13 +9,16 @@ the definitions and md5 sums a ROS 1 tool expects.
 from __future__ import annotations
 
 from importlib import resources
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from cobra_twin.errors import DatasetError
+
+if TYPE_CHECKING:  # rosbags defines its message protocol for type checkers only
+    from rosbags.typesys.store import MsgType
 
 LINK_CONTACTS = "cobra_msgs/msg/LinkContacts"
 IMU = "sensor_msgs/msg/Imu"
@@ -112,13 +115,13 @@ def ros1_definition(store: Typestore, msgtype: str) -> tuple[str, str]:
     return store.generate_msgdef(msgtype, ros_version=1)
 
 
-def stamp(store: Typestore, t_ns: int) -> object:
+def stamp(store: Typestore, t_ns: int) -> MsgType:
     """``builtin_interfaces/msg/Time`` for an int64 nanosecond stamp (sec, nanosec split)."""
     sec, nanosec = divmod(int(t_ns), 1_000_000_000)
     return store.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
 
 
-def header(store: Typestore, t_ns: int, frame_id: str) -> object:
+def header(store: Typestore, t_ns: int, frame_id: str) -> MsgType:
     """ROS 2 ``std_msgs/msg/Header`` (no ``seq``)."""
     return store.types["std_msgs/msg/Header"](stamp=stamp(store, t_ns), frame_id=frame_id)
 

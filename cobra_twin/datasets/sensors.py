@@ -268,7 +268,8 @@ def lipo_ocv_v(soc: NDArray[np.float64], cells: int = 4) -> NDArray[np.float64]:
     """Open-circuit voltage of a LiPo pack vs state of charge (piecewise-linear cell curve)."""
     soc_pts = np.array([0.0, 0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 0.9, 1.0])
     cell_v = np.array([3.30, 3.50, 3.60, 3.70, 3.77, 3.85, 3.97, 4.06, 4.20])
-    return cells * np.interp(soc, soc_pts, cell_v)
+    result: NDArray[np.float64] = cells * np.interp(soc, soc_pts, cell_v)
+    return result
 
 
 def pack_voltage_v(t_s: NDArray[np.float64], pack_current_a: NDArray[np.float64], config: BatteryConfig
@@ -285,7 +286,8 @@ def mean_pack_current_a(p_elec_w: NDArray[np.float64], v_pack_v: float | NDArray
     """Mean current per pack (N,), A: servo electrical power (N, J) over the pack voltage
     (each body module's pack feeds its servo), plus the quiescent and head loads."""
     servo_a = np.sum(p_elec_w, axis=1) / np.asarray(v_pack_v)
-    return (servo_a + n_modules * config.quiescent_a + config.head_extra_a) / n_modules
+    result: NDArray[np.float64] = (servo_a + n_modules * config.quiescent_a + config.head_extra_a) / n_modules
+    return result
 
 
 def simulate_battery(t_s: NDArray[np.float64], v_pack_v: NDArray[np.float64], config: BatteryConfig,

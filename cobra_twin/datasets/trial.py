@@ -202,7 +202,7 @@ def _joint_streams(run: SimRun, hw: HardwareStandIn, log: ServoLog, config: Tria
     """Joint states (shaft encoder, current), commands, and the battery that feeds them."""
     dt_s = config.dt_s
     servo = hw.servo_model
-    t_steps = np.arange(log.shaft_rad.shape[0]) * dt_s
+    t_steps = np.arange(log.shaft_rad.shape[0], dtype=np.float64) * dt_s
     # electrical power per joint at every step: (R i + ke w) i, no regeneration
     i_nom = present_current_a(servo, log.motor_torque_nm, log.shaft_radps, servo.params.v_nominal_v)
     p_elec = np.maximum((servo.params.array("r_ohm") * i_nom + servo.params.array("ke_v_s_per_rad")
