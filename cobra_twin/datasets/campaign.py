@@ -15,13 +15,14 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import yaml
 
-from cobra_twin.datasets.bag_export import LOG_FORMATS, write_trial
+from cobra_twin.datasets.bag_export import LOG_FORMATS, LogFormat, write_trial
 from cobra_twin.datasets.hardware import HardwareConfig
+from cobra_twin.datasets.mcap_writer import ImageFormat
 from cobra_twin.datasets.recording import StereoFrame, StereoSequence, TrialRecording
 from cobra_twin.datasets.trial import DEFAULT_START_NS, TrialConfig, TrialResult, generate_trial
 from cobra_twin.errors import ConfigError, DatasetError
@@ -112,9 +113,9 @@ def trial_path(out_dir: Path, trial_id: str, log_format: str) -> Path:
 
 def with_frame_callback(recording: TrialRecording, callback: FrameCallback | None) -> TrialRecording:
     """The same recording whose stereo iteration reports ``callback(done, total)`` per pair."""
-    if callback is None:
-        return recording
     stereo = recording.stereo
+    if callback is None or stereo is None:
+        return recording
     total = len(stereo)
 
     def frames() -> Iterator[StereoFrame]:
@@ -144,8 +145,9 @@ def write_one(config: TrialConfig, out_dir: Path, options: CampaignOptions,
         _remove(target)
     t0 = time.perf_counter()
     result = generate_trial(config)
-    path = write_trial(with_frame_callback(result.recording, on_frame), target, options.log_format,
-                       options.image_format)  # type: ignore[arg-type]
+    # CampaignOptions.__post_init__ has checked both formats against the writers' lists
+    path = write_trial(with_frame_callback(result.recording, on_frame), target,
+                       cast(LogFormat, options.log_format), cast(ImageFormat, options.image_format))
     return manifest_entry(result, path, out_dir, options, time.perf_counter() - t0)
 
 
@@ -175,7 +177,7 @@ def manifest_entry(result: TrialResult, path: Path, out_dir: Path, options: Camp
         "images": cfg.images,
         "resolution": cfg.resolution,
         "start_ns": cfg.start_ns,
-        "frames": len(rec.stereo),
+        "frames": len(rec.stereo) if rec.stereo is not None else 0,
         "size_bytes": _size_bytes(path),
         "generation_s": round(seconds, 2),
         "head_displacement_m": round(float(np.hypot(head["x_m"].iloc[-1] - head["x_m"].iloc[0],
