@@ -86,6 +86,8 @@ class ChainModel:
     inertia_com_link_kgm2 : (n_links, 3, 3) inertia about the centre of mass, link axes.
     body_axis_link : unit vector along the body in each link frame (link x).
     radius_m, module_length_m : shell radius and link length, for candidate contact points.
+    shell_profile_yz : (K, 2) cross-section of the shell in the link's (y, z) plane, m, or
+        None for a round shell of ``radius_m`` (the twin's shell has a flat underside).
     """
 
     link_names: tuple[str, ...]
@@ -97,6 +99,7 @@ class ChainModel:
     radius_m: float
     module_length_m: float
     body_axis_link: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    shell_profile_yz: FloatArray | None = None
 
     @property
     def n_links(self) -> int:
@@ -168,11 +171,14 @@ class ChainModel:
     @classmethod
     def from_spec(cls, spec: object) -> ChainModel:
         """The model of the twin's own URDF for ``spec`` (a ``CobraSpec``)."""
-        from cobra_twin.model.urdf import write_urdf
+        from dataclasses import replace
+
+        from cobra_twin.model.urdf import shell_profile_yz, write_urdf
 
         with tempfile.TemporaryDirectory(prefix="cobra_contacts_") as tmp:
             path = write_urdf(spec, Path(tmp) / "cobra.urdf")  # type: ignore[arg-type]
-            return cls.from_urdf(path, spec.radius_m, spec.module_length_m)  # type: ignore[attr-defined]
+            model = cls.from_urdf(path, spec.radius_m, spec.module_length_m)  # type: ignore[attr-defined]
+        return replace(model, shell_profile_yz=shell_profile_yz(spec))  # type: ignore[arg-type]
 
 
 def _floats(el: ET.Element, key: str) -> FloatArray:

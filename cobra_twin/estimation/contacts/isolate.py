@@ -27,6 +27,10 @@ from cobra_twin.estimation.contacts.residual import Prepared, Residual
 
 FloatArray = NDArray[np.float64]
 
+# height difference (m) over which the shell's support point moves from a face's centre to its
+# lower edge: 1 mm, a 2 degree roll of the 6 cm flat underside
+FLAT_SUPPORT_SOFTNESS_M = 1e-3
+
 
 @dataclass(frozen=True)
 class IsolationConfig:
@@ -96,18 +100,35 @@ class ForceEstimate:
 
 
 def candidate_points(model: ChainModel, prep: Prepared, config: IsolationConfig) -> FloatArray:
-    """Lowest shell points at stations along each link, (N, L, P, 3) world, head origin at 0."""
+    """Lowest shell points at stations along each link, (N, L, P, 3) world, head origin at 0.
+
+    With the model's shell profile the lowest vertex of the cross-section at each station
+    (the flat underside rocks onto an edge as the link rolls, 1 cm of height the round
+    shell would miss); without it, the lowest point of a round shell of ``radius_m``.
+    """
     st = prep.state
     axis = np.einsum("nlij,j->nli", st.R_world_link, np.asarray(model.body_axis_link))
+    p = config.points_per_link
+    stations = np.zeros(1) if p == 1 else np.linspace(-config.point_spread, config.point_spread, p)
+    s = stations * model.module_length_m
+    centres = st.com_world[:, :, None, :] + s[None, None, :, None] * axis[:, :, None, :]
+    if model.shell_profile_yz is not None:
+        prof = np.asarray(model.shell_profile_yz, float)  # (K, 2): link y, z
+        # world offset of each profile vertex: y along the link's y axis, z along its z axis
+        off = np.einsum("nli,k->nlki", st.R_world_link[..., :, 1], prof[:, 0]) \
+            + np.einsum("nli,k->nlki", st.R_world_link[..., :, 2], prof[:, 1])  # (N, L, K, 3)
+        # a soft minimum over the vertices: on the flat (both chord ends lowest) the point is
+        # the centre of the flat, as the centre of pressure of a face resting on the ground;
+        # a degree or two of roll moves it onto the lower edge
+        dz = off[..., 2] - off[..., 2].min(axis=2, keepdims=True)
+        w = np.exp(-dz / FLAT_SUPPORT_SOFTNESS_M)
+        low = np.einsum("nlk,nlki->nli", w / w.sum(axis=2, keepdims=True), off)
+        return centres + low[:, :, None, :]
     down = np.array([0.0, 0.0, -1.0])
     d = down - np.einsum("nli,i->nl", axis, down)[..., None] * axis
     norm = np.linalg.norm(d, axis=-1, keepdims=True)
     d = np.where(norm > 1e-6, d / np.maximum(norm, 1e-12), down)  # body axis vertical: straight down
-    p = config.points_per_link
-    stations = np.zeros(1) if p == 1 else np.linspace(-config.point_spread, config.point_spread, p)
-    s = stations * model.module_length_m
-    return st.com_world[:, :, None, :] + s[None, None, :, None] * axis[:, :, None, :] \
-        + model.radius_m * d[:, :, None, :]
+    return centres + model.radius_m * d[:, :, None, :]
 
 
 def kinematic_gap(lowest_world: FloatArray, select_m: float = 0.02, tilt_prior_rad: float = 0.05,

@@ -58,6 +58,32 @@ def test_load_on_the_lowest_links_is_recovered(model: ChainModel) -> None:
     assert fe.f_world_n[0, int(loaded[0])] == pytest.approx([3.0, -5.0, 40.0], abs=2.0)
 
 
+@pytest.mark.parametrize("roll_deg", [0.0, 10.0, 35.0, -60.0])
+def test_candidate_points_sit_on_the_flat_bottomed_shell(model: ChainModel, roll_deg: float) -> None:
+    """A straight body rolled about its axis: each link's support point is the lowest point of
+    the shell's cross-section, i.e. the centre of the flat (4 cm below the axis) when level
+    and the lowest rotated profile vertex otherwise (closed form: z = y sin(roll) + z cos(roll))."""
+    from scipy.spatial.transform import Rotation
+
+    from cobra_twin.model.urdf import shell_profile_yz
+
+    roll = np.radians(roll_deg)
+    n = 3
+    z = np.zeros((n, 3))
+    R = np.tile(Rotation.from_euler("x", roll).as_matrix(), (n, 1, 1))
+    motion = MotionInput(np.arange(n) * 0.01, np.zeros((n, 11)), np.zeros((n, 11)), np.zeros((n, 11)), R, z, z)
+    prep = prepare(model, motion)
+    pts = candidate_points(model, prep, IsolationConfig(points_per_link=2))
+    prof = shell_profile_yz(COBRA)
+    lowest = (prof[:, 0] * np.sin(roll) + prof[:, 1] * np.cos(roll)).min()
+    if roll_deg == 0.0:
+        assert lowest == pytest.approx(-(COBRA.radius_m - COBRA.flat_bottom_cut_m))
+        np.testing.assert_allclose(pts[..., 1], 0.0, atol=1e-9)  # the middle of the flat
+    # within 1 mm: the support point is a soft minimum over vertices within a millimetre
+    np.testing.assert_allclose(pts[..., 2], lowest, atol=1e-3)
+    assert np.ptp(pts[0, :, :, 0]) > 1.5  # stations spread along the whole body
+
+
 def test_kinematic_gap_recovers_a_tilted_ground() -> None:
     """Points on a 3-degree plane (IMU attitude off by that much), two lifted by 4 and 8 cm."""
     rng = np.random.default_rng(3)
