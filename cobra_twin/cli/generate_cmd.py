@@ -50,6 +50,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--resolution", default="424x240", choices=["424x240", "848x480"], help="stereo size")
     p.add_argument("--seed", type=int, default=0, help="campaign seed: the robot and every trial seed (0)")
     p.add_argument("--overwrite", action="store_true", help="replace trials that exist in --out")
+    p.add_argument("--robot", default="perturbed", choices=["perturbed", "nominal"],
+                   help="perturbed: the hardware stand-in (default); nominal: no play, lag or spread")
+    p.add_argument("--backlash-deg", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
+                   help="servo play of the robot, drawn per joint in [MIN, MAX] deg (default 2 10, "
+                        "the paper's 'up to 10 deg'); 0 0 for a robot without play")
     p.add_argument("--cache-dir", type=Path, default=None, metavar="DIR",
                    help="sample cache (default $XDG_CACHE_HOME/cobra-twin or ~/.cache/cobra-twin)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
@@ -91,7 +96,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--out DIR is required with --campaign or --trial")
     options = CampaignOptions(duration_s=args.duration, repeats=args.repeats, seed=args.seed,
                               log_format=args.format, image_format=args.images, resolution=args.resolution,
-                              images=not args.no_images, overwrite=args.overwrite)
+                              images=not args.no_images, overwrite=args.overwrite,
+                              robot_kind=args.robot,
+                              backlash_deg=tuple(args.backlash_deg) if args.backlash_deg else None)
     if args.campaign:
         trials = campaign_trials(args.campaign, options)
         name = args.campaign

@@ -38,6 +38,9 @@ TRIAL_SPACING_NS = 600 * 1_000_000_000
 FrameCallback = Callable[[int, int], None]
 
 
+ROBOT_KINDS = ("perturbed", "nominal")
+
+
 @dataclass(frozen=True)
 class CampaignOptions:
     """How a campaign's trials are made and written.
@@ -52,6 +55,11 @@ class CampaignOptions:
     resolution : ``424x240`` or ``848x480``.
     images : render stereo (False writes black frames; fast).
     overwrite : replace trials that already exist in the output folder.
+    robot_kind : ``perturbed`` (the hardware stand-in, default) or ``nominal`` (no play, lag or
+        spread: the twin's own model, for comparisons).
+    backlash_deg : (min, max) servo play of the robot, deg, in place of the hardware
+        default (2-10 deg, the paper's "up to 10 deg"); for sensitivity studies, e.g.
+        (0, 0) for a robot without play. None keeps the default.
     """
 
     duration_s: float = 60.0
@@ -62,6 +70,8 @@ class CampaignOptions:
     resolution: str = "424x240"
     images: bool = True
     overwrite: bool = False
+    robot_kind: str = "perturbed"
+    backlash_deg: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.repeats < 1:
@@ -70,6 +80,18 @@ class CampaignOptions:
             raise ConfigError(f"--format {self.log_format!r}: use one of {list(LOG_FORMATS)}")
         if self.image_format not in ("raw", "png"):
             raise ConfigError(f"--images {self.image_format!r}: use raw or png")
+        if self.robot_kind not in ROBOT_KINDS:
+            raise ConfigError(f"--robot {self.robot_kind!r}: use one of {list(ROBOT_KINDS)}")
+        if self.backlash_deg is not None:
+            self.robot()  # the hardware config checks the range and says how to fix it
+
+    def robot(self) -> HardwareConfig:
+        """The campaign robot on ``seed``: the stand-in or the nominal robot, with ``backlash_deg``."""
+        robot = replace(HardwareConfig.nominal() if self.robot_kind == "nominal" else HardwareConfig(), seed=self.seed)
+        if self.backlash_deg is None:
+            return robot
+        lo, hi = (float(v) for v in self.backlash_deg)
+        return replace(robot, backlash_min_deg=lo, backlash_max_deg=hi)
 
 
 def trial_seeds(seed: int, n: int) -> list[int]:
@@ -82,7 +104,7 @@ def paper_campaign(options: CampaignOptions) -> list[TrialConfig]:
     cells = [(g, t, f) for g in PAPER_GAITS for t in PAPER_TERRAINS for f in PAPER_FREQS_HZ]
     n = len(cells) * options.repeats
     seeds = trial_seeds(options.seed, n)
-    robot = HardwareConfig(seed=options.seed)
+    robot = options.robot()
     out = []
     for k, ((gait, terrain, freq), rep) in enumerate((c, r) for c in cells for r in range(options.repeats)):
         out.append(TrialConfig(
@@ -98,7 +120,7 @@ def single_trial(gait: str, terrain: str, freq_hz: float, options: CampaignOptio
                  trial_id: str = "") -> TrialConfig:
     """One trial on the campaign robot (``options.seed``)."""
     return TrialConfig(gait=gait, terrain=terrain, freq_hz=freq_hz, duration_s=options.duration_s,
-                       seed=trial_seeds(options.seed, 1)[0], hardware=HardwareConfig(seed=options.seed),
+                       seed=trial_seeds(options.seed, 1)[0], hardware=options.robot(),
                        images=options.images, resolution=options.resolution, trial_id=trial_id)
 
 

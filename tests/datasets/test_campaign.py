@@ -107,3 +107,22 @@ def test_sample_is_generated_once_and_reused(tmp_path: Path) -> None:
     assert again == first and len(made) == 2  # cached: nothing regenerated
     topics = {t for t, _, _ in decoded_digests(first["rigid"])}
     assert "/camera/infra1/image_rect_raw/compressed" in topics and "/mocap/pose" in topics
+
+
+def test_robot_options_change_only_the_robot() -> None:
+    """--robot nominal and --backlash-deg give the campaign's one robot other hardware; the
+    trial grid and seeds stay the same, so the two campaigns differ only in the robot."""
+    base = paper_campaign(CampaignOptions(duration_s=5.0, seed=2))
+    no_play = paper_campaign(CampaignOptions(duration_s=5.0, seed=2, backlash_deg=(0.0, 0.0)))
+    nominal = paper_campaign(CampaignOptions(duration_s=5.0, seed=2, robot_kind="nominal"))
+    assert [t.seed for t in no_play] == [t.seed for t in base] == [t.seed for t in nominal]
+    assert base[0].hardware.backlash_max_deg == 10.0
+    hw = no_play[0].hardware
+    assert (hw.backlash_min_deg, hw.backlash_max_deg, hw.seed) == (0.0, 0.0, 2)
+    assert hw.lag_s == base[0].hardware.lag_s > 0  # everything else is the stand-in's
+    nom = nominal[0].hardware
+    assert (nom.backlash_max_deg, nom.lag_s, nom.mass_spread, nom.seed) == (0.0, 0.0, 0.0, 2)
+    with pytest.raises(ConfigError, match="backlash"):
+        CampaignOptions(backlash_deg=(5.0, 2.0))
+    with pytest.raises(ConfigError, match="--robot"):
+        CampaignOptions(robot_kind="ideal")
