@@ -92,7 +92,10 @@ class ContactEstimate:
 class ContactDetector(Protocol):
     """A contact detector: measured motion in, per-link contact estimate out."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """The detector's registry name (observer, inverse-dynamics, ...)."""
+        ...
 
     def detect(self, motion: MotionInput, period_s: float | None = None) -> ContactEstimate:
         """Infer contact for one trial; ``period_s`` (gait period) for per-cycle duty factors."""

@@ -148,7 +148,7 @@ class ChainModel:
             T[:3, :3], T[:3, 3] = _rpy_matrix(rpy), xyz
             axis_el = j.find("axis")
             axis = _floats(axis_el, "xyz") if axis_el is not None else np.array([1.0, 0, 0])
-            names.append(j.find("child").get("link"))  # type: ignore[union-attr,arg-type]
+            names.append(j.find("child").get("link"))  # type: ignore[union-attr]
             T_pj.append(T)
             axes.append(axis / np.linalg.norm(axis))
         masses, coms, inertias = [], [], []

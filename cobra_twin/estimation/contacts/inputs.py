@@ -46,7 +46,8 @@ def _time_s(df: pd.DataFrame) -> FloatArray:
         return df["t_s"].to_numpy(dtype=float)
     if "t_ns" in df.columns:
         t = df["t_ns"].to_numpy(dtype=np.int64)
-        return (t - t[0]).astype(float) * 1e-9
+        rel: FloatArray = (t - t[0]).astype(np.float64) * 1e-9
+        return rel
     raise ContactError("table has neither t_s nor t_ns; cannot place its samples in time")
 
 
@@ -58,7 +59,8 @@ def centred_mean(x: FloatArray, every: int) -> FloatArray:
     idx = np.arange(0, len(x), every)
     lo = np.clip(idx - every // 2, 0, len(x))
     hi = np.clip(idx - every // 2 + every, 0, len(x))
-    return (c[hi] - c[lo]) / np.maximum(hi - lo, 1)[:, None]
+    mean: FloatArray = (c[hi] - c[lo]) / np.maximum(hi - lo, 1)[:, None]
+    return mean
 
 
 def motion_from_tables(joints: pd.DataFrame, head: pd.DataFrame, n_joints: int = 11,
@@ -152,7 +154,10 @@ def motion_from_imu(joints: pd.DataFrame, imu: pd.DataFrame, T_head_imu: FloatAr
     v_w = np.vstack([np.zeros(3), np.cumsum(0.5 * (a_w[1:] + a_w[:-1]) * np.diff(ti)[:, None], axis=0)])
     v_w = v_w - _linear_trend(ti, v_w)  # IMU bias drift; a constant offset is harmless
     tq = np.clip(tj, ti[0], ti[-1])
-    interp = lambda x: np.stack([np.interp(tq, ti, x[:, k]) for k in range(x.shape[1])], axis=1)  # noqa: E731
+
+    def interp(x: FloatArray) -> FloatArray:
+        return np.stack([np.interp(tq, ti, x[:, k]) for k in range(x.shape[1])], axis=1)
+
     R_j = Slerp(ti, Rotation.from_matrix(R_wh))(tq).as_matrix()
     q, dq, tau = joint_arrays(joints, n_joints)
     return MotionInput(t_s=tj, q_rad=q, dq_radps=dq, tau_nm=tau, R_world_head=R_j,
@@ -163,7 +168,8 @@ def _linear_trend(t: FloatArray, x: FloatArray) -> FloatArray:
     """Least-squares line through each column of x (N, k) against t: the drift to remove."""
     A = np.column_stack([t, np.ones_like(t)])
     coef, *_ = np.linalg.lstsq(A, x, rcond=None)
-    return A @ coef
+    trend: FloatArray = A @ coef
+    return trend
 
 
 def condition_motion(motion: MotionInput, cutoff_hz: float | None = 3.0) -> MotionInput:

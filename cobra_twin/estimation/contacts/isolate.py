@@ -123,12 +123,14 @@ def candidate_points(model: ChainModel, prep: Prepared, config: IsolationConfig)
         dz = off[..., 2] - off[..., 2].min(axis=2, keepdims=True)
         w = np.exp(-dz / FLAT_SUPPORT_SOFTNESS_M)
         low = np.einsum("nlk,nlki->nli", w / w.sum(axis=2, keepdims=True), off)
-        return centres + low[:, :, None, :]
+        flat: FloatArray = centres + low[:, :, None, :]
+        return flat
     down = np.array([0.0, 0.0, -1.0])
     d = down - np.einsum("nli,i->nl", axis, down)[..., None] * axis
     norm = np.linalg.norm(d, axis=-1, keepdims=True)
     d = np.where(norm > 1e-6, d / np.maximum(norm, 1e-12), down)  # body axis vertical: straight down
-    return centres + model.radius_m * d[:, :, None, :]
+    round_: FloatArray = centres + model.radius_m * d[:, :, None, :]
+    return round_
 
 
 def kinematic_gap(lowest_world: FloatArray, select_m: float = 0.02, tilt_prior_rad: float = 0.05,
@@ -161,7 +163,8 @@ def kinematic_gap(lowest_world: FloatArray, select_m: float = 0.02, tilt_prior_r
         sol = np.linalg.solve(N_, rhs[..., None])[..., 0]
         a, b, c = sol[:, 0], sol[:, 1], sol[:, 2]
     gap = z - (a[:, None] * x + b[:, None] * y + c[:, None])
-    return gap - gap.min(axis=1, keepdims=True)
+    out: FloatArray = gap - gap.min(axis=1, keepdims=True)
+    return out
 
 
 def _generators(mu: float) -> FloatArray:
@@ -175,7 +178,8 @@ def noise_floor(r: FloatArray, floor_fraction: float) -> FloatArray:
     mad = 1.4826 * np.median(np.abs(np.diff(r, axis=0)), axis=0) / np.sqrt(2.0)
     rms = np.sqrt(np.mean(r**2, axis=0))
     # and never below 0.01 N / N m: a row that is exactly zero must not take infinite weight
-    return np.maximum(mad, np.maximum(floor_fraction * rms, 0.01))
+    floor: FloatArray = np.maximum(mad, np.maximum(floor_fraction * rms, 0.01))
+    return floor
 
 
 def nnls_warm(G: FloatArray, c: FloatArray, passive: NDArray[np.bool_], max_iter: int = 30,
@@ -306,9 +310,9 @@ def isolate(model: ChainModel, prep: Prepared, residual: Residual,
     else:
         # forward and backward passes, each pulled toward its previous solution; their mean
         # is a zero-lag smoother that keeps a load on the link that carried it
-        k = 1.0 / cfg.smooth_force_n
-        fwd = _solve_pass(A_w, r_w, ridge_cols, keep, k, residual.t_s, range(n))
-        bwd = _solve_pass(A_w, r_w, ridge_cols, keep, k, residual.t_s, range(n - 1, -1, -1))
+        pull = 1.0 / cfg.smooth_force_n
+        fwd = _solve_pass(A_w, r_w, ridge_cols, keep, pull, residual.t_s, range(n))
+        bwd = _solve_pass(A_w, r_w, ridge_cols, keep, pull, residual.t_s, range(n - 1, -1, -1))
         lam = 0.5 * (fwd + bwd)
     misfit = np.sqrt(np.mean((np.einsum("ndk,nk->nd", A, lam) - residual.r) ** 2 * w**2, axis=1))
     lam5 = lam.reshape(n, L, P, G)
