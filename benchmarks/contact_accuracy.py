@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import tempfile
 import time
@@ -54,7 +55,7 @@ def _logs(campaign: Path) -> list[Path]:
     return found
 
 
-def evaluate_log(path: Path, skip_s: float) -> list[dict[str, Any]]:
+def evaluate_log(path: Path, skip_s: float, backlash_deg: float = 5.0) -> list[dict[str, Any]]:
     """Every detector on one log; one row per detector (or one error row)."""
     from cobra_twin.errors import CobraTwinError
     from cobra_twin.estimation.contacts.detect import make_detector
@@ -79,7 +80,8 @@ def evaluate_log(path: Path, skip_s: float) -> list[dict[str, Any]]:
     rows = []
     for method in METHODS:
         t1, c1 = time.perf_counter(), time.process_time()
-        est = make_detector(method, model).detect(motion, period)
+        params = {} if method == BASELINE else {"backlash_rad": math.radians(backlash_deg) if backlash_deg > 0 else None}
+        est = make_detector(method, model, **params).detect(motion, period)
         detect_s, detect_cpu_s = time.perf_counter() - t1, time.process_time() - c1
         sc = score_trial(trial, est, t_from_s=skip_s)
         if sc is None:  # pragma: no cover - the truth role was checked above
@@ -164,6 +166,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--campaign", type=Path, default=None, help="folder of synthetic logs")
     ap.add_argument("--duration", type=float, default=20.0, help="trial length if generating (s)")
     ap.add_argument("--skip", type=float, default=1.0, help="seconds at the start not scored")
+    ap.add_argument("--backlash-deg", type=float, default=5.0,
+                    help="servo play the residual detectors correct for (deg; 0: none, for a robot "
+                         "without play such as --robot nominal)")
     ap.add_argument("--rows", type=Path, default=None, help="also write every row here (JSON)")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="cobra_contacts_bench_") as tmp:
@@ -172,10 +177,11 @@ def main(argv: list[str] | None = None) -> int:
         if not logs:
             print(json.dumps({"error": f"no logs under {campaign}", "pass": False}))
             return 1
-        rows = [row for log in logs for row in evaluate_log(log, args.skip)]
+        rows = [row for log in logs for row in evaluate_log(log, args.skip, args.backlash_deg)]
     if args.rows is not None:
         args.rows.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     summary = summarize(rows)
+    summary["detector_backlash_deg"] = args.backlash_deg
     summary["campaign"] = str(args.campaign) if args.campaign else f"generated paper campaign, {args.duration:.0f} s"
     print(json.dumps(summary, default=float))
     return 0
