@@ -118,6 +118,7 @@ def _cell(rows: list[dict[str, Any]]) -> dict[str, float]:
         "force_rmse_n": mean("force_rmse_n"), "force_corr": mean("force_corr"),
         "duty_error_max": float(max(r["duty_error"] for r in rows)),
         "duty_error_mean": mean("duty_error"),
+        "truth_short_episode_fraction": mean("truth_short_episode_fraction"),
         "rtf_min": float(min(r["rtf"] for r in rows)),
         "rtf_cpu_min": float(min(r["rtf_cpu"] for r in rows)),
     }
@@ -134,7 +135,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     for terrain, by_method in cells.items():
         main, base = by_method[MAIN], by_method[BASELINE]
         for key in ("state_f1", "onset_f1", "median_onset_latency_ms", "force_rmse_n", "force_corr",
-                    "duty_error_max"):
+                    "duty_error_max", "truth_short_episode_fraction"):
             out[f"{terrain}_{key}"] = main[key]
         out[f"{terrain}_baseline_state_f1"] = base["state_f1"]
         out[f"{terrain}_baseline_onset_f1"] = base["onset_f1"]

@@ -28,6 +28,9 @@ BoolArray = NDArray[np.bool_]
 
 ONSET_TOLERANCE_S = 0.05
 TRUTH_MIN_DWELL_S = 0.015
+# a true contact episode shorter than this is a bounce rather than a stance phase of the
+# gait (the paper's gaits run at 0.2-0.4 Hz); reported, not used in any score
+SHORT_EPISODE_S = 0.2
 
 
 @dataclass(frozen=True)
@@ -75,6 +78,7 @@ class ContactScore:
     duty_true: float
     duty_est: float
     duty_error: float
+    truth_short_episode_fraction: float = float("nan")
 
     def to_dict(self) -> dict[str, Any]:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
@@ -152,7 +156,22 @@ def score_estimate(est: ContactEstimate, truth: ContactTruth, *, tol_s: float = 
         median_abs_onset_latency_s=float(np.median(np.abs(lat))) if lat.size else float("nan"),
         force_rmse_n=rmse, force_corr=corr, duty_true=duty_t, duty_est=duty_e,
         duty_error=abs(duty_e - duty_t),
+        truth_short_episode_fraction=short_episode_fraction(s_true, t),
     )
+
+
+def short_episode_fraction(state: BoolArray, t_s: FloatArray, short_s: float = SHORT_EPISODE_S) -> float:
+    """Fraction of the contact episodes in ``state`` (N, L) that begin and end inside the log
+    and last under ``short_s``; NaN if there are none."""
+    durations: list[float] = []
+    for j in range(state.shape[1]):
+        d = np.diff(state[:, j].astype(np.int8))
+        starts, ends = np.flatnonzero(d > 0) + 1, np.flatnonzero(d < 0) + 1
+        for a in starts:
+            later = ends[ends > a]
+            if later.size:
+                durations.append(float(t_s[later[0]] - t_s[a]))
+    return float(np.mean(np.array(durations) < short_s)) if durations else float("nan")
 
 
 def truth_from_trial(trial: Any, n_links: int = 12) -> ContactTruth:

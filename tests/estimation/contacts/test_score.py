@@ -59,3 +59,21 @@ def test_late_estimate_has_that_latency() -> None:
 def test_match_onsets_is_one_to_one() -> None:
     pairs = match_onsets(np.array([1.0, 1.04]), np.array([1.02]), 0.05)
     assert len(pairs) == 1
+
+
+def test_short_episode_fraction_counts_bounces() -> None:
+    """Two 1 s stance phases per link plus, on four links, one 50 ms bounce: 4 of 28 whole
+    episodes are short; an episode cut by the end of the log is not counted."""
+    from cobra_twin.estimation.contacts.score import short_episode_fraction
+
+    t = np.arange(0, 6.0, 0.01)
+    state = np.zeros((len(t), 12), bool)
+    for k in range(12):
+        state[(t >= 0.5) & (t < 1.5), k] = True
+        state[(t >= 3.0) & (t < 4.0), k] = True
+    for k in range(4):
+        state[(t >= 2.0) & (t < 2.05), k] = True
+    state[t >= 5.9, 0] = True  # runs past the end
+    assert short_episode_fraction(state, t) == pytest.approx(4 / 28)
+    assert np.isnan(short_episode_fraction(np.zeros((10, 3), bool), t[:10]))
+    assert score_estimate(_estimate(0.0), truth_from_table(_truth())).truth_short_episode_fraction == 0.0
