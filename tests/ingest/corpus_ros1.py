@@ -150,8 +150,13 @@ def _header_ns(msg: Any) -> int:
     return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
-def reference_account_ros1(buf: bytes) -> corpus.Account:
-    """Read ``buf`` (ROS 1 bag bytes) as carefully as possible; see ``corpus.Account``."""
+def reference_account_ros1(buf: bytes, unreadable: frozenset[int] = frozenset()) -> corpus.Account:
+    """Read ``buf`` (ROS 1 bag bytes) as carefully as possible; see ``corpus.Account``.
+
+    ``unreadable``: starts of top-level records to treat as unreadable (their header is
+    damaged in the file under test, ``buf`` being the bag before that damage); a chunk
+    among them loses its messages, counted by the index records that follow it.
+    """
     conns: dict[int, tuple[str, str]] = {}
     messages: list[tuple[int, int, bytes]] = []  # conn, log_t, data
     lost: list[tuple[int, int]] = []
@@ -161,6 +166,9 @@ def reference_account_ros1(buf: bytes) -> corpus.Account:
         bad_chunk = False
         for rec in recs:
             op = _op(rec)
+            if rec.start in unreadable:
+                bad_chunk = op == OP_CHUNK
+                continue
             if op == OP_CHUNK:
                 try:
                     inner, _, inner_trunc = _records(_decompress(rec.fields, rec.data), 0)
@@ -316,6 +324,38 @@ def flip_chunk_bytes(buf: bytes, flips: list[tuple[int, int, int]]) -> corpus.Da
     return corpus.Damaged(f"ros1 flip{flips}", data, reference_account_ros1(data))
 
 
+def damage_header(buf: bytes, op: int, k: int, how: str, *, indexed: bool = True) -> corpus.Damaged:
+    """Damage the header of the ``k``-th top-level record of opcode ``op`` (``k`` < 0
+    counts from the end).
+
+    ``how``: ``"field"`` makes its first header field claim more bytes than the header
+    holds; ``"hlen"`` makes its header length run past the end of the file; ``"op"``
+    renames the ``op`` field (the record's extent stays readable); ``"dlen"`` adds 64 KiB
+    to its data length. ``indexed=False`` first makes the bag unindexed (no index
+    section, as :func:`unindexed`). The account is that of the bag before the damage with
+    this one record unreadable.
+    """
+    base = buf if indexed else unindexed(buf).data
+    rec = [r for r in _records(base, len(MAGIC))[0] if _op(r) == op][k]
+    hlen = len(_raw_header(base, rec.start))
+    out = bytearray(base)
+    if how == "field":
+        out[rec.start + 4:rec.start + 8] = struct.pack("<I", hlen)
+    elif how == "hlen":
+        out[rec.start + 4 - 1] ^= 0x40
+    elif how == "op":
+        at = out.index(b"op=", rec.start + 4, rec.start + 4 + hlen)
+        out[at + 1] ^= 0x20  # "op=" -> "oP="
+    elif how == "dlen":
+        at = rec.start + 4 + hlen
+        out[at:at + 4] = struct.pack("<I", len(rec.data) + 0x10000)
+    else:
+        raise ValueError(f"unknown header damage {how!r}")
+    return corpus.Damaged(f"ros1 {how} damage in the header of op {op} record {k} at byte {rec.start}"
+                          f"{'' if indexed else ', unindexed'}",
+                          bytes(out), reference_account_ros1(base, frozenset({rec.start})))
+
+
 def seed_bag_bytes(compression: str) -> bytes:
     import tempfile
 
@@ -323,7 +363,7 @@ def seed_bag_bytes(compression: str) -> bytes:
         return write_seed_bag(Path(tmp) / "seed.bag", compression).read_bytes()
 
 
-__all__ = ["chunk_data_spans", "flip_chunk_bytes", "record_boundaries_ros1",
+__all__ = ["chunk_data_spans", "damage_header", "flip_chunk_bytes", "record_boundaries_ros1",
            "reference_account_ros1", "seed_bag_bytes", "truncate", "unindexed", "write_seed_bag"]
 
 

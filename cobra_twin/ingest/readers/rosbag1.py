@@ -4,7 +4,9 @@ rosbags' reader needs the index section at the end of the bag, which a recorder 
 mid-trial never writes (``.bag.active``), and stops at the first bad chunk; this walker
 reads every chunk in file order instead, checks bz2's block CRCs, salvages the complete
 messages of a cut last chunk and reports, per topic, what the index records after a
-dropped chunk say it held. Decoders are built per connection from the definition stored
+dropped chunk say it held. A record header damaged mid-file is resynchronised on: the
+next chunk the index section lists, or else the next offset that parses as a top-level
+record. Decoders are built per connection from the definition stored
 in the bag; types it refers to without defining (the legacy ``roslib/Header`` of old
 bags, which makes rosbags' AnyReader fail) come from the Noetic default store.
 """
@@ -13,9 +15,10 @@ from __future__ import annotations
 
 import bz2
 import struct
+from bisect import bisect_right
 from collections.abc import Generator, Iterator, Mapping
 from pathlib import Path
-from typing import BinaryIO
+from typing import BinaryIO, NamedTuple
 
 import pandas as pd
 
@@ -28,6 +31,22 @@ MAGIC = b"#ROSBAG V2.0\n"
 OP_MSG, OP_BAG_HEADER, OP_INDEX, OP_CHUNK, OP_CHUNK_INFO, OP_CONNECTION = 2, 3, 4, 5, 6, 7
 _LEGACY = {"roslib/Header": "std_msgs/Header"}
 _U32 = struct.Struct("<I")
+_MAX_HEADER = 1 << 20
+#: Fields a record of each opcode must carry, with their sizes (None: any size).
+_REQUIRED: dict[int, dict[str, int | None]] = {
+    OP_MSG: {"conn": 4, "time": 8},
+    OP_BAG_HEADER: {"index_pos": 8},
+    OP_INDEX: {"ver": 4, "conn": 4, "count": 4},
+    OP_CHUNK: {"compression": None, "size": 4},
+    OP_CHUNK_INFO: {"ver": 4, "chunk_pos": 8, "start_time": 8, "end_time": 8, "count": 4},
+    OP_CONNECTION: {"conn": 4, "topic": None},
+}
+#: Records a resync may land on. Messages and connections are left out: an uncompressed
+#: chunk holds them too, and landing there would read a chunk's inside as the top level.
+_RESYNC_OPS = frozenset({OP_BAG_HEADER, OP_INDEX, OP_CHUNK, OP_CHUNK_INFO})
+_OP_FIELD = b"\x04\x00\x00\x00op="
+_SCAN_BLOCK = 1 << 20
+_SCAN_BACK = 256  # header fields that sort before "op" (the bag header's three) take ~60 bytes
 
 
 class BagError(Exception):
@@ -54,6 +73,32 @@ def fields(raw: bytes | memoryview) -> dict[str, bytes]:
     return out
 
 
+class _Failed(NamedTuple):
+    """A chunk (or record) that could not be read, waiting for the index records after it."""
+
+    pos: int
+    reason: str
+
+
+class _ChunkInfo(NamedTuple):
+    """What the index section says one chunk holds: its time span (ns), messages per connection."""
+
+    start_ns: int
+    end_ns: int
+    counts: dict[int, int]
+
+
+def _plausible(hdr: dict[str, bytes], dlen: int) -> bool:
+    """Whether a parsed header is a record of a known opcode with the fields it needs."""
+    op = _op(hdr)
+    need = _REQUIRED.get(op)
+    if need is None or any(k not in hdr or (n is not None and len(hdr[k]) != n) for k, n in need.items()):
+        return False
+    if op in (OP_INDEX, OP_CHUNK_INFO):
+        return dlen == (12 if op == OP_INDEX else 8) * _u32(hdr["count"])
+    return True
+
+
 def _op(hdr: dict[str, bytes]) -> int:
     v = hdr.get("op", b"")
     return v[0] if len(v) == 1 else 0xFF
@@ -63,6 +108,10 @@ def _u32(v: bytes) -> int:
     if len(v) != 4:
         raise BagError("u32 field of wrong size")
     return int(_U32.unpack(v)[0])
+
+
+def _u64(v: bytes) -> int:
+    return int(struct.unpack("<Q", v)[0])
 
 
 def _time(v: bytes) -> int:
@@ -79,11 +128,14 @@ def records(buf: bytes | memoryview, pos: int = 0) -> Iterator[tuple[int, dict[s
         (hlen,) = _U32.unpack_from(buf, pos)
         if pos + 4 + hlen + 4 > n:
             return
-        head = fields(buf[pos + 4 : pos + 4 + hlen])
         (dlen,) = _U32.unpack_from(buf, pos + 4 + hlen)
         dstart = pos + 8 + hlen
         if dstart + dlen > n:
             return
+        try:
+            head = fields(buf[pos + 4 : pos + 4 + hlen])
+        except BagError:
+            head = {}  # op 0xFF, which callers skip: the record's extent is still readable
         yield pos, head, dstart, dlen
         pos = dstart + dlen
 
@@ -132,6 +184,8 @@ class Rosbag1Source:
         self._declared: dict[int, int] = {}
         self._seen: dict[int, int] = {}
         self._index_pos = 0
+        self._chunk_infos: dict[int, _ChunkInfo] = {}
+        self._chunk_starts: list[int] = []  # chunk offsets the index lists, ascending
         self._read_index_section()
 
     def _read_index_section(self) -> None:
@@ -147,12 +201,27 @@ class Rosbag1Source:
         pos = self._index_pos
         if not len(MAGIC) < pos < self._size:
             return
-        try:
-            for _p, hdr, ds, dl in records(memoryview(self._data(pos, self._size - pos))):
-                if _op(hdr) == OP_CONNECTION:
-                    self._connection(hdr, self._data(pos + ds, dl))
-        except BagError:
-            self._notes.append("index section at the end of the bag unreadable; read by chunks")
+        while pos + 8 <= self._size:
+            rec = self._read_header(pos)
+            if rec is None:
+                found = self._scan(pos + 1, _RESYNC_OPS | {OP_CONNECTION})
+                self._notes.append(f"index section: record at byte {pos} unreadable; "
+                                   + (f"resumed at byte {found}" if found else "the rest ignored"))
+                if found is None:
+                    break
+                pos = found
+                continue
+            hdr, ds, dl = rec
+            if _op(hdr) == OP_CONNECTION:
+                self._connection(hdr, self._data(ds, dl))
+            elif _op(hdr) == OP_CHUNK_INFO and _plausible(hdr, dl):
+                self._chunk_infos[_u64(hdr["chunk_pos"])] = _ChunkInfo(
+                    _time(hdr["start_time"]), _time(hdr["end_time"]),
+                    {int(c): int(k) for c, k in struct.iter_unpack("<II", self._data(ds, dl))})
+            pos = ds + dl
+        listed = head[0].get("chunk_count", b"")
+        if len(listed) == 4 and len(self._chunk_infos) == _u32(listed):  # else it misses chunks
+            self._chunk_starts = sorted(p for p in self._chunk_infos if len(MAGIC) < p < self._index_pos)
 
     # -- protocol --------------------------------------------------------------------------
 
@@ -177,15 +246,21 @@ class Rosbag1Source:
 
     def messages(self) -> Iterator[RawMessage]:
         pos = len(MAGIC)
-        pending: tuple[int, str, int | None, int | None] | None = None  # failed chunk
+        pending: _Failed | None = None
         per_conn: dict[int, list[int]] = {}
+        last_good = -1  # start of the last chunk read whole
         while pos + 4 <= self._size:
             head = self._read_header(pos)
-            if head is None:
+            limit = self._limit(pos)
+            if head is None or not _plausible(head[0], head[2]) or head[1] + head[2] > limit:
                 self._flush(pending, per_conn)
+                jump = self._resync(pos, head, limit, pending is not None, last_good)
                 pending, per_conn = None, {}
-                yield from self._cut(pos)
-                return
+                if jump is None:
+                    yield from self._cut(pos)
+                    return
+                pos, pending = jump
+                continue
             hdr, dstart, dlen = head
             op = _op(hdr)
             end = dstart + dlen
@@ -195,8 +270,8 @@ class Rosbag1Source:
             if op == OP_BAG_HEADER:
                 self._bag_header(hdr)
             elif op == OP_CHUNK:
-                failed = yield from self._chunk(pos, hdr, dstart, dlen)
-                pending = failed
+                pending = yield from self._chunk(pos, hdr, dstart, dlen)
+                last_good = pos if pending is None else last_good
             elif op == OP_INDEX and pending is not None:
                 self._index(hdr, dstart, dlen, per_conn)
             elif op == OP_CONNECTION:
@@ -223,7 +298,7 @@ class Rosbag1Source:
             return None
         self._f.seek(pos)
         (hlen,) = _U32.unpack(self._f.read(4))
-        if pos + 8 + hlen > self._size:
+        if pos + 8 + hlen > self._size or hlen > _MAX_HEADER:
             return None
         head = self._f.read(hlen)
         (dlen,) = _U32.unpack(self._f.read(4))
@@ -234,6 +309,96 @@ class Rosbag1Source:
         except BagError:
             return None
 
+    def _limit(self, pos: int) -> int:
+        """Where a record at ``pos`` must end: at the next chunk the index lists (or the
+        index section), or at the end of the file when there is no index to say."""
+        if not self._chunk_starts or pos >= self._index_pos:
+            return self._size
+        k = bisect_right(self._chunk_starts, pos)
+        return self._chunk_starts[k] if k < len(self._chunk_starts) else self._index_pos
+
+    def _resync(self, pos: int, head: tuple[dict[str, bytes], int, int] | None, limit: int,
+                after_failed: bool, last_good: int) -> tuple[int, _Failed | None] | None:
+        """Where to read on after the unusable record at ``pos``, and the lost chunk that
+        the index records found there count, if any; None when nothing readable follows
+        (the bag is cut inside this record)."""
+        what = ("header unreadable" if head is None else f"header of op {_op(head[0])} malformed"
+                if not _plausible(head[0], head[2]) else "record runs past the next chunk the index lists")
+        if self._chunk_starts and pos < self._index_pos:
+            is_chunk = pos in self._chunk_infos
+            reason = (f"{'chunk' if is_chunk else 'record'} at byte {pos}: {what}; bytes {pos}..{limit} "
+                      f"skipped to the {'next chunk' if limit < self._index_pos else 'index section'}"
+                      f" the bag's index lists")
+            if is_chunk:
+                return limit, _Failed(pos, reason)
+            self._losses.append(Loss("*", -1, None, None, f"{reason} (no chunk among them)"))
+            return limit, None
+        if head is not None:  # only the fields are bad: the lengths still frame the record
+            nxt, how = head[1] + head[2], "its lengths"
+        else:
+            ops = _RESYNC_OPS | {OP_CONNECTION} if 0 < self._index_pos <= pos else _RESYNC_OPS
+            found = self._scan(pos + 1, ops)
+            if found is None:
+                return None
+            nxt, how = found, "scanning"
+        reason = f"record at byte {pos}: {what}; bytes {pos}..{nxt} skipped (next record found by {how})"
+        after = self._read_header(nxt)
+        if after is not None and _op(after[0]) == OP_INDEX and _plausible(after[0], after[2]) and (
+                after_failed or not self._indexes_chunk(last_good, after)):
+            return nxt, _Failed(pos, f"{reason}; the index records there count a lost chunk")
+        self._losses.append(Loss("*", -1, None, None, reason))
+        return nxt, None
+
+    def _scan(self, start: int, ops: frozenset[int]) -> int | None:
+        """The first offset from ``start`` where a plausible record of one of ``ops`` begins.
+
+        Every record header holds an ``op`` field, found with ``bytes.find``; the record
+        starts at most ``_SCAN_BACK`` bytes before it.
+        """
+        base = start
+        while base < self._size:
+            lo = max(start, base - _SCAN_BACK - 4)
+            self._f.seek(lo)
+            block = self._f.read(base + _SCAN_BLOCK + 8 - lo)
+            i = block.find(_OP_FIELD, base - lo)
+            while i != -1 and i < base - lo + _SCAN_BLOCK:
+                if i + 7 < len(block) and block[i + 7] in ops:
+                    for s in range(i - 4, max(i - 5 - _SCAN_BACK, -1), -1):
+                        if self._record_at(lo + s, lo + i, ops):
+                            return lo + s
+                i = block.find(_OP_FIELD, i + 1)
+            base += _SCAN_BLOCK
+        return None
+
+    def _record_at(self, pos: int, op_at: int, ops: frozenset[int]) -> bool:
+        """Whether a plausible record of one of ``ops`` starts at ``pos`` with its ``op``
+        field at ``op_at``."""
+        self._f.seek(pos)
+        (hlen,) = _U32.unpack(self._f.read(4))
+        if not op_at + 8 <= pos + 4 + hlen <= pos + 4 + _MAX_HEADER:
+            return False
+        head = self._read_header(pos)
+        if head is None or _op(head[0]) not in ops or not _plausible(head[0], head[2]):
+            return False
+        return _op(head[0]) != OP_CHUNK or head[0]["compression"] in (b"none", b"bz2", b"lz4")
+
+    def _indexes_chunk(self, chunk: int, index: tuple[dict[str, bytes], int, int]) -> bool:
+        """Whether the index record ``index`` lists the messages of the chunk at ``chunk``."""
+        head = self._read_header(chunk) if chunk >= 0 else None
+        if head is None:
+            return False
+        hdr, ds, dl = index
+        raw = self._data(ds, dl)
+        try:
+            data = decompress(head[0].get("compression", b"").decode("ascii", "replace"),
+                              self._data(head[1], head[2]), None)
+            times = [_time(raw[k : k + 8]) for k in range(0, dl - 11, 12)]
+            got = [_time(h["time"]) for _p, h, _ds, _dl in records(data)
+                   if _op(h) == OP_MSG and h.get("conn") == hdr["conn"]]
+        except (BagError, KeyError):
+            return False
+        return sorted(got) == sorted(times)
+
     def _bag_header(self, hdr: dict[str, bytes]) -> None:
         try:
             self._index_pos = struct.unpack("<Q", hdr.get("index_pos", b"\0" * 8))[0]
@@ -241,13 +406,13 @@ class Rosbag1Source:
             self._index_pos = 0
 
     def _chunk(self, pos: int, hdr: dict[str, bytes], dstart: int, dlen: int
-               ) -> Generator[RawMessage, None, tuple[int, str, int | None, int | None] | None]:
+               ) -> Generator[RawMessage, None, _Failed | None]:
         comp = hdr.get("compression", b"none").decode("ascii", "replace")
         try:
             size = _u32(hdr["size"]) if "size" in hdr else None
             data = decompress(comp, self._data(dstart, dlen), size)
         except BagError as err:
-            return (pos, f"chunk at byte {pos}: {err}", None, None)
+            return _Failed(pos, f"chunk at byte {pos}: {err}")
         yield from self._chunk_records(pos, data)
         return None
 
@@ -313,17 +478,24 @@ class Rosbag1Source:
             cid, count = struct.unpack_from("<II", data, k)
             self._declared[cid] = self._declared.get(cid, 0) + int(count)
 
-    def _flush(self, pending: tuple[int, str, int | None, int | None] | None,
-               per_conn: dict[int, list[int]]) -> None:
+    def _flush(self, pending: _Failed | None, per_conn: dict[int, list[int]]) -> None:
+        """Losses of a failed chunk: per connection, by the index records after it, else
+        by the index section's chunk info."""
         if pending is None:
             return
-        if not per_conn:
-            self._losses.append(Loss("*", -1, None, None, pending[1]))
+        info = self._chunk_infos.get(pending.pos)
+        if not per_conn and info is None:
+            self._losses.append(Loss("*", -1, None, None, pending.reason))
             return
         for cid, times in per_conn.items():
-            topic = self._channels[cid].topic if cid in self._channels else f"<connection {cid}>"
-            self._losses.append(Loss(topic, len(times), min(times, default=None),
-                                     max(times, default=None), pending[1]))
+            self._losses.append(Loss(self._topic(cid), len(times), min(times, default=None),
+                                     max(times, default=None), pending.reason))
+        if not per_conn and info is not None:
+            for cid, n in info.counts.items():
+                self._losses.append(Loss(self._topic(cid), n, info.start_ns, info.end_ns, pending.reason))
+
+    def _topic(self, cid: int) -> str:
+        return self._channels[cid].topic if cid in self._channels else f"<connection {cid}>"
 
     def _cut(self, pos: int) -> Iterator[RawMessage]:
         """The bag ends inside the record at ``pos``: salvage a cut chunk's messages."""
