@@ -227,13 +227,21 @@ class PerturbedServo:
         # rate' = rate + dt/J (tau(rate') - fric(rate') - coupling), tau(rate') using
         # err' = err - dt rate' and the derivative at rate'; linear in delta = rate' - rate
         base = g.kp * (err - dt * rate) + g.kd * (dgoal - rate) + g.ki * integ
-        sat = np.abs(base) >= cfg.tau_limit_nm
-        gain_pd = np.where(sat, 0.0, g.kd + dt * g.kp)
-        tau_base = np.clip(base, -cfg.tau_limit_nm, cfg.tau_limit_nm)
-        delta = dt / J * (tau_base - fric - coupling) / (1.0 + dt / J * (gain_pd + dfric))
+        gain_pd = g.kd + dt * g.kp
+        delta_free = dt / J * (base - fric - coupling) / (1.0 + dt / J * (gain_pd + dfric))
+        tau_free = base - gain_pd * delta_free
+        # saturation decided on the torque at the END of the step: where the implicit PD
+        # torque exceeds the limit, the motor gives the limit and only friction stays
+        # implicit. (Deciding it on the torque at the start of the step, as an explicit
+        # step would, lets the 6000/s Kd / J pole overshoot: the shaft then chattered
+        # at 1 kHz between +-10 N m, and the current sensor saw that, not the load.)
+        sat = np.abs(tau_free) > cfg.tau_limit_nm
+        tau_sat = np.sign(tau_free) * cfg.tau_limit_nm
+        delta_sat = dt / J * (tau_sat - fric - coupling) / (1.0 + dt / J * dfric)
+        delta = np.where(sat, delta_sat, delta_free)
         new_rate = rate + delta
         # the motor torque of the implicit step (what the current sensor sees)
-        tau_m = np.clip(tau_base - gain_pd * delta, -cfg.tau_limit_nm, cfg.tau_limit_nm)
+        tau_m = np.where(sat, tau_sat, tau_free)
         self._rate = new_rate
         self._shaft = shaft + dt * new_rate
         self._integral = integ

@@ -24,7 +24,7 @@ from cobra_twin.datasets.trial import DEFAULT_START_NS, TrialConfig, generate_tr
 from cobra_twin.errors import DatasetError
 
 #: Bump when the sample's content changes for the same configurations.
-SAMPLE_VERSION = 2
+SAMPLE_VERSION = 3
 SAMPLE_DURATION_S = 20.0
 _ROBOT_SEED = 2024
 

@@ -110,6 +110,33 @@ def test_stiff_pid_pole_is_stable_at_1khz() -> None:
     assert np.max(np.abs(servo.log().motor_torque_nm)) <= 10.0
 
 
+def test_saturated_servo_holds_the_limit_without_chatter() -> None:
+    """A 1 rad goal step against a heavy drag (20 N m s/rad: following it would take 30 N m):
+    once the play is taken up the motor sits at +10 N m, never flipping to -10 N m from one
+    step to the next (the explicit saturation test used to let the 6000/s pole overshoot
+    into a 1 kHz bang-bang), and the link still gets there."""
+    servo = one_joint(HardwareConfig(), backlash_deg=6.0, stiffness=150.0)
+    goal = np.full(3000, 1.0)
+    q, _ = drive_load(servo, goal, load_inertia=0.05, load_damping=20.0)
+    tau = servo.log().motor_torque_nm[:, 0]
+    assert np.all(tau[60:1000] == pytest.approx(10.0))  # the limit, held
+    flips = np.sum(np.abs(np.diff(tau)) > 15.0)  # +-10 N m from one step to the next
+    assert flips == 0
+    assert abs(q[-1] - 1.0) < math.radians(3.0)
+
+
+def test_in_the_twin_the_motor_torque_is_the_load_not_chatter() -> None:
+    """During a gait, what the current sensor sees (motor torque) differs from the torque the
+    link feels only by the shaft's inertia and the gear friction: well under 1 N m RMS (the
+    coupling torques are 0.5-2.5 N m RMS), and the servo is rarely at its limit."""
+    from cobra_twin.datasets.trial import TrialConfig, run_hardware
+
+    _, _, log = run_hardware(TrialConfig(terrain="rigid", duration_s=3.0, seed=2, images=False))
+    diff = log.motor_torque_nm - log.joint_torque_nm
+    assert np.sqrt(np.mean(diff[500:] ** 2, axis=0)).max() < 1.0
+    assert np.mean(np.abs(log.motor_torque_nm) >= 9.99) < 0.02
+
+
 def test_in_the_twin_encoder_and_link_differ_within_the_play_and_spring() -> None:
     from cobra_twin.datasets.trial import TrialConfig, run_hardware
 
