@@ -167,6 +167,17 @@ def kinematic_gap(lowest_world: FloatArray, select_m: float = 0.02, tilt_prior_r
     return out
 
 
+def link_gaps(points: FloatArray, fit_ground_plane: bool = True) -> FloatArray:
+    """Kinematic gap (N, L) of each link's lowest candidate point (``points`` (N, L, P, 3)
+    from :func:`candidate_points`): above a plane fitted under the body (see
+    :func:`kinematic_gap`), or above the level plane through the lowest point."""
+    lowest = np.take_along_axis(points, points[..., 2].argmin(axis=2)[:, :, None, None], axis=2)[:, :, 0]
+    if fit_ground_plane:
+        return kinematic_gap(lowest)
+    level: FloatArray = lowest[..., 2] - lowest[..., 2].min(axis=1, keepdims=True)
+    return level
+
+
 def _generators(mu: float) -> FloatArray:
     """Edges (4, 3) of the friction pyramid about world z."""
     return np.array([[mu, 0, 1.0], [-mu, 0, 1.0], [0, mu, 1.0], [0, -mu, 1.0]])
@@ -289,8 +300,7 @@ def isolate(model: ChainModel, prep: Prepared, residual: Residual,
             Jv, _, _, _ = point_jacobian(model, prep.state, k, pts[:, k, j])
             cols[:, :, k, j, :] = np.einsum("nid,gi->ndg", Jv, gens)
     A = cols.reshape(n, model.n_dof, L * P * G)
-    lowest = np.take_along_axis(pts, pts[..., 2].argmin(axis=2)[:, :, None, None], axis=2)[:, :, 0]
-    gap = kinematic_gap(lowest) if cfg.fit_ground_plane else lowest[..., 2] - lowest[..., 2].min(axis=1, keepdims=True)
+    gap = link_gaps(pts, cfg.fit_ground_plane)
     sigma = noise_floor(residual.r, cfg.noise_floor_fraction)
     w = 1.0 / sigma
     f0 = cfg.prior_force_fraction * model.total_mass_kg * abs(GRAVITY_MPS2[2])
