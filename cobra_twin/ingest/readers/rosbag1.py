@@ -8,12 +8,13 @@ dropped chunk say it held. A record header damaged mid-file is resynchronised on
 next chunk the index section lists, or else the next offset that parses as a top-level
 record. Decoders are built per connection from the definition stored
 in the bag; types it refers to without defining (the legacy ``roslib/Header`` of old
-bags, which makes rosbags' AnyReader fail) come from the Noetic default store.
+bags, which makes rosbags' AnyReader fail) come from the Noetic default store. The record
+format itself (framing, fields, decompression, plausibility, scanning) is in
+:mod:`cobra_twin.ingest.readers.rosbag1_records`.
 """
 
 from __future__ import annotations
 
-import bz2
 import struct
 from bisect import bisect_right
 from collections.abc import Generator, Iterator, Mapping
@@ -25,52 +26,32 @@ import pandas as pd
 from cobra_twin.errors import IngestError
 from cobra_twin.ingest.decode import normalize_type
 from cobra_twin.ingest.readers.base import Channel, Loss, RawMessage
+from cobra_twin.ingest.readers.rosbag1_records import (
+    MAGIC,
+    OP_BAG_HEADER,
+    OP_CHUNK,
+    OP_CHUNK_INFO,
+    OP_CONNECTION,
+    OP_INDEX,
+    OP_MSG,
+    RESYNC_OPS,
+    U32,
+    BagError,
+    BagFile,
+    RecordHead,
+    decompress,
+    fields,
+    index_times,
+    opcode,
+    plausible,
+    records,
+    time_ns,
+    u32,
+    u64,
+)
 from cobra_twin.ingest.typestores import DecoderUnavailable, make_decoder
 
-MAGIC = b"#ROSBAG V2.0\n"
-OP_MSG, OP_BAG_HEADER, OP_INDEX, OP_CHUNK, OP_CHUNK_INFO, OP_CONNECTION = 2, 3, 4, 5, 6, 7
 _LEGACY = {"roslib/Header": "std_msgs/Header"}
-_U32 = struct.Struct("<I")
-_MAX_HEADER = 1 << 20
-#: Fields a record of each opcode must carry, with their sizes (None: any size).
-_REQUIRED: dict[int, dict[str, int | None]] = {
-    OP_MSG: {"conn": 4, "time": 8},
-    OP_BAG_HEADER: {"index_pos": 8},
-    OP_INDEX: {"ver": 4, "conn": 4, "count": 4},
-    OP_CHUNK: {"compression": None, "size": 4},
-    OP_CHUNK_INFO: {"ver": 4, "chunk_pos": 8, "start_time": 8, "end_time": 8, "count": 4},
-    OP_CONNECTION: {"conn": 4, "topic": None},
-}
-#: Records a resync may land on. Messages and connections are left out: an uncompressed
-#: chunk holds them too, and landing there would read a chunk's inside as the top level.
-_RESYNC_OPS = frozenset({OP_BAG_HEADER, OP_INDEX, OP_CHUNK, OP_CHUNK_INFO})
-_OP_FIELD = b"\x04\x00\x00\x00op="
-_SCAN_BLOCK = 1 << 20
-_SCAN_BACK = 256  # header fields that sort before "op" (the bag header's three) take ~60 bytes
-
-
-class BagError(Exception):
-    """Bytes that do not parse as bag records (internal)."""
-
-
-def fields(raw: bytes | memoryview) -> dict[str, bytes]:
-    """The ``name=value`` fields of a record header or connection header."""
-    out: dict[str, bytes] = {}
-    pos, n = 0, len(raw)
-    while pos < n:
-        if pos + 4 > n:
-            raise BagError("header field length cut")
-        (size,) = _U32.unpack_from(raw, pos)
-        pos += 4
-        if pos + size > n:
-            raise BagError("header field runs past its header")
-        item = bytes(raw[pos : pos + size])
-        pos += size
-        name, sep, value = item.partition(b"=")
-        if not sep:
-            raise BagError("header field without '='")
-        out[name.decode("ascii", "replace")] = value
-    return out
 
 
 class _Failed(NamedTuple):
@@ -88,81 +69,6 @@ class _ChunkInfo(NamedTuple):
     counts: dict[int, int]
 
 
-def _plausible(hdr: dict[str, bytes], dlen: int) -> bool:
-    """Whether a parsed header is a record of a known opcode with the fields it needs."""
-    op = _op(hdr)
-    need = _REQUIRED.get(op)
-    if need is None or any(k not in hdr or (n is not None and len(hdr[k]) != n) for k, n in need.items()):
-        return False
-    if op in (OP_INDEX, OP_CHUNK_INFO):
-        return dlen == (12 if op == OP_INDEX else 8) * _u32(hdr["count"])
-    return True
-
-
-def _op(hdr: dict[str, bytes]) -> int:
-    v = hdr.get("op", b"")
-    return v[0] if len(v) == 1 else 0xFF
-
-
-def _u32(v: bytes) -> int:
-    if len(v) != 4:
-        raise BagError("u32 field of wrong size")
-    return int(_U32.unpack(v)[0])
-
-
-def _u64(v: bytes) -> int:
-    return int(struct.unpack("<Q", v)[0])
-
-
-def _time(v: bytes) -> int:
-    if len(v) != 8:
-        raise BagError("time field of wrong size")
-    sec, nsec = struct.unpack("<II", v)
-    return int(sec) * 1_000_000_000 + int(nsec)
-
-
-def records(buf: bytes | memoryview, pos: int = 0) -> Iterator[tuple[int, dict[str, bytes], int, int]]:
-    """``(record start, header fields, data start, data length)`` of complete records."""
-    n = len(buf)
-    while pos + 4 <= n:
-        (hlen,) = _U32.unpack_from(buf, pos)
-        if pos + 4 + hlen + 4 > n:
-            return
-        (dlen,) = _U32.unpack_from(buf, pos + 4 + hlen)
-        dstart = pos + 8 + hlen
-        if dstart + dlen > n:
-            return
-        try:
-            head = fields(buf[pos + 4 : pos + 4 + hlen])
-        except BagError:
-            head = {}  # op 0xFF, which callers skip: the record's extent is still readable
-        yield pos, head, dstart, dlen
-        pos = dstart + dlen
-
-
-def decompress(compression: str, data: bytes, size: int | None, partial: bool = False) -> bytes:
-    """A chunk's records; ``partial`` recovers what a cut stream still holds."""
-    try:
-        if compression == "none":
-            out = data
-        elif compression == "bz2":
-            out = bz2.BZ2Decompressor().decompress(data) if partial else bz2.decompress(data)
-        elif compression == "lz4":
-            import lz4.frame
-
-            out = (lz4.frame.LZ4FrameDecompressor().decompress(data) if partial
-                   else lz4.frame.decompress(data))
-        else:
-            raise BagError(f"unknown chunk compression {compression!r}")
-    except BagError:
-        raise
-    except Exception as err:  # codec errors come in many types (bz2: OSError on a bad CRC)
-        raise BagError(f"{compression} chunk does not decompress ({type(err).__name__}: {err})") from err
-    if not partial and size is not None and len(out) != size:
-        raise BagError(f"chunk decompressed to {len(out)} bytes, header says {size}")
-    return out
-
-
 class Rosbag1Source:
     """One ROS 1 ``.bag`` file as a LogSource; refs are (chunk position, offset, length)."""
 
@@ -178,6 +84,7 @@ class Rosbag1Source:
         if self._f.read(len(MAGIC)) != MAGIC:
             self._f.close()
             raise IngestError(f"{self.path}: not a ROS 1 bag (no '#ROSBAG V2.0' line at the start)")
+        self._bag = BagFile(self._f, self._size)
         self._channels: dict[int, Channel] = {}
         self._notes: list[str] = []
         self._losses: list[Loss] = []
@@ -194,34 +101,36 @@ class Rosbag1Source:
         Connection records are also in the chunks, but a chunk lost to damage would take
         them along and orphan every later message of its connections.
         """
-        head = self._read_header(len(MAGIC))
-        if head is None or _op(head[0]) != OP_BAG_HEADER:
+        head = self._bag.header(len(MAGIC))
+        if head is None or opcode(head.hdr) != OP_BAG_HEADER:
             return
-        self._bag_header(head[0])
-        pos = self._index_pos
-        if not len(MAGIC) < pos < self._size:
+        self._bag_header(head.hdr)
+        pos: int | None = self._index_pos
+        if not len(MAGIC) < self._index_pos < self._size:
             return
-        while pos + 8 <= self._size:
-            rec = self._read_header(pos)
-            if rec is None:
-                found = self._scan(pos + 1, _RESYNC_OPS | {OP_CONNECTION})
-                self._notes.append(f"index section: record at byte {pos} unreadable; "
-                                   + (f"resumed at byte {found}" if found else "the rest ignored"))
-                if found is None:
-                    break
-                pos = found
-                continue
-            hdr, ds, dl = rec
-            if _op(hdr) == OP_CONNECTION:
-                self._connection(hdr, self._data(ds, dl))
-            elif _op(hdr) == OP_CHUNK_INFO and _plausible(hdr, dl):
-                self._chunk_infos[_u64(hdr["chunk_pos"])] = _ChunkInfo(
-                    _time(hdr["start_time"]), _time(hdr["end_time"]),
-                    {int(c): int(k) for c, k in struct.iter_unpack("<II", self._data(ds, dl))})
-            pos = ds + dl
-        listed = head[0].get("chunk_count", b"")
-        if len(listed) == 4 and len(self._chunk_infos) == _u32(listed):  # else it misses chunks
+        while pos is not None and pos + 8 <= self._size:
+            pos = self._index_section_record(pos)
+        listed = head.hdr.get("chunk_count", b"")
+        if len(listed) == 4 and len(self._chunk_infos) == u32(listed):  # else it misses chunks
             self._chunk_starts = sorted(p for p in self._chunk_infos if len(MAGIC) < p < self._index_pos)
+
+    def _index_section_record(self, pos: int) -> int | None:
+        """Reads the index section's record at ``pos`` (a connection or a chunk info); where
+        the next record starts, None when nothing readable follows."""
+        rec = self._bag.header(pos)
+        if rec is None:
+            found = self._bag.scan(pos + 1, RESYNC_OPS | {OP_CONNECTION})
+            self._notes.append(f"index section: record at byte {pos} unreadable; "
+                               + (f"resumed at byte {found}" if found else "the rest ignored"))
+            return found
+        hdr, ds, dl = rec
+        if opcode(hdr) == OP_CONNECTION:
+            self._connection(hdr, self._bag.data(ds, dl))
+        elif opcode(hdr) == OP_CHUNK_INFO and plausible(hdr, dl):
+            self._chunk_infos[u64(hdr["chunk_pos"])] = _ChunkInfo(
+                time_ns(hdr["start_time"]), time_ns(hdr["end_time"]),
+                {int(c): int(k) for c, k in struct.iter_unpack("<II", self._bag.data(ds, dl))})
+        return ds + dl
 
     # -- protocol --------------------------------------------------------------------------
 
@@ -250,9 +159,9 @@ class Rosbag1Source:
         per_conn: dict[int, list[int]] = {}
         last_good = -1  # start of the last chunk read whole
         while pos + 4 <= self._size:
-            head = self._read_header(pos)
+            head = self._bag.header(pos)
             limit = self._limit(pos)
-            if head is None or not _plausible(head[0], head[2]) or head[1] + head[2] > limit:
+            if head is None or not plausible(head.hdr, head.dlen) or head.dstart + head.dlen > limit:
                 self._flush(pending, per_conn)
                 jump = self._resync(pos, head, limit, pending is not None, last_good)
                 pending, per_conn = None, {}
@@ -262,52 +171,42 @@ class Rosbag1Source:
                 pos, pending = jump
                 continue
             hdr, dstart, dlen = head
-            op = _op(hdr)
-            end = dstart + dlen
+            op = opcode(hdr)
             if op != OP_INDEX:
                 self._flush(pending, per_conn)
                 pending, per_conn = None, {}
-            if op == OP_BAG_HEADER:
-                self._bag_header(hdr)
-            elif op == OP_CHUNK:
+            if op == OP_CHUNK:
                 pending = yield from self._chunk(pos, hdr, dstart, dlen)
                 last_good = pos if pending is None else last_good
             elif op == OP_INDEX and pending is not None:
                 self._index(hdr, dstart, dlen, per_conn)
-            elif op == OP_CONNECTION:
-                self._connection(hdr, self._data(dstart, dlen))
-            elif op == OP_CHUNK_INFO:
-                self._chunk_info(self._data(dstart, dlen))
-            elif op == OP_MSG:  # a message outside chunks (not written by rosbag, but legal)
-                yield from self._message(hdr, memoryview(self._data(dstart, dlen)), (-1, dstart, dlen))
-            pos = end
+            else:
+                yield from self._plain_record(head)
+            pos = dstart + dlen
+        self._finish(pos, pending, per_conn)
+
+    # -- records ---------------------------------------------------------------------------
+
+    def _plain_record(self, head: RecordHead) -> Iterator[RawMessage]:
+        """A top-level record other than a chunk or an index record."""
+        hdr, dstart, dlen = head
+        op = opcode(hdr)
+        if op == OP_BAG_HEADER:
+            self._bag_header(hdr)
+        elif op == OP_CONNECTION:
+            self._connection(hdr, self._bag.data(dstart, dlen))
+        elif op == OP_CHUNK_INFO:
+            self._chunk_info(self._bag.data(dstart, dlen))
+        elif op == OP_MSG:  # a message outside chunks (not written by rosbag, but legal)
+            yield from self._message(hdr, memoryview(self._bag.data(dstart, dlen)), (-1, dstart, dlen))
+
+    def _finish(self, pos: int, pending: _Failed | None, per_conn: dict[int, list[int]]) -> None:
+        """The walk reached the end of the file at ``pos``: the losses it still owes."""
         self._flush(pending, per_conn)
         if self._index_pos == 0 or pos < self._index_pos:
             self._losses.append(Loss("*", -1, None, None, "bag has no index section (recording "
                                      "not closed?): read by chunks; later messages, if any, lost"))
         self._residual()
-
-    # -- records ---------------------------------------------------------------------------
-
-    def _data(self, start: int, length: int) -> bytes:
-        self._f.seek(start)
-        return self._f.read(length)
-
-    def _read_header(self, pos: int) -> tuple[dict[str, bytes], int, int] | None:
-        if pos + 8 > self._size:
-            return None
-        self._f.seek(pos)
-        (hlen,) = _U32.unpack(self._f.read(4))
-        if pos + 8 + hlen > self._size or hlen > _MAX_HEADER:
-            return None
-        head = self._f.read(hlen)
-        (dlen,) = _U32.unpack(self._f.read(4))
-        if pos + 8 + hlen + dlen > self._size:
-            return None
-        try:
-            return fields(head), pos + 8 + hlen, dlen
-        except BagError:
-            return None
 
     def _limit(self, pos: int) -> int:
         """Where a record at ``pos`` must end: at the next chunk the index lists (or the
@@ -317,87 +216,42 @@ class Rosbag1Source:
         k = bisect_right(self._chunk_starts, pos)
         return self._chunk_starts[k] if k < len(self._chunk_starts) else self._index_pos
 
-    def _resync(self, pos: int, head: tuple[dict[str, bytes], int, int] | None, limit: int,
+    def _resync(self, pos: int, head: RecordHead | None, limit: int,
                 after_failed: bool, last_good: int) -> tuple[int, _Failed | None] | None:
         """Where to read on after the unusable record at ``pos``, and the lost chunk that
         the index records found there count, if any; None when nothing readable follows
         (the bag is cut inside this record)."""
-        what = ("header unreadable" if head is None else f"header of op {_op(head[0])} malformed"
-                if not _plausible(head[0], head[2]) else "record runs past the next chunk the index lists")
+        what = ("header unreadable" if head is None else f"header of op {opcode(head.hdr)} malformed"
+                if not plausible(head.hdr, head.dlen) else "record runs past the next chunk the index lists")
         if self._chunk_starts and pos < self._index_pos:
-            is_chunk = pos in self._chunk_infos
-            reason = (f"{'chunk' if is_chunk else 'record'} at byte {pos}: {what}; bytes {pos}..{limit} "
-                      f"skipped to the {'next chunk' if limit < self._index_pos else 'index section'}"
-                      f" the bag's index lists")
-            if is_chunk:
-                return limit, _Failed(pos, reason)
-            self._losses.append(Loss("*", -1, None, None, f"{reason} (no chunk among them)"))
-            return limit, None
+            return self._skip_to_listed(pos, what, limit)
         if head is not None:  # only the fields are bad: the lengths still frame the record
-            nxt, how = head[1] + head[2], "its lengths"
+            nxt, how = head.dstart + head.dlen, "its lengths"
         else:
-            ops = _RESYNC_OPS | {OP_CONNECTION} if 0 < self._index_pos <= pos else _RESYNC_OPS
-            found = self._scan(pos + 1, ops)
+            ops = RESYNC_OPS | {OP_CONNECTION} if 0 < self._index_pos <= pos else RESYNC_OPS
+            found = self._bag.scan(pos + 1, ops)
             if found is None:
                 return None
             nxt, how = found, "scanning"
         reason = f"record at byte {pos}: {what}; bytes {pos}..{nxt} skipped (next record found by {how})"
-        after = self._read_header(nxt)
-        if after is not None and _op(after[0]) == OP_INDEX and _plausible(after[0], after[2]) and (
-                after_failed or not self._indexes_chunk(last_good, after)):
+        after = self._bag.header(nxt)
+        if after is not None and opcode(after.hdr) == OP_INDEX and plausible(after.hdr, after.dlen) and (
+                after_failed or not self._bag.indexes_chunk(last_good, after)):
             return nxt, _Failed(pos, f"{reason}; the index records there count a lost chunk")
         self._losses.append(Loss("*", -1, None, None, reason))
         return nxt, None
 
-    def _scan(self, start: int, ops: frozenset[int]) -> int | None:
-        """The first offset from ``start`` where a plausible record of one of ``ops`` begins.
-
-        Every record header holds an ``op`` field, found with ``bytes.find``; the record
-        starts at most ``_SCAN_BACK`` bytes before it.
-        """
-        base = start
-        while base < self._size:
-            lo = max(start, base - _SCAN_BACK - 4)
-            self._f.seek(lo)
-            block = self._f.read(base + _SCAN_BLOCK + 8 - lo)
-            i = block.find(_OP_FIELD, base - lo)
-            while i != -1 and i < base - lo + _SCAN_BLOCK:
-                if i + 7 < len(block) and block[i + 7] in ops:
-                    for s in range(i - 4, max(i - 5 - _SCAN_BACK, -1), -1):
-                        if self._record_at(lo + s, lo + i, ops):
-                            return lo + s
-                i = block.find(_OP_FIELD, i + 1)
-            base += _SCAN_BLOCK
-        return None
-
-    def _record_at(self, pos: int, op_at: int, ops: frozenset[int]) -> bool:
-        """Whether a plausible record of one of ``ops`` starts at ``pos`` with its ``op``
-        field at ``op_at``."""
-        self._f.seek(pos)
-        (hlen,) = _U32.unpack(self._f.read(4))
-        if not op_at + 8 <= pos + 4 + hlen <= pos + 4 + _MAX_HEADER:
-            return False
-        head = self._read_header(pos)
-        if head is None or _op(head[0]) not in ops or not _plausible(head[0], head[2]):
-            return False
-        return _op(head[0]) != OP_CHUNK or head[0]["compression"] in (b"none", b"bz2", b"lz4")
-
-    def _indexes_chunk(self, chunk: int, index: tuple[dict[str, bytes], int, int]) -> bool:
-        """Whether the index record ``index`` lists the messages of the chunk at ``chunk``."""
-        head = self._read_header(chunk) if chunk >= 0 else None
-        if head is None:
-            return False
-        hdr, ds, dl = index
-        raw = self._data(ds, dl)
-        try:
-            data = decompress(head[0].get("compression", b"").decode("ascii", "replace"),
-                              self._data(head[1], head[2]), None)
-            times = [_time(raw[k : k + 8]) for k in range(0, dl - 11, 12)]
-            got = [_time(h["time"]) for _p, h, _ds, _dl in records(data)
-                   if _op(h) == OP_MSG and h.get("conn") == hdr["conn"]]
-        except (BagError, KeyError):
-            return False
-        return sorted(got) == sorted(times)
+    def _skip_to_listed(self, pos: int, what: str, limit: int) -> tuple[int, _Failed | None]:
+        """Resync on the next chunk the index section lists (at ``limit``); the record at
+        ``pos`` is a failed chunk when the index lists one there."""
+        is_chunk = pos in self._chunk_infos
+        reason = (f"{'chunk' if is_chunk else 'record'} at byte {pos}: {what}; bytes {pos}..{limit} "
+                  f"skipped to the {'next chunk' if limit < self._index_pos else 'index section'}"
+                  f" the bag's index lists")
+        if is_chunk:
+            return limit, _Failed(pos, reason)
+        self._losses.append(Loss("*", -1, None, None, f"{reason} (no chunk among them)"))
+        return limit, None
 
     def _bag_header(self, hdr: dict[str, bytes]) -> None:
         try:
@@ -409,8 +263,8 @@ class Rosbag1Source:
                ) -> Generator[RawMessage, None, _Failed | None]:
         comp = hdr.get("compression", b"none").decode("ascii", "replace")
         try:
-            size = _u32(hdr["size"]) if "size" in hdr else None
-            data = decompress(comp, self._data(dstart, dlen), size)
+            size = u32(hdr["size"]) if "size" in hdr else None
+            data = decompress(comp, self._bag.data(dstart, dlen), size)
         except BagError as err:
             return _Failed(pos, f"chunk at byte {pos}: {err}")
         yield from self._chunk_records(pos, data)
@@ -420,7 +274,7 @@ class Rosbag1Source:
         view = memoryview(data)
         try:
             for _rpos, hdr, ds, dl in records(view):
-                op = _op(hdr)
+                op = opcode(hdr)
                 if op == OP_MSG:
                     yield from self._message(hdr, view[ds : ds + dl], (pos, ds, dl))
                 elif op == OP_CONNECTION:
@@ -431,7 +285,7 @@ class Rosbag1Source:
     def _message(self, hdr: dict[str, bytes], data: memoryview, ref: tuple[int, int, int]
                  ) -> Iterator[RawMessage]:
         try:
-            cid, t = _u32(hdr["conn"]), _time(hdr["time"])
+            cid, t = u32(hdr["conn"]), time_ns(hdr["time"])
         except (KeyError, BagError):
             self._losses.append(Loss("*", 1, None, None, "message record without conn/time"))
             return
@@ -443,7 +297,7 @@ class Rosbag1Source:
 
     def _connection(self, hdr: dict[str, bytes], data: bytes) -> None:
         try:
-            cid = _u32(hdr["conn"])
+            cid = u32(hdr["conn"])
             info = fields(data)
         except (KeyError, BagError):
             self._notes.append("a connection record is unreadable")
@@ -467,9 +321,8 @@ class Rosbag1Source:
 
     def _index(self, hdr: dict[str, bytes], dstart: int, dlen: int, per_conn: dict[int, list[int]]) -> None:
         try:
-            cid = _u32(hdr["conn"])
-            raw = self._data(dstart, dlen)
-            per_conn[cid] = [_time(raw[k : k + 8]) for k in range(0, len(raw) - 11, 12)]
+            cid = u32(hdr["conn"])
+            per_conn[cid] = index_times(self._bag.data(dstart, dlen))
         except (KeyError, BagError):
             pass
 
@@ -504,12 +357,12 @@ class Rosbag1Source:
         where = f"bag truncated at byte {self._size} inside a record starting at byte {pos}"
         salvaged = 0
         if len(raw) >= 4:
-            (hlen,) = _U32.unpack_from(raw, 0)
+            (hlen,) = U32.unpack_from(raw, 0)
             try:
                 hdr = fields(raw[4 : 4 + hlen]) if 4 + hlen <= len(raw) else {}
             except BagError:
                 hdr = {}
-            if _op(hdr) == OP_CHUNK and len(raw) > 8 + hlen:
+            if opcode(hdr) == OP_CHUNK and len(raw) > 8 + hlen:
                 comp = hdr.get("compression", b"none").decode("ascii", "replace")
                 try:
                     data = decompress(comp, raw[8 + hlen :], None, partial=True)
@@ -553,9 +406,9 @@ class Rosbag1Fetcher:
                     return "raw", f.read(length)
                 if pos != self._pos:
                     f.seek(pos)
-                    (hlen,) = _U32.unpack(f.read(4))
+                    (hlen,) = U32.unpack(f.read(4))
                     hdr = fields(f.read(hlen))
-                    (dlen,) = _U32.unpack(f.read(4))
+                    (dlen,) = U32.unpack(f.read(4))
                     raw = f.read(dlen)
                     comp = hdr.get("compression", b"none").decode("ascii", "replace")
                     self._data = decompress(comp, raw, None, partial=len(raw) < dlen)
