@@ -29,8 +29,9 @@ class HysteresisConfig:
 
     ``min_dwell_s`` drops on/off episodes shorter than this: the per-sample force fit hands load
     between neighbouring links from one sample to the next, while a gait's contact phases at
-    the paper's 0.2-0.4 Hz last a good part of a second (campaign seed 0, observer: state
-    F1 rigid/sand 0.78/0.81 at 0.08 s, 0.81/0.85 at 0.2 s, 0.81/0.87 at 0.3 s).
+    the paper's 0.2-0.4 Hz last a good part of a second (paper campaign seed 0, 12 s trials,
+    observer: state F1 rigid/sand 0.856/0.844 at 0.08 s, 0.856/0.866 at 0.2 s, 0.854/0.881
+    at 0.3 s).
     """
 
     k_on: float = 4.0

@@ -178,8 +178,9 @@ def condition_motion(motion: MotionInput, cutoff_hz: float | None = 3.0) -> Moti
     torques unchanged. None returns ``motion``.
 
     Why: the encoder sits on the servo shaft, which rattles inside the gear play, so its
-    rate register follows the shaft, not the link (up to ~1 rad/s apart on the hardware
-    stand-in), while the angle stays within the play; and the head's instantaneous rates
+    rate register follows the shaft, not the link (0.26-0.53 rad/s RMS apart on the
+    hardware stand-in, against link rates of 0.36-1.06 rad/s RMS, gait1 rigid 0.3 Hz),
+    while the angle stays within the play; and the head's instantaneous rates
     carry impact vibration far above the gait band. The rigid-body terms need the links'
     gait-band motion; the smoothed angle's derivative is the better link rate. Offline
     analysis: the filter is non-causal and adds no lag.

@@ -42,7 +42,8 @@ class IsolationConfig:
     point_spread : their stations, as a fraction of the module length either side of the centre.
     mu : friction coefficient of the cone: above the paper's static 0.7 ("Simulations"),
         because granular drag on a sunk link is not bounded by Coulomb friction and the
-        cone also absorbs lateral model error (campaign state F1: 0.78 at 0.7, 0.80 at 1.0).
+        cone also absorbs lateral model error (paper campaign seed 0, state F1 rigid/sand:
+        0.845/0.855 at 0.7, 0.856/0.866 at 1.0).
     gap_scale_m : gap at which the ridge on a link's forces has grown tenfold; None turns
         the kinematic gap prior off (torque residual alone).
     prior_force_fraction : ridge scale, as a fraction of the robot's weight.
@@ -56,7 +57,8 @@ class IsolationConfig:
     drop_gap_factor : leave out of the fit the links whose gap exceeds this many
         ``gap_scale_m`` (faster); None (default) keeps them: on the synthetic campaign the
         small forces they take soak up model error that would otherwise be put on the
-        links at the ground (state F1 0.76 -> 0.72 with 5).
+        links at the ground (paper campaign seed 0, state F1 rigid/sand 0.856/0.866 ->
+        0.854/0.863 with 5).
     """
 
     points_per_link: int = 2
