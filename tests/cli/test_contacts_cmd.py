@@ -59,3 +59,11 @@ def test_a_log_without_joints_fails_in_one_line(tmp_path: Path, capsys: pytest.C
     err = capsys.readouterr().err.strip().splitlines()
     assert code != 0
     assert err[-1].startswith("cobra-twin contacts: error:") and "joint_states" in err[-1]
+
+
+def test_ground_follows_the_metadata_unless_told(synthetic_log: Path, tmp_path: Path) -> None:
+    """The log says terrain 'rigid': auto decodes force with the gap; --ground deformable not."""
+    for ground, expected in (("auto", True), ("deformable", False)):
+        out = tmp_path / ground
+        assert main(["contacts", str(synthetic_log), "--out", str(out), "--ground", ground]) == 0
+        assert json.loads((out / "duty.json").read_text())["thresholds"]["rigid_ground"] is expected

@@ -1,6 +1,7 @@
 """Contact detectors behind one Protocol, chosen by name from a small registry.
 
-- ``observer``: momentum-observer residual -> friction-cone force fit -> hysteresis.
+- ``observer``: momentum-observer residual -> friction-cone force fit -> hysteresis (on
+  rigid ground: force and kinematic gap decoded together, see ``events.RigidGroundFusion``).
 - ``inverse-dynamics``: the same with the direct inverse-dynamics residual.
 - ``quasi-static``: the same with gravity and torques only (no inertial terms), to show
   what the dynamics add.
@@ -14,7 +15,7 @@ Detectors see only measured motion (:class:`MotionInput`), never contact truth.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
@@ -26,7 +27,9 @@ from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.dynamics import ChainModel
 from cobra_twin.estimation.contacts.events import (
     HysteresisConfig,
+    RigidGroundFusion,
     contact_state,
+    fused_contact_state,
     dominant_period_s,
     duty_factors,
     events_table,
@@ -127,6 +130,9 @@ class ResidualDetector:
     # the paper's servos have "up to 10 deg" of play ("Experiments"); half that as nominal
     backlash_rad: float | None = math.radians(5.0)
     force_cutoff_hz: float | None = None
+    # True when the log's ground is rigid (see rigid_ground()): gap evidence joins the force
+    rigid_ground: bool = False
+    fusion: RigidGroundFusion = field(default_factory=RigidGroundFusion)
 
     @property
     def name(self) -> str:
@@ -149,8 +155,11 @@ class ResidualDetector:
         # a zero-phase low-pass (offline, no lag) keeps the contact episodes whole
         fn = np.maximum(lowpass(forces.fn_n, motion.t_s, self.force_cutoff_hz), 0.0)
         forces = replace(forces, fn_n=fn)
-        state, sigma, on, off = contact_state(fn, motion.t_s, self.hysteresis)
-        thr = {"sigma_n": sigma, "on_n": on, "off_n": off}
+        if self.rigid_ground:
+            state, sigma, on, off = fused_contact_state(fn, forces.gap_m, self.hysteresis, self.fusion)
+        else:
+            state, sigma, on, off = contact_state(fn, motion.t_s, self.hysteresis)
+        thr = {"sigma_n": sigma, "on_n": on, "off_n": off, "rigid_ground": self.rigid_ground}
         return _finish(self.name, self.model.link_names, motion, fn, state, period_s, thr, forces)
 
 
@@ -199,6 +208,14 @@ DETECTORS: dict[str, Callable[..., ContactDetector]] = {
     "quasi-static": _quasi_static,
     "threshold": _threshold,
 }
+
+
+def rigid_ground(metadata: Mapping[str, str] | None) -> bool:
+    """Whether a log's ground is rigid, from its trial metadata's ``terrain`` (the contract's
+    ``rigid``); sand, other terrains and logs without the key count as deformable."""
+    if not metadata:
+        return False
+    return str(metadata.get("terrain", "")).strip().lower() == "rigid"
 
 
 def make_detector(name: str, model: ChainModel, **params: Any) -> ContactDetector:

@@ -71,6 +71,64 @@ def hysteresis(signal: FloatArray, on: float | FloatArray, off: float | FloatArr
     return state
 
 
+@dataclass(frozen=True)
+class RigidGroundFusion:
+    """Contact state from force AND kinematic gap, for rigid ground.
+
+    On a rigid surface the complementarity of the paper's contact-implicit formulation holds
+    (a link carries force only at zero gap), so each sample's evidence for contact is the
+    sum of two clipped log-odds terms, ``(f - f_mid) / f_scale`` with ``f_mid = f_scale``
+    the hysteresis off threshold (noise-floor based, see :func:`thresholds`), and
+    ``(gap_mid - gap) / gap_scale``; the on/off sequence of each link is the one that
+    maximises the summed evidence less ``switch_cost`` per switch (Viterbi, exact). On
+    deformable ground (sand) links sink by varying depths, the gap says little, and the
+    force hysteresis alone is used. Constants chosen on the paper campaigns of seeds 0 and 5
+    and tested on seed 3 (see the closing note of issue 6).
+    """
+
+    gap_mid_m: float = 0.01
+    gap_scale_m: float = 0.006
+    clip: float = 3.0
+    switch_cost: float = 10.0
+
+    def __post_init__(self) -> None:
+        if not (self.gap_mid_m > 0 and self.gap_scale_m > 0 and self.clip > 0 and self.switch_cost >= 0):
+            raise ContactError(f"rigid-ground fusion needs positive gap_mid_m, gap_scale_m, clip and a "
+                               f"non-negative switch_cost; got {self}")
+
+
+def viterbi_two_state(evidence: FloatArray, switch_cost: float) -> BoolArray:
+    """Most likely on/off sequence (N, L) per column of ``evidence`` (log-odds of "on" per
+    sample), each switch costing ``switch_cost``; starts in whichever state is cheaper."""
+    n, L = evidence.shape
+    cost_off = np.zeros(L)
+    cost_on = -evidence[0].copy()
+    from_on_to_off = np.zeros((n, L), bool)  # back-pointers: best predecessor was "on"
+    from_on_to_on = np.zeros((n, L), bool)
+    for i in range(1, n):
+        switch_off = cost_on + switch_cost
+        switch_on = cost_off + switch_cost
+        from_on_to_off[i] = switch_off < cost_off
+        from_on_to_on[i] = cost_on <= switch_on
+        cost_off, cost_on = np.minimum(cost_off, switch_off), np.minimum(cost_on, switch_on) - evidence[i]
+    state = np.zeros((n, L), bool)
+    cur = cost_on < cost_off
+    for i in range(n - 1, -1, -1):
+        state[i] = cur
+        cur = np.where(cur, from_on_to_on[i], from_on_to_off[i])
+    return state
+
+
+def fused_contact_state(signal: FloatArray, gap_m: FloatArray, config: HysteresisConfig,
+                        fusion: RigidGroundFusion) -> tuple[BoolArray, float, float, float]:
+    """Per-link contact state (N, L) from force and gap (see :class:`RigidGroundFusion`),
+    and the (sigma, on, off) thresholds of the force term."""
+    sigma, on, off = thresholds(signal, config)
+    force = np.clip((signal - off) / off, -fusion.clip, fusion.clip)
+    gap = np.clip((fusion.gap_mid_m - gap_m) / fusion.gap_scale_m, -fusion.clip, fusion.clip)
+    return viterbi_two_state(force + gap, fusion.switch_cost), sigma, on, off
+
+
 def remove_short(state: BoolArray, t_s: FloatArray, min_dwell_s: float,
                  min_gap_s: float | None = None) -> BoolArray:
     """Fill gaps shorter than ``min_gap_s`` (default ``min_dwell_s``), then drop contact

@@ -82,3 +82,38 @@ def test_remove_short_with_a_separate_gap_limit() -> None:
     s[30:36] = False  # 60 ms gap: kept with min_gap 0.03, filled with the default (dwell 0.08)
     assert remove_short(s, T[:100], 0.08, min_gap_s=0.03)[:, 0].sum() == 34
     assert remove_short(s, T[:100], 0.08)[:, 0].sum() == 40
+
+
+def test_viterbi_switches_only_where_the_evidence_pays_for_it() -> None:
+    """Evidence -1 everywhere except +1 blips: a blip of k samples is worth k, two switches
+    cost 2 C, so with C = 10 a 15-sample blip is ignored and a 25-sample one is taken, exactly."""
+    from cobra_twin.estimation.contacts.events import viterbi_two_state
+
+    ev = -np.ones((200, 2))
+    ev[40:55, 0] = 1.0
+    ev[100:125, 1] = 1.0
+    st = viterbi_two_state(ev, 10.0)
+    assert not st[:, 0].any()
+    assert st[100:125, 1].all() and st[:, 1].sum() == 25
+    np.testing.assert_array_equal(viterbi_two_state(ev, 0.0), ev > 0)  # free switching: sign
+
+
+def test_rigid_ground_fusion_needs_force_and_a_small_gap() -> None:
+    """The same force (twice the off threshold) is contact at zero gap and not at 3 cm: on
+    rigid ground a link above the surface cannot carry load."""
+    from cobra_twin.estimation.contacts.events import RigidGroundFusion, fused_contact_state
+
+    n = 300
+    fn = np.zeros((n, 3))
+    fn[100:200] = 2.0  # off threshold 1 N (the floor: a noiseless signal)
+    gap = np.full((n, 3), 0.05)
+    gap[:, 0] = 0.0  # link 0 at the ground throughout
+    gap[100:200, 1] = 0.0  # link 1 at the ground while loaded
+    state, _, _, off = fused_contact_state(fn, gap, HysteresisConfig(), RigidGroundFusion())
+    assert off == pytest.approx(1.0)
+    assert state[100:200, 1].all() and not state[:100, 1].any() and not state[200:, 1].any()
+    assert not state[:, 2].any()  # loaded but 5 cm up
+    # at the ground and unloaded: the gap alone (+3) against no force (-1) says contact
+    assert state[:, 0].all()
+    with pytest.raises(ContactError, match="fusion"):
+        RigidGroundFusion(gap_scale_m=0.0)
