@@ -4,9 +4,9 @@ For every log with ``/groundtruth/contacts`` under ``--campaign DIR`` (without i
 paper campaign {gait1, gait2} x {rigid, sand} x {0.2, 0.3, 0.4 Hz}, ``--duration`` s, no
 images, generated here into a temporary folder), each detector (observer,
 inverse-dynamics, quasi-static, and the naive |torque| threshold baseline) is run on what
-the log measures (joint states + head IMU, and the terrain its metadata names: on rigid
-ground the residual detectors decode force and kinematic gap together) and scored against
-the truth:
+the log measures (joint states + head IMU, and the terrain its metadata names: the
+residual detectors decode force and kinematic gap together with that ground's constants)
+and scored against the truth:
 
 - per-link contact-state F1 (pooled over links and samples), target >= 0.85;
 - onset F1 with a +-50 ms tolerance, target >= 0.85; median onset latency <= 30 ms;
@@ -60,7 +60,7 @@ def _logs(campaign: Path) -> list[Path]:
 def evaluate_log(path: Path, skip_s: float, backlash_deg: float = 5.0) -> list[dict[str, Any]]:
     """Every detector on one log; one row per detector (or one error row)."""
     from cobra_twin.errors import CobraTwinError
-    from cobra_twin.estimation.contacts.detect import make_detector, rigid_ground
+    from cobra_twin.estimation.contacts.detect import ground_kind, make_detector
     from cobra_twin.estimation.contacts.dynamics import ChainModel
     from cobra_twin.estimation.contacts.inputs import motion_from_trial
     from cobra_twin.estimation.contacts.score import score_trial
@@ -85,7 +85,7 @@ def evaluate_log(path: Path, skip_s: float, backlash_deg: float = 5.0) -> list[d
         params = {} if method == BASELINE else {
             "backlash_rad": math.radians(backlash_deg) if backlash_deg > 0 else None,
             # the terrain from the log's metadata, as an analyst knows it (never from truth)
-            "rigid_ground": rigid_ground(trial.metadata)}
+            "ground": ground_kind(trial.metadata)}
         est = make_detector(method, model, **params).detect(motion, period)
         detect_s, detect_cpu_s = time.perf_counter() - t1, time.process_time() - c1
         sc = score_trial(trial, est, t_from_s=skip_s)

@@ -91,7 +91,7 @@ def measure(gait: str, terrain: str, freq_hz: float, duration_s: float, seed: in
         q_true = run.joints[[f"q_{k:02d}_rad" for k in range(1, COBRA.n_joints + 1)]].to_numpy()[idx]
         truth = run.contacts[[f"contact_{k:02d}" for k in range(COBRA.n_modules)]].to_numpy(bool)[idx]
         model = ChainModel.from_spec(COBRA)
-        detector = ResidualDetector(model, rigid_ground=True)  # --terrain is rigid
+        detector = ResidualDetector(model, ground="rigid")  # --terrain is rigid
         corrected = backlash_corrected(motion, detector.backlash_rad)
         oracle_motion = replace(motion, q_rad=q_true)
         scored = t_log >= 1.0

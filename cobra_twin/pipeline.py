@@ -22,7 +22,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from cobra_twin.errors import ConfigError, EstimationError, MissingRoleError
-from cobra_twin.estimation.contacts.detect import ContactEstimate, make_detector, rigid_ground
+from cobra_twin.estimation.contacts.detect import ContactEstimate, ground_kind, make_detector
 from cobra_twin.estimation.contacts.dynamics import ChainModel
 from cobra_twin.estimation.contacts.inputs import motion_from_trial
 from cobra_twin.estimation.contacts.score import ContactScore, score_trial
@@ -189,7 +189,7 @@ def locomotion(trial: Trial, head: Trajectory, source: str, settle_s: float,
 
 def _contacts(trial: Trial, method: str, period_s: float | None, spec: CobraSpec) -> ContactEstimate:
     motion = motion_from_trial(trial, spec.n_joints)
-    params = {} if method == "threshold" else {"rigid_ground": rigid_ground(trial.metadata)}
+    params = {} if method == "threshold" else {"ground": ground_kind(trial.metadata)}
     return make_detector(method, ChainModel.from_spec(spec), **params).detect(motion, period_s)
 
 def analyze_trial(path: str | os.PathLike[str], config: AnalysisConfig | None = None, *,

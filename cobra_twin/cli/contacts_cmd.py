@@ -46,10 +46,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--method", default="observer",
                    choices=("observer", "inverse-dynamics", "quasi-static", "threshold"),
                    help="detector (default observer)")
-    p.add_argument("--ground", default="auto", choices=("auto", "rigid", "deformable"),
-                   help="rigid: decode contact from force and kinematic gap together; deformable "
-                        "(sand): from force alone; auto (default): rigid when the trial metadata "
-                        "says terrain 'rigid'")
+    p.add_argument("--ground", default="auto", choices=("auto", "rigid", "deformable", "none"),
+                   help="kind of ground, for decoding contact from force and kinematic gap together: "
+                        "rigid (contact within ~1 cm of the ground plane) or deformable (sand: links "
+                        "sink); none: force alone; auto (default): from the trial metadata's terrain "
+                        "(rigid -> rigid, sand -> deformable, else none)")
     p.add_argument("--topic-map", type=Path, default=None, metavar="F",
                    help="YAML file of 'role: topic' pairs overriding the contract defaults")
     p.add_argument("--backlash-deg", type=float, default=5.0, metavar="DEG",
@@ -70,7 +71,7 @@ def _period_s(metadata: Any, est_period: float | None) -> float | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cobra_twin.estimation.contacts.detect import make_detector, rigid_ground
+    from cobra_twin.estimation.contacts.detect import ground_kind, make_detector
     from cobra_twin.estimation.contacts.dynamics import ChainModel
     from cobra_twin.estimation.contacts.inputs import motion_from_trial
     from cobra_twin.estimation.contacts.plot import gait_diagram
@@ -89,8 +90,8 @@ def run(args: argparse.Namespace) -> int:
     params: dict[str, Any] = {}
     if args.method != "threshold":
         params["backlash_rad"] = math.radians(args.backlash_deg) if args.backlash_deg > 0 else None
-        params["rigid_ground"] = (args.ground == "rigid" or
-                                  (args.ground == "auto" and rigid_ground(trial.metadata)))
+        params["ground"] = (ground_kind(trial.metadata) if args.ground == "auto"
+                            else None if args.ground == "none" else args.ground)
     est = make_detector(args.method, model, **params).detect(motion, period)
     args.out.mkdir(parents=True, exist_ok=True)
     try:

@@ -62,8 +62,8 @@ def test_a_log_without_joints_fails_in_one_line(tmp_path: Path, capsys: pytest.C
 
 
 def test_ground_follows_the_metadata_unless_told(synthetic_log: Path, tmp_path: Path) -> None:
-    """The log says terrain 'rigid': auto decodes force with the gap; --ground deformable not."""
-    for ground, expected in (("auto", True), ("deformable", False)):
+    """The log says terrain 'rigid': auto takes the rigid-ground constants; the flag overrides."""
+    for ground, expected in (("auto", "rigid"), ("deformable", "deformable"), ("none", None)):
         out = tmp_path / ground
         assert main(["contacts", str(synthetic_log), "--out", str(out), "--ground", ground]) == 0
-        assert json.loads((out / "duty.json").read_text())["thresholds"]["rigid_ground"] is expected
+        assert json.loads((out / "duty.json").read_text())["thresholds"]["ground"] == expected

@@ -1,7 +1,8 @@
 """Contact detectors behind one Protocol, chosen by name from a small registry.
 
-- ``observer``: momentum-observer residual -> friction-cone force fit -> hysteresis (on
-  rigid ground: force and kinematic gap decoded together, see ``events.RigidGroundFusion``).
+- ``observer``: momentum-observer residual -> friction-cone force fit -> contact state: on a
+  ground of known kind (rigid, deformable) force and kinematic gap decoded together (see
+  ``events.GapFusion``), otherwise a hysteresis on the force.
 - ``inverse-dynamics``: the same with the direct inverse-dynamics residual.
 - ``quasi-static``: the same with gravity and torques only (no inertial terms), to show
   what the dynamics add.
@@ -27,7 +28,8 @@ from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.dynamics import ChainModel
 from cobra_twin.estimation.contacts.events import (
     HysteresisConfig,
-    RigidGroundFusion,
+    GAP_FUSION,
+    GapFusion,
     contact_state,
     fused_contact_state,
     dominant_period_s,
@@ -130,9 +132,14 @@ class ResidualDetector:
     # the paper's servos have "up to 10 deg" of play ("Experiments"); half that as nominal
     backlash_rad: float | None = math.radians(5.0)
     force_cutoff_hz: float | None = None
-    # True when the log's ground is rigid (see rigid_ground()): gap evidence joins the force
-    rigid_ground: bool = False
-    fusion: RigidGroundFusion = field(default_factory=RigidGroundFusion)
+    # the kind of ground, "rigid" or "deformable" (see ground_kind()): gap evidence joins the
+    # force with that ground's GAP_FUSION constants (or ``fusion``); None: force alone
+    ground: str | None = None
+    fusion: GapFusion | None = None
+
+    def __post_init__(self) -> None:
+        if self.ground is not None and self.ground not in GAP_FUSION:
+            raise ContactError(f"unknown ground {self.ground!r}; use one of {list(GAP_FUSION)} or None")
 
     @property
     def name(self) -> str:
@@ -155,11 +162,14 @@ class ResidualDetector:
         # a zero-phase low-pass (offline, no lag) keeps the contact episodes whole
         fn = np.maximum(lowpass(forces.fn_n, motion.t_s, self.force_cutoff_hz), 0.0)
         forces = replace(forces, fn_n=fn)
-        if self.rigid_ground:
-            state, sigma, on, off = fused_contact_state(fn, forces.gap_m, self.hysteresis, self.fusion)
+        fusion = self.fusion or (GAP_FUSION[self.ground] if self.ground is not None else None)
+        if fusion is not None:
+            state, sigma, on, off = fused_contact_state(fn, forces.gap_m, self.hysteresis, fusion)
         else:
             state, sigma, on, off = contact_state(fn, motion.t_s, self.hysteresis)
-        thr = {"sigma_n": sigma, "on_n": on, "off_n": off, "rigid_ground": self.rigid_ground}
+        thr = {"sigma_n": sigma, "on_n": on, "off_n": off, "ground": self.ground,
+               "gap_fusion": None if fusion is None else {"gap_mid_m": fusion.gap_mid_m,
+                                                          "gap_scale_m": fusion.gap_scale_m}}
         return _finish(self.name, self.model.link_names, motion, fn, state, period_s, thr, forces)
 
 
@@ -210,12 +220,17 @@ DETECTORS: dict[str, Callable[..., ContactDetector]] = {
 }
 
 
-def rigid_ground(metadata: Mapping[str, str] | None) -> bool:
-    """Whether a log's ground is rigid, from its trial metadata's ``terrain`` (the contract's
-    ``rigid``); sand, other terrains and logs without the key count as deformable."""
+#: trial-metadata terrains and the kind of ground each is (slopes and heightfields are rigid,
+#: but not the plane the gap is measured from; they get the force alone)
+GROUND_OF_TERRAIN = {"rigid": "rigid", "sand": "deformable"}
+
+
+def ground_kind(metadata: Mapping[str, str] | None) -> str | None:
+    """The kind of ground (``rigid``, ``deformable``) a log's trial metadata names in
+    ``terrain``, or None when it names none or another terrain."""
     if not metadata:
-        return False
-    return str(metadata.get("terrain", "")).strip().lower() == "rigid"
+        return None
+    return GROUND_OF_TERRAIN.get(str(metadata.get("terrain", "")).strip().lower())
 
 
 def make_detector(name: str, model: ChainModel, **params: Any) -> ContactDetector:

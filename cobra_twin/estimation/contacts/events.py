@@ -72,29 +72,38 @@ def hysteresis(signal: FloatArray, on: float | FloatArray, off: float | FloatArr
 
 
 @dataclass(frozen=True)
-class RigidGroundFusion:
-    """Contact state from force AND kinematic gap, for rigid ground.
+class GapFusion:
+    """Contact state from force AND kinematic gap.
 
-    On a rigid surface the complementarity of the paper's contact-implicit formulation holds
-    (a link carries force only at zero gap), so each sample's evidence for contact is the
-    sum of two clipped log-odds terms, ``(f - f_mid) / f_scale`` with ``f_mid = f_scale``
-    the hysteresis off threshold (noise-floor based, see :func:`thresholds`), and
-    ``(gap_mid - gap) / gap_scale``; the on/off sequence of each link is the one that
-    maximises the summed evidence less ``switch_cost`` per switch (Viterbi, exact). On
-    deformable ground (sand) links sink by varying depths, the gap says little, and the
-    force hysteresis alone is used. Constants chosen on the paper campaigns of seeds 0 and 5
-    and tested on seed 3 (see the closing note of issue 6).
+    A link carries load only where it meets the ground: on rigid ground at zero gap (the
+    complementarity of the paper's contact-implicit formulation), on sand while it is sunk,
+    which from joint angles shows as a gap of up to a few centimetres above the deepest
+    links. Each sample's evidence for contact is the sum of two clipped log-odds terms,
+    ``(f - f_mid) / f_mid`` with ``f_mid`` the hysteresis off threshold (noise-floor based,
+    see :func:`thresholds`), and ``(gap_mid - gap) / gap_scale``; the on/off sequence of each
+    link is the one that maximises the summed evidence less ``switch_cost`` per switch
+    (Viterbi, exact). See :data:`GAP_FUSION` for the constants of each ground.
     """
 
-    gap_mid_m: float = 0.01
-    gap_scale_m: float = 0.006
+    gap_mid_m: float
+    gap_scale_m: float
     clip: float = 3.0
     switch_cost: float = 10.0
 
     def __post_init__(self) -> None:
         if not (self.gap_mid_m > 0 and self.gap_scale_m > 0 and self.clip > 0 and self.switch_cost >= 0):
-            raise ContactError(f"rigid-ground fusion needs positive gap_mid_m, gap_scale_m, clip and a "
+            raise ContactError(f"gap fusion needs positive gap_mid_m, gap_scale_m, clip and a "
                                f"non-negative switch_cost; got {self}")
+
+
+#: Fusion constants per kind of ground, chosen on the paper campaigns of seeds 0 and 5 and
+#: tested on seed 3 (closing note of issue 6). Rigid: contact within about a centimetre of
+#: the plane under the body (the gap's error behind the servo play is a few mm). Deformable
+#: (sand): within about 4 cm, the links sinking by varying depths (1.5 cm in gait in the twin).
+GAP_FUSION: dict[str, GapFusion] = {
+    "rigid": GapFusion(gap_mid_m=0.01, gap_scale_m=0.006),
+    "deformable": GapFusion(gap_mid_m=0.04, gap_scale_m=0.015),
+}
 
 
 def viterbi_two_state(evidence: FloatArray, switch_cost: float) -> BoolArray:
@@ -120,8 +129,8 @@ def viterbi_two_state(evidence: FloatArray, switch_cost: float) -> BoolArray:
 
 
 def fused_contact_state(signal: FloatArray, gap_m: FloatArray, config: HysteresisConfig,
-                        fusion: RigidGroundFusion) -> tuple[BoolArray, float, float, float]:
-    """Per-link contact state (N, L) from force and gap (see :class:`RigidGroundFusion`),
+                        fusion: GapFusion) -> tuple[BoolArray, float, float, float]:
+    """Per-link contact state (N, L) from force and gap (see :class:`GapFusion`),
     and the (sigma, on, off) thresholds of the force term."""
     sigma, on, off = thresholds(signal, config)
     force = np.clip((signal - off) / off, -fusion.clip, fusion.clip)

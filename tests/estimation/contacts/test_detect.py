@@ -48,18 +48,21 @@ def test_lying_still_every_residual_method_puts_the_weight_on_the_ground() -> No
         assert total == pytest.approx(model.total_mass_kg * 9.81, rel=0.02), name
 
 
-def test_rigid_ground_comes_from_the_trial_metadata() -> None:
-    from cobra_twin.estimation.contacts.detect import rigid_ground
+def test_ground_kind_comes_from_the_trial_metadata() -> None:
+    from cobra_twin.estimation.contacts.detect import ground_kind
 
-    assert rigid_ground({"terrain": "rigid"}) and rigid_ground({"terrain": " Rigid "})
-    assert not rigid_ground({"terrain": "sand"}) and not rigid_ground({}) and not rigid_ground(None)
+    assert ground_kind({"terrain": "rigid"}) == ground_kind({"terrain": " Rigid "}) == "rigid"
+    assert ground_kind({"terrain": "sand"}) == "deformable"
+    assert ground_kind({"terrain": "heightfield"}) is None and ground_kind({}) is None and ground_kind(None) is None
+    with pytest.raises(ContactError, match="unknown ground"):
+        make_detector("observer", ChainModel.from_spec(COBRA), ground="ice")
 
 
 def test_on_rigid_ground_the_weight_still_lands_on_the_ground() -> None:
     """Flat and still: with the gap evidence on, the links at the ground (all of them, the body
     lying straight) are in contact and the fitted weight is unchanged."""
     model = ChainModel.from_spec(COBRA)
-    est = make_detector("observer", model, rigid_ground=True).detect(_motion(np.zeros((200, 11))), None)
-    assert est.thresholds["rigid_ground"] is True
+    est = make_detector("observer", model, ground="rigid").detect(_motion(np.zeros((200, 11))), None)
+    assert est.thresholds["ground"] == "rigid"
     assert est.state[100:].all()
     assert est.forces.fn_n[100:].sum(axis=1) == pytest.approx(model.total_mass_kg * 9.81, rel=0.02)

@@ -101,7 +101,7 @@ def test_viterbi_switches_only_where_the_evidence_pays_for_it() -> None:
 def test_rigid_ground_fusion_needs_force_and_a_small_gap() -> None:
     """The same force (twice the off threshold) is contact at zero gap and not at 3 cm: on
     rigid ground a link above the surface cannot carry load."""
-    from cobra_twin.estimation.contacts.events import RigidGroundFusion, fused_contact_state
+    from cobra_twin.estimation.contacts.events import GAP_FUSION, GapFusion, fused_contact_state
 
     n = 300
     fn = np.zeros((n, 3))
@@ -109,11 +109,15 @@ def test_rigid_ground_fusion_needs_force_and_a_small_gap() -> None:
     gap = np.full((n, 3), 0.05)
     gap[:, 0] = 0.0  # link 0 at the ground throughout
     gap[100:200, 1] = 0.0  # link 1 at the ground while loaded
-    state, _, _, off = fused_contact_state(fn, gap, HysteresisConfig(), RigidGroundFusion())
+    state, _, _, off = fused_contact_state(fn, gap, HysteresisConfig(), GAP_FUSION["rigid"])
     assert off == pytest.approx(1.0)
     assert state[100:200, 1].all() and not state[:100, 1].any() and not state[200:, 1].any()
     assert not state[:, 2].any()  # loaded but 5 cm up
     # at the ground and unloaded: the gap alone (+3) against no force (-1) says contact
     assert state[:, 0].all()
+    # on sand a link 3 cm above the deepest ones is still sunk: loaded, it is in contact
+    gap_sand = np.full((n, 1), 0.03)
+    sand, *_ = fused_contact_state(fn[:, :1], gap_sand, HysteresisConfig(), GAP_FUSION["deformable"])
+    assert sand[100:200, 0].all()
     with pytest.raises(ContactError, match="fusion"):
-        RigidGroundFusion(gap_scale_m=0.0)
+        GapFusion(gap_mid_m=0.01, gap_scale_m=0.0)
