@@ -101,7 +101,7 @@ class GapFusion:
 #: the plane under the body (the gap's error behind the servo play is a few mm). Deformable
 #: (sand): within about 4 cm, the links sinking by varying depths (1.5 cm in gait in the twin).
 GAP_FUSION: dict[str, GapFusion] = {
-    "rigid": GapFusion(gap_mid_m=0.01, gap_scale_m=0.006),
+    "rigid": GapFusion(gap_mid_m=0.01, gap_scale_m=0.008, switch_cost=5.0),
     "deformable": GapFusion(gap_mid_m=0.04, gap_scale_m=0.015),
 }
 
