@@ -277,24 +277,25 @@ class HexRingGait:
 # ----------------------------------------------------------------------------- factories
 
 
-def gait1(**params: Any) -> SerpenoidGait:
-    """The paper's field Gait 1: sidewinding, 40 deg yaw / 20 deg pitch, 0.3 Hz default."""
+def _sidewinder(name: str, freq_hz: float, yaw_deg: float, pitch_deg: float,
+                params: dict[str, Any]) -> SerpenoidGait:
+    """A sidewinding serpenoid (45 deg per module, pitch 90 deg ahead) with ``params`` on top."""
     base = dict(
-        name="gait1", freq_hz=FIELD_FREQ_HZ,
-        amp_yaw_rad=math.radians(40.0), amp_pitch_rad=math.radians(20.0),
+        name=name, freq_hz=freq_hz,
+        amp_yaw_rad=math.radians(yaw_deg), amp_pitch_rad=math.radians(pitch_deg),
         spatial_freq_rad=SIDEWINDING_OMEGA_RAD, phase_offset_rad=SIDEWINDING_PHASE_RAD,
     )  # fmt: skip
     return _build(SerpenoidGait, base, params)
+
+
+def gait1(**params: Any) -> SerpenoidGait:
+    """The paper's field Gait 1: sidewinding, 40 deg yaw / 20 deg pitch, 0.3 Hz default."""
+    return _sidewinder("gait1", FIELD_FREQ_HZ, 40.0, 20.0, params)
 
 
 def gait2(**params: Any) -> SerpenoidGait:
     """The paper's field Gait 2: sidewinding, 60 deg yaw / 30 deg pitch, 0.3 Hz default."""
-    base = dict(
-        name="gait2", freq_hz=FIELD_FREQ_HZ,
-        amp_yaw_rad=math.radians(60.0), amp_pitch_rad=math.radians(30.0),
-        spatial_freq_rad=SIDEWINDING_OMEGA_RAD, phase_offset_rad=SIDEWINDING_PHASE_RAD,
-    )  # fmt: skip
-    return _build(SerpenoidGait, base, params)
+    return _sidewinder("gait2", FIELD_FREQ_HZ, 60.0, 30.0, params)
 
 
 def sidewinding(**params: Any) -> SerpenoidGait:
@@ -308,12 +309,7 @@ def sidewinding(**params: Any) -> SerpenoidGait:
     with a 60 deg phase offset 0.242 m/s, 21.4 W. Over all of these the electrical cost of
     transport stays at 24-35 J/kg/m (see ``benchmarks/paper_table.py``).
     """
-    base = dict(
-        name="sidewinding", freq_hz=PAPER_STRIDE_FREQ_HZ,
-        amp_yaw_rad=math.radians(55.0), amp_pitch_rad=math.radians(30.0),
-        spatial_freq_rad=SIDEWINDING_OMEGA_RAD, phase_offset_rad=SIDEWINDING_PHASE_RAD,
-    )  # fmt: skip
-    return _build(SerpenoidGait, base, params)
+    return _sidewinder("sidewinding", PAPER_STRIDE_FREQ_HZ, 55.0, 30.0, params)
 
 
 def lateral_undulation(*, turn_bias_rad: float = 0.0, **params: Any) -> SerpenoidGait:
