@@ -13,7 +13,10 @@ k = 0, 2, ..., 10 and yaw joints k = 1, 3, ..., 9, see ``CobraSpec.pitch_joint_i
 neighbouring joints of one axis are ``2 Omega`` apart in phase), ``phi_pitch`` the phase
 offset of the pitch wave against the yaw wave, ``b`` a constant bias (turning) and
 ``e(t)`` a C2 ramp from 0 to 1 over ``ramp_s`` so that the twin starts from the straight
-pose without a jerk. The wave travels from head to tail as t grows.
+pose without a jerk. The wave travels from head to tail as t grows. A still start
+(``still_s``) holds every target at exactly zero (the robot lying straight and still)
+before the ramp begins; ``t`` above is then counted from the end of the still part, so the
+gait's phase and its ramp start at ``still_s``.
 
 Targets are always inside the spec's +-70 deg: a parameter set whose amplitude plus bias
 exceeds it is clipped at the limit (flat-topped wave), and the gait says so through
@@ -138,6 +141,8 @@ class SerpenoidGait:
     phase_offset_rad : phase of the pitch wave relative to the yaw wave, rad.
     bias_yaw_rad, bias_pitch_rad : constant offsets, rad (a yaw bias turns the snake).
     ramp_s : duration of the start-up ramp, s (>= 0).
+    still_s : still start, s (>= 0): targets are exactly 0 for ``t < still_s``; the ramp and
+        the wave's phase start at ``t = still_s``.
     spec : the robot (joint axes and limit).
     """
 
@@ -150,6 +155,7 @@ class SerpenoidGait:
     bias_yaw_rad: float = 0.0
     bias_pitch_rad: float = 0.0
     ramp_s: float = DEFAULT_RAMP_S
+    still_s: float = 0.0
     spec: CobraSpec = field(default=COBRA, repr=False, compare=False)
     latched: bool = False
 
@@ -160,6 +166,7 @@ class SerpenoidGait:
         for name in ("spatial_freq_rad", "phase_offset_rad", "bias_yaw_rad", "bias_pitch_rad"):
             _check_finite(name, float(getattr(self, name)))
         _check_finite("ramp_s", self.ramp_s, nonneg=True)
+        _check_finite("still_s", self.still_s, nonneg=True)
 
     @property
     def period_s(self) -> float:
@@ -180,9 +187,10 @@ class SerpenoidGait:
 
         Parameters
         ----------
-        t_s : (N,) times in s since the gait started; negative times give the straight pose.
+        t_s : (N,) times in s since the gait started; times before ``still_s`` (negative
+            ones included) give the straight pose.
         """
-        t = _as_times(t_s)
+        t = _as_times(t_s) - self.still_s
         n = self.spec.n_joints
         k = np.arange(n, dtype=np.float64)
         is_pitch = np.zeros(n, dtype=bool)
@@ -209,6 +217,7 @@ class SerpenoidGait:
             "bias_yaw_deg": math.degrees(self.bias_yaw_rad),
             "bias_pitch_deg": math.degrees(self.bias_pitch_rad),
             "ramp_s": self.ramp_s,
+            "still_s": self.still_s,
             "latched": self.latched,
             "saturates": self.saturates,
         }

@@ -205,3 +205,24 @@ def test_with_params_copies_and_validates() -> None:
         with_params(g, corner_deg=60.0)
     with pytest.raises(ConfigError, match="must be > 0"):
         with_params(g, freq_hz=0.0)
+
+
+@pytest.mark.parametrize("ramp_s", [0.0, 1.5])
+def test_still_start_holds_zero_then_is_the_same_gait_shifted(ramp_s: float) -> None:
+    """still_s: exactly zero goals (lying straight and still) before it; afterwards the gait
+    without a still part, shifted by still_s (phase and ramp counted from its end)."""
+    still = make_gait("gait2", still_s=3.0, ramp_s=ramp_s, freq_hz=0.4)
+    plain = make_gait("gait2", ramp_s=ramp_s, freq_hz=0.4)
+    t_still = np.linspace(-1.0, 2.999, 400)
+    np.testing.assert_array_equal(still.targets(t_still), 0.0)
+    t = np.linspace(3.0, 12.0, 901)
+    np.testing.assert_allclose(still.targets(t), plain.targets(t - 3.0), atol=1e-12)
+    # by hand, after the ramp: yaw joint k = 1 at t = 3 + 5 s is A sin(2 pi f 5 - Omega)
+    assert isinstance(still, SerpenoidGait)
+    q = still.targets(np.array([8.0]))[0]
+    assert q[1] == pytest.approx(math.radians(60.0) * math.sin(2 * math.pi * 0.4 * 5.0 - still.spatial_freq_rad))
+    assert still.describe()["still_s"] == 3.0 and still.describe()["ramp_s"] == ramp_s
+    with pytest.raises(ConfigError, match="still_s=-1"):
+        make_gait("gait1", still_s=-1.0)
+    with pytest.raises(ConfigError, match="unknown parameter.*still_s"):
+        make_gait("hex_ring", still_s=1.0)
