@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
+from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.errors import EstimationError
 from cobra_twin.estimation import so3
 from cobra_twin.estimation.measurements import BA_, BG_, N_ERR, P_, TH_, V_, Linearized, Measurement
@@ -59,7 +60,7 @@ class EskfConfig:
     """Filter settings. Sigmas are 1-sigma; the initial attitude sigma is per axis (roll, pitch, yaw)."""
 
     noise: ImuNoise = field(default_factory=ImuNoise)
-    gravity_mps2: float = 9.80665
+    gravity_mps2: float = GRAVITY_MPS2
     static_init_s: float = 1.0  # IMU span averaged for gravity alignment and gyro bias
     static_accel_std_mps2: float = 0.3  # the span counts as static below these
     static_gyro_radps: float = 0.02

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from cobra_twin.contract import NOMINAL_PACK_VOLTAGE_V
 from cobra_twin.errors import IngestError, MissingRoleError
 from cobra_twin.ingest import cache
 from cobra_twin.ingest.calibration import calibration_from
@@ -188,7 +189,7 @@ class _TorqueFromCurrent:
         i_a = df[[f"i_{k}_a" for k in keys]].to_numpy(np.float64)
         dq = df[[f"dq_{k}_radps" for k in keys]].to_numpy(np.float64) if all(
             f"dq_{k}_radps" in df for k in keys) else np.zeros_like(i_a)
-        v = np.full(len(df), 14.8) if v_bus is None else v_bus  # contract: 4S pack, 14.8 V nominal
+        v = np.full(len(df), NOMINAL_PACK_VOLTAGE_V) if v_bus is None else v_bus  # contract: 4S pack
         tau = np.asarray(self._model.torque_from_current(i_a, dq, v[:, None]), dtype=np.float64)
         out = df.copy()
         for j, k in enumerate(keys):

@@ -14,54 +14,40 @@ from types import MappingProxyType
 
 import yaml
 
+from cobra_twin.contract import COMPRESSED_IMAGE, COMPRESSED_SUFFIX, GROUNDTRUTH_PREFIX, TOPICS
 from cobra_twin.errors import AmbiguousTopicError, ConfigError
 
 ROLES: tuple[str, ...] = (
     "imu", "left_image", "right_image", "left_camera_info", "right_camera_info",
     "joint_states", "joint_commands", "battery", "mocap", "odometry", "tf_static", "tf",
-    "groundtruth_head_pose", "groundtruth_contacts",
+    "robot_description", "groundtruth_head_pose", "groundtruth_contacts", "groundtruth_com",
+    "groundtruth_joint_states",
 )
 
-DEFAULT_TOPICS: Mapping[str, str] = MappingProxyType({
-    "imu": "/camera/imu",
-    "left_image": "/camera/infra1/image_rect_raw",
-    "right_image": "/camera/infra2/image_rect_raw",
-    "left_camera_info": "/camera/infra1/camera_info",
-    "right_camera_info": "/camera/infra2/camera_info",
-    "joint_states": "/joint_states",
-    "joint_commands": "/joint_commands",
-    "battery": "/battery_state",
-    "mocap": "/mocap/pose",
-    "odometry": "/odom",
-    "tf_static": "/tf_static",
-    "tf": "/tf",
-    "groundtruth_head_pose": "/groundtruth/head_pose",
-    "groundtruth_contacts": "/groundtruth/contacts",
+#: Role -> the contract's default topic (:data:`cobra_twin.contract.TOPICS`).
+DEFAULT_TOPICS: Mapping[str, str] = MappingProxyType({r: TOPICS[r].topic for r in ROLES})
+
+# image_transport may carry an image role in its compressed form
+_ALSO_ACCEPTED: Mapping[str, frozenset[str]] = MappingProxyType({
+    "left_image": frozenset({COMPRESSED_IMAGE}),
+    "right_image": frozenset({COMPRESSED_IMAGE}),
 })
 
+#: Role -> the message types that can carry it: the contract's type, plus the compressed
+#: image for the two image roles.
 ROLE_TYPES: Mapping[str, frozenset[str]] = MappingProxyType({
-    "imu": frozenset({"sensor_msgs/msg/Imu"}),
-    "left_image": frozenset({"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"}),
-    "right_image": frozenset({"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"}),
-    "left_camera_info": frozenset({"sensor_msgs/msg/CameraInfo"}),
-    "right_camera_info": frozenset({"sensor_msgs/msg/CameraInfo"}),
-    "joint_states": frozenset({"sensor_msgs/msg/JointState"}),
-    "joint_commands": frozenset({"sensor_msgs/msg/JointState"}),
-    "battery": frozenset({"sensor_msgs/msg/BatteryState"}),
-    "mocap": frozenset({"geometry_msgs/msg/PoseStamped"}),
-    "odometry": frozenset({"nav_msgs/msg/Odometry"}),
-    "tf_static": frozenset({"tf2_msgs/msg/TFMessage"}),
-    "tf": frozenset({"tf2_msgs/msg/TFMessage"}),
-    "groundtruth_head_pose": frozenset({"geometry_msgs/msg/PoseStamped"}),
-    "groundtruth_contacts": frozenset({"cobra_msgs/msg/LinkContacts"}),
+    r: frozenset({TOPICS[r].msgtype}) | _ALSO_ACCEPTED.get(r, frozenset()) for r in ROLES
 })
 
 _IMAGE_ROLES = frozenset({"left_image", "right_image"})
 
-# Roles that share a type with another role cannot be guessed from the type alone.
+# Roles that share a type with another role cannot be guessed from the type alone; nor
+# can the robot description and the COM truth, whose generic types (String, PointStamped)
+# any log may carry for something else.
 _NO_TYPE_FALLBACK = frozenset({
     "left_image", "right_image", "left_camera_info", "right_camera_info", "joint_commands",
-    "mocap", "groundtruth_head_pose", "tf_static", "tf",
+    "mocap", "groundtruth_head_pose", "tf_static", "tf", "robot_description",
+    "groundtruth_com", "groundtruth_joint_states",
 })
 
 
@@ -122,7 +108,7 @@ class TopicMap:
         for role in ROLES:
             topic = self.topics.get(role, "")
             # image_transport's compressed form of an image topic serves the same role
-            alts = [topic, f"{topic}/compressed"] if role in _IMAGE_ROLES else [topic]
+            alts = [topic, f"{topic}{COMPRESSED_SUFFIX}"] if role in _IMAGE_ROLES else [topic]
             found = next((t for t in alts if t in topic_types), None)
             if found is not None:
                 roles[role] = found
@@ -133,7 +119,11 @@ class TopicMap:
             if role in roles or role in self.explicit or role in _NO_TYPE_FALLBACK:
                 continue
             want = ROLE_TYPES[role]
-            cands = sorted(t for t, ty in topic_types.items() if ty in want and t not in taken)
+            # a sensor role never falls back on a ground-truth topic (DESIGN.md: only
+            # evaluation code reads /groundtruth/*)
+            truth_ok = role.startswith("groundtruth_")
+            cands = sorted(t for t, ty in topic_types.items() if ty in want and t not in taken
+                           and (truth_ok or not t.startswith(GROUNDTRUTH_PREFIX)))
             if len(cands) == 1:
                 roles[role] = cands[0]
                 taken.add(cands[0])

@@ -25,6 +25,7 @@ import pandas as pd
 import pybullet as p
 from numpy.typing import NDArray
 
+from cobra_twin.contract import NOMINAL_PACK_VOLTAGE_V
 from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import CobraSpec
 
@@ -134,7 +135,7 @@ class Recorder:
         for j, n in enumerate(ln):
             cc[f"contact_{n}"] = self.fn[:, j] > CONTACT_FORCE_THRESHOLD_N
         contacts = pd.DataFrame(cc)
-        power = self._power(t, servo_model, getattr(config, "v_bus_v", 14.8))
+        power = self._power(t, servo_model, getattr(config, "v_bus_v", NOMINAL_PACK_VOLTAGE_V))
         return SimRun(t_s=t, head=head, links=links, joints=joints, contacts=contacts,
                       power=power, gait=gait, terrain=terrain.info(), seed=int(info.get("seed", 0)),
                       spec=spec, config=config, info=info)

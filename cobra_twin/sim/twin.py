@@ -36,6 +36,7 @@ import numpy as np
 import pybullet as p
 from numpy.typing import ArrayLike, NDArray
 
+from cobra_twin.contract import GRAVITY_MPS2, NOMINAL_PACK_VOLTAGE_V
 from cobra_twin.errors import ConfigError, SimulationError
 from cobra_twin.model.kinematics import face_points, link_poses, quat_xyzw_from_matrix
 from cobra_twin.model.servo import ServoModel
@@ -47,7 +48,6 @@ from cobra_twin.sim.sand import apply_link_forces
 from cobra_twin.sim.servo_emulation import PidServo, ServoEmulator
 from cobra_twin.sim.terrain import LinkForces, RigidTerrain, ShellGeometry, Terrain
 
-GRAVITY_MPS2 = 9.81
 COLLISION_POINTS = {"shell": 4, "crowned": 1}  # contact points of a resting link
 PLANT_EVERY = 20  # steps between refreshes of the servo emulator's plant inertia (20 ms)
 
@@ -93,7 +93,7 @@ class SimConfig:
     dt_s: float = 1.0e-3
     record_hz: float = 200.0
     seed: int = 0
-    v_bus_v: float = 14.8
+    v_bus_v: float = NOMINAL_PACK_VOLTAGE_V
     solver_iterations: int = 50
     friction_spread: float = 0.0
     link_mu_scale: tuple[float, ...] | None = None

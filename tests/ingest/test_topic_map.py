@@ -58,3 +58,45 @@ def test_explicit_role_is_never_substituted_and_shared_types_not_guessed() -> No
     pose = "geometry_msgs/msg/PoseStamped"
     roles, _ = TopicMap.default().resolve({"/vicon/pose": pose})
     assert "mocap" not in roles and "groundtruth_head_pose" not in roles
+
+
+def test_defaults_and_types_come_from_the_contract() -> None:
+    from cobra_twin.contract import TOPICS
+    from cobra_twin.ingest.topic_map import ROLE_TYPES
+
+    assert DEFAULT_TOPICS["groundtruth_com"] == "/groundtruth/com"
+    assert DEFAULT_TOPICS["groundtruth_joint_states"] == "/groundtruth/joint_states"
+    assert DEFAULT_TOPICS["robot_description"] == "/robot_description"
+    assert ROLE_TYPES["groundtruth_com"] == frozenset({"geometry_msgs/msg/PointStamped"})
+    assert ROLE_TYPES["robot_description"] == frozenset({"std_msgs/msg/String"})
+    assert ROLE_TYPES["left_image"] == frozenset(
+        {"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"})
+    for role in ROLES:
+        assert DEFAULT_TOPICS[role] == TOPICS[role].topic
+        assert TOPICS[role].msgtype in ROLE_TYPES[role]
+
+
+def test_new_roles_resolve_at_their_defaults_and_are_never_guessed() -> None:
+    js, point, text = ("sensor_msgs/msg/JointState", "geometry_msgs/msg/PointStamped",
+                       "std_msgs/msg/String")
+    roles, notes = TopicMap.default().resolve({
+        "/joint_states": js, "/groundtruth/joint_states": js, "/groundtruth/com": point,
+        "/robot_description": text})
+    assert roles == {"joint_states": "/joint_states",
+                     "groundtruth_joint_states": "/groundtruth/joint_states",
+                     "groundtruth_com": "/groundtruth/com",
+                     "robot_description": "/robot_description"}
+    assert notes == []
+    # generic types elsewhere are not taken for the robot description or the COM truth
+    roles, notes = TopicMap.default().resolve({"/chatter": text, "/clicked_point": point})
+    assert roles == {} and notes == []
+
+
+def test_a_sensor_role_never_falls_back_on_a_ground_truth_topic() -> None:
+    js = "sensor_msgs/msg/JointState"
+    roles, notes = TopicMap.from_dict({"groundtruth_joint_states": "/gt/js"}).resolve(
+        {"/groundtruth/joint_states": js})
+    assert "joint_states" not in roles and "groundtruth_joint_states" not in roles
+    assert notes == []
+    roles, _ = TopicMap.default().resolve({"/dxl/joints": js})
+    assert roles == {"joint_states": "/dxl/joints"}

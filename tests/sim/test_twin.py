@@ -10,6 +10,7 @@ import pytest
 
 pytest.importorskip("pybullet")
 
+from cobra_twin.contract import GRAVITY_MPS2 as G  # noqa: E402
 from cobra_twin.errors import ConfigError  # noqa: E402
 from cobra_twin.model.kinematics import face_points, pose_matrix  # noqa: E402
 from cobra_twin.model.spec import COBRA  # noqa: E402
@@ -17,7 +18,6 @@ from cobra_twin.sim.placement import shell_penetration_m  # noqa: E402
 from cobra_twin.sim.terrain import make_terrain  # noqa: E402
 from cobra_twin.sim.twin import SimConfig, Twin  # noqa: E402
 
-G = 9.81
 
 
 @dataclass(frozen=True)

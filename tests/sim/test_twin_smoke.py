@@ -10,6 +10,7 @@ import pytest
 
 pytest.importorskip("pybullet")
 
+from cobra_twin.contract import GRAVITY_MPS2  # noqa: E402
 from cobra_twin.model.spec import COBRA  # noqa: E402
 from cobra_twin.sim.terrain import make_terrain  # noqa: E402
 from cobra_twin.sim.twin import SimConfig, Twin  # noqa: E402
@@ -44,5 +45,5 @@ def test_rigid_run_tables_and_tracking() -> None:
     assert np.degrees(np.abs(err[run.t_s > 1.0]).max()) < 5.0
     # lying on the ground: the normal forces carry the weight (7.2 kg)
     total = run.contacts.filter(like="fn_").sum(axis=1)[run.t_s > 1.0].mean()
-    assert total == pytest.approx(COBRA.total_mass_kg * 9.81, rel=0.1)
+    assert total == pytest.approx(COBRA.total_mass_kg * GRAVITY_MPS2, rel=0.1)
     assert np.all(np.isfinite(run.power["p_mech_w"]))

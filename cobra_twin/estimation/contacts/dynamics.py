@@ -17,9 +17,11 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.errors import ContactError
 
-GRAVITY_MPS2 = np.array([0.0, 0.0, -9.81])
+#: Gravity as a world vector (z up), m/s^2: standard gravity from the contract.
+G_WORLD_MPS2 = np.array([0.0, 0.0, -GRAVITY_MPS2])
 
 FloatArray = NDArray[np.float64]
 
@@ -323,7 +325,7 @@ class Dynamics:
     coriolis_T_u: FloatArray
 
 
-def dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray = GRAVITY_MPS2) -> Dynamics:
+def dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray = G_WORLD_MPS2) -> Dynamics:
     """Mass matrix, bias forces and momentum terms for a chain state (see :class:`Dynamics`)."""
     n, nd = st.u.shape
     M = np.zeros((n, nd, nd))

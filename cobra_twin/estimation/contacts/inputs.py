@@ -20,7 +20,7 @@ from scipy.signal import butter, filtfilt
 from scipy.spatial.transform import Rotation, Slerp
 
 from cobra_twin.errors import ContactError
-from cobra_twin.estimation.contacts.dynamics import GRAVITY_MPS2, quat_xyzw_to_matrix
+from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, quat_xyzw_to_matrix
 from cobra_twin.estimation.contacts.residual import MotionInput
 
 FloatArray = NDArray[np.float64]
@@ -149,7 +149,7 @@ def motion_from_imu(joints: pd.DataFrame, imu: pd.DataFrame, T_head_imu: FloatAr
         R_wh = R_wi @ R_hi.T
     else:
         R_wh = complementary_attitude(ti, w_h, f_h)
-    a_w = np.einsum("nij,nj->ni", R_wh, f_h) + GRAVITY_MPS2
+    a_w = np.einsum("nij,nj->ni", R_wh, f_h) + G_WORLD_MPS2
     w_w = np.einsum("nij,nj->ni", R_wh, w_h)
     v_w = np.vstack([np.zeros(3), np.cumsum(0.5 * (a_w[1:] + a_w[:-1]) * np.diff(ti)[:, None], axis=0)])
     v_w = v_w - _linear_trend(ti, v_w)  # IMU bias drift; a constant offset is harmless

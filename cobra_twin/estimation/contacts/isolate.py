@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from scipy.optimize import nnls
 
 from cobra_twin.errors import ContactError
-from cobra_twin.estimation.contacts.dynamics import GRAVITY_MPS2, ChainModel, point_jacobian
+from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, point_jacobian
 from cobra_twin.estimation.contacts.residual import Prepared, Residual
 
 FloatArray = NDArray[np.float64]
@@ -305,7 +305,7 @@ def isolate(model: ChainModel, prep: Prepared, residual: Residual,
     gap = link_gaps(pts, cfg.fit_ground_plane)
     sigma = noise_floor(residual.r, cfg.noise_floor_fraction)
     w = 1.0 / sigma
-    f0 = cfg.prior_force_fraction * model.total_mass_kg * abs(GRAVITY_MPS2[2])
+    f0 = cfg.prior_force_fraction * model.total_mass_kg * abs(G_WORLD_MPS2[2])
     if cfg.gap_scale_m is None:
         ridge = np.full((n, L), 1.0 / f0)
     else:

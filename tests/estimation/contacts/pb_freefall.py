@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
+from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.estimation.contacts.residual import MotionInput
 
 
@@ -19,7 +20,7 @@ def simulate_pushed_chain(urdf: Path, n_joints: int, force_n: np.ndarray, push_l
     rng = np.random.default_rng(seed)
     cid = p.connect(p.DIRECT)
     try:
-        p.setGravity(0, 0, -9.81, physicsClientId=cid)
+        p.setGravity(0, 0, -GRAVITY_MPS2, physicsClientId=cid)
         p.setTimeStep(1.0 / sim_hz, physicsClientId=cid)
         body = p.loadURDF(str(urdf), [0, 0, 1.0], flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
         for k in range(-1, n_joints):

@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 import pybullet as p
 
+from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.estimation.contacts.dynamics import quat_xyzw_to_matrix
 from cobra_twin.estimation.contacts.residual import MotionInput
 
@@ -34,7 +35,7 @@ def simulate_snake(urdf: Path, gait_name: str = "sidewinding", duration_s: float
     nj = COBRA.n_joints
     cid = p.connect(p.DIRECT)
     try:
-        p.setGravity(0, 0, -9.81, physicsClientId=cid)
+        p.setGravity(0, 0, -GRAVITY_MPS2, physicsClientId=cid)
         p.setTimeStep(1.0 / sim_hz, physicsClientId=cid)
         plane = p.createMultiBody(0.0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid), -1,
                                   physicsClientId=cid)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.detect import DETECTORS, make_detector
 from cobra_twin.estimation.contacts.dynamics import ChainModel
@@ -45,7 +46,7 @@ def test_lying_still_every_residual_method_puts_the_weight_on_the_ground() -> No
     for name in ("observer", "inverse-dynamics", "quasi-static"):
         est = make_detector(name, model).detect(_motion(np.zeros((200, 11))), None)
         total = est.forces.fn_n[100:].sum(axis=1)
-        assert total == pytest.approx(model.total_mass_kg * 9.81, rel=0.02), name
+        assert total == pytest.approx(model.total_mass_kg * GRAVITY_MPS2, rel=0.02), name
 
 
 def test_ground_kind_comes_from_the_trial_metadata() -> None:
@@ -65,4 +66,4 @@ def test_on_rigid_ground_the_weight_still_lands_on_the_ground() -> None:
     est = make_detector("observer", model, ground="rigid").detect(_motion(np.zeros((200, 11))), None)
     assert est.thresholds["ground"] == "rigid"
     assert est.state[100:].all()
-    assert est.forces.fn_n[100:].sum(axis=1) == pytest.approx(model.total_mass_kg * 9.81, rel=0.02)
+    assert est.forces.fn_n[100:].sum(axis=1) == pytest.approx(model.total_mass_kg * GRAVITY_MPS2, rel=0.02)

@@ -8,6 +8,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.estimation.contacts.dynamics import (
     ChainModel,
     chain_state,
@@ -25,7 +26,7 @@ PERM_PB = np.r_[3, 4, 5, 0, 1, 2, 6:6 + N_LINKS - 1]  # PyBullet floating base: 
 @pytest.fixture
 def client():
     cid = p.connect(p.DIRECT)
-    p.setGravity(0, 0, -9.81, physicsClientId=cid)
+    p.setGravity(0, 0, -GRAVITY_MPS2, physicsClientId=cid)
     yield cid
     p.disconnect(physicsClientId=cid)
 
