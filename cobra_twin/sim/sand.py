@@ -65,12 +65,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from cobra_twin.errors import ConfigError
 from cobra_twin.model.spec import COBRA
-from cobra_twin.sim.terrain import (
+from cobra_twin.sim.ground import (
     CONTACT_POINTS_PER_LINK,
     FlatGround,
     LinkForces,
     ShellGeometry,
-    _check_positive,
+    check_positive,
 )
 
 # Li, Zhang & Goldman 2013, supplementary: generic coefficients, N/cm^3 at zeta = 1
@@ -123,7 +123,7 @@ class SandTerrain(FlatGround):
     _face_alpha: ClassVar[float]
 
     def __post_init__(self) -> None:
-        _check_positive(self.name, zeta=self.zeta, mu=self.mu, damping_ratio=self.damping_ratio,
+        check_positive(self.name, zeta=self.zeta, mu=self.mu, damping_ratio=self.damping_ratio,
                         v_reg_mps=self.v_reg_mps, stiffness_n_per_m=self.stiffness_n_per_m)
         if not (isinstance(self.n_segments, int) and 1 <= self.n_segments <= 16):
             raise ConfigError(f"terrain sand: n_segments is {self.n_segments}; use an integer in 1..16")

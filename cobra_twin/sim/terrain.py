@@ -30,126 +30,29 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, NamedTuple, Protocol, runtime_checkable
+from typing import Any, Callable
 
 import numpy as np
 import pybullet as p
 from numpy.typing import ArrayLike, NDArray
 
 from cobra_twin.errors import ConfigError, SimulationError
+from cobra_twin.sim.ground import (
+    CONTACT_POINTS_PER_LINK,
+    FlatGround,
+    LinkForces,
+    ShellGeometry,
+    Terrain,
+    check_positive,
+    flat_normal,
+    plane_body,
+    set_ground_contact,
+)
+from cobra_twin.sim.sand import SandTerrain
 
-CONTACT_POINTS_PER_LINK = 4  # manifold points of a flat face on a plane (see module doc)
-
-
-class ShellGeometry(NamedTuple):
-    """What a terrain needs to know of a link's shape (from the CobraSpec), metres."""
-
-    length_m: float
-    radius_m: float
-    flat_cut_m: float
-    profile_yz_m: NDArray[np.float64]  # (K, 2) cross-section, link (y, z)
-
-    @property
-    def flat_offset_m(self) -> float:
-        """Distance of the flat underside from the link axis."""
-        return self.radius_m - self.flat_cut_m
-
-
-class LinkForces(NamedTuple):
-    """Forces a terrain applies this step: point j gets force_n[j] at point_m[j] on link[j]."""
-
-    link: NDArray[np.int64]  # (K,) link index 0..n-1 (0 = head = PyBullet base -1)
-    point_m: NDArray[np.float64]  # (K, 3) world
-    force_n: NDArray[np.float64]  # (K, 3) world
-
-
-@runtime_checkable
-class Terrain(Protocol):
-    """A ground the twin can stand the robot on.
-
-    The attributes are read-only properties so that frozen dataclasses satisfy the protocol.
-    """
-
-    @property
-    def name(self) -> str: ...
-
-    @property
-    def mu(self) -> float: ...
-
-    @property
-    def has_drag(self) -> bool: ...
-
-    def build(self, client_id: int, points_per_link: int = CONTACT_POINTS_PER_LINK) -> int:
-        """Create the ground body in ``client_id``; return its body id.
-
-        ``points_per_link``: PyBullet contact points a resting link makes with this ground
-        (4 for the flat-bottomed shell, 1 for the crowned hull); per-link contact values
-        are divided by it.
-        """
-        ...
-
-    def height_at(self, x_m: ArrayLike, y_m: ArrayLike) -> NDArray[np.float64]:
-        """Surface height (m, world z) at world (x, y); broadcasts."""
-        ...
-
-    def normal_at(self, x_m: ArrayLike, y_m: ArrayLike) -> NDArray[np.float64]:
-        """Unit surface normal (..., 3) at world (x, y)."""
-        ...
-
-    def drag_forces(self, centre_m: NDArray[np.float64], R_world_link: NDArray[np.float64],
-                    v_mps: NDArray[np.float64], w_radps: NDArray[np.float64],
-                    shell: ShellGeometry) -> LinkForces | None:
-        """Extra forces on the links this step (None when the terrain has none)."""
-        ...
-
-    def info(self) -> dict[str, Any]:
-        """Name and parameters, for run metadata."""
-        ...
-
-
-def _plane_body(client_id: int, quat_xyzw: tuple[float, float, float, float] = (0, 0, 0, 1)) -> int:
-    shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client_id)
-    body: int = p.createMultiBody(0.0, shape, -1, [0, 0, 0], list(quat_xyzw), physicsClientId=client_id)
-    return body
-
-
-def _set_ground_contact(client_id: int, body: int, mu: float, k: float | None, d: float | None) -> None:
-    kwargs: dict[str, float] = {"lateralFriction": mu, "restitution": 0.0,
-                                "rollingFriction": 0.0, "spinningFriction": 0.0}
-    if k is not None and d is not None:
-        kwargs["contactStiffness"] = k
-        kwargs["contactDamping"] = d
-    p.changeDynamics(body, -1, physicsClientId=client_id, **kwargs)
-
-
-def _check_positive(name: str, **values: float | None) -> None:
-    for key, val in values.items():
-        if val is not None and not (math.isfinite(val) and val > 0):
-            raise ConfigError(f"terrain {name}: {key} must be a positive number, got {val}")
-
-
-def _flat_normal(x_m: ArrayLike, y_m: ArrayLike) -> NDArray[np.float64]:
-    shape = np.broadcast(np.asarray(x_m), np.asarray(y_m)).shape
-    out = np.zeros(shape + (3,))
-    out[..., 2] = 1.0
-    return out
-
-
-class FlatGround:
-    """The level plane z = 0 shared by rigid ground and sand: surface queries and the body."""
-
-    def height_at(self, x_m: ArrayLike, y_m: ArrayLike) -> NDArray[np.float64]:
-        return np.zeros(np.broadcast(np.asarray(x_m), np.asarray(y_m)).shape)
-
-    def normal_at(self, x_m: ArrayLike, y_m: ArrayLike) -> NDArray[np.float64]:
-        return _flat_normal(x_m, y_m)
-
-    @staticmethod
-    def _build_plane(client_id: int, mu: float, stiffness_n_per_m: float | None,
-                     damping_ns_per_m: float | None) -> int:
-        body = _plane_body(client_id)
-        _set_ground_contact(client_id, body, mu, stiffness_n_per_m, damping_ns_per_m)
-        return body
+# the shared records stay importable from here, where callers have always found them
+__all__ = ["CONTACT_POINTS_PER_LINK", "TERRAINS", "FlatGround", "HeightfieldTerrain", "LinkForces",
+           "RigidTerrain", "SandTerrain", "ShellGeometry", "SlopeTerrain", "Terrain", "make_terrain"]
 
 
 @dataclass(frozen=True)
@@ -167,7 +70,7 @@ class RigidTerrain(FlatGround):
     has_drag: bool = False
 
     def __post_init__(self) -> None:
-        _check_positive(self.name, mu=self.mu, stiffness_n_per_m=self.stiffness_n_per_m,
+        check_positive(self.name, mu=self.mu, stiffness_n_per_m=self.stiffness_n_per_m,
                         damping_ns_per_m=self.damping_ns_per_m)
         if (self.stiffness_n_per_m is None) != (self.damping_ns_per_m is None):
             raise ConfigError("terrain rigid: give both stiffness_n_per_m and damping_ns_per_m, or neither")
@@ -213,9 +116,9 @@ class SlopeTerrain:
     def build(self, client_id: int, points_per_link: int = CONTACT_POINTS_PER_LINK) -> int:
         a = self.angle_rad
         quat = (0.0, math.sin(a / 2.0), 0.0, math.cos(a / 2.0))  # rotate the plane about +y
-        body = _plane_body(client_id, quat)
+        body = plane_body(client_id, quat)
         kd = RigidTerrain(self.mu, self.stiffness_n_per_m, self.damping_ns_per_m)._point_kd(points_per_link)
-        _set_ground_contact(client_id, body, self.mu, *kd)
+        set_ground_contact(client_id, body, self.mu, *kd)
         return body
 
     def height_at(self, x_m: ArrayLike, y_m: ArrayLike) -> NDArray[np.float64]:
@@ -225,7 +128,7 @@ class SlopeTerrain:
 
     def normal_at(self, x_m: ArrayLike, y_m: ArrayLike) -> NDArray[np.float64]:
         a = self.angle_rad
-        out = _flat_normal(x_m, y_m)
+        out = flat_normal(x_m, y_m)
         out[..., 0] = math.sin(a)
         out[..., 2] = math.cos(a)
         return out
@@ -269,7 +172,7 @@ class HeightfieldTerrain:
             raise ConfigError(
                 f"terrain heightfield: heights_m must be a finite 2-D array of at least 2x2, got shape {grid.shape}"
             )
-        _check_positive(self.name, cell_m=self.cell_m)
+        check_positive(self.name, cell_m=self.cell_m)
         RigidTerrain(self.mu, self.stiffness_n_per_m, self.damping_ns_per_m)
         grid.setflags(write=False)
         object.__setattr__(self, "_grid", grid)
@@ -297,7 +200,7 @@ class HeightfieldTerrain:
                (float(grid.min()) + float(grid.max())) / 2.0]
         body: int = p.createMultiBody(0.0, shape, -1, pos, [0, 0, 0, 1], physicsClientId=client_id)
         kd = RigidTerrain(self.mu, self.stiffness_n_per_m, self.damping_ns_per_m)._point_kd(points_per_link)
-        _set_ground_contact(client_id, body, self.mu, *kd)
+        set_ground_contact(client_id, body, self.mu, *kd)
         return body
 
     def _cell(self, x_m: ArrayLike, y_m: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.int64],
@@ -344,6 +247,7 @@ class HeightfieldTerrain:
 
 TERRAINS: dict[str, Callable[..., Terrain]] = {
     "rigid": RigidTerrain,
+    "sand": SandTerrain,
     "slope": SlopeTerrain,
     "heightfield": HeightfieldTerrain,
 }
@@ -356,12 +260,9 @@ def make_terrain(name: str, **params: Any) -> Terrain:
     ------
     ConfigError for an unknown name or parameter.
     """
-    from cobra_twin.sim.sand import SandTerrain  # registered lazily: sand.py imports this module
-
-    registry: dict[str, Callable[..., Terrain]] = {**TERRAINS, "sand": SandTerrain}
-    if name not in registry:
-        raise ConfigError(f"unknown terrain {name!r}; choose one of {sorted(registry)}")
+    if name not in TERRAINS:
+        raise ConfigError(f"unknown terrain {name!r}; choose one of {sorted(TERRAINS)}")
     try:
-        return registry[name](**params)
+        return TERRAINS[name](**params)
     except TypeError as err:
         raise ConfigError(f"terrain {name!r}: bad parameters {sorted(params)}: {err}") from err
