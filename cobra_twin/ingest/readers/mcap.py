@@ -21,7 +21,8 @@ from cobra_twin.errors import IngestError
 from cobra_twin.ingest.decode import normalize_type
 from cobra_twin.ingest.readers import mcap_records as rec
 from cobra_twin.ingest.readers.base import Channel, Loss, RawMessage
-from cobra_twin.ingest.typestores import DecoderUnavailable, make_decoder, store_for_distro
+from cobra_twin.ingest.readers.definitions import channel_decoder
+from cobra_twin.ingest.typestores import DecoderUnavailable, store_for_distro
 
 _SCAN_BLOCK = 1 << 20
 
@@ -370,12 +371,13 @@ class McapSource:
             error = f"schema id {c.schema_id} is missing from the file and the topic has no known type"
         else:
             try:
-                decode, notes = make_decoder(
+                decode, notes = channel_decoder(
                     msgtype,
                     c.message_encoding,
                     schema.encoding if schema is not None else "",
                     schema.data.decode("utf-8", "replace") if schema is not None else "",
                     store_for_distro(None, c.message_encoding == "ros1"),
+                    defined=schema is not None,
                 )
                 if schema is None:
                     notes.append(f"schema id {c.schema_id} missing: assumed {msgtype} from the topic name")

@@ -26,6 +26,7 @@ import pandas as pd
 from cobra_twin.errors import IngestError
 from cobra_twin.ingest.decode import normalize_type
 from cobra_twin.ingest.readers.base import Channel, Loss, RawMessage
+from cobra_twin.ingest.readers.definitions import channel_decoder
 from cobra_twin.ingest.readers.rosbag1_records import (
     MAGIC,
     OP_BAG_HEADER,
@@ -49,7 +50,7 @@ from cobra_twin.ingest.readers.rosbag1_records import (
     u32,
     u64,
 )
-from cobra_twin.ingest.typestores import DecoderUnavailable, make_decoder
+from cobra_twin.ingest.typestores import DecoderUnavailable
 
 _LEGACY = {"roslib/Header": "std_msgs/Header"}
 
@@ -311,7 +312,8 @@ class Rosbag1Source:
         for old, new in _LEGACY.items():
             text = text.replace(f"MSG: {old}\n", f"MSG: {new}\n")
         try:
-            decode, notes = make_decoder(msgtype, "ros1", "ros1msg", text, "ros1_noetic")
+            decode, notes = channel_decoder(msgtype, "ros1", "ros1msg", text, "ros1_noetic",
+                                            defined="message_definition" in info)
             if legacy:
                 notes.append("legacy roslib/Header definition read as std_msgs/Header")
             self._notes.extend(f"{topic}: {n}" for n in notes)

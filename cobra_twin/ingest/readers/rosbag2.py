@@ -19,8 +19,9 @@ import yaml
 
 from cobra_twin.errors import IngestError
 from cobra_twin.ingest.readers.base import Channel, Loss, RawMessage
+from cobra_twin.ingest.readers.definitions import channel_decoder
 from cobra_twin.ingest.readers.mcap import McapFetcher, McapSource
-from cobra_twin.ingest.typestores import DecoderUnavailable, make_decoder, store_for_distro
+from cobra_twin.ingest.typestores import DecoderUnavailable, store_for_distro
 
 _FILE_SHIFT = 48
 
@@ -146,7 +147,8 @@ class Rosbag2Source:
             ).fetchall()
         except sqlite3.Error:
             return {}
-        return {str(t): (str(e), str(d)) for t, e, d in rows if d}
+        # an empty text is kept: with encoding 'ros2msg' it is a type with no fields
+        return {str(t): (str(e or ""), str(d or "")) for t, e, d in rows}
 
     def _channel(self, cid: int, topic: str, typ: str, fmt: str,
                  definition: tuple[str, str] | None) -> Channel:
@@ -156,7 +158,8 @@ class Rosbag2Source:
                            self._declared.get(topic))
         enc, text = definition or ("", "")
         try:
-            decode, notes = make_decoder(typ, "cdr", enc, text, self._distro)
+            decode, notes = channel_decoder(typ, "cdr", enc, text, self._distro,
+                                            defined=definition is not None)
             self._notes.extend(f"{topic}: {n}" for n in notes)
             return Channel(cid, topic, typ, "cdr", decode, None, self._declared.get(topic))
         except DecoderUnavailable as err:
