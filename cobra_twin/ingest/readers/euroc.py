@@ -85,6 +85,7 @@ class EurocSource:
         self.root = self.path / "mav0" if (self.path / "mav0").is_dir() else self.path
         self._losses: list[Loss] = []
         self._notes: list[str] = []
+        self._tables: dict[str, tuple[str, pd.DataFrame]] | None = None
 
     @property
     def channels(self) -> Mapping[int, Channel]:
@@ -97,6 +98,7 @@ class EurocSource:
         return iter(())
 
     def losses(self) -> list[Loss]:
+        self.direct_tables()  # the losses are found while the tables are read
         return list(self._losses)
 
     def notes(self) -> list[str]:
@@ -106,6 +108,12 @@ class EurocSource:
         return None
 
     def direct_tables(self) -> dict[str, tuple[str, pd.DataFrame]]:
+        """The folder's tables, read once (image tables list only frames whose file exists)."""
+        if self._tables is None:
+            self._tables = self._read_tables()
+        return dict(self._tables)
+
+    def _read_tables(self) -> dict[str, tuple[str, pd.DataFrame]]:
         out: dict[str, tuple[str, pd.DataFrame]] = {}
         for name, fn in (("imu0", self._imu), ("cam0", self._cam), ("cam1", self._cam)):
             f = self.root / name / "data.csv"
@@ -137,14 +145,19 @@ class EurocSource:
     def _cam(self, f: Path) -> tuple[str, pd.DataFrame]:
         t = _stamps(f)
         files = _names(f)
-        missing = [n for n in files if not (f.parent / "data" / n).exists()]
-        if missing:
-            self._losses.append(Loss(f"/{f.parent.name}", len(missing), None, None,
-                                     f"image files missing from {f.parent.name}/data"))
+        present = np.array([(f.parent / "data" / n).is_file() for n in files], dtype=bool)
+        if not present.all():
+            lost = t[~present]
+            first = files[int(np.flatnonzero(~present)[0])]
+            self._losses.append(Loss(
+                f"/{f.parent.name}", int(lost.size), int(lost.min()), int(lost.max()),
+                f"{lost.size} image files listed in {f.parent.name}/data.csv are missing from "
+                f"{f.parent.name}/data/ (first: {first})"))
+        # ref0 stays the row of data.csv, which is what the fetcher looks the file up by
         df = pd.DataFrame({"t_ns": t, "log_t_ns": t, "ref0": np.arange(len(t), dtype=np.int64),
                            "ref1": np.zeros(len(t), np.int64), "ref2": np.zeros(len(t), np.int64),
                            "file": files})
-        return "sensor_msgs/msg/Image", df
+        return "sensor_msgs/msg/Image", df[present].reset_index(drop=True)
 
     def _gt(self, f: Path) -> tuple[str, pd.DataFrame]:
         a = _csv(f)
