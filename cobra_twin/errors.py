@@ -51,6 +51,16 @@ class ContactError(CobraTwinError):
     """Contact inference failed."""
 
 
+class LocomotionError(CobraTwinError):
+    """Gait segmentation or the per-cycle locomotion figures cannot be computed from a run."""
+
+
+class DegradedResultError(CobraTwinError):
+    """A figure was computed from degraded input and the caller asked for ``--strict``."""
+
+    exit_code = 4
+
+
 class ReplayError(CobraTwinError):
     """Replaying a trial through the twin failed."""
 

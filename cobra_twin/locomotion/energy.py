@@ -1,0 +1,67 @@
+"""Power drawn by the joints: the one definition both hardware and twin are measured by.
+
+- Mechanical: ``sum_j |tau_j dq_j|``, the absolute joint power (braking costs as much as
+  driving, as for servos that cannot store energy).
+- Electrical: per joint ``max((R i + ke dq) i, 0)`` from the servo current (winding loss plus
+  back-EMF work, no regeneration credited; the Dynamixel driver reports none), plus each
+  servo's standby draw at the pack voltage (``cobra_twin.model.servo``).
+
+On hardware ``i`` is the logged present current and ``tau`` comes from it through the servo
+model; in the twin ``tau`` is the applied torque and ``i`` the current the servo model needs
+for it, so both sides pass through the same servo model once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cobra_twin.contract import NOMINAL_PACK_VOLTAGE_V
+from cobra_twin.errors import LocomotionError
+from cobra_twin.locomotion.run import Run
+from cobra_twin.model.servo import ServoModel
+
+F64 = NDArray[np.float64]
+
+
+def mechanical_power_w(run: Run) -> F64:
+    """(N,) absolute joint power summed over joints, W.
+
+    Raises
+    ------
+    LocomotionError if the run carries no joint torques.
+    """
+    if run.tau_nm is None:
+        raise LocomotionError(f"run {run.name}: no joint torques; cannot compute mechanical power")
+    p: F64 = np.abs(run.tau_nm * run.dq_radps).sum(axis=1)
+    return p
+
+
+def electrical_power_w(run: Run, servo: ServoModel) -> tuple[F64, bool]:
+    """(N,) electrical input of all servos, W, and whether the pack voltage was logged.
+
+    Without ``v_pack_v`` the standby draw is taken at the nominal pack voltage (the caller
+    notes it).
+
+    Raises
+    ------
+    LocomotionError if the run carries no servo currents.
+    """
+    if run.i_a is None:
+        raise LocomotionError(f"run {run.name}: no servo currents; cannot compute electrical power")
+    logged = run.v_pack_v is not None
+    v = run.v_pack_v if run.v_pack_v is not None else np.full(len(run.t_ns), NOMINAL_PACK_VOLTAGE_V)
+    winding = np.maximum(servo.applied_voltage_v(run.i_a, run.dq_radps) * run.i_a, 0.0)
+    p: F64 = (winding + servo.standby_power_w(v[:, None])).sum(axis=1)
+    return p, logged
+
+
+def energy_between_j(t_s: F64, p_w: F64, t_from_s: float, t_to_s: float) -> float:
+    """Energy (J): the trapezoidal integral of ``p_w`` over ``[t_from_s, t_to_s]``.
+
+    The ends are interpolated, so a cycle boundary between samples is honoured.
+    """
+    inside = (t_s > t_from_s) & (t_s < t_to_s)
+    t = np.concatenate([[t_from_s], t_s[inside], [t_to_s]])
+    p = np.concatenate([[np.interp(t_from_s, t_s, p_w)], p_w[inside], [np.interp(t_to_s, t_s, p_w)]])
+    return float(np.trapezoid(p, t))

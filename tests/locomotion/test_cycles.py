@@ -1,0 +1,102 @@
+"""Per-cycle figures in closed form: a straight body gliding and turning at known rates."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cobra_twin.locomotion import Run, com_from_kinematics, measure
+from cobra_twin.locomotion.energy import electrical_power_w, energy_between_j
+from cobra_twin.model.servo import ServoModel
+from cobra_twin.model.spec import COBRA
+
+FREQ = 0.25
+
+
+def _run(v_mps: float = 0.1, yaw_rate_radps: float = 0.0, tau_nm: float = 0.5, dq_radps: float = 0.2,
+         i_a: float = 0.8, duration_s: float = 30.0) -> Run:
+    """A straight robot sliding sideways (+y in its frame) while turning, commanded with a wave."""
+    t = np.arange(0.0, duration_s, 0.01)
+    n = t.size
+    yaw = yaw_rate_radps * t
+    # the body moves sideways to its axis at v_mps: the velocity turns with the body
+    vx, vy = -v_mps * np.sin(yaw), v_mps * np.cos(yaw)
+    x = np.concatenate([[0.0], np.cumsum(0.5 * (vx[1:] + vx[:-1]) * np.diff(t))])
+    y = np.concatenate([[0.0], np.cumsum(0.5 * (vy[1:] + vy[:-1]) * np.diff(t))])
+    q = np.zeros((n, COBRA.n_joints))
+    # head pose: the COM sits 0.85 m behind the head along the body axis (straight body)
+    half = 0.5 * (COBRA.n_modules - 1) * COBRA.module_length_m
+    head = np.column_stack([x + half * np.cos(yaw), y + half * np.sin(yaw), np.full(n, 0.05)])
+    quat = np.column_stack([np.zeros(n), np.zeros(n), np.sin(yaw / 2), np.cos(yaw / 2)])
+    com, links = com_from_kinematics(COBRA, q, head, quat)
+    qcmd = 0.5 * np.sin(2 * math.pi * FREQ * t)[:, None] * np.ones((1, COBRA.n_joints))
+    full = np.ones((n, COBRA.n_joints))
+    return Run(name="glide", t_ns=(1_000_000_000 + t * 1e9).astype(np.int64), t0_ns=1_000_000_000,
+               q_rad=q, dq_radps=dq_radps * full, qcmd_rad=qcmd, tau_nm=tau_nm * full, i_a=i_a * full,
+               v_pack_v=np.full(n, 15.0), head_p_m=head, head_quat_xyzw=quat, com_m=com, link_p_m=links,
+               pose_source="test", com_source="kinematics", mass_kg=COBRA.total_mass_kg)
+
+
+def test_com_of_a_straight_body_is_its_middle() -> None:
+    run = _run()
+    np.testing.assert_allclose(run.com_m[0, :2], [0.0, 0.0], atol=1e-9)
+
+
+def test_straight_glide_advances_speed_times_period() -> None:
+    loc = measure(_run(v_mps=0.1))
+    c = loc.cycles
+    assert loc.summary.n_cycles >= 5
+    np.testing.assert_allclose(c["com_advance_m"], 0.1 / FREQ, rtol=1e-6)
+    np.testing.assert_allclose(c["head_advance_m"], 0.1 / FREQ, rtol=1e-6)  # no turn: head moves as the COM
+    np.testing.assert_allclose(c["heading_change_deg"], 0.0, atol=1e-9)
+    np.testing.assert_allclose(c["motion_angle_deg"], 90.0, atol=1e-6)  # sideways: sidewinding-like
+    assert loc.summary.speed_mps == pytest.approx(0.1, rel=1e-6)
+
+
+def test_turning_glide_keeps_the_com_advance_and_reports_the_turn() -> None:
+    rate = math.radians(10.0) * FREQ  # 10 deg per cycle
+    loc = measure(_run(v_mps=0.1, yaw_rate_radps=rate))
+    c = loc.cycles
+    arc = 0.1 / FREQ
+    chord = 2 * (arc / math.radians(10.0)) * math.sin(math.radians(5.0))
+    np.testing.assert_allclose(c["com_advance_m"], chord, rtol=1e-4)
+    np.testing.assert_allclose(c["heading_change_deg"], 10.0, rtol=1e-4)
+    # the head, 0.85 m out on the turning body, sweeps a longer arc than the centre of mass
+    assert np.all(c["head_displacement_m"] > c["com_advance_m"] * 1.01)
+
+
+def test_energy_and_cost_of_transport_in_closed_form() -> None:
+    servo = ServoModel()
+    run = _run(v_mps=0.1, tau_nm=0.5, dq_radps=0.2, i_a=0.8)
+    loc = measure(run, servo=servo)
+    period = 1.0 / FREQ
+    p_mech = COBRA.n_joints * 0.5 * 0.2
+    np.testing.assert_allclose(loc.cycles["mech_energy_j"], p_mech * period, rtol=1e-6)
+    r, ke = servo.params.array("r_ohm")[0], servo.params.array("ke_v_s_per_rad")[0]
+    p_elec = COBRA.n_joints * (0.8 * (r * 0.8 + ke * 0.2) + servo.params.standby_current_a * 15.0)
+    np.testing.assert_allclose(loc.cycles["elec_energy_j"], p_elec * period, rtol=1e-6)
+    assert loc.summary.cot_mech_j_per_kg_m == pytest.approx(p_mech / (run.mass_kg * 0.1), rel=1e-6)
+    assert loc.summary.cot_elec_j_per_kg_m == pytest.approx(p_elec / (run.mass_kg * 0.1), rel=1e-6)
+
+
+def test_back_driven_servos_return_nothing() -> None:
+    servo = ServoModel()
+    p, logged = electrical_power_w(_run(i_a=-0.1, dq_radps=2.0), servo)
+    assert logged
+    np.testing.assert_allclose(p, COBRA.n_joints * servo.params.standby_current_a * 15.0, rtol=1e-9)
+
+
+def test_energy_integral_honours_boundaries_between_samples() -> None:
+    t = np.arange(0.0, 10.0, 0.1)
+    assert energy_between_j(t, 2.0 * t, 1.05, 3.55) == pytest.approx(3.55 ** 2 - 1.05 ** 2, rel=1e-9)
+
+
+def test_duty_factor_per_cycle_from_contact_states() -> None:
+    run = _run()
+    state = np.zeros((len(run.t_ns), COBRA.n_modules), dtype=bool)
+    state[:, :3] = True  # three of twelve links always down
+    loc = measure(run, contacts=state)
+    np.testing.assert_allclose(loc.cycles["duty_factor"], 0.25)
+    assert loc.summary.duty_factor == pytest.approx(0.25)
