@@ -1,92 +1,185 @@
-"""Shared by ``analyze`` and ``demo``: run the one-trial pipeline over logs, write, summarise."""
+"""Shared by ``analyze`` and ``demo``: options, the run over trials, the table and the summary.
+
+A thin shell: the analysis is :func:`cobra_twin.pipeline.analyze_trial`, the folders are
+written by :func:`cobra_twin.pipeline.write_analysis`; this module parses, loops with a
+progress bar, and prints.
+"""
 
 from __future__ import annotations
 
 import json
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from cobra_twin.pipeline import AnalysisConfig, TrialAnalysis, TerrainLoss
+from cobra_twin.errors import CobraTwinError, ConfigError, DegradedResultError
+
+if TYPE_CHECKING:
+    from cobra_twin.locomotion import TerrainComparison
+    from cobra_twin.pipeline import AnalysisConfig, TrialAnalysis
+
+_SENSORS_HELP = "sensors the head estimate fuses: imu, vo, contacts, mocap, odom, ahrs (default imu,vo)"
 
 
 def add_analysis_options(p: Any) -> None:
-    p.add_argument("--sensors", default="imu,vo", metavar="LIST",
-                   help="sensors the head estimate fuses: imu, vo, contacts, mocap, odom, ahrs (default imu,vo)")
+    p.add_argument("--sensors", default="imu,vo", metavar="LIST", help=_SENSORS_HELP)
     p.add_argument("--contact-method", default="observer",
                    choices=("observer", "inverse-dynamics", "quasi-static", "threshold"),
                    help="contact detector (default observer)")
     p.add_argument("--reference", default="auto", metavar="REF",
                    help="head reference for scoring: auto (mocap, else simulated truth), mocap, none, or a TUM file")
+    p.add_argument("--freq-hz", type=float, default=None, metavar="HZ",
+                   help="gait frequency (default: detected from /joint_commands)")
+    p.add_argument("--steady", type=float, nargs=2, default=None, metavar=("FROM_S", "TO_S"),
+                   help="steady window in seconds since the log's first joint state (default: detected "
+                        "from the commanded wave: still start, ramp and stop left out)")
+    p.add_argument("--settle-periods", type=float, default=0.5, metavar="N",
+                   help="gait periods left out after the detected start of the steady part (default 0.5)")
+    p.add_argument("--max-unaided-s", type=float, default=0.5, metavar="S",
+                   help="an estimate unaided by VO for longer than this inside the measured cycles is "
+                        "marked degraded (default 0.5 s)")
+    p.add_argument("--strict", action="store_true",
+                   help="exit with code 4 when any figure was computed from degraded input")
+    p.add_argument("--topic-map", type=Path, default=None, metavar="YAML",
+                   help="role -> topic map for logs whose topic names differ from the contract")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
 
 
 def config_from(args: Any) -> AnalysisConfig:
+    """The analysis configuration from parsed options; values checked before any work."""
+    from cobra_twin.errors import LocomotionError
+    from cobra_twin.locomotion import SegmentOptions
+    from cobra_twin.pipeline import AnalysisConfig
+
     sensors = tuple(s.strip() for s in args.sensors.split(",") if s.strip())
-    return AnalysisConfig(sensors=sensors, contact_method=args.contact_method, reference=args.reference)
+    if not sensors:
+        raise ConfigError("--sensors is empty; give e.g. imu,vo")
+    if not (math.isfinite(args.max_unaided_s) and args.max_unaided_s > 0):
+        raise ConfigError(f"--max-unaided-s {args.max_unaided_s} must be a positive number of seconds")
+    steady = args.steady or (None, None)
+    try:
+        seg = SegmentOptions(freq_hz=args.freq_hz, steady_from_s=steady[0], steady_to_s=steady[1],
+                             settle_periods=args.settle_periods)
+    except LocomotionError as err:
+        raise ConfigError(str(err)) from err
+    return AnalysisConfig(sensors=sensors, contact_method=args.contact_method, reference=args.reference,
+                          segment=seg, max_unaided_s=args.max_unaided_s)
 
 
-def analyze_logs(logs: Sequence[Path], out: Path, cfg: AnalysisConfig,
-                 cache_dir: Path | None) -> list[TrialAnalysis]:
-    """Analyse each log into ``out/<trial_id>/`` with a progress bar per trial's VO."""
+class Failure:
+    """A trial that could not be analysed, and why."""
+
+    def __init__(self, path: Path, error: CobraTwinError) -> None:
+        self.path, self.error = path, error
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"source": str(self.path), "error": str(self.error), "kind": type(self.error).__name__}
+
+
+def analyze_logs(logs: Sequence[tuple[str, Path]], out: Path, cfg: AnalysisConfig, cache_dir: Path | None,
+                 topic_map: Path | None = None) -> tuple[list[TrialAnalysis], list[Failure]]:
+    """Analyse each ``(result name, log)`` into ``out/<name>/``; a failing trial is recorded, not fatal."""
     from tqdm import tqdm
 
     from cobra_twin.pipeline import analyze_trial, write_analysis
 
-    results = []
-    for k, log in enumerate(logs, 1):
-        with tqdm(desc=f"[{k}/{len(logs)}] {log.name}: stereo VO", unit="pair", file=sys.stderr,
-                  dynamic_ncols=True, leave=False) as bar:
-            a = analyze_trial(log, cfg, cache_dir=cache_dir, progress=bar)
-        write_analysis(a, out / a.trial_id)
-        results.append(a)
-    return results
+    results, failures = [], []
+    quiet = not sys.stderr.isatty()
+    with tqdm(total=len(logs), desc="trials", unit="trial", file=sys.stderr, disable=quiet or len(logs) < 2) as top:
+        for name, log in logs:
+            with tqdm(desc=f"{log.name}: stereo VO", unit="pair", file=sys.stderr, dynamic_ncols=True,
+                      leave=False, disable=quiet) as bar:
+                try:
+                    a = analyze_trial(log, cfg, topic_map=topic_map, cache_dir=cache_dir, progress=bar)
+                    write_analysis(a, out / name)
+                    results.append(a)
+                except CobraTwinError as err:
+                    failures.append(Failure(log, err))
+                    print(f"cobra-twin: {log}: {err}", file=sys.stderr)
+            top.update(1)
+    return results, failures
 
 
-def summary(analyses: Sequence[TrialAnalysis], losses: Sequence[TerrainLoss]) -> dict[str, Any]:
-    return {"trials": [a.metrics() for a in analyses],
-            "terrain_loss": [{"gait": x.gait, "freq_hz": x.freq_hz, "rigid_advance_per_cycle_m": x.rigid_m,
-                              "sand_advance_per_cycle_m": x.sand_m, "loss_fraction": x.loss_fraction}
-                             for x in losses]}
+def _ci(ci: tuple[float, float] | None, scale: float = 1.0) -> list[float] | None:
+    return None if ci is None else [ci[0] * scale, ci[1] * scale]
+
+
+def summary(analyses: Sequence[TrialAnalysis], comparisons: Sequence[TerrainComparison],
+            failures: Sequence[Failure]) -> dict[str, Any]:
+    from cobra_twin.pipeline import analysis_metrics
+
+    return {"schema": "cobra-twin/summary/1",
+            "trials": [{"trial_id": a.trial_id, "source": a.source, **analysis_metrics(a)} for a in analyses],
+            "terrain_comparison": [c.to_dict() for c in comparisons],
+            "failed": [f.to_dict() for f in failures]}
 
 
 def _fmt(v: float | None, spec: str) -> str:
-    return "-" if v is None else format(v, spec)
+    return "-" if v is None or not math.isfinite(v) else format(v, spec)
 
 
-def print_table(analyses: Sequence[TrialAnalysis], losses: Sequence[TerrainLoss], out: Path) -> None:
-    head = (f"{'trial':<28} {'terrain':<7} {'advance/cycle':>13} {'from':<8} {'speed':>7} "
-            f"{'P_elec':>7} {'CoT_elec':>9} {'APE':>7} {'contact F1':>10}")
+def print_table(analyses: Sequence[TrialAnalysis], comparisons: Sequence[TerrainComparison],
+                failures: Sequence[Failure], out: Path) -> None:
+    head = (f"{'trial':<28} {'terrain':<7} {'advance/cycle':>13} {'n':>2} {'from':<8} {'speed':>7} "
+            f"{'P_elec':>7} {'CoT_elec':>8} {'CoT_mech':>8} {'APE':>6} {'contact F1':>10}  verdict")
     print(head)
     print("-" * len(head))
     for a in analyses:
         loc, ev, sc = a.locomotion, a.evaluation, a.contact_score
+        s = loc.summary if loc is not None else None
         ape = f"{ev.ape_rmse_percent_of_distance:.1f}%" if ev is not None else "-"
-        f1 = _fmt(sc.state_f1 if sc is not None else None, ".2f")
-        print(f"{a.trial_id:<28} {a.terrain:<7} {_fmt(loc.displacement_per_cycle_m, '.3f'):>11} m "
-              f"{loc.source:<8} {loc.speed_mps:>5.3f}/s {loc.mean_elec_power_w:>5.0f} W "
-              f"{loc.cot_elec_j_per_kg_m:>9.0f} {ape:>7} {f1:>10}")
+        print(f"{a.trial_id:<28} {a.terrain:<7} {_fmt(s.advance_per_cycle_m if s else None, '.3f'):>11} m "
+              f"{s.n_cycles if s else 0:>2} {a.pose_source:<8} {_fmt(s.speed_mps if s else None, '.3f'):>5}/s "
+              f"{_fmt(s.mean_elec_power_w if s else None, '.0f'):>5} W "
+              f"{_fmt(s.cot_elec_j_per_kg_m if s else None, '.0f'):>8} {_fmt(s.cot_mech_j_per_kg_m if s else None, '.1f'):>8} "
+              f"{ape:>6} {_fmt(sc.state_f1 if sc is not None else None, '.2f'):>10}  "
+              f"{'DEGRADED' if a.verdict.degraded else 'ok'}")
+    for f in failures:
+        print(f"{f.path.name:<28} failed: {f.error}")
     print()
-    print("units: advance m per gait cycle; speed m/s; P_elec W (servo model, logged currents); "
-          "CoT_elec J/kg/m; APE RMSE as % of distance (SE(3)); F1 of per-link contact state")
-    for x in losses:
-        print(f"{x.gait} at {x.freq_hz:g} Hz: {x.sand_m:.3f} m per cycle on sand vs {x.rigid_m:.3f} m on "
-              f"rigid ground: {100 * x.loss_fraction:.1f}% of the advance lost on sand")
+    print("units: advance m of the centre of mass per gait cycle (n whole steady cycles); speed m/s; "
+          "P_elec W (servo model, logged currents); CoT J/kg/m; APE RMSE as % of distance (SE(3)); "
+          "F1 of per-link contact state")
+    for a in analyses:
+        for r in a.verdict.reasons:
+            print(f"{a.trial_id}: degraded: {r}")
+    for c in comparisons:
+        lo, hi = c.loss_ci
+        cot = (f"; electrical CoT x{c.cot_ratio_elec:.2f} on sand" if c.cot_ratio_elec is not None else "")
+        print(f"{c.gait} at {c.freq_hz:g} Hz: {c.sand_advance_m:.3f} m per cycle on sand vs {c.rigid_advance_m:.3f} m "
+              f"on rigid ground: {100 * c.loss_fraction:.1f}% of the advance lost on sand "
+              f"(95% CI {100 * lo:.1f} to {100 * hi:.1f}%, {c.n_trials['rigid']}+{c.n_trials['sand']} trials){cot}")
     print(f"results: {out}")
 
 
-def finish(analyses: list[TrialAnalysis], out: Path, as_json: bool, title: str) -> int:
-    from cobra_twin.pipeline import terrain_losses
+def finish(analyses: list[TrialAnalysis], failures: list[Failure], out: Path, as_json: bool, title: str,
+           strict: bool) -> int:
+    """Write ``summary.json`` and ``summary.png``, print, and return the exit code."""
+    from cobra_twin.jsonio import to_jsonable
+    from cobra_twin.pipeline import terrain_comparisons
     from cobra_twin.reports.summary import summary_figure
 
-    losses = terrain_losses(analyses)
-    data = summary(analyses, losses)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(data, indent=2, default=str), encoding="utf-8")
-    summary_figure(analyses, out / "summary.png", title)
+    comparisons = terrain_comparisons(analyses)
+    data = summary(analyses, comparisons, failures)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "summary.json").write_text(json.dumps(data, indent=2, default=to_jsonable), encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"cannot write the summary into {out}: {err}") from err
+    if analyses:
+        summary_figure(analyses, out / "summary.png", title)
     if as_json:
-        print(json.dumps(data, default=str))
+        print(json.dumps(data, default=to_jsonable))
     else:
-        print_table(analyses, losses, out)
+        print_table(analyses, comparisons, failures, out)
+    if failures:
+        return max(f.error.exit_code for f in failures)
+    degraded = [a.trial_id for a in analyses if a.verdict.degraded]
+    if strict and degraded:
+        strict_err = DegradedResultError(f"{len(degraded)} trial(s) computed from degraded input: "
+                                         f"{', '.join(degraded)} (--strict)")
+        print(f"cobra-twin: {strict_err}", file=sys.stderr)
+        return DegradedResultError.exit_code
     return 0

@@ -18,8 +18,15 @@ and the pack voltage, electrical cost of transport. Where the log carries a refe
 Given rigid and sand trials of the same gait and frequency, says how much advance per
 cycle the gait loses on sand.
 
-Writes into --out: one folder per trial (metrics.json, trajectory_tum.txt,
-contact_events.parquet, contact_timeline.parquet), summary.json and summary.png."""
+Advance per cycle is the whole-body centre of mass over whole steady gait cycles: the
+still start, the ramp and the stop are found from /joint_commands (override with --steady,
+--freq-hz). A trial whose figures rest on damaged or missing input is marked DEGRADED
+with the reason; --strict makes that exit code 4. A trial that cannot be analysed is
+reported and the others go on (exit code of the worst failure).
+
+Writes into --out: one folder per trial (metrics.json, diagnostics.json, cycles.parquet,
+trajectory_tum.txt, contact_events.parquet, contact_timeline.parquet; every table with
+t_ns on the log's clock), summary.json and summary.png."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -34,5 +41,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def run(args: argparse.Namespace) -> int:
-    analyses = analyze_logs(args.logs, args.out, config_from(args), args.cache_dir)
-    return finish(analyses, args.out, args.json, "cobra-twin analyze")
+    from cobra_twin.pipeline import check_out_dir
+
+    cfg = config_from(args)
+    check_out_dir(args.out)
+    logs = [(p.stem, p) for p in args.logs]
+    analyses, failures = analyze_logs(logs, args.out, cfg, args.cache_dir, args.topic_map)
+    return finish(analyses, failures, args.out, args.json, "cobra-twin analyze", args.strict)

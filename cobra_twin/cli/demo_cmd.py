@@ -40,9 +40,14 @@ def _cache_dir(arg: Path | None) -> Path | None:
 
 def run(args: argparse.Namespace) -> int:
     from cobra_twin.datasets.sample import sample_paths
+    from cobra_twin.pipeline import check_out_dir
 
     cache = _cache_dir(args.cache_dir)
     paths = sample_paths(cache, on_trial=lambda name: print(
         f"generating the sample trial {name} (once; about a minute)", file=sys.stderr, flush=True))
-    analyses = analyze_logs([paths["rigid"], paths["sand"]], args.out, config_from(args), None)
-    return finish(analyses, args.out, args.json, "cobra-twin demo: Gait 1 at 0.3 Hz, rigid vs sand")
+    cfg = config_from(args)
+    check_out_dir(args.out)
+    logs = [(paths[k].stem, paths[k]) for k in ("rigid", "sand")]
+    analyses, failures = analyze_logs(logs, args.out, cfg, None, args.topic_map)
+    return finish(analyses, failures, args.out, args.json, "cobra-twin demo: Gait 1 at 0.3 Hz, rigid vs sand",
+                  args.strict)

@@ -1,0 +1,79 @@
+"""A trial analysis as data: the ``metrics.json`` body and the result folder (``results`` schema)."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from cobra_twin.estimation.trajectory import write_tum
+from cobra_twin.pipeline.analysis import TrialAnalysis
+from cobra_twin.pipeline.results import ResultWriter
+
+
+def locomotion_metrics(a: TrialAnalysis) -> dict[str, Any]:
+    """The locomotion section: headline source, segmentation, one summary per head source."""
+    loc = a.locomotion
+    run = a.run
+    return {"pose_source": a.pose_source,
+            "spec_source": run.spec_source if run is not None else None,
+            "segmentation": loc.segmentation.to_dict() if loc is not None else None,
+            "by_source": {k: asdict(v.summary) for k, v in a.by_source.items()}}
+
+
+def contact_metrics(a: TrialAnalysis) -> dict[str, Any]:
+    c = a.contacts
+    out: dict[str, Any] = {"method": c.method, "duty_factor": c.duty_factor, "n_events": int(len(c.events)),
+                           "duty_per_link": dict(zip(c.link_names, map(float, c.duty_per_link), strict=True))}
+    if a.contact_score is not None:
+        out["score"] = a.contact_score.to_dict()
+    return out
+
+
+def estimate_metrics(a: TrialAnalysis) -> dict[str, Any]:
+    est = a.estimate
+    out: dict[str, Any] = {"sensors": list(est.sensors), "n_poses": len(est.head),
+                           "path_length_m": est.head.path_length_m}
+    if a.evaluation is not None:
+        ev = a.evaluation.to_dict()
+        ev.pop("T_ref_est", None)
+        out["evaluation"] = ev
+    return out
+
+
+def analysis_metrics(a: TrialAnalysis) -> dict[str, Any]:
+    """JSON-ready figures of one trial (the body of its ``metrics.json``)."""
+    loc = a.locomotion
+    return {"metadata": dict(a.metadata), "terrain": a.metadata.get("terrain"), "gait": a.metadata.get("gait"),
+            "freq_hz": a.freq_hz, "advance_per_cycle_m": a.displacement_per_cycle_m,
+            "n_cycles": loc.summary.n_cycles if loc is not None else 0,
+            "verdict": a.verdict.to_dict(), "locomotion": locomotion_metrics(a),
+            "estimate": estimate_metrics(a), "contacts": contact_metrics(a), "notes": list(a.notes)}
+
+
+def cycles_table(a: TrialAnalysis) -> pd.DataFrame:
+    """Every head source's cycles in one table (``pose_source`` column), ``t_s`` since t0."""
+    parts = [v.cycles.assign(pose_source=k).drop(columns=["t_start_ns"]).rename(columns={"t_start_s": "t_s"})
+             for k, v in a.by_source.items()]
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+
+
+def t0_ns(a: TrialAnalysis) -> int | None:
+    run = a.run or next(iter(a.runs.values()), None)
+    return run.t0_ns if run is not None else None
+
+
+def write_analysis(a: TrialAnalysis, out_dir: str | os.PathLike[str]) -> Path:
+    """Write a trial's results (see ``results``) into ``out_dir``; returns the folder."""
+    out = Path(out_dir)
+    with ResultWriter(out, verb="analyze", trial_id=a.trial_id, source=a.source, t0_ns=t0_ns(a)) as w:
+        w.json("metrics", analysis_metrics(a))
+        w.json("diagnostics", {**a.estimate.diagnostics(), "validation": dict(a.validation)})
+        write_tum(w.file("trajectory_tum.txt"), a.estimate.head)
+        w.table("cycles", cycles_table(a))
+        w.table("contact_events", a.contacts.events)
+        w.table("contact_timeline", a.contacts.timeline())
+    return out

@@ -1,0 +1,141 @@
+"""One writer for every result folder, with one schema whichever verb wrote it.
+
+A result folder holds, by fixed names (each written only where the verb computed it):
+
+==========================  ================================================================
+``metrics.json``            the figures: ``schema``, ``verb``, ``trial_id``, ``source``, ``t0_ns``
+                            and the verb's sections (``verdict``, ``locomotion``, ``estimate``,
+                            ``contacts``, ``notes``)
+``diagnostics.json``        what the estimator and ingest saw (filter, VO, roles, validation)
+``trajectory_tum.txt``      the head estimate, TUM (absolute seconds, xyzw)
+``cycles.parquet``          one row per steady gait cycle and head source
+``contact_events.parquet``  onsets and lift-offs per link
+``contact_timeline.parquet``  per-link contact state and force over time
+==========================  ================================================================
+
+Every table carries ``t_ns`` (int64 ns on the log's clock) for each instant it holds, plus
+``t_s`` (seconds since ``t0_ns``, which ``metrics.json`` gives); columns carry their unit
+(``_m``, ``_s``, ``_n``, ``_j``, ``_deg``, ...). The folder is written to a temporary
+sibling and moved into place when complete (``.complete`` marker), so an interrupted or
+failed run never leaves a mix of old and new results.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from cobra_twin.errors import ConfigError
+from cobra_twin.jsonio import to_jsonable
+
+SCHEMA = "cobra-twin/result/1"
+COMPLETE_MARKER = ".complete"
+TABLES = ("cycles", "contact_events", "contact_timeline")
+DOCUMENTS = ("metrics", "diagnostics")
+
+
+def check_out_dir(out: Path) -> None:
+    """Refuse, before any work, an output path that cannot become a result folder.
+
+    Raises
+    ------
+    ConfigError
+        ``out`` is an existing file, or its nearest existing ancestor is not a writable folder.
+    """
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is an existing file; give a folder")
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ConfigError(f"--out {out}: {probe} is a file, not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out {out}: {probe} is not writable")
+
+
+def with_clock(df: pd.DataFrame, t0_ns: int) -> pd.DataFrame:
+    """A table stamped ``t_s`` (seconds since ``t0_ns``) with ``t_ns`` added in front."""
+    out = df.copy()
+    if "t_ns" not in out.columns and "t_s" in out.columns:
+        out.insert(0, "t_ns", t0_ns + np.rint(out["t_s"].to_numpy(np.float64) * 1e9).astype(np.int64))
+    return out
+
+
+class ResultWriter:
+    """Lays out one result folder (see the module docstring); use as a context manager.
+
+    On a clean exit the temporary folder replaces ``out``; on an exception it is removed and
+    ``out`` is left as it was.
+    """
+
+    def __init__(self, out: Path, *, verb: str, trial_id: str, source: str, t0_ns: int | None) -> None:
+        self.out = Path(out)
+        self.head = {"schema": SCHEMA, "verb": verb, "trial_id": trial_id, "source": source, "t0_ns": t0_ns}
+        self._tmp: Path | None = None
+
+    def __enter__(self) -> ResultWriter:
+        try:
+            self.out.parent.mkdir(parents=True, exist_ok=True)
+            self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.", suffix=".part", dir=self.out.parent))
+        except OSError as err:
+            raise ConfigError(f"cannot write results into {self.out}: {err}") from err
+        return self
+
+    @property
+    def path(self) -> Path:
+        if self._tmp is None:
+            raise ConfigError("ResultWriter used outside its 'with' block")
+        return self._tmp
+
+    def json(self, name: str, body: dict[str, Any]) -> Path:
+        """Write ``<name>.json``; ``metrics`` gets the schema header in front."""
+        if name not in DOCUMENTS:
+            raise ConfigError(f"result document {name!r} is not one of {DOCUMENTS}")
+        doc = {**self.head, **body} if name == "metrics" else body
+        path = self.path / f"{name}.json"
+        path.write_text(json.dumps(doc, indent=2, default=to_jsonable, allow_nan=True), encoding="utf-8")
+        return path
+
+    def table(self, name: str, df: pd.DataFrame) -> Path:
+        """Write ``<name>.parquet``; a ``t_s`` column gets its absolute ``t_ns`` beside it."""
+        if name not in TABLES:
+            raise ConfigError(f"result table {name!r} is not one of {TABLES}")
+        t0 = self.head["t0_ns"]
+        out = with_clock(df, int(t0)) if isinstance(t0, int) else df
+        path = self.path / f"{name}.parquet"
+        out.to_parquet(path, index=False)
+        return path
+
+    def file(self, name: str) -> Path:
+        """A path inside the folder for a file written by other code (TUM, PNG, HTML)."""
+        return self.path / name
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        tmp, self._tmp = self._tmp, None
+        if tmp is None:
+            return
+        if exc_type is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+            return
+        try:
+            (tmp / COMPLETE_MARKER).write_text("", encoding="utf-8")
+            old = None
+            if self.out.exists():
+                old = self.out.with_name(f".{self.out.name}.old")
+                shutil.rmtree(old, ignore_errors=True)
+                self.out.rename(old)
+            tmp.rename(self.out)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+        except OSError as err:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise ConfigError(f"cannot move the results into {self.out}: {err}") from err
