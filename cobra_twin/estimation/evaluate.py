@@ -4,12 +4,15 @@ Everything numerical goes through evo (``evo.core.sync``, ``PosePath3D.align``,
 ``evo.main_ape`` / ``evo.main_rpe``), so that ``evo_ape tum ref.txt est.txt -a`` on the files
 :func:`export_tum_pair` writes gives the same APE. Only the clock offset estimate is ours:
 cross-correlation of the angular-speed magnitude of both trajectories, which needs no
-alignment of the frames.
+alignment of the frames. The path length that the APE is divided by is ours too
+(:func:`path_length_m`): evo's ``path_length`` sums every increment, and white noise
+inflates that sum without bound (1 mm at 120 Hz turns a 2.3 m walk into 6.1 m).
 """
 
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Protocol
@@ -25,6 +28,12 @@ from cobra_twin.estimation.trajectory import Trajectory, to_evo, write_tum
 
 AlignMode = Literal["se3", "sim3", "none"]
 
+#: The reference path is measured in steps of at least this many position-noise sigmas...
+PATH_STEP_NOISE_SIGMAS = 20.0
+#: ... and never finer than 1 mm (a mocap system's resolution) nor coarser than 10 cm (m).
+PATH_STEP_MIN_M = 0.001
+PATH_STEP_MAX_M = 0.10
+
 
 @dataclass(frozen=True)
 class Evaluation:
@@ -32,7 +41,10 @@ class Evaluation:
 
     ``clock_offset_s`` was added to the estimate's stamps before association
     (``t_ref = t_est + clock_offset_s``). ``n_associated`` of ``n_est`` estimate poses (and of
-    ``n_ref`` reference poses) found a partner within ``max_diff_s``.
+    ``n_ref`` reference poses) found a partner within ``max_diff_s``. ``path_length_ref_m``
+    is the reference's path (all its poses from the first to the last associated stamp)
+    measured in steps of at least ``path_length_step_m`` (:func:`path_length_m`); the APE
+    percentage divides by it.
     """
 
     ape_rmse_m: float
@@ -49,6 +61,7 @@ class Evaluation:
     align: str
     scale: float
     path_length_ref_m: float
+    path_length_step_m: float
     ape_rmse_percent_of_distance: float
     rpe_per_m_rmse_m: float | None
     rpe_per_cycle_rmse_m: float | None
@@ -67,6 +80,84 @@ def angular_speed(traj: Trajectory) -> tuple[NDArray[np.float64], NDArray[np.flo
     rel = np.asarray((rot[:-1].inv() * rot[1:]).magnitude())  # (N-1,): several rotations
     t_mid = 0.5 * (traj.t_s[:-1] + traj.t_s[1:])
     return t_mid[keep], rel[keep] / dt[keep]
+
+
+def position_noise_sigma_m(p_xyz_m: NDArray[np.float64]) -> float:
+    """Per-axis sigma (m) of white noise on a sampled position track, from its second differences.
+
+    ``x[k+1] - 2 x[k] + x[k-1]`` carries ``6 sigma^2`` of white noise but only ``a dt^2`` of
+    smooth motion (0.07 mm at 1 m/s^2 and 120 Hz), so its median absolute deviation over
+    the three axes, scaled to a normal sigma, measures the noise. Motion sampled coarsely
+    reads as noise: the estimate is then an upper bound, which only makes the path steps
+    of :func:`path_length_m` coarser (they are capped). 0 for fewer than 3 positions.
+
+    Parameters
+    ----------
+    p_xyz_m : (N, 3) float64
+        Positions in time order, m.
+    """
+    p = np.asarray(p_xyz_m, dtype=np.float64)
+    if len(p) < 3:
+        return 0.0
+    d2 = p[2:] - 2.0 * p[1:-1] + p[:-2]
+    mad = float(np.median(np.abs(d2 - np.median(d2, axis=0))))
+    return 1.4826 * mad / math.sqrt(6.0)
+
+
+def path_step_m(p_xyz_m: NDArray[np.float64]) -> float:
+    """The smallest step (m) at which :func:`path_length_m` measures this track.
+
+    ``PATH_STEP_NOISE_SIGMAS`` sigmas of :func:`position_noise_sigma_m`, clipped to
+    [``PATH_STEP_MIN_M``, ``PATH_STEP_MAX_M``]: 2 cm for 1 mm mocap noise, 1 mm for a clean
+    track sampled fast enough (a clean track at 30 Hz reads 0.1-0.2 mm of "noise": 2-4 mm).
+    """
+    sigma = position_noise_sigma_m(p_xyz_m)
+    return float(np.clip(PATH_STEP_NOISE_SIGMAS * sigma, PATH_STEP_MIN_M, PATH_STEP_MAX_M))
+
+
+def path_length_m(p_xyz_m: NDArray[np.float64], min_step_m: float | None = None) -> float:
+    """Length (m) of a position track that white noise cannot inflate.
+
+    A step is counted only once the track has moved ``min_step_m`` from the last counted
+    point (then that point moves there); the rest to the last point is added at the end.
+    Noise of sigma per axis adds about ``2 sigma^2 / step^2`` of the length (the along-track
+    parts of the noise telescope; the across-track parts add in quadrature), 0.5 % at the
+    default 20 sigmas, where summing every increment of a 1 mm-noisy track at 120 Hz adds
+    about 2.3 mm per sample and nothing caps it; a track standing still measures ~0 instead
+    of growing with time. The price: a bend is cut by a chord of ``min_step_m``, about
+    ``step^2 / (24 R^2)`` of the length at radius R (0.04 % for 2 cm on a 0.5 m radius), and
+    motion finer than the step is not counted. The twin's sidewinding head (gaits 1 and 2,
+    0.3 Hz, rigid and sand) bobs and backs up by millimetres to centimetres: its clean track
+    measures 0.2-0.5 % shorter at the 1 mm floor than every increment summed, 3.5-6 % at 1 cm
+    and 5-11 % at 2 cm, the step that 1 mm of noise calls for; below the noise, that motion
+    cannot be told from it.
+
+    Parameters
+    ----------
+    p_xyz_m : (N, 3) float64
+        Positions in time order, m.
+    min_step_m : float, optional
+        Smallest counted step, m; :func:`path_step_m` of the track if None.
+
+    Raises
+    ------
+    EstimationError
+        ``min_step_m`` is not a positive finite number.
+    """
+    p = np.asarray(p_xyz_m, dtype=np.float64)
+    if len(p) < 2:
+        return 0.0
+    step = path_step_m(p) if min_step_m is None else float(min_step_m)
+    if not (math.isfinite(step) and step > 0):
+        raise EstimationError(f"path length: min_step_m must be a positive number of metres, got {min_step_m}")
+    pts = p.tolist()
+    anchor, total = pts[0], 0.0
+    for x in pts[1:]:
+        d = math.dist(anchor, x)
+        if d >= step:
+            total += d
+            anchor = x
+    return total + math.dist(anchor, pts[-1])
 
 
 def estimate_clock_offset(
@@ -223,7 +314,12 @@ def evaluate(
         dt = float(np.median(np.diff(est_sync.timestamps)))
         n_frames = max(1, int(round(gait_cycle_s / dt)))
         rpe_cycle = _rpe_rmse(ref_sync, est_sync, delta=n_frames, unit="frames")
-    length = float(ref_sync.path_length)
+    # the distance travelled over the evaluated span, on the reference at its own rate (not
+    # only the poses paired with the estimate): the noise estimate needs the full rate
+    t_ref0, t_ref1 = float(ref_sync.timestamps[0]), float(ref_sync.timestamps[-1])
+    span = ref.p_xyz_m[(ref.t_s >= t_ref0) & (ref.t_s <= t_ref1)]
+    step = path_step_m(span)
+    length = path_length_m(span, step)
     rmse = float(res.stats["rmse"])
     return Evaluation(
         ape_rmse_m=rmse,
@@ -240,6 +336,7 @@ def evaluate(
         align=align,
         scale=scale,
         path_length_ref_m=length,
+        path_length_step_m=step,
         ape_rmse_percent_of_distance=100.0 * rmse / length if length > 0 else float("nan"),
         rpe_per_m_rmse_m=rpe_m,
         rpe_per_cycle_rmse_m=rpe_cycle,

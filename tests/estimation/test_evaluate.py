@@ -11,7 +11,14 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from cobra_twin.errors import EstimationError
-from cobra_twin.estimation.evaluate import estimate_clock_offset, evaluate, export_tum_pair
+from cobra_twin.estimation.evaluate import (
+    estimate_clock_offset,
+    evaluate,
+    export_tum_pair,
+    path_length_m,
+    path_step_m,
+    position_noise_sigma_m,
+)
 from cobra_twin.estimation.trajectory import Trajectory, read_tum
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
@@ -96,3 +103,62 @@ def test_no_overlap_is_a_clear_error() -> None:
     b = a.shifted(100.0)
     with pytest.raises(EstimationError, match="association failed"):
         evaluate(a, b)
+
+
+def _straight_mocap(noise_m: float, seed: int = 0) -> Trajectory:
+    """2.3 m along x in 21.5 s at 120 Hz (0.107 m/s), ``noise_m`` of white noise per axis."""
+    t = np.arange(0.0, 21.5, 1 / 120)
+    p = np.column_stack([2.3 * t / t[-1], 0.2 + 0 * t, 0.05 + 0 * t])
+    p = p + np.random.default_rng(seed).normal(0.0, noise_m, p.shape)
+    return Trajectory(t, p, np.tile([0.0, 0.0, 0.0, 1.0], (len(t), 1)), "mocap")
+
+
+def test_noisy_straight_path_keeps_its_length() -> None:
+    from evo.core.trajectory import PosePath3D
+
+    ref = _straight_mocap(1e-3)
+    # what evo's path_length (every increment summed) makes of it: the figure that was divided by
+    evo_len = PosePath3D(positions_xyz=ref.p_xyz_m, orientations_quat_wxyz=np.tile([1.0, 0, 0, 0], (len(ref), 1)))
+    assert evo_len.path_length == pytest.approx(6.1, abs=0.15)
+    assert position_noise_sigma_m(ref.p_xyz_m) == pytest.approx(1e-3, rel=0.05)
+    assert path_step_m(ref.p_xyz_m) == pytest.approx(0.02, rel=0.05)
+    assert path_length_m(ref.p_xyz_m) == pytest.approx(2.3, rel=0.02)
+    for seed in (1, 2, 3):  # not one lucky draw
+        assert path_length_m(_straight_mocap(1e-3, seed).p_xyz_m) == pytest.approx(2.3, rel=0.02)
+
+
+def test_clean_circle_keeps_its_length() -> None:
+    th = np.linspace(0.0, 2 * np.pi, 30 * 120)
+    for radius_m in (0.3, 1.0):
+        p = np.column_stack([radius_m * np.cos(th), radius_m * np.sin(th), 0 * th])
+        assert path_step_m(p) == pytest.approx(0.001)  # clean: the 1 mm floor
+        assert path_length_m(p) == pytest.approx(2 * np.pi * radius_m, rel=0.01)
+    # the wobbly 3-D circle of the offset tests: against the finely sampled arc length
+    t = np.arange(0.0, 15.0, 1 / 120)
+    p = _circle(t).p_xyz_m
+    fine = _circle(np.linspace(0.0, t[-1], 200_000)).path_length_m
+    assert path_length_m(p) == pytest.approx(fine, rel=0.01)
+    assert fine > 6.0
+
+
+def test_standing_still_measures_no_distance() -> None:
+    p = np.random.default_rng(4).normal(0.0, 1e-3, (30 * 120, 3)) + [1.0, 2.0, 0.1]
+    assert np.linalg.norm(np.diff(p, axis=0), axis=1).sum() > 8.0  # 30 s of noise, summed
+    assert path_length_m(p) < 0.01
+    with pytest.raises(EstimationError, match="min_step_m"):
+        path_length_m(p, 0.0)
+
+
+def test_ape_percent_divides_by_the_noise_proof_length() -> None:
+    ref = _straight_mocap(1e-3)
+    clean = _straight_mocap(0.0)
+    # a 30 Hz estimate 1 cm to the side: the length comes from the 120 Hz reference all the same
+    est = Trajectory(clean.t_s[::4], clean.p_xyz_m[::4] + [0.0, 0.01, 0.0], clean.quat_xyzw[::4], "est")
+    ev = evaluate(est, ref, align="none", max_diff_s=1e-6)
+    assert ev.n_associated == len(est)
+    assert ev.path_length_ref_m == pytest.approx(2.3, rel=0.02)
+    assert ev.path_length_step_m == pytest.approx(0.02, rel=0.05)
+    # evo's APE: 1 cm offset plus 1 mm noise per axis, rms sqrt(1e-4 + 3e-6)
+    assert ev.ape_rmse_m == pytest.approx(np.sqrt(1e-4 + 3e-6), rel=0.03)
+    assert ev.ape_rmse_percent_of_distance == pytest.approx(100 * ev.ape_rmse_m / ev.path_length_ref_m)
+    assert ev.ape_rmse_percent_of_distance == pytest.approx(0.44, abs=0.01)
