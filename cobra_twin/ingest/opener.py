@@ -16,6 +16,7 @@ from cobra_twin.contract import NOMINAL_PACK_VOLTAGE_V
 from cobra_twin.errors import IngestError, MissingRoleError
 from cobra_twin.ingest import cache
 from cobra_twin.ingest.calibration import calibration_from
+from cobra_twin.ingest.discover import MANIFEST_NAME, trials_in
 from cobra_twin.ingest.images import ImageIndex
 from cobra_twin.ingest.ingest import Ingested, ingest_source
 from cobra_twin.ingest.readers import detect_format, open_fetcher, open_source
@@ -35,11 +36,12 @@ def open_trial(
     require: Iterable[str] = (),
     cache_dir: str | os.PathLike[str] | None = None,
 ) -> Trial:
-    """Read one trial log (MCAP, ROS 2 bag folder, ROS 1 bag, EuRoC folder).
+    """Read one trial log (MCAP, ROS 2 bag folder or lone .db3, ROS 1 bag, EuRoC folder).
 
     Parameters
     ----------
-    path : log file or folder.
+    path : log file or folder; a folder that is no log itself but holds exactly one trial
+        (see :func:`~cobra_twin.ingest.discover.find_trials`) opens that trial.
     topic_map : roles -> topics (a TopicMap or a YAML path); contract defaults if None.
     require : roles that must have readable data.
     cache_dir : Parquet cache folder; a second open of the same content is read from it.
@@ -47,14 +49,14 @@ def open_trial(
     Raises
     ------
     IngestError
-        The path is no readable log at all.
+        The path is no readable log at all, or a folder holding several trials (a folder
+        of MCAP files, a campaign): pass one of them, or analyse the folder.
     MissingRoleError
         A required role has no readable topic.
     AmbiguousTopicError
         A role's default topic is absent and several topics carry its type.
     """
-    path = Path(path)
-    path = Path(path)
+    path = one_trial(Path(path))
     tmap = topic_map if isinstance(topic_map, TopicMap) else (
         TopicMap.from_yaml(Path(topic_map)) if topic_map is not None else TopicMap.default())
     required = tuple(require)
@@ -62,17 +64,48 @@ def open_trial(
     if bad:
         raise IngestError(f"unknown required role(s) {bad}; known roles: {', '.join(ROLES)}")
     hints = _type_hints(tmap)
-    detect_format(path)
+    _fmt, target = detect_format(path)
     ing = None
     key = None
-    if cache_dir is not None:
-        key = cache.cache_key(path, hints, Path(cache_dir))
+    if cache_dir is not None:  # keyed by what is read: a bag folder, not the one file named
+        key = cache.cache_key(target, hints, Path(cache_dir))
         ing = cache.load(Path(cache_dir), key)
     if ing is None:
         ing = _read(path, hints)
         if cache_dir is not None and key is not None:
             cache.save(Path(cache_dir), key, ing)
     return assemble(ing, tmap, required)
+
+
+def one_trial(path: Path) -> Path:
+    """``path`` if it is one log; else the one trial a folder holds.
+
+    Raises
+    ------
+    IngestError
+        ``path`` is no log and holds no trial, or holds several (named, with the fix).
+    """
+    if path.is_dir() and (path / MANIFEST_NAME).is_file():  # a campaign, whatever else is there
+        refs = trials_in([path])
+        if not refs:
+            raise IngestError(f"{path / MANIFEST_NAME} lists no trials; open a log file or bag "
+                              "folder instead")
+    else:
+        try:
+            detect_format(path)
+            return path
+        except IngestError:
+            if not path.is_dir():
+                raise
+            refs = trials_in([path])
+            if not refs:
+                raise
+    if len(refs) == 1:
+        return refs[0].path
+    names = ", ".join(r.trial_id for r in refs[:3]) + (", ..." if len(refs) > 3 else "")
+    raise IngestError(
+        f"{path} holds {len(refs)} trials ({names}), not one: pass one of them to open it "
+        f"(e.g. {refs[0].path}), or run `cobra-twin analyze {path}` to analyse them all")
 
 
 def _type_hints(tmap: TopicMap) -> dict[str, str]:

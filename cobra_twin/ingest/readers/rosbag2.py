@@ -4,7 +4,8 @@ Read without rosbags' Reader, which refuses a whole bag when one topic has a for
 serialization format: sqlite3 files through the standard library, mcap files through
 the tolerant :class:`~cobra_twin.ingest.readers.mcap.McapSource`. Split bags are read
 file by file in the order metadata.yaml lists them; without metadata.yaml the folder's
-storage files are read in name order.
+storage files are read in split order (``_0``, ``_1``, ...). A ``.db3`` file given on
+its own (no metadata.yaml lists it) is read alone, without its neighbours.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import yaml
 from cobra_twin.errors import IngestError
 from cobra_twin.ingest.readers.base import Channel, Loss, RawMessage
 from cobra_twin.ingest.readers.definitions import channel_decoder
+from cobra_twin.ingest.readers.layout import split_order, storage_files
 from cobra_twin.ingest.readers.mcap import McapFetcher, McapSource
 from cobra_twin.ingest.typestores import DecoderUnavailable, store_for_distro
 
@@ -27,6 +29,8 @@ _FILE_SHIFT = 48
 
 
 def _bag_files(folder: Path) -> tuple[list[Path], dict[str, Any], list[str]]:
+    if folder.is_file():  # a lone storage file: its siblings are other logs
+        return [folder], {}, [f"{folder.name}: storage file read alone (no metadata.yaml lists it)"]
     notes: list[str] = []
     meta_path = folder / "metadata.yaml"
     info: dict[str, Any] = {}
@@ -41,9 +45,9 @@ def _bag_files(folder: Path) -> tuple[list[Path], dict[str, Any], list[str]]:
         if not (folder / n).exists():
             notes.append(f"bag file {n} listed in metadata.yaml is missing")
     if not files:
-        files = sorted([*folder.glob("*.db3"), *folder.glob("*.mcap")])
+        files = split_order(storage_files(folder))
         if files and not info:
-            notes.append("no metadata.yaml: storage files read in name order")
+            notes.append("no metadata.yaml: storage files read in split order (_0, _1, ...)")
     if not files:
         raise IngestError(f"{folder}: no ROS 2 bag files (.db3 or .mcap) in the folder")
     return files, info, notes
