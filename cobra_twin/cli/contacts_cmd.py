@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -12,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from cobra_twin.errors import ConfigError, ContactError
+from cobra_twin.errors import ConfigError
 
 _HELP = """\
 Infer which of COBRA's twelve links touch the ground, and when, from the joint torques
@@ -27,15 +26,17 @@ Methods:
   quasi-static      gravity and torques only (no inertial terms), for comparison
   threshold         naive baseline: |measured torque| of a link's joints vs its median
 
-Writes into --out:
-  events.parquet      onset / lift-off events: link, link_index, event, t_s, fn_n
-  timeline.parquet    per-sample state and estimated normal force per link
-  duty.json           duty factor per link, overall, and per gait cycle
-  gait_diagram.png    links x time (with truth beside it when the log has it)
-  metrics.json        only when the log carries /groundtruth/contacts: state F1, onset F1
-                      (+-50 ms), onset latency, normal-force RMSE / correlation, duty error
+Writes into --out (the result-folder schema every verb shares):
+  contact_events.parquet    onset / lift-off events: link, link_index, event, t_ns, t_s, fn_n
+  contact_timeline.parquet  per-sample state and estimated normal force per link
+  metrics.json              the contacts section: duty factor per link, overall and per gait
+                            cycle, thresholds, and where the log carries /groundtruth/contacts
+                            the scores: state F1, onset F1 (+-50 ms), onset latency,
+                            normal-force RMSE / correlation, duty error
+  gait_diagram.png          links x time (with truth beside it when the log has it)
 
-Times are seconds since the first joint_states message."""
+t_ns is on the log's clock; t_s counts seconds from t0_ns (in metrics.json), the first
+joint_states stamp."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -53,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                         "(rigid -> rigid, sand -> deformable, else none)")
     p.add_argument("--topic-map", type=Path, default=None, metavar="F",
                    help="YAML file of 'role: topic' pairs overriding the contract defaults")
-    p.add_argument("--backlash-deg", type=float, default=5.0, metavar="DEG",
+    p.add_argument("--backlash-deg", type=float, default=None, metavar="DEG",
                    help="servo play the joint encoders see (default 5, half the paper's 'up to "
                         "10 deg'); 0 for logs of the ideal twin")
     p.add_argument("--skip", type=float, default=1.0, metavar="S",
@@ -71,55 +72,48 @@ def _period_s(metadata: Any, est_period: float | None) -> float | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cobra_twin.estimation.contacts.detect import ground_kind, make_detector
-    from cobra_twin.estimation.contacts.dynamics import ChainModel
-    from cobra_twin.estimation.contacts.inputs import motion_from_trial
+    from cobra_twin.errors import ContactError
     from cobra_twin.estimation.contacts.plot import gait_diagram
+    from cobra_twin.estimation.contacts.stage import ContactConfig, infer_contacts
     from cobra_twin.ingest import open_trial
     from cobra_twin.model.spec import COBRA
+    from cobra_twin.pipeline import ResultWriter, check_out_dir
 
-    if not 0 <= args.backlash_deg < 20:
-        raise ConfigError(f"--backlash-deg is {args.backlash_deg}; give 0 .. 20 degrees")
     if args.skip < 0:
         raise ConfigError(f"--skip is {args.skip} s; give a non-negative number of seconds")
+    try:
+        cfg = ContactConfig(args.method, args.ground, args.backlash_deg)
+    except ContactError as err:
+        raise ConfigError(f"--backlash-deg / --ground: {err}") from err
+    check_out_dir(args.out)
     t_start = time.perf_counter()
     trial = open_trial(args.log, args.topic_map, require=("joint_states", "imu"))
-    motion = motion_from_trial(trial, COBRA.n_joints)
-    model = ChainModel.from_spec(COBRA)
-    period = _period_s(trial.metadata, None)
-    params: dict[str, Any] = {}
-    if args.method != "threshold":
-        params["backlash_rad"] = math.radians(args.backlash_deg) if args.backlash_deg > 0 else None
-        params["ground"] = (ground_kind(trial.metadata) if args.ground == "auto"
-                            else None if args.ground == "none" else args.ground)
-    est = make_detector(args.method, model, **params).detect(motion, period)
-    args.out.mkdir(parents=True, exist_ok=True)
-    try:
-        est.events.to_parquet(args.out / "events.parquet", index=False)
-        est.timeline().to_parquet(args.out / "timeline.parquet", index=False)
-    except (OSError, ImportError, ValueError) as err:
-        raise ContactError(f"cannot write Parquet into {args.out}: {err}") from err
-    duty = {
-        "method": est.method, "duty_factor": est.duty_factor, "period_s": est.period_s,
-        "per_link": dict(zip(est.link_names, map(float, est.duty_per_link), strict=True)),
-        "per_cycle": est.duty_per_cycle.to_dict(orient="records"),
-        "thresholds": est.thresholds,
-    }
-    (args.out / "duty.json").write_text(json.dumps(duty, indent=2), encoding="utf-8")
+    est = infer_contacts(trial, cfg, COBRA, _period_s(trial.metadata, None))
+    span = float(est.t_s[-1] - est.t_s[0])
+    if args.skip >= span:
+        raise ConfigError(f"--skip {args.skip} s leaves nothing of the {span:.1f} s of {args.log} to score")
     metrics = _score(trial, est, args)
     truth_state = metrics.pop("_truth_state", None) if metrics else None
-    trial_id = trial.metadata.get("trial_id", args.log.name)
-    gait_diagram(args.out / "gait_diagram.png", est.t_s, est.state, est.link_names,
-                 f"{trial_id} ({est.method})", truth_state)
-    elapsed = time.perf_counter() - t_start
-    summary = {"log": str(args.log), "out": str(args.out), "method": est.method,
-               "duration_s": motion.duration_s, "n_events": int(len(est.events)),
-               "duty_factor": est.duty_factor, "elapsed_s": elapsed,
-               "metrics": metrics}
+    trial_id = str(trial.metadata.get("trial_id", args.log.name))
+    t0_ns = int(trial.table("joint_states")["t_ns"].min())
+    contacts: dict[str, Any] = {
+        "method": est.method, "duty_factor": est.duty_factor, "period_s": est.period_s,
+        "duty_per_link": dict(zip(est.link_names, map(float, est.duty_per_link), strict=True)),
+        "duty_per_cycle": est.duty_per_cycle.to_dict(orient="records"), "thresholds": est.thresholds,
+        "n_events": int(len(est.events))}
     if metrics is not None:
-        (args.out / "metrics.json").write_text(json.dumps(metrics, indent=2), encoding="utf-8")
+        contacts["score"] = metrics
+    with ResultWriter(args.out, verb="contacts", trial_id=trial_id, source=str(trial.source), t0_ns=t0_ns) as w:
+        w.table("contact_events", est.events)
+        w.table("contact_timeline", est.timeline())
+        w.json("metrics", {"metadata": dict(trial.metadata), "contacts": contacts})
+        gait_diagram(w.file("gait_diagram.png"), est.t_s, est.state, est.link_names,
+                     f"{trial_id} ({est.method})", truth_state)
+    elapsed = time.perf_counter() - t_start
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps({"log": str(args.log), "out": str(args.out), "method": est.method, "duration_s": span,
+                          "n_events": int(len(est.events)), "duty_factor": est.duty_factor,
+                          "elapsed_s": elapsed, "metrics": metrics}))
     else:
         line = f"{len(est.events)} events, duty factor {est.duty_factor:.3f} ({est.method})"
         if metrics is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 import json
 import sys
 from pathlib import Path
@@ -88,34 +89,17 @@ def _gait_cycle_s(metadata: Any) -> float | None:
     return 1.0 / f if f > 0 else None
 
 
-def _plot_top_view(path: Path, est: Any, ref: Any, T_ref_est: Any, title: str) -> None:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(6, 6), dpi=100)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
-    p = est.p_xyz_m
-    if T_ref_est is not None:
-        T = np.asarray(T_ref_est)
-        p = p @ T[:3, :3].T + T[:3, 3]
-    if ref is not None:
-        ax.plot(ref.p_xyz_m[:, 0], ref.p_xyz_m[:, 1], "k-", lw=1.5, label=f"reference ({ref.name})")
-    ax.plot(p[:, 0], p[:, 1], "-", color="tab:red", lw=1.0, label=f"estimate ({est.name})")
-    ax.plot(p[0, 0], p[0, 1], "o", color="tab:red")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title(title, fontsize=9)
-    fig.savefig(path)
-
-
 def run(args: argparse.Namespace) -> int:
+    from cobra_twin.pipeline import check_out_dir
+
     sensors = tuple(s.strip() for s in args.sensors.split(",") if s.strip())
+    if not sensors:
+        raise ConfigError("--sensors is empty; give e.g. imu,vo")
+    if not (np.isfinite(args.max_diff) and args.max_diff > 0):
+        raise ConfigError(f"--max-diff {args.max_diff}: give a positive number of seconds (evo's default is 0.01)")
     offset = _float_or_auto(args.clock_offset, "--clock-offset")
     cam_off = _float_or_auto(args.cam_imu_offset, "--cam-imu-offset")
+    check_out_dir(args.out)
     trial = _open(args.log, args.topic_map, sensors)
     try:
         return _run(args, trial, sensors, offset, cam_off)
@@ -131,6 +115,8 @@ def _run(args: argparse.Namespace, trial: Any, sensors: tuple[str, ...], offset:
     from cobra_twin.estimation.evaluate import evaluate, export_tum_pair, resolve_reference
     from cobra_twin.estimation.pipeline import EstimateConfig, estimate_trial
     from cobra_twin.estimation.trajectory import write_tum
+    from cobra_twin.pipeline import ResultWriter
+    from cobra_twin.reports.trajectory import top_view_figure
 
     try:
         ref = resolve_reference(trial, args.reference)
@@ -139,14 +125,7 @@ def _run(args: argparse.Namespace, trial: Any, sensors: tuple[str, ...], offset:
     n_img = len(trial.images) if trial.images is not None and "vo" in sensors else 0
     with tqdm(total=n_img, desc="stereo VO", unit="pair", file=sys.stderr, disable=n_img == 0) as bar:
         result = estimate_trial(trial, EstimateConfig(sensors=sensors, cam_imu_offset_s=cam_off), progress=bar)
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    write_tum(out / "trajectory_tum.txt", result.head)
-    diag = result.diagnostics()
-    diag["ingest"] = {"source": trial.source, "format": trial.format, "roles": dict(trial.roles)}
-    (out / "diagnostics.json").write_text(json.dumps(diag, indent=2, default=to_jsonable))
-    metrics: dict[str, Any] = {"sensors": list(sensors), "n_poses": len(result.head),
-                               "path_length_est_m": result.head.path_length_m, "reference": None}
+    ev_dict: dict[str, Any] = {}
     T = None
     if ref is not None:
         try:
@@ -158,16 +137,29 @@ def _run(args: argparse.Namespace, trial: Any, sensors: tuple[str, ...], offset:
                 raise
             ev = evaluate(result.head, ref, max_diff_s=args.max_diff, align=args.align, clock_offset_s=0.0,
                           gait_cycle_s=_gait_cycle_s(trial.metadata))
-            diag["notes"].append(f"clock offset not estimated ({err}); 0 used")
-        metrics.update(reference=ref.name, **ev.to_dict())
+            result = replace(result, notes=result.notes + (f"clock offset not estimated ({err}); 0 used",))
+        ev_dict = ev.to_dict()
         T = ev.T_ref_est
-        export_tum_pair(result.head, ref, out, clock_offset_s=ev.clock_offset_s)
-    metrics["notes"] = diag["notes"]
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=to_jsonable))
-    title = f"{trial.metadata.get('trial_id', Path(trial.source).name)}: {'+'.join(sensors)}"
+    diag = result.diagnostics()
+    diag["ingest"] = {"source": trial.source, "format": trial.format, "roles": dict(trial.roles),
+                      "validation": trial.report.to_dict()}
+    metrics: dict[str, Any] = {"sensors": list(sensors), "n_poses": len(result.head),
+                               "path_length_est_m": result.head.path_length_m,
+                               "reference": ref.name if ref is not None else None, **ev_dict,
+                               "notes": list(result.notes)}
+    trial_id = str(trial.metadata.get("trial_id", Path(trial.source).name))
+    t0_ns = int(round(float(result.head.t_s[0]) * 1e9))
+    title = f"{trial_id}: {'+'.join(sensors)}"
     if ref is not None:
         title += f"\nAPE RMSE {metrics['ape_rmse_m']:.3f} m ({args.align}), {metrics['n_associated']} poses"
-    _plot_top_view(out / "top_view.png", result.head, ref, T, title)
+    with ResultWriter(args.out, verb="estimate", trial_id=trial_id, source=str(trial.source), t0_ns=t0_ns) as w:
+        write_tum(w.file("trajectory_tum.txt"), result.head)
+        w.json("diagnostics", diag)
+        w.json("metrics", {"metadata": dict(trial.metadata), "estimate": metrics})
+        if ref is not None:
+            export_tum_pair(result.head, ref, w.path, clock_offset_s=float(metrics["clock_offset_s"]))
+        top_view_figure(w.file("top_view.png"), result.head, ref, T, title)
+    out: Path = args.out
     if args.json:
         print(json.dumps(metrics, default=to_jsonable))
     else:

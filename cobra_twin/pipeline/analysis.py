@@ -24,10 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cobra_twin.errors import CobraTwinError, LocomotionError, MissingRoleError
-from cobra_twin.estimation.contacts.detect import ContactEstimate, ground_kind, make_detector
-from cobra_twin.estimation.contacts.dynamics import ChainModel
-from cobra_twin.estimation.contacts.inputs import motion_from_trial
+from cobra_twin.estimation.contacts.detect import ContactEstimate
 from cobra_twin.estimation.contacts.score import ContactScore, score_trial
+from cobra_twin.estimation.contacts.stage import ContactConfig, infer_contacts
 from cobra_twin.estimation.evaluate import Evaluation, evaluate, resolve_reference
 from cobra_twin.estimation.pipeline import EstimateConfig, EstimateResult, estimate_trial
 from cobra_twin.estimation.trajectory import Trajectory
@@ -186,12 +185,6 @@ def _locomotion(trial: Trial, heads: Mapping[str, Trajectory], contacts: Contact
     return runs, locs
 
 
-def _contacts(trial: Trial, method: str, period_s: float | None, spec: CobraSpec) -> ContactEstimate:
-    motion = motion_from_trial(trial, spec.n_joints)
-    params = {} if method == "threshold" else {"ground": ground_kind(trial.metadata)}
-    return make_detector(method, ChainModel.from_spec(spec), **params).detect(motion, period_s)
-
-
 def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: Any = None,
             spec: CobraSpec = COBRA) -> TrialAnalysis:
     """The stages on an opened trial (see the module docstring)."""
@@ -204,7 +197,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: Any = None,
     if ref is not None:
         evaluation = evaluate(est.head, ref, max_diff_s=0.01, align="se3", clock_offset_s="auto",
                               gait_cycle_s=1.0 / hint if hint else None)
-    contacts = _contacts(trial, cfg.contact_method, 1.0 / hint if hint else None, spec)
+    contacts = infer_contacts(trial, ContactConfig(cfg.contact_method), spec, 1.0 / hint if hint else None)
     heads = head_sources(trial, est)
     runs, locs = _locomotion(trial, heads, contacts, cfg, spec, notes)
     pose_source = "mocap" if "mocap" in heads else "estimate"
