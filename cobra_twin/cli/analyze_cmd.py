@@ -32,7 +32,8 @@ t_ns on the log's clock), summary.json and summary.png."""
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("analyze", help="analyse trial logs end to end", description=_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("logs", type=Path, nargs="+", metavar="LOG", help="log files or folders")
+    p.add_argument("logs", type=Path, nargs="+", metavar="LOG",
+                   help="log files, bag folders, folders of trials, or a campaign.yaml (every trial found is analysed)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (created)")
     p.add_argument("--cache-dir", type=Path, default=None, metavar="DIR",
                    help="Parquet cache of ingested tables (default: none)")
@@ -41,10 +42,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def run(args: argparse.Namespace) -> int:
+    from cobra_twin.ingest import find_trials
     from cobra_twin.pipeline import check_out_dir
 
     cfg = config_from(args)
     check_out_dir(args.out)
-    logs = [(p.stem, p) for p in args.logs]
+    logs = [(ref.trial_id, ref.path) for ref in find_trials(args.logs)]
     analyses, failures = analyze_logs(logs, args.out, cfg, args.cache_dir, args.topic_map)
     return finish(analyses, failures, args.out, args.json, "cobra-twin analyze", args.strict)
