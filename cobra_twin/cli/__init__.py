@@ -38,6 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Run 'cobra-twin VERB --help' for a verb's options.",
     )
     parser.add_argument("--version", action="version", version=f"cobra-twin {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the full traceback of an unexpected error (for a bug report)")
     sub = parser.add_subparsers(dest="verb", metavar="VERB")
     for name in _VERB_MODULES:
         importlib.import_module(name).register(sub)
@@ -75,11 +77,36 @@ def main(argv: Sequence[str] | None = None) -> int:
         import_pybullet_quietly()
         return int(args.func(args))
     except CobraTwinError as err:
-        print(f"cobra-twin {args.verb}: error: {err}", file=sys.stderr)
+        print(f"cobra-twin {args.verb}: error: {_one_line(err)}", file=sys.stderr)
         return err.exit_code
     except KeyboardInterrupt:
         print(f"cobra-twin {args.verb}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader of stdout went away (`cobra-twin inspect LOG | head -1`): not an error of ours
+        _silence_stdout()
+        return 0
+    except Exception as err:  # noqa: BLE001 - the one catch-all: a bug still gets one line
+        if args.debug:
+            raise
+        print(f"cobra-twin {args.verb}: internal error: {type(err).__name__}: {_one_line(err)} "
+              f"(a bug; rerun with --debug for the traceback)", file=sys.stderr)
+        return 1
+
+
+def _one_line(err: BaseException) -> str:
+    text = " ".join(str(err).split())
+    return text or type(err).__name__
+
+
+def _silence_stdout() -> None:
+    """Point stdout at the null device so the interpreter's final flush raises nothing."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import types
+from pathlib import Path
 
 import pytest
 
@@ -52,8 +53,28 @@ def test_errors_become_one_line_and_exit_code(
     assert err == f"cobra-twin boom: error: {exc}\n"
 
 
-def test_unexpected_errors_are_not_swallowed(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_an_unexpected_error_is_one_line_with_a_hint(monkeypatch: pytest.MonkeyPatch,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setitem(sys.modules, "cobra_twin_test_fake_verb", _fake_verb_module(KeyError("imu")))
+    monkeypatch.setattr(cli, "_VERB_MODULES", ("cobra_twin_test_fake_verb",))
+    assert cli.main(["boom"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "internal error: KeyError" in err[0] and "--debug" in err[0]
+
+
+def test_debug_shows_the_traceback(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "cobra_twin_test_fake_verb", _fake_verb_module(ZeroDivisionError()))
     monkeypatch.setattr(cli, "_VERB_MODULES", ("cobra_twin_test_fake_verb",))
     with pytest.raises(ZeroDivisionError):
-        cli.main(["boom"])
+        cli.main(["--debug", "boom"])
+
+
+def test_a_closed_stdout_is_not_an_error(shared_data: Path) -> None:
+    import subprocess
+
+    bag = shared_data / "evo" / "ROS_example.bag"
+    proc = subprocess.run(f"'{sys.executable}' -m cobra_twin inspect '{bag}' | head -1", shell=True,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.stdout.count("\n") == 1
+    assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr
+
