@@ -159,6 +159,7 @@ def finish(analyses: list[TrialAnalysis], failures: list[Failure], out: Path, as
     """Write ``summary.json`` and ``summary.png``, print, and return the exit code."""
     from cobra_twin.jsonio import to_jsonable
     from cobra_twin.pipeline import terrain_comparisons
+    from cobra_twin.pipeline.output import plot_data
     from cobra_twin.reports.summary import summary_figure
 
     comparisons = terrain_comparisons(analyses)
@@ -169,7 +170,7 @@ def finish(analyses: list[TrialAnalysis], failures: list[Failure], out: Path, as
     except OSError as err:
         raise ConfigError(f"cannot write the summary into {out}: {err}") from err
     if analyses:
-        summary_figure(analyses, out / "summary.png", title)
+        summary_figure([plot_data(a) for a in analyses], out / "summary.png", title)
     if as_json:
         print(json.dumps(data, default=to_jsonable))
     else:

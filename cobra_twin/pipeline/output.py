@@ -7,11 +7,13 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from cobra_twin.estimation.trajectory import write_tum
 from cobra_twin.pipeline.analysis import TrialAnalysis
 from cobra_twin.pipeline.results import ResultWriter
+from cobra_twin.reports.summary import TrialPlot
 
 
 def locomotion_metrics(a: TrialAnalysis) -> dict[str, Any]:
@@ -77,3 +79,34 @@ def write_analysis(a: TrialAnalysis, out_dir: str | os.PathLike[str]) -> Path:
         w.table("contact_events", a.contacts.events)
         w.table("contact_timeline", a.contacts.timeline())
     return out
+
+
+def plot_data(a: TrialAnalysis) -> TrialPlot:
+    """The summary figure's view of a trial: the headline head path in a frame that it names.
+
+    Motion capture is drawn in the lab's world frame; the robot's own estimate (no reference
+    to place it) is moved to start at the origin with the initial heading along +x.
+    """
+    run = a.run
+    loc = a.locomotion
+    if run is None:
+        xy = a.estimate.head.p_xyz_m[:, :2]
+        source = "estimate"
+    else:
+        xy = run.head_p_m[:, :2]
+        source = a.pose_source
+    frame = "world frame"
+    if source != "mocap":
+        heading = _initial_heading_rad(a)
+        c, s = np.cos(-heading), np.sin(-heading)
+        xy = (xy - xy[0]) @ np.array([[c, s], [-s, c]])
+        frame = "own frame, start at origin heading +x"
+    return TrialPlot(a.trial_id, a.terrain, np.asarray(xy, np.float64), frame,
+                     loc.summary.advance_per_cycle_m if loc is not None else None,
+                     loc.summary.n_cycles if loc is not None else 0, source, a.verdict.degraded)
+
+
+def _initial_heading_rad(a: TrialAnalysis) -> float:
+    q = (a.run.head_quat_xyzw if a.run is not None else a.estimate.head.quat_xyzw)[0]
+    x, y, z, w = (float(v) for v in q)
+    return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
