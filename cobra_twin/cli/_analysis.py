@@ -126,11 +126,13 @@ def print_table(analyses: Sequence[TrialAnalysis], comparisons: Sequence[Terrain
             f"{'P_elec':>7} {'CoT_elec':>8} {'CoT_mech':>8} {'APE':>6} {'contact F1':>10}  verdict")
     print(head)
     print("-" * len(head))
+    ids = [a.trial_id for a in analyses]
     for a in analyses:
+        name = a.trial_id if ids.count(a.trial_id) == 1 else f"{a.trial_id} ({Path(a.source).name})"
         loc, ev, sc = a.locomotion, a.evaluation, a.contact_score
         s = loc.summary if loc is not None else None
         ape = f"{ev.ape_rmse_percent_of_distance:.1f}%" if ev is not None else "-"
-        print(f"{a.trial_id:<28} {a.terrain:<7} {_fmt(s.advance_per_cycle_m if s else None, '.3f'):>11} m "
+        print(f"{name:<28} {a.terrain:<7} {_fmt(s.advance_per_cycle_m if s else None, '.3f'):>11} m "
               f"{s.n_cycles if s else 0:>2} {a.pose_source:<8} {_fmt(s.speed_mps if s else None, '.3f'):>5}/s "
               f"{_fmt(s.mean_elec_power_w if s else None, '.0f'):>5} W "
               f"{_fmt(s.cot_elec_j_per_kg_m if s else None, '.0f'):>8} {_fmt(s.cot_mech_j_per_kg_m if s else None, '.1f'):>8} "
@@ -145,6 +147,10 @@ def print_table(analyses: Sequence[TrialAnalysis], comparisons: Sequence[Terrain
     for a in analyses:
         for r in a.verdict.reasons:
             print(f"{a.trial_id}: degraded: {r}")
+        for src, v in a.verdicts.items():
+            if src != a.pose_source and v.degraded:
+                why = "; ".join(v.reasons)
+                print(f"{a.trial_id}: the {src} figures beside the headline rest on degraded input ({why})")
     for c in comparisons:
         lo, hi = c.loss_ci
         cot = (f"; electrical CoT x{c.cot_ratio_elec:.2f} on sand" if c.cot_ratio_elec is not None else "")

@@ -64,7 +64,8 @@ class TrialAnalysis:
     """Everything one trial's analysis produced (see :func:`analyze_trial`).
 
     ``locomotion`` is the headline (from ``pose_source``); ``by_source`` holds every head
-    source measured (``mocap``, ``estimate``), each on its own :class:`Run`.
+    source measured (``mocap``, ``estimate``), each on its own :class:`Run` and with its own
+    verdict in ``verdicts`` (the estimate beside a mocap headline can be degraded alone).
     """
 
     source: str
@@ -76,7 +77,7 @@ class TrialAnalysis:
     pose_source: str
     runs: Mapping[str, Run]
     by_source: Mapping[str, Locomotion]
-    verdict: Verdict
+    verdicts: Mapping[str, Verdict]
     validation: Mapping[str, Any]
     notes: tuple[str, ...] = ()
 
@@ -91,6 +92,11 @@ class TrialAnalysis:
     @property
     def gait(self) -> str:
         return self.metadata.get("gait", "unknown")
+
+    @property
+    def verdict(self) -> Verdict:
+        """The verdict on the headline figures."""
+        return self.verdicts[self.pose_source]
 
     @property
     def locomotion(self) -> Locomotion | None:
@@ -170,8 +176,9 @@ def _contacts_on(run: Run, contacts: ContactEstimate) -> BoolArray:
     return state
 
 
-def _locomotion(trial: Trial, heads: Mapping[str, Trajectory], contacts: ContactEstimate,
-                cfg: AnalysisConfig, spec: CobraSpec, notes: list[str]) -> tuple[dict[str, Run], dict[str, Locomotion]]:
+def _locomotion(trial: Trial, heads: Mapping[str, Trajectory], contacts: ContactEstimate, cfg: AnalysisConfig,
+                spec: CobraSpec, failures: dict[str, str]) -> tuple[dict[str, Run], dict[str, Locomotion]]:
+    """Runs and locomotion figures per head source; ``failures`` gets why a source has none."""
     runs: dict[str, Run] = {}
     locs: dict[str, Locomotion] = {}
     servo = ServoModel()
@@ -181,7 +188,7 @@ def _locomotion(trial: Trial, heads: Mapping[str, Trajectory], contacts: Contact
             runs[source] = run
             locs[source] = measure(run, cfg.segment, servo, _contacts_on(run, contacts))
         except LocomotionError as err:
-            notes.append(f"locomotion from {source}: {err}")
+            failures[source] = str(err)
     return runs, locs
 
 
@@ -199,16 +206,18 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: Any = None,
                               gait_cycle_s=1.0 / hint if hint else None)
     contacts = infer_contacts(trial, ContactConfig(cfg.contact_method), spec, 1.0 / hint if hint else None)
     heads = head_sources(trial, est)
-    runs, locs = _locomotion(trial, heads, contacts, cfg, spec, notes)
+    failures: dict[str, str] = {}
+    runs, locs = _locomotion(trial, heads, contacts, cfg, spec, failures)
+    notes += [f"locomotion from {k}: {v}" for k, v in failures.items()]
     pose_source = "mocap" if "mocap" in heads else "estimate"
     if "battery" not in trial.roles:
         notes.append("no battery_state: standby power at the nominal pack voltage")
     score = score_trial(trial, contacts, t_from_s=cfg.contact_skip_s)
-    loc = locs.get(pose_source)
-    verdict = assess(trial, est, pose_source, loc, cfg.max_unaided_s, cfg.sensors)
+    verdicts = {src: assess(trial, est, src, locs.get(src), cfg.max_unaided_s, cfg.sensors, failures.get(src, ""))
+                for src in heads}
     return TrialAnalysis(source=str(trial.source), metadata=metadata, estimate=est, evaluation=evaluation,
                          contacts=contacts, contact_score=score, pose_source=pose_source, runs=runs,
-                         by_source=locs, verdict=verdict, validation=trial.report.to_dict(),
+                         by_source=locs, verdicts=verdicts, validation=trial.report.to_dict(),
                          notes=tuple(notes) + tuple(est.notes))
 
 

@@ -23,7 +23,8 @@ def locomotion_metrics(a: TrialAnalysis) -> dict[str, Any]:
     return {"pose_source": a.pose_source,
             "spec_source": run.spec_source if run is not None else None,
             "segmentation": loc.segmentation.to_dict() if loc is not None else None,
-            "by_source": {k: asdict(v.summary) for k, v in a.by_source.items()}}
+            "by_source": {k: {**asdict(v.summary), "verdict": a.verdicts[k].to_dict()} for k, v in a.by_source.items()},
+            "verdict_by_source": {k: v.to_dict() for k, v in a.verdicts.items()}}
 
 
 def contact_metrics(a: TrialAnalysis) -> dict[str, Any]:

@@ -167,11 +167,14 @@ def _estimate_defects(trial: Trial, est: EstimateResult, window: Span,
 
 
 def assess(trial: Trial, est: EstimateResult, pose_source: str, loc: Locomotion | None,
-           max_unaided_s: float, sensors: Sequence[str]) -> Verdict:
-    """The verdict on a trial's headline figures (see the module docstring)."""
+           max_unaided_s: float, sensors: Sequence[str], why_no_figures: str = "") -> Verdict:
+    """The verdict on the figures from one head source (see the module docstring).
+
+    ``why_no_figures``: what stopped the locomotion stage, when ``loc`` is None.
+    """
     reasons = _stream_defects(trial, _roles_used(pose_source, sensors))
     if loc is None:
-        reasons.append("no locomotion figures: the gait could not be segmented or measured (see notes)")
+        reasons.append("no locomotion figures: " + (why_no_figures or "the gait could not be segmented or measured"))
     elif pose_source == "estimate":
         b = loc.segmentation.cycle_bounds_s
         t0 = float(trial.table("joint_states")["t_ns"].min()) * 1e-9
