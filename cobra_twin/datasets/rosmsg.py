@@ -1,5 +1,8 @@
 """Message types of the field-log contract: typestores, schema texts, topic table.
 
+Topic names and types come from :mod:`cobra_twin.contract` (one place for what the
+contract fixes); the ``TOPIC_*`` names here are the writers' handles on them.
+
 The ROS 2 side uses rosbags' Humble store plus the custom ``cobra_msgs/msg/LinkContacts``
 (shipped as ``cobra_twin/datasets/msg/LinkContacts.msg``); the ROS 1 side uses the Noetic
 store (``Header.seq``, ``CameraInfo.K``...) plus the same custom type, so ROS 1 bags carry
@@ -9,55 +12,55 @@ the definitions and md5 sums a ROS 1 tool expects.
 from __future__ import annotations
 
 from importlib import resources
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from cobra_twin import contract
 from cobra_twin.errors import DatasetError
 
 if TYPE_CHECKING:  # rosbags defines its message protocol for type checkers only
     from rosbags.typesys.store import MsgType
 
-LINK_CONTACTS = "cobra_msgs/msg/LinkContacts"
-IMU = "sensor_msgs/msg/Imu"
-IMAGE = "sensor_msgs/msg/Image"
-COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
-CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
-TF_MESSAGE = "tf2_msgs/msg/TFMessage"
-JOINT_STATE = "sensor_msgs/msg/JointState"
-BATTERY_STATE = "sensor_msgs/msg/BatteryState"
-POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+#: Message types (re-exported from :mod:`cobra_twin.contract`, where the contract fixes them).
+LINK_CONTACTS = contract.LINK_CONTACTS
+IMU = contract.IMU
+IMAGE = contract.IMAGE
+COMPRESSED_IMAGE = contract.COMPRESSED_IMAGE
+CAMERA_INFO = contract.CAMERA_INFO
+TF_MESSAGE = contract.TF_MESSAGE
+JOINT_STATE = contract.JOINT_STATE
+BATTERY_STATE = contract.BATTERY_STATE
+POSE_STAMPED = contract.POSE_STAMPED
+POINT_STAMPED = contract.POINT_STAMPED
 
 #: mcap schema encoding of ROS 2 ``.msg`` definitions.
 SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
 
+#: One default topic and its type (the contract's own record type).
+ContractTopic = contract.ContractTopic
 
-class ContractTopic(NamedTuple):
-    """One default topic of the field-log contract and the message type it carries."""
-
-    topic: str
-    msgtype: str
-
-
-#: Default topics (field-log contract v1, "Topics"), in the order the writer registers them.
-TOPIC_TF_STATIC = ContractTopic("/tf_static", TF_MESSAGE)
-TOPIC_IMU = ContractTopic("/camera/imu", IMU)
-TOPIC_LEFT_IMAGE = ContractTopic("/camera/infra1/image_rect_raw", IMAGE)
-TOPIC_RIGHT_IMAGE = ContractTopic("/camera/infra2/image_rect_raw", IMAGE)
-TOPIC_LEFT_INFO = ContractTopic("/camera/infra1/camera_info", CAMERA_INFO)
-TOPIC_RIGHT_INFO = ContractTopic("/camera/infra2/camera_info", CAMERA_INFO)
-TOPIC_JOINT_STATES = ContractTopic("/joint_states", JOINT_STATE)
-TOPIC_JOINT_COMMANDS = ContractTopic("/joint_commands", JOINT_STATE)
-TOPIC_BATTERY = ContractTopic("/battery_state", BATTERY_STATE)
-TOPIC_MOCAP = ContractTopic("/mocap/pose", POSE_STAMPED)
-TOPIC_GT_HEAD_POSE = ContractTopic("/groundtruth/head_pose", POSE_STAMPED)
-TOPIC_GT_CONTACTS = ContractTopic("/groundtruth/contacts", LINK_CONTACTS)
+#: Default topics (field-log contract, "Topics"), by the names the writers use.
+TOPIC_TF_STATIC = contract.TOPICS["tf_static"]
+TOPIC_IMU = contract.TOPICS["imu"]
+TOPIC_LEFT_IMAGE = contract.TOPICS["left_image"]
+TOPIC_RIGHT_IMAGE = contract.TOPICS["right_image"]
+TOPIC_LEFT_INFO = contract.TOPICS["left_camera_info"]
+TOPIC_RIGHT_INFO = contract.TOPICS["right_camera_info"]
+TOPIC_JOINT_STATES = contract.TOPICS["joint_states"]
+TOPIC_JOINT_COMMANDS = contract.TOPICS["joint_commands"]
+TOPIC_BATTERY = contract.TOPICS["battery"]
+TOPIC_MOCAP = contract.TOPICS["mocap"]
+TOPIC_GT_HEAD_POSE = contract.TOPICS["groundtruth_head_pose"]
+TOPIC_GT_CONTACTS = contract.TOPICS["groundtruth_contacts"]
+TOPIC_GT_COM = contract.TOPICS["groundtruth_com"]
+TOPIC_GT_JOINT_STATES = contract.TOPICS["groundtruth_joint_states"]
 
 #: Suffix image_transport appends for the compressed variant of an image topic.
-COMPRESSED_SUFFIX = "/compressed"
+COMPRESSED_SUFFIX = contract.COMPRESSED_SUFFIX
 
 
 def link_contacts_definition() -> str:

@@ -27,11 +27,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
+from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.datasets.recording import BatteryStream, ImuStream, JointStateStream, PoseStream
 from cobra_twin.errors import DatasetError
 from cobra_twin.model.servo import ServoModel
 
-GRAVITY_MPS2 = 9.80665
 G_WORLD_MPS2: NDArray[np.float64] = np.array([0.0, 0.0, -GRAVITY_MPS2])  # world z up
 
 

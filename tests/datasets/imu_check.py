@@ -10,8 +10,9 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.datasets.render import d435i_rig
-from cobra_twin.datasets.sensors import GRAVITY_MPS2, ImuConfig, TruthTrajectory, simulate_imu
+from cobra_twin.datasets.sensors import ImuConfig, TruthTrajectory, simulate_imu
 
 T0_NS = 1_767_225_600_000_000_000
 

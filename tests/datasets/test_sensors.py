@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.datasets.render import d435i_rig
 from cobra_twin.datasets.sensors import (
-    GRAVITY_MPS2,
     BatteryConfig,
     ImuConfig,
     JointSensorConfig,
