@@ -10,6 +10,7 @@ from typing import Any
 
 from cobra_twin.cli import import_pybullet_quietly
 from cobra_twin.errors import ConfigError
+from cobra_twin.sim.gaits import DEFAULT_RAMP_S
 
 _HELP = """\
 Generate synthetic COBRA field trials: a gait run through a perturbed twin (servo
@@ -25,6 +26,15 @@ battery, mocap on rigid ground only), with ground truth under /groundtruth/.
   cobra-twin generate --sample [--cache-dir DIR]
       the embedded demo sample (one rigid, one sand trial of 20 s), generated once into
       a cache folder and reused; prints the two paths.
+
+Trial start and turning (none of it is in the cobra_trial metadata; the analysis must find
+the start from /joint_commands, and the turn is nowhere in the commands):
+  --still-s S      the robot lies straight and still, zero goals, S seconds before the ramp
+  --ramp-s S       the gaits' start-up ramp (2 s)
+  --friction-asymmetry MIN MAX
+                   a per-trial left/right ground-friction asymmetry (the tail end grips
+                   exp(2a) times the head end, |a| drawn in [MIN, MAX], random sign): the
+                   body turns; 0.4 0.6 changes the turn by some 3-15 deg per gait cycle
 
 A 60 s trial with images takes one to two minutes on one core."""
 
@@ -55,6 +65,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--backlash-deg", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
                    help="servo play of the robot, drawn per joint in [MIN, MAX] deg (default 2 10, "
                         "the paper's 'up to 10 deg'); 0 0 for a robot without play")
+    p.add_argument("--still-s", type=float, default=0.0, metavar="S",
+                   help="still start: lie straight with zero goals for S s before the ramp (0)")
+    p.add_argument("--ramp-s", type=float, default=DEFAULT_RAMP_S, metavar="S",
+                   help=f"gait start-up ramp, s ({DEFAULT_RAMP_S:g})")
+    p.add_argument("--friction-asymmetry", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
+                   help="per-trial left/right friction asymmetry |a| drawn in [MIN, MAX] with a random sign "
+                        "(tail/head friction exp(2a)); the body turns. Default none; 0.4 0.6 adds or "
+                        "takes some 3-15 deg of turn per gait cycle")
     p.add_argument("--cache-dir", type=Path, default=None, metavar="DIR",
                    help="sample cache (default $XDG_CACHE_HOME/cobra-twin or ~/.cache/cobra-twin)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
@@ -98,7 +116,9 @@ def run(args: argparse.Namespace) -> int:
                               log_format=args.format, image_format=args.images, resolution=args.resolution,
                               images=not args.no_images, overwrite=args.overwrite,
                               robot_kind=args.robot,
-                              backlash_deg=tuple(args.backlash_deg) if args.backlash_deg else None)
+                              backlash_deg=tuple(args.backlash_deg) if args.backlash_deg else None,
+                              friction_asymmetry=tuple(args.friction_asymmetry) if args.friction_asymmetry else None,
+                              still_s=args.still_s, ramp_s=args.ramp_s)
     if args.campaign:
         trials = campaign_trials(args.campaign, options)
         name = args.campaign

@@ -24,8 +24,16 @@ from cobra_twin.datasets.bag_export import LOG_FORMATS, LogFormat, write_trial
 from cobra_twin.datasets.hardware import HardwareConfig
 from cobra_twin.datasets.mcap_writer import ImageFormat
 from cobra_twin.datasets.recording import StereoFrame, StereoSequence, TrialRecording
-from cobra_twin.datasets.trial import DEFAULT_START_NS, TrialConfig, TrialResult, generate_trial
+from cobra_twin.datasets.groundtruth import heading_change_per_cycle_deg
+from cobra_twin.datasets.trial import (
+    DEFAULT_START_NS,
+    TrialConfig,
+    TrialResult,
+    draw_friction_asymmetry,
+    generate_trial,
+)
 from cobra_twin.errors import ConfigError, DatasetError
+from cobra_twin.sim.gaits import DEFAULT_RAMP_S
 
 PAPER_GAITS: tuple[str, ...] = ("gait1", "gait2")
 PAPER_TERRAINS: tuple[str, ...] = ("rigid", "sand")
@@ -60,6 +68,12 @@ class CampaignOptions:
     backlash_deg : (min, max) servo play of the robot, deg, in place of the hardware
         default (2-10 deg, the paper's "up to 10 deg"); for sensitivity studies, e.g.
         (0, 0) for a robot without play. None keeps the default.
+    friction_asymmetry : (min, max) magnitude of each trial's left/right friction asymmetry
+        (``TrialConfig.friction_asymmetry``), drawn per trial uniformly with a random sign
+        from the trial seed; None (default) for none. (0.4, 0.6) turns the robot by some
+        3-15 deg per gait cycle more or less than it turns by itself (``datasets.trial``).
+    still_s : still start of every trial, s (lying straight, zero goals, before the ramp).
+    ramp_s : the gaits' start-up ramp, s.
     """
 
     duration_s: float = 60.0
@@ -72,6 +86,9 @@ class CampaignOptions:
     overwrite: bool = False
     robot_kind: str = "perturbed"
     backlash_deg: tuple[float, float] | None = None
+    friction_asymmetry: tuple[float, float] | None = None
+    still_s: float = 0.0
+    ramp_s: float = DEFAULT_RAMP_S
 
     def __post_init__(self) -> None:
         if self.repeats < 1:
@@ -84,6 +101,23 @@ class CampaignOptions:
             raise ConfigError(f"--robot {self.robot_kind!r}: use one of {list(ROBOT_KINDS)}")
         if self.backlash_deg is not None:
             self.robot()  # the hardware config checks the range and says how to fix it
+        if self.friction_asymmetry is not None:
+            self.asymmetry(0)  # checks the range and says how to fix it
+
+    def asymmetry(self, trial_seed: int) -> float:
+        """The signed friction asymmetry of the trial on ``trial_seed`` (0 without a range)."""
+        if self.friction_asymmetry is None:
+            return 0.0
+        lo, hi = (float(v) for v in self.friction_asymmetry)
+        return draw_friction_asymmetry(trial_seed, lo, hi)
+
+    def trial(self, gait: str, terrain: str, freq_hz: float, seed: int, *, start_ns: int = DEFAULT_START_NS,
+              trial_id: str = "", notes: str = "") -> TrialConfig:
+        """One trial on the campaign robot with these options' duration, images, start and asymmetry."""
+        return TrialConfig(gait=gait, terrain=terrain, freq_hz=freq_hz, seed=seed, start_ns=start_ns,
+                           trial_id=trial_id, notes=notes, duration_s=self.duration_s, hardware=self.robot(),
+                           images=self.images, resolution=self.resolution, still_s=self.still_s,
+                           ramp_s=self.ramp_s, friction_asymmetry=self.asymmetry(seed))
 
     def robot(self) -> HardwareConfig:
         """The campaign robot on ``seed``: the stand-in or the nominal robot, with ``backlash_deg``."""
@@ -104,12 +138,10 @@ def paper_campaign(options: CampaignOptions) -> list[TrialConfig]:
     cells = [(g, t, f) for g in PAPER_GAITS for t in PAPER_TERRAINS for f in PAPER_FREQS_HZ]
     n = len(cells) * options.repeats
     seeds = trial_seeds(options.seed, n)
-    robot = options.robot()
     out = []
     for k, ((gait, terrain, freq), rep) in enumerate((c, r) for c in cells for r in range(options.repeats)):
-        out.append(TrialConfig(
-            gait=gait, terrain=terrain, freq_hz=freq, duration_s=options.duration_s, seed=seeds[k],
-            hardware=robot, images=options.images, resolution=options.resolution,
+        out.append(options.trial(
+            gait=gait, terrain=terrain, freq_hz=freq, seed=seeds[k],
             start_ns=DEFAULT_START_NS + k * TRIAL_SPACING_NS,
             trial_id=f"{gait}_{terrain}_f{round(freq * 100):03d}_r{rep + 1:02d}",
             notes=f"synthetic, campaign 'paper' seed {options.seed}, repeat {rep + 1} of {options.repeats}"))
@@ -119,9 +151,8 @@ def paper_campaign(options: CampaignOptions) -> list[TrialConfig]:
 def single_trial(gait: str, terrain: str, freq_hz: float, options: CampaignOptions,
                  trial_id: str = "") -> TrialConfig:
     """One trial on the campaign robot (``options.seed``)."""
-    return TrialConfig(gait=gait, terrain=terrain, freq_hz=freq_hz, duration_s=options.duration_s,
-                       seed=trial_seeds(options.seed, 1)[0], hardware=options.robot(),
-                       images=options.images, resolution=options.resolution, trial_id=trial_id)
+    return options.trial(gait=gait, terrain=terrain, freq_hz=freq_hz, seed=trial_seeds(options.seed, 1)[0],
+                         trial_id=trial_id)
 
 
 def trial_path(out_dir: Path, trial_id: str, log_format: str) -> Path:
@@ -195,6 +226,10 @@ def manifest_entry(result: TrialResult, path: Path, out_dir: Path, options: Camp
         "duration_s": cfg.duration_s,
         "seed": cfg.seed,
         "robot_seed": cfg.hardware.seed,
+        "still_s": cfg.still_s,
+        "ramp_s": cfg.ramp_s,
+        "friction_asymmetry": round(cfg.friction_asymmetry, 6),
+        "turn_deg_per_cycle": _turn_deg_per_cycle(result),
         "mocap": rec.mocap is not None,
         "images": cfg.images,
         "resolution": cfg.resolution,
@@ -205,6 +240,18 @@ def manifest_entry(result: TrialResult, path: Path, out_dir: Path, options: Camp
         "head_displacement_m": round(float(np.hypot(head["x_m"].iloc[-1] - head["x_m"].iloc[0],
                                                      head["y_m"].iloc[-1] - head["y_m"].iloc[0])), 4),
     }
+
+
+def _turn_deg_per_cycle(result: TrialResult) -> float | None:
+    """Mean heading change per whole gait cycle after the still part, the ramp and one cycle
+    (twin truth, for scoring), deg; None when no whole cycle is left."""
+    cfg = result.config
+    period = 1.0 / cfg.freq_hz
+    try:
+        turns = heading_change_per_cycle_deg(result.run, period, cfg.still_s + cfg.ramp_s + period)
+    except DatasetError:
+        return None
+    return round(float(np.mean(turns)), 3)
 
 
 def write_manifest(out_dir: Path, name: str, options: CampaignOptions, entries: Sequence[dict[str, Any]],
@@ -221,6 +268,9 @@ def write_manifest(out_dir: Path, name: str, options: CampaignOptions, entries: 
         "format": options.log_format,
         "image_format": options.image_format,
         "resolution": options.resolution,
+        "still_s": options.still_s,
+        "ramp_s": options.ramp_s,
+        "friction_asymmetry": None if options.friction_asymmetry is None else list(options.friction_asymmetry),
         "robot": {"hardware_config": asdict(robot),
                   "drawn": draw_hardware(robot).as_dict()},
         "trials": list(entries),

@@ -2,7 +2,9 @@
 
 ROS 2 profile, ``cdr`` messages serialized with rosbags (generated code: fast for the image
 payloads that dominate the file), ``ros2msg`` schemas embedded, zstd/lz4 chunks, one
-``cobra_trial`` metadata record. Every message has log_time = publish_time = header stamp and
+``cobra_trial`` metadata record. Ground truth (``/groundtruth/*``, scoring only: head pose,
+link contacts, whole-body centre of mass, servo shaft angle / rate / output torque; see
+:mod:`cobra_twin.datasets.groundtruth`) is written as far as the recording has it. Every message has log_time = publish_time = header stamp and
 the streams are merged lazily in time order, so at most one stereo pair is in memory.
 """
 
@@ -19,10 +21,13 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 from rosbags.typesys.store import Typestore
 
+from cobra_twin import contract
 from cobra_twin.datasets import rosmsg
 from cobra_twin.datasets.recording import (
     CameraCalibration,
     ContactStream,
+    JointTruthStream,
+    PointStream,
     PoseStream,
     StereoFrame,
     StereoSequence,
@@ -39,7 +44,7 @@ PNG_FORMAT = "mono8; png compressed "
 #: PNG level used by image_transport's default ``png_level`` parameter.
 PNG_LEVEL = 3
 #: Metadata record names.
-TRIAL_METADATA_NAME = "cobra_trial"
+TRIAL_METADATA_NAME = contract.TRIAL_METADATA_NAME
 GENERATION_METADATA_NAME = "cobra_generation"
 
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
@@ -135,6 +140,8 @@ def _rank_topics(image_format: ImageFormat) -> list[ContractTopic]:
         rosmsg.TOPIC_GT_HEAD_POSE,  # 9
         rosmsg.TOPIC_GT_CONTACTS,  # 10
         rosmsg.TOPIC_MOCAP,  # 11
+        rosmsg.TOPIC_GT_COM,  # 12
+        rosmsg.TOPIC_GT_JOINT_STATES,  # 13
     ]
 
 
@@ -142,12 +149,17 @@ def contract_topics(recording: TrialRecording, image_format: ImageFormat = "raw"
     """Topics (with types) the MCAP of ``recording`` holds, in channel order.
 
     No ``/mocap/pose`` when ``recording.mocap`` is None; no image or camera_info topics when
-    ``recording.stereo`` is None.
+    ``recording.stereo`` is None; no ``/groundtruth/com`` or ``/groundtruth/joint_states``
+    when the recording's ground truth lacks them.
     """
     topics = _rank_topics(image_format)
     drop = set()
     if recording.mocap is None:
         drop.add(11)
+    if recording.groundtruth.com is None:
+        drop.add(12)
+    if recording.groundtruth.joint_states is None:
+        drop.add(13)
     if recording.stereo is None:
         drop |= {2, 3, 4, 5}
     return [t for i, t in enumerate(topics) if i not in drop]
@@ -193,6 +205,10 @@ def _sources(
         sources.append(_stereo(recording.stereo, recording.camera, store, image_format, png_level))
     if recording.mocap is not None:
         sources.append(_poses(recording.mocap, store, 11))
+    if gt.com is not None:
+        sources.append(_points(gt.com, store, 12))
+    if gt.joint_states is not None:
+        sources.append(_joint_truth(gt.joint_states, store, 13))
     return sources
 
 
@@ -210,6 +226,8 @@ def _first_stamp(recording: TrialRecording) -> int:
         streams.append(recording.stereo.t_ns)
     if recording.mocap is not None:
         streams.append(recording.mocap.t_ns)
+    gt = recording.groundtruth
+    streams += [s.t_ns for s in (gt.com, gt.joint_states) if s is not None]
     return int(min(int(s[0]) for s in streams))
 
 
@@ -423,3 +441,18 @@ def _contacts(contacts: ContactStream, store: Typestore, rank: int) -> Iterator[
             normal_force=contacts.normal_force_n[i].copy(),
         )
         yield t_ns, rank, serialize(msg)
+
+
+def _points(points: PointStream, store: Typestore, rank: int) -> Iterator[_Item]:
+    T = store.types
+    PointStamped, Point = T[rosmsg.POINT_STAMPED], T["geometry_msgs/msg/Point"]
+    serialize = _cdr(store, rosmsg.POINT_STAMPED)
+    for t_ns, xyz in zip(points.t_ns.tolist(), points.position_m.tolist(), strict=True):
+        msg = PointStamped(header=rosmsg.header(store, t_ns, points.frame_id), point=Point(*xyz))
+        yield t_ns, rank, serialize(msg)
+
+
+def _joint_truth(joints: JointTruthStream, store: Typestore, rank: int) -> Iterator[_Item]:
+    """Servo truth as JointState: shaft angle (rad), shaft rate (rad/s), output torque (N m)."""
+    return _joints(store, rank, joints.t_ns, joints.names, joints.position_rad, joints.velocity_radps,
+                   joints.effort_nm)

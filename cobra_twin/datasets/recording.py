@@ -131,11 +131,48 @@ class ContactStream(NamedTuple):
     frame_id: str = WORLD_FRAME
 
 
+class PointStream(NamedTuple):
+    """Points in ``frame_id``: ``t_ns`` (N,) int64, ``position_m`` (N, 3) float64, m.
+
+    The whole-body centre of mass in the world frame (``/groundtruth/com``).
+    """
+
+    t_ns: NDArray[np.int64]
+    position_m: NDArray[np.float64]
+    frame_id: str = WORLD_FRAME
+
+
+class JointTruthStream(NamedTuple):
+    """True servo state per joint (``/groundtruth/joint_states``), one column per joint.
+
+    Attributes
+    ----------
+    t_ns : (N,) int64 stamps.
+    position_rad : (N, J) float64 true shaft angle, rad (no encoder noise or quantisation).
+    velocity_radps : (N, J) float64 true shaft rate, rad/s.
+    effort_nm : (N, J) float64 torque the servo applies at its output shaft, N m (the PID's
+        motor torque). Mechanical power truth: ``sum_j |effort_j * velocity_j|``, W.
+    names : J joint names, ``joint_01`` .. ``joint_11``.
+    """
+
+    t_ns: NDArray[np.int64]
+    position_rad: NDArray[np.float64]
+    velocity_radps: NDArray[np.float64]
+    effort_nm: NDArray[np.float64]
+    names: tuple[str, ...] = joint_names()
+
+
 class GroundTruth(NamedTuple):
-    """Simulator truth written under ``/groundtruth/`` (for scoring only)."""
+    """Simulator truth written under ``/groundtruth/`` (for scoring only).
+
+    ``com`` and ``joint_states`` are optional for hand-made recordings; a generated trial
+    always has them, and the writers write whatever is present.
+    """
 
     head_pose: PoseStream
     contacts: ContactStream
+    com: PointStream | None = None
+    joint_states: JointTruthStream | None = None
 
 
 class StaticTransform(NamedTuple):
@@ -258,7 +295,8 @@ class TrialRecording:
     stereo : lazy stereo pairs, ~15 Hz, sized ``(camera.height, camera.width)``; None for a
         camera-less run (no image or camera_info topics: quick dynamics-only logs, not a
         complete contract log).
-    groundtruth : exact head pose (world) and link contacts at the simulator rate.
+    groundtruth : exact head pose (world), link contacts, whole-body centre of mass (world)
+        and servo truth (shaft angle, rate, output torque) at the simulator rate.
     mocap : head_link pose in world with mocap noise, ~120 Hz; None for sand trials.
     extra : optional string map of generation details (seeds, perturbation parameters), written
         as a second MCAP metadata record ``cobra_generation``; not part of the contract.
@@ -288,9 +326,10 @@ class TrialRecording:
         if self.stereo is not None and not isinstance(self.stereo, StereoSequence):
             raise DatasetError("stereo must be a StereoSequence (lazy factory of StereoFrame) or None")
         gt = self.groundtruth
-        object.__setattr__(
-            self, "groundtruth", GroundTruth(_pose(gt.head_pose, "groundtruth head_pose"), _contacts(gt.contacts))
-        )
+        object.__setattr__(self, "groundtruth", GroundTruth(
+            _pose(gt.head_pose, "groundtruth head_pose"), _contacts(gt.contacts),
+            None if gt.com is None else _points(gt.com, "groundtruth com"),
+            None if gt.joint_states is None else _joint_truth(gt.joint_states)))
         if self.mocap is not None:
             object.__setattr__(self, "mocap", _pose(self.mocap, "mocap"))
 
@@ -384,6 +423,25 @@ def _pose(s: PoseStream, what: str) -> PoseStream:
     if np.any(np.abs(norm - 1.0) > 1e-6):
         raise DatasetError(f"{what} quat_xyzw: not unit quaternions (max |norm-1| {np.max(np.abs(norm - 1)):.2e})")
     return s._replace(t_ns=t, position_m=_matrix(s.position_m, t.size, 3, f"{what} position_m"), quat_xyzw=q)
+
+
+def _points(s: PointStream, what: str) -> PointStream:
+    t = _stamps(s.t_ns, what)
+    return s._replace(t_ns=t, position_m=_matrix(s.position_m, t.size, 3, f"{what} position_m"))
+
+
+def _joint_truth(s: JointTruthStream) -> JointTruthStream:
+    what = "groundtruth joint_states"
+    t = _stamps(s.t_ns, what)
+    names = _names(s.names, what)
+    j = len(names)
+    return s._replace(
+        t_ns=t,
+        names=names,
+        position_rad=_matrix(s.position_rad, t.size, j, f"{what} position_rad"),
+        velocity_radps=_matrix(s.velocity_radps, t.size, j, f"{what} velocity_radps"),
+        effort_nm=_matrix(s.effort_nm, t.size, j, f"{what} effort_nm"),
+    )
 
 
 def _contacts(s: ContactStream) -> ContactStream:

@@ -7,9 +7,38 @@ beside the sensors. Writing is the writers' job (``mcap_writer``, ``bag_export``
 rendered while they write, one pair at a time.
 
 Seeds: one trial seed spawns independent child seeds (``np.random.SeedSequence``) for the
-start pose, per-trial ground friction, IMU, encoders/current, battery, mocap, image noise
-and scene. The robot (``HardwareConfig.seed``) is a separate seed: a campaign uses one
-robot for all of its trials, as a lab does.
+start pose, per-trial ground friction, IMU, encoders/current, battery, mocap, image noise,
+scene and a campaign's draw of the friction asymmetry (:func:`draw_friction_asymmetry`).
+The robot (``HardwareConfig.seed``) is a separate seed: a campaign uses one robot for all of
+its trials, as a lab does.
+
+Turning (``TrialConfig.friction_asymmetry`` = a; measured 2026-12-17 on the twin's link
+truth with :func:`cobra_twin.datasets.groundtruth.heading_change_per_cycle_deg`: robot
+``HardwareConfig()`` (seed 0), trial seeds 1 and 2, ``run_hardware`` of 2 s ramp + 4 cycles,
+the mean over cycles 2-4; deg per gait cycle, + counter-clockwise from above, seed 1 / seed 2)::
+
+    gait  terrain  f Hz   a = -0.6      -0.4         0.0          +0.4         +0.6
+    gait1 rigid    0.2    11.0/10.0    10.1/ 9.2     8.1/ 7.3     3.0/ 1.9     0.5/-0.8
+    gait1 rigid    0.4    11.0/10.5    10.5/10.2     7.4/ 7.6     4.4/ 3.5     2.1/ 1.2
+    gait2 rigid    0.2    13.9/13.3    10.6/10.1     1.9/ 0.2    -4.1/-4.7    -5.9/-6.5
+    gait2 rigid    0.4    16.5/13.5     9.2/ 9.1     1.8/ 0.4    -3.5/-4.7    -5.9/-6.4
+    gait1 sand     0.2    10.3/ 9.9     8.8/ 8.6     6.6/ 6.2     3.3/ 2.7     2.0/ 1.5
+    gait1 sand     0.4    11.9/11.4    10.1/ 9.7     7.0/ 6.4     2.7/ 2.2     1.5/ 1.2
+    gait2 sand     0.2    14.0/13.5    11.3/10.4     6.6/ 5.4     2.1/ 1.1     0.5/-0.1
+    gait2 sand     0.4    12.6/11.8     9.8/ 9.3     4.9/ 4.0     0.1/-0.7    -0.9/-1.3
+
+The stand-in turns by itself (column a = 0): its per-joint play, stiffness and friction
+spread make one end of the body sidewind more than the other (0.2-8 deg per cycle on this
+robot; on other robot seeds at 0.4 Hz on rigid ground gait1 turns 4-9 and gait2 -2-+4, the
+nominal robot +1.4 and -6.6). The asymmetry adds to that: |a| in [0.4, 0.6] (the tail end
+gripping 2.2-3.3 times the head end, or the other way round) changes the turn by 2-14 deg
+per cycle (gait1 2-8, gait2 4-14), so trials drawn with ``--friction-asymmetry 0.4 0.6``
+turn 9-16.5 deg per cycle with one sign and -6.5-+4.4 with the other: the random sign
+makes half the trials turn against the robot's own turn, some of them to nearly straight.
+A servo-horn zero offset on the yaw joints (the other hidden asymmetry tried) bends the
+body but hardly steers a sidewinder: 3-15 deg of offset (either sign) changed the turn by at
+most 7 deg per cycle, not monotonically in the offset, and with opposite signs for gait1 and
+gait2, so it was not kept.
 """
 
 from __future__ import annotations
@@ -22,12 +51,10 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from cobra_twin.datasets.groundtruth import groundtruth_of
 from cobra_twin.datasets.hardware import HardwareConfig, HardwareStandIn, ServoLog, make_hardware
 from cobra_twin.datasets.recording import (
-    ContactStream,
-    GroundTruth,
     JointCommandStream,
-    PoseStream,
     StereoFrame,
     StereoSequence,
     TrialRecording,
@@ -52,14 +79,17 @@ from cobra_twin.datasets.sensors import (
 from cobra_twin.errors import ConfigError, CobraTwinError, DatasetError
 from cobra_twin.model.kinematics import pose_matrix
 from cobra_twin.model.spec import COBRA
-from cobra_twin.sim.gaits import GAITS, make_gait
+from cobra_twin.sim.gaits import DEFAULT_RAMP_S, GAITS, Gait, make_gait
 from cobra_twin.sim.recording import SimRun
 from cobra_twin.sim.terrain import make_terrain
 from cobra_twin.sim.twin import SimConfig, Twin
 
 #: 2026-01-01T00:00:00Z: trial clocks start on an epoch stamp, as a real log's do.
 DEFAULT_START_NS = 1_767_225_600_000_000_000
-_SEED_STREAMS = ("start", "ground", "imu", "joints", "battery", "mocap", "image", "scene")
+# appended streams keep the earlier ones' seeds (SeedSequence children are positional)
+_SEED_STREAMS = ("start", "ground", "imu", "joints", "battery", "mocap", "image", "scene", "asymmetry")
+#: Largest |friction_asymmetry| a trial may have (e^3 = 20x friction from one end to the other).
+MAX_FRICTION_ASYMMETRY = 1.5
 
 
 @dataclass(frozen=True)
@@ -80,6 +110,16 @@ class TrialConfig:
     start_ns : trial clock origin, ns since the Unix epoch.
     trial_id : name; derived from gait, terrain, frequency and seed when empty.
     ground_mu_trial_spread : relative std of the per-trial ground friction (moisture, wear).
+    friction_asymmetry : signed left/right ground-friction asymmetry of this trial, a: link
+        i's ground friction is scaled by ``exp(a * s_i)``, s_i running linearly from -1 (head)
+        to +1 (tail), so the tail end grips ``exp(2 a)`` times the head end (a > 0). A
+        sidewinder lies across its track, so its two ends run on the two sides of the lane
+        (one damper, dustier or more worn than the other): the grippier end lags and the
+        body turns, with nothing of it in ``/joint_commands``. 0 (default) for none; the
+        measured turn per cycle is in this module's documentation.
+    still_s : still start, s: the robot lies straight with zero goals this long before the
+        gait's ramp begins (the gait's phase counts from its end).
+    ramp_s : length of the gait's start-up ramp, s (the gait library's 2 s by default).
     """
 
     gait: str = "gait1"
@@ -101,6 +141,9 @@ class TrialConfig:
     battery: BatteryConfig = field(default_factory=BatteryConfig)
     mocap_config: MocapConfig = field(default_factory=MocapConfig)
     dt_s: float = 1.0e-3
+    friction_asymmetry: float = 0.0
+    still_s: float = 0.0
+    ramp_s: float = DEFAULT_RAMP_S
 
     def __post_init__(self) -> None:
         if not self.duration_s >= 1.0:
@@ -112,6 +155,26 @@ class TrialConfig:
         if self.gait not in GAITS:
             raise ConfigError(f"unknown gait {self.gait!r}; choose one of {sorted(GAITS)}")
         make_terrain(self.terrain)  # raises ConfigError naming the known terrains
+        if not abs(self.friction_asymmetry) <= MAX_FRICTION_ASYMMETRY:
+            raise ConfigError(f"friction asymmetry {self.friction_asymmetry} outside +-{MAX_FRICTION_ASYMMETRY:g}")
+        if not (math.isfinite(self.still_s) and math.isfinite(self.ramp_s) and self.still_s >= 0 and self.ramp_s >= 0):
+            raise ConfigError(f"still {self.still_s} s and ramp {self.ramp_s} s must both be finite and >= 0")
+        if self.still_s >= self.duration_s:
+            raise ConfigError(f"a still start of {self.still_s} s leaves nothing of the {self.duration_s} s "
+                              "trial; shorten it or lengthen --duration")
+        self.make_gait()  # the gait checks its own parameters (hex_ring has no still start)
+
+    def make_gait(self) -> Gait:
+        """The trial's gait with its frequency, ramp and still start."""
+        params: dict[str, float] = {"freq_hz": self.freq_hz, "ramp_s": self.ramp_s}
+        if self.still_s > 0:
+            params["still_s"] = self.still_s
+        return make_gait(self.gait, **params)
+
+    def friction_tilt(self, n_links: int = COBRA.n_modules) -> NDArray[np.float64]:
+        """(L,) per-link ground-friction factors of ``friction_asymmetry``, head to tail."""
+        factors: NDArray[np.float64] = np.exp(self.friction_asymmetry * np.linspace(-1.0, 1.0, n_links))
+        return factors
 
     @property
     def name(self) -> str:
@@ -124,8 +187,32 @@ class TrialConfig:
 
     def seeds(self) -> dict[str, int]:
         """Independent child seeds per random stream, from ``seed``."""
-        children = np.random.SeedSequence(self.seed).spawn(len(_SEED_STREAMS))
+        return self.seeds_of(self.seed)
+
+    @staticmethod
+    def seeds_of(seed: int) -> dict[str, int]:
+        """Independent child seeds per random stream of trial seed ``seed``."""
+        children = np.random.SeedSequence(seed).spawn(len(_SEED_STREAMS))
         return {k: int(c.generate_state(1)[0]) for k, c in zip(_SEED_STREAMS, children)}
+
+
+def draw_friction_asymmetry(trial_seed: int, low: float, high: float) -> float:
+    """A trial's signed friction asymmetry: magnitude U(low, high), random sign, from the trial seed.
+
+    Drawn on the trial seed's own ``asymmetry`` stream, so every other stream (noise, start
+    heading, per-link friction) is the same as without it.
+
+    Raises
+    ------
+    ConfigError
+        Unless ``0 <= low <= high <= MAX_FRICTION_ASYMMETRY``.
+    """
+    if not 0.0 <= low <= high <= MAX_FRICTION_ASYMMETRY:
+        raise ConfigError(f"friction asymmetry range [{low}, {high}] must satisfy 0 <= MIN <= MAX <= "
+                          f"{MAX_FRICTION_ASYMMETRY:g}")
+    rng = np.random.default_rng(TrialConfig.seeds_of(trial_seed)["asymmetry"])
+    magnitude = float(rng.uniform(low, high))
+    return magnitude if rng.random() < 0.5 else -magnitude
 
 
 class RenderPlan(NamedTuple):
@@ -158,12 +245,13 @@ def run_hardware(config: TrialConfig) -> tuple[SimRun, HardwareStandIn, ServoLog
     rng_mu = np.random.default_rng(seeds["ground"])
     mu = np.asarray(hw.link_mu_scale) * np.maximum(
         1.0 + config.ground_mu_trial_spread * rng_mu.standard_normal(len(hw.link_mu_scale)), 0.2)
+    mu = mu * config.friction_tilt(len(hw.link_mu_scale))
     sim = SimConfig(dt_s=config.dt_s, record_hz=1.0 / config.dt_s, seed=config.seed,
                     link_mu_scale=tuple(float(x) for x in mu),
                     latch_offset_xyz_m=hw.latch_offset_xyz_m, latch_offset_rpy_rad=hw.latch_offset_rpy_rad,
                     start_heading_rad=float(rng_start.uniform(-math.pi, math.pi)))
     try:
-        gait = make_gait(config.gait, freq_hz=config.freq_hz)
+        gait = config.make_gait()
         twin = Twin(hw.spec, make_terrain(config.terrain), sim, servo=hw.servo, servo_model=hw.servo_model)
         run = twin.run(gait, config.duration_s)
     except CobraTwinError:
@@ -221,18 +309,6 @@ def _joint_streams(run: SimRun, hw: HardwareStandIn, log: ServoLog, config: Tria
     return states, commands, battery
 
 
-def _groundtruth(run: SimRun, config: TrialConfig) -> GroundTruth:
-    h, c = run.head, run.contacts
-    t_ns = to_ns(config.start_ns, h["t_s"].to_numpy())
-    q = h[["qx", "qy", "qz", "qw"]].to_numpy(np.float64)
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    pose = PoseStream(t_ns, h[["x_m", "y_m", "z_m"]].to_numpy(np.float64), q)
-    ids = [n.split("_")[1] for n in run.spec.link_names]
-    contacts = ContactStream(t_ns, c[[f"contact_{n}" for n in ids]].to_numpy(bool),
-                             np.maximum(c[[f"fn_{n}_n" for n in ids]].to_numpy(np.float64), 0.0))
-    return GroundTruth(pose, contacts)
-
-
 def _metadata(config: TrialConfig, run: SimRun) -> dict[str, str]:
     desc = run.gait.describe() if hasattr(run.gait, "describe") else {}
     date = dt.datetime.fromtimestamp(config.start_ns / 1e9, tz=dt.timezone.utc)
@@ -281,9 +357,11 @@ def generate_trial(config: TrialConfig) -> TrialResult:
     mocap = simulate_mocap(truth, config.mocap_config, config.start_ns, seeds["mocap"]) if config.with_mocap else None
     extra = {"generator": "cobra_twin.datasets.trial", "seed": str(config.seed),
              "robot_seed": str(config.hardware.seed), "imu_time_offset_s": f"{config.imu.time_offset_s:g}",
-             "start_heading_rad": f"{run.config.start_heading_rad:.6f}"}
+             "start_heading_rad": f"{run.config.start_heading_rad:.6f}",
+             "still_s": f"{config.still_s:g}", "ramp_s": f"{config.ramp_s:g}",
+             "friction_asymmetry": f"{config.friction_asymmetry:g}"}
     recording = TrialRecording(
         metadata=_metadata(config, run), imu=imu, joint_states=states, joint_commands=commands, battery=battery,
         camera=rig.calibration, tf_static=rig.tf_static(), stereo=_stereo(plan, rig, scene, config, seeds["image"]),
-        groundtruth=_groundtruth(run, config), mocap=mocap, extra=extra)
+        groundtruth=groundtruth_of(run, log, config.start_ns, config.dt_s), mocap=mocap, extra=extra)
     return TrialResult(recording, config, run, hw, log, plan, rig, scene)

@@ -77,6 +77,15 @@ def _joint_states(m: Any) -> list[Row]:
     return [row]
 
 
+def _joint_truth(m: Any) -> list[Row]:
+    """Servo truth (``/groundtruth/joint_states``): effort is the output torque in N m, not a current."""
+    row: Row = {"t_ns": stamp_ns(m.header)}
+    for values, stem, unit in ((m.position, "q", "rad"), (m.velocity, "dq", "radps"), (m.effort, "tau", "nm")):
+        for name, v in zip(m.name, values.tolist() if hasattr(values, "tolist") else values):
+            row[f"{stem}_{joint_key(str(name))}_{unit}"] = float(v)
+    return [row]
+
+
 def _joint_commands(m: Any) -> list[Row]:
     row: Row = {"t_ns": stamp_ns(m.header)}
     for name, v in zip(m.name, list(m.position)):
@@ -86,6 +95,11 @@ def _joint_commands(m: Any) -> list[Row]:
 
 def _pose_stamped(m: Any) -> list[Row]:
     return [{"t_ns": stamp_ns(m.header), **_pose(m.pose)}]
+
+
+def _point_stamped(m: Any) -> list[Row]:
+    p = m.point
+    return [{"t_ns": stamp_ns(m.header), "x_m": float(p.x), "y_m": float(p.y), "z_m": float(p.z)}]
 
 
 def _pose_cov(m: Any) -> list[Row]:
@@ -171,6 +185,7 @@ ROW_FUNCTIONS: dict[str, RowFn] = {
     "sensor_msgs/msg/Imu": _imu,
     "sensor_msgs/msg/JointState": _joint_states,
     "geometry_msgs/msg/PoseStamped": _pose_stamped,
+    "geometry_msgs/msg/PointStamped": _point_stamped,
     "geometry_msgs/msg/PoseWithCovarianceStamped": _pose_cov,
     "nav_msgs/msg/Odometry": _odometry,
     "tf2_msgs/msg/TFMessage": _tf,
@@ -191,8 +206,11 @@ def normalize_type(name: str) -> str:
 
 
 def row_function(msgtype: str, role: str | None = None) -> RowFn | None:
-    """The row builder for a type (joint commands get ``qcmd_*`` columns)."""
+    """The row builder for a type (joint commands get ``qcmd_*`` columns, the servo truth
+    ``groundtruth_joint_states`` gets ``tau_XX_nm`` where a bus log has ``i_XX_a``)."""
     msgtype = normalize_type(msgtype)
     if role == "joint_commands" and msgtype == "sensor_msgs/msg/JointState":
         return _joint_commands
+    if role == "groundtruth_joint_states" and msgtype == "sensor_msgs/msg/JointState":
+        return _joint_truth
     return ROW_FUNCTIONS.get(msgtype)

@@ -40,3 +40,20 @@ def test_user_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert "nosuchgait" in err and "gait1" in err and "Traceback" not in err
     assert main(["generate", "--campaign", "paper", "--repeats", "0", "--out", str(tmp_path)]) == 2
     assert "repeats" in capsys.readouterr().err
+
+
+def test_start_and_turn_options_reach_the_trial(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["generate", "--trial", "gait1", "--freq", "0.4", "--duration", "7", "--no-images",
+                 "--out", str(tmp_path), "--still-s", "0.5", "--ramp-s", "1", "--friction-asymmetry", "0.4", "0.6",
+                 "--json"])
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    manifest = yaml.safe_load(Path(doc["manifest"]).read_text())
+    (entry,) = manifest["trials"]
+    assert (entry["still_s"], entry["ramp_s"]) == (0.5, 1.0)
+    assert 0.4 <= abs(entry["friction_asymmetry"]) <= 0.6
+    # 7 s at 0.4 Hz: one whole cycle after 0.5 s still, 1 s ramp and a settling cycle
+    assert isinstance(entry["turn_deg_per_cycle"], float) and abs(entry["turn_deg_per_cycle"]) < 30.0
+    assert main(["generate", "--trial", "gait1", "--duration", "2", "--no-images", "--out", str(tmp_path),
+                 "--still-s", "2"]) == 2
+    assert "still start" in capsys.readouterr().err

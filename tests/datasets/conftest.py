@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.datasets.recording import (
     BatteryStream,
     CameraCalibration,
@@ -20,6 +21,8 @@ from cobra_twin.datasets.recording import (
     ImuStream,
     JointCommandStream,
     JointStateStream,
+    JointTruthStream,
+    PointStream,
     PoseStream,
     StaticTransform,
     StereoFrame,
@@ -28,7 +31,6 @@ from cobra_twin.datasets.recording import (
 )
 from cobra_twin.model.spec import joint_names, link_names
 
-GRAVITY_MPS2 = 9.80665
 #: Rates of the fixture streams (contract: IMU 200, joints 100, stereo 15, mocap 120 Hz).
 RATES_HZ = {"imu": 200.0, "joints": 100.0, "stereo": 15.0, "battery": 5.0, "mocap": 120.0, "sim": 240.0}
 #: Trial clock origin: an epoch stamp, as a real log has (2026-01-01T00:00:00Z).
@@ -95,6 +97,18 @@ def _contacts(t_ns: np.ndarray) -> ContactStream:
     return ContactStream(t_ns, in_contact, force)
 
 
+def _com(t_ns: np.ndarray) -> PointStream:
+    """True centre of mass: 0.2 m behind the head along world -x, 4 cm up, drifting with it."""
+    head = _head_pose(t_ns, None, 0.0).position_m
+    return PointStream(t_ns, head + np.array([-0.2, 0.0, -0.01]))
+
+
+def _joint_truth(t_ns: np.ndarray) -> JointTruthStream:
+    """True shaft angle / rate (the wave) and output torque, N m (within the 10 N m peak)."""
+    q, dq = _joint_wave(t_ns)
+    return JointTruthStream(t_ns, q, dq, 2.5 * np.sin(q) + 0.3 * dq)
+
+
 def _texture(seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     base = rng.integers(0, 256, (HEIGHT, WIDTH * 2), dtype=np.uint8)
@@ -151,7 +165,7 @@ def build_recording(duration_s: float = 2.0, *, mocap: bool = True, seed: int = 
             ),
         ),
         stereo=_stereo(_stamps(RATES_HZ["stereo"], duration_s), seed),
-        groundtruth=GroundTruth(_head_pose(t_sim, None, 0.0), _contacts(t_sim)),
+        groundtruth=GroundTruth(_head_pose(t_sim, None, 0.0), _contacts(t_sim), _com(t_sim), _joint_truth(t_sim)),
         mocap=_head_pose(_stamps(RATES_HZ["mocap"], duration_s), rng, 0.001) if mocap else None,
         extra={"seed": str(seed), "generator": "tests/datasets/conftest.py"},
     )

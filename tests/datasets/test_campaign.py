@@ -107,6 +107,28 @@ def test_sample_is_generated_once_and_reused(tmp_path: Path) -> None:
     assert again == first and len(made) == 2  # cached: nothing regenerated
     topics = {t for t, _, _ in decoded_digests(first["rigid"])}
     assert "/camera/infra1/image_rect_raw/compressed" in topics and "/mocap/pose" in topics
+    assert {"/groundtruth/com", "/groundtruth/joint_states"} <= topics
+
+
+def test_trial_start_and_asymmetry_options_reach_trials_and_manifest(tmp_path: Path) -> None:
+    opts = CampaignOptions(duration_s=3.0, images=False, seed=5, still_s=0.5, ramp_s=1.0,
+                           friction_asymmetry=(0.4, 0.6))
+    trials = paper_campaign(opts)
+    base = paper_campaign(replace(opts, still_s=0.0, ramp_s=2.0, friction_asymmetry=None))
+    assert [t.seed for t in trials] == [t.seed for t in base]  # same grid, same seeds
+    assert all((t.still_s, t.ramp_s) == (0.5, 1.0) for t in trials)
+    assert all(0.4 <= abs(t.friction_asymmetry) <= 0.6 for t in trials)
+    assert {t.friction_asymmetry > 0 for t in trials} == {True, False}  # random sign per trial
+    assert all(t.friction_asymmetry == 0.0 for t in base)
+    manifest = generate_trials("paper", [trials[2]], tmp_path, opts)  # gait1 rigid 0.4 Hz
+    doc = yaml.safe_load(manifest.read_text())
+    assert (doc["still_s"], doc["ramp_s"], doc["friction_asymmetry"]) == (0.5, 1.0, [0.4, 0.6])
+    (entry,) = doc["trials"]
+    assert (entry["still_s"], entry["ramp_s"]) == (0.5, 1.0)
+    assert entry["friction_asymmetry"] == pytest.approx(trials[2].friction_asymmetry, abs=1e-6)
+    assert entry["turn_deg_per_cycle"] is None  # 3 s: no whole cycle after still, ramp and one settling cycle
+    with pytest.raises(ConfigError, match="MIN <= MAX"):
+        CampaignOptions(friction_asymmetry=(0.6, 0.4))
 
 
 def test_robot_options_change_only_the_robot() -> None:

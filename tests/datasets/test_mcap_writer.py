@@ -41,6 +41,8 @@ def test_reads_back_with_mcap_ros2(rigid_mcap: Path, rigid_recording: TrialRecor
         "/mocap/pose": rec.mocap.t_ns.size,  # type: ignore[union-attr]
         "/groundtruth/head_pose": rec.groundtruth.head_pose.t_ns.size,
         "/groundtruth/contacts": rec.groundtruth.contacts.t_ns.size,
+        "/groundtruth/com": rec.groundtruth.com.t_ns.size,  # type: ignore[union-attr]
+        "/groundtruth/joint_states": rec.groundtruth.joint_states.t_ns.size,  # type: ignore[union-attr]
     }
     assert {t: len(v) for t, v in msgs.items()} == expected_counts
 
@@ -63,6 +65,17 @@ def test_values_equal_the_recording(rigid_mcap: Path, rigid_recording: TrialReco
     gc = [m for _, _, m in msgs["/groundtruth/contacts"]]
     np.testing.assert_array_equal(np.array([m.in_contact for m in gc]), rec.groundtruth.contacts.in_contact)
     np.testing.assert_array_equal(np.array([m.normal_force for m in gc]), rec.groundtruth.contacts.normal_force_n)
+    com, truth = rec.groundtruth.com, rec.groundtruth.joint_states
+    assert com is not None and truth is not None
+    gcom = [m for _, _, m in msgs["/groundtruth/com"]]
+    assert all(m.header.frame_id == "world" for m in gcom)
+    np.testing.assert_array_equal(np.array([_stamp_ns(m) for m in gcom]), com.t_ns)
+    np.testing.assert_array_equal(np.array([[m.point.x, m.point.y, m.point.z] for m in gcom]), com.position_m)
+    gj = [m for _, _, m in msgs["/groundtruth/joint_states"]]
+    assert all(list(m.name) == [f"joint_{k:02d}" for k in range(1, 12)] for m in gj)
+    np.testing.assert_array_equal(np.array([m.position for m in gj]), truth.position_rad)
+    np.testing.assert_array_equal(np.array([m.velocity for m in gj]), truth.velocity_radps)
+    np.testing.assert_array_equal(np.array([m.effort for m in gj]), truth.effort_nm)
     mocap = [m for _, _, m in msgs["/mocap/pose"]]
     pos = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in mocap])
     np.testing.assert_array_equal(pos, rec.mocap.position_m)  # type: ignore[union-attr]
@@ -180,3 +193,12 @@ def test_camera_less_recording(tmp_path: Path, rigid_recording: TrialRecording, 
 def test_png_level_checked(tmp_path: Path, rigid_recording: TrialRecording) -> None:
     with pytest.raises(DatasetError, match="png_level"):
         write_mcap(rigid_recording, tmp_path / "x.mcap", image_format="png", png_level=12)
+
+
+def test_recording_without_com_or_joint_truth(tmp_path: Path, rigid_recording: TrialRecording,
+                                             decode_mcap: Callable[[Path], Decoded]) -> None:
+    """Hand-made recordings may lack the newer ground truth: its topics are then left out."""
+    gt = rigid_recording.groundtruth._replace(com=None, joint_states=None)
+    msgs = decode_mcap(write_mcap(dataclasses.replace(rigid_recording, groundtruth=gt), tmp_path / "old.mcap"))
+    assert "/groundtruth/com" not in msgs and "/groundtruth/joint_states" not in msgs
+    assert len(msgs["/groundtruth/contacts"]) == gt.contacts.t_ns.size
