@@ -9,13 +9,20 @@ generated once, deterministically (fixed seeds), into a cache folder and reused 
 65 s of CPU for the pair; later calls return at once).
 The folder name carries :data:`SAMPLE_VERSION` and a hash of the trial configurations,
 so a change of the generator makes a new sample instead of reusing a stale one.
+
+The cache is checked, not trusted: generation writes the sha256 of each file to
+``SHA256SUMS`` beside them (the ``sha256sum`` format, so ``sha256sum -c SHA256SUMS`` checks
+it by hand too), and every use re-hashes the files (~0.1 s per 40 MB). A missing, damaged
+or truncated file, or one without a recorded digest, is generated again with a one-line
+note (stderr by default), rather than analysed damaged.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-from collections.abc import Callable
+import sys
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from cobra_twin.datasets.bag_export import write_trial
@@ -24,9 +31,13 @@ from cobra_twin.datasets.trial import DEFAULT_START_NS, TrialConfig, generate_tr
 from cobra_twin.errors import DatasetError
 
 #: Bump when the sample's content changes for the same configurations.
-SAMPLE_VERSION = 3
+#: v4: the logs gained /groundtruth/com and /groundtruth/joint_states.
+SAMPLE_VERSION = 4
 SAMPLE_DURATION_S = 20.0
+#: The digest file of a sample folder (``sha256sum`` format: ``<hex>  <file name>``).
+DIGEST_NAME = "SHA256SUMS"
 _ROBOT_SEED = 2024
+_CHUNK = 1 << 20
 
 
 def sample_configs(duration_s: float = SAMPLE_DURATION_S) -> dict[str, TrialConfig]:
@@ -41,7 +52,7 @@ def sample_configs(duration_s: float = SAMPLE_DURATION_S) -> dict[str, TrialConf
     }
 
 
-def _key(configs: dict[str, TrialConfig]) -> str:
+def _key(configs: Mapping[str, TrialConfig]) -> str:
     digest = hashlib.sha256(repr(sorted((k, repr(v)) for k, v in configs.items())).encode()).hexdigest()
     return f"sample-v{SAMPLE_VERSION}-{digest[:12]}"
 
@@ -51,31 +62,98 @@ def default_cache_dir() -> Path:
     return Path.home() / ".cache" / "cobra-twin"
 
 
+def file_sha256(path: Path) -> str:
+    """Hex sha256 of a file's bytes, read in 1 MiB chunks."""
+    h = hashlib.sha256()
+    with path.open("rb") as stream:
+        for chunk in iter(lambda: stream.read(_CHUNK), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def read_digests(folder: Path) -> dict[str, str]:
+    """File name -> recorded sha256 of a sample folder; empty when there is no readable list."""
+    try:
+        text = (folder / DIGEST_NAME).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return {}
+    out = {}
+    for line in text.splitlines():
+        digest, sep, name = line.partition("  ")
+        if sep and len(digest) == 64 and name:
+            out[name] = digest.lower()
+    return out
+
+
+def _write_digests(folder: Path, digests: Mapping[str, str]) -> None:
+    path = folder / DIGEST_NAME
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text("".join(f"{d}  {n}\n" for n, d in sorted(digests.items())), encoding="utf-8")
+    tmp.replace(path)
+
+
+def _problem(path: Path, recorded: str | None) -> str | None:
+    """Why a cached file cannot be used, or None when it matches its recorded digest."""
+    if not path.is_file():
+        return None if recorded is None else "missing"
+    if recorded is None:
+        return "no recorded sha256"
+    if file_sha256(path) != recorded:
+        return "sha256 mismatch (damaged or truncated)"
+    return None
+
+
+def _stderr_note(text: str) -> None:
+    print(text, file=sys.stderr)
+
+
 def sample_paths(cache_dir: str | os.PathLike[str] | None = None, *, duration_s: float = SAMPLE_DURATION_S,
-                 on_trial: Callable[[str], None] | None = None) -> dict[str, Path]:
+                 on_trial: Callable[[str], None] | None = None,
+                 configs: Mapping[str, TrialConfig] | None = None,
+                 on_note: Callable[[str], None] = _stderr_note) -> dict[str, Path]:
     """Paths of the sample MCAPs (``{"rigid": ..., "sand": ...}``), generating them if absent.
 
     Generation happens once per cache folder (about two minutes on one core); later calls
-    return at once. Files are written via a temporary name, so an interrupted generation
-    leaves no half sample behind.
+    verify each file against its recorded sha256 and return. Files are written via a
+    temporary name and their digests recorded after, so an interrupted generation leaves no
+    half sample that passes the check.
+
+    Parameters
+    ----------
+    cache_dir : cache root (default :func:`default_cache_dir`); the sample goes to a
+        versioned sub-folder.
+    duration_s : length of each sample trial, s (ignored when ``configs`` is given).
+    on_trial : called with a trial's name before it is generated.
+    configs : the trials to use instead of :func:`sample_configs` (for tests: tiny samples).
+    on_note : receives the one-line note on a damaged cached file (default: stderr).
 
     Raises
     ------
     DatasetError if the cache folder cannot be created or a trial cannot be written.
     """
-    configs = sample_configs(duration_s)
+    chosen = dict(configs) if configs is not None else sample_configs(duration_s)
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    folder = root / _key(configs)
+    folder = root / _key(chosen)
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise DatasetError(f"sample cache {folder} cannot be created: {err}; pass another cache folder") from err
+    digests = read_digests(folder)
     out: dict[str, Path] = {}
-    for terrain, cfg in configs.items():
+    for terrain, cfg in chosen.items():
         path = folder / f"{cfg.name}.mcap"
-        if not path.exists():
+        problem = _problem(path, digests.get(path.name))
+        if problem is not None or not path.is_file():
+            if problem is not None and path.exists():
+                on_note(f"cached sample {path} unusable ({problem}); generating it again")
+            path.unlink(missing_ok=True)
             if on_trial is not None:
                 on_trial(cfg.name)
             write_trial(generate_trial(cfg).recording, path, "mcap", "png")
+            try:
+                digests[path.name] = file_sha256(path)
+                _write_digests(folder, digests)
+            except OSError as err:
+                raise DatasetError(f"could not record the sample's digests in {folder}: {err}") from err
         out[terrain] = path
     return out

@@ -97,7 +97,7 @@ def test_same_seed_writes_the_same_messages(tmp_path: Path) -> None:
 
 
 def test_sample_is_generated_once_and_reused(tmp_path: Path) -> None:
-    from cobra_twin.datasets.sample import sample_paths
+    from cobra_twin.datasets.sample import DIGEST_NAME, file_sha256, read_digests, sample_paths
 
     made: list[str] = []
     first = sample_paths(tmp_path, duration_s=1.0, on_trial=made.append)
@@ -108,6 +108,56 @@ def test_sample_is_generated_once_and_reused(tmp_path: Path) -> None:
     topics = {t for t, _, _ in decoded_digests(first["rigid"])}
     assert "/camera/infra1/image_rect_raw/compressed" in topics and "/mocap/pose" in topics
     assert {"/groundtruth/com", "/groundtruth/joint_states"} <= topics
+    folder = first["rigid"].parent
+    assert folder.name.startswith("sample-v4-")
+    digests = read_digests(folder)
+    assert digests == {p.name: file_sha256(p) for p in first.values()}
+    assert (folder / DIGEST_NAME).read_text().splitlines()[0] == f"{digests[first['rigid'].name]}  {first['rigid'].name}"
+
+
+def _tiny_sample() -> dict[str, object]:
+    from cobra_twin.datasets.sample import sample_configs
+
+    return {k: replace(c, images=False) for k, c in sample_configs(1.0).items()}
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip", "no_digest"])
+def test_damaged_cached_sample_is_rebuilt_with_a_note(tmp_path: Path, damage: str) -> None:
+    from cobra_twin.datasets.sample import DIGEST_NAME, file_sha256, sample_paths
+
+    configs = _tiny_sample()
+    made: list[str] = []
+    notes: list[str] = []
+    first = sample_paths(tmp_path, configs=configs, on_trial=made.append, on_note=notes.append)  # type: ignore[arg-type]
+    sand = first["sand"]
+    good = sand.read_bytes()
+    if damage == "truncate":
+        sand.write_bytes(good[: len(good) // 2])
+    elif damage == "flip":  # one byte inside a chunk: the size is right, the content not
+        sand.write_bytes(good[:4000] + bytes([good[4000] ^ 0xFF]) + good[4001:])
+    else:
+        (sand.parent / DIGEST_NAME).write_text("")
+    again = sample_paths(tmp_path, configs=configs, on_trial=made.append, on_note=notes.append)  # type: ignore[arg-type]
+    assert again == first
+    assert sand.read_bytes() == good  # rebuilt, deterministically, to the same bytes
+    rebuilt = ["sample_gait1_sand_f030"] if damage != "no_digest" else ["sample_gait1_rigid_f030", "sample_gait1_sand_f030"]
+    assert made[2:] == rebuilt
+    assert len(notes) == len(rebuilt) and all(n.count("\n") == 0 and "generating it again" in n for n in notes)
+    assert str(sand) in notes[-1]
+    assert ("sha256 mismatch" in notes[-1]) == (damage != "no_digest")
+    assert file_sha256(first["rigid"]) == file_sha256(again["rigid"])
+
+
+def test_damaged_sample_note_goes_to_stderr_by_default(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from cobra_twin.datasets.sample import sample_paths
+
+    configs = _tiny_sample()
+    first = sample_paths(tmp_path, configs=configs)  # type: ignore[arg-type]
+    capsys.readouterr()
+    first["rigid"].write_bytes(first["rigid"].read_bytes()[:-10])
+    sample_paths(tmp_path, configs=configs)  # type: ignore[arg-type]
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unusable (sha256 mismatch" in err[0]
 
 
 def test_trial_start_and_asymmetry_options_reach_trials_and_manifest(tmp_path: Path) -> None:
