@@ -16,6 +16,7 @@ from cobra_twin.ingest.images import ImageIndex
 from cobra_twin.ingest.validate import ValidationReport
 
 _Q = re.compile(r"^q_(\d\d)_rad$")
+_I = re.compile(r"^i_(\d\d)_a$")
 
 
 class TopicInfo(NamedTuple):
@@ -84,7 +85,8 @@ class Trial:
         """Table of a role (see COMMON.md for columns).
 
         ``joint_commands`` columns are renamed ``qcmd_XX_rad``; ``joint_states`` gains
-        ``tau_XX_nm`` through the servo model when it is available.
+        ``tau_XX_nm`` through the servo model when it is available; the servo truth
+        ``groundtruth_joint_states`` has its effort (a torque there) as ``tau_XX_nm``.
 
         Raises
         ------
@@ -100,6 +102,9 @@ class Trial:
             df = df.rename(columns={c: f"qcmd_{m.group(1)}_rad"
                                     for c in df.columns if (m := _Q.match(c))})
             return df.drop(columns=[c for c in df.columns if c.startswith(("dq_", "i_"))])
+        if role == "groundtruth_joint_states":
+            # the servo truth carries torque (N m) in JointState.effort, where a bus log has current
+            return df.rename(columns={c: f"tau_{m.group(1)}_nm" for c in df.columns if (m := _I.match(c))})
         if role == "joint_states" and self._torque is not None:
             result: pd.DataFrame = self._torque(df, self._battery_voltage(df))
             return result
