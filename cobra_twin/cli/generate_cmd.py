@@ -60,6 +60,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--resolution", default="424x240", choices=["424x240", "848x480"], help="stereo size")
     p.add_argument("--seed", type=int, default=0, help="campaign seed: the robot and every trial seed (0)")
     p.add_argument("--overwrite", action="store_true", help="replace trials that exist in --out")
+    p.add_argument("--only", default=None, metavar="REGEX",
+                   help="of a --campaign, only the trials whose id matches (e.g. '_r01$': the first repeat "
+                        "of every cell, with the same seeds as in the whole campaign)")
     p.add_argument("--robot", default="perturbed", choices=["perturbed", "nominal"],
                    help="perturbed: the hardware stand-in (default); nominal: no play, lag or spread")
     p.add_argument("--backlash-deg", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
@@ -104,6 +107,20 @@ def _run_sample(args: argparse.Namespace) -> int:
     return 0
 
 
+def _matching(trials: list[Any], pattern: str) -> list[Any]:
+    import re
+
+    try:
+        rx = re.compile(pattern)
+    except re.error as err:
+        raise ConfigError(f"--only {pattern!r} is not a regular expression: {err}") from err
+    kept = [t for t in trials if rx.search(t.name)]
+    if not kept:
+        raise ConfigError(f"--only {pattern!r} matches none of the campaign's trial ids "
+                          f"(e.g. {trials[0].name})")
+    return kept
+
+
 def run(args: argparse.Namespace) -> int:
     from cobra_twin.datasets.campaign import CampaignOptions, campaign_trials, generate_trials, single_trial
 
@@ -122,6 +139,8 @@ def run(args: argparse.Namespace) -> int:
     if args.campaign:
         trials = campaign_trials(args.campaign, options)
         name = args.campaign
+        if args.only is not None:
+            trials = _matching(trials, args.only)
     else:
         trials = [single_trial(args.trial, args.terrain, args.freq, options, args.trial_id)]
         name = "single"
