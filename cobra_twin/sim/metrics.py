@@ -104,11 +104,13 @@ def _matrix(df: pd.DataFrame, pattern: str, what: str) -> NDArray[np.float64]:
 
 
 def _gait_info(run: Any) -> tuple[float, float]:
-    """(freq_hz, ramp_s) of the run's gait; (0, 0) when the run does not say."""
+    """(freq_hz, end of the start-up ramp in s: still start + ramp) of the run's gait; (0, 0)
+    when the run does not say."""
     gait = getattr(run, "gait", None)
     freq = float(getattr(gait, "freq_hz", getattr(run, "freq_hz", 0.0)) or 0.0)
     ramp = float(getattr(gait, "ramp_s", getattr(run, "ramp_s", 0.0)) or 0.0)
-    return freq, ramp
+    still = float(getattr(gait, "still_s", 0.0) or 0.0)  # the ramp starts after the still start
+    return freq, still + ramp
 
 
 def com_positions(run: Any, spec: CobraSpec = COBRA) -> NDArray[np.float64]:
