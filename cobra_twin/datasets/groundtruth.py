@@ -9,16 +9,15 @@ the trial clock, world frame z up:
 - ``/groundtruth/com`` (PointStamped, frame ``world``): the whole-body centre of mass, m,
   the mass-weighted mean of the link centres (each link's own centre of mass) with the
   stand-in's actual, perturbed module masses (``run.spec.module_masses_kg``);
-- ``/groundtruth/joint_states`` (JointState, ``joint_01`` .. ``joint_11``): position = true
-  servo shaft angle, rad (no encoder noise or quantisation; the link sits behind the play,
-  the housing spring and the horn offset), velocity = true shaft rate, rad/s, effort = the
-  torque the servo applies at its output shaft, N m (the PID's motor torque,
-  ``ServoLog.motor_torque_nm``: friction and shaft acceleration included). The mechanical
-  power truth is ``sum_j |effort_j * velocity_j|``, W (the motors' output power, no
-  regeneration); its time integral is the mechanical energy truth. It is written at the sim
-  rate on purpose: the goals reach the servos in 100 Hz steps, so the torque carries a
-  100 Hz ripple, and 100 Hz samples of ``sum_j |tau_j dq_j|`` miss its mean by up to 30 %
-  depending on their phase (measured on 12 s gait1 trials at 0.3 Hz).
+- ``/groundtruth/joint_states`` (JointState, ``joint_01`` .. ``joint_11``): the joints as the
+  body feels them: position = true link angle, rad (behind the servo play and the housing
+  spring, where the encoder on the servo shaft cannot see), velocity = true link rate,
+  rad/s, effort = the torque the link receives from its servo, N m
+  (``ServoLog.joint_torque_nm``: the motor's torque less gear friction and the shaft's own
+  acceleration). The mechanical power truth is ``sum_j |effort_j * velocity_j|``, W, the
+  power the servos put into the body (no regeneration), as the twin's ``p_mech_abs_w``; its
+  time integral is the mechanical energy truth. Written at the sim rate: the goals reach
+  the servos in 100 Hz steps and the torque carries that ripple.
 
 :func:`heading_change_per_cycle_deg` measures how much a run turns per gait cycle, from the
 link truth; the yaw-bias figures of ``TrialConfig.yaw_bias_deg`` come from it.
@@ -83,8 +82,10 @@ def groundtruth_of(run: SimRun, log: ServoLog, start_ns: int, dt_s: float) -> Gr
     k = np.rint(t_s / dt_s).astype(np.int64)
     if np.any(np.abs(k * dt_s - t_s) > 1e-6 * dt_s + 1e-12) or k[-1] >= log.shaft_rad.shape[0]:
         raise DatasetError(f"run records (at {t_s[:3]} s ...) are not on the servo log's {dt_s} s steps")
-    joints = JointTruthStream(t_ns, log.shaft_rad[k], log.shaft_radps[k], log.motor_torque_nm[k],
-                              names=tuple(run.spec.joint_names))
+    jn = [n.split("_")[1] for n in run.spec.joint_names]
+    q_link = run.joints[[f"q_{n}_rad" for n in jn]].to_numpy(np.float64)
+    dq_link = run.joints[[f"dq_{n}_radps" for n in jn]].to_numpy(np.float64)
+    joints = JointTruthStream(t_ns, q_link, dq_link, log.joint_torque_nm[k], names=tuple(run.spec.joint_names))
     return GroundTruth(pose, contacts, PointStream(t_ns, com_m(run)), joints)
 
 

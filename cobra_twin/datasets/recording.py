@@ -148,10 +148,10 @@ class JointTruthStream(NamedTuple):
     Attributes
     ----------
     t_ns : (N,) int64 stamps.
-    position_rad : (N, J) float64 true shaft angle, rad (no encoder noise or quantisation).
-    velocity_radps : (N, J) float64 true shaft rate, rad/s.
-    effort_nm : (N, J) float64 torque the servo applies at its output shaft, N m (the PID's
-        motor torque). Mechanical power truth: ``sum_j |effort_j * velocity_j|``, W.
+    position_rad : (N, J) float64 true link angle, rad (behind the play and the housing spring).
+    velocity_radps : (N, J) float64 true link rate, rad/s.
+    effort_nm : (N, J) float64 torque the link receives from its servo, N m. Mechanical power
+        truth: ``sum_j |effort_j * velocity_j|``, W.
     names : J joint names, ``joint_01`` .. ``joint_11``.
     """
 

@@ -32,7 +32,7 @@ from cobra_twin.errors import DatasetError
 
 #: Bump when the sample's content changes for the same configurations.
 #: v4: the logs gained /groundtruth/com and /groundtruth/joint_states.
-SAMPLE_VERSION = 4
+SAMPLE_VERSION = 5
 SAMPLE_DURATION_S = 20.0
 #: The digest file of a sample folder (``sha256sum`` format: ``<hex>  <file name>``).
 DIGEST_NAME = "SHA256SUMS"

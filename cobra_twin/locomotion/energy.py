@@ -1,7 +1,15 @@
 """Power drawn by the joints: the one definition both hardware and twin are measured by.
 
 - Mechanical: ``sum_j |tau_j dq_j|``, the absolute joint power (braking costs as much as
-  driving, as for servos that cannot store energy).
+  driving, as for servos that cannot store energy), in the gait band: torque and joint
+  angle low-passed (zero-phase, 2nd-order Butterworth at ``GAIT_BAND_HZ``) and the rate
+  taken as the derivative of the smoothed angle. Why: the servo bus samples the current and
+  the rate register at the servo loop's own phase, right where each 100 Hz goal step jerks
+  the shaft, so the raw rate register reads the shaft's jerks, not its motion: on the
+  hardware stand-in (gait1, 0.2 Hz, rigid) raw |tau dq| from the bus came out 30 % above
+  the true link-side power (joint torque x link rate, 1 kHz), the gait-band figure 2-3 %.
+  Power above 10 Hz is servo-loop chatter a 100 Hz bus cannot resolve; COBRA's gaits move
+  at 0.2-0.5 Hz.
 - Electrical: per joint ``max((R i + ke dq) i, 0)`` from the servo current (winding loss plus
   back-EMF work, no regeneration credited; the Dynamixel driver reports none), plus each
   servo's standby draw at the pack voltage (``cobra_twin.model.servo``).
@@ -15,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.signal import butter, filtfilt
 
 from cobra_twin.contract import NOMINAL_PACK_VOLTAGE_V
 from cobra_twin.errors import LocomotionError
@@ -24,8 +33,15 @@ from cobra_twin.model.servo import ServoModel
 F64 = NDArray[np.float64]
 
 
-def mechanical_power_w(run: Run) -> F64:
-    """(N,) absolute joint power summed over joints, W.
+#: Upper edge of the gait band, Hz (see the module docstring).
+GAIT_BAND_HZ = 10.0
+
+
+def gait_band(run: Run, cutoff_hz: float = GAIT_BAND_HZ) -> tuple[F64, F64]:
+    """Joint torque (N m) and rate (rad/s), (N, J), in the gait band (see the module docstring).
+
+    Runs sampled too slowly for the cutoff, or too short to filter, are returned as they are
+    (rate from the angle's derivative).
 
     Raises
     ------
@@ -33,7 +49,25 @@ def mechanical_power_w(run: Run) -> F64:
     """
     if run.tau_nm is None:
         raise LocomotionError(f"run {run.name}: no joint torques; cannot compute mechanical power")
-    p: F64 = np.abs(run.tau_nm * run.dq_radps).sum(axis=1)
+    t = run.t_s
+    fs = 1.0 / float(np.median(np.diff(t)))
+    tau, q = run.tau_nm, run.q_rad
+    if cutoff_hz < 0.5 * fs and len(t) > 15:
+        b, a = butter(2, cutoff_hz / (0.5 * fs))
+        tau, q = filtfilt(b, a, tau, axis=0), filtfilt(b, a, q, axis=0)
+    dq: F64 = np.gradient(q, t, axis=0)
+    return np.asarray(tau, np.float64), dq
+
+
+def mechanical_power_w(run: Run, cutoff_hz: float = GAIT_BAND_HZ) -> F64:
+    """(N,) absolute joint power summed over joints, W, in the gait band.
+
+    Raises
+    ------
+    LocomotionError if the run carries no joint torques.
+    """
+    tau, dq = gait_band(run, cutoff_hz)
+    p: F64 = np.abs(tau * dq).sum(axis=1)
     return p
 
 

@@ -43,24 +43,24 @@ def test_com_is_the_mass_weighted_link_centre_with_the_perturbed_masses(trial: T
     assert np.median(np.linalg.norm(gt.com.position_m[:, :2] - gt.head_pose.position_m[:, :2], axis=1)) > 0.5
 
 
-def test_servo_truth_is_the_servo_log_and_the_encoders_read_it(trial: TrialResult) -> None:
-    truth, log = trial.recording.groundtruth.joint_states, trial.servo_log
+def test_joint_truth_is_what_the_links_feel_and_the_encoders_sit_behind_the_play(trial: TrialResult) -> None:
+    truth, log, run = trial.recording.groundtruth.joint_states, trial.servo_log, trial.run
     assert truth is not None and truth.names == tuple(f"joint_{k:02d}" for k in range(1, 12))
-    np.testing.assert_array_equal(truth.position_rad, log.shaft_rad)  # one row per 1 ms step
-    np.testing.assert_array_equal(truth.velocity_radps, log.shaft_radps)
-    np.testing.assert_array_equal(truth.effort_nm, log.motor_torque_nm)
-    assert np.abs(truth.effort_nm).max() <= 10.0  # the servo's peak torque, N m
-    # /joint_states is the same shaft through a 4096-count encoder: within half a count
+    jn = [f"{k:02d}" for k in range(1, 12)]
+    np.testing.assert_array_equal(truth.position_rad, run.joints[[f"q_{n}_rad" for n in jn]].to_numpy())
+    np.testing.assert_array_equal(truth.velocity_radps, run.joints[[f"dq_{n}_radps" for n in jn]].to_numpy())
+    np.testing.assert_array_equal(truth.effort_nm, log.joint_torque_nm)  # one row per 1 ms step
+    assert np.abs(truth.effort_nm).max() <= 10.0 + 1e-9  # the servo's peak torque, N m
+    # /joint_states reads the servo shaft, which differs from the link by the play and the spring
     enc = trial.recording.joint_states
     k = np.searchsorted(truth.t_ns, enc.t_ns)
     np.testing.assert_array_equal(truth.t_ns[k], enc.t_ns)
-    lsb = 2 * math.pi / 4096
-    assert np.abs(enc.position_rad - truth.position_rad[k]).max() <= 0.5 * lsb + 1e-12
-    # mechanical power truth sum |tau dq| at the shafts: above what the links receive
-    # (gear friction and the shaft's inertia sit between), same order
-    p_shaft = np.abs(truth.effort_nm * truth.velocity_radps).sum(axis=1)[2000:].mean()
-    p_link = trial.run.power["p_mech_abs_w"].to_numpy()[2000:].mean()
-    assert p_link < p_shaft < 2.0 * p_link and p_shaft > 1.0
+    diff = np.abs(enc.position_rad - truth.position_rad[k])
+    assert 0.001 < np.median(diff) < np.radians(10.0)
+    # the power truth is the twin's own link-side joint power (every step recorded)
+    p_truth = np.abs(truth.effort_nm * truth.velocity_radps).sum(axis=1)[2000:].mean()
+    p_link = run.power["p_mech_abs_w"].to_numpy()[2000:].mean()
+    assert p_truth == pytest.approx(p_link, rel=0.02) and p_truth > 1.0
 
 
 @pytest.mark.parametrize(("log_format", "name"), [("mcap", "t.mcap"), ("ros2", "t_bag"), ("ros1", "t.bag")])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -70,6 +71,8 @@ def test_turning_glide_keeps_the_com_advance_and_reports_the_turn() -> None:
 def test_energy_and_cost_of_transport_in_closed_form() -> None:
     servo = ServoModel()
     run = _run(v_mps=0.1, tau_nm=0.5, dq_radps=0.2, i_a=0.8)
+    # every joint turning at 0.2 rad/s (the angles the mechanical power differentiates)
+    run = replace(run, q_rad=0.2 * run.t_s[:, None] * np.ones((1, COBRA.n_joints)))
     loc = measure(run, servo=servo)
     period = 1.0 / FREQ
     p_mech = COBRA.n_joints * 0.5 * 0.2
@@ -100,3 +103,20 @@ def test_duty_factor_per_cycle_from_contact_states() -> None:
     loc = measure(run, contacts=state)
     np.testing.assert_allclose(loc.cycles["duty_factor"], 0.25)
     assert loc.summary.duty_factor == pytest.approx(0.25)
+
+
+def test_mechanical_power_is_taken_in_the_gait_band() -> None:
+    """Chatter far above the gait (a 45 Hz rattle on angle and torque) adds no mechanical power."""
+    run = _run(tau_nm=0.5)
+    t = run.t_s
+    slow_q = 0.3 * np.sin(2 * math.pi * FREQ * t)
+    rattle = 0.01 * np.sin(2 * math.pi * 45.0 * t)
+    ones = np.ones((1, COBRA.n_joints))
+    clean = replace(run, q_rad=slow_q[:, None] * ones, tau_nm=0.5 * ones.repeat(t.size, 0))
+    noisy = replace(clean, q_rad=(slow_q + rattle)[:, None] * ones,
+                    tau_nm=(0.5 + 0.3 * np.sin(2 * math.pi * 45.0 * t))[:, None] * ones)
+    e_clean = measure(clean).cycles["mech_energy_j"].to_numpy()
+    e_noisy = measure(noisy).cycles["mech_energy_j"].to_numpy()
+    expected = COBRA.n_joints * 0.5 * 0.3 * 2 * math.pi * FREQ * (2 / math.pi) / FREQ  # |cos| averages 2/pi
+    np.testing.assert_allclose(e_clean, expected, rtol=0.01)
+    np.testing.assert_allclose(e_noisy, e_clean, rtol=0.01)
