@@ -204,7 +204,8 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: Any = None,
     if ref is not None:
         evaluation = evaluate(est.head, ref, max_diff_s=0.01, align="se3", clock_offset_s="auto",
                               gait_cycle_s=1.0 / hint if hint else None)
-    contacts = infer_contacts(trial, ContactConfig(cfg.contact_method), spec, 1.0 / hint if hint else None)
+    # the contact detector is fed the estimator's attitude and rates: one head filter per analysis
+    contacts = infer_contacts(trial, ContactConfig(cfg.contact_method), spec, 1.0 / hint if hint else None, est)
     heads = head_sources(trial, est)
     failures: dict[str, str] = {}
     runs, locs = _locomotion(trial, heads, contacts, cfg, spec, failures)

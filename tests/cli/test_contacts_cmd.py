@@ -30,25 +30,24 @@ def test_contacts_writes_its_outputs_and_scores(synthetic_log: Path, tmp_path: P
     assert code == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     out = tmp_path / "o"
-    for name in ("events.parquet", "timeline.parquet", "duty.json", "gait_diagram.png", "metrics.json"):
+    for name in ("contact_events.parquet", "contact_timeline.parquet", "gait_diagram.png", "metrics.json"):
         assert (out / name).stat().st_size > 0, name
-    events = pd.read_parquet(out / "events.parquet")
+    events = pd.read_parquet(out / "contact_events.parquet")
     assert set(events["event"]) <= {"onset", "liftoff"} and len(events) == summary["n_events"]
-    assert list(events.columns) == ["link", "link_index", "event", "t_s", "fn_n"]
-    timeline = pd.read_parquet(out / "timeline.parquet")
+    assert list(events.columns) == ["t_ns", "link", "link_index", "event", "t_s", "fn_n"]
+    timeline = pd.read_parquet(out / "contact_timeline.parquet")
     assert len(timeline) == pytest.approx(400, abs=2) and "contact_11" in timeline and "fn_00_n" in timeline
-    duty = json.loads((out / "duty.json").read_text())
-    assert 0.0 < duty["duty_factor"] < 1.0 and len(duty["per_link"]) == 12
-    assert duty["period_s"] == pytest.approx(2.5)
-    metrics = json.loads((out / "metrics.json").read_text())
+    contacts = json.loads((out / "metrics.json").read_text())["contacts"]
+    assert 0.0 < contacts["duty_factor"] < 1.0 and len(contacts["duty_per_link"]) == 12
+    assert contacts["period_s"] == pytest.approx(2.5)
     # a 4 s log scores poorly, but the residual must know where the body touches
-    assert metrics["state_f1"] > 0.5
-    assert metrics["duty_error"] < 0.2
+    assert contacts["score"]["state_f1"] > 0.5
+    assert contacts["score"]["duty_error"] < 0.2
 
 
 def test_baseline_method_runs(synthetic_log: Path, tmp_path: Path) -> None:
     assert main(["contacts", str(synthetic_log), "--out", str(tmp_path / "b"), "--method", "threshold"]) == 0
-    assert not pd.read_parquet(tmp_path / "b" / "timeline.parquet").filter(like="score_").empty
+    assert not pd.read_parquet(tmp_path / "b" / "contact_timeline.parquet").filter(like="score_").empty
 
 
 def test_a_log_without_joints_fails_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -66,4 +65,4 @@ def test_ground_follows_the_metadata_unless_told(synthetic_log: Path, tmp_path: 
     for ground, expected in (("auto", "rigid"), ("deformable", "deformable"), ("none", None)):
         out = tmp_path / ground
         assert main(["contacts", str(synthetic_log), "--out", str(out), "--ground", ground]) == 0
-        assert json.loads((out / "duty.json").read_text())["thresholds"]["ground"] == expected
+        assert json.loads((out / "metrics.json").read_text())["contacts"]["thresholds"]["ground"] == expected

@@ -239,3 +239,47 @@ def backlash_corrected(motion: MotionInput, backlash_rad: float | None,
         raise ContactError(f"backlash {np.degrees(backlash_rad):.1f} deg is outside (0, 20) deg")
     q = motion.q_rad - 0.5 * backlash_rad * np.tanh(motion.tau_nm / take_up_nm)
     return replace(motion, q_rad=q)
+
+
+def motion_from_estimate(joints: pd.DataFrame, imu: pd.DataFrame, t_state_s: FloatArray, R_world_imu: FloatArray,
+                         v_world_imu_mps: FloatArray, gyro_bias_radps: FloatArray, t0_imu_ns: int,
+                         T_head_imu: FloatArray, n_joints: int = 11) -> MotionInput:
+    """Motion from the head estimator's state instead of a second attitude filter.
+
+    Parameters
+    ----------
+    joints : the log's joint table (``t_ns``, ``q_XX_rad``, ``dq_XX_radps``, ``tau_XX_nm``).
+    imu : the IMU table the estimator ran on (``t_ns``, ``wx_radps``..); its rate, less the
+        estimated gyro bias, gives the angular velocity.
+    t_state_s : (M,) estimator state times, s since ``t0_imu_ns``.
+    R_world_imu : (M, 3, 3) estimated attitude of the IMU frame (world z up).
+    v_world_imu_mps : (M, 3) estimated IMU velocity, world frame.
+    gyro_bias_radps : (M, 3) estimated gyro bias, IMU frame.
+    T_head_imu : (4, 4) the IMU's pose in the head frame.
+
+    Returns the motion at the joint stamps (``t_s`` since the first joint stamp, as
+    :func:`motion_from_imu`), the head origin's velocity carrying the lever arm.
+    """
+    if "t_ns" not in joints.columns or "t_ns" not in imu.columns:
+        raise ContactError("joint and IMU tables need t_ns stamps to be put on one clock")
+    if len(t_state_s) < 3:
+        raise ContactError(f"the head estimate has {len(t_state_s)} states; contact inference needs more")
+    t0 = int(joints["t_ns"].iloc[0])
+    tj = (joints["t_ns"].to_numpy(np.int64) - t0) * 1e-9
+    shift = (t0_imu_ns - t0) * 1e-9
+    ts = np.asarray(t_state_s, float) + shift
+    ti = (imu["t_ns"].to_numpy(np.int64) - t0) * 1e-9
+    tq = np.clip(tj, ts[0], ts[-1])
+
+    def interp(t_from: FloatArray, x: FloatArray) -> FloatArray:
+        return np.stack([np.interp(tq, t_from, x[:, k]) for k in range(x.shape[1])], axis=1)
+
+    R_hi = np.asarray(T_head_imu, float)[:3, :3]
+    r_ih = -R_hi.T @ np.asarray(T_head_imu, float)[:3, 3]  # head origin in the IMU frame
+    R_wi = Slerp(ts, Rotation.from_matrix(R_world_imu))(tq).as_matrix()
+    w_imu = interp(ti, _cols(imu, ["wx_radps", "wy_radps", "wz_radps"], "imu")) - interp(ts, gyro_bias_radps)
+    w_w = np.einsum("nij,nj->ni", R_wi, w_imu)
+    v_w = interp(ts, v_world_imu_mps) + np.cross(w_w, np.einsum("nij,j->ni", R_wi, r_ih))
+    q, dq, tau = joint_arrays(joints, n_joints)
+    return MotionInput(t_s=tj, q_rad=q, dq_radps=dq, tau_nm=tau, R_world_head=R_wi @ R_hi.T,
+                       w_world_radps=w_w, v_world_mps=v_w)

@@ -6,10 +6,15 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.detect import DETECTORS, ContactEstimate, ground_kind, make_detector
 from cobra_twin.estimation.contacts.dynamics import ChainModel
-from cobra_twin.estimation.contacts.inputs import motion_from_trial
+from cobra_twin.estimation import so3
+from cobra_twin.estimation.contacts.inputs import motion_from_estimate, motion_from_trial
+from cobra_twin.estimation.contacts.residual import MotionInput
+from cobra_twin.estimation.pipeline import EstimateResult
 from cobra_twin.ingest import Trial
 from cobra_twin.model.spec import CobraSpec
 
@@ -38,16 +43,37 @@ class ContactConfig:
             raise ContactError(f"backlash {self.backlash_deg} deg; give 0 .. 20 degrees")
 
 
-def infer_contacts(trial: Trial, config: ContactConfig, spec: CobraSpec,
-                   period_s: float | None = None) -> ContactEstimate:
-    """Per-link contact states and events of one trial.
+def motion_of(trial: Trial, spec: CobraSpec, estimate: EstimateResult | None) -> MotionInput:
+    """The detector's input: the head state from the estimator where it ran (one filter for the
+    whole analysis), else from the IMU alone (:func:`motion_from_trial`).
 
     Raises
     ------
     ContactError
         The log lacks joint torques or the head IMU, or the IMU cannot be placed.
     """
-    motion = motion_from_trial(trial, spec.n_joints)
+    calib = trial.calibration
+    eskf = estimate.eskf if estimate is not None else None
+    if eskf is None or calib is None or calib.T_head_imu is None or "joint_states" not in trial.roles:
+        return motion_from_trial(trial, spec.n_joints)
+    imu = trial.table("imu").sort_values("t_ns").drop_duplicates("t_ns")
+    R = np.stack([so3.quat_to_matrix(q) for q in eskf.quat_xyzw])
+    t0_imu_ns = int(imu["t_ns"].iloc[0])
+    joints = trial.table("joint_states").sort_values("t_ns").drop_duplicates("t_ns")
+    return motion_from_estimate(joints, imu, eskf.t_s, R, eskf.v_mps, eskf.bg_radps, t0_imu_ns,
+                                np.asarray(calib.T_head_imu, float), spec.n_joints)
+
+
+def infer_contacts(trial: Trial, config: ContactConfig, spec: CobraSpec, period_s: float | None = None,
+                   estimate: EstimateResult | None = None) -> ContactEstimate:
+    """Per-link contact states and events of one trial, fed the head estimator's state when given.
+
+    Raises
+    ------
+    ContactError
+        The log lacks joint torques or the head IMU, or the IMU cannot be placed.
+    """
+    motion = motion_of(trial, spec, estimate)
     params: dict[str, Any] = {}
     if config.method != "threshold":
         if config.backlash_deg is not None:
