@@ -67,7 +67,8 @@ def test_the_same_quantity_has_the_same_name_in_every_verb(folders: dict[str, Pa
     assert isinstance(contacts, dict) and isinstance(analyze, dict)
     shared = {"method", "duty_factor", "duty_per_link", "n_events", "score"}
     assert shared <= set(contacts) and shared <= set(analyze)
-    assert contacts["duty_factor"] == pytest.approx(analyze["duty_factor"], abs=1e-9)  # one stage, both verbs
+    # one stage in both verbs; analyze feeds it the estimator's attitude, the verb the IMU alone
+    assert contacts["duty_factor"] == pytest.approx(analyze["duty_factor"], abs=0.03)
     estimate = _metrics(folders["estimate"])["estimate"]
     assert isinstance(estimate, dict) and {"sensors", "n_poses"} <= set(estimate)
     for verb in ("estimate", "analyze"):
