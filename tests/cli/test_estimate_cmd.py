@@ -46,7 +46,7 @@ def test_estimate_vo_only_with_auto_reference(log, tmp_path, capsys) -> None:
     assert cli.main(["estimate", str(log), "--out", str(out), "--sensors", "vo"]) == 0
     text = capsys.readouterr().out
     assert "reference mocap" in text and "APE RMSE" in text
-    assert json.loads((out / "metrics.json").read_text())["sensors"] == ["vo"]
+    assert json.loads((out / "metrics.json").read_text())["estimate"]["sensors"] == ["vo"]
 
 
 @pytest.mark.parametrize(("argv", "message"), [
