@@ -29,7 +29,12 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from cobra_twin.errors import LocomotionError
-from cobra_twin.locomotion.energy import electrical_power_w, energy_between_j, mechanical_power_w
+from cobra_twin.locomotion.energy import (
+    GAIT_HARMONICS,
+    electrical_power_w,
+    energy_between_j,
+    mechanical_power_w,
+)
 from cobra_twin.locomotion.run import Run
 from cobra_twin.locomotion.segment import Segmentation
 from cobra_twin.model.servo import ServoModel
@@ -131,7 +136,7 @@ def cycle_table(run: Run, seg: Segmentation, servo: ServoModel | None = None,
     nan = np.full(adv.size, np.nan)
     e_mech, e_elec = nan.copy(), nan.copy()
     if run.tau_nm is not None:
-        p = mechanical_power_w(run)
+        p = mechanical_power_w(run, GAIT_HARMONICS * seg.freq_hz)
         e_mech = np.array([energy_between_j(t_s, p, b[k], b[k + 1]) for k in range(adv.size)])
     if servo is not None and run.i_a is not None:
         p, _ = electrical_power_w(run, servo)

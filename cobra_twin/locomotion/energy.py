@@ -2,14 +2,14 @@
 
 - Mechanical: ``sum_j |tau_j dq_j|``, the absolute joint power (braking costs as much as
   driving, as for servos that cannot store energy), in the gait band: torque and joint
-  angle low-passed (zero-phase, 2nd-order Butterworth at ``GAIT_BAND_HZ``) and the rate
-  taken as the derivative of the smoothed angle. Why: the servo bus samples the current and
-  the rate register at the servo loop's own phase, right where each 100 Hz goal step jerks
-  the shaft, so the raw rate register reads the shaft's jerks, not its motion: on the
-  hardware stand-in (gait1, 0.2 Hz, rigid) raw |tau dq| from the bus came out 30 % above
-  the true link-side power (joint torque x link rate, 1 kHz), the gait-band figure 2-3 %.
-  Power above 10 Hz is servo-loop chatter a 100 Hz bus cannot resolve; COBRA's gaits move
-  at 0.2-0.5 Hz.
+  angle low-passed (zero-phase, 2nd-order Butterworth at ``GAIT_HARMONICS`` times the gait
+  frequency, the wave and its first harmonics) and the rate taken as the derivative of the
+  smoothed angle. Why: the servo bus samples the current and the rate register at the servo
+  loop's own phase, right where each 100 Hz goal step jerks the shaft, so the raw rate
+  register reads the shaft's jerks, not its motion: on the hardware stand-in (gait1, rigid)
+  raw |tau dq| from the bus came out 30 % above the true link-side power (joint torque x
+  link rate, 1 kHz) at 0.2 Hz; in the gait band -2 % at 0.2 Hz and +6 % at 0.4 Hz (the
+  rest is the encoder on the servo shaft, not the link, and the current's friction model).
 - Electrical: per joint ``max((R i + ke dq) i, 0)`` from the servo current (winding loss plus
   back-EMF work, no regeneration credited; the Dynamixel driver reports none), plus each
   servo's standby draw at the pack voltage (``cobra_twin.model.servo``).
@@ -33,11 +33,13 @@ from cobra_twin.model.servo import ServoModel
 F64 = NDArray[np.float64]
 
 
-#: Upper edge of the gait band, Hz (see the module docstring).
-GAIT_BAND_HZ = 10.0
+#: The gait band's upper edge, in multiples of the gait frequency (see the module docstring).
+GAIT_HARMONICS = 10.0
+#: The band's edge where the gait frequency is unknown, Hz.
+DEFAULT_BAND_HZ = 5.0
 
 
-def gait_band(run: Run, cutoff_hz: float = GAIT_BAND_HZ) -> tuple[F64, F64]:
+def gait_band(run: Run, cutoff_hz: float = DEFAULT_BAND_HZ) -> tuple[F64, F64]:
     """Joint torque (N m) and rate (rad/s), (N, J), in the gait band (see the module docstring).
 
     Runs sampled too slowly for the cutoff, or too short to filter, are returned as they are
@@ -59,7 +61,7 @@ def gait_band(run: Run, cutoff_hz: float = GAIT_BAND_HZ) -> tuple[F64, F64]:
     return np.asarray(tau, np.float64), dq
 
 
-def mechanical_power_w(run: Run, cutoff_hz: float = GAIT_BAND_HZ) -> F64:
+def mechanical_power_w(run: Run, cutoff_hz: float = DEFAULT_BAND_HZ) -> F64:
     """(N,) absolute joint power summed over joints, W, in the gait band.
 
     Raises
