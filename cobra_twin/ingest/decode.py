@@ -46,12 +46,27 @@ def _imu(m: Any) -> list[Row]:
         "ax_mps2": float(a.x), "ay_mps2": float(a.y), "az_mps2": float(a.z),
         "wx_radps": float(w.x), "wy_radps": float(w.y), "wz_radps": float(w.z),
     }
+    row["frame_id"] = str(m.header.frame_id)
+    # covariance diagonals as the message gives them: 0 (REP 145: unknown) and -1 (not
+    # measured) are kept, the estimator reads them so
+    row.update(_diag(getattr(m, "linear_acceleration_covariance", None), "var_a{}_m2ps4"))
+    row.update(_diag(getattr(m, "angular_velocity_covariance", None), "var_w{}_rad2ps2"))
     cov = getattr(m, "orientation_covariance", None)
     # REP 145: orientation_covariance[0] == -1 means "no orientation estimate"
     filled = not (cov is not None and len(cov) and float(cov[0]) == -1.0)
     if filled and any(float(v) != 0.0 for v in (q.x, q.y, q.z, q.w)):
         row.update(qx=float(q.x), qy=float(q.y), qz=float(q.z), qw=float(q.w))
+        row.update(_diag(cov, "var_r{}_rad2"))
     return [row]
+
+
+def _diag(cov: Any, pattern: str, n: int = 3) -> Row:
+    """The diagonal of a row-major ``n`` x ``n`` covariance as ``pattern.format(axis)`` columns
+    (0.0 where the message has no such field)."""
+    values = [] if cov is None else [float(v) for v in cov]
+    if len(values) != n * n:
+        values = [0.0] * (n * n)
+    return {pattern.format(ax): values[k * (n + 1)] for k, ax in enumerate("xyz"[:n])}
 
 
 @lru_cache(maxsize=4096)
@@ -113,7 +128,16 @@ def _odometry(m: Any) -> list[Row]:
         "child_frame_id": str(m.child_frame_id), **_pose(m.pose.pose),
         "vx_mps": float(v.x), "vy_mps": float(v.y), "vz_mps": float(v.z),
         "wx_radps": float(w.x), "wy_radps": float(w.y), "wz_radps": float(w.z),
+        **_twist_variances(getattr(m.twist, "covariance", None)),
     }]
+
+
+def _twist_variances(cov: Any) -> Row:
+    """Linear-velocity variances of a 6 x 6 twist covariance (vx, vy, vz; m^2/s^2)."""
+    values = [] if cov is None else [float(v) for v in cov]
+    if len(values) != 36:
+        values = [0.0] * 36
+    return {f"var_v{ax}_m2ps2": values[7 * k] for k, ax in enumerate("xyz")}
 
 
 def _tf(m: Any) -> list[Row]:
