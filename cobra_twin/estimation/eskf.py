@@ -31,7 +31,9 @@ from scipy.stats import chi2
 from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.errors import EstimationError
 from cobra_twin.estimation import so3
-from cobra_twin.estimation.measurements import BA_, BG_, N_ERR, P_, TH_, V_, Linearized, Measurement
+from cobra_twin.estimation.measurements import (
+    BA_, BG_, N_ERR, P_, TH_, V_, BodyVelocity, Linearized, Measurement,
+)
 from cobra_twin.estimation.trajectory import Trajectory
 
 F64 = NDArray[np.float64]
@@ -61,9 +63,19 @@ class EskfConfig:
 
     noise: ImuNoise = field(default_factory=ImuNoise)
     gravity_mps2: float = GRAVITY_MPS2
-    static_init_s: float = 1.0  # IMU span averaged for gravity alignment and gyro bias
-    static_accel_std_mps2: float = 0.3  # the span counts as static below these
-    static_gyro_radps: float = 0.02
+    # still start: the longest of the first static_init_s, its half, quarter, ... (down to
+    # min_static_s) over which the IMU's *spread* stays below these is averaged for gravity
+    # alignment and the gyro bias. The spread, not the mean: a real gyro bias (0.08 rad/s on
+    # EuRoC V1) has a non-zero mean while the body is still
+    static_init_s: float = 1.0
+    min_static_s: float = 0.25
+    # over a still start the body is known to stand: zero-velocity updates at this rate and
+    # sigma, so that the velocity error the start leaves is not carried to the first aiding
+    # measurement (0 Hz: none)
+    still_zupt_rate_hz: float = 20.0
+    still_zupt_sigma_mps: float = 0.01
+    static_accel_std_mps2: float = 0.3  # of the specific-force norm
+    static_gyro_radps: float = 0.02  # per-axis standard deviation of the rate
     init_sigma_p_m: float = 1e-3
     init_sigma_v_mps: float = 0.05
     init_sigma_att_rad: tuple[float, float, float] = (0.02, 0.02, 1e-3)
@@ -76,6 +88,10 @@ class EskfConfig:
     gap_gyro_sigma_radps: float = 0.5
     gate_max_rejections: int = 10  # after this many gated-out updates in a row, accept (re-lock)
     gate_probability: float = 0.9999  # chi-square gate on the NIS; 1.0 disables gating
+    # not gated: wheel odometry (as robot_localization, whose gate is off unless asked for).
+    # Its outliers are slip that lasts: rejecting it leaves the filter on dead reckoning,
+    # which is worse than the slip
+    ungated_kinds: tuple[str, ...] = ("body_velocity",)
     record_every: int = 1  # keep every k-th propagated state in the result
     record_covariance: bool = False  # keep the full 15x15 P at each record (NEES studies)
 
@@ -134,31 +150,110 @@ class _State:
         return result
 
 
-def _static_init(imu: ImuArrays, cfg: EskfConfig) -> tuple[F64, F64, dict[str, object]]:
-    """Gravity-aligned attitude (yaw 0) and gyro bias from the first ``static_init_s`` of IMU."""
-    t0 = imu.t_s[0]
-    sel = imu.t_s <= t0 + cfg.static_init_s
+class StillStart(NamedTuple):
+    """The still span at the start of an IMU stream (see :func:`still_start`).
+
+    ``t_end_s``: end of the span averaged; ``f_mean_mps2`` (3,) mean specific force and
+    ``gyro_mean_radps`` (3,) mean rate over it (IMU frame); the spreads that decided ``static``.
+    """
+
+    static: bool
+    t_end_s: float
+    n_samples: int
+    f_mean_mps2: F64
+    gyro_mean_radps: F64
+    gyro_std_radps: float
+    accel_norm_std_mps2: float
+
+    def info(self) -> dict[str, object]:
+        """JSON-ready summary for the filter's ``init`` diagnostics."""
+        return {"static": self.static, "still_until_s": self.t_end_s, "n_samples": self.n_samples,
+                "gravity_norm_mps2": float(np.linalg.norm(self.f_mean_mps2)),
+                "gyro_spread_radps": self.gyro_std_radps, "accel_spread_mps2": self.accel_norm_std_mps2,
+                "gyro_bias_radps": (self.gyro_mean_radps if self.static else np.zeros(3)).tolist()}
+
+
+def still_start(imu: ImuArrays, cfg: EskfConfig, until_s: float | None = None) -> StillStart:
+    """The longest still span among the first ``static_init_s``, its half, its quarter, ...
+
+    Still means a small *spread* (per-axis rate std below ``static_gyro_radps``, std of the
+    specific-force norm below ``static_accel_std_mps2``) over at least ``min_static_s``;
+    ``until_s`` (e.g. the first commanded joint motion) ends every candidate span.
+    """
+    t = np.asarray(imu.t_s)
+    a, w = np.asarray(imu.accel_mps2), np.asarray(imu.gyro_radps)
+    longest = cfg.static_init_s if until_s is None else min(cfg.static_init_s, until_s - t[0])
+    before = np.ones(len(t), dtype=bool) if until_s is None else t < until_s  # the motion's sample is not still
+    span = longest
+    while span >= cfg.min_static_s and span > 0:
+        sel = (t <= t[0] + span) & before
+        g_std = float(w[sel].std(axis=0).max())
+        a_std = float(np.linalg.norm(a[sel], axis=1).std())
+        if (g_std < cfg.static_gyro_radps and a_std < cfg.static_accel_std_mps2
+                and not _tilting(t[sel], a[sel], w[sel].mean(axis=0))):
+            return StillStart(True, float(t[sel][-1]), int(sel.sum()), a[sel].mean(axis=0), w[sel].mean(axis=0),
+                              g_std, a_std)
+        span /= 2.0
+    # not still (or no span long enough to tell): gravity from the longest span, no gyro bias
+    sel = (t <= t[0] + max(longest, 0.0)) & before
     if sel.sum() < 2:
-        sel = np.arange(len(imu.t_s)) < min(2, len(imu.t_s))
-    a, w = imu.accel_mps2[sel], imu.gyro_radps[sel]
-    f_mean = a.mean(axis=0)
-    static = bool(np.linalg.norm(a, axis=1).std() < cfg.static_accel_std_mps2
-                  and np.linalg.norm(w.mean(axis=0)) < cfg.static_gyro_radps
-                  and np.linalg.norm(w, axis=1).std() < cfg.static_gyro_radps)
-    bg = w.mean(axis=0) if static else np.zeros(3)
-    info = {"static": static, "n_samples": int(sel.sum()),
-            "gravity_norm_mps2": float(np.linalg.norm(f_mean)),
-            "gyro_bias_radps": bg.tolist()}
-    return so3.gravity_aligned(f_mean), bg, info
+        sel = np.arange(len(t)) < min(2, len(t))
+    return StillStart(False, float(t[sel][-1]), int(sel.sum()), a[sel].mean(axis=0), np.zeros(3),
+                      float(w[sel].std(axis=0).max()), float(np.linalg.norm(a[sel], axis=1).std()))
 
 
-def _initial_P(cfg: EskfConfig) -> F64:
+def _tilting(t: F64, a: F64, w_mean: F64) -> bool:
+    """True when gravity turns in the IMU frame as the mean rate says it would: a slow, smooth
+    rotation (small spread, non-zero mean), not a bias. A bias leaves gravity where it is.
+
+    Rotation about gravity itself turns nothing and cannot be told from a bias here.
+    """
+    n = max(5, len(t) // 10)
+    if len(t) < 3 * n:
+        return False
+    g0, g1 = a[:n].mean(axis=0), a[-n:].mean(axis=0)
+    u = g0 / np.linalg.norm(g0)
+    dt = float(t[-n:].mean() - t[:n].mean())
+    predicted = float(np.linalg.norm(np.cross(w_mean, u))) * dt  # rad of tilt if the rate were motion
+    observed = math.atan2(float(np.linalg.norm(np.cross(g0, g1))), float(g0 @ g1))
+    return predicted > math.radians(0.2) and observed > 0.5 * predicted
+
+
+def _still_updates(still: StillStart, t: F64, cfg: EskfConfig) -> list[Measurement]:
+    """Zero-velocity updates (kind ``zero_velocity``) over a still start."""
+    if not still.static or cfg.still_zupt_rate_hz <= 0:
+        return []
+    cov = np.eye(3) * cfg.still_zupt_sigma_mps**2
+    stamps = np.arange(t[0] + 1.0 / cfg.still_zupt_rate_hz, still.t_end_s + 1e-9, 1.0 / cfg.still_zupt_rate_hz)
+    return [BodyVelocity(float(ts), np.zeros(3), cov, kind="zero_velocity") for ts in stamps]
+
+
+def level_attitude(f_body_mps2: F64, R_body_imu: F64 | None = None) -> F64:
+    """IMU attitude (IMU -> world) of a body at rest with gravity along world -z, yaw 0 for the body.
+
+    ``f_body_mps2`` (3,) is the mean specific force in the IMU frame; with ``R_body_imu`` the
+    heading is that of the body's x axis (world x along it), else of the IMU's.
+    """
+    R_bi = np.eye(3) if R_body_imu is None else np.asarray(R_body_imu, dtype=np.float64)
+    R_wb = so3.gravity_aligned(R_bi @ f_body_mps2)
+    x_w = R_wb[:, 0]
+    if math.hypot(x_w[0], x_w[1]) > 0.1:  # a body x nearly vertical has no heading: keep the smallest rotation
+        R_wb = so3.exp(np.array([0.0, 0.0, -math.atan2(x_w[1], x_w[0])])) @ R_wb
+    result: F64 = R_wb @ R_bi
+    return result
+
+
+def _initial_P(cfg: EskfConfig, R0: F64) -> F64:
+    """Initial covariance; the attitude sigmas are about the world axes (roll, pitch, yaw), so a
+    tight yaw prior stays on yaw whatever way the IMU is mounted."""
     d = np.concatenate([
-        np.full(3, cfg.init_sigma_p_m), np.full(3, cfg.init_sigma_v_mps),
-        np.asarray(cfg.init_sigma_att_rad, dtype=float),
+        np.full(3, cfg.init_sigma_p_m), np.full(3, cfg.init_sigma_v_mps), np.zeros(3),
         np.full(3, cfg.init_sigma_ba_mps2), np.full(3, cfg.init_sigma_bg_radps),
     ])
-    return np.diag(d**2)
+    P = np.diag(d**2)
+    att = np.diag(np.asarray(cfg.init_sigma_att_rad, dtype=float) ** 2)
+    P[TH_, TH_] = R0.T @ att @ R0  # local error: dtheta_world = R0 dtheta
+    return P
 
 
 class _Propagator:
@@ -242,7 +337,8 @@ def _update(x: _State, m: Measurement, cfg: EskfConfig, n_rejected: int = 0) -> 
         nis = float(y @ np.linalg.solve(S, y))
     except np.linalg.LinAlgError:
         return math.nan, len(y), False, "singular innovation covariance"
-    gate_on = cfg.gate_probability < 1.0 and n_rejected < cfg.gate_max_rejections
+    gate_on = (cfg.gate_probability < 1.0 and n_rejected < cfg.gate_max_rejections
+               and m.kind not in cfg.ungated_kinds)
     if gate_on and nis > chi2.ppf(cfg.gate_probability, len(y)):
         return nis, len(y), False, "gate"
     dx, P = kf_update(np.zeros(x.n), x.P, y, Rm, H)
@@ -271,6 +367,8 @@ def run_eskf(
     R0: F64 | None = None,
     p0: F64 | None = None,
     v0: F64 | None = None,
+    T_body_imu: F64 | None = None,
+    still_until_s: float | None = None,
 ) -> EskfResult:
     """Run the filter over a whole IMU stream and a set of measurements.
 
@@ -282,8 +380,14 @@ def run_eskf(
         Any order; processed in time order between IMU samples. Relative measurements make the
         filter clone the pose at their ``t_from_s``.
     R0, p0, v0 : optional
-        Initial attitude (body -> world), position, velocity. Default: gravity-aligned attitude
-        with yaw 0 from the first static IMU span, zero position and velocity.
+        Initial attitude (IMU -> world), position, velocity. Default: gravity-aligned attitude
+        from the still start (:func:`still_start`), zero position and velocity.
+    T_body_imu : (4, 4), optional
+        Mount of the IMU in the body: the default initial state puts the *body* (not the IMU)
+        at the origin, with yaw 0 (its x axis along world x).
+    still_until_s : optional
+        The body is known to move from here (e.g. the first joint command): the still start
+        ends before it.
 
     Raises
     ------
@@ -295,11 +399,17 @@ def run_eskf(
     t = np.asarray(imu.t_s, dtype=np.float64)
     acc = np.asarray(imu.accel_mps2, dtype=np.float64)
     gyr = np.asarray(imu.gyro_radps, dtype=np.float64)
-    R_init, bg0, info = _static_init(imu, cfg)
-    x = _State(np.zeros(3) if p0 is None else np.asarray(p0, float),
+    still = still_start(imu, cfg, still_until_s)
+    T_bi = np.eye(4) if T_body_imu is None else np.asarray(T_body_imu, dtype=np.float64)
+    R_init = level_attitude(still.f_mean_mps2, T_bi[:3, :3])
+    bg0 = still.gyro_mean_radps if still.static else np.zeros(3)
+    info = still.info()
+    R_start = R_init if R0 is None else np.asarray(R0, float)
+    # the body at the origin: p_imu = R_wi R_ib t_bi
+    x = _State(R_start @ T_bi[:3, :3].T @ T_bi[:3, 3] if p0 is None else np.asarray(p0, float),
                np.zeros(3) if v0 is None else np.asarray(v0, float),
-               R_init if R0 is None else np.asarray(R0, float), np.zeros(3), bg0, _initial_P(cfg))
-    events = _schedule(measurements, t[0], t[-1])
+               R_start, np.zeros(3), bg0, _initial_P(cfg, R_start))
+    events = _schedule([*measurements, *_still_updates(still, t, cfg)], t[0], t[-1])
     rows: list[tuple[float, str, float, int, bool, str]] = list(events.dropped)
     prop = _Propagator(cfg)
     rec = _Recorder(len(t), cfg)

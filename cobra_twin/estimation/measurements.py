@@ -143,15 +143,18 @@ class Orientation:
 
 @dataclass(frozen=True)
 class BodyVelocity:
-    """Velocity of the body origin in the body frame (e.g. wheel odometry); ``cov`` (3,3) m^2/s^2.
+    """Velocity of a point fixed to the body, in body axes (e.g. wheel odometry); ``cov`` (3, 3) m^2/s^2.
 
-    The lever arm between the odometry frame and the filter body is not modelled: the
-    measurement must already be the body origin's velocity.
+    The point is the body origin, or the point at ``lever_arm_m`` (3,) in the body frame (the
+    odometry frame's origin seen from the IMU), whose velocity is ``R^T v + w x r`` with
+    ``w = gyro_radps - bg`` (the raw gyro at ``t_s``, needed with a lever arm).
     """
 
     t_s: float
     v_body_mps: F64
     cov: F64
+    lever_arm_m: F64 | None = None
+    gyro_radps: F64 | None = None
     kind: str = "body_velocity"
 
     def linearize(self, x: StateView) -> Linearized:
@@ -159,7 +162,12 @@ class BodyVelocity:
         H = np.zeros((3, x.n))
         H[:, V_] = x.R.T
         H[:, TH_] = so3.skew(v_b)  # exp(-dth) R^T v ~ R^T v + [R^T v]x dth
-        return Linearized(self.v_body_mps - v_b, H, _sym(self.cov))
+        h = v_b
+        if self.lever_arm_m is not None and self.gyro_radps is not None:
+            r = np.asarray(self.lever_arm_m, dtype=np.float64)
+            h = v_b + np.cross(np.asarray(self.gyro_radps) - x.bg, r)
+            H[:, BG_] = so3.skew(r)  # d/dbg of -(bg x r) = r x bg
+        return Linearized(self.v_body_mps - h, H, _sym(self.cov))
 
 
 @dataclass(frozen=True)

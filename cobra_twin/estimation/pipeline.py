@@ -1,30 +1,42 @@
-"""One trial's head-trajectory estimate: Trial tables -> measurements -> ESKF (or VO alone).
+"""One trial's body-trajectory estimate: Trial tables -> measurements -> ESKF (or VO alone).
 
-The filter body is the IMU frame (``camera_imu_optical_frame`` on COBRA); head poses are
-obtained with ``T_head_imu`` from the calibration. Sensors: ``imu`` (process input), ``vo``
-(stereo relative poses), ``contacts`` (contact-aided kinematics from the joint encoders),
-``mocap`` (absolute poses, for ablations), ``odom`` (body velocity), ``ahrs`` (IMU quaternion).
+The filter body is the IMU frame; the output is the pose of the *body frame* (COBRA's
+``head_link``; any robot's ``base_link``, chosen by option, calibration file or the log's
+own frames: :func:`cobra_twin.estimation.from_log.rig_for`). Sensors: ``imu`` (process input,
+and the IMU's own orientation where the driver fills one, as robot_localization's ``imu0``
+fuses it), ``vo`` (stereo relative poses), ``contacts`` (contact-aided kinematics from the
+joint encoders), ``mocap`` (absolute poses, for ablations), ``odom`` (wheel odometry twist),
+``ahrs`` (the IMU orientation, required). The output is marked where it is dead reckoning
+(:mod:`cobra_twin.estimation.aiding`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from cobra_twin.errors import EstimationError, IngestError, MissingRoleError
+from cobra_twin.errors import EstimationError, MissingRoleError
 from cobra_twin.estimation import so3
+from cobra_twin.estimation.aiding import Aiding, aiding_notes, assess_aiding
 from cobra_twin.estimation.eskf import EskfConfig, EskfResult, ImuArrays, run_eskf
-from cobra_twin.estimation.measurements import (
-    AbsolutePose, BodyVelocity, ContactKinematics, Measurement, Orientation, RelativePose,
+from cobra_twin.estimation.from_log import (
+    Rig, cam_imu_offset, commands_start_s, has_orientation, imu_from_trial, imu_noise, mocap_measurements,
+    odom_measurements, orientation_measurements, rig_for, vo_from_trial, vo_measurements,
 )
-from cobra_twin.estimation.timesync import signal_offset
+from cobra_twin.estimation.measurements import (
+    AbsolutePose, ContactKinematics, Measurement, Orientation, RelativePose,
+)
 from cobra_twin.estimation.trajectory import Trajectory
-from cobra_twin.estimation.vo import StereoRig, VoConfig, VoResult, run_vo
+from cobra_twin.estimation.vo import VoConfig, VoResult
+from cobra_twin.ingest.calibration import HEAD_FRAME, RigCalibration
+
+__all__ = ["SENSORS", "EstimateConfig", "EstimateResult", "cam_imu_offset", "contact_measurements",
+           "estimate_trial", "imu_from_trial", "vo_from_trial", "vo_measurements"]
 
 F64 = NDArray[np.float64]
 SENSORS = ("imu", "vo", "contacts", "mocap", "odom", "ahrs")
@@ -32,13 +44,23 @@ SENSORS = ("imu", "vo", "contacts", "mocap", "odom", "ahrs")
 
 @dataclass(frozen=True)
 class EstimateConfig:
-    """Which sensors to fuse and how much to trust them (1-sigma, SI units)."""
+    """Which sensors to fuse, the calibration, and the generic noise (1-sigma, SI units).
+
+    The generic sigmas are used only where neither the log's messages nor ``calibration``
+    say (a note says so). ``max_unaided_s``: a stretch longer than this without an aiding
+    measurement is dead reckoning (marked in :attr:`EstimateResult.aiding`).
+    """
 
     sensors: tuple[str, ...] = ("imu", "vo")
     eskf: EskfConfig = field(default_factory=EskfConfig)
     vo: VoConfig = field(default_factory=VoConfig)
-    cam_imu_offset_s: float | None = None  # None: estimated from gyro vs VO rotation speed
+    calibration: RigCalibration | None = None  # a calibration file's values, over the log's
+    body_frame: str | None = None  # the frame whose pose is estimated; None: the calibration's, or the log's
+    fuse_imu_orientation: bool = True  # the IMU's own orientation with "imu", where the log fills it
+    cam_imu_offset_s: float | None = None  # None: the calibration's, else estimated from gyro vs VO
     max_cam_imu_offset_s: float = 0.1
+    max_unaided_s: float = 0.5
+    vo_nis_tighten_below: float = 0.25  # VO's mean NIS / dof under this: its covariance is matched (0: never)
     contact_rate_hz: float = 20.0
     contact_sigma_mps: float = 0.2  # link next to the head (tuned on the 4 benchmark trials)
     contact_sigma_growth_mps: float = 0.1  # per link further down the chain (backlash adds up)
@@ -51,7 +73,12 @@ class EstimateConfig:
 
 @dataclass(frozen=True)
 class EstimateResult:
-    """Head trajectory (world, z up), filter output (body = IMU frame) and diagnostics."""
+    """Body trajectory (world, z up), filter output (body = IMU frame) and diagnostics.
+
+    ``head`` is the body frame's track (``body_frame``: COBRA's ``head_link``, or the log's
+    own) at every filter state, aided or not; ``aiding`` says which poses an aiding measurement
+    bounds, and :meth:`aided_head` is the track with the dead reckoning left out.
+    """
 
     head: Trajectory
     eskf: EskfResult | None
@@ -60,12 +87,30 @@ class EstimateResult:
     cam_imu_offset_s: float | None
     cam_imu_offset_estimated: bool
     notes: tuple[str, ...] = ()
+    aiding: Aiding | None = None
+    body_frame: str = HEAD_FRAME
+    calibration: RigCalibration | None = None
+
+    def aided_head(self) -> Trajectory:
+        """``head`` where it is aided: stops at the last aiding measurement, gaps left out."""
+        if self.aiding is None:
+            return self.head
+        k = self.aiding.aided
+        h = self.head
+        return Trajectory(h.t_s[k], h.p_xyz_m[k], h.quat_xyzw[k], h.name)
 
     def diagnostics(self) -> dict[str, Any]:
-        """JSON-ready diagnostics: filter updates/NIS, IMU gaps, VO gaps, offsets, notes."""
+        """JSON-ready diagnostics: filter updates/NIS, IMU gaps, VO gaps, offsets, aiding, notes."""
         out: dict[str, Any] = {"sensors": list(self.sensors), "notes": list(self.notes),
+                               "body_frame": self.body_frame,
                                "cam_imu_offset_s": self.cam_imu_offset_s,
                                "cam_imu_offset_estimated": self.cam_imu_offset_estimated}
+        if self.aiding is not None:  # its stamps count from the first IMU sample (the head's first pose)
+            a = self.aiding
+            out["aiding"] = {"n_poses": int(a.aided.size), "n_aided": int(a.aided.sum()),
+                             "last_aiding_s": a.last_aiding_s, "last_aiding_kind": a.last_kind,
+                             "dead_reckoning_s": [[s0, s1] for s0, s1 in a.unaided],
+                             "t0_s": float(self.head.t_s[0]) if len(self.head) else None}
         if self.eskf is not None:
             out["filter"] = self.eskf.summary()
         if self.vo is not None:
@@ -74,94 +119,6 @@ class EstimateResult:
                          "gaps": [g._asdict() for g in self.vo.gaps],
                          "median_inliers": float(f["n_inliers"].median()) if len(f) else None}
         return out
-
-
-def _T(cal: Any, name: str, notes: list[str]) -> F64:
-    T = None if cal is None else getattr(cal, name)
-    if T is None:
-        notes.append(f"calibration lacks {name}; identity used")
-        return np.eye(4)
-    return np.asarray(T, dtype=np.float64)
-
-
-def imu_from_trial(trial: Any, t0_ns: int | None = None) -> tuple[ImuArrays, int, pd.DataFrame]:
-    """IMU arrays (seconds since ``t0_ns``), ``t0_ns``, and the sorted table (duplicates dropped)."""
-    tab = trial.table("imu").sort_values("t_ns").drop_duplicates("t_ns")
-    cols = ["ax_mps2", "ay_mps2", "az_mps2", "wx_radps", "wy_radps", "wz_radps"]
-    tab = tab[np.isfinite(tab[cols].to_numpy()).all(axis=1)]
-    t_ns = tab["t_ns"].to_numpy(np.int64)
-    t0 = int(t_ns[0]) if t0_ns is None else int(t0_ns)
-    a = tab[cols].to_numpy(np.float64)
-    return ImuArrays((t_ns - t0) * 1e-9, a[:, :3], a[:, 3:]), t0, tab
-
-
-def vo_from_trial(trial: Any, cfg: VoConfig, t0_ns: int, progress: Any = None) -> VoResult:
-    """Run VO over the Trial's lazily decoded rectified pairs (stamps in s since ``t0_ns``)."""
-    cal, images = trial.calibration, trial.images
-    if images is None or cal is None:
-        raise EstimationError(
-            f"{trial.source}: VO needs left/right images and camera_info; "
-            f"images={'yes' if images is not None else 'no'}, calibration={'yes' if cal is not None else 'no'}; "
-            "drop 'vo' from --sensors or fix the topic map"
-        )
-    rig = StereoRig.from_K(np.asarray(cal.K_left), float(cal.baseline_m), int(cal.width), int(cal.height))
-
-    def frames() -> Iterator[tuple[float, NDArray[np.uint8], NDArray[np.uint8]]]:
-        for i in range(len(images)):
-            try:
-                left, right = images.left(i), images.right(i)
-            except (IngestError, IndexError):
-                continue  # an undecodable frame is a dropped frame; VoResult counts it
-            yield (int(images.t_ns[i]) - t0_ns) * 1e-9, _mono(left), _mono(right)
-
-    return run_vo(frames(), rig, cfg, progress=progress)
-
-
-def _mono(img: NDArray[Any]) -> NDArray[np.uint8]:
-    import cv2
-
-    img = np.asarray(img)
-    if img.ndim == 3:
-        img = np.asarray(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
-    if img.dtype != np.uint8:
-        img = np.asarray(cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0)))
-    return np.asarray(img, np.uint8)  # already uint8 here: no copy
-
-
-def cam_imu_offset(vo: VoResult, imu: ImuArrays, max_offset_s: float, R_imu_cam: F64 | None = None) -> float:
-    """``dt`` with ``t_imu = t_cam + dt``: VO angular velocity against the gyro.
-
-    With ``R_imu_cam`` the three components are correlated (VO rates rotated into the IMU
-    frame); without it, the magnitudes.
-    """
-    if len(vo.steps) < 10:
-        raise EstimationError(f"only {len(vo.steps)} VO steps")
-    dt = np.array([s.t_s - s.t_from_s for s in vo.steps])
-    keep = dt <= 1.5 * np.median(dt)  # steps across dropped frames blur the signal
-    steps = [s for s, k in zip(vo.steps, keep) if k]
-    t_mid = np.array([0.5 * (s.t_from_s + s.t_s) for s in steps])
-    w = np.array([so3.log(s.T_prev_cur[:3, :3]) / (s.t_s - s.t_from_s) for s in steps])
-    if R_imu_cam is None:
-        return signal_offset(t_mid, np.linalg.norm(w, axis=1), imu.t_s, np.linalg.norm(imu.gyro_radps, axis=1),
-                             max_offset_s=max_offset_s)
-    return signal_offset(t_mid, w @ np.asarray(R_imu_cam).T, imu.t_s, imu.gyro_radps, max_offset_s=max_offset_s)
-
-
-def vo_measurements(vo: VoResult, T_imu_cam: F64, offset_s: float) -> list[Measurement]:
-    """VO steps as body(IMU)-frame relative poses; stamps moved onto the IMU clock."""
-    R_ic, t_ic = T_imu_cam[:3, :3], T_imu_cam[:3, 3]
-    T_ci = np.linalg.inv(T_imu_cam)
-    out: list[Measurement] = []
-    for s in vo.steps:
-        T_b = T_imu_cam @ s.T_prev_cur @ T_ci
-        # [dp, dth] of T_c -> of T_b = A T_c A^-1 (A = T_imu_cam), first order
-        G = np.zeros((6, 6))
-        G[0:3, 0:3] = R_ic
-        G[0:3, 3:6] = T_b[:3, :3] @ so3.skew(t_ic) @ R_ic
-        G[3:6, 3:6] = R_ic
-        out.append(RelativePose(s.t_s + offset_s, s.t_from_s + offset_s, T_b[:3, 3].copy(),
-                                T_b[:3, :3].copy(), G @ s.cov @ G.T))
-    return out
 
 
 def contact_measurements(trial: Any, imu: ImuArrays, t0_ns: int, T_head_imu: F64, cfg: EstimateConfig,
@@ -197,44 +154,12 @@ def contact_measurements(trial: Any, imu: ImuArrays, t0_ns: int, T_head_imu: F64
                               sigma_mps=sigma) for i in range(0, len(t), step)]
 
 
-def mocap_measurements(trial: Any, t0_ns: int, T_head_imu: F64, cfg: EstimateConfig) -> list[Measurement]:
-    """Motion-capture head poses as IMU-frame absolute poses, decimated to ``mocap_rate_hz``."""
-    tab = trial.table("mocap").sort_values("t_ns").drop_duplicates("t_ns")
-    t = (tab["t_ns"].to_numpy(np.int64) - t0_ns) * 1e-9
-    step = max(1, int(round((1.0 / cfg.mocap_rate_hz) / np.median(np.diff(t))))) if len(t) > 1 else 1
-    P = tab[["x_m", "y_m", "z_m"]].to_numpy(np.float64)
-    Q = tab[["qx", "qy", "qz", "qw"]].to_numpy(np.float64)
-    cov = np.diag([cfg.mocap_sigma_m**2] * 3 + [cfg.mocap_sigma_rad**2] * 3)
-    out: list[Measurement] = []
-    for i in range(0, len(t), step):
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = so3.quat_to_matrix(Q[i]), P[i]
-        T_wi = T @ T_head_imu
-        out.append(AbsolutePose(float(t[i]), T_wi[:3, 3], so3.matrix_to_quat(T_wi[:3, :3]), cov))
-    return out
 
 
-def _odom_measurements(trial: Any, t0_ns: int, cfg: EstimateConfig) -> list[Measurement]:
-    tab = trial.table("odometry").sort_values("t_ns")
-    t = (tab["t_ns"].to_numpy(np.int64) - t0_ns) * 1e-9
-    v = tab[["vx_mps", "vy_mps", "vz_mps"]].to_numpy(np.float64)
-    cov = np.eye(3) * cfg.odom_sigma_mps**2
-    return [BodyVelocity(float(ti), vi, cov) for ti, vi in zip(t, v)]
-
-
-def _ahrs_measurements(imu_tab: pd.DataFrame, t0_ns: int, cfg: EstimateConfig) -> list[Measurement]:
-    if "qw" not in imu_tab:
-        raise EstimationError("sensor 'ahrs' needs the IMU orientation (qx..qw), which this log does not fill")
-    t = (imu_tab["t_ns"].to_numpy(np.int64) - t0_ns) * 1e-9
-    q = imu_tab[["qx", "qy", "qz", "qw"]].to_numpy(np.float64)
-    cov = np.eye(3) * cfg.ahrs_sigma_rad**2
-    return [Orientation(float(ti), qi, cov) for ti, qi in zip(t, q)]
-
-
-def _head_track(t_s: F64, T_w_b: F64, T_head_b: F64, t0_ns: int, name: str) -> Trajectory:
-    T_b_head = np.linalg.inv(T_head_b)
-    T = T_w_b @ T_b_head
-    q = np.array([so3.matrix_to_quat(R) for R in T[:, :3, :3]])
+def _body_track(t_s: F64, T_w_x: F64, T_body_x: F64, t0_ns: int, name: str) -> Trajectory:
+    """Poses of the body from poses of a sensor frame x (``T_body_x`` its mount)."""
+    T = T_w_x @ np.linalg.inv(T_body_x)
+    q = np.array([so3.matrix_to_quat(R) for R in T[:, :3, :3]]) if len(T) else np.zeros((0, 4))
     return Trajectory(t_s + t0_ns * 1e-9, T[:, :3, 3].copy(), q, name)
 
 
@@ -250,27 +175,62 @@ def _check_sensors(sensors: Sequence[str]) -> tuple[str, ...]:
 
 
 def _measurements(trial: Any, cfg: EstimateConfig, sensors: tuple[str, ...], imu: ImuArrays,
-                  imu_tab: pd.DataFrame, t0_ns: int, T_head_imu: F64, vo: VoResult | None,
-                  offset_s: float, stance: pd.DataFrame | None) -> list[Measurement]:
+                  imu_tab: pd.DataFrame, t0_ns: int, rig: Rig, vo: VoResult | None,
+                  offset_s: float, stance: pd.DataFrame | None, notes: list[str]) -> list[Measurement]:
     """All measurements of the chosen sensors (body = IMU frame, IMU clock)."""
     ms: list[Measurement] = []
-    if vo is not None:
-        T_head_cam = _T(trial.calibration, "T_head_cam", [])
-        ms += vo_measurements(vo, np.linalg.inv(T_head_imu) @ T_head_cam, offset_s)
+    if vo is not None and rig.T_body_cam is not None:
+        ms += vo_measurements(vo, rig.T_imu_body @ rig.T_body_cam, offset_s)
     if "contacts" in sensors:
-        ms += contact_measurements(trial, imu, t0_ns, T_head_imu, cfg, stance)
+        if rig.body_frame != HEAD_FRAME:
+            raise EstimationError(f"sensor 'contacts' is COBRA's kinematics from {HEAD_FRAME}; the body frame is "
+                                  f"{rig.body_frame}: pass --body-frame {HEAD_FRAME} or drop 'contacts'")
+        ms += contact_measurements(trial, imu, t0_ns, rig.T_body_imu, cfg, stance)
     if "mocap" in sensors:
-        ms += mocap_measurements(trial, t0_ns, T_head_imu, cfg)
+        ms += mocap_measurements(trial, t0_ns, rig.T_body_imu, cfg.mocap_rate_hz, cfg.mocap_sigma_m,
+                                 cfg.mocap_sigma_rad)
     if "odom" in sensors:
-        ms += _odom_measurements(trial, t0_ns, cfg)
-    if "ahrs" in sensors:
-        ms += _ahrs_measurements(imu_tab, t0_ns, cfg)
+        m, n = odom_measurements(trial, t0_ns, rig, imu, cfg.odom_sigma_mps)
+        ms += m
+        notes += n
+    if "ahrs" in sensors or (cfg.fuse_imu_orientation and has_orientation(imu_tab)):
+        m, n = orientation_measurements(imu_tab, t0_ns, rig, cfg.ahrs_sigma_rad)
+        ms += m
+        notes += n if "ahrs" in sensors else [f"{n[0]}; the IMU's own orientation is fused (as robot_localization's "
+                                              f"imu0 does), {len(m)} messages"]
     return ms
+
+
+def _initial_pose(ms: list[Measurement], notes: list[str]) -> tuple[F64 | None, F64 | None]:
+    """Where absolute poses exist, the world is theirs; where only attitudes, the attitude is."""
+    first_abs = min((m for m in ms if isinstance(m, AbsolutePose)), key=lambda m: m.t_s, default=None)
+    if first_abs is not None:  # absolute poses define the world: start there, not at the origin
+        notes.append(f"initial pose from the first absolute pose at t={first_abs.t_s:.3f} s")
+        return so3.quat_to_matrix(first_abs.quat_xyzw), first_abs.p_world_m
+    first_att = min((m for m in ms if isinstance(m, Orientation)), key=lambda m: m.t_s, default=None)
+    if first_att is not None:  # the orientation's world frame (its yaw too), so the two agree
+        notes.append(f"initial attitude from the first IMU orientation at t={first_att.t_s:.3f} s")
+        return so3.quat_to_matrix(first_att.quat_xyzw), None
+    return None, None
+
+
+def _camera_offset(cfg: EstimateConfig, rig: Rig, vo: VoResult, imu: ImuArrays,
+                   notes: list[str]) -> tuple[float, bool]:
+    if cfg.cam_imu_offset_s is not None:
+        return cfg.cam_imu_offset_s, False
+    if rig.calibration.camera_time_offset_s is not None:
+        return rig.calibration.camera_time_offset_s, False
+    try:
+        R_ic = (rig.T_imu_body @ (rig.T_body_cam if rig.T_body_cam is not None else np.eye(4)))[:3, :3]
+        return cam_imu_offset(vo, imu, cfg.max_cam_imu_offset_s, R_ic), True
+    except EstimationError as err:
+        notes.append(f"camera-IMU offset not estimated ({err}); 0 used")
+        return 0.0, False
 
 
 def estimate_trial(trial: Any, config: EstimateConfig | None = None, *, stance: pd.DataFrame | None = None,
                    vo: VoResult | None = None, progress: Any = None) -> EstimateResult:
-    """Estimate the head trajectory of one Trial with the configured sensors.
+    """Estimate the body trajectory of one Trial with the configured sensors.
 
     ``vo``: a :class:`VoResult` of this trial from :func:`vo_from_trial` (same ``t0_ns``, the
     first IMU stamp) to reuse across sensor sets; computed here when None.
@@ -282,42 +242,75 @@ def estimate_trial(trial: Any, config: EstimateConfig | None = None, *, stance: 
     """
     cfg = config or EstimateConfig()
     sensors = _check_sensors(cfg.sensors)
-    notes: list[str] = []
     try:
         imu, t0_ns, imu_tab = imu_from_trial(trial)
     except MissingRoleError as err:
         raise EstimationError(f"no IMU in {trial.source}: {err}") from err
-    cal = trial.calibration
-    T_head_imu = _T(cal, "T_head_imu", notes)
-    offset, estimated = cfg.cam_imu_offset_s, False
+    rig = rig_for(trial, cfg.calibration, cfg.body_frame, need_camera="vo" in sensors)
+    notes = list(rig.notes)
+    offset, estimated = None, False
     if "vo" not in sensors:
         vo = None
     else:
-        vo = vo if vo is not None else vo_from_trial(trial, cfg.vo, t0_ns, progress)
-        T_head_cam = _T(cal, "T_head_cam", notes)
+        vo = vo if vo is not None else vo_from_trial(trial, cfg.vo, t0_ns, progress, rig)
         if sensors == ("vo",):
-            head = _head_track(vo.t_s, vo.T_world_cam, T_head_cam, t0_ns, "vo")
-            return EstimateResult(head, None, vo, sensors, None, False, tuple(notes))
-        if offset is None:
-            try:
-                R_ic = (np.linalg.inv(T_head_imu) @ T_head_cam)[:3, :3]
-                offset, estimated = cam_imu_offset(vo, imu, cfg.max_cam_imu_offset_s, R_ic), True
-            except EstimationError as err:
-                offset = 0.0
-                notes.append(f"camera-IMU offset not estimated ({err}); 0 used")
+            head = _body_track(vo.t_s, vo.T_world_cam, np.asarray(rig.T_body_cam), t0_ns, "vo")
+            return EstimateResult(head, None, vo, sensors, None, False, tuple(notes), None, rig.body_frame,
+                                  rig.calibration)
+        offset, estimated = _camera_offset(cfg, rig, vo, imu, notes)
     try:
-        ms = _measurements(trial, cfg, sensors, imu, imu_tab, t0_ns, T_head_imu, vo, offset or 0.0, stance)
+        ms = _measurements(trial, cfg, sensors, imu, imu_tab, t0_ns, rig, vo, offset or 0.0, stance, notes)
     except MissingRoleError as err:
         raise EstimationError(f"sensors {list(sensors)} need data this log lacks: {err}") from err
-    R0 = p0 = None
-    first_abs = min((m for m in ms if isinstance(m, AbsolutePose)), key=lambda m: m.t_s, default=None)
-    if first_abs is not None:  # absolute poses define the world: start there, not at the origin
-        R0, p0 = so3.quat_to_matrix(first_abs.quat_xyzw), first_abs.p_world_m
-        notes.append(f"initial pose from the first absolute pose at t={first_abs.t_s:.3f} s")
-    res = run_eskf(imu, ms, cfg.eskf, R0=R0, p0=p0)
-    T_w_b = np.zeros((len(res.t_s), 4, 4))
-    T_w_b[:, 3, 3] = 1.0
-    T_w_b[:, :3, :3] = [so3.quat_to_matrix(q) for q in res.quat_xyzw]
-    T_w_b[:, :3, 3] = res.p_m
-    head = _head_track(res.t_s, T_w_b, T_head_imu, t0_ns, "+".join(sensors))
-    return EstimateResult(head, res, vo, sensors, offset, estimated, tuple(notes))
+    R0, p0 = _initial_pose(ms, notes)
+    noise, noise_notes = imu_noise(rig, cfg.eskf.noise)
+    notes += noise_notes
+    eskf_cfg = replace(cfg.eskf, noise=noise)
+    still_until = commands_start_s(trial, t0_ns)
+    res = run_eskf(imu, ms, eskf_cfg, R0=R0, p0=p0, T_body_imu=rig.T_body_imu, still_until_s=still_until)
+    scaled = _consistent_vo(ms, res, cfg.vo_nis_tighten_below)
+    if scaled is not None:
+        ms, scale = scaled
+        notes.append(f"VO covariance x{scale:.3g}: its innovations were {scale:.3g} of what it claimed on a "
+                     f"first pass (mean NIS {scale * 6:.2f} for 6 dof); refiltered with it")
+        res = run_eskf(imu, ms, eskf_cfg, R0=R0, p0=p0, T_body_imu=rig.T_body_imu, still_until_s=still_until)
+    notes += _still_note(res)
+    T_w_i = np.zeros((len(res.t_s), 4, 4))
+    T_w_i[:, 3, 3] = 1.0
+    T_w_i[:, :3, :3] = [so3.quat_to_matrix(q) for q in res.quat_xyzw]
+    T_w_i[:, :3, 3] = res.p_m
+    head = _body_track(res.t_s, T_w_i, rig.T_body_imu, t0_ns, "+".join(sensors))
+    rel = {float(m.t_s): float(getattr(m, "t_from_s")) for m in ms if hasattr(m, "t_from_s")}
+    aiding = assess_aiding(res.t_s, res.updates, rel, cfg.max_unaided_s)
+    notes += aiding_notes(aiding, float(res.t_s[-1]), 0.0)
+    return EstimateResult(head, res, vo, sensors, offset, estimated, tuple(notes), aiding, rig.body_frame,
+                          rig.calibration)
+
+
+def _consistent_vo(ms: list[Measurement], res: EskfResult,
+                   below: float) -> tuple[list[Measurement], float] | None:
+    """VO relative poses with their covariance scaled to what the filter saw (covariance matching),
+    when VO claimed far less accuracy than it had: its mean NIS below ``below`` x its dof.
+
+    Only ever tightened: a VO that claims too much is the gate's business. None: no change.
+    """
+    u = res.updates
+    acc = u[(u["kind"] == "relative_pose") & u["accepted"].astype(bool)]
+    if len(acc) < 20 or below <= 0:
+        return None
+    ratio = float(acc["nis"].mean()) / float(acc["dof"].max())
+    if not ratio < below:
+        return None
+    scale = max(ratio, 1e-3)
+    out = [replace(m, cov=m.cov * scale) if isinstance(m, RelativePose) else m for m in ms]
+    return out, scale
+
+
+def _still_note(res: EskfResult) -> list[str]:
+    i: dict[str, Any] = dict(res.init)
+    if i.get("static"):
+        return [f"still start: {i['n_samples']} IMU samples to t={i['still_until_s']:.2f} s (gyro spread "
+                f"{float(i['gyro_spread_radps']):.3g} rad/s); gyro bias "
+                f"{np.round(np.asarray(i['gyro_bias_radps'], float), 4).tolist()} rad/s estimated there"]
+    return [f"no still start (gyro spread {float(i['gyro_spread_radps']):.3g} rad/s over the first "
+            f"{float(i['still_until_s']):.2f} s): gyro bias starts at 0"]

@@ -51,13 +51,15 @@ def _models(rng, x):
         AbsolutePose(2.0, x.p + small(), q, np.eye(6)),
         Orientation(2.0, q, np.eye(3)),
         BodyVelocity(2.0, rng.normal(size=3), np.eye(3)),
+        BodyVelocity(2.0, rng.normal(size=3), np.eye(3), lever_arm_m=rng.normal(size=3),
+                     gyro_radps=rng.normal(size=3)),
         RelativePose(2.0, 1.0, x.clone_R.T @ (x.p - x.clone_p) + small(), dR, np.eye(6)),
         ContactKinematics(2.0, r, rng.normal(size=(5, 3)), rng.normal(size=3),
                           stance=np.array([1, 1, 0, 1, 0], bool)),
     ]
 
 
-@pytest.mark.parametrize("k", range(5))
+@pytest.mark.parametrize("k", range(6))
 def test_jacobian_matches_finite_differences(k) -> None:
     rng = np.random.default_rng(k)
     x = _X(rng)
@@ -89,3 +91,17 @@ def test_contact_stance_heuristic_picks_lowest_links() -> None:
     lin = m.linearize(X())
     r_mean = r[[0, 1, 3]].mean(axis=0)
     assert np.allclose(lin.y, -np.cross([0, 0, 0.2], r_mean))
+
+
+def test_odometry_lever_arm_closed_form() -> None:
+    """A body spinning in place at 1 rad/s about z: an odometry frame 1 m ahead of the IMU moves at
+    1 m/s sideways, and that is what the model predicts for a body whose own origin stands still."""
+    rng = np.random.default_rng(0)
+    x = _X(rng)
+    x.R, x.v, x.bg = np.eye(3), np.zeros(3), np.zeros(3)
+    m = BodyVelocity(2.0, np.array([0.0, 1.0, 0.0]), np.eye(3) * 1e-4, lever_arm_m=np.array([1.0, 0.0, 0.0]),
+                     gyro_radps=np.array([0.0, 0.0, 1.0]))
+    lin = m.linearize(x)
+    np.testing.assert_allclose(lin.y, 0.0, atol=1e-12)
+    # without the lever arm the same reading would say the body itself moves
+    np.testing.assert_allclose(BodyVelocity(2.0, m.v_body_mps, m.cov).linearize(x).y, [0.0, 1.0, 0.0])
