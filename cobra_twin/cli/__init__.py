@@ -23,6 +23,7 @@ _VERB_MODULES: tuple[str, ...] = (
     "cobra_twin.cli.sim_cmd",
     "cobra_twin.cli.generate_cmd",
     "cobra_twin.cli.inspect_cmd",
+    "cobra_twin.cli.calibration_cmd",
     "cobra_twin.cli.estimate_cmd",
     "cobra_twin.cli.contacts_cmd",
 )

@@ -44,6 +44,9 @@ def add_analysis_options(p: Any) -> None:
                    help="exit with code 4 when any figure was computed from degraded input")
     p.add_argument("--topic-map", type=Path, default=None, metavar="YAML",
                    help="role -> topic map for logs whose topic names differ from the contract")
+    p.add_argument("--calibration", type=Path, default=None, metavar="YAML",
+                   help="sensor calibration (body frame, T_body_imu, cameras, time offsets, noise) over what "
+                        "the log implies; `cobra-twin calibration LOG` prints a starting file")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
 
 
@@ -64,8 +67,11 @@ def config_from(args: Any) -> AnalysisConfig:
                              settle_periods=args.settle_periods)
     except LocomotionError as err:
         raise ConfigError(str(err)) from err
+    from cobra_twin.ingest.calibration_file import load_calibration
+
+    cal = load_calibration(args.calibration) if args.calibration is not None else None
     return AnalysisConfig(sensors=sensors, contact_method=args.contact_method, reference=args.reference,
-                          segment=seg, max_unaided_s=args.max_unaided_s)
+                          segment=seg, max_unaided_s=args.max_unaided_s, calibration=cal)
 
 
 class Failure:

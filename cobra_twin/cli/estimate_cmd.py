@@ -1,4 +1,4 @@
-"""``cobra-twin estimate LOG --out DIR``: head trajectory from IMU + stereo VO (+ contacts), scored."""
+"""``cobra-twin estimate LOG --out DIR``: body trajectory from the IMU + VO, contacts, odometry, scored."""
 
 from __future__ import annotations
 
@@ -20,8 +20,15 @@ fused with stereo visual odometry and, optionally, contact-aided kinematics from
 encoders; or VO alone (--sensors vo). Works on any log ingest reads (MCAP, ROS 2 bag,
 ROS 1 bag, EuRoC).
 
+Any robot: frames come from /tf_static under the log's own names, the body frame from
+--body-frame, a --calibration file, or the log (head_link, else the odometry's child frame);
+noise from the messages' covariances where they give them, else the calibration file, else
+generic values (the notes say which). Poses past the last aiding measurement (a camera that
+stopped, an IMU that outlives the other sensors) are dead reckoning: left out by default.
+
 Writes into --out:
-  trajectory_tum.txt   head_link pose in the world, TUM (t tx ty tz qx qy qz qw), log clock
+  trajectory_tum.txt   body-frame pose in the world, TUM (t tx ty tz qx qy qz qw), log clock;
+                       aided poses only (--dead-reckoning keep: all, the rest listed as such)
   diagnostics.json     filter updates per sensor (accepted, gated, mean NIS), IMU gaps,
                        VO gaps and dropped frames, camera-IMU clock offset
   metrics.json         (with a reference) APE after SE(3) alignment, RPE per metre and per
@@ -53,6 +60,18 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="camera-to-IMU clock offset, s (t_imu = t_cam + S); auto estimates it")
     p.add_argument("--topic-map", type=Path, default=None, metavar="F",
                    help="YAML file of 'role: topic' pairs overriding the contract defaults")
+    p.add_argument("--calibration", type=Path, default=None, metavar="YAML",
+                   help="sensor calibration (body frame, T_body_imu, T_body_odom, cameras, time offsets, "
+                        "noise); `cobra-twin calibration LOG` prints what the log implies as a start")
+    p.add_argument("--body-frame", default=None, metavar="FRAME",
+                   help="frame whose pose is estimated (default: the calibration file's, else head_link, "
+                        "else the odometry's child frame, else the top of /tf_static above the IMU)")
+    p.add_argument("--dead-reckoning", choices=("cut", "keep"), default="cut",
+                   help="poses past the last aiding measurement or in a gap longer than --max-unaided-s: "
+                        "left out of trajectory_tum.txt (cut, default) or kept (keep); both are listed in "
+                        "diagnostics.json and the notes")
+    p.add_argument("--max-unaided-s", type=float, default=0.5, metavar="S",
+                   help="longest gap between aiding measurements not counted as dead reckoning (default 0.5)")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     p.set_defaults(func=run)
 
@@ -99,21 +118,32 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--max-diff {args.max_diff}: give a positive number of seconds (evo's default is 0.01)")
     offset = _float_or_auto(args.clock_offset, "--clock-offset")
     cam_off = _float_or_auto(args.cam_imu_offset, "--cam-imu-offset")
+    if not (np.isfinite(args.max_unaided_s) and args.max_unaided_s > 0):
+        raise ConfigError(f"--max-unaided-s {args.max_unaided_s}: give a positive number of seconds")
     check_out_dir(args.out)
+    cfg = _estimate_config(args, sensors, cam_off)
     trial = _open(args.log, args.topic_map, sensors)
     try:
-        return _run(args, trial, sensors, offset, cam_off)
+        return _run(args, trial, sensors, offset, cfg)
     finally:
         if trial.images is not None:
             trial.images.close()
 
 
-def _run(args: argparse.Namespace, trial: Any, sensors: tuple[str, ...], offset: float | None,
-         cam_off: float | None) -> int:
+def _estimate_config(args: argparse.Namespace, sensors: tuple[str, ...], cam_off: float | None) -> Any:
+    from cobra_twin.estimation.pipeline import EstimateConfig
+    from cobra_twin.ingest.calibration_file import load_calibration
+
+    cal = load_calibration(args.calibration) if args.calibration is not None else None
+    return EstimateConfig(sensors=sensors, cam_imu_offset_s=cam_off, calibration=cal, body_frame=args.body_frame,
+                          max_unaided_s=float(args.max_unaided_s))
+
+
+def _run(args: argparse.Namespace, trial: Any, sensors: tuple[str, ...], offset: float | None, cfg: Any) -> int:
     from tqdm import tqdm
 
     from cobra_twin.estimation.evaluate import evaluate, export_tum_pair, resolve_reference
-    from cobra_twin.estimation.pipeline import EstimateConfig, estimate_trial
+    from cobra_twin.estimation.pipeline import estimate_trial
     from cobra_twin.estimation.trajectory import write_tum
     from cobra_twin.pipeline import ResultWriter
     from cobra_twin.reports.trajectory import top_view_figure
@@ -124,18 +154,24 @@ def _run(args: argparse.Namespace, trial: Any, sensors: tuple[str, ...], offset:
         raise ConfigError(f"--reference: {err}") from err
     n_img = len(trial.images) if trial.images is not None and "vo" in sensors else 0
     with tqdm(total=n_img, desc="stereo VO", unit="pair", file=sys.stderr, disable=n_img == 0) as bar:
-        result = estimate_trial(trial, EstimateConfig(sensors=sensors, cam_imu_offset_s=cam_off), progress=bar)
+        result = estimate_trial(trial, cfg, progress=bar)
+    head = result.head if args.dead_reckoning == "keep" else result.aided_head()
+    if len(head) < 2:
+        raise EstimationError(f"{trial.source}: no pose of the {'+'.join(sensors)} estimate is aided "
+                              f"({'; '.join(n for n in result.notes if 'dead reckoning' in n or 'aiding' in n)}): "
+                              f"nothing written; add an aiding sensor (vo, odom, contacts, mocap) or pass "
+                              f"--dead-reckoning keep to write the dead reckoning")
     ev_dict: dict[str, Any] = {}
     T = None
     if ref is not None:
         try:
-            ev = evaluate(result.head, ref, max_diff_s=args.max_diff, align=args.align,
+            ev = evaluate(head, ref, max_diff_s=args.max_diff, align=args.align,
                           clock_offset_s="auto" if offset is None else offset,
                           gait_cycle_s=_gait_cycle_s(trial.metadata))
         except EstimationError as err:
             if offset is not None:
                 raise
-            ev = evaluate(result.head, ref, max_diff_s=args.max_diff, align=args.align, clock_offset_s=0.0,
+            ev = evaluate(head, ref, max_diff_s=args.max_diff, align=args.align, clock_offset_s=0.0,
                           gait_cycle_s=_gait_cycle_s(trial.metadata))
             result = replace(result, notes=result.notes + (f"clock offset not estimated ({err}); 0 used",))
         ev_dict = ev.to_dict()
@@ -143,8 +179,11 @@ def _run(args: argparse.Namespace, trial: Any, sensors: tuple[str, ...], offset:
     diag = result.diagnostics()
     diag["ingest"] = {"source": trial.source, "format": trial.format, "roles": dict(trial.roles),
                       "validation": trial.report.to_dict()}
-    metrics: dict[str, Any] = {"sensors": list(sensors), "n_poses": len(result.head),
-                               "path_length_est_m": result.head.path_length_m,
+    aiding = diag.get("aiding", {})
+    metrics: dict[str, Any] = {"sensors": list(sensors), "body_frame": result.body_frame, "n_poses": len(head),
+                               "n_poses_estimated": len(result.head), "dead_reckoning": args.dead_reckoning,
+                               "dead_reckoning_s": aiding.get("dead_reckoning_s", []),
+                               "path_length_est_m": head.path_length_m,
                                "reference": ref.name if ref is not None else None, **ev_dict,
                                "notes": list(result.notes)}
     trial_id = str(trial.metadata.get("trial_id", Path(trial.source).name))
@@ -153,12 +192,12 @@ def _run(args: argparse.Namespace, trial: Any, sensors: tuple[str, ...], offset:
     if ref is not None:
         title += f"\nAPE RMSE {metrics['ape_rmse_m']:.3f} m ({args.align}), {metrics['n_associated']} poses"
     with ResultWriter(args.out, verb="estimate", trial_id=trial_id, source=str(trial.source), t0_ns=t0_ns) as w:
-        write_tum(w.file("trajectory_tum.txt"), result.head)
+        write_tum(w.file("trajectory_tum.txt"), head)
         w.json("diagnostics", diag)
         w.json("metrics", {"metadata": dict(trial.metadata), "estimate": metrics})
         if ref is not None:
-            export_tum_pair(result.head, ref, w.path, clock_offset_s=float(metrics["clock_offset_s"]))
-        top_view_figure(w.file("top_view.png"), result.head, ref, T, title)
+            export_tum_pair(head, ref, w.path, clock_offset_s=float(metrics["clock_offset_s"]))
+        top_view_figure(w.file("top_view.png"), head, ref, T, title)
     out: Path = args.out
     if args.json:
         print(json.dumps(metrics, default=to_jsonable))
@@ -168,7 +207,9 @@ def _run(args: argparse.Namespace, trial: Any, sensors: tuple[str, ...], offset:
 
 
 def _print_summary(m: dict[str, Any], out: Path) -> None:
-    print(f"estimate: {m['n_poses']} head poses with {'+'.join(m['sensors'])}, written to {out}")
+    cut = m["n_poses_estimated"] - m["n_poses"]
+    print(f"estimate: {m['n_poses']} {m['body_frame']} poses with {'+'.join(m['sensors'])}, written to {out}"
+          + (f" ({cut} dead-reckoning poses left out)" if cut else ""))
     if m.get("reference"):
         print(f"  reference {m['reference']}: {m['n_associated']} of {m['n_est']} poses associated "
               f"(max diff {m['max_diff_s']} s, clock offset {m['clock_offset_s'] * 1e3:.1f} ms)")

@@ -31,6 +31,7 @@ from cobra_twin.estimation.evaluate import Evaluation, evaluate, resolve_referen
 from cobra_twin.estimation.pipeline import EstimateConfig, EstimateResult, estimate_trial
 from cobra_twin.estimation.trajectory import Trajectory
 from cobra_twin.ingest import Trial, open_trial
+from cobra_twin.ingest.calibration import RigCalibration
 from cobra_twin.locomotion import Locomotion, Run, SegmentOptions, TerrainComparison, TrialCycles, compare_terrains, measure
 from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import COBRA, CobraSpec
@@ -57,6 +58,7 @@ class AnalysisConfig:
     segment: SegmentOptions = field(default_factory=SegmentOptions)
     contact_skip_s: float = 1.0  # left out of the contact scores (settling)
     max_unaided_s: float = 0.5
+    calibration: RigCalibration | None = None  # a calibration file's values, over what the log implies
 
 
 @dataclass(frozen=True)
@@ -197,7 +199,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: Any = None,
     """The stages on an opened trial (see the module docstring)."""
     notes: list[str] = []
     metadata = dict(trial.metadata)
-    est = estimate_trial(trial, EstimateConfig(sensors=cfg.sensors), progress=progress)
+    est = estimate_trial(trial, EstimateConfig(sensors=cfg.sensors, calibration=cfg.calibration), progress=progress)
     hint = cfg.segment.freq_hz or _freq_hint(metadata)
     ref = resolve_reference(trial, cfg.reference)
     evaluation = None
