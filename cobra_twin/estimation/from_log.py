@@ -23,11 +23,10 @@ from cobra_twin.estimation.eskf import ImuArrays, ImuNoise
 from cobra_twin.estimation.measurements import AbsolutePose, BodyVelocity, Measurement, Orientation, RelativePose
 from cobra_twin.estimation.timesync import signal_offset
 from cobra_twin.estimation.vo import StereoRig, VoConfig, VoResult, run_vo
-from cobra_twin.ingest.calibration import RigCalibration, resolve_calibration
+from cobra_twin.ingest.calibration import FROM_IMU_COVARIANCE, RigCalibration, resolve_calibration
 
 F64 = NDArray[np.float64]
 IMU_COLUMNS = ["ax_mps2", "ay_mps2", "az_mps2", "wx_radps", "wy_radps", "wz_radps"]
-_FROM_LOG = "from the IMU messages' covariance"
 
 
 @dataclass(frozen=True)
@@ -102,7 +101,7 @@ def imu_noise(rig: Rig, generic: ImuNoise) -> tuple[ImuNoise, list[str]]:
         if v is None:
             values[field] = g
             generic_used.append(key)
-        elif src.get(f"imu.{key}") == _FROM_LOG:
+        elif src.get(f"imu.{key}") == FROM_IMU_COVARIANCE:
             values[field] = max(float(v), g)
             said.append(f"{key} {v:.2g} from the messages' covariance" +
                         (f" is below the generic {g:.2g}, which is used (a sensor's white noise is a floor)"
@@ -143,7 +142,8 @@ def _noise_note(what: str, n_logged: int, n: int, fallback: str) -> str:
 def _fallback(value: tuple[float, float, float] | None, generic: float, source: str | None) -> tuple[F64, str]:
     """Sigma (3,) for messages without a covariance: the calibration's (file or log median), else generic."""
     if value is not None:
-        return np.asarray(value, np.float64), f"{list(np.round(value, 6))} {source or ''}".strip()
+        shown = ", ".join(f"{float(v):.3g}" for v in value)
+        return np.asarray(value, np.float64), f"[{shown}] {source or ''}".strip()
     return np.full(3, generic), f"the generic {generic:g}"
 
 

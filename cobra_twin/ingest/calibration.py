@@ -121,6 +121,9 @@ def calibration_from(
 
 Vec3 = tuple[float, float, float]
 CALIBRATION_SCHEMA = "cobra-twin/calibration/1"
+#: The source of an IMU noise density read from the messages' covariance: a sensor's white noise,
+#: which the estimator takes as a floor for its process noise, not as the process noise itself.
+FROM_IMU_COVARIANCE = "from the IMU messages' covariance"
 
 
 @dataclass(frozen=True)
@@ -265,7 +268,7 @@ def _imu_noise(imu: pd.DataFrame | None, sources: dict[str, str]) -> dict[str, A
         var = _positive_median(imu, [f"{stem}{ax}_{'m2ps4' if stem == 'var_a' else 'rad2ps2'}" for ax in "xyz"])
         if var is not None and dt > 0:
             out[key] = float(np.sqrt(float(np.max(var)) * dt))  # discrete sigma * sqrt(dt)
-            sources[f"imu.{key}"] = "from the IMU messages' covariance"
+            sources[f"imu.{key}"] = FROM_IMU_COVARIANCE
     var = _positive_median(imu, [f"var_r{ax}_rad2" for ax in "xyz"])
     if var is not None:
         out["orientation_sigma_rad"] = tuple(float(s) for s in np.sqrt(var))
@@ -318,8 +321,10 @@ def _pick(file_T: Mat | None, log_T: Mat | None, key: str, file_src: str, source
 
 def resolve_calibration(log: LogTables, file: RigCalibration | None = None,
                         body_frame: str | None = None) -> RigCalibration:
-    """The calibration in force for one log: the file's values over what the log implies,
-    except noise, which the log's message covariances give where they say.
+    """The calibration in force for one log: the file's values over what the log implies.
+
+    (Noise per message is the estimator's business: it takes each message's own covariance
+    first, and these values only for messages without one.)
 
     Frames come from the messages (IMU ``frame_id``, odometry ``child_frame_id``, camera_info
     ``frame_id``) unless the file names them; transforms from the file, else ``/tf_static``
@@ -354,28 +359,32 @@ def resolve_calibration(log: LogTables, file: RigCalibration | None = None,
                  "odom.T_body_odom", file.sources.get("odom.T_body_odom", fsrc), sources, notes)
     right_frame = _mode(_role_table(log, "right_camera_info"), "frame_id")
     left, right, baseline = _cameras(file, stereo, tf, body, right_frame, sources, notes)
-    log_noise = _imu_noise(imu_tab, sources)
-    file_noise = {k: getattr(file.imu, k) for k in ("accel_noise_density", "gyro_noise_density",
-                                                    "accel_random_walk", "gyro_random_walk",
-                                                    "orientation_sigma_rad")}
-    for k, v in file_noise.items():
-        if k not in log_noise and v is not None:
-            log_noise[k] = v
+    # noise: the file's values where it gives them, else what the messages' covariances say. The
+    # estimator still takes each message's own covariance first; these are for the messages that
+    # have none, and for the IMU's process noise (where the log's value is a floor)
+    noise = _imu_noise(imu_tab, sources)
+    for k in ("accel_noise_density", "gyro_noise_density", "accel_random_walk", "gyro_random_walk",
+              "orientation_sigma_rad"):
+        v = getattr(file.imu, k)
+        if v is not None:
+            noise[k] = v
             sources[f"imu.{k}"] = file.sources.get(f"imu.{k}", fsrc)
-    twist = _positive_median(odom_tab, [f"var_v{ax}_m2ps2" for ax in "xyz"]) if odom_tab is not None else None
+    twist: tuple[float, float, float] | None = file.odom.twist_sigma_mps
     if twist is not None:
-        sources["odom.twist_sigma_mps"] = "from the odometry messages' twist covariance"
-    elif file.odom.twist_sigma_mps is not None:
         sources["odom.twist_sigma_mps"] = file.sources.get("odom.twist_sigma_mps", fsrc)
+    else:
+        var = _positive_median(odom_tab, [f"var_v{ax}_m2ps2" for ax in "xyz"]) if odom_tab is not None else None
+        if var is not None:
+            twist = (float(np.sqrt(var[0])), float(np.sqrt(var[1])), float(np.sqrt(var[2])))
+            sources["odom.twist_sigma_mps"] = "from the odometry messages' twist covariance"
     for k in ("odom.time_offset_s", "cameras.time_offset_s"):
         if k in file.sources:
             sources[k] = file.sources[k]
     return RigCalibration(
         body_frame=body,
-        imu=ImuCalibration(frame=imu_frame, T_body_imu=T_bi, **log_noise),
+        imu=ImuCalibration(frame=imu_frame, T_body_imu=T_bi, **noise),
         odom=OdomCalibration(frame=odom_frame, T_body_odom=T_bo, time_offset_s=file.odom.time_offset_s,
-                             twist_sigma_mps=tuple(float(s) for s in np.sqrt(twist)) if twist is not None  # type: ignore[arg-type]
-                             else file.odom.twist_sigma_mps),
+                             twist_sigma_mps=twist),
         left=left, right=right, baseline_m=baseline, camera_time_offset_s=file.camera_time_offset_s,
         sources=sources, notes=tuple(notes))
 

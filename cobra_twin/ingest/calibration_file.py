@@ -21,7 +21,8 @@ from scipy.spatial.transform import Rotation
 
 from cobra_twin.errors import ConfigError
 from cobra_twin.ingest.calibration import (
-    CALIBRATION_SCHEMA, CameraModel, ImuCalibration, Mat, OdomCalibration, RigCalibration, transform_matrix,
+    CALIBRATION_SCHEMA, FROM_IMU_COVARIANCE, CameraModel, ImuCalibration, Mat, OdomCalibration, RigCalibration,
+    transform_matrix,
 )
 
 _SECTIONS: dict[str, type] = {"imu": ImuCalibration, "odom": OdomCalibration}
@@ -213,7 +214,12 @@ def calibration_yaml(cal: RigCalibration, header: str = "") -> str:
         "# Transforms T_a_b map points in frame b into frame a.", f"schema: {CALIBRATION_SCHEMA}",
         _line("body_frame", cal.body_frame, src.get("body_frame"), 0), "imu:"]
     for f in fields(ImuCalibration):
-        out.append(_line(f.name, getattr(cal.imu, f.name), src.get(f"imu.{f.name}"), 2))
+        v, where = getattr(cal.imu, f.name), src.get(f"imu.{f.name}")
+        if where == FROM_IMU_COVARIANCE:  # a sensor's white noise: read back, it would replace the floor
+            where = (f"the messages' covariance says {_num(float(v))}: a sensor's white noise, a floor for the "
+                     f"process noise (the generic value is used when larger); give the value to use, or leave null")
+            v = None
+        out.append(_line(f.name, v, where, 2))
     out.append("odom:")
     for f in fields(OdomCalibration):
         out.append(_line(f.name, getattr(cal.odom, f.name), src.get(f"odom.{f.name}"), 2))

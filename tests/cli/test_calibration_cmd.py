@@ -40,8 +40,11 @@ def test_prints_what_the_log_implies_and_it_reads_back(mounted, tmp_path, capsys
     cal = load_calibration(path)
     np.testing.assert_allclose(cal.imu.T_body_imu, T, atol=1e-8)  # the mount, from the log's own tf
     np.testing.assert_allclose(cal.odom.twist_sigma_mps, [1e-3**0.5] * 3, rtol=1e-6)  # test2's twist covariance
-    # the rate and acceleration variances (2.5e-5 at 50 Hz) as Kalibr densities: sqrt(var / rate)
-    assert cal.imu.gyro_noise_density == pytest.approx((2.5e-5 / 50) ** 0.5, rel=1e-6)
+    # the rate and acceleration variances (2.5e-5 at 50 Hz) as Kalibr densities, sqrt(var / rate), are said
+    # in a comment, not as values: a sensor's white noise read back as the process noise would replace the floor
+    assert cal.imu.gyro_noise_density is None and cal.imu.accel_noise_density is None
+    assert text.count(f"the messages' covariance says {(2.5e-5 / 50) ** 0.5:.9g}: a sensor's white noise") == 2
+    np.testing.assert_allclose(cal.imu.orientation_sigma_rad, np.sqrt([2.59777776e-07, 2.59777776e-07, 2.5e-05]))
     assert cal.odom.T_body_odom is not None and np.allclose(cal.odom.T_body_odom, np.eye(4))
 
 
