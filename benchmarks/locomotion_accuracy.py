@@ -127,8 +127,8 @@ def ranking(loss_rows: list[dict[str, Any]]) -> tuple[int, int, list[str]]:
     return checked, right, wrong
 
 
-def variant_diffs(base: list[dict[str, Any]], variant: list[dict[str, Any]]) -> list[float]:
-    """Relative differences (%) of each matching trial's headline advance and CoT."""
+def variant_diffs(base: list[dict[str, Any]], variant: list[dict[str, Any]]) -> list[tuple[str, str, float, float]]:
+    """(trial, figure, base value, variant value) of each matching trial's headline advance and CoT."""
     by_id = {r["trial_id"]: r for r in base}
     out = []
     for r in variant:
@@ -136,9 +136,10 @@ def variant_diffs(base: list[dict[str, Any]], variant: list[dict[str, Any]]) -> 
         if b is None:
             continue
         s, sb = r["sources"][r["pose_source"]], b["sources"][b["pose_source"]]
-        out.append(abs(_pct(s["advance_m"], sb["advance_m"])))
+        out.append((r["trial_id"], f"advance ({r['pose_source']})", sb["advance_m"], s["advance_m"]))
+        out.append((r["trial_id"], "truth advance", sb["truth_advance_m"], s["truth_advance_m"]))
         if s["cot_mech"] and sb["cot_mech"]:
-            out.append(abs(_pct(s["cot_mech"], sb["cot_mech"])))
+            out.append((r["trial_id"], "CoT_mech", sb["cot_mech"], s["cot_mech"]))
     return out
 
 
@@ -149,10 +150,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="a campaign of the same trials with another still start, ramp or length")
     ap.add_argument("--sensors", default="imu,vo")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--save", type=Path, default=None, help="write the per-trial rows as JSON here")
     args = ap.parse_args(argv)
     sensors = tuple(args.sensors.split(","))
     t0 = time.perf_counter()
     rows = score_campaign(args.campaign, sensors, args.jobs)
+    if args.save is not None:
+        args.save.write_text(json.dumps([{k: v for k, v in r.items() if "cycles" not in k} for r in rows], indent=1))
     print_trials(rows)
     loss_rows = losses(rows)
     print()
@@ -171,9 +175,15 @@ def main(argv: list[str] | None = None) -> int:
     variants = {}
     for v in args.variant:
         vrows = score_campaign(v, sensors, args.jobs)
-        d = variant_diffs(rows, vrows)
-        variants[v.name] = max(d) if d else None
-        print(f"variant {v}: {len(d)} figures compared, largest difference {variants[v.name]:.2f}%")
+        pairs = variant_diffs(rows, vrows)
+        for trial_id, fig, a, b in pairs:
+            print(f"  {trial_id:<24} {fig:<20} base {a:.4f} variant {b:.4f} ({_pct(b, a):+.2f}%)")
+        measured = [abs(_pct(b, a)) for _, fig, a, b in pairs if fig != "truth advance"]
+        truth = [abs(_pct(b, a)) for _, fig, a, b in pairs if fig == "truth advance"]
+        variants[v.name] = max(measured) if measured else None
+        variants[f"{v.name}_truth"] = max(truth) if truth else None
+        print(f"variant {v}: {len(measured)} figures compared, largest difference {variants[v.name]:.2f}% "
+              f"(the truth itself moved by up to {variants[f'{v.name}_truth']:.2f}%)")
     figures = {
         "n_trials": len(rows), "n_degraded": sum(r["degraded"] for r in rows),
         **{f"advance_err_max_pct_{k}": max(v) for k, v in errs.items()},
