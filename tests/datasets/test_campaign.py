@@ -97,7 +97,7 @@ def test_same_seed_writes_the_same_messages(tmp_path: Path) -> None:
 
 
 def test_sample_is_generated_once_and_reused(tmp_path: Path) -> None:
-    from cobra_twin.datasets.sample import DIGEST_NAME, file_sha256, read_digests, sample_paths
+    from cobra_twin.datasets.sample import DIGEST_NAME, SAMPLE_VERSION, file_sha256, read_digests, sample_paths
 
     made: list[str] = []
     first = sample_paths(tmp_path, duration_s=1.0, on_trial=made.append)
@@ -109,7 +109,7 @@ def test_sample_is_generated_once_and_reused(tmp_path: Path) -> None:
     assert "/camera/infra1/image_rect_raw/compressed" in topics and "/mocap/pose" in topics
     assert {"/groundtruth/com", "/groundtruth/joint_states"} <= topics
     folder = first["rigid"].parent
-    assert folder.name.startswith("sample-v4-")
+    assert folder.name.startswith(f"sample-v{SAMPLE_VERSION}-")
     digests = read_digests(folder)
     assert digests == {p.name: file_sha256(p) for p in first.values()}
     assert (folder / DIGEST_NAME).read_text().splitlines()[0] == f"{digests[first['rigid'].name]}  {first['rigid'].name}"
