@@ -117,10 +117,10 @@ def test_zero_baseline_rejected() -> None:
 def test_vo_on_rendered_424x240_pairs(motion) -> None:
     """The project's own D435i renderer (concrete ground, rocks, walls): VO vs the true motion.
 
-    Rotation is checked to 0.15 deg per step. Translation is loose: on these renders VO drifts
-    by ~3 mm per 1 cm step along the camera x axis (lateral steps come out ~30 % long) while
-    exact plane homographies give steps to 2 mm (test above); reported to the renderer's
-    owner, asserted here only as far as it is seen (along-axis 19 %, total 38 % over 5 cm).
+    Rotation is checked to 0.15 deg per step. Forward, five 1 cm steps end 2 % short (49.0 of
+    50 mm, 1 mm off in all); with the 21 px KLT window they ended 9 % short (45.6 mm, 1.5 mm
+    lateral): the windows of the near rocks' corners reach over the far ground and walls, and
+    their blended motion shows less parallax than the rocks' depth gives.
     """
     from cobra_twin.datasets.render import SceneConfig, d435i_rig, stereo_frames
     from cobra_twin.model.spec import COBRA
@@ -149,11 +149,99 @@ def test_vo_on_rendered_424x240_pairs(motion) -> None:
     if motion == "forward":  # five 1 cm steps along the optical axis: single steps scatter by mm
         end_true = (np.linalg.inv(T_wc[0]) @ T_wc[-1])[:3, 3]
         end = res.T_world_cam[-1][:3, 3]
-        assert abs(end[2] - end_true[2]) < 0.25 * end_true[2], (end, end_true)  # along the axis: 19 % seen
-        assert np.linalg.norm(end - end_true) < 0.5 * np.linalg.norm(end_true), (end, end_true)  # 38 % seen
+        assert abs(end[2] - end_true[2]) < 0.05 * end_true[2], (end, end_true)  # 2 % seen (9 % before)
+        assert np.linalg.norm(end - end_true) < 0.06 * np.linalg.norm(end_true), (end, end_true)
 
 
 def test_vo_is_repeatable(plane_frames) -> None:
     rig, frames, _ = plane_frames
     a, b = run_vo(frames[:6], rig), run_vo(frames[:6], rig)
     assert all(np.array_equal(s.T_prev_cur, t.T_prev_cur) for s, t in zip(a.steps, b.steps))
+
+
+def _occluder_sequence(n: int, step_m: float, seed: int = 0):
+    """Exact stereo frames of a near textured square (0.6 m) in front of a far wall (6 m).
+
+    The camera moves 2 mm per frame along its x axis (0.7 px of parallax on the square, 0.07 px
+    on the wall, as for a slow gait) and yaws 1 mrad. Each plane is warped by its closed-form
+    homography and the square composited over the wall with an anti-aliased mask: its corners
+    and edges are the near features, and their KLT windows reach over the wall. Read noise
+    1.5 grey levels. Returns (frames [(t_s, left, right)], T_c0_c (n, 4, 4), K).
+    """
+    W, H, B = 424, 240, 0.05
+    K = np.array([[215.0, 0, 212.0], [0, 215.0, 120.0], [0, 0, 1]])
+    rng = np.random.default_rng(seed)
+    wall = np.full((H, W), 128, np.uint8)
+    for _ in range(150):  # grey rectangles: corners everywhere
+        x, y, w, h = rng.integers(0, W), rng.integers(0, H), *rng.integers(10, 60, 2)
+        cv2.rectangle(wall, (int(x), int(y)), (int(x + w), int(y + h)), int(rng.integers(40, 220)), -1)
+    wall = cv2.GaussianBlur(wall, (0, 0), 1.0).astype(np.float32)
+    rock = cv2.GaussianBlur(rng.normal(0, 1, (H, W)).astype(np.float32), (0, 0), 1.5)
+    rock = np.clip(128 + rock / rock.std() * 50, 0, 255).astype(np.float32)
+    mask = np.zeros((H, W), np.float32)
+    mask[120:215, 40:140] = 1.0
+    Kinv, nz = np.linalg.inv(K), np.array([0.0, 0.0, 1.0])
+    frames, poses = [], []
+    for k in range(n):
+        T_c0_c = np.eye(4)
+        T_c0_c[:3, :3] = so3.exp(np.array([0.0, 0.001, 0.0]) * k)
+        T_c0_c[0, 3] = step_m * k
+        T_c_c0 = np.linalg.inv(T_c0_c)
+        pair = []
+        for tx in (0.0, -B):  # right camera: X_r = X_l - [B, 0, 0]
+            t = T_c_c0[:3, 3] + np.array([tx, 0.0, 0.0])
+
+            def warp(img, d_m):
+                return cv2.warpPerspective(img, K @ (T_c_c0[:3, :3] + np.outer(t, nz) / d_m) @ Kinv, (W, H),
+                                           flags=cv2.INTER_LINEAR)
+
+            a = warp(mask, 0.6)
+            img = a * warp(rock, 0.6) + (1.0 - a) * warp(wall, 6.0) + rng.normal(0, 1.5, (H, W))
+            pair.append(np.clip(img, 0, 255).astype(np.uint8))
+        frames.append((k / 15.0, pair[0], pair[1]))
+        poses.append(T_c0_c)
+    return frames, np.asarray(poses), K
+
+
+def test_slow_lateral_motion_past_a_near_occluder_is_not_short() -> None:
+    """Regression: slow gaits came out 8 % short (Sim(3) scale 1.08, gait1 0.2 Hz).
+
+    With the 21 px KLT window the near square's features moved with a blend of its motion and
+    the wall's behind it: this sequence ended 6 % short (20.6 of 22.0 mm, 1.6 mm off along the
+    optical axis). The 9 px window gives 22.0 mm.
+    """
+    frames, poses, K = _occluder_sequence(12, 0.002)
+    res = run_vo(frames, StereoRig.from_K(K, 0.05, 424, 240))
+    assert len(res.steps) == len(frames) - 1 and not res.gaps
+    end, end_true = res.T_world_cam[-1][:3, 3], poses[-1][:3, 3]
+    assert end[0] / end_true[0] == pytest.approx(1.0, abs=0.03), (end, end_true)
+    assert np.linalg.norm(end - end_true) < 0.05 * np.linalg.norm(end_true), (end, end_true)
+
+
+def test_refinement_recovers_the_near_points_ransac_left_out() -> None:
+    """Far points (8-10 m) fit a translation 6 mm off within 1 px; the 8 near ones (0.5 m) do
+    not, so RANSAC's inliers are the far points alone, and an LM on them keeps the 6 mm error
+    (translation and yaw are nearly the same thing at one depth). Re-gating after the LM brings
+    the near points in and the translation to about 1 mm (pixel noise 0.3 px)."""
+    K = np.array([[215.0, 0, 212.0], [0, 215.0, 120.0], [0, 0, 1]])
+    rng = np.random.default_rng(0)
+
+    def points(n, z_m, box):
+        uv = rng.uniform(box[:2], box[2:], (n, 2))
+        return (np.linalg.inv(K) @ np.c_[uv, np.ones(n)].T).T * rng.uniform(*z_m, n)[:, None]
+
+    X = np.vstack([points(200, (8.0, 10.0), np.array([0, 0, 424, 240])),
+                   points(8, (0.4, 0.6), np.array([40, 140, 140, 230]))])
+    near = np.arange(200, 208)
+    rvec, tvec = np.array([[0.0], [0.002], [0.0]]), np.array([[-0.003], [0.0], [0.0]])  # T_cur_prev
+    uv, _ = cv2.projectPoints(X, rvec, tvec, K, None)
+    uv = uv.reshape(-1, 2) + rng.normal(0, 0.3, (len(X), 2))
+    vo = StereoVO(StereoRig.from_K(K, 0.05, 424, 240))
+    t0 = tvec + np.array([[0.006], [0.0], [0.0]])
+    inl0 = np.flatnonzero(vo._reprojection_px(X, uv, rvec, t0) < 1.0)
+    assert not np.isin(near, inl0).any() and len(inl0) > 190  # the situation RANSAC leaves
+    _, t_far = vo._lm(X[inl0], uv[inl0], rvec, t0)
+    assert np.linalg.norm(t_far - tvec) > 0.004  # the far points alone do not fix it
+    _, t, inl = vo._refine(X, uv, rvec, t0, inl0)
+    assert np.isin(near, inl).all() and len(inl) > len(inl0)
+    assert np.linalg.norm(t - tvec) < 0.002
