@@ -1,6 +1,11 @@
 """Advance per cycle, sand loss and cost of transport against the synthetic logs' ground truth.
 
-    python benchmarks/locomotion_accuracy.py --campaign DIR [--variant DIR ...] [--jobs 2]
+    python benchmarks/locomotion_accuracy.py [--campaign DIR [--variant DIR ...]] [--jobs 2] [--keep DIR]
+
+Without ``--campaign`` it first generates the campaign of the issue-10 closing note (about 40
+minutes on 2 cores): ``generate --campaign paper --repeats 3 --duration 22 --still-s 1
+--friction-asymmetry 0.4 0.6 --images png --seed 10``, and as its variant the first repeat of
+every cell on the same seeds with ``--duration 25.3 --still-s 3 --ramp-s 4``.
 
 Every trial of the campaign (a folder ``cobra-twin generate`` wrote) is analysed as
 ``cobra-twin analyze`` does it; the truth is measured over the same cycles from
@@ -143,9 +148,28 @@ def variant_diffs(base: list[dict[str, Any]], variant: list[dict[str, Any]]) -> 
     return out
 
 
+def generate_default(root: Path) -> tuple[Path, Path]:
+    """The closing note's campaign and its variant (see the module docstring) under ``root``."""
+    from dataclasses import replace
+
+    from cobra_twin.datasets.campaign import CampaignOptions, campaign_trials, generate_trials
+
+    base = CampaignOptions(duration_s=22.0, repeats=3, seed=10, image_format="png", friction_asymmetry=(0.4, 0.6),
+                           still_s=1.0)
+    variant = replace(base, duration_s=25.3, still_s=3.0, ramp_s=4.0)
+    out = []
+    for name, opts, keep in (("base", base, None), ("variant", variant, "_r01")):
+        trials = [t for t in campaign_trials("paper", opts) if keep is None or t.name.endswith(keep)]
+        print(f"generating {len(trials)} trials into {root / name}", file=sys.stderr, flush=True)
+        generate_trials("paper", trials, root / name, opts)
+        out.append(root / name)
+    return out[0], out[1]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--campaign", type=Path, required=True)
+    ap.add_argument("--campaign", type=Path, default=None, help="a generated campaign (default: generate one)")
+    ap.add_argument("--keep", type=Path, default=None, help="where a generated campaign is kept (default: a temporary folder)")
     ap.add_argument("--variant", type=Path, action="append", default=[],
                     help="a campaign of the same trials with another still start, ramp or length")
     ap.add_argument("--sensors", default="imu,vo")
@@ -154,6 +178,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     sensors = tuple(args.sensors.split(","))
     t0 = time.perf_counter()
+    if args.campaign is None:
+        import tempfile
+
+        root = args.keep or Path(tempfile.mkdtemp(prefix="cobra-locomotion-"))
+        args.campaign, generated_variant = generate_default(root)
+        args.variant = [generated_variant, *args.variant]
     rows = score_campaign(args.campaign, sensors, args.jobs)
     if args.save is not None:
         args.save.write_text(json.dumps([{k: v for k, v in r.items() if "cycles" not in k} for r in rows], indent=1))
