@@ -126,6 +126,23 @@ def _fmt(v: float | None, spec: str) -> str:
     return "-" if v is None or not math.isfinite(v) else format(v, spec)
 
 
+def _row(a: TrialAnalysis, name: str) -> str:
+    """One trial's line of the table (``-`` where a figure is missing)."""
+    s = a.locomotion.summary if a.locomotion is not None else None
+    ev, sc = a.evaluation, a.contact_score
+
+    def fig(attr: str, spec: str) -> str:
+        return _fmt(getattr(s, attr) if s is not None else None, spec)
+
+    ape = f"{ev.ape_rmse_percent_of_distance:.1f}%" if ev is not None else "-"
+    return (f"{name:<28} {a.terrain:<7} {fig('advance_per_cycle_m', '.3f'):>11} m "
+            f"{s.n_cycles if s else 0:>2} {a.pose_source:<8} {fig('speed_mps', '.3f'):>5}/s "
+            f"{fig('mean_elec_power_w', '.0f'):>5} W {fig('cot_elec_j_per_kg_m', '.0f'):>8} "
+            f"{fig('cot_mech_j_per_kg_m', '.1f'):>8} {ape:>6} "
+            f"{_fmt(sc.state_f1 if sc is not None else None, '.2f'):>10}  "
+            f"{'DEGRADED' if a.verdict.degraded else 'ok'}")
+
+
 def print_table(analyses: Sequence[TrialAnalysis], comparisons: Sequence[TerrainComparison],
                 failures: Sequence[Failure], out: Path) -> None:
     head = (f"{'trial':<28} {'terrain':<7} {'advance/cycle':>13} {'n':>2} {'from':<8} {'speed':>7} "
@@ -135,15 +152,7 @@ def print_table(analyses: Sequence[TrialAnalysis], comparisons: Sequence[Terrain
     ids = [a.trial_id for a in analyses]
     for a in analyses:
         name = a.trial_id if ids.count(a.trial_id) == 1 else f"{a.trial_id} ({Path(a.source).name})"
-        loc, ev, sc = a.locomotion, a.evaluation, a.contact_score
-        s = loc.summary if loc is not None else None
-        ape = f"{ev.ape_rmse_percent_of_distance:.1f}%" if ev is not None else "-"
-        print(f"{name:<28} {a.terrain:<7} {_fmt(s.advance_per_cycle_m if s else None, '.3f'):>11} m "
-              f"{s.n_cycles if s else 0:>2} {a.pose_source:<8} {_fmt(s.speed_mps if s else None, '.3f'):>5}/s "
-              f"{_fmt(s.mean_elec_power_w if s else None, '.0f'):>5} W "
-              f"{_fmt(s.cot_elec_j_per_kg_m if s else None, '.0f'):>8} {_fmt(s.cot_mech_j_per_kg_m if s else None, '.1f'):>8} "
-              f"{ape:>6} {_fmt(sc.state_f1 if sc is not None else None, '.2f'):>10}  "
-              f"{'DEGRADED' if a.verdict.degraded else 'ok'}")
+        print(_row(a, name))
     for f in failures:
         print(f"{f.path.name:<28} failed: {f.error}")
     print()

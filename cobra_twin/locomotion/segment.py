@@ -118,7 +118,8 @@ class Segmentation:
                 "steady_source": self.steady_source, "ramp_s": self.ramp_s,
                 "n_cycles": self.n_cycles, "cycle_bounds_s": [float(x) for x in self.cycle_bounds_s],
                 "phase_ref_s": self.phase_ref_s,
-                "cycle_start_phase": float(self.phase(self.cycle_bounds_s[:1])[0]) if self.cycle_bounds_s.size else None,
+                "cycle_start_phase": (float(self.phase(self.cycle_bounds_s[:1])[0])
+                                      if self.cycle_bounds_s.size else None),
                 "amplitude_rad": self.amplitude_rad}
 
 

@@ -32,7 +32,15 @@ from cobra_twin.estimation.pipeline import EstimateConfig, EstimateResult, estim
 from cobra_twin.estimation.trajectory import Trajectory
 from cobra_twin.ingest import Trial, open_trial
 from cobra_twin.ingest.calibration import RigCalibration
-from cobra_twin.locomotion import Locomotion, Run, SegmentOptions, TerrainComparison, TrialCycles, compare_terrains, measure
+from cobra_twin.locomotion import (
+    Locomotion,
+    Run,
+    SegmentOptions,
+    TerrainComparison,
+    TrialCycles,
+    compare_terrains,
+    measure,
+)
 from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.pipeline.hardware import hardware_run
