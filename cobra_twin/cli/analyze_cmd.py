@@ -43,10 +43,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 def run(args: argparse.Namespace) -> int:
     from cobra_twin.ingest import find_trials
-    from cobra_twin.pipeline import check_out_dir
+    from cobra_twin.pipeline import check_cache_dir, check_out_dir
 
     cfg = config_from(args)
     check_out_dir(args.out)
+    check_cache_dir(args.cache_dir)
     logs = [(ref.trial_id, ref.path) for ref in find_trials(args.logs)]
     analyses, failures = analyze_logs(logs, args.out, cfg, args.cache_dir, args.topic_map)
     return finish(analyses, failures, args.out, args.json, "cobra-twin analyze", args.strict)

@@ -40,9 +40,10 @@ def _cache_dir(arg: Path | None) -> Path | None:
 
 def run(args: argparse.Namespace) -> int:
     from cobra_twin.datasets.sample import sample_paths
-    from cobra_twin.pipeline import check_out_dir
+    from cobra_twin.pipeline import check_cache_dir, check_out_dir
 
     cache = _cache_dir(args.cache_dir)
+    check_cache_dir(cache)
     paths = sample_paths(cache, on_trial=lambda name: print(
         f"generating the sample trial {name} (once; about a minute)", file=sys.stderr, flush=True))
     cfg = config_from(args)

@@ -92,11 +92,13 @@ def _run_sample(args: argparse.Namespace) -> int:
     import os
 
     from cobra_twin.datasets.sample import default_cache_dir, sample_paths
+    from cobra_twin.pipeline import check_cache_dir
 
     cache = args.cache_dir
     if cache is None and os.environ.get("XDG_CACHE_HOME"):
         cache = Path(os.environ["XDG_CACHE_HOME"]) / "cobra-twin"
     cache = cache if cache is not None else default_cache_dir()
+    check_cache_dir(cache)
     paths = sample_paths(cache, on_trial=lambda name: print(f"generating sample trial {name} (once)",
                                                             file=sys.stderr))
     if args.json:
@@ -129,6 +131,9 @@ def run(args: argparse.Namespace) -> int:
         return _run_sample(args)
     if args.out is None:
         raise ConfigError("--out DIR is required with --campaign or --trial")
+    from cobra_twin.pipeline import check_out_dir
+
+    check_out_dir(args.out)
     options = CampaignOptions(duration_s=args.duration, repeats=args.repeats, seed=args.seed,
                               log_format=args.format, image_format=args.images, resolution=args.resolution,
                               images=not args.no_images, overwrite=args.overwrite,

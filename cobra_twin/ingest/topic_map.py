@@ -101,6 +101,8 @@ class TopicMap:
         ------
         AmbiguousTopicError
             A required role's topic is absent and several topics carry its type.
+        ConfigError
+            The topic map names a topic of the wrong type for a role.
         """
         roles: dict[str, str] = {}
         notes: list[str] = []
@@ -110,6 +112,10 @@ class TopicMap:
             # image_transport's compressed form of an image topic serves the same role
             alts = [topic, f"{topic}{COMPRESSED_SUFFIX}"] if role in _IMAGE_ROLES else [topic]
             found = next((t for t in alts if t in topic_types), None)
+            if found is not None and role in self.explicit and topic_types[found] not in ROLE_TYPES[role]:
+                raise ConfigError(
+                    f"topic map: role {role} is mapped to {found}, a {topic_types[found]}; {role} needs "
+                    f"{' or '.join(sorted(ROLE_TYPES[role]))} (fix the topic map's '{role}:' line)")
             if found is not None:
                 roles[role] = found
                 taken.add(found)

@@ -13,9 +13,9 @@ from cobra_twin.pipeline.analysis import (
     trial_cycles,
 )
 from cobra_twin.pipeline.output import analysis_metrics, write_analysis
-from cobra_twin.pipeline.results import ResultWriter, check_out_dir
+from cobra_twin.pipeline.results import ResultWriter, check_cache_dir, check_out_dir
 from cobra_twin.pipeline.verdict import Verdict
 
 __all__ = ["AnalysisConfig", "ResultWriter", "TrialAnalysis", "Verdict", "analysis_metrics", "analyze",
-           "analyze_trial", "check_out_dir", "safe_analyze", "terrain_comparisons", "trial_cycles",
+           "analyze_trial", "check_cache_dir", "check_out_dir", "safe_analyze", "terrain_comparisons", "trial_cycles",
            "write_analysis"]

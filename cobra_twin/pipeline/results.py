@@ -61,6 +61,22 @@ def check_out_dir(out: Path) -> None:
         raise ConfigError(f"--out {out}: {probe} is not writable")
 
 
+def check_cache_dir(cache: Path | None, flag: str = "--cache-dir") -> None:
+    """Refuse, before any work, a cache path that is a file or cannot be written.
+
+    Raises
+    ------
+    ConfigError
+        ``cache`` is an existing file, or its nearest existing ancestor is not a writable folder.
+    """
+    if cache is None:
+        return
+    try:
+        check_out_dir(cache)
+    except ConfigError as err:
+        raise ConfigError(str(err).replace("--out", flag, 1)) from None
+
+
 def with_clock(df: pd.DataFrame, t0_ns: int) -> pd.DataFrame:
     """A table stamped ``t_s`` (seconds since ``t0_ns``) with ``t_ns`` added in front."""
     out = df.copy()
