@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from cobra_twin.cli._options import add_calibration, add_topic_map
 from cobra_twin.errors import CobraTwinError, ConfigError, DegradedResultError
 
 if TYPE_CHECKING:
@@ -42,11 +43,8 @@ def add_analysis_options(p: Any) -> None:
                         "marked degraded (default 0.5 s)")
     p.add_argument("--strict", action="store_true",
                    help="exit with code 4 when any figure was computed from degraded input")
-    p.add_argument("--topic-map", type=Path, default=None, metavar="YAML",
-                   help="role -> topic map for logs whose topic names differ from the contract")
-    p.add_argument("--calibration", type=Path, default=None, metavar="YAML",
-                   help="sensor calibration (body frame, T_body_imu, cameras, time offsets, noise) over what "
-                        "the log implies; `cobra-twin calibration LOG` prints a starting file")
+    add_topic_map(p)
+    add_calibration(p)
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from cobra_twin.cli._options import add_calibration, add_topic_map
 from cobra_twin.errors import CobraTwinError, ConfigError, IngestError
 
 _HELP = """\
@@ -27,10 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--body-frame", default=None, metavar="FRAME",
                    help="frame the transforms are given in (default: head_link, else the odometry's "
                         "child frame, else the top of /tf_static above the IMU)")
-    p.add_argument("--calibration", type=Path, default=None, metavar="YAML",
-                   help="a calibration file to merge over what the log implies (print the result)")
-    p.add_argument("--topic-map", type=Path, default=None, metavar="F",
-                   help="YAML file of 'role: topic' pairs overriding the contract defaults")
+    add_calibration(p, "a calibration file to merge over what the log implies (print the result)")
+    add_topic_map(p)
     p.add_argument("--out", type=Path, default=None, metavar="FILE",
                    help="write the YAML here instead of printing it (refuses an existing file)")
     p.set_defaults(func=run)

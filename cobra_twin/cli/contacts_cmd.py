@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from cobra_twin.cli._options import add_topic_map
 from cobra_twin.errors import ConfigError
 
 _HELP = """\
@@ -52,8 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                         "rigid (contact within ~1 cm of the ground plane) or deformable (sand: links "
                         "sink); none: force alone; auto (default): from the trial metadata's terrain "
                         "(rigid -> rigid, sand -> deformable, else none)")
-    p.add_argument("--topic-map", type=Path, default=None, metavar="F",
-                   help="YAML file of 'role: topic' pairs overriding the contract defaults")
+    add_topic_map(p)
     p.add_argument("--backlash-deg", type=float, default=None, metavar="DEG",
                    help="servo play the joint encoders see (default 5, half the paper's 'up to "
                         "10 deg'); 0 for logs of the ideal twin")

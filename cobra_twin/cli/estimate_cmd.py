@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from cobra_twin.cli._options import add_calibration, add_topic_map
 from cobra_twin.errors import CobraTwinError, ConfigError, EstimationError, IngestError
 from cobra_twin.jsonio import to_jsonable
 
@@ -58,11 +59,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="offset added to the estimate's stamps before association (default auto)")
     p.add_argument("--cam-imu-offset", default="auto", metavar="S|auto",
                    help="camera-to-IMU clock offset, s (t_imu = t_cam + S); auto estimates it")
-    p.add_argument("--topic-map", type=Path, default=None, metavar="F",
-                   help="YAML file of 'role: topic' pairs overriding the contract defaults")
-    p.add_argument("--calibration", type=Path, default=None, metavar="YAML",
-                   help="sensor calibration (body frame, T_body_imu, T_body_odom, cameras, time offsets, "
-                        "noise); `cobra-twin calibration LOG` prints what the log implies as a start")
+    add_topic_map(p)
+    add_calibration(p)
     p.add_argument("--body-frame", default=None, metavar="FRAME",
                    help="frame whose pose is estimated (default: the calibration file's, else head_link, "
                         "else the odometry's child frame, else the top of /tf_static above the IMU)")

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any, TextIO
 
+from cobra_twin.cli._options import add_topic_map
 from cobra_twin.errors import CobraTwinError, IngestError
 
 _HELP = """\
@@ -25,8 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("inspect", help="print a log's validation report", description=_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("log", type=Path, help="log file or folder")
-    p.add_argument("--topic-map", type=Path, default=None, metavar="F",
-                   help="YAML file of 'role: topic' pairs overriding the contract defaults")
+    add_topic_map(p)
     p.add_argument("--require", action="append", default=[], metavar="ROLE",
                    help="role that must be readable (repeatable, or comma-separated)")
     p.add_argument("--cache-dir", type=Path, default=None, metavar="DIR",
