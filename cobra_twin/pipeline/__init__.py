@@ -8,7 +8,6 @@ from cobra_twin.pipeline.analysis import (
     TrialAnalysis,
     analyze,
     analyze_trial,
-    safe_analyze,
     terrain_comparisons,
     trial_cycles,
 )
@@ -17,5 +16,5 @@ from cobra_twin.pipeline.results import ResultWriter, check_cache_dir, check_out
 from cobra_twin.pipeline.verdict import Verdict
 
 __all__ = ["AnalysisConfig", "ResultWriter", "TrialAnalysis", "Verdict", "analysis_metrics", "analyze",
-           "analyze_trial", "check_cache_dir", "check_out_dir", "safe_analyze", "terrain_comparisons", "trial_cycles",
+           "analyze_trial", "check_cache_dir", "check_out_dir", "terrain_comparisons", "trial_cycles",
            "write_analysis"]

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from cobra_twin.errors import CobraTwinError, LocomotionError, MissingRoleError
+from cobra_twin.errors import LocomotionError, MissingRoleError
 from cobra_twin.estimation.contacts.detect import ContactEstimate
 from cobra_twin.estimation.contacts.score import ContactScore, score_trial
 from cobra_twin.estimation.contacts.stage import ContactConfig, infer_contacts
@@ -230,15 +230,6 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: Any = None,
                          contacts=contacts, contact_score=score, pose_source=pose_source, runs=runs,
                          by_source=locs, verdicts=verdicts, validation=trial.report.to_dict(),
                          notes=tuple(notes) + tuple(est.notes))
-
-
-def safe_analyze(path: str | os.PathLike[str], config: AnalysisConfig | None = None,
-                 **kw: Any) -> TrialAnalysis | CobraTwinError:
-    """:func:`analyze_trial`, returning the platform error instead of raising it (for batches)."""
-    try:
-        return analyze_trial(path, config, **kw)
-    except CobraTwinError as err:
-        return err
 
 
 def trial_cycles(a: TrialAnalysis) -> TrialCycles | None:
