@@ -63,6 +63,8 @@ class Trial:
     images: ImageIndex | None
     _tables: Mapping[str, pd.DataFrame] = field(repr=False, default_factory=dict)
     _torque: Any = field(repr=False, default=None)
+    # joint torques through the servo model, computed once per Trial (every stage asks for them)
+    _derived: dict[str, pd.DataFrame] = field(repr=False, default_factory=dict, compare=False)
 
     def topic_table(self, topic: str) -> pd.DataFrame:
         """Table of any topic of a supported type (a copy: the caller may change it).
@@ -106,9 +108,21 @@ class Trial:
             # the servo truth carries torque (N m) in JointState.effort, where a bus log has current
             return df.rename(columns={c: f"tau_{m.group(1)}_nm" for c in df.columns if (m := _I.match(c))})
         if role == "joint_states" and self._torque is not None:
-            result: pd.DataFrame = self._torque(df, self._battery_voltage(df))
-            return result
+            if role not in self._derived:
+                self._derived[role] = self._torque(df, self._battery_voltage(df))
+            return self._derived[role].copy()
         return df
+
+    def samples(self, role: str) -> pd.DataFrame:
+        """:meth:`table` in time order, duplicate stamps dropped (the first kept): what a stage
+        that interpolates or integrates over a role needs.
+
+        Raises
+        ------
+        MissingRoleError
+            No readable topic serves ``role``.
+        """
+        return self.table(role).sort_values("t_ns", kind="stable").drop_duplicates("t_ns")
 
     def _battery_voltage(self, joints: pd.DataFrame) -> np.ndarray | None:
         topic = self.roles.get("battery")

@@ -22,7 +22,7 @@ from cobra_twin.locomotion.cycles import (
     head_advance_curve,
     summarize,
 )
-from cobra_twin.locomotion.run import Run, com_from_kinematics
+from cobra_twin.locomotion.run import Run, com_from_kinematics, interp_columns
 from cobra_twin.locomotion.segment import Segmentation, SegmentOptions, segment_gait
 from cobra_twin.model.servo import ServoModel
 
@@ -55,4 +55,4 @@ def measure(run: Run, options: SegmentOptions | None = None, servo: ServoModel |
 
 __all__ = ["CYCLE_COLUMNS", "Locomotion", "LocomotionError", "LocomotionSummary", "Run", "SegmentOptions",
            "Segmentation", "TerrainComparison", "TrialCycles", "com_from_kinematics", "compare_terrains",
-           "cycle_table", "head_advance_curve", "measure", "segment_gait", "summarize"]
+           "cycle_table", "head_advance_curve", "interp_columns", "measure", "segment_gait", "summarize"]

@@ -35,7 +35,7 @@ from cobra_twin.locomotion.energy import (
     energy_between_j,
     mechanical_power_w,
 )
-from cobra_twin.locomotion.run import Run
+from cobra_twin.locomotion.run import Run, interp_columns
 from cobra_twin.locomotion.segment import Segmentation
 from cobra_twin.model.servo import ServoModel
 
@@ -72,17 +72,12 @@ class LocomotionSummary:
     mass_kg: float
 
 
-def _at(t_s: F64, values: F64, t: F64) -> F64:
-    """Linear interpolation of (N, K) ``values`` at times ``t`` (M,) -> (M, K)."""
-    return np.column_stack([np.interp(t, t_s, values[:, k]) for k in range(values.shape[1])])
-
-
 def _body_axis_rad(run: Run, t_s: F64, t: F64) -> F64:
     """Heading of the body axis (rear half -> front half of the link centres) at ``t``, rad."""
     n = run.link_p_m.shape[1]
     front = run.link_p_m[:, : n // 2, :2].mean(axis=1)
     rear = run.link_p_m[:, n - n // 2:, :2].mean(axis=1)
-    axis = _at(t_s, front - rear, t)
+    axis = interp_columns(t, t_s, front - rear)
     result: F64 = np.arctan2(axis[:, 1], axis[:, 0])
     return result
 
@@ -114,8 +109,8 @@ def cycle_table(run: Run, seg: Segmentation, servo: ServoModel | None = None,
     if b[0] < t_s[0] - 1e-6 or b[-1] > t_s[-1] + 1e-6:
         raise LocomotionError(f"run {run.name}: cycles [{b[0]:.2f}, {b[-1]:.2f}] s lie outside the "
                               f"run's [{t_s[0]:.2f}, {t_s[-1]:.2f}] s")
-    com = _at(t_s, run.com_m, b)
-    head = _at(t_s, run.head_p_m, b)
+    com = interp_columns(b, t_s, run.com_m)
+    head = interp_columns(b, t_s, run.head_p_m)
     d_com = np.diff(com[:, :2], axis=0)
     adv = np.linalg.norm(d_com, axis=1)
     u = d_com / np.maximum(adv, 1e-12)[:, None]
@@ -199,8 +194,8 @@ def head_advance_curve(run: Run, seg: Segmentation, n_bins: int = 50) -> pd.Data
     out = []
     for k in range(b.size - 1):
         t = b[k] + phases * (b[k + 1] - b[k])
-        head = _at(t_s, run.head_p_m[:, :2], t)
-        com = _at(t_s, run.com_m[:, :2], b[k:k + 2])
+        head = interp_columns(t, t_s, run.head_p_m[:, :2])
+        com = interp_columns(b[k:k + 2], t_s, run.com_m[:, :2])
         d = com[1] - com[0]
         u = d / max(float(np.linalg.norm(d)), 1e-12)
         out.append(pd.DataFrame({"cycle": k, "phase": phases, "head_advance_m": (head - head[0]) @ u}))

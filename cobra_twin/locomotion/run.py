@@ -106,6 +106,12 @@ class Run:
         return float(self.t_ns[-1] - self.t_ns[0]) * 1e-9
 
 
+def interp_columns(t: NDArray[np.floating], t_from: NDArray[np.floating], values: F64) -> F64:
+    """Each column of ``values`` (N, K), sampled at ``t_from`` (N,), linearly at ``t`` (M,) -> (M, K)."""
+    out: F64 = np.column_stack([np.interp(t, t_from, values[:, k]) for k in range(values.shape[1])])
+    return out
+
+
 def com_from_kinematics(spec: CobraSpec, q_rad: F64, head_p_m: F64,
                         head_quat_xyzw: F64) -> tuple[F64, F64]:
     """Whole-body centre of mass and link centres from the head pose and the joint angles.

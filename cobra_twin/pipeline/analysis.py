@@ -9,7 +9,7 @@ The headline advance comes from motion capture where the lab had it, else from t
 own estimate, as the paper did on sand; where both exist both are measured, so the
 estimate can be held against the lab. Nothing here reads ground truth: scoring is delegated
 to the estimation package's evaluation and contact-scoring modules and to
-:mod:`cobra_twin.pipeline.truth`, the only readers of ``/groundtruth/*``.
+:mod:`cobra_twin.pipeline.truth_scoring`, the only readers of ``/groundtruth/*``.
 """
 
 from __future__ import annotations
@@ -170,7 +170,7 @@ def head_sources(trial: Trial, est: EstimateResult) -> dict[str, Trajectory]:
     """The head tracks the log offers: motion capture where present, and the estimate."""
     out: dict[str, Trajectory] = {}
     try:
-        table = trial.table("mocap").sort_values("t_ns").drop_duplicates("t_ns")
+        table = trial.samples("mocap")
         if len(table) >= 2:
             out["mocap"] = Trajectory.from_table(table, name="mocap")
     except MissingRoleError:

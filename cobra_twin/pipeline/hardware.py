@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from cobra_twin.errors import LocomotionError, MissingRoleError
 from cobra_twin.estimation.trajectory import Trajectory
 from cobra_twin.ingest import Trial
-from cobra_twin.locomotion import Run, com_from_kinematics
+from cobra_twin.locomotion import Run, com_from_kinematics, interp_columns
 from cobra_twin.model.spec import CobraSpec
 
 F64 = NDArray[np.float64]
@@ -31,26 +31,20 @@ def _joint_block(table: pd.DataFrame, prefix: str, unit: str, n: int) -> F64 | N
     return out
 
 
-def _interp_cols(t_to: NDArray[np.int64], t_from: NDArray[np.int64], values: F64) -> F64:
-    x, xp = t_to.astype(np.float64), t_from.astype(np.float64)
-    out: F64 = np.column_stack([np.interp(x, xp, values[:, k]) for k in range(values.shape[1])])
-    return out
-
-
 def _commands(trial: Trial, t_ns: NDArray[np.int64], n: int) -> F64 | None:
     try:
-        cmd = trial.table("joint_commands").sort_values("t_ns").drop_duplicates("t_ns")
+        cmd = trial.samples("joint_commands")
     except MissingRoleError:
         return None
     block = _joint_block(cmd, "qcmd", "rad", n)
     if block is None or len(cmd) < 2:
         return None
-    return _interp_cols(t_ns, cmd["t_ns"].to_numpy(np.int64), block)
+    return interp_columns(t_ns.astype(np.float64), cmd["t_ns"].to_numpy(np.float64), block)
 
 
 def _voltage(trial: Trial, t_ns: NDArray[np.int64]) -> F64 | None:
     try:
-        bat = trial.table("battery").sort_values("t_ns").drop_duplicates("t_ns")
+        bat = trial.samples("battery")
     except MissingRoleError:
         return None
     bat = bat[np.isfinite(bat["voltage_v"].to_numpy(np.float64))]
@@ -78,7 +72,7 @@ def hardware_run(trial: Trial, head: Trajectory, pose_source: str, spec: CobraSp
     and the joint states do not overlap.
     """
     n = spec.n_joints
-    js = trial.table("joint_states").sort_values("t_ns").drop_duplicates("t_ns")
+    js = trial.samples("joint_states")
     q = _joint_block(js, "q", "rad", n)
     dq = _joint_block(js, "dq", "radps", n)
     if q is None or dq is None:
@@ -94,7 +88,7 @@ def hardware_run(trial: Trial, head: Trajectory, pose_source: str, spec: CobraSp
     t_ns = t_all[keep]
     t_rel = (t_ns - t_head_ns[0]).astype(np.float64) * 1e-9
     th_rel = (t_head_ns - t_head_ns[0]).astype(np.float64) * 1e-9
-    p = np.column_stack([np.interp(t_rel, th_rel, head.p_xyz_m[:, k]) for k in range(3)])
+    p = interp_columns(t_rel, th_rel, head.p_xyz_m)
     quat = Slerp(th_rel, Rotation.from_quat(head.quat_xyzw))(t_rel).as_quat()
     com, links = com_from_kinematics(spec, q[keep], p, quat)
     tau = _joint_block(js, "tau", "nm", n)

@@ -44,7 +44,7 @@ def _truth_t_s(table_t_ns: NDArray[np.int64], run: Run) -> F64:
 def com_truth(trial: Trial, run: Run, bounds_s: F64) -> F64 | None:
     """(K,) true horizontal advance of the centre of mass over the cycles ``bounds_s`` (K + 1,)."""
     try:
-        com = trial.table("groundtruth_com").sort_values("t_ns").drop_duplicates("t_ns")
+        com = trial.samples("groundtruth_com")
     except MissingRoleError:
         return None
     t = _truth_t_s(com["t_ns"].to_numpy(np.int64), run)
@@ -56,7 +56,7 @@ def com_truth(trial: Trial, run: Run, bounds_s: F64) -> F64 | None:
 def mech_energy_truth(trial: Trial, run: Run, bounds_s: F64) -> F64 | None:
     """(K,) true mechanical joint energy per cycle, J (``sum_j |tau_j dq_j|``, integrated)."""
     try:
-        js = trial.table("groundtruth_joint_states").sort_values("t_ns").drop_duplicates("t_ns")
+        js = trial.samples("groundtruth_joint_states")
     except MissingRoleError:
         return None
     n = run.n_joints

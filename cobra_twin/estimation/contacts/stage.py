@@ -56,10 +56,10 @@ def motion_of(trial: Trial, spec: CobraSpec, estimate: EstimateResult | None) ->
     eskf = estimate.eskf if estimate is not None else None
     if eskf is None or calib is None or calib.T_head_imu is None or "joint_states" not in trial.roles:
         return motion_from_trial(trial, spec.n_joints)
-    imu = trial.table("imu").sort_values("t_ns").drop_duplicates("t_ns")
+    imu = trial.samples("imu")
     R = np.stack([so3.quat_to_matrix(q) for q in eskf.quat_xyzw])
     t0_imu_ns = int(imu["t_ns"].iloc[0])
-    joints = trial.table("joint_states").sort_values("t_ns").drop_duplicates("t_ns")
+    joints = trial.samples("joint_states")
     return motion_from_estimate(joints, imu, eskf.t_s, R, eskf.v_mps, eskf.bg_radps, t0_imu_ns,
                                 np.asarray(calib.T_head_imu, float), spec.n_joints)
 
