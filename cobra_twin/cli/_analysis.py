@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from cobra_twin.cli._options import add_calibration, add_topic_map
+from cobra_twin.cli._options import add_calibration, add_strict, add_topic_map
 from cobra_twin.errors import CobraTwinError, ConfigError, DegradedResultError
 
 if TYPE_CHECKING:
@@ -41,8 +41,7 @@ def add_analysis_options(p: Any) -> None:
     p.add_argument("--max-unaided-s", type=float, default=0.5, metavar="S",
                    help="an estimate unaided by VO for longer than this inside the measured cycles is "
                         "marked degraded (default 0.5 s)")
-    p.add_argument("--strict", action="store_true",
-                   help="exit with code 4 when any figure was computed from degraded input")
+    add_strict(p)
     add_topic_map(p)
     add_calibration(p)
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
@@ -169,7 +168,8 @@ def print_table(analyses: Sequence[TrialAnalysis], comparisons: Sequence[Terrain
         cot = (f"; electrical CoT x{c.cot_ratio_elec:.2f} on sand" if c.cot_ratio_elec is not None else "")
         print(f"{c.gait} at {c.freq_hz:g} Hz: {c.sand_advance_m:.3f} m per cycle on sand vs {c.rigid_advance_m:.3f} m "
               f"on rigid ground: {100 * c.loss_fraction:.1f}% of the advance lost on sand "
-              f"(95% CI {100 * lo:.1f} to {100 * hi:.1f}%, {c.n_trials['rigid']}+{c.n_trials['sand']} trials){cot}")
+              f"(95% CI {100 * lo:.1f} to {100 * hi:.1f}%, {c.n_trials['rigid']}+{c.n_trials['sand']} trials){cot}"
+              + (f"; DEGRADED: rests on {', '.join(c.degraded_trials)}" if c.degraded_trials else ""))
     print(f"results: {out}")
 
 

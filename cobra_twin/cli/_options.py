@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -17,3 +18,21 @@ def add_topic_map(p: Any) -> None:
 
 def add_calibration(p: Any, help_text: str = CALIBRATION_HELP) -> None:
     p.add_argument("--calibration", type=Path, default=None, metavar="YAML", help=help_text)
+
+STRICT_HELP = "exit with code 4 when any figure was computed from degraded input"
+
+
+def add_strict(p: Any) -> None:
+    p.add_argument("--strict", action="store_true", help=STRICT_HELP)
+
+
+def finish_verdict(verdict: Any, strict: bool, quiet: bool) -> int:
+    """Print a one-stage verb's degraded reasons (unless ``quiet``) and return its exit code."""
+    if verdict.degraded and not quiet:
+        for reason in verdict.reasons:
+            print(f"DEGRADED: {reason}")
+    if strict and verdict.degraded:
+        print(f"cobra-twin: {len(verdict.reasons)} defect(s) in the input behind these figures (--strict)",
+              file=sys.stderr)
+        return 4
+    return 0

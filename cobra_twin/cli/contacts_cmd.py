@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from cobra_twin.cli._options import add_topic_map
+from cobra_twin.cli._options import add_strict, add_topic_map, finish_verdict
 from cobra_twin.errors import ConfigError
 
 _HELP = """\
@@ -59,6 +59,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                         "10 deg'); 0 for logs of the ideal twin")
     p.add_argument("--skip", type=float, default=1.0, metavar="S",
                    help="seconds at the start left out of the scores (settling; default 1)")
+    add_strict(p)
     p.add_argument("--json", action="store_true", help="print a summary as one JSON object")
     p.set_defaults(func=run)
 
@@ -77,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     from cobra_twin.estimation.contacts.stage import ContactConfig, infer_contacts
     from cobra_twin.ingest import open_trial
     from cobra_twin.model.spec import COBRA
-    from cobra_twin.pipeline import ResultWriter, check_out_dir
+    from cobra_twin.pipeline import ResultWriter, check_out_dir, input_verdict
 
     if args.skip < 0:
         raise ConfigError(f"--skip is {args.skip} s; give a non-negative number of seconds")
@@ -106,21 +107,22 @@ def run(args: argparse.Namespace) -> int:
     with ResultWriter(args.out, verb="contacts", trial_id=trial_id, source=str(trial.source), t0_ns=t0_ns) as w:
         w.table("contact_events", est.events)
         w.table("contact_timeline", est.timeline())
-        w.json("metrics", {"metadata": dict(trial.metadata), "contacts": contacts})
+        verdict = input_verdict(trial, ("joint_states", "imu"))
+        w.json("metrics", {"metadata": dict(trial.metadata), "verdict": verdict.to_dict(), "contacts": contacts})
         gait_diagram(w.file("gait_diagram.png"), est.t_s, est.state, est.link_names,
                      f"{trial_id} ({est.method})", truth_state)
     elapsed = time.perf_counter() - t_start
     if args.json:
         print(json.dumps({"log": str(args.log), "out": str(args.out), "method": est.method, "duration_s": span,
                           "n_events": int(len(est.events)), "duty_factor": est.duty_factor,
-                          "elapsed_s": elapsed, "metrics": metrics}))
+                          "elapsed_s": elapsed, "metrics": metrics, "verdict": verdict.to_dict()}))
     else:
         line = f"{len(est.events)} events, duty factor {est.duty_factor:.3f} ({est.method})"
         if metrics is not None:
             line += (f"; state F1 {metrics['state_f1']:.3f}, onset F1 {metrics['onset_f1']:.3f}, "
                      f"duty error {metrics['duty_error']:.3f}")
         print(f"{line}; wrote {args.out}", file=sys.stdout)
-    return 0
+    return finish_verdict(verdict, args.strict, args.json)
 
 
 def _score(trial: Any, est: Any, args: argparse.Namespace) -> dict[str, Any] | None:

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from cobra_twin.cli._options import add_calibration, add_topic_map
+from cobra_twin.cli._options import add_calibration, add_strict, add_topic_map, finish_verdict
 from cobra_twin.errors import CobraTwinError, ConfigError, EstimationError, IngestError
 from cobra_twin.jsonio import to_jsonable
 
@@ -70,6 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                         "diagnostics.json and the notes")
     p.add_argument("--max-unaided-s", type=float, default=0.5, metavar="S",
                    help="longest gap between aiding measurements not counted as dead reckoning (default 0.5)")
+    add_strict(p)
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     p.set_defaults(func=run)
 
@@ -143,7 +144,7 @@ def _run(args: argparse.Namespace, trial: Any, sensors: tuple[str, ...], offset:
     from cobra_twin.estimation.evaluate import evaluate, export_tum_pair, resolve_reference
     from cobra_twin.estimation.pipeline import estimate_trial
     from cobra_twin.estimation.trajectory import write_tum
-    from cobra_twin.pipeline import ResultWriter
+    from cobra_twin.pipeline import ResultWriter, input_verdict
     from cobra_twin.reports.trajectory import top_view_figure
 
     try:
@@ -192,16 +193,24 @@ def _run(args: argparse.Namespace, trial: Any, sensors: tuple[str, ...], offset:
     with ResultWriter(args.out, verb="estimate", trial_id=trial_id, source=str(trial.source), t0_ns=t0_ns) as w:
         write_tum(w.file("trajectory_tum.txt"), head)
         w.json("diagnostics", diag)
-        w.json("metrics", {"metadata": dict(trial.metadata), "estimate": metrics})
+        verdict = input_verdict(trial, _roles_of(sensors))
+        w.json("metrics", {"metadata": dict(trial.metadata), "verdict": verdict.to_dict(), "estimate": metrics})
         if ref is not None:
             export_tum_pair(head, ref, w.path, clock_offset_s=float(metrics["clock_offset_s"]))
         top_view_figure(w.file("top_view.png"), head, ref, T, title)
     out: Path = args.out
     if args.json:
-        print(json.dumps(metrics, default=to_jsonable))
+        print(json.dumps({**metrics, "verdict": verdict.to_dict()}, default=to_jsonable))
     else:
         _print_summary(metrics, out)
-    return 0
+    return finish_verdict(verdict, args.strict, args.json)
+
+
+def _roles_of(sensors: tuple[str, ...]) -> tuple[str, ...]:
+    """The log roles an estimate with these sensors rests on."""
+    by_sensor = {"imu": ("imu",), "vo": ("left_image", "right_image"), "contacts": ("joint_states",),
+                 "mocap": ("mocap",), "odom": ("odometry",), "ahrs": ("imu",)}
+    return tuple(dict.fromkeys(r for s in sensors for r in by_sensor.get(s, ())))
 
 
 def _print_summary(m: dict[str, Any], out: Path) -> None:

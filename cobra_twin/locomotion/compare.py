@@ -37,6 +37,7 @@ class TrialCycles:
     elec_energy_j: F64
     mech_energy_j: F64
     mass_kg: float
+    degraded: bool = False
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,8 @@ class TerrainComparison:
     """One gait at one frequency on rigid ground and on sand, with 95 % bootstrap intervals.
 
     ``loss_fraction = 1 - sand / rigid`` advance per cycle; ``cot_ratio_* = sand / rigid``
-    cost of transport (None where energies are unknown).
+    cost of transport (None where energies are unknown). ``degraded_trials``: the trials behind
+    it whose figures rest on degraded input (the comparison carries their mark).
     """
 
     gait: str
@@ -59,6 +61,7 @@ class TerrainComparison:
     cot_ratio_mech_ci: tuple[float, float] | None
     n_trials: dict[str, int]
     n_cycles: dict[str, int]
+    degraded_trials: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, object]:
         return dict(self.__dict__)
@@ -82,7 +85,7 @@ def _resample(trials: Sequence[TrialCycles], rng: np.random.Generator) -> list[T
         t = trials[int(i)]
         k = rng.integers(0, t.advance_m.size, t.advance_m.size)
         out.append(TrialCycles(t.trial_id, t.gait, t.terrain, t.freq_hz, t.advance_m[k],
-                               t.elec_energy_j[k], t.mech_energy_j[k], t.mass_kg))
+                               t.elec_energy_j[k], t.mech_energy_j[k], t.mass_kg, t.degraded))
     return out
 
 
@@ -125,5 +128,6 @@ def compare_terrains(trials: Sequence[TrialCycles], *, n_boot: int = 2000,
             cot_ratio_elec=_finite(s[1] / r[1]), cot_ratio_elec_ci=_ci(boots[:, 1]),
             cot_ratio_mech=_finite(s[2] / r[2]), cot_ratio_mech_ci=_ci(boots[:, 2]),
             n_trials={k: len(v) for k, v in by.items()},
-            n_cycles={k: int(sum(t.advance_m.size for t in v)) for k, v in by.items()}))
+            n_cycles={k: int(sum(t.advance_m.size for t in v)) for k, v in by.items()},
+            degraded_trials=tuple(t.trial_id for v in by.values() for t in v if t.degraded)))
     return out

@@ -13,8 +13,8 @@ from cobra_twin.pipeline.analysis import (
 )
 from cobra_twin.pipeline.output import analysis_metrics, write_analysis
 from cobra_twin.pipeline.results import ResultWriter, check_cache_dir, check_out_dir
-from cobra_twin.pipeline.verdict import Verdict
+from cobra_twin.pipeline.verdict import Verdict, input_verdict
 
 __all__ = ["AnalysisConfig", "ResultWriter", "TrialAnalysis", "Verdict", "analysis_metrics", "analyze",
-           "analyze_trial", "check_cache_dir", "check_out_dir", "terrain_comparisons", "trial_cycles",
+           "analyze_trial", "check_cache_dir", "check_out_dir", "input_verdict", "terrain_comparisons", "trial_cycles",
            "write_analysis"]

@@ -240,7 +240,7 @@ def trial_cycles(a: TrialAnalysis) -> TrialCycles | None:
     c = loc.cycles
     return TrialCycles(a.trial_id, a.gait, a.terrain, _freq_hint(a.metadata) or loc.segmentation.freq_hz,
                        c["com_advance_m"].to_numpy(np.float64), c["elec_energy_j"].to_numpy(np.float64),
-                       c["mech_energy_j"].to_numpy(np.float64), loc.summary.mass_kg)
+                       c["mech_energy_j"].to_numpy(np.float64), loc.summary.mass_kg, a.verdict.degraded)
 
 
 def terrain_comparisons(analyses: list[TrialAnalysis], *, seed: int = 0) -> list[TerrainComparison]:

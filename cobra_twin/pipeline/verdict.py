@@ -181,3 +181,13 @@ def assess(trial: Trial, est: EstimateResult, pose_source: str, loc: Locomotion 
         reasons += _estimate_defects(trial, est, (t0 + float(b[0]), t0 + float(b[-1])), max_unaided_s, sensors)
     reasons = list(dict.fromkeys(reasons))
     return Verdict(bool(reasons), tuple(reasons))
+
+
+def input_verdict(trial: Trial, roles: Sequence[str]) -> Verdict:
+    """The verdict on figures that rest on ``roles`` alone: what ingest found wrong in them.
+
+    For the verbs that run one stage (``estimate``, ``contacts``); :func:`assess` judges a
+    whole analysis.
+    """
+    reasons = list(dict.fromkeys(_stream_defects(trial, roles)))
+    return Verdict(bool(reasons), tuple(reasons))

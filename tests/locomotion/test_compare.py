@@ -48,3 +48,13 @@ def test_groups_need_both_terrains_and_are_seeded() -> None:
     first, second = compare_terrains(trials, seed=4), compare_terrains(trials, seed=4)
     assert [c.gait for c in first] == ["gait1"]
     assert first[0].loss_ci == second[0].loss_ci
+
+
+def test_a_comparison_names_the_degraded_trials_it_rests_on() -> None:
+    ok, bad = _trial("rigid", [0.3, 0.3]), _trial("sand", [0.2, 0.2])
+    bad = TrialCycles(bad.trial_id, bad.gait, bad.terrain, bad.freq_hz, bad.advance_m, bad.elec_energy_j,
+                      bad.mech_energy_j, bad.mass_kg, degraded=True)
+    (c,) = compare_terrains([ok, bad], n_boot=50)
+    assert c.degraded_trials == ("gait1_sand",)
+    (clean,) = compare_terrains([ok, _trial("sand", [0.2, 0.2])], n_boot=50)
+    assert clean.degraded_trials == ()
