@@ -17,7 +17,7 @@ from cobra_twin.pipeline.results import COMPLETE_MARKER, DOCUMENTS, SCHEMA, TABL
 
 # a float column names its unit; these are the units (and the few dimensionless figures) in use
 UNIT = re.compile(r".*_(m|s|ns|n|nm|j|w|deg|rad|radps|mps|a|v|hz|j_per_kg_m)$")
-DIMENSIONLESS = re.compile(r"^(duty_factor|cycle|link_index|score_\d\d|phase)$")
+DIMENSIONLESS = re.compile(r"^(duty_factor|cycle|link_index|score_\d\d|phase|head_q[xyzw])$")
 
 
 @pytest.fixture(scope="module")

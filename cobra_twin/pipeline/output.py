@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from cobra_twin.estimation.trajectory import write_tum
+from cobra_twin.locomotion.run_table import run_header, run_table
 from cobra_twin.pipeline.analysis import TrialAnalysis
 from cobra_twin.pipeline.results import ResultWriter
 from cobra_twin.reports.summary import TrialPlot
@@ -54,7 +55,8 @@ def analysis_metrics(a: TrialAnalysis) -> dict[str, Any]:
             "freq_hz": a.freq_hz, "advance_per_cycle_m": a.displacement_per_cycle_m,
             "n_cycles": loc.summary.n_cycles if loc is not None else 0,
             "verdict": a.verdict.to_dict(), "locomotion": locomotion_metrics(a),
-            "estimate": estimate_metrics(a), "contacts": contact_metrics(a), "notes": list(a.notes)}
+            "estimate": estimate_metrics(a), "contacts": contact_metrics(a),
+            "runs": {k: run_header(r) for k, r in a.runs.items()}, "notes": list(a.notes)}
 
 
 def cycles_table(a: TrialAnalysis) -> pd.DataFrame:
@@ -79,6 +81,8 @@ def write_analysis(a: TrialAnalysis, out_dir: str | os.PathLike[str]) -> Path:
         w.table("cycles", cycles_table(a))
         w.table("contact_events", a.contacts.events)
         w.table("contact_timeline", a.contacts.timeline())
+        for source, run in a.runs.items():
+            w.table(f"run_{source}", run_table(run))
     return out
 
 

@@ -11,6 +11,10 @@ A result folder holds, by fixed names (each written only where the verb computed
 ``cycles.parquet``          one row per steady gait cycle and head source
 ``contact_events.parquet``  onsets and lift-offs per link
 ``contact_timeline.parquet``  per-link contact state and force over time
+``run_<source>.parquet``    a run (joints, head, centre of mass, links) per head source
+                            (``mocap``, ``estimate``; ``twin`` for a replay), columns of
+                            :mod:`cobra_twin.locomotion.run_table`; scalars in ``metrics.json``
+                            ``runs``
 ==========================  ================================================================
 
 Every table carries ``t_ns`` (int64 ns on the log's clock) for each instant it holds, plus
@@ -38,7 +42,7 @@ from cobra_twin.jsonio import to_jsonable
 
 SCHEMA = "cobra-twin/result/1"
 COMPLETE_MARKER = ".complete"
-TABLES = ("cycles", "contact_events", "contact_timeline")
+TABLES = ("cycles", "contact_events", "contact_timeline", "run_mocap", "run_estimate", "run_twin")
 DOCUMENTS = ("metrics", "diagnostics")
 
 

@@ -1,0 +1,45 @@
+"""A run written as a table and read back is the same run (the saved-results contract)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cobra_twin.errors import LocomotionError
+from cobra_twin.locomotion.run_table import run_from_table, run_header, run_table
+from cobra_twin.pipeline import write_analysis
+
+
+def test_every_signal_survives_the_table(rigid_analysis):  # type: ignore[no-untyped-def]
+    for run in rigid_analysis.runs.values():
+        back = run_from_table(run_table(run), run_header(run))
+        for attr in ("t_ns", "q_rad", "dq_radps", "qcmd_rad", "tau_nm", "i_a", "v_pack_v", "head_p_m",
+                     "head_quat_xyzw", "com_m", "link_p_m"):
+            a, b = getattr(run, attr), getattr(back, attr)
+            assert (a is None) == (b is None), attr
+            if a is not None:
+                np.testing.assert_array_equal(a, b, err_msg=attr)
+        assert (back.name, back.t0_ns, back.pose_source, back.mass_kg) == (run.name, run.t0_ns, run.pose_source,
+                                                                           run.mass_kg)
+
+
+def test_the_result_folder_holds_each_head_source_run(rigid_analysis, tmp_path: Path):  # type: ignore[no-untyped-def]
+    out = write_analysis(rigid_analysis, tmp_path / "r")
+    header = json.loads((out / "metrics.json").read_text())["runs"]
+    assert set(header) == set(rigid_analysis.runs)
+    for source, run in rigid_analysis.runs.items():
+        back = run_from_table(pd.read_parquet(out / f"run_{source}.parquet"), header[source])
+        np.testing.assert_allclose(back.com_m, run.com_m)
+
+
+def test_a_table_missing_a_required_block_is_refused(rigid_analysis):  # type: ignore[no-untyped-def]
+    run = next(iter(rigid_analysis.runs.values()))
+    df = run_table(run).drop(columns=["com_y_m"])
+    with pytest.raises(LocomotionError, match="centre of mass"):
+        run_from_table(df, run_header(run))
+    with pytest.raises(LocomotionError, match="header"):
+        run_from_table(run_table(run), {"name": "x"})
