@@ -97,12 +97,25 @@ def analyze_logs(logs: Sequence[tuple[str, Path]], out: Path, cfg: AnalysisConfi
                 try:
                     a = analyze_trial(log, cfg, topic_map=topic_map, cache_dir=cache_dir, progress=bar)
                     write_analysis(a, out / name)
+                    _write_recording(out / name, log, topic_map)
                     results.append(a)
                 except CobraTwinError as err:
                     failures.append(Failure(log, err))
                     print(f"cobra-twin: {log}: {err}", file=sys.stderr)
             top.update(1)
     return results, failures
+
+
+def _write_recording(folder: Path, log: Path, topic_map: Path | None) -> None:
+    """``trial.rrd`` into a trial's result folder (hardware beside the twin; ``cobra_twin.viewer``)."""
+    from cobra_twin.viewer import describe, write_recording
+
+    try:
+        summary = write_recording(folder, log, topic_map=topic_map)
+    except CobraTwinError as err:
+        print(f"cobra-twin: {folder.name}: no recording: {err}", file=sys.stderr)
+        return
+    print(f"recording: {describe(summary)}", file=sys.stderr)
 
 
 def _ci(ci: tuple[float, float] | None, scale: float = 1.0) -> list[float] | None:

@@ -1,0 +1,103 @@
+"""The robot's links as capsules posed from joint angles and the head pose (``model.kinematics``).
+
+Each module is drawn as a capsule of the shell's radius whose whole length (caps included)
+is the module length: the segment between the caps' centres is ``L - 2 r`` long, on the
+link's body axis (link frame x, toward the head), centred on the link centre. A rerun
+capsule runs from its translation along its own +z, so each instance is posed by the link's
+rotation times a +90 deg turn about y (which takes z onto the body axis x), starting at the
+rear cap's centre.
+
+Contacts are drawn as points under the links: the link centre moved down (world -z) by the
+shell radius, the lowest point of a round shell lying on level ground.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cobra_twin.errors import ReportError
+from cobra_twin.locomotion.run import Run
+from cobra_twin.model.kinematics import (
+    centre_offset_m,
+    link_poses,
+    pose_matrix,
+    quat_xyzw_from_matrix,
+)
+from cobra_twin.model.spec import COBRA, CobraSpec
+
+F64 = NDArray[np.float64]
+
+# rotation (about +y, +90 deg) taking a capsule's own +z onto the link's body axis +x
+_Z_TO_X = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+
+
+class CapsulePoses(NamedTuple):
+    """Capsule instances for every sample of a run.
+
+    Attributes
+    ----------
+    start_m : (N, L, 3) world position of each capsule's rear cap centre, m.
+    quat_xyzw : (N, L, 4) orientation of each capsule (capsule frame -> world), xyzw.
+    centre_m : (N, L, 3) link centres, world frame, m (as the kinematics places them).
+    segment_m : length between the caps' centres, m (the same for every link).
+    radius_m : shell radius, m.
+    """
+
+    start_m: F64
+    quat_xyzw: F64
+    centre_m: F64
+    segment_m: float
+    radius_m: float
+
+
+def check_drawable(run: Run, spec: CobraSpec) -> None:
+    """Refuse a run whose chain is not ``spec``'s (the capsules take their sizes from it).
+
+    Raises
+    ------
+    ReportError
+        The run's link or joint count differs from the robot description's.
+    """
+    n_links = int(run.link_p_m.shape[1])
+    if n_links != spec.n_modules or run.n_joints != spec.n_joints:
+        raise ReportError(f"run {run.name}: {n_links} links and {run.n_joints} joints, but the robot "
+                          f"description has {spec.n_modules} modules and {spec.n_joints} joints; "
+                          f"draw it with the spec it was recorded with")
+
+
+def capsule_poses(run: Run, spec: CobraSpec = COBRA) -> CapsulePoses:
+    """Every link of ``run`` as a capsule, at every sample (see the module docstring).
+
+    Parameters
+    ----------
+    run : joint angles (N, J) and head pose (N, 3) + (N, 4) in the world frame.
+    spec : module length and radius; its chain must be the run's.
+    """
+    check_drawable(run, spec)
+    sp = spec
+    T = link_poses(sp, run.q_rad, pose_matrix(run.head_p_m, run.head_quat_xyzw))  # (N, L, 4, 4)
+    R = T[..., :3, :3]
+    axis = R[..., :, 0]  # body axis in the world
+    off = np.array([centre_offset_m(sp, i) for i in range(sp.n_modules)])
+    centre = T[..., :3, 3] + axis * off[:, None]
+    half = max(sp.module_length_m / 2.0 - sp.radius_m, 0.0)
+    start = centre - axis * half
+    quat = quat_xyzw_from_matrix(R @ _Z_TO_X)
+    return CapsulePoses(start, quat, centre, 2.0 * half, sp.radius_m)
+
+
+def points_under(centre_m: F64, radius_m: float) -> F64:
+    """(..., 3) the points a radius below the link centres ``centre_m`` (..., 3), world z up."""
+    out: F64 = centre_m - np.array([0.0, 0.0, radius_m])
+    return out
+
+
+def nearest_rows(t_ns: NDArray[np.int64], at_ns: NDArray[np.int64]) -> NDArray[np.intp]:
+    """Index into ``t_ns`` (sorted) of the sample nearest each stamp of ``at_ns``."""
+    hi = np.clip(np.searchsorted(t_ns, at_ns), 1, len(t_ns) - 1)
+    lo = hi - 1
+    pick: NDArray[np.intp] = np.where(np.abs(at_ns - t_ns[lo]) <= np.abs(t_ns[hi] - at_ns), lo, hi)
+    return pick

@@ -1,0 +1,334 @@
+"""One trial as a rerun recording: hardware under ``/hw``, the twin under ``/sim``, one timeline.
+
+Every time-varying signal is sent in bulk (``send_columns``) on the timeline ``log_clock``:
+the log's own clock, int64 ns since the Unix epoch (a twin run is on it too: a replay is
+stamped with the trial's clock). Per side (``/hw``, ``/sim``):
+
+- ``robot/links``: the links as capsules (``body.capsule_poses``), one row per joint sample;
+- ``head``: the head frame (``Transform3D`` + axes); ``head_path/<source>``: the whole head
+  path (static; one strip per hardware head source);
+- ``contact_points``: a point under each link, green in contact, grey off, per contact sample;
+- ``q_deg/joint_NN``, ``tau_nm/joint_NN``: joint angle (deg) and torque (N m) per joint;
+  ``contact/link_NN``: contact state (1 = touching) per link;
+- ``/hw/tau_residual_nm/joint_NN``: measured torque minus the twin's at the same instant
+  (where the twin covers it): what the twin does not explain;
+- ``/hw/camera/left``: the left stereo image, re-encoded as JPEG at ``image_hz`` (default
+  2 Hz), decoded from the log frame by frame, to keep the file small.
+
+The default blueprint (``blueprint.trial_blueprint``) is stored in the file.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import uuid
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import cv2
+import numpy as np
+import pandas as pd
+import rerun as rr
+from numpy.typing import NDArray
+
+from cobra_twin.errors import ReportError
+from cobra_twin.ingest import ImageIndex
+from cobra_twin.locomotion.run import Run, interp_columns
+from cobra_twin.model.spec import COBRA, CobraSpec
+from cobra_twin.viewer.blueprint import HW, IMAGE, SIM, signal_path, trial_blueprint
+from cobra_twin.viewer.body import capsule_poses, nearest_rows, points_under
+from cobra_twin.viewer.inputs import RecordingInputs, inputs_from_folder
+
+TIMELINE = "log_clock"
+APPLICATION_ID = "cobra-twin"
+RECORDING_NAME = "trial.rrd"
+COLOURS = {HW: (70, 130, 220), SIM: (235, 140, 40)}
+CONTACT_ON, CONTACT_OFF = (40, 200, 80), (150, 150, 150)
+PATH_COLOURS = {"mocap": (40, 40, 40), "estimate": (200, 60, 160), "twin": COLOURS[SIM]}
+
+
+@dataclass(frozen=True)
+class RecordingOptions:
+    """How much of the log goes into the file.
+
+    Attributes
+    ----------
+    image_hz : rate of the left stereo image in the recording, Hz (frames are picked from the
+        log's, at most one per ``1 / image_hz`` s); 0 leaves the image out.
+    jpeg_quality : JPEG quality of the re-encoded frames, 1..100.
+    """
+
+    image_hz: float = 2.0
+    jpeg_quality: int = 75
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.image_hz) and self.image_hz >= 0):
+            raise ReportError(f"image rate {self.image_hz} Hz must be 0 (no image) or positive")
+        if not 1 <= self.jpeg_quality <= 100:
+            raise ReportError(f"JPEG quality {self.jpeg_quality} must be in 1..100")
+
+
+class RecordingSummary(NamedTuple):
+    """What was recorded: per entity, the rows sent; the images; the file and its size (if saved)."""
+
+    rows: Mapping[str, int]
+    n_images: int
+    duration_s: float
+    notes: tuple[str, ...]
+    path: Path | None = None
+    n_bytes: int | None = None
+
+    @property
+    def bytes_per_log_s(self) -> float | None:
+        return None if self.n_bytes is None or self.duration_s <= 0 else self.n_bytes / self.duration_s
+
+
+def _time(t_ns: NDArray[np.int64]) -> rr.TimeColumn:
+    return rr.TimeColumn(TIMELINE, timestamp=np.asarray(t_ns, np.int64).astype("datetime64[ns]"))
+
+
+def _series(rec: rr.RecordingStream, path: str, t_ns: NDArray[np.int64], values: NDArray[np.float64],
+            label: str, rows: dict[str, int]) -> None:
+    rec.log(path, rr.SeriesLines(names=label), static=True)
+    rec.send_columns(path, indexes=[_time(t_ns)], columns=rr.Scalars.columns(scalars=values))
+    rows[path] = len(t_ns)
+
+
+def _log_robot(rec: rr.RecordingStream, side: str, run: Run, spec: CobraSpec, rows: dict[str, int]) -> NDArray[np.float64]:
+    """Links as capsules and the head frame; returns the link centres (N, L, 3)."""
+    poses = capsule_poses(run, spec)
+    n, n_links = poses.start_m.shape[:2]
+    path = f"{side}/robot/links"
+    rec.log(path, rr.Capsules3D(lengths=np.full(n_links, poses.segment_m), radii=np.full(n_links, poses.radius_m),
+                                colors=[COLOURS[side]] * n_links, labels=list(spec.link_names)), static=True)
+    cols = rr.Capsules3D.columns(translations=poses.start_m.reshape(-1, 3), quaternions=poses.quat_xyzw.reshape(-1, 4))
+    rec.send_columns(path, indexes=[_time(run.t_ns)], columns=cols.partition(np.full(n, n_links)))
+    rows[path] = n
+    rec.log(f"{side}/head", rr.TransformAxes3D(axis_length=0.1), static=True)
+    rec.send_columns(f"{side}/head", indexes=[_time(run.t_ns)],
+                     columns=rr.Transform3D.columns(translation=run.head_p_m, quaternion=run.head_quat_xyzw))
+    rows[f"{side}/head"] = n
+    return poses.centre_m
+
+
+def _log_joints(rec: rr.RecordingStream, side: str, run: Run, spec: CobraSpec, rows: dict[str, int]) -> None:
+    label = side.strip("/")
+    for k, joint in enumerate(spec.joint_names):
+        _series(rec, signal_path(side, "q_deg", joint), run.t_ns, np.degrees(run.q_rad[:, k]), f"{label} {joint}", rows)
+        if run.tau_nm is not None:
+            _series(rec, signal_path(side, "tau_nm", joint), run.t_ns, run.tau_nm[:, k], f"{label} {joint}", rows)
+
+
+def _log_contacts(rec: rr.RecordingStream, side: str, run: Run, centres: NDArray[np.float64], table: pd.DataFrame,
+                  spec: CobraSpec, rows: dict[str, int]) -> None:
+    """Contact state per link: coloured points under the links, and one 0/1 series per link."""
+    ids = [name.split("_")[-1] for name in spec.link_names]
+    cols = [f"contact_{i}" for i in ids]
+    missing = [c for c in cols if c not in table.columns]
+    if missing:
+        raise ReportError(f"{side} contact table lacks {missing[:3]}; expected contact_NN for every link")
+    t = table["t_ns"].to_numpy(np.int64)
+    inside = (t >= run.t_ns[0]) & (t <= run.t_ns[-1])
+    t, state = t[inside], table.loc[inside, cols].to_numpy(bool)
+    if len(t) == 0:
+        return
+    under = points_under(centres[nearest_rows(run.t_ns, t)], spec.radius_m)
+    colours = np.where(state[..., None], np.array(CONTACT_ON), np.array(CONTACT_OFF)).astype(np.uint8)
+    path = f"{side}/contact_points"
+    rec.log(path, rr.Points3D(positions=np.zeros((len(ids), 3)), radii=0.015), static=True)
+    pts = rr.Points3D.columns(positions=under.reshape(-1, 3), colors=colours.reshape(-1, 3))
+    rec.send_columns(path, indexes=[_time(t)], columns=pts.partition(np.full(len(t), len(ids))))
+    rows[path] = len(t)
+    label = side.strip("/")
+    for j, link in enumerate(spec.link_names):
+        _series(rec, signal_path(side, "contact", link), t, state[:, j].astype(np.float64), f"{label} {link}", rows)
+
+
+def _log_paths(rec: rr.RecordingStream, side: str, runs: Mapping[str, Run]) -> None:
+    for source, run in runs.items():
+        rec.log(f"{side}/head_path/{source}",
+                rr.LineStrips3D([run.head_p_m], colors=[PATH_COLOURS.get(source, COLOURS[side])], radii=0.004,
+                                labels=[f"head path ({source})"]), static=True)
+
+
+def _log_residual(rec: rr.RecordingStream, hw: Run, twin: Run, spec: CobraSpec, rows: dict[str, int]) -> bool:
+    """Measured torque minus the twin's, at the hardware stamps the twin covers; False if none."""
+    if hw.tau_nm is None or twin.tau_nm is None:
+        return False
+    inside = (hw.t_ns >= twin.t_ns[0]) & (hw.t_ns <= twin.t_ns[-1])
+    if inside.sum() < 2:
+        return False
+    t = hw.t_ns[inside]
+    gap = hw.tau_nm[inside] - interp_columns(t.astype(np.float64), twin.t_ns.astype(np.float64), twin.tau_nm)
+    for k, joint in enumerate(spec.joint_names):
+        _series(rec, signal_path(HW, "tau_residual_nm", joint), t, gap[:, k], f"hw - twin {joint}", rows)
+    return True
+
+
+def image_frames(t_ns: NDArray[np.int64], rate_hz: float, t_from_ns: int, t_to_ns: int) -> NDArray[np.intp]:
+    """Indices of the frames kept: inside [t_from, t_to], the first of each ``1 / rate_hz`` s slot."""
+    inside = np.flatnonzero((t_ns >= t_from_ns) & (t_ns <= t_to_ns))
+    if rate_hz <= 0 or inside.size == 0:
+        return np.zeros(0, np.intp)
+    slot = np.floor((t_ns[inside] - t_from_ns) * 1e-9 * rate_hz).astype(np.int64)
+    first = np.concatenate([[True], np.diff(slot) > 0])
+    kept: NDArray[np.intp] = inside[first]
+    return kept
+
+
+def _log_images(rec: rr.RecordingStream, images: ImageIndex, hw: Run, opts: RecordingOptions,
+                rows: dict[str, int]) -> int:
+    idx = image_frames(images.t_ns, opts.image_hz, int(hw.t_ns[0]), int(hw.t_ns[-1]))
+    if idx.size == 0:
+        return 0
+    blobs = []
+    for i in idx:
+        ok, buf = cv2.imencode(".jpg", images.left(int(i)), [cv2.IMWRITE_JPEG_QUALITY, opts.jpeg_quality])
+        if not ok:
+            raise ReportError(f"left stereo frame {i} could not be encoded as JPEG")
+        blobs.append(buf.tobytes())
+    rec.log(IMAGE, rr.EncodedImage.from_fields(media_type="image/jpeg"), static=True)
+    rec.send_columns(IMAGE, indexes=[_time(images.t_ns[idx])], columns=rr.EncodedImage.columns(blob=blobs))
+    rows[IMAGE] = len(blobs)
+    return len(blobs)
+
+
+def _check_clock(hw: Run, twin: Run) -> None:
+    if twin.t_ns[-1] < hw.t_ns[0] or twin.t_ns[0] > hw.t_ns[-1]:
+        raise ReportError(f"twin run {twin.name} ({twin.t_ns[0]}..{twin.t_ns[-1]} ns) does not overlap the log "
+                          f"({hw.t_ns[0]}..{hw.t_ns[-1]} ns); put the twin on the log's clock (a replay is)")
+
+
+def log_trial(rec: rr.RecordingStream, inputs: RecordingInputs, options: RecordingOptions | None = None,
+              spec: CobraSpec = COBRA) -> RecordingSummary:
+    """Log one trial into ``rec`` (see the module docstring) and send its default blueprint."""
+    opts = options or RecordingOptions()
+    hw, twin = inputs.hw, inputs.twin
+    rows: dict[str, int] = {}
+    for side in (HW, SIM):
+        rec.log(side, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    centres = _log_robot(rec, HW, hw, spec, rows)
+    _log_paths(rec, HW, inputs.hw_runs)
+    _log_joints(rec, HW, hw, spec, rows)
+    if inputs.hw_contacts is not None:
+        _log_contacts(rec, HW, hw, centres, inputs.hw_contacts, spec, rows)
+    has_residual = False
+    if twin is not None:
+        _check_clock(hw, twin)
+        twin_centres = _log_robot(rec, SIM, twin, spec, rows)
+        _log_paths(rec, SIM, {"twin": twin})
+        _log_joints(rec, SIM, twin, spec, rows)
+        if inputs.twin_contacts is not None:
+            _log_contacts(rec, SIM, twin, twin_centres, inputs.twin_contacts, spec, rows)
+        has_residual = _log_residual(rec, hw, twin, spec, rows)
+    n_images = _log_images(rec, inputs.images, hw, opts, rows) if inputs.images is not None else 0
+    rec.send_blueprint(trial_blueprint(has_twin=twin is not None, has_image=n_images > 0, has_residual=has_residual))
+    return RecordingSummary(rows=rows, n_images=n_images, duration_s=hw.duration_s, notes=inputs.notes)
+
+
+def open_stream(trial_id: str) -> rr.RecordingStream:
+    """A fresh recording stream for one trial (its own recording id, named after the trial)."""
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
+    rec.send_recording_name(trial_id)
+    return rec
+
+
+def save_recording(inputs: RecordingInputs, out: str | os.PathLike[str], options: RecordingOptions | None = None,
+                   spec: CobraSpec = COBRA) -> RecordingSummary:
+    """Write ``inputs`` as one ``.rrd`` file at ``out`` (written beside it, then moved into place)."""
+    path = Path(out)
+    part = path.with_name(f".{path.name}.part")
+    rec = open_stream(inputs.trial_id)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        rec.save(part)
+        summary = log_trial(rec, inputs, options, spec)
+        rec.flush()
+        rec.disconnect()
+        os.replace(part, path)
+    except OSError as err:
+        raise ReportError(f"cannot write the recording {path}: {err}") from err
+    finally:
+        part.unlink(missing_ok=True)
+    return summary._replace(path=path, n_bytes=path.stat().st_size)
+
+
+def check_can_spawn() -> None:
+    """Refuse ``--spawn`` where no viewer window can open (Linux without a display).
+
+    Raises
+    ------
+    ReportError
+        Neither DISPLAY nor WAYLAND_DISPLAY is set on Linux.
+    """
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise ReportError("--spawn cannot open a viewer here: no display (DISPLAY and WAYLAND_DISPLAY are unset); "
+                          "write a file with --save FILE.rrd and open it with 'rerun FILE.rrd' where there is a "
+                          "display, or stream to a running viewer with --connect HOST:PORT")
+
+
+def grpc_url(addr: str) -> str:
+    """A viewer's gRPC proxy URL from ``HOST:PORT`` (or a full ``rerun+http://.../proxy`` URL)."""
+    if "://" in addr:
+        return addr
+    return f"rerun+http://{addr}/proxy"
+
+
+def stream_recording(inputs: RecordingInputs, *, spawn: bool = False, connect: str | None = None,
+                     options: RecordingOptions | None = None, spec: CobraSpec = COBRA) -> RecordingSummary:
+    """Send ``inputs`` to a live viewer: a new one (``spawn``) or one listening at ``connect``.
+
+    Raises
+    ------
+    ReportError
+        ``spawn`` where no viewer window can open (no display), or neither target given.
+    """
+    if not spawn and connect is None:
+        raise ReportError("give a viewer to send to: spawn or connect")
+    rec = open_stream(inputs.trial_id)
+    if spawn:
+        check_can_spawn()
+        rec.spawn()
+    else:
+        rec.connect_grpc(grpc_url(connect or ""))
+    summary = log_trial(rec, inputs, options, spec)
+    rec.flush()
+    return summary
+
+
+def write_recording(folder: str | os.PathLike[str], log: str | os.PathLike[str] | None = None, *,
+                    out: str | os.PathLike[str] | None = None, twin: Run | None = None,
+                    twin_contacts: pd.DataFrame | None = None, options: RecordingOptions | None = None,
+                    topic_map: str | os.PathLike[str] | None = None) -> RecordingSummary:
+    """``trial.rrd`` in a saved result folder, from the folder (and the log, for the images).
+
+    Parameters
+    ----------
+    folder : a result folder written by ``analyze`` (``metrics.json``, ``run_*.parquet``,
+        ``contact_timeline.parquet``; ``run_twin.parquet`` once replayed).
+    log : the trial's log for the stereo images; ``metrics.json``'s ``source`` when None.
+    out : where to write; ``folder / 'trial.rrd'`` when None.
+    twin, twin_contacts : a twin run (and its contact table) to draw instead of the folder's.
+    options : image rate and quality.
+    topic_map : the log's topic map (YAML), as the analysis was given it.
+
+    Returns
+    -------
+    What was written: ``path``, ``n_bytes``, ``bytes_per_log_s``, rows per entity, notes.
+    """
+    inputs = inputs_from_folder(folder, log, twin=twin, twin_contacts=twin_contacts, topic_map=topic_map)
+    target = Path(out) if out is not None else Path(folder) / RECORDING_NAME
+    return save_recording(inputs, target, options)
+
+
+def describe(summary: RecordingSummary) -> str:
+    """One line: where, how big, per log second, and the image rate."""
+    size: Any = summary.n_bytes
+    per_s = summary.bytes_per_log_s
+    where = f"{summary.path}: " if summary.path is not None else ""
+    size_txt = f"{size / 1e6:.2f} MB, {per_s / 1e3:.0f} kB per log second, " if size is not None and per_s else ""
+    return (f"{where}{size_txt}{summary.duration_s:.1f} s of log, {len(summary.rows)} entities, "
+            f"{summary.n_images} left images")
