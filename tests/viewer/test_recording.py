@@ -1,0 +1,184 @@
+"""trial.rrd read back with rerun's own reader (``rerun.chunk.RrdReader``): entities, rows, values, blueprint.
+
+The hardware side is the session's analysed rigid trial, saved as a result folder; the twin
+side a short real twin run (PyBullet) put on the log's clock, as a replay is.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterator
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pytest
+
+from cobra_twin.model.kinematics import matrix_from_quat_xyzw
+from cobra_twin.model.spec import COBRA
+
+TWIN_S = 2.0
+
+
+@pytest.fixture(scope="module")
+def result_folder(rigid_analysis: Any, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from cobra_twin.pipeline import write_analysis
+
+    return write_analysis(rigid_analysis, tmp_path_factory.mktemp("viewer") / "rigid")
+
+
+@pytest.fixture(scope="module")
+def twin(result_folder: Path) -> tuple[Any, pd.DataFrame]:
+    """A 2 s twin run of gait1 on the log's clock, and its contact truth as a contact table."""
+    from cobra_twin.sim.gaits import gait1
+    from cobra_twin.sim.run_view import run_of
+    from cobra_twin.sim.twin import Twin
+    from cobra_twin.viewer import inputs_from_folder
+
+    t0 = inputs_from_folder(result_folder, log=None).hw.t_ns[0]
+    sim = Twin().run(gait1(freq_hz=0.4), TWIN_S)
+    run = run_of(sim, t0_ns=int(t0))
+    contacts = sim.contacts.assign(t_ns=int(t0) + np.rint(sim.t_s * 1e9).astype(np.int64))
+    return run, contacts
+
+
+@pytest.fixture(scope="module")
+def trial(rigid_trial: Path) -> Any:
+    """The log, opened once: its images for the recording, its joint stamps for the checks."""
+    from cobra_twin.ingest import open_trial
+
+    return open_trial(rigid_trial)
+
+
+@pytest.fixture(scope="module")
+def recording(result_folder: Path, trial: Any, twin: tuple[Any, pd.DataFrame]) -> Any:
+    from cobra_twin.viewer import RECORDING_NAME, inputs_from_folder, save_recording
+
+    run, contacts = twin
+    inputs = inputs_from_folder(result_folder, log=None, twin=run, twin_contacts=contacts)
+    return save_recording(replace(inputs, images=trial.images), result_folder / RECORDING_NAME)
+
+
+@pytest.fixture(scope="module")
+def data(recording: Any) -> dict[str, dict[str, list[Any]]]:
+    return _read(recording.path)
+
+
+def _chunks(path: Path, blueprint: bool = False) -> Iterator[Any]:
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    stores = reader.blueprints() if blueprint else reader.recordings()
+    assert len(stores) == 1, f"{path}: {len(stores)} {'blueprint' if blueprint else 'recording'} stores"
+    yield from reader.store(store=stores[0]).stream()
+
+
+def _read(path: Path) -> dict[str, dict[str, list[Any]]]:
+    """entity -> column -> values (time-varying chunks concatenated; static ones under 'static:')."""
+    out: dict[str, dict[str, list[Any]]] = defaultdict(lambda: defaultdict(list))
+    for chunk in _chunks(path):
+        batch: pa.RecordBatch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            key = f"static:{name}" if chunk.is_static else name
+            col = batch.column(name)
+            if pa.types.is_timestamp(col.type):  # the timeline, as int64 ns
+                col = col.cast(pa.int64())
+            out[chunk.entity_path][key].extend(col.to_pylist())
+    return out
+
+
+def _stamps(col: list[Any]) -> np.ndarray:
+    return np.asarray(col, dtype=np.int64)
+
+
+def test_entities_rows_and_values_against_the_log(recording: Any, data: Any, result_folder: Path, trial: Any,
+                                                  twin: tuple[Any, pd.DataFrame]) -> None:
+    from cobra_twin.viewer import TIMELINE, inputs_from_folder
+
+    hw = inputs_from_folder(result_folder, log=None).hw
+    joints = trial.samples("joint_states")["t_ns"].to_numpy(np.int64)
+    in_run = joints[(joints >= hw.t_ns[0]) & (joints <= hw.t_ns[-1])]
+    run, _ = twin
+    n_links, n_joints = COBRA.n_modules, COBRA.n_joints
+
+    # every joint sample of the log the hardware run covers: one row of links, head and each series
+    for entity in ["/hw/robot/links", "/hw/head"] + [f"/hw/q_deg/joint_{k:02d}" for k in range(1, n_joints + 1)]:
+        assert len(data[entity][TIMELINE]) == in_run.size, entity
+    np.testing.assert_array_equal(_stamps(data["/hw/q_deg/joint_05"][TIMELINE]), in_run)
+    q5 = np.array(data["/hw/q_deg/joint_05"]["Scalars:scalars"]).ravel()
+    np.testing.assert_allclose(q5, np.degrees(hw.q_rad[:, 4]), atol=1e-9)
+    assert len(data["/hw/tau_nm/joint_11"][TIMELINE]) == in_run.size
+    # the twin: one row per twin sample, on the log's clock
+    for entity in ["/sim/robot/links", "/sim/q_deg/joint_01", "/sim/tau_nm/joint_01", "/sim/contact/link_00"]:
+        assert entity in data, f"{entity} missing from {sorted(data)[:12]}..."
+    assert len(data["/sim/robot/links"][TIMELINE]) == len(run.t_ns)
+    assert _stamps(data["/sim/q_deg/joint_01"][TIMELINE])[0] == hw.t_ns[0]
+    # residual where both exist, 12 contact points per contact sample, 2 Hz of left images
+    covered = hw.t_ns[(hw.t_ns >= run.t_ns[0]) & (hw.t_ns <= run.t_ns[-1])]
+    assert len(data["/hw/tau_residual_nm/joint_03"][TIMELINE]) == covered.size
+    contact_t = pd.read_parquet(result_folder / "contact_timeline.parquet")["t_ns"].to_numpy(np.int64)
+    assert len(data["/hw/contact_points"][TIMELINE]) == int(((contact_t >= hw.t_ns[0]) & (contact_t <= hw.t_ns[-1])).sum())
+    assert {len(p) for p in data["/hw/contact_points"]["Points3D:positions"]} == {n_links}
+    n_img = len(data["/hw/camera/left"][TIMELINE])
+    frames = trial.images.t_ns[(trial.images.t_ns >= hw.t_ns[0]) & (trial.images.t_ns <= hw.t_ns[-1])]
+    assert len(frames) > 4 * n_img, f"{n_img} of {len(frames)} frames kept: not subsampled"
+    assert abs(n_img - 2.0 * hw.duration_s) <= 1.5, f"{n_img} images for {hw.duration_s:.1f} s at 2 Hz"
+    assert n_img == recording.n_images
+    assert bytes(data["/hw/camera/left"]["EncodedImage:blob"][0][0])[:2] == b"\xff\xd8"  # JPEG
+    assert "/hw/head_path/mocap" in data and "/hw/head_path/estimate" in data
+
+
+def test_capsules_sit_on_the_run_link_centres(data: Any, result_folder: Path) -> None:
+    """The capsules' midpoints (start + half the segment along their +z) are the run's link centres."""
+    from cobra_twin.viewer import inputs_from_folder
+
+    hw = inputs_from_folder(result_folder, log=None).hw
+    links = data["/hw/robot/links"]
+    start = np.array(links["Capsules3D:translations"], dtype=np.float64)  # (N, L, 3)
+    quat = np.array(links["Capsules3D:quaternions"], dtype=np.float64)
+    seg = float(links["static:Capsules3D:lengths"][0][0])
+    mid = start + matrix_from_quat_xyzw(quat)[..., :, 2] * (seg / 2.0)
+    np.testing.assert_allclose(mid, hw.link_p_m, atol=1e-4)
+    assert seg == pytest.approx(COBRA.module_length_m - 2 * COBRA.radius_m, abs=1e-6)
+
+
+def test_blueprint_is_stored_with_both_3d_views_the_image_and_the_plots(recording: Any) -> None:
+    views: dict[str, dict[str, Any]] = defaultdict(dict)
+    for chunk in _chunks(recording.path, blueprint=True):
+        if not chunk.entity_path.startswith("/view/") or chunk.entity_path.endswith("ViewContents"):
+            continue
+        batch = chunk.to_record_batch()
+        for col in ("ViewBlueprint:class_identifier", "ViewBlueprint:display_name", "ViewBlueprint:space_origin"):
+            if col in batch.schema.names:
+                views[chunk.entity_path][col.split(":")[1]] = batch.column(col).to_pylist()[-1][0]
+    kinds = sorted((v["class_identifier"], v.get("space_origin", "")) for v in views.values())
+    assert ("3D", "/hw") in kinds and ("3D", "/sim") in kinds, kinds
+    assert ("2D", "/hw/camera/left") in kinds, kinds
+    plots = sorted(v["display_name"] for v in views.values() if v["class_identifier"] == "TimeSeries")
+    assert len(plots) == 4 and any("residual" in p for p in plots) and any("contact" in p for p in plots), plots
+
+
+def test_size_is_bounded(recording: Any) -> None:
+    per_s = recording.bytes_per_log_s
+    print(f"trial.rrd: {recording.n_bytes} bytes, {per_s:.0f} bytes per log second")
+    assert per_s < 400_000, f"{per_s:.0f} B per log second"
+
+
+def test_view_verb_writes_a_result_folder_recording_without_its_log(result_folder: Path, tmp_path: Path,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """`cobra-twin view RESULT --save`: the runs and contacts from the folder; a missing log costs only the image."""
+    from rerun.chunk import RrdReader
+
+    from cobra_twin.cli import main
+
+    out = tmp_path / "x.rrd"
+    assert main(["view", str(result_folder), "--save", str(out), "--log", str(tmp_path / "gone.mcap")]) == 0
+    captured = capsys.readouterr()
+    assert f"recording: {out}:" in captured.out and "kB per log second" in captured.out
+    assert "stereo images left out" in captured.err and "no twin run" in captured.err
+    entities = {line.split()[0] for line in RrdReader(out).store().summary().splitlines()}
+    assert "/hw/robot/links" in entities and "/hw/camera/left" not in entities
+    assert not any(e.startswith("/sim/") for e in entities)
