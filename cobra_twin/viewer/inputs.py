@@ -100,7 +100,7 @@ def _images(log: Path | None, topic_map: str | os.PathLike[str] | None, notes: l
 
 def inputs_from_folder(folder: str | os.PathLike[str], log: str | os.PathLike[str] | None = None, *,
                        twin: Run | None = None, twin_contacts: pd.DataFrame | None = None,
-                       topic_map: str | os.PathLike[str] | None = None) -> RecordingInputs:
+                       topic_map: str | os.PathLike[str] | None = None, images: bool = True) -> RecordingInputs:
     """The recording's inputs from a result folder (see the module docstring).
 
     Parameters
@@ -111,6 +111,7 @@ def inputs_from_folder(folder: str | os.PathLike[str], log: str | os.PathLike[st
     twin : the twin's run; ``run_twin.parquet`` of the folder when None and present.
     twin_contacts : the twin's contact table (``t_ns``, ``contact_NN``), when it has one.
     topic_map : the log's topic map (YAML), for a log whose image topics differ from the contract.
+    images : False to leave the log unopened and the images out.
 
     Raises
     ------
@@ -133,7 +134,7 @@ def inputs_from_folder(folder: str | os.PathLike[str], log: str | os.PathLike[st
     if twin is None:
         notes.append("no twin run in the results (run_twin.parquet): /sim is empty")
     source = log if log is not None else doc.get("source")
-    images = _images(Path(source) if source else None, topic_map, notes)
+    index = _images(Path(source) if source else None, topic_map, notes) if images else None
     return RecordingInputs(trial_id=str(doc.get("trial_id", root.name)), hw_runs=hw, headline=headline,
                            hw_contacts=_contacts(root), twin=twin, twin_contacts=twin_contacts,
-                           images=images, notes=tuple(notes))
+                           images=index, notes=tuple(notes))

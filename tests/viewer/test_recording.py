@@ -38,7 +38,7 @@ def twin(result_folder: Path) -> tuple[Any, pd.DataFrame]:
     from cobra_twin.sim.twin import Twin
     from cobra_twin.viewer import inputs_from_folder
 
-    t0 = inputs_from_folder(result_folder, log=None).hw.t_ns[0]
+    t0 = inputs_from_folder(result_folder, images=False).hw.t_ns[0]
     sim = Twin().run(gait1(freq_hz=0.4), TWIN_S)
     run = run_of(sim, t0_ns=int(t0))
     contacts = sim.contacts.assign(t_ns=int(t0) + np.rint(sim.t_s * 1e9).astype(np.int64))
@@ -58,7 +58,7 @@ def recording(result_folder: Path, trial: Any, twin: tuple[Any, pd.DataFrame]) -
     from cobra_twin.viewer import RECORDING_NAME, inputs_from_folder, save_recording
 
     run, contacts = twin
-    inputs = inputs_from_folder(result_folder, log=None, twin=run, twin_contacts=contacts)
+    inputs = inputs_from_folder(result_folder, twin=run, twin_contacts=contacts, images=False)
     return save_recording(replace(inputs, images=trial.images), result_folder / RECORDING_NAME)
 
 
@@ -98,7 +98,7 @@ def test_entities_rows_and_values_against_the_log(recording: Any, data: Any, res
                                                   twin: tuple[Any, pd.DataFrame]) -> None:
     from cobra_twin.viewer import TIMELINE, inputs_from_folder
 
-    hw = inputs_from_folder(result_folder, log=None).hw
+    hw = inputs_from_folder(result_folder, images=False).hw
     joints = trial.samples("joint_states")["t_ns"].to_numpy(np.int64)
     in_run = joints[(joints >= hw.t_ns[0]) & (joints <= hw.t_ns[-1])]
     run, _ = twin
@@ -135,7 +135,7 @@ def test_capsules_sit_on_the_run_link_centres(data: Any, result_folder: Path) ->
     """The capsules' midpoints (start + half the segment along their +z) are the run's link centres."""
     from cobra_twin.viewer import inputs_from_folder
 
-    hw = inputs_from_folder(result_folder, log=None).hw
+    hw = inputs_from_folder(result_folder, images=False).hw
     links = data["/hw/robot/links"]
     start = np.array(links["Capsules3D:translations"], dtype=np.float64)  # (N, L, 3)
     quat = np.array(links["Capsules3D:quaternions"], dtype=np.float64)
