@@ -65,7 +65,7 @@ def _record(args: argparse.Namespace, folder: Path, log: Path | None, default_ou
     from cobra_twin.viewer import RecordingOptions, inputs_from_folder, save_recording, stream_recording
 
     opts = RecordingOptions(image_hz=args.image_hz)
-    inputs = inputs_from_folder(folder, log, topic_map=args.topic_map)
+    inputs = inputs_from_folder(folder, log, topic_map=args.topic_map, images=opts.image_hz > 0)
     if args.spawn or args.connect:
         return stream_recording(inputs, spawn=args.spawn, connect=args.connect, options=opts)
     return save_recording(inputs, args.save or default_out, opts)
@@ -73,13 +73,15 @@ def _record(args: argparse.Namespace, folder: Path, log: Path | None, default_ou
 
 def run(args: argparse.Namespace) -> int:
     from cobra_twin.viewer import RECORDING_NAME, describe
-    from cobra_twin.viewer.recording import check_can_spawn
+    from cobra_twin.viewer.recording import check_can_spawn, check_reachable, grpc_url
 
     target: Path = args.target
     if not target.exists():
         raise ConfigError(f"{target} does not exist; give a result folder of 'cobra-twin analyze' or a log")
-    if args.spawn:
-        check_can_spawn()  # before any reading: the answer does not depend on the trial
+    if args.spawn:  # before any reading: the answers do not depend on the trial
+        check_can_spawn()
+    if args.connect:
+        check_reachable(grpc_url(args.connect))
     if _is_result(target):
         summary = _record(args, target, args.log, target / RECORDING_NAME)
     elif args.results is not None:
@@ -92,5 +94,6 @@ def run(args: argparse.Namespace) -> int:
             summary = _record(args, folder, args.log or target, Path(f"{target.stem}.rrd"))
     for note in summary.notes:
         print(f"note: {note}", file=sys.stderr)
-    print(f"recording: {describe(summary)}")
+    sent = " (sent to a new viewer)" if args.spawn else f" (sent to {grpc_url(args.connect)})" if args.connect else ""
+    print(f"recording{sent}: {describe(summary)}")
     return 0

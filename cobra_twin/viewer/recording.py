@@ -21,12 +21,14 @@ The default blueprint (``blueprint.trial_blueprint``) is stored in the file.
 from __future__ import annotations
 
 import os
+import socket
 import sys
 import uuid
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
+from urllib.parse import urlsplit
 
 import cv2
 import numpy as np
@@ -277,6 +279,28 @@ def grpc_url(addr: str) -> str:
     return f"rerun+http://{addr}/proxy"
 
 
+def check_reachable(url: str, timeout_s: float = 3.0) -> None:
+    """Refuse a viewer URL nothing listens at (rerun would retry it, then drop the data).
+
+    Raises
+    ------
+    ReportError
+        The URL has no host and port, or a TCP connection to them fails within ``timeout_s``.
+    """
+    parts = urlsplit(url)
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError as err:
+        raise ReportError(f"--connect {url}: {err}; give HOST:PORT, e.g. 127.0.0.1:9876") from None
+    if host is None or port is None:
+        raise ReportError(f"--connect {url}: no host and port; give HOST:PORT, e.g. 127.0.0.1:9876")
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as err:
+        raise ReportError(f"--connect {url}: no viewer listens at {host}:{port} ({err}); start one there with "
+                          f"'rerun' (default port 9876) or write a file with --save FILE.rrd") from None
+
+
 def stream_recording(inputs: RecordingInputs, *, spawn: bool = False, connect: str | None = None,
                      options: RecordingOptions | None = None, spec: CobraSpec = COBRA) -> RecordingSummary:
     """Send ``inputs`` to a live viewer: a new one (``spawn``) or one listening at ``connect``.
@@ -293,9 +317,14 @@ def stream_recording(inputs: RecordingInputs, *, spawn: bool = False, connect: s
         check_can_spawn()
         rec.spawn()
     else:
-        rec.connect_grpc(grpc_url(connect or ""))
+        url = grpc_url(connect or "")
+        check_reachable(url)
+        rec.connect_grpc(url)
     summary = log_trial(rec, inputs, options, spec)
-    rec.flush()
+    try:
+        rec.flush(timeout_sec=60.0)
+    except RuntimeError as err:  # the viewer went away while the trial was being sent
+        raise ReportError(f"the viewer stopped taking the recording: {err}") from None
     return summary
 
 

@@ -31,3 +31,10 @@ def test_spawn_without_a_display_is_one_line(tmp_path: Path, monkeypatch: pytest
     assert len(lines) == 1 and "Traceback" not in err, err
     assert lines[0].startswith("cobra-twin view: error: --spawn cannot open a viewer here: no display")
     assert "--save" in lines[0]
+
+
+def test_connect_to_nothing_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "metrics.json").write_text("{}", encoding="utf-8")
+    assert main(["view", str(tmp_path), "--connect", "127.0.0.1:1"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "no viewer listens at 127.0.0.1:1" in err, err
