@@ -23,6 +23,7 @@ from cobra_twin.locomotion.run import Run
 from cobra_twin.model.kinematics import (
     centre_offset_m,
     link_poses,
+    matrix_from_quat_xyzw,
     pose_matrix,
     quat_xyzw_from_matrix,
 )
@@ -101,3 +102,22 @@ def nearest_rows(t_ns: NDArray[np.int64], at_ns: NDArray[np.int64]) -> NDArray[n
     lo = hi - 1
     pick: NDArray[np.intp] = np.where(np.abs(at_ns - t_ns[lo]) <= np.abs(t_ns[hi] - at_ns), lo, hi)
     return pick
+
+
+def _heading_rad(quat_xyzw: F64) -> float:
+    R = matrix_from_quat_xyzw(quat_xyzw)
+    return float(np.arctan2(R[1, 0], R[0, 0]))
+
+
+def aligned_at_start(p_m: F64, quat_xyzw: F64, ref_p_m: F64, ref_quat_xyzw: F64) -> F64:
+    """A head path (N, 3) moved so that its first pose sits on a reference's first pose.
+
+    A head source without a shared world frame (the robot's own estimate starts at its own
+    origin and heading) is turned about z by the difference of the two initial headings and
+    shifted onto the reference's first position, so it can be drawn beside the reference.
+    """
+    turn = _heading_rad(ref_quat_xyzw[0]) - _heading_rad(quat_xyzw[0])
+    c, s = np.cos(turn), np.sin(turn)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    out: F64 = (p_m - p_m[0]) @ Rz.T + ref_p_m[0]
+    return out

@@ -6,7 +6,8 @@ stamped with the trial's clock). Per side (``/hw``, ``/sim``):
 
 - ``robot/links``: the links as capsules (``body.capsule_poses``), one row per joint sample;
 - ``head``: the head frame (``Transform3D`` + axes); ``head_path/<source>``: the whole head
-  path (static; one strip per hardware head source);
+  path (static; one strip per hardware head source, each other than the headline, e.g. the
+  estimate beside mocap, aligned to the headline's first pose: it has no shared frame);
 - ``contact_points``: a point under each link, green in contact, grey off, per contact sample;
 - ``q_deg/joint_NN``, ``tau_nm/joint_NN``: joint angle (deg) and torque (N m) per joint;
   ``contact/link_NN``: contact state (1 = touching) per link;
@@ -41,7 +42,7 @@ from cobra_twin.ingest import ImageIndex
 from cobra_twin.locomotion.run import Run, interp_columns
 from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.viewer.blueprint import HW, IMAGE, SIM, signal_path, trial_blueprint
-from cobra_twin.viewer.body import capsule_poses, nearest_rows, points_under
+from cobra_twin.viewer.body import aligned_at_start, capsule_poses, nearest_rows, points_under
 from cobra_twin.viewer.inputs import RecordingInputs, inputs_from_folder
 
 TIMELINE = "log_clock"
@@ -149,11 +150,17 @@ def _log_contacts(rec: rr.RecordingStream, side: str, run: Run, centres: NDArray
         _series(rec, signal_path(side, "contact", link), t, state[:, j].astype(np.float64), f"{label} {link}", rows)
 
 
-def _log_paths(rec: rr.RecordingStream, side: str, runs: Mapping[str, Run]) -> None:
+def _log_paths(rec: rr.RecordingStream, side: str, runs: Mapping[str, Run], headline: str) -> None:
+    """Each source's head path; those other than the headline aligned to its start (no shared frame)."""
+    ref = runs[headline]
     for source, run in runs.items():
+        path, label = run.head_p_m, f"head path ({source})"
+        if source != headline:
+            path = aligned_at_start(run.head_p_m, run.head_quat_xyzw, ref.head_p_m, ref.head_quat_xyzw)
+            label = f"head path ({source}, aligned to {headline} at the start)"
         rec.log(f"{side}/head_path/{source}",
-                rr.LineStrips3D([run.head_p_m], colors=[PATH_COLOURS.get(source, COLOURS[side])], radii=0.004,
-                                labels=[f"head path ({source})"]), static=True)
+                rr.LineStrips3D([path], colors=[PATH_COLOURS.get(source, COLOURS[side])], radii=0.004,
+                                labels=[label]), static=True)
 
 
 def _log_residual(rec: rr.RecordingStream, hw: Run, twin: Run, spec: CobraSpec, rows: dict[str, int]) -> bool:
@@ -213,7 +220,7 @@ def log_trial(rec: rr.RecordingStream, inputs: RecordingInputs, options: Recordi
     for side in (HW, SIM):
         rec.log(side, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     centres = _log_robot(rec, HW, hw, spec, rows)
-    _log_paths(rec, HW, inputs.hw_runs)
+    _log_paths(rec, HW, inputs.hw_runs, inputs.headline)
     _log_joints(rec, HW, hw, spec, rows)
     if inputs.hw_contacts is not None:
         _log_contacts(rec, HW, hw, centres, inputs.hw_contacts, spec, rows)
@@ -221,7 +228,7 @@ def log_trial(rec: rr.RecordingStream, inputs: RecordingInputs, options: Recordi
     if twin is not None:
         _check_clock(hw, twin)
         twin_centres = _log_robot(rec, SIM, twin, spec, rows)
-        _log_paths(rec, SIM, {"twin": twin})
+        _log_paths(rec, SIM, {"twin": twin}, "twin")
         _log_joints(rec, SIM, twin, spec, rows)
         if inputs.twin_contacts is not None:
             _log_contacts(rec, SIM, twin, twin_centres, inputs.twin_contacts, spec, rows)

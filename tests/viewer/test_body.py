@@ -62,3 +62,14 @@ def test_nearest_rows() -> None:
     t = np.array([0, 10, 20, 30], dtype=np.int64)
     np.testing.assert_array_equal(nearest_rows(t, np.array([-5, 4, 6, 15, 29, 99], dtype=np.int64)),
                                   [0, 0, 1, 1, 3, 3])
+
+
+def test_a_path_in_its_own_frame_is_aligned_to_the_reference_start() -> None:
+    from cobra_twin.viewer.body import aligned_at_start
+
+    t = np.linspace(0.0, 1.0, 5)
+    ref_p = np.column_stack([1.0 + t, 2.0 + 0 * t, 0.04 + 0 * t])  # heading +x from (1, 2)
+    ref_q = np.tile([0.0, 0.0, 0.0, 1.0], (5, 1))
+    own_p = np.column_stack([0 * t, -t, 0 * t])  # the same motion seen in a frame turned by -90 deg
+    own_q = np.tile([0.0, 0.0, -np.sin(np.pi / 4), np.cos(np.pi / 4)], (5, 1))
+    np.testing.assert_allclose(aligned_at_start(own_p, own_q, ref_p, ref_q), ref_p, atol=1e-12)

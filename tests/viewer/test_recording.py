@@ -128,7 +128,11 @@ def test_entities_rows_and_values_against_the_log(recording: Any, data: Any, res
     assert abs(n_img - 2.0 * hw.duration_s) <= 1.5, f"{n_img} images for {hw.duration_s:.1f} s at 2 Hz"
     assert n_img == recording.n_images
     assert bytes(data["/hw/camera/left"]["EncodedImage:blob"][0][0])[:2] == b"\xff\xd8"  # JPEG
-    assert "/hw/head_path/mocap" in data and "/hw/head_path/estimate" in data
+    # the estimate's path (its own frame) starts where the headline's does; the headline's is as logged
+    est = np.array(data["/hw/head_path/estimate"]["static:LineStrips3D:strips"][0][0])
+    mocap = np.array(data["/hw/head_path/mocap"]["static:LineStrips3D:strips"][0][0])
+    np.testing.assert_allclose(est[0], hw.head_p_m[0], atol=1e-5)
+    np.testing.assert_allclose(mocap, hw.head_p_m, atol=1e-5)
 
 
 def test_capsules_sit_on_the_run_link_centres(data: Any, result_folder: Path) -> None:
