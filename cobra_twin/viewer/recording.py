@@ -8,7 +8,8 @@ stamped with the trial's clock). Per side (``/hw``, ``/sim``):
 - ``head``: the head frame (``Transform3D`` + axes); ``head_path/<source>``: the whole head
   path (static; one strip per hardware head source, each other than the headline, e.g. the
   estimate beside mocap, aligned to the headline's first pose: it has no shared frame);
-- ``contact_points``: a point under each link, green in contact, grey off, per contact sample;
+- ``contact_points``: a point under each link, green in contact, grey off, per contact sample
+  (at most one per joint sample: a denser table is read at the rows nearest the joint stamps);
 - ``q_deg/joint_NN``, ``tau_nm/joint_NN``: joint angle (deg) and torque (N m) per joint;
   ``contact/link_NN``: contact state (1 = touching) per link;
 - ``/hw/tau_residual_nm/joint_NN``: measured torque minus the twin's at the same instant
@@ -50,7 +51,7 @@ APPLICATION_ID = "cobra-twin"
 RECORDING_NAME = "trial.rrd"
 COLOURS = {HW: (70, 130, 220), SIM: (235, 140, 40)}
 CONTACT_ON, CONTACT_OFF = (40, 200, 80), (150, 150, 150)
-PATH_COLOURS = {"mocap": (40, 40, 40), "estimate": (200, 60, 160), "twin": COLOURS[SIM]}
+PATH_COLOURS = {"mocap": (230, 230, 230), "estimate": (200, 60, 160), "twin": COLOURS[SIM]}
 
 
 @dataclass(frozen=True)
@@ -106,7 +107,8 @@ def _log_robot(rec: rr.RecordingStream, side: str, run: Run, spec: CobraSpec, ro
     n, n_links = poses.start_m.shape[:2]
     path = f"{side}/robot/links"
     rec.log(path, rr.Capsules3D(lengths=np.full(n_links, poses.segment_m), radii=np.full(n_links, poses.radius_m),
-                                colors=[COLOURS[side]] * n_links, labels=list(spec.link_names)), static=True)
+                                colors=[COLOURS[side]] * n_links, labels=list(spec.link_names), show_labels=False),
+            static=True)
     cols = rr.Capsules3D.columns(translations=poses.start_m.reshape(-1, 3), quaternions=poses.quat_xyzw.reshape(-1, 4))
     rec.send_columns(path, indexes=[_time(run.t_ns)], columns=cols.partition(np.full(n, n_links)))
     rows[path] = n
@@ -138,10 +140,13 @@ def _log_contacts(rec: rr.RecordingStream, side: str, run: Run, centres: NDArray
     t, state = t[inside], table.loc[inside, cols].to_numpy(bool)
     if len(t) == 0:
         return
+    if len(t) > len(run.t_ns):  # denser than the joints (the twin's 200 Hz truth): the rows nearest them
+        keep = np.unique(nearest_rows(t, run.t_ns))
+        t, state = t[keep], state[keep]
     under = points_under(centres[nearest_rows(run.t_ns, t)], spec.radius_m)
     colours = np.where(state[..., None], np.array(CONTACT_ON), np.array(CONTACT_OFF)).astype(np.uint8)
     path = f"{side}/contact_points"
-    rec.log(path, rr.Points3D(positions=np.zeros((len(ids), 3)), radii=0.015), static=True)
+    rec.log(path, rr.Points3D.from_fields(radii=0.02), static=True)  # static parts: never positions (static wins)
     pts = rr.Points3D.columns(positions=under.reshape(-1, 3), colors=colours.reshape(-1, 3))
     rec.send_columns(path, indexes=[_time(t)], columns=pts.partition(np.full(len(t), len(ids))))
     rows[path] = len(t)

@@ -122,6 +122,10 @@ def test_entities_rows_and_values_against_the_log(recording: Any, data: Any, res
     contact_t = pd.read_parquet(result_folder / "contact_timeline.parquet")["t_ns"].to_numpy(np.int64)
     assert len(data["/hw/contact_points"][TIMELINE]) == int(((contact_t >= hw.t_ns[0]) & (contact_t <= hw.t_ns[-1])).sum())
     assert {len(p) for p in data["/hw/contact_points"]["Points3D:positions"]} == {n_links}
+    # static data shadows temporal data of the same component in the viewer: none may be static
+    for entity in ("/hw/contact_points", "/hw/robot/links", "/hw/head", "/sim/robot/links"):
+        moving = {k for k in data[entity] if not k.startswith("static:")}
+        assert not {f"static:{k}" for k in moving} & set(data[entity]), entity
     n_img = len(data["/hw/camera/left"][TIMELINE])
     frames = trial.images.t_ns[(trial.images.t_ns >= hw.t_ns[0]) & (trial.images.t_ns <= hw.t_ns[-1])]
     assert len(frames) > 4 * n_img, f"{n_img} of {len(frames)} frames kept: not subsampled"
