@@ -21,6 +21,7 @@ _VERB_MODULES: tuple[str, ...] = (
     "cobra_twin.cli.demo_cmd",
     "cobra_twin.cli.analyze_cmd",
     "cobra_twin.cli.sim_cmd",
+    "cobra_twin.cli.study_cmd",
     "cobra_twin.cli.generate_cmd",
     "cobra_twin.cli.inspect_cmd",
     "cobra_twin.cli.calibration_cmd",
