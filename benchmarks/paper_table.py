@@ -19,7 +19,11 @@ Cost of transport: the paper's "roughly 100 J/kg/m" does not follow from its own
 0.23 m/s for 7.11 kg (13.8 J/kg/m); it is 22.6 W / 0.23 m/s = 98 J/m, the mechanical energy
 per metre NOT divided by mass. The table prints that figure too (``energy_per_m_j_per_m``).
 
-Usage: ``.venv/bin/python benchmarks/paper_table.py [--snake-duration 16] [--hex-duration 10]``.
+Usage: ``.venv/bin/python benchmarks/paper_table.py [--snake-duration 16] [--hex-duration 10]
+[--dt 0.002 --record-hz 250 --collision crowned --solver-iterations 20] [--before]``: the physics
+options set the twin's ``SimConfig`` (default: its defaults); ``--before`` also runs the default
+``SimConfig`` and prints both columns with the relative change (the cost in table accuracy of a
+cheaper set-up; the JSON's ``before`` holds the default's figures and pass flags).
 The last line is one JSON object: every figure with ``_paper``, ``_target`` ([lo, hi] or
 null) and ``_pass``; ``pass`` is true when every targeted figure passes; ``notes`` name the
 parameter responsible where a target is missed. Wall times on a shared machine are noisy;
@@ -90,7 +94,8 @@ def _target(kind: str | None, paper: float) -> list[float] | None:
     raise ValueError(kind)
 
 
-def _run(gait_name: str, terrain_name: str, duration_s: float, **terrain: Any) -> tuple[Any, Any, float]:
+def _run(gait_name: str, terrain_name: str, duration_s: float, sim: dict[str, Any],
+         **terrain: Any) -> tuple[Any, Any, float]:
     from cobra_twin.sim.gaits import make_gait
     from cobra_twin.sim.metrics import summarize
     from cobra_twin.sim.terrain import make_terrain
@@ -98,7 +103,7 @@ def _run(gait_name: str, terrain_name: str, duration_s: float, **terrain: Any) -
 
     gait = make_gait(gait_name)
     t0 = time.perf_counter()
-    run = Twin(terrain=make_terrain(terrain_name, **terrain), config=SimConfig(seed=0)).run(gait, duration_s)
+    run = Twin(terrain=make_terrain(terrain_name, **terrain), config=SimConfig(seed=0, **sim)).run(gait, duration_s)
     wall = time.perf_counter() - t0
     m = summarize(run, settle_s=0.0) if gait.latched else summarize(run)
     return run, m, wall
@@ -126,10 +131,45 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--snake-duration", type=float, default=16.0, help="s per snake gait (default 16)")
     ap.add_argument("--hex-duration", type=float, default=10.0, help="s of hex-ring descent (default 10)")
+    ap.add_argument("--dt", type=float, default=None, help="physics step, s (default SimConfig's 1e-3)")
+    ap.add_argument("--record-hz", type=float, default=None, help="table rate, Hz (must divide 1/dt)")
+    ap.add_argument("--collision", default=None, choices=("shell", "crowned"))
+    ap.add_argument("--solver-iterations", type=int, default=None)
+    ap.add_argument("--before", action="store_true", help="also run the default SimConfig, print both")
     args = ap.parse_args(argv)
+    sim = {k: v for k, v in (("dt_s", args.dt), ("record_hz", args.record_hz), ("collision", args.collision),
+                             ("solver_iterations", args.solver_iterations)) if v is not None}
 
+    out, rows, walls, metrics = _table(args.snake_duration, args.hex_duration, sim)
+    notes = _notes(out, metrics)
+    before = _table(args.snake_duration, args.hex_duration, {}) if args.before and sim else None
+    _print_table(rows, walls, notes, before[1] if before else None, sim)
+    targeted = [ok for *_, ok in rows if ok is not None]
+    out["pass"] = bool(all(targeted))
+    out["n_targets"] = len(targeted)
+    out["n_pass"] = int(sum(targeted))
+    out["sim_config"] = sim
+    out["wall_s"] = {k: round(v, 2) for k, v in walls.items()}
+    if before is not None:
+        b_rows = before[1]
+        out["before"] = {key: {"value": round(v, 4), "pass": ok} for key, v, _, _, ok in b_rows}
+        out["before"]["n_pass"] = int(sum(ok for *_, ok in b_rows if ok is not None))
+        out["before"]["wall_s"] = {k: round(v, 2) for k, v in before[2].items()}
+        out["max_rel_change_targeted"] = round(max(
+            abs(v / bv - 1.0) for (_, v, _, t, _), (_, bv, *_) in zip(rows, b_rows) if t is not None and bv), 4)
+    out["notes"] = notes
+    print(json.dumps(out))
+    return 0
+
+
+Row = tuple[str, float, float, list[float] | None, bool | None]
+
+
+def _table(snake_s: float, hex_s: float, sim: dict[str, Any]) -> tuple[dict[str, Any], list[Row],
+                                                                        dict[str, float], dict[str, Any]]:
+    """Every figure of the table on the twin with ``SimConfig(seed=0, **sim)``."""
     out: dict[str, Any] = {}
-    rows: list[tuple[str, float, float, list[float] | None, bool | None]] = []
+    rows: list[Row] = []
     walls: dict[str, float] = {}
     metrics: dict[str, Any] = {}
 
@@ -144,23 +184,13 @@ def main(argv: list[str] | None = None) -> int:
             rows.append((key, value, paper, tgt, ok))
 
     for gait, spec in SNAKE_ROWS.items():
-        _, m, walls[gait] = _run(gait, "rigid", args.snake_duration)
+        _, m, walls[gait] = _run(gait, "rigid", snake_s, sim)
         metrics[gait] = m
         record(gait, _figures(m), spec)
-    _, m_hex, walls["hex_ring"] = _run("hex_ring", "slope", args.hex_duration, angle_deg=10.0)
+    _, m_hex, walls["hex_ring"] = _run("hex_ring", "slope", hex_s, sim, angle_deg=10.0)
     metrics["hex_ring"] = m_hex
     record("hex_ring", _figures(m_hex), HEX_ROWS)
-
-    notes = _notes(out, metrics)
-    _print_table(rows, walls, notes)
-    targeted = [ok for *_, ok in rows if ok is not None]
-    out["pass"] = bool(all(targeted))
-    out["n_targets"] = len(targeted)
-    out["n_pass"] = int(sum(targeted))
-    out["wall_s"] = {k: round(v, 2) for k, v in walls.items()}
-    out["notes"] = notes
-    print(json.dumps(out))
-    return 0
+    return out, rows, walls, metrics
 
 
 def _notes(out: dict[str, Any], metrics: dict[str, Any]) -> list[str]:
@@ -199,13 +229,23 @@ def _notes(out: dict[str, Any], metrics: dict[str, Any]) -> list[str]:
     return notes
 
 
-def _print_table(rows: list[tuple[str, float, float, list[float] | None, bool | None]],
-                 walls: dict[str, float], notes: list[str]) -> None:
-    print(f"{'figure':44s} {'twin':>10s} {'paper':>10s} {'target':>22s}  pass")
-    for key, value, paper, tgt, ok in rows:
+def _print_table(rows: list[Row], walls: dict[str, float], notes: list[str], before: list[Row] | None,
+                 sim: dict[str, Any]) -> None:
+    if before is None:
+        print(f"{'figure':44s} {'twin':>10s} {'paper':>10s} {'target':>22s}  pass")
+    else:
+        print(f"twin with {sim} (after) against the default SimConfig (before)")
+        print(f"{'figure':44s} {'before':>10s} {'after':>10s} {'change':>8s} {'paper':>10s} {'target':>22s}  pass b/a")
+    for k, (key, value, paper, tgt, ok) in enumerate(rows):
         t = "-" if tgt is None else f"[{tgt[0]:.4g}, {tgt[1]:.4g}]"
         flag = "-" if ok is None else ("yes" if ok else "NO")
-        print(f"{key:44s} {value:10.4g} {paper:10.4g} {t:>22s}  {flag}")
+        if before is None:
+            print(f"{key:44s} {value:10.4g} {paper:10.4g} {t:>22s}  {flag}")
+            continue
+        bv, bok = before[k][1], before[k][4]
+        bflag = "-" if bok is None else ("yes" if bok else "NO")
+        change = f"{(value / bv - 1.0) * 100:+.1f}%" if bv else "-"
+        print(f"{key:44s} {bv:10.4g} {value:10.4g} {change:>8s} {paper:10.4g} {t:>22s}  {bflag}/{flag}")
     print("wall s: " + ", ".join(f"{k} {v:.1f}" for k, v in walls.items()))
     for n in notes:
         print(f"note: {n}")

@@ -63,6 +63,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="the sidewinding gait (default: the paper's table gait 'sidewinding')")
     c.add_argument("--contact-damping", type=float, default=1.0e3, metavar="NS_PER_M",
                    help="slope contact damping per point, N s/m (default the paper's 1e3)")
+    c.add_argument("--profile", default="paper", choices=("paper", "fast"),
+                   help="twin speed profile: paper (1 ms step, default) or fast (2 ms step, ~1.8x faster)")
     c.add_argument("--jobs", type=int, default=1, metavar="N", help="worker processes (default 1)")
     c.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     c.set_defaults(func=run_crossover)
@@ -112,7 +114,8 @@ def run_crossover(args: argparse.Namespace) -> int:
     cfg = CrossoverConfig(slopes_deg=parse_slopes(args.slopes), seeds=_seeds(args.seeds),
                           friction_spread=args.friction_spread, snake_gait=args.gait,
                           snake_duration_s=args.snake_duration, ring_duration_s=args.ring_duration,
-                          refine=args.refine, contact_damping_ns_per_m=args.contact_damping)
+                          refine=args.refine, contact_damping_ns_per_m=args.contact_damping,
+                          profile=args.profile)
     with tqdm(total=n_runs(cfg), unit="run", desc="crossover", file=sys.stderr, disable=None,
               leave=False) as bar:
         def progress(label: str) -> None:

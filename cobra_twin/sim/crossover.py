@@ -47,7 +47,7 @@ from cobra_twin.model.servo import ServoModel
 from cobra_twin.sim.gaits import make_gait
 from cobra_twin.sim.run_view import run_of
 from cobra_twin.sim.terrain import SlopeTerrain
-from cobra_twin.sim.twin import SimConfig, Twin
+from cobra_twin.sim.twin import SPEED_PROFILES, SimConfig, Twin
 
 F64 = NDArray[np.float64]
 PAPER_CROSSOVER_DEG = 8.0
@@ -70,8 +70,9 @@ class CrossoverConfig:
     settle_rolls : roll turns after release left out of the ring's cycles.
     min_rolls : whole turns the ring must make after settling to count as rolling.
     refine : bisection steps inside a crossover bracket (0: grid only).
-    ring_contact_damping_ns_per_m : the slope's contact damping per point, N s/m (the paper's
-        d_n 1e3 by default; the sensitivity study varies it).
+    contact_damping_ns_per_m, contact_stiffness_n_per_m : the slope's contact law per point
+        (the paper's d_n 1e3 N s/m and k_n 1e4 N/m by default).
+    profile : the twin's speed profile (``twin.SPEED_PROFILES``: ``paper`` 1 ms, ``fast`` 2 ms).
     """
 
     slopes_deg: tuple[float, ...] = (0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0)
@@ -86,8 +87,11 @@ class CrossoverConfig:
     refine: int = 2
     contact_damping_ns_per_m: float = 1.0e3
     contact_stiffness_n_per_m: float = 1.0e4
+    profile: str = "paper"
 
     def __post_init__(self) -> None:
+        if self.profile not in SPEED_PROFILES:
+            raise ConfigError(f"profile {self.profile!r}: use one of {sorted(SPEED_PROFILES)}")
         s = np.asarray(self.slopes_deg, dtype=np.float64)
         if s.size < 2 or np.any(np.diff(s) <= 0) or s.min() < 0 or s.max() >= 45:
             raise ConfigError(f"slopes_deg {self.slopes_deg}: give two or more increasing angles in [0, 45) deg")
@@ -177,8 +181,8 @@ class CrossoverResult:
 def _twin(cfg: CrossoverConfig, slope_deg: float, seed: int, heading_deg: float) -> Twin:
     terrain = SlopeTerrain(angle_deg=slope_deg, stiffness_n_per_m=cfg.contact_stiffness_n_per_m,
                            damping_ns_per_m=cfg.contact_damping_ns_per_m)
-    sim = SimConfig(seed=seed, friction_spread=cfg.friction_spread,
-                    start_heading_rad=math.radians(heading_deg))
+    sim = SimConfig.profile(cfg.profile, seed=seed, friction_spread=cfg.friction_spread,
+                            start_heading_rad=math.radians(heading_deg))
     return Twin(terrain=terrain, config=sim)
 
 

@@ -206,21 +206,36 @@ class SandTerrain(FlatGround):
                 "v_reg_mps": self.v_reg_mps, "drag_scale": self.drag_scale}
 
 
-def apply_link_forces(client_id: int, body: int, forces: LinkForces) -> None:
-    """applyExternalForce once per link: the sum of its forces, at their |F|-weighted mean
-    point (the parts of one link push nearly parallel; this keeps the moment to first
-    order at a third of the calls). World frame; link 0 (head) is PyBullet's base (-1)."""
+HeldForces = list[tuple[int, list[float], list[float]]]
+"""Per-link totals of a ``LinkForces`` as ``applyExternalForce`` takes them: (PyBullet link
+index, world force (N), world point (m)), one entry per pushed link."""
+
+
+def hold_link_forces(forces: LinkForces) -> HeldForces:
+    """The sum of each link's forces, at their |F|-weighted mean point (the parts of one link
+    push nearly parallel; this keeps the moment to first order at a third of the calls). Link 0
+    (head) is PyBullet's base (-1). Computed once per drag update and re-applied on the steps
+    in between (``drag_every``): the twin's hot loop then only calls ``applyExternalForce``."""
     links = forces.link
     if links.size == 0:
-        return
-    uniq, inv = np.unique(links, return_inverse=True)
-    mag = np.linalg.norm(forces.force_n, axis=1) + 1e-12
-    f_sum = np.zeros((uniq.size, 3))
-    p_sum = np.zeros((uniq.size, 3))
-    w_sum = np.zeros(uniq.size)
-    np.add.at(f_sum, inv, forces.force_n)
-    np.add.at(p_sum, inv, forces.point_m * mag[:, None])
-    np.add.at(w_sum, inv, mag)
-    pts = p_sum / w_sum[:, None]
-    for link, f, pt in zip(uniq.tolist(), f_sum.tolist(), pts.tolist()):
-        p.applyExternalForce(body, link - 1, f, pt, p.WORLD_FRAME, physicsClientId=client_id)
+        return []
+    n = int(links.max()) + 1
+    mag = np.sqrt(np.einsum("ij,ij->i", forces.force_n, forces.force_n)) + 1e-12
+    w = np.bincount(links, weights=mag, minlength=n)
+    f = np.column_stack([np.bincount(links, weights=forces.force_n[:, k], minlength=n) for k in range(3)])
+    pw = np.column_stack([np.bincount(links, weights=forces.point_m[:, k] * mag, minlength=n)
+                          for k in range(3)])
+    used = np.flatnonzero(w > 0.0)
+    pts = pw[used] / w[used, None]
+    return list(zip((used - 1).tolist(), f[used].tolist(), pts.tolist()))
+
+
+def apply_held_forces(client_id: int, body: int, held: HeldForces) -> None:
+    """applyExternalForce once per entry of ``held`` (world frame)."""
+    for link, f, pt in held:
+        p.applyExternalForce(body, link, f, pt, p.WORLD_FRAME, physicsClientId=client_id)
+
+
+def apply_link_forces(client_id: int, body: int, forces: LinkForces) -> None:
+    """``hold_link_forces`` then ``apply_held_forces``: one push per link, this step only."""
+    apply_held_forces(client_id, body, hold_link_forces(forces))

@@ -19,9 +19,13 @@ Choices worth knowing (each documented where it is made):
   on a side, tipped 5 deg past its downhill corner (``placement``): the paper sets the ring
   going by a centre-of-mass shift, and a regular hexagon does not tip on 10 deg from rest;
 - contact values: rigid ground per contact point, sand per link (``terrain``, ``sand``);
-- speed: about 40-55 us of PyBullet per step with 5-8 contact points plus about 20 us of
-  Python (one getJointStates, the PID, one setJointMotorControlArray), see
-  ``benchmarks/twin_speed.py``.
+- speed (``benchmarks/twin_speed.py``, Gait 1 on rigid ground): per 1 ms step about half
+  PyBullet (some 5 us per contact point on top of some 10 us for the bare 12-link body: 5-8
+  points during a gait) and half Python (getJointStates, the PID, setJointMotorControlArray,
+  the tables every 5th step); the default runs at about 13x real time on an idle core. Neither
+  half is more than about a fifth cheaper with any collision set-up tried (crowned hull, fewer
+  solver iterations, a looser solver residual: ``SPEED_PROFILES``), so 20x takes the ``fast``
+  profile, a 2 ms step, at the cost in the paper table its docstring gives.
 """
 
 from __future__ import annotations
@@ -44,11 +48,26 @@ from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.model.urdf import shell_profile_yz, write_urdf
 from cobra_twin.sim.placement import ring_start, snake_start
 from cobra_twin.sim.recording import Recorder, SimRun
-from cobra_twin.sim.sand import apply_link_forces
+from cobra_twin.sim.sand import HeldForces, apply_held_forces, hold_link_forces
 from cobra_twin.sim.servo_emulation import PidServo, ServoEmulator
-from cobra_twin.sim.terrain import LinkForces, RigidTerrain, ShellGeometry, Terrain
+from cobra_twin.sim.terrain import RigidTerrain, ShellGeometry, Terrain
 
 COLLISION_POINTS = {"shell": 4, "crowned": 1}  # contact points of a resting link
+
+#: Named set-ups for ``SimConfig.profile``. ``paper``: the defaults (the paper's 1 ms step).
+#: ``fast``: a 2 ms physics and servo step, tables at 100 Hz: about 1.8x the default's speed
+#: (benchmarks/twin_speed.py, >= 20x real time on an idle core); in the paper table
+#: (benchmarks/paper_table.py --dt 0.002 --record-hz 100 --before) every target keeps its
+#: verdict (11 of 13 pass, as at 1 ms); speeds and mean powers move by at most 5 % (sidewinding
+#: 0.246 -> 0.234 m/s, 18.2 -> 19.0 W), the costs of transport by +6 % (electrical) and +10 %
+#: (mechanical), lateral rolling's peak torque by -14 %, the hex-ring's advance per roll by
+#: 0.1 %; the peak normal forces, impulses sampled at the table rate, by -4 to -33 %.
+#: Use it where speed matters more than those few per cent (studies, calibration sweeps), and
+#: replay a trial at the step it was generated with.
+SPEED_PROFILES: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "fast": {"dt_s": 2.0e-3, "record_hz": 100.0},
+}
 PLANT_EVERY = 20  # steps between refreshes of the servo emulator's plant inertia (20 ms)
 
 
@@ -127,6 +146,18 @@ class SimConfig:
             raise ConfigError("contact_breaking_threshold_m must be > 0")
         if self.hex_release not in ("tip", "rest"):
             raise ConfigError(f"hex_release is {self.hex_release!r}; use 'tip' or 'rest'")
+
+    @classmethod
+    def profile(cls, name: str, **overrides: Any) -> SimConfig:
+        """The named set-up of ``SPEED_PROFILES`` with ``overrides`` on top.
+
+        Raises
+        ------
+        ConfigError for an unknown name.
+        """
+        if name not in SPEED_PROFILES:
+            raise ConfigError(f"unknown speed profile {name!r}; use one of {sorted(SPEED_PROFILES)}")
+        return cls(**{**SPEED_PROFILES[name], **overrides})
 
     @property
     def record_every(self) -> int:
@@ -314,8 +345,8 @@ class Twin:
             if drag:
                 if i % drag_every == 0:
                     held = self._drag(cid, robot, joints)
-                if held is not None:
-                    apply_link_forces(cid, robot, held)
+                if held:
+                    apply_held_forces(cid, robot, held)
             step(physicsClientId=cid)
         if not np.all(np.isfinite(q_all)):
             raise SimulationError("the twin diverged (non-finite joint state); reduce dt_s")
@@ -326,7 +357,7 @@ class Twin:
         nj = self.spec.n_joints
         return np.linalg.inv(M)[-nj:, -nj:]
 
-    def _drag(self, cid: int, robot: int, links: list[int]) -> LinkForces | None:
+    def _drag(self, cid: int, robot: int, links: list[int]) -> HeldForces | None:
         base_pos, base_orn = p.getBasePositionAndOrientation(robot, physicsClientId=cid)
         base_v, base_w = p.getBaseVelocity(robot, physicsClientId=cid)
         ls = p.getLinkStates(robot, links, computeLinkVelocity=1, physicsClientId=cid)
@@ -335,7 +366,8 @@ class Twin:
         v = np.array([base_v] + [s[6] for s in ls])
         w = np.array([base_w] + [s[7] for s in ls])
         R = _rotations(quat)
-        return self.terrain.drag_forces(pos, R, v, w, self.shell)
+        forces = self.terrain.drag_forces(pos, R, v, w, self.shell)
+        return None if forces is None else hold_link_forces(forces)
 
 
 def _rotations(quat_xyzw: NDArray[np.float64]) -> NDArray[np.float64]:
