@@ -348,17 +348,22 @@ def _cheaper(costs: dict[tuple[str, float], ModeCost], slope: float, cot: str) -
     return cot_of(costs[("hex_ring", slope)], cot) < cot_of(costs[("sidewinding", slope)], cot)
 
 
-def _bracket(costs: dict[tuple[str, float], ModeCost], cot: str) -> tuple[str, float, float]:
-    """(kind, lo, hi): ``bracket`` and the first pair of neighbouring slopes where tumbling turns
-    cheaper; ``below`` (cheaper on the whole grid) or ``never``, with the grid's ends."""
+def _bracket(costs: dict[tuple[str, float], ModeCost], cot: str) -> tuple[str, float, float, int]:
+    """(kind, lo, hi, changes): ``bracket`` and the LAST pair of neighbouring slopes where tumbling
+    turns cheaper (cheaper on every slope above it: the paper's "preferable for slopes steeper
+    than"); ``below`` (cheaper on the whole grid) or ``never``, with the grid's ends. ``changes``
+    counts the grid's turns to cheaper: more than one when a ring that rolls on some slope
+    stalls again on a steeper one (near its stall slope the passive ring's fate turns on its
+    sequence of impacts)."""
     slopes = sorted({s for _, s in costs})
     flags = [_cheaper(costs, s, cot) for s in slopes]
-    if flags[0]:
-        return "below", slopes[0], slopes[0]
-    for i in range(len(slopes) - 1):
-        if flags[i + 1]:
-            return "bracket", slopes[i], slopes[i + 1]
-    return "never", slopes[0], slopes[-1]
+    turns = [i for i in range(len(slopes) - 1) if flags[i + 1] and not flags[i]]
+    if not flags[-1]:
+        return "never", slopes[0], slopes[-1], len(turns)
+    if not turns:
+        return "below", slopes[0], slopes[0], 0
+    i = turns[-1]
+    return "bracket", slopes[i], slopes[i + 1], len(turns)
 
 
 def _interpolate(costs: dict[tuple[str, float], ModeCost], lo: float, hi: float, cot: str) -> float | None:
@@ -374,15 +379,17 @@ def _interpolate(costs: dict[tuple[str, float], ModeCost], lo: float, hi: float,
 
 def crossing_of(seed: int, costs: dict[tuple[str, float], ModeCost], cot: str) -> Crossing:
     """The crossing for one seed from its costs (grid and bisection points)."""
-    kind, lo, hi = _bracket(costs, cot)
+    kind, lo, hi, changes = _bracket(costs, cot)
     if kind == "never":
-        return Crossing(seed, None, None, None, f"tumbling never cheaper on the grid ({lo:g}-{hi:g} deg)")
+        return Crossing(seed, None, None, None, f"tumbling not cheaper at the grid's top ({hi:g} deg)")
     if kind == "below":
         return Crossing(seed, None, None, lo, f"tumbling cheaper on the whole grid (from {lo:g} deg)")
+    again = f"; tumbling turned cheaper {changes} times going up the grid (the ring stalls again above " \
+            f"a slope it rolls on), this is the last" if changes > 1 else ""
     x = _interpolate(costs, lo, hi, cot)
     if x is not None:
-        return Crossing(seed, x, x, x, "log-cost interpolation between finite costs")
-    return Crossing(seed, 0.5 * (lo + hi), lo, hi, "bracket: the ring stalls at the low side")
+        return Crossing(seed, x, x, x, "log-cost interpolation between finite costs" + again)
+    return Crossing(seed, 0.5 * (lo + hi), lo, hi, "bracket: the ring stalls at the low side" + again)
 
 
 def run_study(cfg: CrossoverConfig, *, cot: str = "elec", jobs: int = 1,
@@ -409,7 +416,7 @@ def run_study(cfg: CrossoverConfig, *, cot: str = "elec", jobs: int = 1,
     for _ in range(cfg.refine):
         mids = {}
         for seed, costs in per_seed.items():
-            kind, lo, hi = _bracket(costs, cot)
+            kind, lo, hi, _ = _bracket(costs, cot)
             if kind == "bracket" and _interpolate(costs, lo, hi, cot) is None:
                 mids[seed] = 0.5 * (lo + hi)
         step = [(m, mid, seed) for seed, mid in mids.items() for m in MODES]

@@ -47,9 +47,18 @@ def test_crossing_brackets_a_stall_and_reports_none_or_below() -> None:
     c = crossing_of(0, _costs([20.0, 20.0, 20.0], [inf, inf, 4.0], [0.0, 4.0, 8.0]), "elec")
     assert (c.slope_deg, c.lo_deg, c.hi_deg) == (6.0, 4.0, 8.0)
     never = crossing_of(0, _costs([20.0, 20.0], [inf, 30.0], [0.0, 4.0]), "elec")
-    assert never.slope_deg is None and "never" in never.how
+    assert never.slope_deg is None and "not cheaper" in never.how
     below = crossing_of(0, _costs([20.0, 20.0], [5.0, 4.0], [2.0, 4.0]), "elec")
     assert below.slope_deg is None and below.hi_deg == 2.0
+
+
+def test_crossing_is_the_last_turn_when_the_ring_stalls_again_higher_up() -> None:
+    # rolls (cheaper) on 6 and 7 deg, stalls on 8, rolls from 9: preferable only above 8
+    inf = math.inf
+    slopes = [5.0, 6.0, 7.0, 8.0, 9.0, 10.0]
+    c = crossing_of(0, _costs([20.0] * 6, [inf, 4.0, 4.0, inf, 4.0, 4.0], slopes), "elec")
+    assert (c.slope_deg, c.lo_deg, c.hi_deg) == (8.5, 8.0, 9.0)
+    assert "2 times" in c.how
 
 
 def test_config_refuses_bad_grids() -> None:
