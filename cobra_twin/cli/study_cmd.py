@@ -26,9 +26,11 @@ inclines, the passive ring for descending steep ones): the snake laid across the
 sidewinds down it, the latched ring is released on it and left to roll. Both runs are
 measured by the same locomotion code as a field log (energy over whole cycles / (mass x
 horizontal advance), J/kg/m); the ring's cycles are its roll turns. A ring that stops
-rolling has no steady cost (stalled: infinite). The crossing is interpolated in log cost
-between grid slopes, or, where the ring stalls on the low side, bracketed and refined by
-bisection (--refine); --seeds repeats the grid with per-link friction drawn per seed.
+rolling has no steady cost (stalled: infinite). The crossing is the last slope going up the
+grid where tumbling turns cheaper (cheaper on every steeper slope: the paper's "preferable
+for slopes steeper than"), interpolated in log cost between grid slopes, or, where the ring
+stalls on the low side, bracketed and refined by bisection (--refine); --seeds repeats the
+grid with per-link friction drawn per seed, and the interval spans the seeds' brackets.
 
 Writes to --out: metrics.json (config, crossing, interval, notes), crossover.parquet and
 crossover.json (the curve: one row per run), crossover.png (the figure).

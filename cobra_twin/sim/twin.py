@@ -22,10 +22,12 @@ Choices worth knowing (each documented where it is made):
 - speed (``benchmarks/twin_speed.py``, Gait 1 on rigid ground): per 1 ms step about half
   PyBullet (some 5 us per contact point on top of some 10 us for the bare 12-link body: 5-8
   points during a gait) and half Python (getJointStates, the PID, setJointMotorControlArray,
-  the tables every 5th step); the default runs at about 13x real time on an idle core. Neither
-  half is more than about a fifth cheaper with any collision set-up tried (crowned hull, fewer
-  solver iterations, a looser solver residual: ``SPEED_PROFILES``), so 20x takes the ``fast``
-  profile, a 2 ms step, at the cost in the paper table its docstring gives.
+  the tables every 5th step); the default runs at about 13x real time on an idle core. The
+  collision set-ups tried cut the PyBullet half by a fifth at most (crowned hull: 5.4 instead
+  of 6.6 points; 20 solver iterations or a 1e-4 solver residual: the solver converges first;
+  no rows for separated points: there are almost none), so 20x takes the ``fast`` profile of
+  ``SPEED_PROFILES`` (a 2 ms step), at the cost in the paper table given there. On sand the
+  RFT drag (numpy, every ``drag_every`` steps) about doubles the Python half.
 """
 
 from __future__ import annotations
