@@ -29,6 +29,15 @@ pair of runs), and the reported slope is the middle of the last bracket, with th
 its interval; where both sides are finite, log cost is interpolated linearly. Repeated over
 ``seeds`` (each draws the per-link friction spread ``friction_spread``), the crossings' range
 is the seed interval.
+
+Measured (``cobra-twin study crossover --slopes 0:16:2 --seeds 0,1,2 --refine 3``): rolling,
+the ring costs 3.5-4.4 J/kg/m electrical against sidewinding's 19-25 (mechanical 0.2-1.4
+against 8-10), so the crossing is the slope where the passive ring stops stalling: 7.1 deg
+(seeds 6.4-7.1, brackets 6.25-7.25 deg), against the paper's ~8 deg. What moves it is what the
+ring loses at each impact: with the slope's contact damping per point d_n at 500 / 1000 /
+2000 N s/m (seed 0; 1 deg grid over 5-11 deg for 500 and 2000) the crossing is 5.9 / 7.1 /
+8.1 deg, and at 2000 the ring
+rolls on 6 and 7 deg but stalls on 8; the 2 ms step of the ``fast`` profile gives 6.4 deg.
 """
 
 from __future__ import annotations
@@ -438,9 +447,8 @@ def _notes(costs: Sequence[ModeCost], cfg: CrossoverConfig) -> tuple[str, ...]:
         ring = [c for c in costs if c.mode == "hex_ring" and c.seed == seed]
         stalled = [c.slope_deg for c in ring if c.stalled]
         rolling = [c.slope_deg for c in ring if not c.stalled]
-        notes.append(f"seed {seed}: the ring stalls (stops rolling: no steady cost) up to "
-                     f"{max(stalled) if stalled else math.nan:g} deg, keeps rolling from "
-                     f"{min(rolling) if rolling else math.nan:g} deg")
+        notes.append(f"seed {seed}: the ring stalls (stops rolling: no steady cost) at "
+                     f"{_degs(stalled)} deg and rolls at {_degs(rolling)} deg")
     snake = [c for c in costs if c.mode == "sidewinding"]
     if snake:
         frac = float(np.mean([c.downhill_frac for c in snake]))
@@ -448,6 +456,10 @@ def _notes(costs: Sequence[ModeCost], cfg: CrossoverConfig) -> tuple[str, ...]:
                      f"the fall line on average (start heading {cfg.heading_deg:g} deg); its cost counts "
                      f"the horizontal advance")
     return tuple(notes)
+
+
+def _degs(slopes: Sequence[float]) -> str:
+    return ", ".join(f"{s:g}" for s in sorted(slopes)) or "none of the"
 
 
 def with_slopes(cfg: CrossoverConfig, slopes_deg: Sequence[float]) -> CrossoverConfig:
