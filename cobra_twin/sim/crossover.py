@@ -36,8 +36,8 @@ against 8-10), so the crossing is the slope where the passive ring stops stallin
 (seeds 6.4-7.1, brackets 6.25-7.25 deg), against the paper's ~8 deg. What moves it is what the
 ring loses at each impact: with the slope's contact damping per point d_n at 500 / 1000 /
 2000 N s/m (seed 0; 1 deg grid over 5-11 deg for 500 and 2000) the crossing is 5.9 / 7.1 /
-8.1 deg, and at 2000 the ring
-rolls on 6 and 7 deg but stalls on 8; the 2 ms step of the ``fast`` profile gives 6.4 deg.
+8.1 deg, and at 2000 the ring rolls on 6 and 7 deg but stalls on 8; the 2 ms step of the
+``fast`` profile gives 6.4 deg.
 """
 
 from __future__ import annotations
