@@ -1,0 +1,318 @@
+"""Throughput of the whole ``analyze`` of a trial on one core: log seconds per CPU second.
+
+For each trial (default: gait1 at 0.3 Hz, 20 s and 60 s, rigid and sand, 424x240 raw stereo,
+generated once into ``--work``), a fresh interpreter pinned to one core (``sched_setaffinity``,
+single-threaded BLAS and OpenCV) runs what ``cobra-twin analyze LOG --out DIR`` runs
+(:func:`cobra_twin.cli._analysis.analyze_logs` then ``finish``: result folder, summary.json,
+summary.png) and reports:
+
+- ``log_s_per_cpu_s``: the log's length over the CPU time (``time.process_time``) of the
+  analysis, imports excluded (they are paid once per process; ``import_cpu_s`` beside it);
+- ``stages_cpu_s``: exclusive CPU time per stage (read+decode, image decode, VO, filter,
+  contacts, truth scoring, locomotion, verdict, writing, summary, other), by timers wrapped
+  around the stage functions from outside (nothing in the package is changed for it);
+- ``peak_rss_mb``: the child's VmHWM (peak resident memory), to show it is flat in length;
+- same-run reference workloads on the same file and core: a plain ``mcap`` + ``mcap_ros2``
+  decode of every message (``ref_decode_cpu_s``, and ``read_over_ref_decode``), and bare
+  OpenCV KLT (GFTT 400 corners, forward pyramidal LK, same window and levels as VO) on the
+  same left frames (``ref_klt_pairs_per_cpu_s``, and ``vo_over_ref_klt``).
+
+``--profile`` also writes ``benchmarks/profiles/<trial>.prof`` (cProfile, CPU clock) and a
+top-20 text beside it. With ``--cache`` a second run reads the Parquet cache a first one filled
+(``cached``: the figures of that second run).
+
+Usage: ``python benchmarks/analyze_throughput.py [--work DIR] [--logs LOG ...] [--profile]``.
+The last line printed is one JSON object.
+"""
+
+from __future__ import annotations
+
+import os
+
+# one core and single-threaded numerical libraries, set before numpy is imported
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+TRIALS = (("rigid", 20.0), ("sand", 20.0), ("rigid", 60.0), ("sand", 60.0))
+RTF_TARGET = 10.0
+RSS_TARGET_MB = 500.0
+
+# (module, attribute, stage): CPU time inside the attribute is charged to the stage, minus the
+# time of any other stage entered from inside it (exclusive times: they add up to the total)
+STAGE_HOOKS = (
+    ("cobra_twin.pipeline.analysis", "open_trial", "read+decode"),
+    ("cobra_twin.ingest.images.ImageIndex", "left", "image decode"),
+    ("cobra_twin.ingest.images.ImageIndex", "right", "image decode"),
+    ("cobra_twin.estimation.pipeline", "vo_from_trial", "VO"),
+    ("cobra_twin.pipeline.analysis", "estimate_trial", "filter"),
+    ("cobra_twin.pipeline.analysis", "infer_contacts", "contacts"),
+    ("cobra_twin.pipeline.analysis", "resolve_reference", "truth scoring"),
+    ("cobra_twin.pipeline.analysis", "evaluate", "truth scoring"),
+    ("cobra_twin.pipeline.analysis", "score_trial", "truth scoring"),
+    ("cobra_twin.pipeline.analysis", "head_sources", "locomotion"),
+    ("cobra_twin.pipeline.analysis", "_locomotion", "locomotion"),
+    ("cobra_twin.pipeline.analysis", "assess", "verdict"),
+    ("cobra_twin.pipeline", "write_analysis", "writing"),
+    ("cobra_twin.cli._analysis", "finish", "summary"),
+)
+STAGES = ("read+decode", "image decode", "VO", "filter", "contacts", "truth scoring", "locomotion",
+          "verdict", "writing", "summary", "other")
+
+
+class StageClock:
+    """Exclusive CPU time per stage (a stack: a nested stage's time leaves its caller's)."""
+
+    def __init__(self) -> None:
+        self.cpu_s = dict.fromkeys(STAGES, 0.0)
+        self._stack: list[tuple[str, float]] = []
+
+    def wrap(self, fn: Callable[..., Any], stage: str) -> Callable[..., Any]:
+        clock = self
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            now = time.process_time()
+            if clock._stack:
+                outer, since = clock._stack[-1]
+                clock.cpu_s[outer] += now - since
+            clock._stack.append((stage, now))
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                end = time.process_time()
+                clock.cpu_s[stage] += end - clock._stack.pop()[1]
+                if clock._stack:
+                    clock._stack[-1] = (clock._stack[-1][0], end)
+
+        return timed
+
+    def install(self) -> None:
+        import importlib
+
+        for target, attr, stage in STAGE_HOOKS:
+            mod_name, _, cls = target.rpartition(".") if target.endswith("ImageIndex") else (target, "", "")
+            owner: Any = getattr(importlib.import_module(mod_name), cls) if cls else importlib.import_module(target)
+            setattr(owner, attr, self.wrap(getattr(owner, attr), stage))
+
+
+def _hwm_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def ref_decode_cpu_s(log: Path) -> tuple[float, int]:
+    """CPU seconds of a plain mcap + mcap_ros2 decode of every message of ``log``."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    t = time.process_time()
+    n = 0
+    with open(log, "rb") as f:
+        for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            n += 1
+    return time.process_time() - t, n
+
+
+def ref_klt_pairs_per_cpu_s(log: Path, max_frames: int = 300) -> float:
+    """Bare OpenCV KLT on the log's left frames: GFTT corners, forward LK to the next frame."""
+    import cv2
+    import numpy as np
+
+    from cobra_twin.estimation.vo import VoConfig
+    from cobra_twin.ingest import open_trial
+
+    trial = open_trial(log)
+    assert trial.images is not None
+    frames = [np.asarray(trial.images.left(i)) for i in range(min(len(trial.images), max_frames))]
+    trial.images.close()
+    cfg = VoConfig()
+    lk = {"winSize": (cfg.klt_window_px, cfg.klt_window_px), "maxLevel": cfg.klt_levels,
+          "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)}
+    t = time.process_time()
+    for a, b in zip(frames[:-1], frames[1:], strict=True):
+        p0 = cv2.goodFeaturesToTrack(a, cfg.max_features, cfg.quality_level, cfg.min_distance_px)
+        cv2.calcOpticalFlowPyrLK(a, b, p0, None, **lk)
+    return (len(frames) - 1) / (time.process_time() - t)
+
+
+def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) -> dict[str, Any]:
+    """One trial's analysis in this (fresh) process; the figures as a dict."""
+    os.sched_setaffinity(0, {0})
+    t_imp = time.process_time()
+    import cv2
+
+    cv2.setNumThreads(1)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import cobra_twin.cli._analysis as cli_analysis
+    import cobra_twin.pipeline  # noqa: F401
+    import cobra_twin.reports.summary  # noqa: F401
+    import cobra_twin.estimation.evaluate  # noqa: F401
+    from cobra_twin.pipeline import AnalysisConfig
+
+    import_cpu_s = time.process_time() - t_imp
+    rss_imports = _hwm_mb()
+    clock = StageClock()
+    clock.install()
+    prof = None
+    if profile is not None:
+        import cProfile
+
+        prof = cProfile.Profile(time.process_time)
+    import contextlib
+    import io
+
+    t0 = time.process_time()
+    if prof is not None:
+        prof.enable()
+    with contextlib.redirect_stdout(io.StringIO()):
+        analyses, failures = cli_analysis.analyze_logs([(log.stem, log)], out, AnalysisConfig(), cache_dir)
+        cli_analysis.finish(analyses, failures, out, False, "throughput", False)
+    if prof is not None:
+        prof.disable()
+    cpu_s = time.process_time() - t0
+    rss = _hwm_mb()
+    if failures:
+        raise SystemExit(f"{log}: {failures[0].error}")
+    a = analyses[0]
+    dur = float(a.estimate.head.t_s[-1] - a.estimate.head.t_s[0])
+    stages = dict(clock.cpu_s)
+    stages["other"] = max(cpu_s - sum(v for k, v in stages.items() if k != "other"), 0.0)
+    vo = a.estimate.vo
+    n_pairs = 0 if vo is None else len(vo.frames)
+    res: dict[str, Any] = {
+        "trial": log.stem, "terrain": a.terrain, "log_s": round(dur, 2), "cpu_s": round(cpu_s, 3),
+        "log_s_per_cpu_s": round(dur / cpu_s, 2), "import_cpu_s": round(import_cpu_s, 3),
+        "stages_cpu_s": {k: round(v, 3) for k, v in stages.items()},
+        "vo_pairs": n_pairs, "peak_rss_mb": round(rss, 1), "rss_after_imports_mb": round(rss_imports, 1),
+        "advance_per_cycle_m": a.displacement_per_cycle_m,
+        "ape_rmse_m": None if a.evaluation is None else a.evaluation.ape_rmse_m,
+        "contact_state_f1": None if a.contact_score is None else a.contact_score.state_f1,
+    }
+    if prof is not None and profile is not None:
+        import pstats
+
+        profile.parent.mkdir(parents=True, exist_ok=True)
+        prof.dump_stats(str(profile))
+        text = io.StringIO()
+        pstats.Stats(prof, stream=text).sort_stats("cumulative").print_stats(20)
+        pstats.Stats(prof, stream=text).sort_stats("tottime").print_stats(20)
+        profile.with_suffix(".txt").write_text(text.getvalue())
+        res["profile"] = str(profile)
+        return res  # a profiled run's times are not the benchmark's
+    ref_s, n_msgs = ref_decode_cpu_s(log)
+    res["ref_decode_cpu_s"] = round(ref_s, 3)
+    res["ref_decode_messages"] = n_msgs
+    res["read_over_ref_decode"] = round(stages["read+decode"] / ref_s, 3)
+    klt = ref_klt_pairs_per_cpu_s(log)
+    vo_s = stages["VO"] + stages["image decode"]
+    res["vo_pairs_per_cpu_s"] = round(n_pairs / vo_s, 1) if vo_s > 0 else None
+    res["ref_klt_pairs_per_cpu_s"] = round(klt, 1)
+    res["vo_over_ref_klt"] = round(n_pairs / vo_s / klt, 3) if vo_s > 0 else None
+    return res
+
+
+def run_child(log: Path, cache_dir: Path | None, profile: Path | None) -> dict[str, Any]:
+    with tempfile.TemporaryDirectory(prefix="thr-out-") as out:
+        cmd = [sys.executable, __file__, "--child", str(log), "--out", out]
+        if cache_dir is not None:
+            cmd += ["--cache-dir", str(cache_dir)]
+        if profile is not None:
+            cmd += ["--profile-to", str(profile)]
+        done = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    return result
+
+
+def make_trials(work: Path) -> list[Path]:
+    """The benchmark's trials (generated once into ``work``; same seed, so the same files)."""
+    from cobra_twin.datasets.bag_export import write_trial
+    from cobra_twin.datasets.trial import TrialConfig, generate_trial
+
+    work.mkdir(parents=True, exist_ok=True)
+    out = []
+    for terrain, dur in TRIALS:
+        name = f"thr_gait1_{terrain}_{dur:.0f}s"
+        path = work / f"{name}.mcap"
+        if not path.exists():
+            print(f"generating {path} (a minute or more per 20 s of log)", file=sys.stderr)
+            cfg = TrialConfig(gait="gait1", terrain=terrain, freq_hz=0.3, duration_s=dur, seed=3, trial_id=name)
+            tmp = write_trial(generate_trial(cfg).recording, work / f".{name}.mcap", "mcap", "raw")
+            os.replace(tmp, path)
+        out.append(path)
+    return out
+
+
+def table(rows: list[dict[str, Any]]) -> str:
+    head = f"{'stage (CPU s)':<16}" + "".join(f"{r['trial'][-14:]:>16}" for r in rows)
+    lines = [head, "-" * len(head)]
+    for s in STAGES:
+        lines.append(f"{s:<16}" + "".join(f"{r['stages_cpu_s'][s]:>16.3f}" for r in rows))
+    lines.append(f"{'total':<16}" + "".join(f"{r['cpu_s']:>16.3f}" for r in rows))
+    lines.append(f"{'log s / CPU s':<16}" + "".join(f"{r['log_s_per_cpu_s']:>16.2f}" for r in rows))
+    lines.append(f"{'peak RSS MB':<16}" + "".join(f"{r['peak_rss_mb']:>16.1f}" for r in rows))
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "cobra-twin-throughput",
+                    help="folder of the generated trials (kept, reused)")
+    ap.add_argument("--logs", type=Path, nargs="*", default=None, help="analyse these logs instead")
+    ap.add_argument("--profile", action="store_true",
+                    help="also write benchmarks/profiles/<trial>.prof and .txt (top 20) per trial")
+    ap.add_argument("--cache", action="store_true", help="also a second run from the Parquet cache")
+    ap.add_argument("--child", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--out", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--cache-dir", type=Path, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--profile-to", type=Path, default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child is not None:
+        print(json.dumps(child(args.child, args.out, args.cache_dir, args.profile_to)))
+        return 0
+    logs = args.logs or make_trials(args.work)
+    rows = []
+    for log in logs:
+        row = run_child(log, None, None)
+        if args.cache:
+            with tempfile.TemporaryDirectory(prefix="thr-cache-") as cache:
+                run_child(log, Path(cache), None)  # fills the cache
+                row["cached"] = run_child(log, Path(cache), None)
+        if args.profile:
+            row["profile"] = run_child(log, None, HERE / "profiles" / f"{log.stem}.prof")["profile"]
+        rows.append(row)
+        print(json.dumps(row), file=sys.stderr)
+    print(table(rows))
+    long = [r for r in rows if r["log_s"] >= 50]
+    short = [r for r in rows if r["log_s"] < 50]
+    worst_long = min((r["log_s_per_cpu_s"] for r in long), default=None)
+    rss_long = max((r["peak_rss_mb"] for r in long), default=None)
+    rss_short = max((r["peak_rss_mb"] for r in short), default=None)
+    summary = {
+        "trials": rows, "log_s_per_cpu_s_60s_min": worst_long, "log_s_per_cpu_s_target": RTF_TARGET,
+        "peak_rss_mb_60s": rss_long, "peak_rss_mb_20s": rss_short, "peak_rss_mb_target": RSS_TARGET_MB,
+        "rss_60s_over_20s": round(rss_long / rss_short, 3) if rss_long and rss_short else None,
+        "load_average_1min": os.getloadavg()[0],
+    }
+    summary["pass"] = bool(worst_long is not None and worst_long >= RTF_TARGET and rss_long is not None
+                           and rss_long < RSS_TARGET_MB)
+    print(json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
