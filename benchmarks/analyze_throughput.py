@@ -139,12 +139,12 @@ def ref_klt_pairs_per_cpu_s(log: Path, max_frames: int = 300) -> float:
     frames = [np.asarray(trial.images.left(i)) for i in range(min(len(trial.images), max_frames))]
     trial.images.close()
     cfg = VoConfig()
-    lk = {"winSize": (cfg.klt_window_px, cfg.klt_window_px), "maxLevel": cfg.klt_levels,
-          "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)}
+    win = (cfg.klt_window_px, cfg.klt_window_px)
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
     t = time.process_time()
     for a, b in zip(frames[:-1], frames[1:], strict=True):
         p0 = cv2.goodFeaturesToTrack(a, cfg.max_features, cfg.quality_level, cfg.min_distance_px)
-        cv2.calcOpticalFlowPyrLK(a, b, p0, None, **lk)
+        cv2.calcOpticalFlowPyrLK(a, b, p0, None, winSize=win, maxLevel=cfg.klt_levels, criteria=crit)
     return (len(frames) - 1) / (time.process_time() - t)
 
 

@@ -26,6 +26,8 @@ from cobra_twin.errors import EstimationError
 from cobra_twin.estimation.timesync import signal_offset
 from cobra_twin.estimation.trajectory import Trajectory, to_evo, write_tum
 
+F64 = NDArray[np.float64]
+
 AlignMode = Literal["se3", "sim3", "none"]
 
 #: The reference path is measured in steps of at least this many position-noise sigmas...
@@ -190,25 +192,90 @@ def estimate_clock_offset(
     return _ape_offset(est, ref, max_offset_s)
 
 
+def match_time_indices(t_1: F64, t_2: F64, max_diff: float, offset_2: float = 0.0) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """evo's ``sync.matching_time_indices`` for sorted ``t_2``, vectorised: for each stamp of
+    ``t_1`` the nearest of ``t_2 + offset_2`` within ``max_diff`` (ties to the earlier one).
+
+    Returns the matched indices into ``t_1`` and into ``t_2`` (same length).
+    """
+    s2 = t_2 + offset_2
+    inside = (t_1 >= s2[0] - max_diff) & (t_1 <= s2[-1] + max_diff)
+    i2 = np.minimum(np.searchsorted(s2, t_1, side="right"), len(s2) - 1)
+    ub = s2[i2] - t_1
+    lb = np.where(i2 > 0, t_1 - s2[np.maximum(i2 - 1, 0)], np.inf)
+    take_ub = (ub <= max_diff) & (ub < lb)
+    take_lb = ~take_ub & (lb <= max_diff) & (lb <= ub)
+    ok = inside & (take_ub | take_lb)
+    return np.flatnonzero(ok), np.where(take_ub, i2, i2 - 1)[ok]
+
+
+def rigid_fit(x: F64, y: F64) -> tuple[F64, F64]:
+    """Umeyama's least-squares rotation and translation (no scale) with ``y ~ R x + t``.
+
+    ``x``, ``y`` (N, 3) paired points. evo's ``geometry.umeyama_alignment`` with the
+    covariance summed as one matrix product instead of N outer products.
+
+    Raises
+    ------
+    EstimationError
+        Degenerate point sets (rank < 2), where no rotation is defined.
+    """
+    mx, my = x.mean(axis=0), y.mean(axis=0)
+    cov = (y - my).T @ (x - mx) / len(x)
+    u, d, v = np.linalg.svd(cov)
+    if np.count_nonzero(d > np.finfo(d.dtype).eps) < 2:
+        raise EstimationError("degenerate covariance rank: the positions do not span a plane; no alignment")
+    s = np.eye(3)
+    if np.linalg.det(u) * np.linalg.det(v) < 0.0:
+        s[2, 2] = -1.0
+    r: F64 = u @ s @ v
+    return r, my - r @ mx
+
+
+def _interp_clamped(t: F64, t_src: F64, p_src: F64) -> F64:
+    """evo's ``PoseTrajectory3D.interpolate`` positions (no extrapolation: clamped ends)."""
+    idx = np.clip(np.searchsorted(t_src, t, side="left"), 1, len(t_src) - 1)
+    t0, t1 = t_src[idx - 1], t_src[idx]
+    dt = t1 - t0
+    frac = np.where(dt > 0.0, (t - t0) / np.where(dt > 0.0, dt, 1.0), 0.0)
+    frac = np.clip(frac, 0.0, 1.0)
+    out: F64 = p_src[idx - 1] + frac[:, None] * (p_src[idx] - p_src[idx - 1])
+    return out
+
+
+def aligned_ape_rmse(est: Trajectory, ref: Trajectory, offset_s: float, max_diff_s: float) -> float:
+    """RMSE of the SE(3)-aligned positions with ``t_ref = t_est + offset_s``, the sparser track
+    matched within ``max_diff_s`` and the denser one interpolated at its stamps (what evo's
+    ``associate_trajectories(..., SyncMethod.interpolation)`` then ``align`` compute); inf
+    with fewer than 3 pairs or no alignment."""
+    ref_longer = len(ref) > len(est)
+    short, long_ = (est, ref) if ref_longer else (ref, est)
+    off = offset_s if ref_longer else -offset_s  # the long track's stamps are moved by it
+    i_s, _ = match_time_indices(short.t_s, long_.t_s, max_diff_s, -off)
+    if len(i_s) < 3:
+        return float("inf")
+    p_short = short.p_xyz_m[i_s]
+    p_long = _interp_clamped(short.t_s[i_s] + off, long_.t_s, long_.p_xyz_m)
+    p_est, p_ref = (p_short, p_long) if ref_longer else (p_long, p_short)
+    try:
+        r, t = rigid_fit(p_est, p_ref)
+    except EstimationError:
+        return float("inf")
+    return float(np.sqrt(np.mean(np.sum((p_est @ r.T + t - p_ref) ** 2, axis=1))))
+
+
 def _ape_offset(est: Trajectory, ref: Trajectory, max_offset_s: float) -> float:
-    from evo.core import sync
     from scipy.optimize import minimize_scalar
 
     stride = max(1, len(est) // 1500)
-    sub = Trajectory(est.t_s[::stride], est.p_xyz_m[::stride], est.quat_xyzw[::stride], est.name)
-    ev_ref, ev_est = to_evo(ref), to_evo(sub)
+    sub = Trajectory(np.asarray(est.t_s[::stride], np.float64), np.asarray(est.p_xyz_m[::stride], np.float64),
+                     est.quat_xyzw[::stride], est.name)
+    ref64 = Trajectory(np.asarray(ref.t_s, np.float64), np.asarray(ref.p_xyz_m, np.float64), ref.quat_xyzw,
+                       ref.name)
     max_diff = 2.0 * float(np.median(np.diff(ref.t_s)))
 
     def cost(o: float) -> float:
-        try:
-            e_sync, r_sync = sync.associate_trajectories(
-                ev_est, ev_ref, sync_method=sync.SyncMethod.interpolation, max_diff=max_diff, offset_2=-o)
-        except sync.SyncException:
-            return float("inf")
-        if e_sync.num_poses < 3:
-            return float("inf")
-        e_sync.align(r_sync)  # associate_trajectories returned copies: aligning them is safe
-        return float(np.sqrt(np.mean(np.sum((e_sync.positions_xyz - r_sync.positions_xyz) ** 2, axis=1))))
+        return aligned_ape_rmse(sub, ref64, float(o), max_diff)
 
     grid = np.arange(-max_offset_s, max_offset_s + 1e-9, 0.01)
     costs = np.array([cost(o) for o in grid])

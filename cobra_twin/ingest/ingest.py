@@ -14,10 +14,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from cobra_twin.ingest import batch
 from cobra_twin.ingest.calibration import Calibration
 from cobra_twin.ingest.decode import IMAGE_TYPES, normalize_type, row_function, stamp_ns
 from cobra_twin.ingest.images import header_stamp_ns
 from cobra_twin.ingest.readers import Channel, LogSource, Loss
+from cobra_twin.ingest.typestores import RosbagsDecoder
 from cobra_twin.ingest.validate import StreamStats, stream_stats
 
 _FRONT = ("t_ns", "log_t_ns")
@@ -50,10 +52,15 @@ class Ingested:
 
 
 class _Acc:
-    """Per-topic accumulator."""
+    """Per-topic accumulator.
+
+    Topics of a type :mod:`cobra_twin.ingest.batch` decodes column-wise keep their CDR bytes
+    in ``pending`` (one block of up to ``BLOCK`` messages of the first message's layout) and
+    decode them a block at a time; ``parts`` holds the decoded tables in message order.
+    """
 
     __slots__ = ("msgtype", "rows", "t", "log_t", "refs", "fail", "fail_t", "error", "fn",
-                 "image", "cdr", "encoding")
+                 "image", "cdr", "encoding", "layout", "first", "pending", "pending_log_t", "parts")
 
     def __init__(self, ch: Channel) -> None:
         self.msgtype = normalize_type(ch.msgtype)
@@ -68,6 +75,17 @@ class _Acc:
         self.fn = row_function(self.msgtype)
         self.image = self.msgtype in IMAGE_TYPES and ch.encoding in ("cdr", "ros1")
         self.cdr = ch.encoding == "cdr"
+        # None: not tried yet; False: this topic is decoded message by message
+        self.layout: batch.Layout | None | bool = None if (
+            self.cdr and self.fn is not None and batch.batchable(self.msgtype)
+            and isinstance(ch.decode, RosbagsDecoder)) else False
+        self.first = b""
+        self.pending = bytearray()
+        self.pending_log_t: list[int] = []
+        self.parts: list[pd.DataFrame] = []
+
+
+BLOCK = 4096  # messages decoded column-wise at a time (bounds the raw bytes held)
 
 
 def ingest_source(src: LogSource) -> Ingested:
@@ -90,11 +108,80 @@ def ingest_source(src: LogSource) -> Ingested:
         if entry is None:
             continue
         ch, acc = entry
-        _take(ch, acc, m.log_t_ns, m.data, m.ref)
+        if acc.layout is False or not _take_batched(ch, acc, m.log_t_ns, m.data):
+            _take(ch, acc, m.log_t_ns, m.data, m.ref)
     for ch in src.channels.values():  # topics without messages
         if ch.topic not in accs:
             accs[ch.topic] = _Acc(ch)
+        else:
+            _flush(ch, accs[ch.topic])
     return _finish(src, accs)
+
+
+def _take_batched(ch: Channel, acc: _Acc, log_t: int, data: Any) -> bool:
+    """Queue one message for column-wise decoding; False: decode it one by one instead."""
+    if acc.layout is None:  # the first message: its layout, checked against the row function
+        acc.layout = _checked_layout(ch, acc, bytes(data))
+        if acc.layout is False:
+            return False
+        acc.first = bytes(data)
+    layout = acc.layout
+    assert isinstance(layout, batch.Layout)
+    if len(data) != layout.size:
+        _flush(ch, acc)
+        return False
+    acc.pending += data
+    acc.pending_log_t.append(log_t)
+    if len(acc.pending_log_t) >= BLOCK:
+        _flush(ch, acc)
+    return True
+
+
+def _checked_layout(ch: Channel, acc: _Acc, raw: bytes) -> batch.Layout | bool:
+    """The layout of a topic's first message, if column-wise decoding of it gives exactly the
+    row function's row (else False: the topic is decoded message by message)."""
+    dec = ch.decode
+    assert isinstance(dec, RosbagsDecoder) and acc.fn is not None
+    layout = batch.layout_of(dec.store, dec.typename, raw)
+    if layout is None:
+        return False
+    try:
+        rows = acc.fn(dec(raw))
+    except Exception:  # a first message rosbags cannot decode: the per-message path reports it
+        return False
+    cols = batch.decode_block(acc.msgtype, layout, raw, raw, 1)
+    if cols is None or len(rows) != 1 or list(rows[0]) != list(cols):
+        return False
+    for k, v in rows[0].items():
+        c = cols[k][0]
+        if type(v) is not type(c.item() if hasattr(c, "item") else c) or not (v == c or (v != v and c != c)):
+            return False
+    return layout
+
+
+def _flush(ch: Channel, acc: _Acc) -> None:
+    """Decode the queued block: column-wise, or one by one where a message breaks the layout."""
+    n = len(acc.pending_log_t)
+    if not n:
+        return
+    assert isinstance(acc.layout, batch.Layout)
+    cols = batch.decode_block(acc.msgtype, acc.layout, acc.first, acc.pending, n)
+    log_t = acc.pending_log_t
+    if cols is None:
+        size = acc.layout.size
+        raw = bytes(acc.pending)
+        for k, lt in enumerate(log_t):
+            _take(ch, acc, lt, raw[k * size : (k + 1) * size], (-1, -1, -1))
+    else:
+        if acc.rows:  # keep message order: rows decoded one by one before this block
+            acc.parts.append(_frame(acc.rows))
+            acc.rows = []
+        cols["log_t_ns"] = np.asarray(log_t, dtype=np.int64)
+        acc.parts.append(_frame_columns(cols))
+        acc.t.extend(cols["t_ns"].tolist())
+        acc.log_t.extend(log_t)
+    acc.pending = bytearray()
+    acc.pending_log_t = []
 
 
 def _take(ch: Channel, acc: _Acc, log_t: int, data: Any, ref: tuple[int, int, int]) -> None:
@@ -148,6 +235,18 @@ def _frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
     return df
 
 
+def _frame_columns(cols: dict[str, Any]) -> pd.DataFrame:
+    df = pd.DataFrame(cols)
+    return df[[c for c in _FRONT if c in df] + [c for c in df.columns if c not in _FRONT]]
+
+
+def _table(acc: _Acc) -> pd.DataFrame | None:
+    parts = acc.parts + ([_frame(acc.rows)] if acc.rows else [])
+    if not parts:
+        return None
+    return parts[0] if len(parts) == 1 else pd.concat(parts, ignore_index=True)
+
+
 def _finish(src: LogSource, accs: Mapping[str, _Acc]) -> Ingested:
     tables: dict[str, pd.DataFrame] = {}
     images: dict[str, ImageStream] = {}
@@ -158,8 +257,9 @@ def _finish(src: LogSource, accs: Mapping[str, _Acc]) -> Ingested:
     types: dict[str, str] = {}
     for topic, acc in accs.items():
         types[topic] = acc.msgtype
-        if acc.rows:
-            tables[topic] = _frame(acc.rows)
+        table = _table(acc)
+        if table is not None:
+            tables[topic] = table
         if acc.image and acc.refs:
             r = np.asarray(acc.refs, dtype=np.int64).reshape(-1, 3)
             refs = pd.DataFrame({"t_ns": np.asarray(acc.t, np.int64),

@@ -154,15 +154,20 @@ def make_decoder(
     store, notes = build_store(msgtype, schema_encoding, schema_text, default_name)
     msgtype = internal_name(msgtype) if internal_name(msgtype) in store.fielddefs else msgtype
     store.get_msgdef(msgtype)  # generate now, not inside the per-message loop
-    if message_encoding == "cdr":
-        deser = store.deserialize_cdr
-    else:
-        deser = store.deserialize_ros1
+    return RosbagsDecoder(store, msgtype, message_encoding), notes
 
-    def decode(raw: bytes | memoryview) -> object:
-        return deser(raw, msgtype)
 
-    return decode, notes
+class RosbagsDecoder:
+    """bytes -> message of one type through a rosbags store; ``store`` and ``typename`` are
+    kept for the column-wise decoder (:mod:`cobra_twin.ingest.batch`), which walks the same
+    definition."""
+
+    def __init__(self, store: Typestore, typename: str, encoding: str) -> None:
+        self.store, self.typename, self.encoding = store, typename, encoding
+        self._deser = store.deserialize_cdr if encoding == "cdr" else store.deserialize_ros1
+
+    def __call__(self, raw: bytes | memoryview) -> object:
+        return self._deser(raw, self.typename)
 
 
 def _ns(obj: Any) -> Any:
