@@ -16,6 +16,7 @@ times a second and filterpy's generic ``predict`` would re-propagate a zero erro
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -296,6 +297,55 @@ class _Propagator:
         x.P = Pn
 
 
+    def run(self, x: _State, a_m: F64, w_m: F64, dt: F64) -> _Block:
+        """:meth:`step` over ``n`` whole IMU intervals with no measurement or gap inside:
+        ``a_m``, ``w_m`` (n, 3), ``dt`` (n,). The biases are constant over them, so the
+        nominal state is computed for the whole block at once (the same formulas; the sums
+        of p and v in the same order); only the covariance is stepped per sample."""
+        n = len(dt)
+        a = a_m - x.ba
+        dR = so3.exp_many((w_m - x.bg) * dt[:, None])
+        R = np.empty((n + 1, 3, 3))
+        R[0] = x.R
+        for k in range(n):
+            Rk = R[k] @ dR[k]
+            self.n_steps += 1
+            if self.n_steps % 200 == 0:  # keep R orthonormal against round-off
+                u, _, vt = np.linalg.svd(Rk)
+                Rk = u @ vt
+            R[k + 1] = Rk
+        acc_w = np.einsum("nij,nj->ni", R[:-1], a) + self.g
+        dt1 = dt[:, None]
+        v = np.cumsum(np.vstack([x.v[None], dt1 * acc_w]), axis=0)  # (v0 + d0) + d1 ...: step order
+        p = np.cumsum(np.vstack([x.p[None], dt1 * (v[:-1] + (0.5 * dt1) * acc_w)]), axis=0)
+        FA = np.matmul(R[:-1], so3.skew_many(a)) * -dt[:, None, None]
+        FR = R[:-1] * -dt[:, None, None]
+        dRT = dR.transpose(0, 2, 1)
+        qd = self.q_rate[None, :] * dt1
+        F = self.F if x.n == N_ERR else self.F21
+        P = x.P
+        P_all = np.empty((n, x.n, x.n))
+        for k in range(n):
+            F[self._dt_idx] = self._dt_sign * dt[k]
+            F[3:6, 6:9] = FA[k]
+            F[3:6, 9:12] = FR[k]
+            F[6:9, 6:9] = dRT[k]
+            P = F @ P @ F.T
+            P[self._diag] += qd[k]
+            P_all[k] = P
+        x.p, x.v, x.R, x.P = p[-1].copy(), v[-1].copy(), R[-1].copy(), P
+        return _Block(p[1:], v[1:], R[1:], P_all)
+
+
+class _Block(NamedTuple):
+    """States after each step of :meth:`_Propagator.run`: p, v (n, 3), R (n, 3, 3), P (n, m, m)."""
+
+    p: F64
+    v: F64
+    R: F64
+    P: F64
+
+
 def _inject(x: _State, dx: F64) -> None:
     """Add the error estimate to the nominal state and reset the covariance (Sola eq. 287)."""
     x.p = x.p + dx[P_]
@@ -339,12 +389,18 @@ def _update(x: _State, m: Measurement, cfg: EskfConfig, n_rejected: int = 0) -> 
         return math.nan, len(y), False, "singular innovation covariance"
     gate_on = (cfg.gate_probability < 1.0 and n_rejected < cfg.gate_max_rejections
                and m.kind not in cfg.ungated_kinds)
-    if gate_on and nis > chi2.ppf(cfg.gate_probability, len(y)):
+    if gate_on and nis > _gate(cfg.gate_probability, len(y)):
         return nis, len(y), False, "gate"
     dx, P = kf_update(np.zeros(x.n), x.P, y, Rm, H)
     x.P = P
     _inject(x, np.asarray(dx, dtype=np.float64).ravel())
     return nis, len(y), True, ""
+
+
+@functools.lru_cache(maxsize=64)
+def _gate(probability: float, dof: int) -> float:
+    """The chi-square NIS gate (scipy's ppf costs more than the rest of an update: asked once)."""
+    return float(chi2.ppf(probability, dof))
 
 
 def _check_imu(imu: ImuArrays) -> None:
@@ -419,7 +475,15 @@ def run_eskf(
     ev = events.items
     rejected: dict[str, int] = {}
     rec.add(t[0], x)
-    for k in range(len(t) - 1):
+    plain = _PlainSteps(t, [e[0] for e in ev], cfg.max_imu_dt_s)
+    k = 0
+    while k < len(t) - 1:
+        end = plain.until(k, ei)
+        if end - k >= 2:  # whole IMU intervals without an event or gap: one block
+            block = prop.run(x, acc[k:end], gyr[k:end], plain.dt[k:end])
+            rec.add_block(t, k, block, x)
+            k = end
+            continue
         t_now, t_next = t[k], t[k + 1]
         if t_next - t_now > cfg.max_imu_dt_s:
             gaps.append((float(t_now), float(t_next)))
@@ -437,6 +501,7 @@ def run_eskf(
         _advance(prop, x, acc[k], gyr[k], t_next - t_now, nominal_dt, cfg, t_next - t[k])
         if (k + 1) % cfg.record_every == 0:
             rec.add(t_next, x)
+        k += 1
     info = {**info, "imu_samples": int(len(t)), "t0_s": float(t[0])}
     updates = pd.DataFrame(rows, columns=["t_s", "kind", "nis", "dof", "accepted", "reason"])
     return rec.result(updates.sort_values("t_s", kind="stable").reset_index(drop=True), gaps, info)
@@ -458,6 +523,26 @@ def _advance(prop: _Propagator, x: _State, a: F64, w: F64, dt: float, nominal_dt
     q[TH_] = cfg.gap_gyro_sigma_radps**2 * h * interval_s
     for _ in range(n):
         prop.step(x, a, w, h, q)
+
+
+class _PlainSteps:
+    """Which IMU intervals hold no event and no gap (:meth:`_Propagator.run` takes them whole)."""
+
+    def __init__(self, t: F64, event_t: list[float], max_dt_s: float) -> None:
+        self.t = t
+        self.dt = np.diff(t)
+        self.event_t = np.asarray(event_t, dtype=np.float64)
+        self.gaps = np.flatnonzero(self.dt > max_dt_s)
+
+    def until(self, k: int, ei: int) -> int:
+        """End (exclusive) of the plain intervals from ``k``, the next event being ``ei``."""
+        end = len(self.t) - 1
+        if ei < len(self.event_t):  # interval j holds the event when t[j + 1] >= its stamp
+            end = min(end, int(np.searchsorted(self.t, self.event_t[ei], side="left")) - 1)
+        g = int(np.searchsorted(self.gaps, k))
+        if g < len(self.gaps):
+            end = min(end, int(self.gaps[g]))
+        return end
 
 
 class _Events(NamedTuple):
@@ -492,6 +577,7 @@ class _Recorder:
         self.S = np.empty((m, N_ERR))
         self.P = np.empty((m, N_ERR, N_ERR)) if cfg.record_covariance else None
         self.i = 0
+        self.record_every = cfg.record_every
 
     def add(self, t: float, x: _State) -> None:
         i = self.i
@@ -502,6 +588,21 @@ class _Recorder:
         if self.P is not None:
             self.P[i] = x.P[:N_ERR, :N_ERR]
         self.i += 1
+
+    def add_block(self, t: F64, k0: int, b: _Block, x: _State) -> None:
+        """The states of a block that started at IMU sample ``k0`` (every ``record_every``-th)."""
+        k = np.arange(k0 + 1, k0 + 1 + len(b.p))
+        keep = np.flatnonzero(k % self.record_every == 0)
+        i, m = self.i, len(keep)
+        self.t[i : i + m] = t[k[keep]]
+        X = self.X[i : i + m]
+        X[:, 0:3], X[:, 3:6], X[:, 6:15] = b.p[keep], b.v[keep], b.R[keep].reshape(m, 9)
+        X[:, 15:18], X[:, 18:21] = x.ba, x.bg
+        P = b.P[keep]
+        self.S[i : i + m] = np.diagonal(P, axis1=1, axis2=2)[:, :N_ERR]
+        if self.P is not None:
+            self.P[i : i + m] = P[:, :N_ERR, :N_ERR]
+        self.i += m
 
     def result(self, updates: pd.DataFrame, gaps: list[tuple[float, float]], info: dict[str, object]) -> EskfResult:
         n = self.i

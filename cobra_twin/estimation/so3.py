@@ -34,6 +34,30 @@ def exp(phi: F64) -> F64:
     ])
 
 
+def skew_many(v: F64) -> F64:
+    """(N, 3) -> (N, 3, 3) cross-product matrices (:func:`skew` of each row)."""
+    out = np.zeros((len(v), 3, 3))
+    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    return out
+
+
+def exp_many(phi: F64) -> F64:
+    """(N, 3) rotation vectors -> (N, 3, 3) matrices: :func:`exp` of each row, same formulas."""
+    x, y, z = phi[:, 0], phi[:, 1], phi[:, 2]
+    th2 = x * x + y * y + z * z
+    small = th2 < 1e-8
+    th = np.sqrt(np.where(small, 1.0, th2))
+    a = np.where(small, 1.0 - th2 / 6.0, np.sin(th) / th)
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / np.where(small, 1.0, th2))
+    xy, xz, yz = b * x * y, b * x * z, b * y * z
+    out = np.empty((len(phi), 3, 3))
+    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = 1.0 - b * (y * y + z * z), xy - a * z, xz + a * y
+    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = xy + a * z, 1.0 - b * (x * x + z * z), yz - a * x
+    out[:, 2, 0], out[:, 2, 1], out[:, 2, 2] = xz - a * y, yz + a * x, 1.0 - b * (x * x + y * y)
+    return out
+
+
 def log(R: F64) -> F64:
     """Rotation matrix (3, 3) -> rotation vector (3,) rad, robust near 0 and pi."""
     c = max(-1.0, min(1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))

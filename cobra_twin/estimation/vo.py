@@ -200,6 +200,19 @@ def _inv_pose(rvec: F64, tvec: F64) -> F64:
     return T
 
 
+def _nan_median_rows(a: NDArray[np.float32]) -> NDArray[np.float32]:
+    """Median of the finite values of each row of ``a`` (N, k), 0 where a row has none: the
+    numbers of ``np.nanmedian`` (its dtype too), with one sort of the whole array instead of
+    its per-row Python path."""
+    s = np.sort(a, axis=1)  # NaN sorts last
+    k = np.count_nonzero(~np.isnan(a), axis=1)
+    rows = np.arange(len(a))
+    two = a.dtype.type(2)
+    mid = (s[rows, np.maximum((k - 1) // 2, 0)] + s[rows, k // 2]) / two
+    out: NDArray[np.float32] = np.where(k > 0, mid, a.dtype.type(0)).astype(a.dtype, copy=False)
+    return out
+
+
 class StereoVO:
     """Frame-to-frame stereo VO (keeps the previous frame's tracks; one instance per sequence)."""
 
@@ -278,8 +291,7 @@ class StereoVO:
         u = np.clip(uv[:, 0], 1, w - 2)
         v = np.clip(uv[:, 1], 1, h - 2)
         nb = np.stack([disp[v + dv, u + du] for dv in (-1, 0, 1) for du in (-1, 0, 1)], axis=1)
-        with np.errstate(all="ignore"):
-            d = np.nanmedian(np.where(np.isnan(nb).all(axis=1, keepdims=True), 0.0, nb), axis=1)
+        d = _nan_median_rows(nb)
         found = ~np.isnan(nb).all(axis=1) & (d > 0)
         return np.nan_to_num(d), found
 

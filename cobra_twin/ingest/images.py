@@ -128,6 +128,7 @@ class ImageIndex:
         lt = left[3]["t_ns"].to_numpy(np.int64)
         self.t_ns: npt.NDArray[np.int64] = lt
         self._right_pos: dict[int, int] = {}
+        self._refs: dict[str, list[tuple[int, int, int]]] = {}
         if right is not None:
             for k, t in enumerate(right[3]["t_ns"].to_numpy(np.int64)):
                 self._right_pos.setdefault(int(t), k)
@@ -149,10 +150,17 @@ class ImageIndex:
             raise IndexError(f"{topic}: frame {k} out of range (0..{len(refs) - 1})")
         if self._fetcher is None:
             self._fetcher = self._factory()
-        row = refs.iloc[k]
-        ref = (int(row["ref0"]), int(row["ref1"]), int(row["ref2"]))
+        ref = self._ref_rows(spec)[k]
         kind, raw = self._fetcher.fetch(topic, ref)
         return decode_image(raw, msgtype, "file" if kind == "file" else encoding)
+
+    def _ref_rows(self, spec: tuple[str, str, str, pd.DataFrame]) -> list[tuple[int, int, int]]:
+        """The (ref0, ref1, ref2) of every frame of a stream, read out of its table once."""
+        rows = self._refs.get(spec[0])
+        if rows is None:
+            cols = spec[3][["ref0", "ref1", "ref2"]].to_numpy(np.int64)
+            rows = self._refs[spec[0]] = [(int(a), int(b), int(c)) for a, b, c in cols]
+        return rows
 
     def left(self, i: int) -> npt.NDArray[Any]:
         """Left frame ``i`` (pixels, (H, W) uint8 for mono8)."""
