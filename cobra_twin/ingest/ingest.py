@@ -6,6 +6,7 @@ is what the Parquet cache stores; :mod:`cobra_twin.ingest.opener` turns it into 
 
 from __future__ import annotations
 
+from array import array
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -66,8 +67,8 @@ class _Acc:
         self.msgtype = normalize_type(ch.msgtype)
         self.encoding = ch.encoding
         self.rows: list[dict[str, Any]] = []
-        self.t: list[int] = []
-        self.log_t: list[int] = []
+        self.t = array("q")  # int64 stamps: 8 bytes each, not a Python int's 32
+        self.log_t = array("q")
         self.refs: list[tuple[int, int, int]] = []
         self.fail = 0
         self.fail_t: list[int] = []
@@ -82,7 +83,7 @@ class _Acc:
         self.first = b""
         self.pending = bytearray()
         self.pending_log_t: list[int] = []
-        self.parts: list[pd.DataFrame] = []
+        self.parts: list[pd.DataFrame | dict[str, Any]] = []  # tables, or column blocks
 
 
 BLOCK = 4096  # messages decoded column-wise at a time (bounds the raw bytes held)
@@ -177,8 +178,8 @@ def _flush(ch: Channel, acc: _Acc) -> None:
             acc.parts.append(_frame(acc.rows))
             acc.rows = []
         cols["log_t_ns"] = np.asarray(log_t, dtype=np.int64)
-        acc.parts.append(_frame_columns(cols))
-        acc.t.extend(cols["t_ns"].tolist())
+        acc.parts.append(cols)
+        acc.t.frombytes(np.ascontiguousarray(cols["t_ns"], dtype=np.int64).tobytes())
         acc.log_t.extend(log_t)
     acc.pending = bytearray()
     acc.pending_log_t = []
@@ -241,10 +242,19 @@ def _frame_columns(cols: dict[str, Any]) -> pd.DataFrame:
 
 
 def _table(acc: _Acc) -> pd.DataFrame | None:
+    """The topic's table from its parts in message order (column blocks joined column-wise)."""
     parts = acc.parts + ([_frame(acc.rows)] if acc.rows else [])
+    acc.parts, acc.rows = [], []
     if not parts:
         return None
-    return parts[0] if len(parts) == 1 else pd.concat(parts, ignore_index=True)
+    blocks = [p for p in parts if isinstance(p, dict)]
+    if len(blocks) == len(parts) and all(list(b) == list(blocks[0]) for b in blocks):
+        cols = {str(k): np.concatenate([b[k] for b in blocks]) for k in blocks[0]}
+        parts.clear()
+        blocks.clear()
+        return _frame_columns(cols)
+    frames = [_frame_columns(p) if isinstance(p, dict) else p for p in parts]
+    return frames[0] if len(frames) == 1 else pd.concat(frames, ignore_index=True)
 
 
 def _finish(src: LogSource, accs: Mapping[str, _Acc]) -> Ingested:
