@@ -27,7 +27,7 @@ the PID torque (friction and shaft acceleration included), not the torque the li
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -60,6 +60,9 @@ class HardwareConfig:
     ground_friction_spread : relative std of each shell's ground friction (wear).
     tau_limit_nm : servo torque saturation (the spec's peak, 10 N m).
     seed : seed of every draw above.
+    mass_scale : every module's mass times this (a heavier or lighter build), before the spread.
+    flat_bottom_cut_m : the shell's flat underside (``CobraSpec.flat_bottom_cut_m``); None
+        keeps the spec's. A small cut (0.5 mm) is the round shell the twin can make.
     """
 
     backlash_min_deg: float = 2.0
@@ -80,12 +83,14 @@ class HardwareConfig:
     ground_friction_spread: float = 0.1
     tau_limit_nm: float = COBRA.tau_peak_nm
     seed: int = 0
+    mass_scale: float = 1.0
+    flat_bottom_cut_m: float | None = None
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.backlash_min_deg <= self.backlash_max_deg <= 20.0:
             raise ConfigError(f"backlash range [{self.backlash_min_deg}, {self.backlash_max_deg}] deg must satisfy "
                               "0 <= min <= max <= 20 (the paper reports up to 10 deg)")
-        for name in ("compliance_nm_per_rad", "rotor_inertia_kgm2", "tau_limit_nm"):
+        for name in ("compliance_nm_per_rad", "rotor_inertia_kgm2", "tau_limit_nm", "mass_scale"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"hardware {name} must be > 0, got {getattr(self, name)}")
         for name in ("compliance_spread", "coupling_damping_nm_s_per_rad", "friction_spread", "coulomb_nm",
@@ -277,7 +282,9 @@ class HardwareStandIn(NamedTuple):
 def make_hardware(config: HardwareConfig, spec: CobraSpec = COBRA) -> HardwareStandIn:
     """Draw a robot from ``config`` and build its stand-in parts (a fresh servo each call)."""
     d = draw_hardware(config, spec)
-    hw_spec = spec.with_masses(tuple(np.asarray(spec.module_masses_kg) * d.mass_factor))
+    if config.flat_bottom_cut_m is not None:
+        spec = replace(spec, flat_bottom_cut_m=config.flat_bottom_cut_m)
+    hw_spec = spec.with_masses(tuple(np.asarray(spec.module_masses_kg) * config.mass_scale * d.mass_factor))
     params = ServoParams(n_joints=spec.n_joints, coulomb_nm=d.coulomb_nm, viscous_nm_s_per_rad=d.viscous_nm_s_per_rad)
     servo = PerturbedServo(config, d, gains=spec.pid, dq_eps_radps=params.dq_eps_radps)
     return HardwareStandIn(hw_spec, servo, params, tuple(float(x) for x in d.ground_mu_factor),

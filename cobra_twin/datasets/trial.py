@@ -81,7 +81,7 @@ from cobra_twin.model.kinematics import pose_matrix
 from cobra_twin.model.spec import COBRA
 from cobra_twin.sim.gaits import DEFAULT_RAMP_S, GAITS, Gait, make_gait
 from cobra_twin.sim.recording import SimRun
-from cobra_twin.sim.terrain import make_terrain
+from cobra_twin.sim.terrain import Terrain, make_terrain
 from cobra_twin.sim.twin import SimConfig, Twin
 
 #: 2026-01-01T00:00:00Z: trial clocks start on an epoch stamp, as a real log's do.
@@ -120,6 +120,9 @@ class TrialConfig:
     still_s : still start, s: the robot lies straight with zero goals this long before the
         gait's ramp begins (the gait's phase counts from its end).
     ramp_s : length of the gait's start-up ramp, s (the gait library's 2 s by default).
+    terrain_params : (name, value) pairs passed to the terrain's constructor (friction,
+        contact stiffness and damping, sand ``zeta``, a heightfield's ``heights_m``); empty
+        for the registry's defaults.
     """
 
     gait: str = "gait1"
@@ -144,6 +147,7 @@ class TrialConfig:
     friction_asymmetry: float = 0.0
     still_s: float = 0.0
     ramp_s: float = DEFAULT_RAMP_S
+    terrain_params: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         if not self.duration_s >= 1.0:
@@ -154,7 +158,7 @@ class TrialConfig:
             raise ConfigError(f"camera rate {self.camera_hz} Hz outside 1..90 Hz")
         if self.gait not in GAITS:
             raise ConfigError(f"unknown gait {self.gait!r}; choose one of {sorted(GAITS)}")
-        make_terrain(self.terrain)  # raises ConfigError naming the known terrains
+        self.make_terrain()  # raises ConfigError naming the known terrains
         if not abs(self.friction_asymmetry) <= MAX_FRICTION_ASYMMETRY:
             raise ConfigError(f"friction asymmetry {self.friction_asymmetry} outside +-{MAX_FRICTION_ASYMMETRY:g}")
         if not (math.isfinite(self.still_s) and math.isfinite(self.ramp_s) and self.still_s >= 0 and self.ramp_s >= 0):
@@ -170,6 +174,10 @@ class TrialConfig:
         if self.still_s > 0:
             params["still_s"] = self.still_s
         return make_gait(self.gait, **params)
+
+    def make_terrain(self) -> Terrain:
+        """The trial's ground: the registry's ``terrain`` built with ``terrain_params``."""
+        return make_terrain(self.terrain, **dict(self.terrain_params))
 
     def friction_tilt(self, n_links: int = COBRA.n_modules) -> NDArray[np.float64]:
         """(L,) per-link ground-friction factors of ``friction_asymmetry``, head to tail."""
@@ -252,7 +260,7 @@ def run_hardware(config: TrialConfig) -> tuple[SimRun, HardwareStandIn, ServoLog
                     start_heading_rad=float(rng_start.uniform(-math.pi, math.pi)))
     try:
         gait = config.make_gait()
-        twin = Twin(hw.spec, make_terrain(config.terrain), sim, servo=hw.servo, servo_model=hw.servo_model)
+        twin = Twin(hw.spec, config.make_terrain(), sim, servo=hw.servo, servo_model=hw.servo_model)
         run = twin.run(gait, config.duration_s)
     except CobraTwinError:
         raise

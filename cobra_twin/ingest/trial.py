@@ -65,6 +65,8 @@ class Trial:
     _torque: Any = field(repr=False, default=None)
     # joint torques through the servo model, computed once per Trial (every stage asks for them)
     _derived: dict[str, pd.DataFrame] = field(repr=False, default_factory=dict, compare=False)
+    # texts read from the log on demand (the robot description)
+    _text: dict[str, str | None] = field(repr=False, default_factory=dict, compare=False)
 
     def topic_table(self, topic: str) -> pd.DataFrame:
         """Table of any topic of a supported type (a copy: the caller may change it).
@@ -123,6 +125,16 @@ class Trial:
             No readable topic serves ``role``.
         """
         return self.table(role).sort_values("t_ns", kind="stable").drop_duplicates("t_ns")
+
+    def robot_description(self) -> str | None:
+        """The URDF on the ``robot_description`` role's topic (read once, on first call), or
+        None when the log has none (see :mod:`cobra_twin.ingest.robot_description`)."""
+        from cobra_twin.ingest.robot_description import ROLE, read_description
+
+        if ROLE not in self._text:
+            topic = self.roles.get(ROLE)
+            self._text[ROLE] = None if topic is None else read_description(self.source, topic)
+        return self._text[ROLE]
 
     def _battery_voltage(self, joints: pd.DataFrame) -> np.ndarray | None:
         topic = self.roles.get("battery")
