@@ -18,6 +18,16 @@ and scored against the truth:
 The first ``--skip`` seconds of each trial (settling from the start pose) are not scored.
 Run: ``.venv/bin/python benchmarks/contact_accuracy.py [--campaign DIR]``. The last line is
 one JSON object. Speeds measured on a shared 2-core machine are noisy.
+
+``--leave-out`` (issue 12): the robustness study on the family of hardware stand-ins and
+grounds of :mod:`cobra_twin.datasets.standin_family` (logs cached in ``--cache``). The
+residual detector's gap-fusion constants (gap mid-point, scale, switch cost, per kind of
+ground) are chosen on the training members (``standin_family.TRAIN``) by a grid search, and
+every figure is measured on the other members only: stance as gait analysis counts it
+(force above 1/2/5 % of the weight, gaps < 30 ms merged, episodes < 100 ms dropped), onset
+and lift-off F1 within 50 / 100 ms and 5 % of the gait period, duty error, the raw
+per-sample figures beside them, the lift-off at the end of the still start, and the same for
+the |torque| threshold baseline. The choice (grid, constants, training scores) is in the output.
 """
 
 from __future__ import annotations
@@ -167,6 +177,29 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+
+
+
+def family_logs(cache: Path) -> list[Any]:
+    """The family's logs (generated into ``cache`` on first use) as the study takes them."""
+    from cobra_twin.datasets.standin_family import STILL_S, TRAIN, family, member_log
+    from cobra_twin.estimation.contacts.score_family import FamilyLog
+
+    out = []
+    for m in family():
+        t0 = time.perf_counter()
+        log = member_log(m, cache)
+        print(f"{m.name}: {log} ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+        out.append(FamilyLog(m.name, m.ground, m.freq_hz, STILL_S, m.name in TRAIN, log, m.describe()))
+    return out
+
+
+def leave_out_study(logs: list[Any], rows: Path | None) -> dict[str, Any]:
+    from cobra_twin.estimation.contacts.score_family import leave_out_study as study
+
+    return study(logs, rows)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--campaign", type=Path, default=None, help="folder of synthetic logs")
@@ -176,7 +209,15 @@ def main(argv: list[str] | None = None) -> int:
                     help="servo play the residual detectors correct for (deg; 0: none, for a robot "
                          "without play such as --robot nominal)")
     ap.add_argument("--rows", type=Path, default=None, help="also write every row here (JSON)")
+    ap.add_argument("--leave-out", action="store_true",
+                    help="the robustness study on the stand-in family (constants chosen on its training members)")
+    ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "cobra-twin" / "contact_family",
+                    help="folder of the family's logs (generated on first use)")
     args = ap.parse_args(argv)
+    if args.leave_out:
+        summary = leave_out_study(family_logs(args.cache), args.rows)
+        print(json.dumps(summary, default=float))
+        return 0
     with tempfile.TemporaryDirectory(prefix="cobra_contacts_bench_") as tmp:
         campaign = args.campaign if args.campaign is not None else _generate(Path(tmp), args.duration)
         logs = _logs(campaign)

@@ -189,7 +189,7 @@ def add_robot_description(src: Path, dst: Path, urdf: str) -> Path:
                 channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
                                                                schemas.get(channel.schema_id, 0), dict(channel.metadata))
             writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
-        for meta in make_reader(src.open("rb")).iter_metadata():
+        for meta in reader.iter_metadata():
             writer.add_metadata(meta.name, dict(meta.metadata))
         writer.finish()
     return dst

@@ -41,6 +41,7 @@ from cobra_twin.estimation.contacts.events import (
 )
 from cobra_twin.estimation.contacts.inputs import backlash_corrected, condition_motion
 from cobra_twin.estimation.contacts.isolate import ForceEstimate, IsolationConfig, isolate
+from cobra_twin.estimation.contacts.still import StillStart, find_still_start
 from cobra_twin.estimation.contacts.residual import (
     DEFAULT_OBSERVER_GAIN_PER_S,
     MotionInput,
@@ -136,6 +137,8 @@ class ResidualDetector:
     # force with that ground's GAP_FUSION constants (or ``fusion``); None: force alone
     ground: str | None = None
     fusion: GapFusion | None = None
+    # hold every link down through a still start of a straight robot (see ``still``)
+    still_start: bool = True
 
     def __post_init__(self) -> None:
         if self.ground is not None and self.ground not in GAP_FUSION:
@@ -163,13 +166,19 @@ class ResidualDetector:
         fn = np.maximum(lowpass(forces.fn_n, motion.t_s, self.force_cutoff_hz), 0.0)
         forces = replace(forces, fn_n=fn)
         fusion = self.fusion or (GAP_FUSION[self.ground] if self.ground is not None else None)
+        still = find_still_start(motion.t_s, motion.q_rad) if self.still_start else StillStart(0.0, False, 0.0)
+        down = (motion.t_s < still.end_s) if still.straight else None
         if fusion is not None:
-            state, sigma, on, off = fused_contact_state(fn, forces.gap_m, self.hysteresis, fusion)
+            state, sigma, on, off = fused_contact_state(fn, forces.gap_m, self.hysteresis, fusion, down)
         else:
             state, sigma, on, off = contact_state(fn, motion.t_s, self.hysteresis)
+            if down is not None:
+                state[down] = True
         thr = {"sigma_n": sigma, "on_n": on, "off_n": off, "ground": self.ground,
+               "still_start_end_s": still.end_s, "still_start_straight": still.straight,
                "gap_fusion": None if fusion is None else {"gap_mid_m": fusion.gap_mid_m,
-                                                          "gap_scale_m": fusion.gap_scale_m}}
+                                                          "gap_scale_m": fusion.gap_scale_m,
+                                                          "switch_cost": fusion.switch_cost}}
         return _finish(self.name, self.model.link_names, motion, fn, state, period_s, thr, forces)
 
 
@@ -220,9 +229,9 @@ DETECTORS: dict[str, Callable[..., ContactDetector]] = {
 }
 
 
-#: trial-metadata terrains and the kind of ground each is (slopes and heightfields are rigid,
-#: but not the plane the gap is measured from; they get the force alone)
-GROUND_OF_TERRAIN = {"rigid": "rigid", "sand": "deformable"}
+#: trial-metadata terrains and the kind of ground each is (a heightfield is rigid ground whose
+#: gentle relief the plane fitted under the body follows; slopes get the force alone)
+GROUND_OF_TERRAIN = {"rigid": "rigid", "sand": "deformable", "heightfield": "rigid"}
 
 
 def ground_kind(metadata: Mapping[str, str] | None) -> str | None:

@@ -129,13 +129,21 @@ def viterbi_two_state(evidence: FloatArray, switch_cost: float) -> BoolArray:
 
 
 def fused_contact_state(signal: FloatArray, gap_m: FloatArray, config: HysteresisConfig,
-                        fusion: GapFusion) -> tuple[BoolArray, float, float, float]:
+                        fusion: GapFusion, down: BoolArray | None = None) -> tuple[BoolArray, float, float, float]:
     """Per-link contact state (N, L) from force and gap (see :class:`GapFusion`),
-    and the (sigma, on, off) thresholds of the force term."""
+    and the (sigma, on, off) thresholds of the force term.
+
+    ``down`` (N,) marks samples where every link is known to be down (a straight robot's
+    still start): there the evidence is pinned to "on" (enough to outweigh any switch), so
+    the decoder leaves that span only when the gait lifts a link.
+    """
     sigma, on, off = thresholds(signal, config)
     force = np.clip((signal - off) / off, -fusion.clip, fusion.clip)
     gap = np.clip((fusion.gap_mid_m - gap_m) / fusion.gap_scale_m, -fusion.clip, fusion.clip)
-    return viterbi_two_state(force + gap, fusion.switch_cost), sigma, on, off
+    evidence = force + gap
+    if down is not None and down.any():
+        evidence[down] = 2.0 * fusion.clip + fusion.switch_cost
+    return viterbi_two_state(evidence, fusion.switch_cost), sigma, on, off
 
 
 def remove_short(state: BoolArray, t_s: FloatArray, min_dwell_s: float,

@@ -100,6 +100,18 @@ def _tilt_rotation(f_head: FloatArray) -> Rotation:
     return Rotation.from_euler("ZYX", [0.0, pitch, roll])
 
 
+def _resting_specific_force(t_s: FloatArray, f_head_mps2: FloatArray, window_s: float = 2.0,
+                             tolerance: float = 0.05) -> FloatArray:
+    """Mean specific force (3,) over the first ``window_s`` samples whose magnitude is within
+    ``tolerance`` of gravity (a log that begins with a drop or a knock must not set the tilt);
+    the first five samples when none is."""
+    first = t_s - t_s[0] <= window_s
+    g = np.linalg.norm(f_head_mps2, axis=1)
+    rest = first & (np.abs(g - abs(G_WORLD_MPS2[2])) <= tolerance * abs(G_WORLD_MPS2[2]))
+    out: FloatArray = f_head_mps2[rest].mean(axis=0) if rest.sum() >= 5 else f_head_mps2[:5].mean(axis=0)
+    return out
+
+
 def complementary_attitude(t_s: FloatArray, w_head_radps: FloatArray, f_head_mps2: FloatArray,
                            tau_s: float = 2.0) -> FloatArray:
     """World-from-head attitude (N, 3, 3) from body rate and specific force (head frame).
@@ -107,7 +119,7 @@ def complementary_attitude(t_s: FloatArray, w_head_radps: FloatArray, f_head_mps
     Gyro integration, with the tilt pulled toward the accelerometer's gravity direction
     with time constant ``tau_s`` (yaw is free: contact inference does not depend on it).
     """
-    R = _tilt_rotation(f_head_mps2[:5].mean(axis=0))
+    R = _tilt_rotation(_resting_specific_force(t_s, f_head_mps2))
     out = np.empty((len(t_s), 3, 3))
     out[0] = R.as_matrix()
     for k in range(1, len(t_s)):

@@ -163,15 +163,17 @@ def score_stance(est_state: BoolArray, t_s: FloatArray, truth: ContactTruth, tot
 
 @dataclass(frozen=True)
 class LiftoffScore:
-    """Lift-off at the end of the still start, per link that the truth lifts (s; NaN: missed).
+    """Lift-off at the end of the still start (estimate minus truth, s; NaN: missed).
 
+    ``first_error_s``: of the body's first lift-off (the earliest link to leave the ground
+    after the still start, estimate against truth); ``error_s``: per link the truth lifts;
     ``down_fraction``: share of the still start's second half the estimate had each link down.
     """
 
+    first_error_s: float
     error_s: tuple[float, ...]
     down_fraction: float
     median_abs_error_s: float
-    max_abs_error_s: float
     within_target: float
 
     def to_dict(self) -> dict[str, Any]:
@@ -180,30 +182,33 @@ class LiftoffScore:
 
 def still_start_liftoff(est_state: BoolArray, t_s: FloatArray, truth: ContactTruth, total_mass_kg: float,
                         still_s: float, rule: StanceRule | None = None) -> LiftoffScore:
-    """How late (estimate minus truth, s) each link's first lift-off after the still start is seen.
+    """How late (estimate minus truth, s) the lift-offs after the still start are seen.
 
     A link's true lift-off is the first fall of its true stance after ``still_s / 2``; the
     estimate's, its first fall after ``still_s / 2`` (NaN if it never falls, or was not down).
     """
     rule = rule or StanceRule()
-    weight = total_mass_kg * GRAVITY_MPS2
-    true = true_stance(truth, t_s, weight, rule)
+    true = true_stance(truth, t_s, total_mass_kg * GRAVITY_MPS2, rule)
     est = clean_phases(est_state, t_s, rule)
     half = t_s >= 0.5 * still_s
     still = half & (t_s < still_s)
     errs: list[float] = []
+    firsts_t: list[float] = []
+    firsts_e: list[float] = []
     for j in range(true.shape[1]):
         t_true = _first_fall(true[:, j], t_s, half)
+        t_est = _first_fall(est[:, j], t_s, half)
+        if t_est is not None:
+            firsts_e.append(t_est)
         if t_true is None:
             continue
-        t_est = _first_fall(est[:, j], t_s, half)
+        firsts_t.append(t_true)
         errs.append(float("nan") if t_est is None else t_est - t_true)
     e = np.abs(np.array(errs))
-    ok = e[np.isfinite(e)]
+    first = min(firsts_e) - min(firsts_t) if firsts_e and firsts_t else float("nan")
     return LiftoffScore(
-        tuple(errs), float(est[still].mean()) if still.any() else float("nan"),
-        float(np.median(e)) if e.size and np.all(np.isfinite(e)) else float("inf") if e.size else float("nan"),
-        float(e.max()) if e.size and ok.size == e.size else float("inf") if e.size else float("nan"),
+        float(first), tuple(errs), float(est[still].mean()) if still.any() else float("nan"),
+        float(np.median(np.where(np.isfinite(e), e, np.inf))) if e.size else float("nan"),
         float(np.mean(np.isfinite(e) & (e <= LIFTOFF_TARGET_S))) if e.size else float("nan"))
 
 

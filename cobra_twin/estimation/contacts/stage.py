@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -16,9 +16,12 @@ from cobra_twin.estimation.contacts.inputs import motion_from_estimate, motion_f
 from cobra_twin.estimation.contacts.residual import MotionInput
 from cobra_twin.estimation.pipeline import EstimateResult
 from cobra_twin.ingest import Trial
+from cobra_twin.ingest.robot_description import robot_model
 from cobra_twin.model.spec import CobraSpec
+from cobra_twin.model.urdf_read import RobotModel, built_in
 
 GROUNDS = ("auto", "rigid", "deformable", "none")
+BODIES = ("auto", "built-in")
 
 
 @dataclass(frozen=True)
@@ -26,19 +29,24 @@ class ContactConfig:
     """How contacts are inferred.
 
     ``ground``: ``auto`` (from the trial metadata's terrain), ``rigid``, ``deformable`` or
-    ``none`` (force alone). ``backlash_deg``: servo play the encoders see; None keeps the
-    detector's default (5 deg, half the paper's "up to 10 deg").
+    ``none`` (force alone). ``backlash_deg``: servo play the encoders see; None takes the
+    robot description's, else the detector's default (5 deg, half the paper's "up to 10 deg").
+    ``body``: ``auto`` (the body model from the log's ``/robot_description`` where it has
+    one, else the spec given) or ``built-in`` (always the spec given).
     """
 
     method: str = "observer"
     ground: str = "auto"
     backlash_deg: float | None = None
+    body: str = "auto"
 
     def __post_init__(self) -> None:
         if self.method not in DETECTORS:
             raise ContactError(f"unknown contact method {self.method!r}; choose one of {', '.join(DETECTORS)}")
         if self.ground not in GROUNDS:
             raise ContactError(f"unknown ground {self.ground!r}; choose one of {', '.join(GROUNDS)}")
+        if self.body not in BODIES:
+            raise ContactError(f"unknown body model {self.body!r}; choose one of {', '.join(BODIES)}")
         if self.backlash_deg is not None and not 0 <= self.backlash_deg < 20:
             raise ContactError(f"backlash {self.backlash_deg} deg; give 0 .. 20 degrees")
 
@@ -64,20 +72,42 @@ def motion_of(trial: Trial, spec: CobraSpec, estimate: EstimateResult | None) ->
                                 np.asarray(calib.T_head_imu, float), spec.n_joints)
 
 
+def body_model(trial: Trial, config: ContactConfig, spec: CobraSpec) -> RobotModel:
+    """The body model the detector uses: the log's robot description (``body`` auto, where
+    the log has a readable one) or ``spec``, saying which."""
+    if config.body == "built-in":
+        return built_in("the built-in spec was asked for (body: built-in)", spec)
+    return robot_model(trial, spec)
+
+
+def detector_params(config: ContactConfig, trial: Trial, body: RobotModel) -> dict[str, Any]:
+    """Keyword arguments of the residual detectors: backlash (config, else the description's,
+    else the detector's default) and the kind of ground."""
+    params: dict[str, Any] = {}
+    if config.method == "threshold":
+        return params
+    backlash = math.radians(config.backlash_deg) if config.backlash_deg is not None else body.backlash_rad
+    if backlash is not None:
+        params["backlash_rad"] = backlash if backlash > 0 else None
+    params["ground"] = (ground_kind(trial.metadata) if config.ground == "auto"
+                        else None if config.ground == "none" else config.ground)
+    return params
+
+
 def infer_contacts(trial: Trial, config: ContactConfig, spec: CobraSpec, period_s: float | None = None,
                    estimate: EstimateResult | None = None) -> ContactEstimate:
     """Per-link contact states and events of one trial, fed the head estimator's state when given.
+
+    The body model comes from the log's robot description where it has one (see
+    :func:`body_model`); ``thresholds["body_model"]`` of the result says which was used.
 
     Raises
     ------
     ContactError
         The log lacks joint torques or the head IMU, or the IMU cannot be placed.
     """
-    motion = motion_of(trial, spec, estimate)
-    params: dict[str, Any] = {}
-    if config.method != "threshold":
-        if config.backlash_deg is not None:
-            params["backlash_rad"] = math.radians(config.backlash_deg) if config.backlash_deg > 0 else None
-        params["ground"] = (ground_kind(trial.metadata) if config.ground == "auto"
-                            else None if config.ground == "none" else config.ground)
-    return make_detector(config.method, ChainModel.from_spec(spec), **params).detect(motion, period_s)
+    body = body_model(trial, config, spec)
+    motion = motion_of(trial, body.spec, estimate)
+    detector = make_detector(config.method, ChainModel.from_spec(body.spec), **detector_params(config, trial, body))
+    est = detector.detect(motion, period_s)
+    return replace(est, thresholds={**est.thresholds, "body_model": body.describe()})

@@ -1,0 +1,218 @@
+"""The leave-out robustness study of the contact stage on the family of stand-ins (issue 12).
+
+Reads contact truth (scoring only). Every member (:class:`FamilyLog`: a log of the family
+of :mod:`cobra_twin.datasets.standin_family`, which the benchmark generates; estimation does
+not import the log generators) is run from its own log as the stage runs it: the body model from the log's robot description, the kind of ground from its metadata,
+the head motion from its IMU. The residual detector's gap-fusion constants (per kind of
+ground) are chosen on the training members by a grid search (:data:`GRID`, objective
+:func:`objective`); every figure is then measured on the other members only, for the
+observer and for the |torque| threshold baseline, at 1, 2 and 5 % of the weight; the raw
+per-sample figures (the simulator's own contact flags) are printed beside them.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from cobra_twin.estimation.contacts.detect import ContactEstimate, make_detector
+from cobra_twin.estimation.contacts.dynamics import ChainModel
+from cobra_twin.estimation.contacts.events import GAP_FUSION, GapFusion
+from cobra_twin.estimation.contacts.inputs import motion_from_trial
+from cobra_twin.estimation.contacts.residual import MotionInput
+from cobra_twin.estimation.contacts.score import ContactTruth, score_estimate, truth_from_trial
+from cobra_twin.estimation.contacts.score_stance import WEIGHT_FRACTIONS, score_stance, still_start_liftoff
+from cobra_twin.estimation.contacts.stage import ContactConfig, body_model, detector_params
+from cobra_twin.ingest import open_trial
+from cobra_twin.model.spec import COBRA
+
+#: the grid the fusion constants are chosen from: gap mid-point (m), scale (fraction of the
+#: mid-point), switch cost
+GRID: dict[str, tuple[float, ...]] = {"gap_mid_m": (0.006, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06),
+                                      "gap_scale": (0.3, 0.6), "switch_cost": (5.0, 10.0, 20.0)}
+TARGETS = {"state_f1": 0.85, "onset_f1_5pct": 0.8, "duty_error": 0.05, "first_liftoff_s": 0.1, "rtf": 10.0}
+MAIN, BASELINE = "observer", "threshold"
+SKIP_S = 0.5  # the drop onto the ground at the very start is not scored
+
+
+class FamilyLog(NamedTuple):
+    """One member's log: name, kind of ground (``rigid`` / ``sand``), gait frequency (Hz),
+    still start (s), whether constants are chosen on it, the log, and its description."""
+
+    name: str
+    ground: str
+    freq_hz: float
+    still_s: float
+    train: bool
+    path: Path
+    description: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class MemberRun:
+    """One member's log read as the stage reads it, and its truth (for scoring)."""
+
+    member: FamilyLog
+    motion: MotionInput
+    model: ChainModel
+    params: dict[str, Any]
+    truth: ContactTruth
+    mass_kg: float
+    period_s: float
+    body_source: str
+
+
+def read_member(member: FamilyLog) -> MemberRun:
+    """Open a member's log and prepare the detector's input (motion from the IMU)."""
+    trial = open_trial(member.path)
+    config = ContactConfig()
+    body = body_model(trial, config, COBRA)
+    motion = motion_from_trial(trial, body.spec.n_joints)
+    return MemberRun(member, motion, ChainModel.from_spec(body.spec), detector_params(config, trial, body),
+                     truth_from_trial(trial, body.spec.n_modules), body.spec.total_mass_kg, 1.0 / member.freq_hz,
+                     body.source)
+
+
+def detect(run: MemberRun, method: str, fusion: GapFusion | None = None) -> tuple[ContactEstimate, float]:
+    """Run one detector on a member; the estimate and its CPU time (s)."""
+    params = {} if method == BASELINE else {**run.params, **({"fusion": fusion} if fusion else {})}
+    c0 = time.process_time()
+    est = make_detector(method, run.model, **params).detect(run.motion, run.period_s)
+    return est, time.process_time() - c0
+
+
+def scores(run: MemberRun, est: ContactEstimate, cpu_s: float) -> dict[str, Any]:
+    """Every figure of one estimate: stance at each weight fraction, raw, still-start lift-off."""
+    stance = score_stance(est.state, est.t_s, run.truth, run.mass_kg, run.period_s, t_from_s=SKIP_S)
+    raw = score_estimate(est, run.truth, t_from_s=SKIP_S)
+    lift = still_start_liftoff(est.state, est.t_s, run.truth, run.mass_kg, run.member.still_s)
+    row: dict[str, Any] = {"member": run.member.name, "ground": run.member.ground, "method": est.method,
+                           "body_model": run.body_source, "rtf_cpu": run.motion.duration_s / max(cpu_s, 1e-9)}
+    for s in stance:
+        pct = f"{round(100 * s.weight_fraction)}pct"
+        row[f"state_f1_{pct}"] = s.state_f1
+        row[f"duty_error_{pct}"] = s.duty_error
+        for tol, v in s.onset_f1.items():
+            row[f"onset_f1_{tol}_{pct}"] = v
+        for tol, v in s.liftoff_f1.items():
+            row[f"liftoff_f1_{tol}_{pct}"] = v
+    row.update({"raw_state_f1": raw.state_f1, "raw_onset_f1_50ms": raw.onset_f1, "raw_duty_error": raw.duty_error,
+                "first_liftoff_error_s": lift.first_error_s, "liftoff_median_abs_error_s": lift.median_abs_error_s,
+                "liftoff_links_within_100ms": lift.within_target, "still_down_fraction": lift.down_fraction,
+                "still_start_end_s": est.thresholds.get("still_start_end_s")})
+    return row
+
+
+def objective(row: dict[str, Any]) -> float:
+    """What the grid maximises on the training members: stance state F1 + onset F1 + lift-off
+    F1 (2 % of the weight, 5 % of the period) less twice the duty error."""
+    return float(row["state_f1_2pct"] + row["onset_f1_5pct_2pct"] + row["liftoff_f1_5pct_2pct"]
+                 - 2.0 * row["duty_error_2pct"])
+
+
+def choose(train: list[MemberRun]) -> dict[str, Any]:
+    """Per kind of ground of the training members: the grid point with the best mean objective."""
+    out: dict[str, Any] = {}
+    for kind in sorted({r.params.get("ground") or "none" for r in train}):
+        runs = [r for r in train if (r.params.get("ground") or "none") == kind]
+        table = []
+        for mid, scale, cost in itertools.product(GRID["gap_mid_m"], GRID["gap_scale"], GRID["switch_cost"]):
+            fusion = GapFusion(gap_mid_m=mid, gap_scale_m=scale * mid, switch_cost=cost)
+            obj = [objective(scores(r, *detect(r, MAIN, fusion))) for r in runs]
+            table.append({"gap_mid_m": mid, "gap_scale_m": scale * mid, "switch_cost": cost,
+                          "objective": float(np.mean(obj))})
+        best = max(table, key=lambda t: t["objective"])
+        out[kind] = {"members": [r.member.name for r in runs], "chosen": best, "grid": table}
+        print(f"chosen on {out[kind]['members']} ({kind}): {best}", file=sys.stderr)
+    return out
+
+
+def fusion_for(choice: dict[str, Any], run: MemberRun) -> GapFusion | None:
+    """The chosen constants for a member's kind of ground (the built-in ones if no training
+    member had that kind; None for force alone)."""
+    kind = run.params.get("ground")
+    if kind is None:
+        return None
+    c = choice.get(kind, {}).get("chosen")
+    if c is None:
+        return GAP_FUSION[kind]
+    return GapFusion(gap_mid_m=c["gap_mid_m"], gap_scale_m=c["gap_scale_m"], switch_cost=c["switch_cost"])
+
+
+def checks(main: dict[str, Any], base: dict[str, Any]) -> dict[str, bool]:
+    """Issue 12's targets on one held-out member, and whether the observer beats the baseline
+    on every figure (higher F1, lower duty error, lower lift-off error)."""
+    out = {f"state_f1_{p}": main[f"state_f1_{p}"] >= TARGETS["state_f1"]
+           for p in (f"{round(100 * f)}pct" for f in WEIGHT_FRACTIONS)}
+    out["onset_f1_5pct"] = main["onset_f1_5pct_2pct"] >= TARGETS["onset_f1_5pct"]
+    out["duty_error"] = main["duty_error_2pct"] <= TARGETS["duty_error"]
+    out["first_liftoff"] = bool(abs(main["first_liftoff_error_s"]) <= TARGETS["first_liftoff_s"])
+    higher = [k for k in main if k.startswith(("state_f1", "onset_f1", "liftoff_f1", "raw_state", "raw_onset"))]
+    lower = [k for k in main if k.startswith(("duty_error", "raw_duty"))]
+    beats = all(main[k] > base[k] for k in higher) and all(main[k] < base[k] for k in lower)
+    b_lift = base["first_liftoff_error_s"]
+    out["beats_baseline"] = bool(beats and (not np.isfinite(b_lift) or abs(main["first_liftoff_error_s"]) < abs(b_lift)))
+    return out
+
+
+def _line(row: dict[str, Any]) -> str:
+    return (f"{row['member']:20s} {row['method']:9s} stance F1 {row['state_f1_1pct']:.3f}/{row['state_f1_2pct']:.3f}/"
+            f"{row['state_f1_5pct']:.3f} onset F1 50ms {row['onset_f1_50ms_2pct']:.2f} 5% {row['onset_f1_5pct_2pct']:.2f}"
+            f" liftoff 5% {row['liftoff_f1_5pct_2pct']:.2f} duty err {row['duty_error_2pct']:.3f} | raw F1 "
+            f"{row['raw_state_f1']:.3f} onset {row['raw_onset_f1_50ms']:.2f} duty {row['raw_duty_error']:.3f} | "
+            f"first lift-off {1000 * row['first_liftoff_error_s']:+.0f} ms, links within 100 ms "
+            f"{row['liftoff_links_within_100ms']:.2f} | rtf {row['rtf_cpu']:.0f}")
+
+
+def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None) -> dict[str, Any]:
+    """The whole study (see module doc): one JSON-able summary."""
+    runs = []
+    for m in logs:
+        t0 = time.perf_counter()
+        runs.append(read_member(m))
+        print(f"{m.name}: {m.path.name} read in {time.perf_counter() - t0:.1f} s, body model: {runs[-1].body_source}",
+              file=sys.stderr)
+    choice = choose([r for r in runs if r.member.train])
+    rows, per_member = [], {}
+    for r in runs:
+        if r.member.train:
+            continue
+        main = scores(r, *detect(r, MAIN, fusion_for(choice, r)))
+        base = scores(r, *detect(r, BASELINE))
+        rows += [main, base]
+        print(_line(main) + "\n" + _line(base), file=sys.stderr)
+        per_member[r.member.name] = {"ground": r.member.ground, "checks": checks(main, base),
+                                     "observer": main, "baseline": base}
+    if rows_path is not None:
+        rows_path.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
+    return summarize_study(logs, choice, per_member)
+
+
+def summarize_study(logs: Sequence[FamilyLog], choice: dict[str, Any], per_member: dict[str, Any]) -> dict[str, Any]:
+    """The benchmark's JSON: the choice, per held-out member its figures and checks, the misses."""
+    failed = {n: [k for k, v in d["checks"].items() if not v] for n, d in per_member.items()}
+    mains = [d["observer"] for d in per_member.values()]
+    summary: dict[str, Any] = {
+        "study": "leave-out", "train": [m.name for m in logs if m.train], "held_out": list(per_member),
+        "members": {m.name: m.description for m in logs},
+        "choice": {k: {"members": v["members"], "chosen": v["chosen"]} for k, v in choice.items()},
+        "grid": GRID, "targets": TARGETS,
+        "rtf": float(min(r["rtf_cpu"] for r in mains)) if mains else float("nan"),
+        "held_out_min": {k: float(min(r[k] for r in mains)) for k in
+                         ("state_f1_1pct", "state_f1_2pct", "state_f1_5pct", "onset_f1_5pct_2pct",
+                          "raw_state_f1")} if mains else {},
+        "held_out_max": {k: float(max(abs(r[k]) for r in mains)) for k in
+                         ("duty_error_2pct", "first_liftoff_error_s")} if mains else {},
+        "per_member": per_member, "misses": {n: f for n, f in failed.items() if f},
+    }
+    summary["rtf_pass"] = summary["rtf"] >= TARGETS["rtf"]
+    summary["pass"] = bool(per_member) and not summary["misses"] and summary["rtf_pass"]
+    return summary
