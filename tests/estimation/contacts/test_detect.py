@@ -54,7 +54,8 @@ def test_ground_kind_comes_from_the_trial_metadata() -> None:
 
     assert ground_kind({"terrain": "rigid"}) == ground_kind({"terrain": " Rigid "}) == "rigid"
     assert ground_kind({"terrain": "sand"}) == "deformable"
-    assert ground_kind({"terrain": "heightfield"}) is None and ground_kind({}) is None and ground_kind(None) is None
+    assert ground_kind({"terrain": "heightfield"}) == "rigid"  # rigid relief the fitted plane follows
+    assert ground_kind({"terrain": "slope"}) is None and ground_kind({}) is None and ground_kind(None) is None
     with pytest.raises(ContactError, match="unknown ground"):
         make_detector("observer", ChainModel.from_spec(COBRA), ground="ice")
 
