@@ -67,6 +67,12 @@ def _floats(text: str | None, n: int) -> list[float]:
     return vals if len(vals) == n else [0.0] * n
 
 
+def _attr(el: ET.Element, tag: str, key: str) -> str | None:
+    """Attribute ``key`` of ``el``'s child ``tag``, or None."""
+    child = el.find(tag)
+    return None if child is None else child.get(key)
+
+
 def _links(root: ET.Element) -> dict[str, ET.Element]:
     return {el.get("name", ""): el for el in root.findall("link")}
 
@@ -156,12 +162,11 @@ def spec_from_urdf(text: str, base_dir: Path | None = None, fallback: CobraSpec 
     else:
         kw["module_masses_kg"] = (float(np.mean(fallback.module_masses_kg)),) * len(names)
         notes.append("masses: missing on some links; the built-in module mass kept")
-    xs = [abs(_floats(j.find("origin").get("xyz") if j.find("origin") is not None else None, 3)[0])  # type: ignore[union-attr]
-          for j in joints]
+    xs = [abs(_floats(_attr(j, "origin", "xyz"), 3)[0]) for j in joints]
     if len(xs) >= 2 and xs[1] > 0:
         kw["length_m"] = xs[1] * len(names)
-    axes: list[JointAxis] = ["pitch" if abs(_floats(j.find("axis").get("xyz") if j.find("axis") is not None  # type: ignore[union-attr]
-                                                     else "0 0 1", 3)[1]) > 0.5 else "yaw" for j in joints]
+    axes: list[JointAxis] = ["pitch" if abs(_floats(_attr(j, "axis", "xyz") or "0 0 1", 3)[1]) > 0.5 else "yaw"
+                             for j in joints]
     kw["joint_axes"] = tuple(axes)
     lim = [j.find("limit") for j in joints]
     if all(el is not None and el.get("upper") for el in lim):

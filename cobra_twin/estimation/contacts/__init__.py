@@ -7,5 +7,9 @@ Flow: :func:`inputs.motion_from_trial` (or :func:`inputs.motion_from_tables` for
 factors). Inside a residual detector: :mod:`dynamics` (floating-base M, h, C^T u, contact
 Jacobians), :mod:`residual` (momentum observer / inverse dynamics), :mod:`isolate`
 (friction-cone NNLS per sample with a kinematic gap prior), :mod:`events` (noise-floor
-hysteresis, events, duty factors). :mod:`score` is the only module that reads contact truth.
+hysteresis, events, duty factors), :mod:`still` (the still start: a straight robot at rest
+has every link down). :mod:`stage` runs it on a Trial, with the body model from the log's
+robot description. Only the ``score*`` modules read contact truth: :mod:`score` (raw
+per-sample figures), :mod:`score_stance` (stance phases as gait analysis counts them, the
+still start's lift-off), :mod:`score_family` (the leave-out study on the stand-in family).
 """

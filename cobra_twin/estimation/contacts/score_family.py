@@ -2,8 +2,9 @@
 
 Reads contact truth (scoring only). Every member (:class:`FamilyLog`: a log of the family
 of :mod:`cobra_twin.datasets.standin_family`, which the benchmark generates; estimation does
-not import the log generators) is run from its own log as the stage runs it: the body model from the log's robot description, the kind of ground from its metadata,
-the head motion from its IMU. The residual detector's gap-fusion constants (per kind of
+not import the log generators) is run from its own log as the stage runs it: the body model
+from the log's robot description, the kind of ground from its metadata, the head motion from
+its IMU. The residual detector's gap-fusion constants (per kind of
 ground) are chosen on the training members by a grid search (:data:`GRID`, objective
 :func:`objective`); every figure is then measured on the other members only, for the
 observer and for the |torque| threshold baseline, at 1, 2 and 5 % of the weight; the raw
