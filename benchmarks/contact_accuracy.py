@@ -194,10 +194,10 @@ def family_logs(cache: Path) -> list[Any]:
     return out
 
 
-def leave_out_study(logs: list[Any], rows: Path | None) -> dict[str, Any]:
+def leave_out_study(logs: list[Any], rows: Path | None, motion: str) -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_family import leave_out_study as study
 
-    return study(logs, rows)
+    return study(logs, rows, motion)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -213,9 +213,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="the robustness study on the stand-in family (constants chosen on its training members)")
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "cobra-twin" / "contact_family",
                     help="folder of the family's logs (generated on first use)")
+    ap.add_argument("--motion", choices=("imu", "estimate"), default="imu",
+                    help="--leave-out: the head motion from the detector's own filter on the IMU, or from the head "
+                         "estimator run on the IMU alone (the family's images are black: no VO, dead reckoning)")
     args = ap.parse_args(argv)
     if args.leave_out:
-        summary = leave_out_study(family_logs(args.cache), args.rows)
+        summary = leave_out_study(family_logs(args.cache), args.rows, args.motion)
         print(json.dumps(summary, default=float))
         return 0
     with tempfile.TemporaryDirectory(prefix="cobra_contacts_bench_") as tmp:

@@ -3,8 +3,10 @@
 Reads contact truth (scoring only). Every member (:class:`FamilyLog`: a log of the family
 of :mod:`cobra_twin.datasets.standin_family`, which the benchmark generates; estimation does
 not import the log generators) is run from its own log as the stage runs it: the body model
-from the log's robot description, the kind of ground from its metadata, the head motion from
-its IMU. The residual detector's gap-fusion constants (per kind of
+from the log's robot description, the kind of ground from its metadata, the head's attitude,
+rate and velocity from the detector's own filter on the IMU (``motion_source="imu"``), or from
+the head estimator as ``analyze`` feeds it (``"estimate"``; on the family's logs, whose images
+are black, that is its error-state filter on the IMU alone: dead reckoning, no VO). The residual detector's gap-fusion constants (per kind of
 ground) are chosen on the training members by a grid search (:data:`GRID`, objective
 :func:`objective`); every figure is then measured on the other members only, for the
 observer and for the |torque| threshold baseline, at 1, 2 and 5 % of the weight; the raw
@@ -31,7 +33,9 @@ from cobra_twin.estimation.contacts.inputs import motion_from_trial
 from cobra_twin.estimation.contacts.residual import MotionInput
 from cobra_twin.estimation.contacts.score import ContactTruth, score_estimate, truth_from_trial
 from cobra_twin.estimation.contacts.score_stance import WEIGHT_FRACTIONS, score_stance, still_start_liftoff
-from cobra_twin.estimation.contacts.stage import ContactConfig, body_model, detector_params
+from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.stage import ContactConfig, body_model, detector_params, motion_of
+from cobra_twin.estimation.pipeline import EstimateConfig, estimate_trial
 from cobra_twin.ingest import open_trial
 from cobra_twin.model.spec import COBRA
 
@@ -71,12 +75,22 @@ class MemberRun:
     body_source: str
 
 
-def read_member(member: FamilyLog) -> MemberRun:
-    """Open a member's log and prepare the detector's input (motion from the IMU)."""
+MOTIONS = ("estimate", "imu")
+
+
+def read_member(member: FamilyLog, motion_source: str = "imu") -> MemberRun:
+    """Open a member's log and prepare the detector's input: the head motion from the head
+    estimator (``estimate``) or from the IMU alone (``imu``)."""
+    if motion_source not in MOTIONS:
+        raise ContactError(f"motion source {motion_source!r}; choose one of {', '.join(MOTIONS)}")
     trial = open_trial(member.path)
     config = ContactConfig()
     body = body_model(trial, config, COBRA)
-    motion = motion_from_trial(trial, body.spec.n_joints)
+    if motion_source == "estimate":
+        estimate = estimate_trial(trial, EstimateConfig(sensors=("imu",)))
+        motion = motion_of(trial, body.spec, estimate)
+    else:
+        motion = motion_from_trial(trial, body.spec.n_joints)
     return MemberRun(member, motion, ChainModel.from_spec(body.spec), detector_params(config, trial, body),
                      truth_from_trial(trial, body.spec.n_modules), body.spec.total_mass_kg, 1.0 / member.freq_hz,
                      body.source)
@@ -173,12 +187,13 @@ def _line(row: dict[str, Any]) -> str:
             f"{row['liftoff_links_within_100ms']:.2f} | rtf {row['rtf_cpu']:.0f}")
 
 
-def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None) -> dict[str, Any]:
+def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None,
+                    motion_source: str = "imu") -> dict[str, Any]:
     """The whole study (see module doc): one JSON-able summary."""
     runs = []
     for m in logs:
         t0 = time.perf_counter()
-        runs.append(read_member(m))
+        runs.append(read_member(m, motion_source))
         print(f"{m.name}: {m.path.name} read in {time.perf_counter() - t0:.1f} s, body model: {runs[-1].body_source}",
               file=sys.stderr)
     choice = choose([r for r in runs if r.member.train])
@@ -194,7 +209,9 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None) ->
                                      "observer": main, "baseline": base}
     if rows_path is not None:
         rows_path.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
-    return summarize_study(logs, choice, per_member)
+    summary = summarize_study(logs, choice, per_member)
+    summary["motion_source"] = motion_source
+    return summary
 
 
 def summarize_study(logs: Sequence[FamilyLog], choice: dict[str, Any], per_member: dict[str, Any]) -> dict[str, Any]:
