@@ -175,10 +175,11 @@ def print_table(analyses: Sequence[TrialAnalysis], comparisons: Sequence[Terrain
 
 def finish(analyses: list[TrialAnalysis], failures: list[Failure], out: Path, as_json: bool, title: str,
            strict: bool) -> int:
-    """Write ``summary.json`` and ``summary.png``, print, and return the exit code."""
+    """Write ``summary.json``, ``summary.png`` and the reports, print, and return the exit code."""
     from cobra_twin.jsonio import to_jsonable
     from cobra_twin.pipeline import terrain_comparisons
     from cobra_twin.pipeline.output import plot_data
+    from cobra_twin.reports.html import write_reports
     from cobra_twin.reports.summary import summary_figure
 
     comparisons = terrain_comparisons(analyses)
@@ -190,10 +191,12 @@ def finish(analyses: list[TrialAnalysis], failures: list[Failure], out: Path, as
         raise ConfigError(f"cannot write the summary into {out}: {err}") from err
     if analyses:
         summary_figure([plot_data(a) for a in analyses], out / "summary.png", title)
+    report = write_reports(out)[-1]
     if as_json:
         print(json.dumps(data, default=to_jsonable))
     else:
         print_table(analyses, comparisons, failures, out)
+        print(f"report: {report} (one report.html per trial beside it)")
     if failures:
         return max(f.error.exit_code for f in failures)
     degraded = [a.trial_id for a in analyses if a.verdict.degraded]

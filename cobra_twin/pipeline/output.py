@@ -14,6 +14,7 @@ from cobra_twin.estimation.trajectory import write_tum
 from cobra_twin.locomotion.run_table import run_header, run_table
 from cobra_twin.pipeline.analysis import TrialAnalysis
 from cobra_twin.pipeline.results import ResultWriter
+from cobra_twin.pipeline.series import report_series
 from cobra_twin.reports.summary import TrialPlot
 
 
@@ -83,6 +84,8 @@ def write_analysis(a: TrialAnalysis, out_dir: str | os.PathLike[str]) -> Path:
         w.table("contact_timeline", a.contacts.timeline())
         for source, run in a.runs.items():
             w.table(f"run_{source}", run_table(run))
+        for name, table in report_series(a).items():
+            w.table(name, table)
     return out
 
 

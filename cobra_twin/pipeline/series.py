@@ -1,0 +1,154 @@
+"""Time series a report draws that the stage results do not keep: power, Fig. D curves, the
+estimator's error over time, and (simulated logs only) the contact truth behind the gait diagram.
+
+Written into the result folder beside the stage tables (``results.TABLES``), so that
+``cobra-twin report`` rebuilds a report from the folder alone:
+
+=============================  ==============================================================
+``power.parquet``              ``t_ns``, ``t_s``, ``p_mech_w`` (absolute joint power in the gait
+                               band), ``p_elec_w`` (servo model on the logged currents): the
+                               headline run, by the one definition of ``locomotion.energy``
+``head_advance.parquet``       the paper's Fig. D per head source: ``pose_source``, ``cycle``,
+                               ``phase`` (0..1), ``head_advance_m`` (``head_advance_curve``)
+``estimate_error.parquet``     the estimate moved onto its reference by the evaluation's
+                               ``T_ref_est`` against the reference at the reference's stamps:
+                               ``est_{x,y,z}_m``, ``ref_{x,y,z}_m``, ``err_{x,y,z}_m``,
+                               ``err_m`` (world frame of the reference)
+``contact_truth.parquet``      the log's contact truth at the detector's stamps:
+                               ``contact_NN`` (bool), only where the contacts were scored
+=============================  ==============================================================
+
+Truth is read only through the scoring modules (``estimation.evaluate``,
+``estimation.contacts.score``), which reopen the log: that costs one more ingest pass, paid
+only for logs that carry truth (simulated ones).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from cobra_twin.errors import CobraTwinError
+from cobra_twin.estimation.contacts.score import resample_truth, truth_from_trial
+from cobra_twin.estimation.evaluate import resolve_reference
+from cobra_twin.estimation.trajectory import Trajectory
+from cobra_twin.ingest import Trial, open_trial
+from cobra_twin.locomotion import head_advance_curve, interp_columns
+from cobra_twin.locomotion.energy import electrical_power_w, mechanical_power_w
+from cobra_twin.model.servo import ServoModel
+from cobra_twin.pipeline.analysis import TrialAnalysis
+
+F64 = NDArray[np.float64]
+_XYZ = ("x", "y", "z")
+
+
+def power_table(a: TrialAnalysis) -> pd.DataFrame | None:
+    """Mechanical and electrical power of the headline run over time (None without a run)."""
+    run = a.run
+    if run is None or run.tau_nm is None:
+        return None
+    cols: dict[str, object] = {"t_s": run.t_s, "p_mech_w": mechanical_power_w(run, _band_hz(a))}
+    if run.i_a is not None:
+        cols["p_elec_w"] = electrical_power_w(run, ServoModel())[0]
+    return pd.DataFrame(cols)
+
+
+def _band_hz(a: TrialAnalysis) -> float:
+    """The gait band the locomotion stage used (``GAIT_HARMONICS`` x the gait frequency)."""
+    from cobra_twin.locomotion.energy import DEFAULT_BAND_HZ, GAIT_HARMONICS
+
+    f = a.freq_hz
+    return GAIT_HARMONICS * f if f else DEFAULT_BAND_HZ
+
+
+def head_advance_table(a: TrialAnalysis) -> pd.DataFrame | None:
+    """Fig. D curves of every head source measured (None when none was)."""
+    parts = [head_advance_curve(a.runs[src], loc.segmentation).assign(pose_source=src)
+             for src, loc in a.by_source.items() if src in a.runs]
+    return pd.concat(parts, ignore_index=True) if parts else None
+
+
+def _aligned(est: Trajectory, T: F64) -> F64:
+    p: F64 = est.p_xyz_m @ T[:3, :3].T + T[:3, 3]
+    return p
+
+
+def estimate_error_table(a: TrialAnalysis, ref: Trajectory) -> pd.DataFrame | None:
+    """The aligned estimate against ``ref`` (absolute-second stamps) at the reference's stamps.
+
+    Only the span both cover is kept; the evaluation's clock offset is applied to the estimate.
+    """
+    ev = a.evaluation
+    if ev is None or not ev.T_ref_est:
+        return None
+    est = a.estimate.head
+    t_est = est.t_s + ev.clock_offset_s
+    inside = (ref.t_s >= t_est[0]) & (ref.t_s <= t_est[-1])
+    if inside.sum() < 2:
+        return None
+    t = ref.t_s[inside]
+    p_est = interp_columns(t, t_est, _aligned(est, np.asarray(ev.T_ref_est, np.float64)))
+    p_ref = ref.p_xyz_m[inside]
+    err = p_est - p_ref
+    t0 = a.estimate.head.t_s[0] if a.run is None else a.run.t0_ns * 1e-9
+    cols: dict[str, object] = {"t_ns": np.rint(t * 1e9).astype(np.int64), "t_s": t - t0}
+    for k, ax in enumerate(_XYZ):
+        cols.update({f"est_{ax}_m": p_est[:, k], f"ref_{ax}_m": p_ref[:, k], f"err_{ax}_m": err[:, k]})
+    cols["err_m"] = np.linalg.norm(err, axis=1)
+    return pd.DataFrame(cols).assign(reference=ref.name)
+
+
+def _mocap_reference(a: TrialAnalysis) -> Trajectory | None:
+    run = a.runs.get("mocap")
+    if run is None:
+        return None
+    return Trajectory(run.t_ns.astype(np.float64) * 1e-9, run.head_p_m, run.head_quat_xyzw, "mocap")
+
+
+def contact_truth_table(a: TrialAnalysis, trial: Trial) -> pd.DataFrame | None:
+    """The log's contact truth resampled onto the detector's stamps (None when it has none)."""
+    if "groundtruth_contacts" not in trial.roles:
+        return None
+    c = a.contacts
+    state, _ = resample_truth(truth_from_trial(trial, len(c.link_names)), c.t_s)
+    ids = [n.split("_")[-1] for n in c.link_names]
+    return pd.DataFrame({"t_s": c.t_s, **{f"contact_{i}": state[:, j] for j, i in enumerate(ids)}})
+
+
+def _truth_tables(a: TrialAnalysis, out: dict[str, pd.DataFrame | None]) -> None:
+    """Reopen the log for its truth (only when the analysis scored against one that is not mocap)."""
+    needs_ref = a.evaluation is not None and out.get("estimate_error") is None
+    if a.contact_score is None and not needs_ref:
+        return
+    try:
+        trial = open_trial(a.source)
+    except CobraTwinError:
+        return
+    try:
+        out["contact_truth"] = contact_truth_table(a, trial)
+        if needs_ref:
+            ref = resolve_reference(trial, "auto")
+            out["estimate_error"] = estimate_error_table(a, ref) if ref is not None else None
+    except CobraTwinError:
+        pass
+    finally:
+        if trial.images is not None:
+            trial.images.close()
+
+
+def report_series(a: TrialAnalysis) -> dict[str, pd.DataFrame]:
+    """The tables of the module docstring that this analysis can give, by table name.
+
+    Stamps: ``t_s`` since the run's t0 (the writer adds ``t_ns``), except ``estimate_error``,
+    which carries the reference's own ``t_ns``.
+    """
+    out: dict[str, pd.DataFrame | None] = {"power": None, "head_advance": head_advance_table(a)}
+    try:
+        out["power"] = power_table(a)
+    except CobraTwinError:
+        pass
+    mocap = _mocap_reference(a)
+    out["estimate_error"] = estimate_error_table(a, mocap) if mocap is not None else None
+    _truth_tables(a, out)
+    return {k: v for k, v in out.items() if v is not None and len(v)}

@@ -1,0 +1,100 @@
+"""A result folder read back for a report: its documents and tables, nothing re-run.
+
+Reports read the folder that ``analyze`` wrote (the layout of ``pipeline.results``), never
+the analysis objects, so ``cobra-twin report DIR`` rebuilds a report years later from the
+saved results alone. A table the folder lacks is ``None``; the report says it is missing.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from cobra_twin.errors import ReportError
+
+COMPLETE_MARKER = ".complete"
+RUN_SOURCES = ("mocap", "estimate", "twin")
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise ReportError(f"cannot read {path}: {err}; rerun analyze to write it again") from err
+    if not isinstance(doc, dict):
+        raise ReportError(f"{path} holds {type(doc).__name__}, not a JSON object; rerun analyze")
+    return doc
+
+
+def is_result_folder(path: Path) -> bool:
+    """Whether ``path`` is a complete trial result folder (``metrics.json`` and the marker)."""
+    return (path / "metrics.json").is_file() and (path / COMPLETE_MARKER).exists()
+
+
+@dataclass(frozen=True)
+class TrialResults:
+    """One trial's result folder (``path``), read lazily: documents once, tables on first use."""
+
+    path: Path
+
+    @classmethod
+    def open(cls, path: str | Path) -> TrialResults:
+        """Raises ReportError when ``path`` is not a complete result folder."""
+        p = Path(path)
+        if not (p / "metrics.json").is_file():
+            raise ReportError(f"{p} has no metrics.json: not a trial result folder (give a folder analyze wrote)")
+        if not (p / COMPLETE_MARKER).exists():
+            raise ReportError(f"{p} lacks its {COMPLETE_MARKER} marker: the run that wrote it did not finish; "
+                              f"rerun analyze")
+        return cls(p)
+
+    @cached_property
+    def metrics(self) -> dict[str, Any]:
+        return _read_json(self.path / "metrics.json")
+
+    @cached_property
+    def diagnostics(self) -> dict[str, Any]:
+        p = self.path / "diagnostics.json"
+        return _read_json(p) if p.is_file() else {}
+
+    def table(self, name: str) -> pd.DataFrame | None:
+        """``<name>.parquet`` of the folder, or None when it was not written."""
+        p = self.path / f"{name}.parquet"
+        if not p.is_file():
+            return None
+        try:
+            return pd.read_parquet(p)
+        except (OSError, ValueError) as err:
+            raise ReportError(f"cannot read {p}: {err}; rerun analyze") from err
+
+    @property
+    def trial_id(self) -> str:
+        return str(self.metrics.get("trial_id", self.path.name))
+
+    @property
+    def t0_ns(self) -> int | None:
+        t0 = self.metrics.get("t0_ns")
+        return int(t0) if isinstance(t0, int) else None
+
+    def section(self, name: str) -> Mapping[str, Any]:
+        """A ``metrics.json`` section as a mapping (empty when absent or not an object)."""
+        s = self.metrics.get(name)
+        return s if isinstance(s, dict) else {}
+
+    @property
+    def headline(self) -> Mapping[str, Any]:
+        """The headline source's locomotion summary (empty when none was measured)."""
+        loc = self.section("locomotion")
+        by = loc.get("by_source") or {}
+        s = by.get(loc.get("pose_source")) if isinstance(by, dict) else None
+        return s if isinstance(s, dict) else {}
+
+    def runs(self) -> dict[str, pd.DataFrame]:
+        """The runs written (``run_<source>.parquet``), by source."""
+        return {s: t for s in RUN_SOURCES if (t := self.table(f"run_{s}")) is not None}

@@ -1,0 +1,104 @@
+"""Interactive time series of a report (plotly), as plain JSON specs for the page to draw.
+
+The page embeds plotly.js inline and draws each spec with ``Plotly.newPlot``; the spec goes
+into the page through the template engine's JSON filter (``<``, ``>``, ``&`` escaped), so
+no string in it can close its script block. Trace names and titles are the report's own
+words; nothing from a log is put in a spec.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+Spec = dict[str, Any]
+
+#: Joints drawn by default in the torque panels (the rest are one click away in the legend).
+SHOWN_JOINTS = (1, 4, 6, 8, 11)
+
+
+def _spec(traces: Sequence[Any], title: str, y_title: str, x_title: str = "time since t0 [s]") -> Spec:
+    import plotly.graph_objects as go  # type: ignore[import-untyped]
+    import plotly.io as pio  # type: ignore[import-untyped]
+
+    fig = go.Figure(list(traces))
+    fig.update_layout(title={"text": title, "font": {"size": 14}}, xaxis_title=x_title, yaxis_title=y_title,
+                      margin={"l": 60, "r": 20, "t": 40, "b": 45}, height=340, template="plotly_white",
+                      legend={"font": {"size": 10}})
+    spec: Spec = json.loads(pio.to_json(fig, validate=False))
+    return spec
+
+
+def _line(x: Any, y: Any, name: str, visible: bool | str = True, dash: str | None = None) -> Any:
+    import plotly.graph_objects as go
+
+    return go.Scatter(x=np.asarray(x, np.float64), y=np.asarray(y, np.float64), mode="lines", name=name,
+                      visible=visible, line={"width": 1.2, "dash": dash})
+
+
+def power_plot(power: pd.DataFrame) -> Spec:
+    """Mechanical (gait band) and electrical power over time, W."""
+    traces = [_line(power["t_s"], power["p_mech_w"], "mechanical |tau dq| (gait band)")]
+    if "p_elec_w" in power.columns:
+        traces.append(_line(power["t_s"], power["p_elec_w"], "electrical (servo model, logged currents)"))
+    return _spec(traces, "power of all joints", "power [W]")
+
+
+def joint_columns(run: pd.DataFrame, fmt: str) -> list[tuple[int, str]]:
+    """(joint number, column) for the joints whose ``fmt`` column the run has."""
+    out = []
+    k = 1
+    while (col := fmt.format(k)) in run.columns:
+        out.append((k, col))
+        k += 1
+    return out
+
+
+def torque_plot(run: pd.DataFrame) -> Spec | None:
+    """Joint torque over time (from the logged currents through the servo model), N m."""
+    cols = joint_columns(run, "tau_{:02d}_nm")
+    if not cols:
+        return None
+    traces = [_line(run["t_s"], run[c], f"joint {k:02d}", True if k in SHOWN_JOINTS else "legendonly")
+              for k, c in cols]
+    return _spec(traces, "joint torque (click the legend for more joints)", "torque [N m]")
+
+
+def residual_plot(hw: pd.DataFrame, twin: pd.DataFrame) -> Spec | None:
+    """Hardware minus twin joint torque for a few joints, the twin resampled onto the
+    hardware's stamps (both runs on the log's clock, ``t_ns``)."""
+    cols = [(k, c) for k, c in joint_columns(hw, "tau_{:02d}_nm") if c in twin.columns]
+    if not cols or len(twin) < 2:
+        return None
+    t_hw = hw["t_ns"].to_numpy(np.float64)
+    t_tw = twin["t_ns"].to_numpy(np.float64)
+    inside = (t_hw >= t_tw[0]) & (t_hw <= t_tw[-1])
+    if inside.sum() < 2:
+        return None
+    traces = [_line(hw["t_s"][inside],
+                    hw[c].to_numpy(np.float64)[inside] - np.interp(t_hw[inside], t_tw, twin[c].to_numpy(np.float64)),
+                    f"joint {k:02d}", True if k in SHOWN_JOINTS else "legendonly") for k, c in cols]
+    return _spec(traces, "torque residual: hardware minus twin", "residual torque [N m]")
+
+
+def estimate_error_plot(err: pd.DataFrame) -> Spec:
+    """The aligned estimate's position error against its reference, per axis and its norm, m."""
+    traces = [_line(err["t_s"], err["err_m"], "|error|")]
+    traces += [_line(err["t_s"], err[f"err_{a}_m"], f"{a} error", dash="dot") for a in ("x", "y", "z")]
+    return _spec(traces, "head position error of the estimate against its reference", "error [m]")
+
+
+def contact_force_plot(timeline: pd.DataFrame) -> Spec | None:
+    """The contact detector's signal per link (estimated normal force, N; or a unitless score)."""
+    force = [c for c in timeline.columns if c.startswith("fn_") and c.endswith("_n")]
+    score = [c for c in timeline.columns if c.startswith("score_")]
+    cols, unit = (force, "estimated normal force [N]") if force else (score, "detector score")
+    if not cols:
+        return None
+    traces = [_line(timeline["t_s"], timeline[c], f"link {c.split('_')[1]}",
+                    True if k in (0, 5, 11) else "legendonly") for k, c in enumerate(cols)]
+    return _spec(traces, "contact detector signal per link", unit)
