@@ -14,9 +14,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
 from cobra_twin.reports import static
 from cobra_twin.reports.folder import TrialResults
 from cobra_twin.reports.trial_sections import Section, trial_sections
+
 
 @dataclass(frozen=True)
 class Fact:
@@ -139,6 +141,7 @@ def build_trial_page(res: TrialResults) -> TrialPage:
     rows, losses, missing, notes = _validation(res)
     meta: Mapping[str, Any] = res.section("metadata")
     header = tuple((k, str(res.metrics.get(k))) for k in ("trial_id", "source", "verb", "schema", "t0_ns"))
+    header += (("body frame of the estimate", str(res.diagnostics.get("body_frame", "-"))),)
     return TrialPage(trial_id=res.trial_id, degraded=bool(verdict.get("degraded")),
                      reasons=tuple(str(r) for r in verdict.get("reasons", [])), other_verdicts=others,
                      skipped=_skipped(res), replay=replay_status(res),
