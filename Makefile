@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-slow bench lint clean
+.PHONY: demo test test-slow bench lint clean browser
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -16,7 +16,20 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/cobra-twin demo
 
-test: $(STAMP)
+# The report tests open report.html in headless Chromium (Debian's package): installed here when
+# absent and this user can (root with apt-get, as CI runs); otherwise those tests skip, loudly.
+browser:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing Debian's chromium for the browser tests"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null \
+	      || echo "WARNING: installing chromium failed: the browser tests will be SKIPPED"; \
+	  else \
+	    echo "WARNING: chromium is absent and cannot be installed here (needs root and apt-get):" \
+	         "the browser tests will be SKIPPED"; \
+	  fi; }
+
+test: $(STAMP) browser
 	$(PY) -m pytest -q
 	$(VENV)/bin/lint-imports
 	$(VENV)/bin/mypy
