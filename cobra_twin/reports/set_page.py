@@ -20,6 +20,7 @@ import numpy as np
 from cobra_twin.errors import ReportError
 from cobra_twin.reports import static
 from cobra_twin.reports.folder import TrialResults, is_result_folder
+from cobra_twin.reports.trial_page import replay_reason
 from cobra_twin.reports.trial_sections import Section
 
 
@@ -87,8 +88,6 @@ def _ci(ci: Any, spec: str, scale: float = 1.0) -> str:
 
 
 def _row(k: int, folder: Path, res: TrialResults) -> TrialRow:
-    from cobra_twin.reports.trial_page import replay_status
-
     h, m, v = res.headline, res.metrics, res.section("verdict")
     return TrialRow(label=f"T{k + 1}", trial_id=res.trial_id, href=f"./{quote(folder.name)}/report.html",
                     terrain=str(m.get("terrain")), gait=str(m.get("gait")), freq=_f(m.get("freq_hz"), ".2f"),
@@ -96,7 +95,12 @@ def _row(k: int, folder: Path, res: TrialResults) -> TrialRow:
                     source=str(res.section("locomotion").get("pose_source", "-")), speed=_f(h.get("speed_mps"), ".3f"),
                     cot_mech=_f(h.get("cot_mech_j_per_kg_m"), ".2f"), cot_elec=_f(h.get("cot_elec_j_per_kg_m"), ".2f"),
                     degraded=bool(v.get("degraded")), reasons=tuple(str(r) for r in v.get("reasons", [])),
-                    replay=replay_status(res))
+                    replay=_replay(res))
+
+
+def _replay(res: TrialResults) -> str:
+    why = replay_reason(res)
+    return "run" if why is None else f"not run: {why}" if why else "not run"
 
 
 def _comparison(c: Mapping[str, Any]) -> dict[str, str]:
@@ -106,7 +110,8 @@ def _comparison(c: Mapping[str, Any]) -> dict[str, str]:
             "loss": _f(c.get("loss_fraction"), ".1f", 100.0), "loss_ci": _ci(c.get("loss_ci"), ".1f", 100.0),
             "cot_elec": _f(c.get("cot_ratio_elec"), ".2f"), "cot_elec_ci": _ci(c.get("cot_ratio_elec_ci"), ".2f"),
             "cot_mech": _f(c.get("cot_ratio_mech"), ".2f"), "cot_mech_ci": _ci(c.get("cot_ratio_mech_ci"), ".2f"),
-            "n": f"{n_t.get('rigid', 0)}+{n_t.get('sand', 0)} trials, {n_c.get('rigid', 0)}+{n_c.get('sand', 0)} cycles",
+            "n": (f"{n_t.get('rigid', 0)}+{n_t.get('sand', 0)} trials, "
+                  f"{n_c.get('rigid', 0)}+{n_c.get('sand', 0)} cycles"),
             "degraded": ", ".join(str(t) for t in c.get("degraded_trials") or [])}
 
 
@@ -118,7 +123,8 @@ def _fig_d_curve(row: TrialRow, res: TrialResults) -> static.FigDCurve | None:
     if not len(part):
         return None
     mean = part.groupby("phase")["head_advance_m"].mean()
-    return static.FigDCurve(f"{row.label} {row.source}", row.terrain, row.gait,
+    return static.FigDCurve(f"{row.label}: {row.terrain}, {row.gait} at {row.freq} Hz ({row.source})", row.terrain,
+                            row.gait,
                             mean.index.to_numpy(np.float64), mean.to_numpy(np.float64))
 
 

@@ -3,8 +3,8 @@
 For pictures an analyst looks at whole (paths from above, per-cycle figures, the gait
 diagram, bars); time series worth zooming into are in :mod:`cobra_twin.reports.interactive`.
 Every function draws data it is given and computes nothing but plot geometry and the
-summary statistics it names. No string from a log reaches a figure: labels are the
-report's own (a log's ``$`` would otherwise start matplotlib's mathtext).
+summary statistics it names. Labels that may come from a log pass through :func:`plain`
+(pixels cannot run code, but a ``$`` would start matplotlib's mathtext).
 """
 
 from __future__ import annotations
@@ -25,6 +25,11 @@ if TYPE_CHECKING:
 F64 = NDArray[np.float64]
 SOURCE_COLOURS = {"mocap": "black", "estimate": "tab:red", "twin": "tab:blue"}
 TERRAIN_COLOURS = {"rigid": "tab:green", "sand": "tab:orange"}
+
+
+def plain(text: str) -> str:
+    """``text`` as literal figure text: a ``$`` would otherwise start matplotlib's mathtext."""
+    return text.replace("$", r"\$")
 
 
 def new_figure(w_in: float, h_in: float) -> Figure:
@@ -110,7 +115,7 @@ def advance_per_cycle(cycles: pd.DataFrame) -> str:
             colour = SOURCE_COLOURS.get(str(src), "tab:grey")
             ax.plot(np.full(v.size, x) + np.linspace(-0.12, 0.12, v.size), v, "o", color=colour, alpha=0.6, ms=5)
             _interval_marks(ax, x, t_interval(v), colour)
-            labels.append(f"{what}\n{src}")
+            labels.append(f"{what}\n{plain(str(src))}")
     ax.set_xticks(range(len(labels)), labels, fontsize=8)
     ax.set(ylabel="advance per gait cycle [m]", title="advance per cycle: cycles (o), mean (\u2014), 95 % t-interval")
     ax.grid(True, axis="y", alpha=0.3)
@@ -127,7 +132,8 @@ def fig_d(curves: pd.DataFrame) -> str:
         for _, cyc in part.groupby("cycle"):
             ax.plot(cyc["phase"], cyc["head_advance_m"], "-", color=colour, lw=0.6, alpha=0.4)
         mean = part.groupby("phase")["head_advance_m"].mean()
-        ax.plot(mean.index, mean.to_numpy(), "-", color=colour, lw=2.0, label=f"{src}: mean of {part['cycle'].nunique()} cycles")
+        ax.plot(mean.index, mean.to_numpy(), "-", color=colour, lw=2.0,
+                label=f"{plain(str(src))}: mean of {part['cycle'].nunique()} cycles")
     ax.set(xlabel="gait phase [cycles]", ylabel="head advance along travel axis [m]",
            title="head displacement per cycle (paper's Fig. D)")
     ax.grid(True, alpha=0.3)
@@ -171,7 +177,7 @@ class TrialBar(NamedTuple):
 
 def cot_bars(trials: Sequence[TrialBar]) -> str:
     """Mechanical and electrical cost of transport per trial, degraded trials hatched."""
-    fig = new_figure(max(5.0, 0.9 * len(trials) + 2.0), 3.8)
+    fig = new_figure(max(8.0, 1.2 * len(trials) + 3.0), 3.8)
     ax_m, ax_e = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
     x = np.arange(len(trials))
     for ax, attr, what in ((ax_m, "cot_mech", "mechanical"), (ax_e, "cot_elec", "electrical")):
@@ -180,8 +186,8 @@ def cot_bars(trials: Sequence[TrialBar]) -> str:
         for bar, t in zip(bars, trials, strict=True):
             if t.degraded:
                 bar.set_hatch("//")
-        ax.set_xticks(x, [t.label for t in trials], fontsize=8)
-        ax.set(ylabel="cost of transport [J/(kg m)]", title=f"{what} CoT (green rigid, orange sand)")
+        ax.set_xticks(x, [plain(t.label) for t in trials], fontsize=8)
+        ax.set(ylabel="cost of transport [J/(kg m)]", title=f"{what} (green rigid, orange sand)")
         ax.grid(True, axis="y", alpha=0.3)
     return png_uri(fig)
 
@@ -204,7 +210,7 @@ def fig_d_set(curves: Sequence[FigDCurve]) -> str:
     gaits = sorted({c.gait for c in curves})
     for c in curves:
         ax.plot(c.phase, c.head_advance_m, styles[gaits.index(c.gait) % len(styles)],
-                color=TERRAIN_COLOURS.get(c.terrain, "tab:grey"), lw=1.5, label=c.label)
+                color=TERRAIN_COLOURS.get(c.terrain, "tab:grey"), lw=1.5, label=plain(c.label))
     ax.set(xlabel="gait phase [cycles]", ylabel="head advance along travel axis [m]",
            title="Fig. D across trials (colour terrain, line style gait)")
     ax.grid(True, alpha=0.3)

@@ -59,16 +59,23 @@ def _fmt(v: Any, spec: str) -> str:
     return format(x, spec) if np.isfinite(x) else "-"
 
 
+def replay_reason(res: TrialResults) -> str | None:
+    """None when a replay ran (the folder has the twin's run), else why not ("" when unsaid)."""
+    if res.table("run_twin") is not None:
+        return None
+    rep = res.metrics.get("replay")
+    if isinstance(rep, dict) and rep.get("reason"):
+        return str(rep["reason"])
+    return rep if isinstance(rep, str) else ""
+
+
 def replay_status(res: TrialResults) -> str:
     """What the page says of the twin replay: run, or not run and why (metrics.json ``replay``)."""
-    rep = res.metrics.get("replay")
-    if res.table("run_twin") is not None:
+    why = replay_reason(res)
+    if why is None:
         return "replay run: the twin driven by the trial's commands (run_twin.parquet)"
-    if isinstance(rep, dict) and rep.get("reason"):
-        return f"replay not run: {rep['reason']}"
-    if isinstance(rep, str) and rep:
-        return f"replay not run: {rep}"
-    return "replay not run (the result folder has no twin run and metrics.json no replay section)"
+    return f"replay not run: {why}" if why else \
+        "replay not run (the result folder has no twin run and metrics.json no replay section)"
 
 
 def _skipped(res: TrialResults) -> tuple[str, ...]:
@@ -128,7 +135,8 @@ def _validation(res: TrialResults) -> tuple[tuple[dict[str, Any], ...], tuple[st
                   "failed": s.get("decode_failures", 0)}
                  for name, s in streams.items() if isinstance(s, dict))
     losses = tuple(str(x) for x in v.get("losses") or [])
-    return rows, losses, tuple(str(x) for x in v.get("missing_roles") or []), tuple(str(x) for x in v.get("notes") or [])
+    missing = tuple(str(x) for x in v.get("missing_roles") or [])
+    return rows, losses, missing, tuple(str(x) for x in v.get("notes") or [])
 
 
 def build_trial_page(res: TrialResults) -> TrialPage:
