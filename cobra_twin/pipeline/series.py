@@ -11,9 +11,11 @@ Written into the result folder beside the stage tables (``results.TABLES``), so 
 ``head_advance.parquet``       the paper's Fig. D per head source: ``pose_source``, ``cycle``,
                                ``phase`` (0..1), ``head_advance_m`` (``head_advance_curve``)
 ``estimate_error.parquet``     the estimate moved onto its reference by the evaluation's
-                               ``T_ref_est`` against the reference at the reference's stamps:
+                               ``T_ref_est`` against the reference, at the estimate's stamps:
                                ``est_{x,y,z}_m``, ``ref_{x,y,z}_m``, ``err_{x,y,z}_m``,
-                               ``err_m`` (world frame of the reference)
+                               ``err_m`` (world frame of the reference; the mocap reference is
+                               the mocap run, on the joint stamps, whose interpolation averages
+                               part of the mocap noise away: RMSE a little below evo's APE)
 ``contact_truth.parquet``      the log's contact truth at the detector's stamps:
                                ``contact_NN`` (bool), only where the contacts were scored
 =============================  ==============================================================
@@ -75,23 +77,21 @@ def _aligned(est: Trajectory, T: F64) -> F64:
 
 
 def estimate_error_table(a: TrialAnalysis, ref: Trajectory) -> pd.DataFrame | None:
-    """The aligned estimate against ``ref`` (absolute-second stamps) at the reference's stamps.
-
-    Only the span both cover is kept; the evaluation's clock offset is applied to the estimate.
-    """
+    """The aligned estimate against ``ref`` (absolute-second stamps), at the estimate's stamps
+    (shifted by the evaluation's clock offset) inside the span the reference covers."""
     ev = a.evaluation
     if ev is None or not ev.T_ref_est:
         return None
     est = a.estimate.head
-    t_est = est.t_s + ev.clock_offset_s
-    inside = (ref.t_s >= t_est[0]) & (ref.t_s <= t_est[-1])
+    t_all = est.t_s + ev.clock_offset_s
+    inside = (t_all >= ref.t_s[0]) & (t_all <= ref.t_s[-1])
     if inside.sum() < 2:
         return None
-    t = ref.t_s[inside]
-    p_est = interp_columns(t, t_est, _aligned(est, np.asarray(ev.T_ref_est, np.float64)))
-    p_ref = ref.p_xyz_m[inside]
+    t = t_all[inside]
+    p_est = _aligned(est, np.asarray(ev.T_ref_est, np.float64))[inside]
+    p_ref = interp_columns(t, ref.t_s, ref.p_xyz_m)
     err = p_est - p_ref
-    t0 = a.estimate.head.t_s[0] if a.run is None else a.run.t0_ns * 1e-9
+    t0 = est.t_s[0] if a.run is None else a.run.t0_ns * 1e-9
     cols: dict[str, object] = {"t_ns": np.rint(t * 1e9).astype(np.int64), "t_s": t - t0}
     for k, ax in enumerate(_XYZ):
         cols.update({f"est_{ax}_m": p_est[:, k], f"ref_{ax}_m": p_ref[:, k], f"err_{ax}_m": err[:, k]})
@@ -141,7 +141,7 @@ def report_series(a: TrialAnalysis) -> dict[str, pd.DataFrame]:
     """The tables of the module docstring that this analysis can give, by table name.
 
     Stamps: ``t_s`` since the run's t0 (the writer adds ``t_ns``), except ``estimate_error``,
-    which carries the reference's own ``t_ns``.
+    which carries the estimate's own ``t_ns`` (on the reference's clock).
     """
     out: dict[str, pd.DataFrame | None] = {"power": None, "head_advance": head_advance_table(a)}
     try:

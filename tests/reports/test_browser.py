@@ -32,7 +32,7 @@ def _figures(page: Page) -> dict[str, Any]:
     return out
 
 
-def _check_page(browser: Browser, path: Path, shot: Path) -> dict[str, Any]:
+def _check_page(browser: Browser, path: Path, shot: Path) -> tuple[dict[str, Any], Page]:
     page = browser.open_page(path.resolve().as_uri())
     figs = _figures(page)
     log = page.log()
@@ -47,19 +47,18 @@ def _check_page(browser: Browser, path: Path, shot: Path) -> dict[str, Any]:
     for plot in figs["plots"]:
         assert plot["area"] > 0 and plot["svgs"] > 0 and plot["traces"] > 0, f"{path}: plot {plot}"
     assert shot.stat().st_size > 10_000
-    return figs
+    return figs, page
 
 
 def test_trial_and_set_reports_render_cleanly(chromium: str, rigid_results: Path, tmp_path: Path) -> None:
     trial = next(p for p in rigid_results.iterdir() if p.is_dir())
     with Browser(chromium) as browser:
-        figs = _check_page(browser, trial / "report.html", tmp_path / "trial_report.png")
+        figs, _ = _check_page(browser, trial / "report.html", tmp_path / "trial_report.png")
         # the shared rigid trial has mocap and contact truth: power, torque, detector signal and
         # estimator error are interactive; head path, advance, Fig. D and the gait diagram static
         assert len(figs["plots"]) == 4 and len(figs["images"]) == 4
-        set_figs = _check_page(browser, rigid_results / "report.html", tmp_path / "set_report.png")
+        set_figs, page = _check_page(browser, rigid_results / "report.html", tmp_path / "set_report.png")
         assert len(set_figs["images"]) == 2 and not set_figs["plots"]
-        page = browser.open_page((rigid_results / "report.html").resolve().as_uri())
         href = page.evaluate("document.querySelector('#trials a').href")
         assert href == (trial / "report.html").resolve().as_uri()
 
