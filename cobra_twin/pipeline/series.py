@@ -9,7 +9,8 @@ Written into the result folder beside the stage tables (``results.TABLES``), so 
                                band), ``p_elec_w`` (servo model on the logged currents): the
                                headline run, by the one definition of ``locomotion.energy``
 ``head_advance.parquet``       the paper's Fig. D per head source: ``pose_source``, ``cycle``,
-                               ``phase`` (0..1), ``head_advance_m`` (``head_advance_curve``)
+                               ``phase`` (0..1), ``head_advance_m`` (``head_advance_curve``),
+                               ``t_s`` of each point
 ``estimate_error.parquet``     the estimate moved onto its reference by the evaluation's
                                ``T_ref_est`` against the reference, at the estimate's stamps:
                                ``est_{x,y,z}_m``, ``ref_{x,y,z}_m``, ``err_{x,y,z}_m``,
@@ -65,9 +66,17 @@ def _band_hz(a: TrialAnalysis) -> float:
 
 
 def head_advance_table(a: TrialAnalysis) -> pd.DataFrame | None:
-    """Fig. D curves of every head source measured (None when none was)."""
-    parts = [head_advance_curve(a.runs[src], loc.segmentation).assign(pose_source=src)
-             for src, loc in a.by_source.items() if src in a.runs]
+    """Fig. D curves of every head source measured (None when none was), each point stamped
+    ``t_s`` (the instant of its phase in its cycle, seconds since the run's t0)."""
+    parts = []
+    for src, loc in a.by_source.items():
+        if src not in a.runs:
+            continue
+        curve = head_advance_curve(a.runs[src], loc.segmentation)
+        b = loc.segmentation.cycle_bounds_s
+        k = curve["cycle"].to_numpy(np.int64)
+        t_s = b[k] + curve["phase"].to_numpy(np.float64) * (b[k + 1] - b[k])
+        parts.append(curve.assign(t_s=t_s, pose_source=src))
     return pd.concat(parts, ignore_index=True) if parts else None
 
 
