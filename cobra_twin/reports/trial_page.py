@@ -78,14 +78,25 @@ def replay_status(res: TrialResults) -> str:
         "replay not run (the result folder has no twin run and metrics.json no replay section)"
 
 
+#: metrics.json section -> what it holds, for "not computed by this verb"
+_STAGES = {"locomotion": "locomotion figures", "estimate": "head estimate", "contacts": "contact inference"}
+
+
+def not_run_by_verb(res: TrialResults, section: str) -> str | None:
+    """Why ``section`` is absent when the verb that wrote the folder does not compute it."""
+    if section in res.metrics:
+        return None
+    return f"{_STAGES.get(section, section)}: not computed by the '{res.metrics.get('verb', '?')}' verb"
+
+
 def _skipped(res: TrialResults) -> tuple[str, ...]:
     out = [str(n) for n in res.metrics.get("notes", [])]
-    loc = res.section("locomotion")
-    if not loc.get("by_source"):
+    out += [why for s in _STAGES if (why := not_run_by_verb(res, s)) is not None]
+    if "locomotion" in res.metrics and not res.section("locomotion").get("by_source"):
         out.append("no locomotion figures from any head source")
-    if not res.section("estimate").get("evaluation"):
+    if "estimate" in res.metrics and not res.section("estimate").get("evaluation"):
         out.append("estimate not scored: the log has no reference (mocap or simulated truth)")
-    if "score" not in res.section("contacts"):
+    if "contacts" in res.metrics and "score" not in res.section("contacts"):
         out.append("contacts not scored: the log has no contact truth")
     return tuple(out)
 

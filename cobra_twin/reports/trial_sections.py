@@ -175,8 +175,12 @@ def estimate_error_section(res: TrialResults) -> Section:
     title = "Estimator error against its reference"
     err = res.table("estimate_error")
     if err is None or not len(err):
-        why = ("the log has no reference (mocap or simulated truth)" if not res.section("estimate").get("evaluation")
-               else "estimate_error.parquet not in the result folder (written by an older version: rerun analyze)")
+        if "estimate" not in res.metrics:
+            why = f"the '{res.metrics.get('verb')}' verb runs no head estimate"
+        elif not res.section("estimate").get("evaluation"):
+            why = "the log has no reference (mocap or simulated truth)"
+        else:
+            why = "estimate_error.parquet not in the result folder (written by an older version: rerun analyze)"
         return Section(title, "", missing=why)
     ref = str(err["reference"].iloc[0]) if "reference" in err.columns else "reference"
     return Section(title, f"IMU + VO estimate, SE(3)-aligned onto the reference ({ref}), minus the reference at its "

@@ -81,6 +81,8 @@ def test_hostile_log_strings_are_text_not_code(chromium: str, hostile_results: P
                 text = page.evaluate("document.body.innerText")
                 shown = [m for m in MARKERS if m in text]
                 assert shown == list(MARKERS), f"hostile strings not shown as text: {set(MARKERS) - set(shown)}"
-                page.screenshot(tmp_path / "hostile_report.png")
+                shot = page.screenshot(tmp_path / "hostile_report.png")
+                SCREENSHOT_DIR.mkdir(parents=True, exist_ok=True)
+                shutil.copy(shot, SCREENSHOT_DIR / shot.name)
             else:
                 assert "hostile_<i>trial</i>" in page.evaluate("document.body.innerText")
