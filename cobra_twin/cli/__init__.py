@@ -26,6 +26,8 @@ _VERB_MODULES: tuple[str, ...] = (
     "cobra_twin.cli.calibration_cmd",
     "cobra_twin.cli.estimate_cmd",
     "cobra_twin.cli.contacts_cmd",
+    "cobra_twin.cli.campaign_cmd",
+    "cobra_twin.cli.query_cmd",
 )
 
 
