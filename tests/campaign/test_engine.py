@@ -79,6 +79,42 @@ def test_good_trials_in_catalog_bad_ones_failed_with_reasons(first_run: tuple[Pa
         assert by_id[name][4] == hashlib.sha256((folder / f"{name}.mcap").read_bytes()).hexdigest()
 
 
+def test_query_prints_a_table_json_and_csv(first_run: tuple[Path, CampaignResult],
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    from cobra_twin.cli import main
+
+    catalog = first_run[1].catalog
+    sql = "SELECT terrain, gait, avg(cot_elec_j_per_kg_m) AS cot FROM cycles GROUP BY ALL ORDER BY ALL"
+    expected = run_query(catalog, sql).rows
+    assert len(expected) == 3 and all(r[2] is not None and r[2] > 0 for r in expected)
+    assert main(["query", "--catalog", str(first_run[1].out), sql]) == 0  # the --out folder finds catalog/
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split() == ["terrain", "gait", "cot"] and lines[-1] == "(3 rows)"
+    assert [ln.split()[:2] for ln in lines[2:5]] == [[t, g] for t, g, _ in expected]
+    assert main(["query", "--catalog", str(catalog), "--json", sql]) == 0
+    records = json.loads(capsys.readouterr().out)
+    assert [(r["terrain"], r["gait"], r["cot"]) for r in records] == expected
+    assert main(["query", "--catalog", str(catalog), "--csv", sql]) == 0
+    csv_lines = capsys.readouterr().out.splitlines()
+    assert csv_lines[0] == "terrain,gait,cot" and len(csv_lines) == 4
+    assert float(csv_lines[1].split(",")[2]) == pytest.approx(expected[0][2], rel=1e-12)
+
+
+def test_query_errors_are_one_line(first_run: tuple[Path, CampaignResult], tmp_path: Path,
+                                   capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    from cobra_twin.cli import main
+
+    assert main(["query", "--catalog", str(first_run[1].catalog), "SELEC nonsense FROM trials"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the query failed" in err and "syntax error" in err
+    assert main(["query", "--catalog", str(first_run[1].catalog), "SELECT no_such_column FROM trials"]) == 2
+    assert "no_such_column" in capsys.readouterr().err
+    monkeypatch.chdir(tmp_path)  # --catalog defaults to the current folder, which holds none
+    assert main(["query", "SELECT 1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no results catalog there" in err
+
+
 def test_rerun_does_no_work_and_a_changed_file_reruns_only_its_trial(
         first_run: tuple[Path, CampaignResult], cluster_address: str) -> None:
     folder, first = first_run
