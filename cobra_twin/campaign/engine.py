@@ -50,7 +50,11 @@ class CampaignOptions:
 
 @dataclass(frozen=True)
 class CampaignResult:
-    """A finished campaign: one outcome per trial (plan order), where things are, what it cost."""
+    """A finished campaign: one outcome per trial (plan order), where things are, what it cost.
+
+    ``wall_s``: the whole call (discovery, cluster start, tasks, catalog); ``tasks_s``: from
+    the first task submitted to the last outcome in, the part that scales with workers.
+    """
 
     out: Path
     catalog: Path
@@ -59,6 +63,7 @@ class CampaignResult:
     dashboard: str | None
     n_workers: int
     wall_s: float
+    tasks_s: float
 
     def count(self, status: str) -> int:
         return sum(o.status == status for o in self.outcomes)
@@ -165,6 +170,18 @@ def _dashboard(client: Client) -> str | None:
     return str(link) if link else None
 
 
+def _dashboard_note(link: str | None) -> str:
+    """The dashboard's address, and where to look when bokeh (its live plots) is not installed."""
+    import importlib.util
+
+    if link is None:
+        return "dashboard none"
+    if importlib.util.find_spec("bokeh") is None:
+        pages = link.rsplit("/", 1)[0] + "/info/main/workers.html"
+        return f"dashboard {link} (its plots need bokeh, not installed here; without it: {pages})"
+    return f"dashboard {link}"
+
+
 def run_campaign(paths: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str],
                  options: CampaignOptions | None = None, *, scheduler: str | None = None,
                  n_workers: int | None = None, progress: CampaignProgress | None = None) -> CampaignResult:
@@ -193,11 +210,13 @@ def run_campaign(paths: Sequence[str | os.PathLike[str]], out: str | os.PathLike
         n = check_workers(client)
         dashboard = _dashboard(client)
         prog.say(f"campaign: {len(tasks)} trial(s) on {n} worker(s) at {client.scheduler_info()['address']}; "
-                 f"dashboard {dashboard or 'none'}")
+                 f"{_dashboard_note(dashboard)}")
+        t_tasks = time.perf_counter()
         outcomes = execute(client, tasks, prog)
+        tasks_s = time.perf_counter() - t_tasks
     prog.close()
     tables = _rows(tasks, outcomes, previous)
     catalog = write_catalog(root / CATALOG_NAME, tables, source=str(Path(paths[0]).resolve()))
     _remove_leftovers(root / RESULTS_NAME)
     return CampaignResult(root, catalog, tuple(outcomes[t.trial_id] for t in tasks), tables, dashboard, n,
-                          time.perf_counter() - t0)
+                          time.perf_counter() - t0, tasks_s)

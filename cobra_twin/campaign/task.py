@@ -54,6 +54,8 @@ class TrialOutcome(NamedTuple):
     ``retry``: the failure is not the input's (a lost worker; a file that could not be read
     at all), so the next run tries the trial again; a failure on the input's content is kept
     until the input, the options or the platform version change.
+    ``elapsed_s`` / ``cpu_s``: wall and CPU time of the task in the worker process, s (on a
+    busy machine the wall time grows, the CPU time much less).
     ``peak_rss_mb``: the worker process's peak resident memory so far, MiB (its high-water
     mark over every task it ran, which bounds what one trial needed).
     """
@@ -67,6 +69,7 @@ class TrialOutcome(NamedTuple):
     reason: str = ""
     retry: bool = False
     elapsed_s: float = 0.0
+    cpu_s: float = 0.0
     peak_rss_mb: float = 0.0
     worker: str = ""
 
@@ -106,24 +109,27 @@ def _failed(task: TrialTask, digest: str | None, err: Exception, prefix: str = "
                         retry=digest is None)
 
 
+def _analyse(task: TrialTask, key: Row) -> TrialOutcome:
+    a = analyze_trial(task.path, task.config, topic_map=task.topic_map, cache_dir=task.cache_dir)
+    write_analysis(a, Path(task.out) / task.result_dir)
+    return TrialOutcome(task.trial_id, OK, key, trial_row(a, key, task.result_dir), tuple(cycle_rows(a, task.trial_id)))
+
+
 def run_trial(task: TrialTask) -> TrialOutcome:
     """Analyse one trial into ``out/result_dir`` unless its result is current (see :class:`TrialTask`)."""
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     digest: str | None = None
     try:
         digest = input_digest(task.path)
         key = key_columns(task, digest)
         if task.previous_key is not None and key["skip_key"] == task.previous_key:
-            return TrialOutcome(task.trial_id, SKIPPED, key, elapsed_s=time.perf_counter() - t_start,
-                                peak_rss_mb=peak_rss_mb(), worker=_worker_name())
-        a = analyze_trial(task.path, task.config, topic_map=task.topic_map, cache_dir=task.cache_dir)
-        write_analysis(a, Path(task.out) / task.result_dir)
-        outcome = TrialOutcome(task.trial_id, OK, key, trial_row(a, key, task.result_dir),
-                               tuple(cycle_rows(a, task.trial_id)))
+            outcome = TrialOutcome(task.trial_id, SKIPPED, key)
+        else:
+            outcome = _analyse(task, key)
     except CobraTwinError as err:
         outcome = _failed(task, digest, err)
     except Exception as err:  # noqa: BLE001 - a bug on one trial's data is that trial's failure, logged in full
         _log.exception("trial %s (%s): internal error", task.trial_id, task.path)
         outcome = _failed(task, digest, err, prefix="internal error (a bug): ")
-    return outcome._replace(elapsed_s=time.perf_counter() - t_start, peak_rss_mb=peak_rss_mb(),
-                            worker=_worker_name())
+    return outcome._replace(elapsed_s=time.perf_counter() - t_start, cpu_s=time.process_time() - cpu_start,
+                            peak_rss_mb=peak_rss_mb(), worker=_worker_name())

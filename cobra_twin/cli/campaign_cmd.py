@@ -61,6 +61,7 @@ def summary(result: CampaignResult) -> dict[str, Any]:
     """The campaign's outcome as one JSON-ready object."""
     return {"schema": "cobra-twin/campaign/1", "out": str(result.out), "catalog": str(result.catalog),
             "dashboard": result.dashboard, "n_workers": result.n_workers, "wall_s": result.wall_s,
+            "tasks_s": result.tasks_s,
             "counts": {s: result.count(s) for s in ("ok", "skipped", "failed")},
             "trials": [{"trial_id": o.trial_id, "status": o.status, "kind": o.kind or None,
                         "reason": o.reason or None, "elapsed_s": o.elapsed_s, "peak_rss_mb": o.peak_rss_mb,
