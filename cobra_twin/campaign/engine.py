@@ -2,9 +2,10 @@
 
 The plan: every trial :func:`~cobra_twin.ingest.find_trials` finds becomes one task
 (:func:`~cobra_twin.campaign.task.run_trial`), given the skip key of its result in the
-previous catalog. The client collects outcomes as they finish, reports progress, and,
-as the one writer, replaces the catalog once at the end: the rows of trials analysed now,
-the previous rows of trials skipped, a ``failures`` row for each trial that failed.
+previous catalog. The client collects outcomes as they finish, reports progress, and, as
+the one writer, replaces the catalog (every ``CHECKPOINT_S`` while it runs, on Ctrl-C, and
+at the end): the rows of trials analysed now, the previous rows of trials skipped (or not
+yet finished), a ``failures`` row for each trial that failed.
 
 A worker that dies takes its running task with it; the scheduler runs the task again on
 another worker (up to ``distributed.scheduler.allowed-failures`` times, then ``KilledWorker``,
@@ -16,7 +17,7 @@ from __future__ import annotations
 import os
 import shutil
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -36,6 +37,8 @@ if TYPE_CHECKING:
     from distributed import Client
 
 RESULTS_NAME = "results"
+#: how often the catalog is written while a campaign runs, s
+CHECKPOINT_S = 30.0
 
 
 @dataclass(frozen=True)
@@ -111,22 +114,39 @@ def _lost(task: TrialTask, err: BaseException) -> TrialOutcome:
                         retry=True)
 
 
-def execute(client: Client, tasks: Sequence[TrialTask], progress: CampaignProgress) -> dict[str, TrialOutcome]:
-    """Run ``tasks`` on ``client``'s cluster, biggest logs first; outcomes by trial id."""
+Checkpoint = Callable[[Mapping[str, TrialOutcome]], object]
+
+
+def execute(client: Client, tasks: Sequence[TrialTask], progress: CampaignProgress,
+            checkpoint: Checkpoint | None = None, every_s: float = CHECKPOINT_S) -> dict[str, TrialOutcome]:
+    """Run ``tasks`` on ``client``'s cluster, biggest logs first; outcomes by trial id.
+
+    ``checkpoint`` gets the outcomes so far every ``every_s`` and when the run is interrupted
+    (Ctrl-C), so that a campaign cut short resumes where it was.
+    """
     from distributed import as_completed
 
     futures = {client.submit(run_trial, t, key=f"cobra-trial-{t.trial_id}-{os.urandom(4).hex()}",
                              priority=_size(t.path), pure=False): t for t in tasks}
     outcomes: dict[str, TrialOutcome] = {}
-    for future in as_completed(futures):  # type: ignore[no-untyped-call]
-        task = futures[future]
-        try:
-            outcome = future.result()
-        except Exception as err:  # noqa: BLE001 - one lost trial (KilledWorker, a bug) must not end the campaign
-            outcome = _lost(task, err)
-        outcomes[task.trial_id] = outcome
-        progress.update(outcome)
-        future.release()
+    last = time.monotonic()
+    try:
+        for future in as_completed(futures):  # type: ignore[no-untyped-call]
+            task = futures[future]
+            try:
+                outcome = future.result()
+            except Exception as err:  # noqa: BLE001 - one lost trial (KilledWorker, a bug) must not end the campaign
+                outcome = _lost(task, err)
+            outcomes[task.trial_id] = outcome
+            future.release()
+            progress.update(outcome)
+            if checkpoint is not None and time.monotonic() - last >= every_s:
+                checkpoint(outcomes)
+                last = time.monotonic()
+    except KeyboardInterrupt:
+        if checkpoint is not None:
+            checkpoint(outcomes)
+        raise
     return outcomes
 
 
@@ -138,12 +158,13 @@ def _by_trial(rows: Sequence[Row]) -> dict[str, list[Row]]:
 
 
 def _rows(tasks: Sequence[TrialTask], outcomes: Mapping[str, TrialOutcome], previous: CatalogTables) -> CatalogTables:
-    """The new catalog: fresh rows for trials run now, the previous rows of those skipped."""
+    """The new catalog: fresh rows for trials run now, the previous rows of those skipped or not
+    yet finished (a checkpoint loses nothing the previous catalog held)."""
     trials, cycles, failures = [], [], []
     old = {name: _by_trial(previous.table(name)) for name in ("trials", "cycles", "failures")}
     for t in tasks:
-        o = outcomes[t.trial_id]
-        if o.status == SKIPPED:
+        o = outcomes.get(t.trial_id)
+        if o is None or o.status == SKIPPED:
             trials += old["trials"].get(t.trial_id, [])
             cycles += old["cycles"].get(t.trial_id, [])
             failures += old["failures"].get(t.trial_id, [])
@@ -211,12 +232,17 @@ def run_campaign(paths: Sequence[str | os.PathLike[str]], out: str | os.PathLike
         dashboard = _dashboard(client)
         prog.say(f"campaign: {len(tasks)} trial(s) on {n} worker(s) at {client.scheduler_info()['address']}; "
                  f"{_dashboard_note(dashboard)}")
+        source = str(Path(paths[0]).resolve())
+
+        def checkpoint(done: Mapping[str, TrialOutcome]) -> Path:
+            return write_catalog(root / CATALOG_NAME, _rows(tasks, done, previous), source=source)
+
         t_tasks = time.perf_counter()
-        outcomes = execute(client, tasks, prog)
+        outcomes = execute(client, tasks, prog, checkpoint)
         tasks_s = time.perf_counter() - t_tasks
     prog.close()
     tables = _rows(tasks, outcomes, previous)
-    catalog = write_catalog(root / CATALOG_NAME, tables, source=str(Path(paths[0]).resolve()))
+    catalog = write_catalog(root / CATALOG_NAME, tables, source=source)
     _remove_leftovers(root / RESULTS_NAME)
     return CampaignResult(root, catalog, tuple(outcomes[t.trial_id] for t in tasks), tables, dashboard, n,
                           time.perf_counter() - t0, tasks_s)

@@ -1,5 +1,6 @@
 """The campaign on clusters it did not start: a separately started ``dask scheduler`` with two
-``dask worker`` processes (``--scheduler``), and a worker killed in the middle of a campaign."""
+``dask worker`` processes (``--scheduler``), a worker killed in the middle of a campaign, and
+a campaign interrupted (Ctrl-C) and resumed."""
 
 from __future__ import annotations
 
@@ -16,7 +17,8 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from cobra_twin.campaign import CampaignResult, find_catalog, run_campaign
+from cobra_twin.campaign import CampaignResult, TrialOutcome, find_catalog, read_catalog, run_campaign
+from cobra_twin.campaign.progress import CampaignProgress
 from cobra_twin.campaign.query import run_query
 
 from .conftest import BAD, GOOD, OPTIONS, make_campaign
@@ -128,3 +130,30 @@ def test_a_worker_killed_mid_campaign_loses_nothing(campaign_logs: dict[str, Pat
     assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
     assert sorted(p.name for p in (out / "results").iterdir()) == sorted(GOOD)
     assert all((out / "results" / t / ".complete").is_file() for t in GOOD)
+
+
+class _InterruptAfter(CampaignProgress):
+    """Progress that presses Ctrl-C once ``n`` trials have finished."""
+
+    def __init__(self, total: int, n: int) -> None:
+        super().__init__(total)
+        self.n = n
+
+    def update(self, outcome: TrialOutcome) -> None:
+        super().update(outcome)
+        if self.done >= self.n:
+            raise KeyboardInterrupt
+
+
+def test_an_interrupted_campaign_resumes_where_it_was(campaign_logs: dict[str, Path], tmp_path: Path) -> None:
+    folder = make_campaign(campaign_logs, tmp_path / "trials", ("sand", *BAD))
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign([folder], out, OPTIONS, n_workers=1, progress=_InterruptAfter(3, 1))
+    saved = read_catalog(out)
+    done = [r["trial_id"] for r in (*saved.trials, *saved.failures)]
+    assert len(done) == 1  # the one trial finished before Ctrl-C is in the catalog
+    resumed = run_campaign([folder], out, OPTIONS, n_workers=1)
+    status = {o.trial_id: o.status for o in resumed.outcomes}
+    assert status[done[0]] == "skipped"
+    assert sorted(k for k, v in status.items() if v != "skipped") == sorted({"sand", *BAD} - set(done))
