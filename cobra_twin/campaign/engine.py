@@ -87,14 +87,18 @@ def _previous_key(ref: TrialRef, previous: Mapping[str, Row], out: Path) -> str 
     return None if row["retry"] or row["skip_key"] is None else str(row["skip_key"])
 
 
+def _absolute(path: Path | None) -> str | None:
+    """A path as a worker elsewhere sees it (its working folder is not ours)."""
+    return None if path is None else str(Path(path).resolve())
+
+
 def plan(refs: Sequence[TrialRef], out: Path, options: CampaignOptions, previous: CatalogTables) -> list[TrialTask]:
     """One task per trial; ``previous`` (the catalog's rows) decides which may be skipped."""
     opt_sha = options_digest(options.config, options.topic_map)
     known: dict[str, Row] = {r["trial_id"]: r for r in (*previous.failures, *previous.trials)}
     return [TrialTask(ref.trial_id, str(ref.path), ref.format, str(out), f"{RESULTS_NAME}/{ref.trial_id}",
                       options.config, opt_sha, None if options.force else _previous_key(ref, known, out),
-                      str(options.topic_map) if options.topic_map else None,
-                      str(options.cache_dir) if options.cache_dir else None, dict(ref.metadata))
+                      _absolute(options.topic_map), _absolute(options.cache_dir), dict(ref.metadata))
             for ref in refs]
 
 
@@ -219,7 +223,7 @@ def run_campaign(paths: Sequence[str | os.PathLike[str]], out: str | os.PathLike
         The cluster cannot be reached or runs another cobra-twin; ``out`` cannot be written.
     """
     opts = options or CampaignOptions()
-    root = Path(out)
+    root = Path(out).resolve()  # the workers' working folders are not ours
     t0 = time.perf_counter()
     refs = find_trials(list(paths))
     previous = read_catalog(root / CATALOG_NAME)

@@ -34,7 +34,8 @@ def _cycle(trial_id: str, terrain: str, gait: str, k: int) -> dict[str, object]:
 
 
 TABLES = CatalogTables(
-    trials=(_trial("b", "sand", "gait1", 0.33), _trial("a", "rigid", "gait1", 0.35), _trial("c", "rigid", "gait2", None)),
+    trials=(_trial("b", "sand", "gait1", 0.33), _trial("a", "rigid", "gait1", 0.35),
+            _trial("c", "rigid", "gait2", None)),
     cycles=tuple(_cycle(t, terr, g, k) for t, terr, g in (("b", "sand", "gait1"), ("a", "rigid", "gait1"))
                  for k in (1, 0)),
 )
@@ -54,7 +55,8 @@ def test_same_rows_give_the_same_bytes_in_any_order_and_read_back(tmp_path: Path
         "failures/part-0.parquet", "metrics.json", "trials/terrain=rigid/gait=gait1/part-0.parquet",
         "trials/terrain=rigid/gait=gait2/part-0.parquet", "trials/terrain=sand/gait=gait1/part-0.parquet"]
     back = read_catalog(tmp_path / "one")  # the --out folder finds its catalog/ child
-    assert sorted(back.trials, key=lambda r: str(r["trial_id"])) == sorted(TABLES.trials, key=lambda r: str(r["trial_id"]))
+    by_id = {str(r["trial_id"]): r for r in TABLES.trials}
+    assert {str(r["trial_id"]): r for r in back.trials} == by_id
     assert [(r["trial_id"], r["cycle"]) for r in back.cycles] == [("a", 0), ("a", 1), ("b", 0), ("b", 1)]
     write_catalog(tmp_path / "three" / "catalog", back, source="campaign")  # read, rewritten: unchanged
     assert _bytes(tmp_path / "three" / "catalog") == _bytes(one)
