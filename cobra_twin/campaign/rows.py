@@ -12,7 +12,7 @@ from dataclasses import asdict
 from typing import Any
 
 from cobra_twin.campaign.schema import CYCLES, TRIALS
-from cobra_twin.pipeline import TrialAnalysis
+from cobra_twin.pipeline import TrialAnalysis, trial_cycles
 from cobra_twin.pipeline.output import cycles_table, t0_ns
 from cobra_twin.pipeline.results import with_clock
 
@@ -43,7 +43,9 @@ def _headline(a: TrialAnalysis) -> Row:
     loc = a.locomotion
     summary = asdict(loc.summary) if loc is not None else {}
     out = {k: scalar(summary.get(k)) for k in _SUMMARY_COLUMNS}
-    out["freq_hz"] = scalar(a.freq_hz)
+    paired = trial_cycles(a)  # what the sand-vs-rigid comparison pairs trials by
+    out["freq_hz"] = scalar(paired.freq_hz if paired is not None else a.freq_hz)
+    out["freq_detected_hz"] = scalar(a.freq_hz)
     ev, sc = a.evaluation, a.contact_score
     out["ape_rmse_percent_of_distance"] = scalar(ev.ape_rmse_percent_of_distance) if ev is not None else None
     out["contact_state_f1"] = scalar(sc.state_f1) if sc is not None else None

@@ -27,7 +27,8 @@ _KEY_FIELDS = [
 TRIALS = pa.schema(_KEY_FIELDS + [
     pa.field("result_dir", pa.string()),  # the trial's result folder, relative to the campaign's --out
     pa.field("t0_ns", pa.int64()),
-    pa.field("freq_hz", pa.float64()),
+    pa.field("freq_hz", pa.float64()),  # the gait frequency: the log's own where it says, else detected
+    pa.field("freq_detected_hz", pa.float64()),  # from /joint_commands
     pa.field("pose_source", pa.string()),
     pa.field("n_cycles", pa.int64()),
     pa.field("period_s", pa.float64()),

@@ -13,6 +13,7 @@ from cobra_twin.errors import ConfigError
 
 if TYPE_CHECKING:
     from cobra_twin.campaign import CampaignResult
+    from cobra_twin.locomotion import TerrainComparison
 
 MAX_EXIT = 125  # exit codes above are the shell's
 
@@ -57,9 +58,9 @@ def _check(args: argparse.Namespace) -> None:
         raise ConfigError(f"--workers {args.workers}: give at least 1 worker process")
 
 
-def summary(result: CampaignResult) -> dict[str, Any]:
+def summary(result: CampaignResult, comparisons: list[TerrainComparison]) -> dict[str, Any]:
     """The campaign's outcome as one JSON-ready object."""
-    return {"schema": "cobra-twin/campaign/1", "out": str(result.out), "catalog": str(result.catalog),
+    return {"terrain_comparison": [c.to_dict() for c in comparisons],"schema": "cobra-twin/campaign/1", "out": str(result.out), "catalog": str(result.catalog),
             "dashboard": result.dashboard, "n_workers": result.n_workers, "wall_s": result.wall_s,
             "tasks_s": result.tasks_s,
             "counts": {s: result.count(s) for s in ("ok", "skipped", "failed")},
@@ -68,7 +69,7 @@ def summary(result: CampaignResult) -> dict[str, Any]:
                         "worker": o.worker} for o in result.outcomes]}
 
 
-def _print(result: CampaignResult) -> None:
+def _print(result: CampaignResult, comparisons: list[TerrainComparison]) -> None:
     counts = ", ".join(f"{result.count(s)} {s}" for s in ("ok", "skipped", "failed"))
     print(f"{len(result.outcomes)} trial(s): {counts} on {result.n_workers} worker(s) in {result.wall_s:.1f} s")
     for o in result.failed:
@@ -76,11 +77,19 @@ def _print(result: CampaignResult) -> None:
     degraded = [r["trial_id"] for r in result.tables.trials if r["degraded"]]
     if degraded:
         print(f"DEGRADED ({len(degraded)}): {', '.join(degraded)}")
+    for c in comparisons:  # from the catalog's rows alone
+        lo, hi = c.loss_ci
+        print(f"{c.gait} at {c.freq_hz:g} Hz: {c.sand_advance_m:.3f} m per cycle on sand vs {c.rigid_advance_m:.3f} m "
+              f"rigid, {100 * c.loss_fraction:.1f}% lost (95% CI {100 * lo:.1f} to {100 * hi:.1f}%, "
+              f"{c.n_trials['rigid']}+{c.n_trials['sand']} trials)"
+              + (f"; DEGRADED: rests on {', '.join(c.degraded_trials)}" if c.degraded_trials else ""))
     print(f"catalog: {result.catalog}  (cobra-twin query --catalog {result.catalog} \"SELECT * FROM trials\")")
 
 
 def run(args: argparse.Namespace) -> int:
     from cobra_twin.campaign import CampaignOptions, run_campaign
+    from cobra_twin.campaign.compare import catalog_comparisons
+    from cobra_twin.jsonio import to_jsonable
     from cobra_twin.pipeline import check_cache_dir, check_out_dir
 
     _check(args)
@@ -89,10 +98,11 @@ def run(args: argparse.Namespace) -> int:
     check_cache_dir(args.cache_dir)
     result = run_campaign([args.dir], args.out, CampaignOptions(cfg, args.topic_map, args.cache_dir, args.force),
                           scheduler=args.scheduler, n_workers=args.workers)
+    comparisons = catalog_comparisons(result.tables)
     if args.json:
-        print(json.dumps(summary(result)))
+        print(json.dumps(summary(result, comparisons), default=to_jsonable))
     else:
-        _print(result)
+        _print(result, comparisons)
     bad = len(result.failed)
     if args.strict:
         bad += sum(bool(r["degraded"]) for r in result.tables.trials)

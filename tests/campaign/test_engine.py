@@ -79,6 +79,31 @@ def test_good_trials_in_catalog_bad_ones_failed_with_reasons(first_run: tuple[Pa
         assert by_id[name][4] == hashlib.sha256((folder / f"{name}.mcap").read_bytes()).hexdigest()
 
 
+def test_sand_against_rigid_from_the_catalog_alone(first_run: tuple[Path, CampaignResult]) -> None:
+    import numpy as np
+
+    from cobra_twin.campaign.compare import catalog_comparisons
+    from cobra_twin.locomotion import TrialCycles, compare_terrains
+
+    result = first_run[1]
+    ours = catalog_comparisons(read_catalog(result.catalog))
+    # the reference: the same comparison from the trials' result folders (metrics.json, cycles.parquet)
+    folders = []
+    for trial_id in ("rigid", "sand"):
+        m = json.loads((result.out / "results" / trial_id / "metrics.json").read_text())
+        src = m["locomotion"]["pose_source"]
+        c = pd.read_parquet(result.out / "results" / trial_id / "cycles.parquet").query("pose_source == @src")
+        folders.append(TrialCycles(trial_id, m["gait"], m["terrain"], float(m["metadata"]["freq_hz"]),
+                                   c["com_advance_m"].to_numpy(np.float64), c["elec_energy_j"].to_numpy(np.float64),
+                                   c["mech_energy_j"].to_numpy(np.float64),
+                                   m["locomotion"]["by_source"][src]["mass_kg"], m["verdict"]["degraded"]))
+    theirs = compare_terrains(folders)
+    assert len(ours) == len(theirs) == 1
+    assert (ours[0].gait, ours[0].freq_hz) == ("gait1", 0.4)
+    assert ours[0].loss_fraction == theirs[0].loss_fraction and ours[0].loss_ci == theirs[0].loss_ci
+    assert ours[0].degraded_trials == theirs[0].degraded_trials
+
+
 def test_query_prints_a_table_json_and_csv(first_run: tuple[Path, CampaignResult],
                                            capsys: pytest.CaptureFixture[str]) -> None:
     from cobra_twin.cli import main
