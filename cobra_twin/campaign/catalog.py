@@ -126,15 +126,20 @@ def find_catalog(path: str | os.PathLike[str]) -> Path | None:
 def read_catalog(path: str | os.PathLike[str]) -> CatalogTables:
     """The rows of the catalog at ``path`` (as :func:`find_catalog` finds it); empty if there is none.
 
-    A catalog of another schema version is not read (its rows are re-made), and a note says so.
+    A catalog of another schema version, or one that cannot be read, is not used (its rows
+    are re-made), and a note says so.
     """
     import json
 
     root = find_catalog(path)
     if root is None:
         return CatalogTables()
-    head = json.loads((root / "metrics.json").read_text(encoding="utf-8"))
-    if head.get("catalog_schema") != CATALOG_SCHEMA:
-        return CatalogTables(notes=(f"{root}: catalog schema {head.get('catalog_schema')!r} is not "
-                                    f"{CATALOG_SCHEMA!r}; every trial is analysed again",))
-    return CatalogTables(_read_table(root, "trials"), _read_table(root, "cycles"), _read_table(root, "failures"))
+    again = "every trial is analysed again"
+    try:
+        head = json.loads((root / "metrics.json").read_text(encoding="utf-8"))
+        if head.get("catalog_schema") != CATALOG_SCHEMA:
+            return CatalogTables(notes=(f"{root}: catalog schema {head.get('catalog_schema')!r} is not "
+                                        f"{CATALOG_SCHEMA!r}; {again}",))
+        return CatalogTables(_read_table(root, "trials"), _read_table(root, "cycles"), _read_table(root, "failures"))
+    except (OSError, ValueError, pa.ArrowException) as err:  # ArrowInvalid is a ValueError too
+        return CatalogTables(notes=(f"{root}: catalog unreadable ({type(err).__name__}: {err}); {again}",))

@@ -127,3 +127,11 @@ def test_a_bad_catalog_folder_is_a_clear_error(tmp_path: Path) -> None:
     (tmp_path / "file").write_text("x")
     with pytest.raises(ConfigError, match="cannot write results"):
         write_catalog(tmp_path / "file" / "catalog", TABLES, source="campaign")
+
+
+def test_an_unreadable_catalog_is_not_used_and_says_so(tmp_path: Path) -> None:
+    catalog = write_catalog(tmp_path / "catalog", TABLES, source="campaign")
+    part = next((catalog / "trials").rglob("*.parquet"))
+    part.write_bytes(part.read_bytes()[:100])  # a part file damaged by hand
+    back = read_catalog(catalog)
+    assert back.trials == () and len(back.notes) == 1 and "every trial is analysed again" in back.notes[0]
