@@ -29,6 +29,8 @@ _VERB_MODULES: tuple[str, ...] = (
     "cobra_twin.cli.contacts_cmd",
     "cobra_twin.cli.report_cmd",
     "cobra_twin.cli.view_cmd",
+    "cobra_twin.cli.campaign_cmd",
+    "cobra_twin.cli.query_cmd",
 )
 
 
