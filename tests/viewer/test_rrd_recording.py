@@ -124,7 +124,8 @@ def test_entities_rows_and_values_against_the_log(recording: Any, data: Any, res
     assert {len(p) for p in data["/hw/contact_points"]["Points3D:positions"]} == {n_links}
     # static data shadows temporal data of the same component in the viewer: none may be static
     for entity in ("/hw/contact_points", "/hw/robot/links", "/hw/head", "/sim/robot/links"):
-        moving = {k for k in data[entity] if not k.startswith("static:")}
+        # components only ("Archetype:field"); row ids and timelines are bookkeeping
+        moving = {k for k in data[entity] if not k.startswith("static:") and ":" in k}
         assert not {f"static:{k}" for k in moving} & set(data[entity]), entity
     n_img = len(data["/hw/camera/left"][TIMELINE])
     frames = trial.images.t_ns[(trial.images.t_ns >= hw.t_ns[0]) & (trial.images.t_ns <= hw.t_ns[-1])]
