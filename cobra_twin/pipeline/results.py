@@ -15,6 +15,8 @@ A result folder holds, by fixed names (each written only where the verb computed
                             (``mocap``, ``estimate``; ``twin`` for a replay), columns of
                             :mod:`cobra_twin.locomotion.run_table`; scalars in ``metrics.json``
                             ``runs``
+``replay_cycles.parquet``   one row per steady cycle of a replay: twin against hardware (the gap,
+                            :mod:`cobra_twin.replay.gap`)
 ==========================  ================================================================
 
 Every table carries ``t_ns`` (int64 ns on the log's clock) for each instant it holds, plus
@@ -42,7 +44,7 @@ from cobra_twin.jsonio import to_jsonable
 
 SCHEMA = "cobra-twin/result/1"
 COMPLETE_MARKER = ".complete"
-TABLES = ("cycles", "contact_events", "contact_timeline", "run_mocap", "run_estimate", "run_twin")
+TABLES = ("cycles", "contact_events", "contact_timeline", "run_mocap", "run_estimate", "run_twin", "replay_cycles")
 DOCUMENTS = ("metrics", "diagnostics")
 
 

@@ -88,6 +88,8 @@ class SimConfig:
         here 1 mm): speculative contact points closer than this are kept and cost solver rows.
     drag_every : terrain drag (sand) is recomputed every this many steps and the same
         forces re-applied in between (2: every 2 ms; 1: every step).
+    initial_q_rad : joint angles (n_joints,) the robot starts in, rad (a replay starts from
+        the trial's first encoder reading); None starts in the first goal position.
     """
 
     dt_s: float = 1.0e-3
@@ -108,6 +110,7 @@ class SimConfig:
     collision: str = "shell"
     contact_breaking_threshold_m: float = 1.0e-3
     drag_every: int = 2
+    initial_q_rad: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         if not 1e-4 <= self.dt_s <= 1e-2:
@@ -271,7 +274,8 @@ class Twin:
         try:
             with tempfile.TemporaryDirectory(prefix="cobra_twin_") as tmp:
                 urdf = write_urdf(spec, Path(tmp) / "cobra.urdf", collision=cfg.collision)
-                robot, ground, latch, info = self._setup(cid, urdf, qcmd[0], latched, rng)
+                q0 = qcmd[0] if cfg.initial_q_rad is None else self._initial_q(cfg.initial_q_rad)
+                robot, ground, latch, info = self._setup(cid, urdf, q0, latched, rng)
             rec = Recorder(spec, qcmd.shape[0], cfg.record_every, cfg.dt_s)
             self._loop(cid, robot, ground, servo, qcmd, dqcmd, rec)
         except p.error as err:
@@ -281,6 +285,12 @@ class Twin:
         info.update({"seed": seed, "latched": latched, "latch": latch is not None})
         return rec.finish(gait=gait, terrain=self.terrain, config=cfg, spec=spec,
                           servo_model=self.servo_model, info=info, qcmd=qcmd)
+
+    def _initial_q(self, q0: tuple[float, ...]) -> NDArray[np.float64]:
+        q = np.asarray(q0, dtype=np.float64)
+        if q.shape != (self.spec.n_joints,) or not np.all(np.isfinite(q)):
+            raise ConfigError(f"initial_q_rad needs {self.spec.n_joints} finite angles, got shape {q.shape}")
+        return np.clip(q, -self.spec.joint_limit_rad, self.spec.joint_limit_rad)
 
     def _loop(self, cid: int, robot: int, ground: int, servo: ServoEmulator,
               qcmd: NDArray[np.float64], dqcmd: NDArray[np.float64], rec: Recorder) -> None:
