@@ -26,6 +26,7 @@ _VERB_MODULES: tuple[str, ...] = (
     "cobra_twin.cli.calibration_cmd",
     "cobra_twin.cli.estimate_cmd",
     "cobra_twin.cli.contacts_cmd",
+    "cobra_twin.cli.replay_cmd",
 )
 
 

@@ -44,6 +44,7 @@ from cobra_twin.locomotion import (
 from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.pipeline.hardware import hardware_run
+from cobra_twin.pipeline.replay_stage import ReplayOutcome, replay_stage
 from cobra_twin.pipeline.verdict import Verdict, assess
 
 BoolArray = NDArray[np.bool_]
@@ -67,6 +68,8 @@ class AnalysisConfig:
     contact_skip_s: float = 1.0  # left out of the contact scores (settling)
     max_unaided_s: float = 0.5
     calibration: RigCalibration | None = None  # a calibration file's values, over what the log implies
+    replay_profile: str = "nominal"  # the twin profile (name or YAML file) the replay stage runs with
+    replay_skip: str = ""  # a non-empty reason skips the replay stage (stated in metrics.json)
 
 
 @dataclass(frozen=True)
@@ -90,6 +93,7 @@ class TrialAnalysis:
     verdicts: Mapping[str, Verdict]
     validation: Mapping[str, Any]
     notes: tuple[str, ...] = ()
+    replay: ReplayOutcome | None = None
 
     @property
     def trial_id(self) -> str:
@@ -226,10 +230,14 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: Any = None,
     score = score_trial(trial, contacts, t_from_s=cfg.contact_skip_s)
     verdicts = {src: assess(trial, est, src, locs.get(src), cfg.max_unaided_s, cfg.sensors, failures.get(src, ""))
                 for src in heads}
+    head_run, head_loc = runs.get(pose_source), locs.get(pose_source)
+    replay = replay_stage(trial, head_run, head_loc.segmentation if head_loc is not None else None,
+                          _contacts_on(head_run, contacts) if head_run is not None else None,
+                          profile=cfg.replay_profile, skip=cfg.replay_skip, spec=spec)
     return TrialAnalysis(source=str(trial.source), metadata=metadata, estimate=est, evaluation=evaluation,
                          contacts=contacts, contact_score=score, pose_source=pose_source, runs=runs,
                          by_source=locs, verdicts=verdicts, validation=trial.report.to_dict(),
-                         notes=tuple(notes) + tuple(est.notes))
+                         notes=tuple(notes) + tuple(est.notes), replay=replay)
 
 
 def trial_cycles(a: TrialAnalysis) -> TrialCycles | None:

@@ -13,6 +13,7 @@ import pandas as pd
 from cobra_twin.estimation.trajectory import write_tum
 from cobra_twin.locomotion.run_table import run_header, run_table
 from cobra_twin.pipeline.analysis import TrialAnalysis
+from cobra_twin.pipeline.replay_stage import write_replay_tables
 from cobra_twin.pipeline.results import ResultWriter
 from cobra_twin.reports.summary import TrialPlot
 
@@ -56,7 +57,8 @@ def analysis_metrics(a: TrialAnalysis) -> dict[str, Any]:
             "n_cycles": loc.summary.n_cycles if loc is not None else 0,
             "verdict": a.verdict.to_dict(), "locomotion": locomotion_metrics(a),
             "estimate": estimate_metrics(a), "contacts": contact_metrics(a),
-            "runs": {k: run_header(r) for k, r in a.runs.items()}, "notes": list(a.notes)}
+            "runs": {k: run_header(r) for k, r in a.runs.items()}, "notes": list(a.notes),
+            "replay": a.replay.to_dict() if a.replay is not None else {"status": "skipped", "reason": "not run"}}
 
 
 def cycles_table(a: TrialAnalysis) -> pd.DataFrame:
@@ -83,6 +85,8 @@ def write_analysis(a: TrialAnalysis, out_dir: str | os.PathLike[str]) -> Path:
         w.table("contact_timeline", a.contacts.timeline())
         for source, run in a.runs.items():
             w.table(f"run_{source}", run_table(run))
+        if a.replay is not None:
+            write_replay_tables(w, a.replay)
     return out
 
 

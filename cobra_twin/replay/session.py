@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from cobra_twin.errors import ReplayError
 from cobra_twin.locomotion import Run, Segmentation, SegmentOptions, segment_gait
+from cobra_twin.locomotion.run_table import run_header
 from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.replay.drive import CommandTrack, ReplayStart, TwinReplay, drive, twin_contacts
@@ -82,7 +83,8 @@ class ReplayResult:
         return {"trial_id": self.trial_id, "terrain": self.terrain,
                 "profile": {"name": self.profile.name, "version": self.profile.version,
                             "servo": self.profile.servo},
-                "segmentation_from": "hardware commands", "gap": self.gap.to_dict()}
+                "segmentation_from": "hardware commands", "twin_run": run_header(self.twin.run),
+                "gap": self.gap.to_dict()}
 
 
 def replay_case(case: ReplayCase, profile: TwinProfile = NOMINAL, spec: CobraSpec = COBRA,

@@ -1,0 +1,82 @@
+"""Replay: the nominal robot's own trial comes back through the nominal twin; the perturbed stand-in
+travels less far than the twin (the paper: "the simulation travelled the farthest")."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cobra_twin.errors import ReplayError
+from cobra_twin.pipeline.replay_stage import open_case
+from cobra_twin.replay.drive import CommandGait, CommandTrack
+from cobra_twin.replay.gap import GAP_CYCLE_COLUMNS
+from cobra_twin.replay.session import replay_case
+
+
+@pytest.fixture(scope="module")
+def nominal_replay(nominal_trial: Path):  # type: ignore[no-untyped-def]
+    case, source, notes = open_case(nominal_trial)
+    assert source == "mocap"
+    return case, replay_case(case)
+
+
+def test_nominal_trial_replays_within_two_percent_and_one_degree(nominal_replay) -> None:  # type: ignore[no-untyped-def]
+    case, res = nominal_replay
+    gap = res.gap
+    assert gap.n_cycles >= 2
+    assert abs(gap.advance_gap) < 0.02
+    per_cycle = res.cycles["advance_gap"].to_numpy()
+    assert np.all(np.abs(per_cycle) < 0.02), per_cycle
+    assert gap.joint_rms_deg < 1.0
+    assert abs(gap.residual_lag_s) < 0.02
+    assert abs(gap.heading_drift_per_cycle_deg) < 1.0
+    # the twin starts on the trial's pose: its head stays within a few cm of the hardware's
+    assert gap.path.ape_rmse_m < 0.05 and gap.path.ape_se3_rmse_m <= gap.path.ape_rmse_m + 1e-9
+
+
+def test_both_sides_cut_into_the_same_cycles(nominal_replay) -> None:  # type: ignore[no-untyped-def]
+    case, res = nominal_replay
+    assert list(res.cycles.columns) == list(GAP_CYCLE_COLUMNS)
+    b = case.segmentation.cycle_bounds_s
+    np.testing.assert_allclose(res.cycles["t_s"].to_numpy(), b[:-1])
+    assert res.twin.run.t0_ns == case.hw.t0_ns
+    # the twin starts in the trial's first encoder angles and at its head's position
+    np.testing.assert_allclose(res.twin.run.q_rad[0], case.hw.q_rad[0], atol=1e-6)
+    np.testing.assert_allclose(res.twin.run.head_p_m[0, :2], case.hw.head_p_m[0, :2], atol=0.02)
+    # the gap's definitions hold row by row
+    c = res.cycles
+    np.testing.assert_allclose(c["slip"], 1.0 - c["com_advance_hw_m"] / c["com_advance_twin_m"])
+    np.testing.assert_allclose(c["heading_drift_deg"], c["heading_change_twin_deg"] - c["heading_change_hw_deg"])
+
+
+def test_contacts_compared_per_link(nominal_replay) -> None:  # type: ignore[no-untyped-def]
+    _, res = nominal_replay
+    contacts = res.gap.contacts
+    assert contacts is not None and len(contacts) == 12
+    agree = [c.agreement for c in contacts.values()]
+    assert 0.5 < float(np.mean(agree)) <= 1.0
+    for c in contacts.values():
+        assert 0.0 <= c.duty_hw <= 1.0 and 0.0 <= c.duty_twin <= 1.0
+
+
+def test_command_gait_interpolates_and_holds() -> None:
+    t_ns = np.array([0, 10_000_000, 20_000_000], dtype=np.int64) + 5
+    q = np.array([[0.0] * 11, [1.0] * 11, [3.0] * 11])
+    gait = CommandGait(CommandTrack(t_ns, q), t0_ns=5)
+    out = gait.targets([0.0, 0.005, 0.015, 0.5])
+    np.testing.assert_allclose(out[:, 0], [0.0, 0.5, 2.0, 3.0])
+    with pytest.raises(ReplayError, match="qcmd_01_rad"):
+        import pandas as pd
+        CommandTrack.from_table(pd.DataFrame({"t_ns": [1, 2]}), 11)
+
+
+def test_perturbed_stand_in_travels_less_far_than_the_twin(rigid_analysis) -> None:  # type: ignore[no-untyped-def]
+    """analyze's replay stage on the shared perturbed trial: the twin goes farther, the gap is reported."""
+    outcome = rigid_analysis.replay
+    assert outcome is not None and outcome.status == "done", outcome
+    gap = outcome.result.gap
+    assert gap.twin_travelled_farther and gap.slip > 0.03
+    assert math.isfinite(gap.joint_rms_deg) and gap.tau_rms_nm is not None
