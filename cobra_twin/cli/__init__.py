@@ -27,6 +27,7 @@ _VERB_MODULES: tuple[str, ...] = (
     "cobra_twin.cli.estimate_cmd",
     "cobra_twin.cli.contacts_cmd",
     "cobra_twin.cli.replay_cmd",
+    "cobra_twin.cli.calibrate_cmd",
 )
 
 

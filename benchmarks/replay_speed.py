@@ -1,0 +1,113 @@
+"""Replay speed: real-time factor of a replay beside bare PyBullet stepping of the same scene.
+
+One synthetic trial of the perturbed stand-in (gait1, 0.4 Hz, rigid, ``--duration`` s, no
+images) is read once; then, each timed by the process's CPU time (one core; robust on a
+loaded machine), best of ``--repeats``:
+
+- ``bare``: the replay's scene (the twin's own set-up: URDF, ground, start pose) stepped by
+  PyBullet alone for the same number of 1 ms steps, the replay's recorded torques applied
+  each step (one setJointMotorControlArray + stepSimulation): the physics floor;
+- ``twin``: ``replay.drive`` (the twin on the log's commands: servo emulation, state reads,
+  recording, run view);
+- ``replay``: ``replay.session.replay_case`` (drive, alignment and the whole gap).
+
+``rtf`` = simulated seconds / CPU seconds; the ratios to ``bare`` say what replay adds on
+top of the physics (the collision cost itself is the twin-speed work, not replay's). Target:
+replay >= 20x real time on one core. The last line is one JSON object.
+
+    python benchmarks/replay_speed.py [--duration 10] [--repeats 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+RTF_TARGET = 20.0
+
+
+def _cpu(fn: Any, repeats: int) -> tuple[float, Any]:
+    best, out = float("inf"), None
+    for _ in range(max(1, repeats)):
+        c0 = time.process_time()
+        out = fn()
+        best = min(best, time.process_time() - c0)
+    return best, out
+
+
+def bare_stepping(case: Any, tau: np.ndarray, n_steps: int) -> None:
+    """The replay's scene stepped by PyBullet alone, the recorded torques held between samples."""
+    import pybullet as p
+
+    from cobra_twin.model.spec import COBRA
+    from cobra_twin.model.urdf import write_urdf
+    from cobra_twin.replay.drive import ReplayStart
+    from cobra_twin.replay.profile import NOMINAL
+    from cobra_twin.sim.twin import SimConfig, Twin
+
+    start = ReplayStart.of_run(case.hw)
+    cfg = SimConfig(start_xy_m=start.head_xy_m, start_heading_rad=start.heading_rad,
+                    initial_q_rad=tuple(float(x) for x in start.q0_rad))
+    twin = Twin(COBRA, NOMINAL.terrain(case.terrain), cfg)
+    cid = p.connect(p.DIRECT)
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            urdf = write_urdf(COBRA, Path(tmp) / "cobra.urdf", collision=cfg.collision)
+            # the twin's own scene set-up (private, on purpose: the same scene, not a copy of it)
+            robot, _, _, _ = twin._setup(cid, urdf, np.asarray(start.q0_rad), False, np.random.default_rng(0))
+        joints = list(range(COBRA.n_joints))
+        every = max(1, n_steps // tau.shape[0])
+        set_js, step, torque = p.setJointMotorControlArray, p.stepSimulation, p.TORQUE_CONTROL
+        for i in range(n_steps):
+            set_js(robot, joints, torque, forces=tau[min(i // every, tau.shape[0] - 1)].tolist(), physicsClientId=cid)
+            step(physicsClientId=cid)
+    finally:
+        p.disconnect(physicsClientId=cid)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=10.0, help="trial length, s (default 10)")
+    ap.add_argument("--repeats", type=int, default=2, help="best of N (default 2)")
+    ap.add_argument("--profile", default="nominal", help="twin profile name or file (default nominal)")
+    args = ap.parse_args(argv)
+
+    from cobra_twin.datasets.bag_export import write_trial
+    from cobra_twin.datasets.trial import TrialConfig, generate_trial
+    from cobra_twin.pipeline.replay_stage import open_case
+    from cobra_twin.replay.drive import ReplayStart, drive
+    from cobra_twin.replay.profile import load_profile
+    from cobra_twin.replay.session import replay_case
+
+    profile = load_profile(args.profile)
+    with tempfile.TemporaryDirectory(prefix="cobra_rs_") as tmp:
+        cfg = TrialConfig(gait="gait1", terrain="rigid", freq_hz=0.4, duration_s=args.duration, seed=5, images=False)
+        log = write_trial(generate_trial(cfg).recording, Path(tmp) / "t.mcap", "mcap")
+        t_open, (case, _, _) = _cpu(lambda: open_case(log, contacts=False), 1)
+    span = case.hw.duration_s + 0.05
+    n_steps = int(round(span / 1e-3))
+    t_twin, rep = _cpu(lambda: drive(case.track, ReplayStart.of_run(case.hw), span, case.terrain, profile=profile,
+                                     t0_ns=case.hw.t0_ns), args.repeats)
+    tau = rep.sim.joints.filter(like="tau_").to_numpy(np.float64)
+    t_bare, _ = _cpu(lambda: bare_stepping(case, tau, n_steps), args.repeats)
+    t_replay, _ = _cpu(lambda: replay_case(case, profile), args.repeats)
+    rtf = {k: span / v for k, v in (("bare", t_bare), ("twin", t_twin), ("replay", t_replay))}
+    out = {"rtf_replay": round(rtf["replay"], 2), "rtf_target": RTF_TARGET, "rtf_twin": round(rtf["twin"], 2),
+           "rtf_bare_pybullet": round(rtf["bare"], 2), "ratio_replay_to_bare": round(rtf["replay"] / rtf["bare"], 3),
+           "ratio_twin_to_bare": round(rtf["twin"] / rtf["bare"], 3),
+           "gap_measure_cpu_s": round(t_replay - t_twin, 3), "open_log_cpu_s": round(t_open, 3),
+           "sim_s": round(span, 3), "steps": n_steps, "profile": profile.name,
+           "load_avg_1min": round(os.getloadavg()[0], 2), "pass": bool(rtf["replay"] >= RTF_TARGET)}
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
