@@ -160,7 +160,9 @@ def write_replay_tables(writer: ResultWriter, outcome: ReplayOutcome) -> None:
     if outcome.result is None:
         return
     writer.table("run_twin", run_table(outcome.result.twin.run))
-    writer.table("replay_cycles", outcome.result.cycles)
+    from cobra_twin.replay.gap import written_cycles
+
+    writer.table("replay_cycles", written_cycles(outcome.result.cycles))
 
 
 def write_replay(outcome: ReplayOutcome, out_dir: str | os.PathLike[str], *, source: str,

@@ -40,6 +40,16 @@ GAP_CYCLE_COLUMNS = (
     "head_advance_hw_m", "head_advance_twin_m", "heading_change_hw_deg", "heading_change_twin_deg",
     "heading_drift_deg", "joint_rms_deg", "tau_rms_nm", "mech_energy_hw_j", "mech_energy_twin_j",
     "elec_energy_hw_j", "elec_energy_twin_j", "duty_factor_hw", "duty_factor_twin")
+#: The dimensionless per-cycle columns: in ``metrics.json`` (``ReplayGap.per_cycle``), not in the
+#: written table, whose float columns all name a unit (``advance_diff_m`` there: twin minus hardware).
+RATIO_COLUMNS = ("advance_gap", "slip", "duty_factor_hw", "duty_factor_twin")
+
+
+def written_cycles(cycles: pd.DataFrame) -> pd.DataFrame:
+    """The per-cycle gap as the result folder's ``replay_cycles`` table (units in every float column)."""
+    out = cycles.drop(columns=list(RATIO_COLUMNS))
+    out.insert(6, "advance_diff_m", cycles["com_advance_twin_m"] - cycles["com_advance_hw_m"])
+    return out
 
 
 @dataclass(frozen=True)
@@ -81,6 +91,7 @@ class ReplayGap:
     elec_energy_per_cycle_twin_j: float | None
     contacts: dict[str, LinkContactGap] | None
     path: PathComparison
+    per_cycle: dict[str, list[float | None]]
 
     @property
     def twin_travelled_farther(self) -> bool:
@@ -206,4 +217,5 @@ def replay_gap(hw: Run, twin: Run, seg: Segmentation, cycles: pd.DataFrame, *,
         mech_energy_per_cycle_twin_j=_per_cycle_mean(cycles, "mech_energy_twin_j"),
         elec_energy_per_cycle_hw_j=_per_cycle_mean(cycles, "elec_energy_hw_j"),
         elec_energy_per_cycle_twin_j=_per_cycle_mean(cycles, "elec_energy_twin_j"),
-        contacts=contacts, path=path_comparison(hw, twin, seg))
+        contacts=contacts, path=path_comparison(hw, twin, seg),
+        per_cycle={k: [_opt(float(x)) for x in cycles[k]] for k in RATIO_COLUMNS})

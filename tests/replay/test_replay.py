@@ -80,3 +80,28 @@ def test_perturbed_stand_in_travels_less_far_than_the_twin(rigid_analysis) -> No
     gap = outcome.result.gap
     assert gap.twin_travelled_farther and gap.slip > 0.03
     assert math.isfinite(gap.joint_rms_deg) and gap.tau_rms_nm is not None
+
+
+def test_analyze_writes_the_replay_into_its_result_folder(rigid_analysis, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    import pandas as pd
+
+    from cobra_twin.pipeline import write_analysis
+
+    out = write_analysis(rigid_analysis, tmp_path / "a")
+    replay = json.loads((out / "metrics.json").read_text())["replay"]
+    assert replay["status"] == "done" and replay["gap"]["twin_travelled_farther"] is True
+    assert replay["profile"]["name"] == "nominal" and replay["pose_source"] == "mocap"
+    assert len(pd.read_parquet(out / "replay_cycles.parquet")) == replay["gap"]["n_cycles"]
+    assert (out / "run_twin.parquet").exists()
+
+
+def test_replay_stage_skips_with_its_reason(nominal_trial: Path) -> None:
+    from cobra_twin.ingest import open_trial
+    from cobra_twin.pipeline.replay_stage import replay_stage
+
+    trial = open_trial(nominal_trial)
+    out = replay_stage(trial, None, None, None, skip="campaign asked for no replay")
+    assert out.status == "skipped" and out.to_dict()["reason"] == "campaign asked for no replay"
+    assert replay_stage(trial, None, None, None).status == "skipped"

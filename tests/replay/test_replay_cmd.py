@@ -3,14 +3,20 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
 from cobra_twin.cli import main
 from cobra_twin.locomotion.run_table import run_from_table
 from cobra_twin.pipeline.results import COMPLETE_MARKER
+
+# the units of the result schema (tests/test_result_schema.py)
+UNIT = re.compile(r".*_(m|s|ns|n|nm|j|w|deg|rad|radps|mps|a|v|hz|j_per_kg_m)$")
+DIMENSIONLESS = re.compile(r"^(duty_factor|cycle|link_index|score_\d\d|phase|head_q[xyzw])$")
 
 
 def test_replay_writes_its_result_folder(nominal_trial: Path, tmp_path: Path,
@@ -26,6 +32,13 @@ def test_replay_writes_its_result_folder(nominal_trial: Path, tmp_path: Path,
     assert abs(gap["advance_gap"]) < 0.02 and len(gap["tau_rms_per_joint_nm"]) == 11
     cycles = pd.read_parquet(out / "replay_cycles.parquet")
     assert len(cycles) == gap["n_cycles"] and cycles["t_ns"].dtype == "int64"
+    assert set(gap["per_cycle"]) == {"advance_gap", "slip", "duty_factor_hw", "duty_factor_twin"}
+    for path in out.glob("*.parquet"):  # the result schema: absolute clock, a unit in every float column
+        df = pd.read_parquet(path)
+        np.testing.assert_allclose((df["t_ns"] - metrics["t0_ns"]).to_numpy() * 1e-9, df["t_s"], atol=1e-6)
+        for col in df.columns:
+            if pd.api.types.is_float_dtype(df[col]):
+                assert UNIT.match(col) or DIMENSIONLESS.match(col), f"{path.name}: {col}"
     twin = run_from_table(pd.read_parquet(out / "run_twin.parquet"), metrics["runs"]["twin"])
     hw = run_from_table(pd.read_parquet(out / "run_mocap.parquet"), metrics["runs"]["mocap"])
     assert twin.t0_ns == hw.t0_ns and twin.pose_source == "twin"
