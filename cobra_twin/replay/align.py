@@ -3,8 +3,8 @@
 - **Time**: the twin is driven by the log's own command stamps from the hardware run's first
   sample (``drive``), so the two runs share the log's clock by construction. What is left is
   the residual lag of the joints' response (servo bus delay, goal filter, play): the lag that
-  maximises the cross-correlation of the joint angles over the steady cycles
-  (:func:`residual_lag_s`, parabolic sub-sample refinement; positive: the hardware lags).
+  maximises the normalised cross-correlation of the joint angles over the steady cycles
+  (:func:`residual_lag_s`, refined between samples; positive: the hardware lags).
 - **Space**: the twin starts on the trial's start pose (``drive``); for the path comparison
   the twin's head path is also put on the hardware's by evo's SE(3) Umeyama alignment
   (:func:`path_comparison`, APE with and without it).
@@ -19,6 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import minimize_scalar
 
 from cobra_twin.errors import ReplayError
 from cobra_twin.estimation.evaluate import evaluate
@@ -45,37 +46,38 @@ def steady_mask(run: Run, seg: Segmentation) -> NDArray[np.bool_]:
 def residual_lag_s(hw: Run, twin: Run, seg: Segmentation, max_lag_s: float = 0.25) -> float:
     """Lag (s) of the hardware's joint angles behind the twin's over the steady cycles.
 
-    The cross-correlation of the mean-removed joint angles (summed over joints) on a uniform
-    grid at the hardware's median step, maximised over +-``max_lag_s`` with a parabolic
-    refinement around the best step.
+    The lag L that best superimposes the mean-removed joint angles, hardware q(t) on twin
+    q(t - L), in least squares (the peak of their cross-correlation, normalised by the shifted
+    signal's energy, which keeps the window's edges from biasing a plain correlation peak by up
+    to half a sample): a coarse search over the hardware's steps within +-``max_lag_s``, then a
+    bounded scalar refinement with the twin interpolated between its samples.
 
     Raises
     ------
     ReplayError if the steady cycles hold too few samples for the lag window.
     """
-    t = hw.t_s[steady_mask(hw, seg)]
+    mask = steady_mask(hw, seg)
+    t = hw.t_s[mask]
     if t.size < 10:
         raise ReplayError(f"run {hw.name}: {t.size} samples in the steady cycles; too few to align in time")
     dt = float(np.median(np.diff(t)))
-    grid = np.arange(t[0], t[-1], dt)
-    n_lag = int(round(max_lag_s / dt))
-    if grid.size <= 4 * n_lag:
-        raise ReplayError(f"run {hw.name}: steady span {grid[-1] - grid[0]:.2f} s is too short for a lag "
+    if t[-1] - t[0] <= 4.0 * max_lag_s:
+        raise ReplayError(f"run {hw.name}: steady span {t[-1] - t[0]:.2f} s is too short for a lag "
                           f"search of +-{max_lag_s} s")
-    a = interp_columns(grid, hw.t_s, hw.q_rad)
-    b = interp_columns(grid, twin.t_s, twin.q_rad)
-    a -= a.mean(axis=0)
-    b -= b.mean(axis=0)
-    core = slice(n_lag, grid.size - n_lag)
-    lags = np.arange(-n_lag, n_lag + 1)
-    score = np.array([float(np.sum(a[core] * b[core.start - k:core.stop - k])) for k in lags])
-    i = int(np.argmax(score))
-    frac = 0.0
-    if 0 < i < lags.size - 1:
-        y0, y1, y2 = score[i - 1], score[i], score[i + 1]
-        den = y0 - 2.0 * y1 + y2
-        frac = 0.5 * (y0 - y2) / den if den != 0 else 0.0
-    return float((lags[i] + frac) * dt)
+    core = (t >= t[0] + max_lag_s) & (t <= t[-1] - max_lag_s)
+    a = hw.q_rad[mask][core]
+    a = a - a.mean(axis=0)
+    t_core = t[core]
+
+    def cost(lag: float) -> float:
+        b = interp_columns(t_core - lag, twin.t_s, twin.q_rad)
+        return float(np.sum((a - (b - b.mean(axis=0))) ** 2))
+
+    lags = np.arange(-max_lag_s, max_lag_s + 0.5 * dt, dt)
+    k = int(np.argmin([cost(float(x)) for x in lags]))
+    lo, hi = lags[max(k - 1, 0)], lags[min(k + 1, lags.size - 1)]
+    res = minimize_scalar(cost, bounds=(float(lo), float(hi)), method="bounded", options={"xatol": 1e-5})
+    return float(res.x)
 
 
 class PathComparison(NamedTuple):
