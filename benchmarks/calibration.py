@@ -49,13 +49,18 @@ def _generate(args: tuple[int, int, dict[str, float], str, float]) -> str:
 
 
 def truth_values(seed: int, hw: dict[str, float]) -> dict[str, float]:
-    """The generating values on the profile's scale: the robot's mean over joints (and links)."""
+    """The generating values on the profile's scale: the robot's mean over joints (and links).
+
+    ``lag_s``: the stand-in's whole goal delay, which the profile's one delay lumps: the bus
+    delay, the goal filter's time constant and half the bus's zero-order hold period.
+    """
     from cobra_twin.datasets.hardware import HardwareConfig, draw_hardware
 
-    d = draw_hardware(HardwareConfig(seed=seed, **hw))
+    cfg = HardwareConfig(seed=seed, **hw)
+    d = draw_hardware(cfg)
     return {"backlash_deg": float(np.degrees(d.backlash_rad).mean()),
             "coulomb_nm": float(d.coulomb_nm.mean()), "compliance_nm_per_rad": float(d.stiffness_nm_per_rad.mean()),
-            "lag_s": hw["lag_s"], "rigid_mu": 0.5 * float(d.ground_mu_factor.mean())}
+            "lag_s": cfg.lag_s + cfg.lag_tau_s + 0.5 / cfg.command_rate_hz, "rigid_mu": 0.5 * float(d.ground_mu_factor.mean())}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -109,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{ha['mean_tau_rms_nm']:.2f} N m (x{tau_ratio:.2f}); heading drift "
           f"{hb['mean_abs_heading_drift_deg']:.1f} -> {ha['mean_abs_heading_drift_deg']:.1f} deg/cycle; joints "
           f"{hb['mean_joint_rms_deg']:.2f} -> {ha['mean_joint_rms_deg']:.2f} deg")
-    print(f"fit: {cal.n_evals} profile evaluations x {len(fit)} trials in {cal.wall_s:.0f} s on {cal.workers} workers")
+    print(f"fit: {cal.n_evals} profile evaluations x {len(fit)} trials in {cal.wall_s:.0f} s on {cal.workers} workers "
+          f"({cal.workers_cpu_s:.0f} CPU s in the workers: {cal.workers_cpu_s / cal.workers:.0f} s on {cal.workers} idle cores)")
     result: dict[str, Any] = {
         "seed": args.seed, "stand_in": hw, "n_fit": len(fit), "n_holdout": len(hold), "duration_s": args.duration,
         "holdout_abs_advance_gap_before": hb["mean_abs_advance_gap"], "holdout_abs_advance_gap_after": ha["mean_abs_advance_gap"],
@@ -117,7 +123,8 @@ def main(argv: list[str] | None = None) -> int:
         "holdout_tau_rms_nm_after": ha["mean_tau_rms_nm"], "tau_rms_ratio": tau_ratio, "target_ratio": 0.5,
         "halved": bool(adv_ratio <= 0.5 and tau_ratio <= 0.5), "params": rows,
         "n_moved_toward_truth": sum(1 for r in rows if r["moved_toward_truth"]),
-        "n_evals": cal.n_evals, "fit_wall_s": cal.wall_s, "workers": cal.workers, "generate_wall_s": t_gen,
+        "n_evals": cal.n_evals, "fit_wall_s": cal.wall_s, "fit_workers_cpu_s": cal.workers_cpu_s,
+        "fit_wall_s_on_idle_cores": cal.workers_cpu_s / cal.workers, "workers": cal.workers, "generate_wall_s": t_gen,
         "target_fit_wall_s_12_trials": 1800.0}
     print(json.dumps(result), flush=True)
     return 0

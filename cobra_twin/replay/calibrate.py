@@ -30,6 +30,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import resource
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
@@ -192,6 +193,7 @@ class Calibration:
     cost_end: float
     n_evals: int
     wall_s: float
+    workers_cpu_s: float
     workers: int
     gap_before: dict[str, Any] = field(default_factory=dict)
     gap_after: dict[str, Any] = field(default_factory=dict)
@@ -294,6 +296,7 @@ def calibrate(fit_cases: Sequence[ReplayCase], holdout_cases: Sequence[ReplayCas
     probed = cfg.probed if cfg.probed is not None else default_specs(terrains, PROBED)
     base = start or TwinProfile(name=name, servo="geared")
     t0 = time.perf_counter()
+    cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     with ProcessPoolExecutor(max_workers=cfg.workers, initializer=_quiet_worker) as pool:
         obj = _Objective(fit_cases, base, specs, pool, progress)
         u0 = np.array([s.coord(getattr(base.params, s.name)) for s in specs])
@@ -308,8 +311,10 @@ def calibrate(fit_cases: Sequence[ReplayCase], holdout_cases: Sequence[ReplayCas
                                  ("holdout_before", before, holdout_cases), ("holdout_after", fitted, holdout_cases)):
             summaries[key] = gap_summary(list(pool.map(_replay_summary, cases, [prof] * len(cases))))
     wall = time.perf_counter() - t0
+    cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the workers, reaped when the pool closed
+    cpu = (cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime)
     doc = {"trials": [c.trial_id for c in fit_cases], "holdout": [c.trial_id for c in holdout_cases],
            "cost_start": cost0, "cost_end": float(res.fun), "n_evals": obj.n_evals, "wall_s": wall,
-           "workers": cfg.workers, "params": [p.__dict__ for p in fits], **summaries}
+           "workers_cpu_s": cpu, "workers": cfg.workers, "params": [p.__dict__ for p in fits], **summaries}
     profile = TwinProfile(name=name, version=base.version, servo="geared", params=fitted.params, fit=doc)
-    return Calibration(profile, fits, cost0, float(res.fun), obj.n_evals, wall, cfg.workers, **summaries)
+    return Calibration(profile, fits, cost0, float(res.fun), obj.n_evals, wall, cpu, cfg.workers, **summaries)
