@@ -20,6 +20,12 @@ from cobra_twin.errors import CobraTwinError
 _VERB_MODULES: tuple[str, ...] = (
     "cobra_twin.cli.demo_cmd",
     "cobra_twin.cli.analyze_cmd",
+    "cobra_twin.cli.replay_cmd",
+    "cobra_twin.cli.calibrate_cmd",
+    "cobra_twin.cli.report_cmd",
+    "cobra_twin.cli.view_cmd",
+    "cobra_twin.cli.campaign_cmd",
+    "cobra_twin.cli.query_cmd",
     "cobra_twin.cli.sim_cmd",
     "cobra_twin.cli.study_cmd",
     "cobra_twin.cli.generate_cmd",
@@ -27,10 +33,6 @@ _VERB_MODULES: tuple[str, ...] = (
     "cobra_twin.cli.calibration_cmd",
     "cobra_twin.cli.estimate_cmd",
     "cobra_twin.cli.contacts_cmd",
-    "cobra_twin.cli.report_cmd",
-    "cobra_twin.cli.view_cmd",
-    "cobra_twin.cli.campaign_cmd",
-    "cobra_twin.cli.query_cmd",
 )
 
 

@@ -17,6 +17,8 @@ A result folder holds, by fixed names (each written only where the verb computed
                             ``runs``
 ``power.parquet`` ...       what reports draw over time (:mod:`cobra_twin.pipeline.series`:
                             ``power``, ``head_advance``, ``estimate_error``, ``contact_truth``)
+``replay_cycles.parquet``   one row per steady cycle of a replay: twin against hardware (the gap,
+                            :mod:`cobra_twin.replay.gap`)
 ==========================  ================================================================
 
 Every table carries ``t_ns`` (int64 ns on the log's clock) for each instant it holds, plus
@@ -45,7 +47,7 @@ from cobra_twin.jsonio import to_jsonable
 SCHEMA = "cobra-twin/result/1"
 COMPLETE_MARKER = ".complete"
 TABLES = ("cycles", "contact_events", "contact_timeline", "run_mocap", "run_estimate", "run_twin",
-          "power", "head_advance", "estimate_error", "contact_truth")
+          "replay_cycles", "power", "head_advance", "estimate_error", "contact_truth")
 DOCUMENTS = ("metrics", "diagnostics")
 
 

@@ -1,0 +1,110 @@
+"""Twin against hardware, aligned in time, in space and cycle by cycle.
+
+- **Time**: the twin is driven by the log's own command stamps from the hardware run's first
+  sample (``drive``), so the two runs share the log's clock by construction. What is left is
+  the residual lag of the joints' response (servo bus delay, goal filter, play): the lag that
+  maximises the normalised cross-correlation of the joint angles over the steady cycles
+  (:func:`residual_lag_s`, refined between samples; positive: the hardware lags).
+- **Space**: the twin starts on the trial's start pose (``drive``); for the path comparison
+  the twin's head path is also put on the hardware's by evo's SE(3) Umeyama alignment
+  (:func:`path_comparison`, APE with and without it).
+- **Cycles**: both runs are cut by the hardware run's segmentation of its commands (the same
+  commanded gait phase; the twin's commands are the same goals), so cycle k of the twin is
+  cycle k of the hardware (:func:`on_samples` puts a twin signal on the hardware's stamps).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize_scalar
+
+from cobra_twin.errors import ReplayError
+from cobra_twin.estimation.evaluate import evaluate
+from cobra_twin.estimation.trajectory import Trajectory
+from cobra_twin.locomotion import Run, Segmentation, interp_columns
+
+F64 = NDArray[np.float64]
+
+
+def on_samples(t_ns: NDArray[np.int64], src: Run, values: F64) -> F64:
+    """``values`` (M, K), sampled on ``src.t_ns``, linearly at ``t_ns`` (N,) -> (N, K)."""
+    ref = int(src.t0_ns)
+    return interp_columns((t_ns - ref).astype(np.float64), (src.t_ns - ref).astype(np.float64), values)
+
+
+def steady_mask(run: Run, seg: Segmentation) -> NDArray[np.bool_]:
+    """(N,) samples of ``run`` inside the segmentation's whole steady cycles."""
+    b = seg.cycle_bounds_s
+    t = run.t_s
+    mask: NDArray[np.bool_] = (t >= b[0]) & (t <= b[-1])
+    return mask
+
+
+def residual_lag_s(hw: Run, twin: Run, seg: Segmentation, max_lag_s: float = 0.25) -> float:
+    """Lag (s) of the hardware's joint angles behind the twin's over the steady cycles.
+
+    The lag L that best superimposes the mean-removed joint angles, hardware q(t) on twin
+    q(t - L), in least squares (the peak of their cross-correlation, normalised by the shifted
+    signal's energy, which keeps the window's edges from biasing a plain correlation peak by up
+    to half a sample): a coarse search over the hardware's steps within +-``max_lag_s``, then a
+    bounded scalar refinement with the twin interpolated between its samples.
+
+    Raises
+    ------
+    ReplayError if the steady cycles hold too few samples for the lag window.
+    """
+    mask = steady_mask(hw, seg)
+    t = hw.t_s[mask]
+    if t.size < 10:
+        raise ReplayError(f"run {hw.name}: {t.size} samples in the steady cycles; too few to align in time")
+    dt = float(np.median(np.diff(t)))
+    if t[-1] - t[0] <= 4.0 * max_lag_s:
+        raise ReplayError(f"run {hw.name}: steady span {t[-1] - t[0]:.2f} s is too short for a lag "
+                          f"search of +-{max_lag_s} s")
+    core = (t >= t[0] + max_lag_s) & (t <= t[-1] - max_lag_s)
+    a = hw.q_rad[mask][core]
+    a = a - a.mean(axis=0)
+    t_core = t[core]
+
+    def cost(lag: float) -> float:
+        b = interp_columns(t_core - lag, twin.t_s, twin.q_rad)
+        return float(np.sum((a - (b - b.mean(axis=0))) ** 2))
+
+    lags = np.arange(-max_lag_s, max_lag_s + 0.5 * dt, dt)
+    k = int(np.argmin([cost(float(x)) for x in lags]))
+    lo, hi = lags[max(k - 1, 0)], lags[min(k + 1, lags.size - 1)]
+    res = minimize_scalar(cost, bounds=(float(lo), float(hi)), method="bounded", options={"xatol": 1e-5})
+    return float(res.x)
+
+
+class PathComparison(NamedTuple):
+    """Head paths, twin against hardware, over the steady cycles (m).
+
+    ``ape_rmse_m``: RMS head position error with the twin started on the trial's pose and no
+    further alignment; ``ape_se3_rmse_m``: after evo's SE(3) alignment of the twin's path onto
+    the hardware's; ``end_error_m``: horizontal distance between the two heads at the last
+    cycle boundary; ``path_length_hw_m``: the hardware head's path over the same span.
+    """
+
+    ape_rmse_m: float
+    ape_se3_rmse_m: float
+    end_error_m: float
+    path_length_hw_m: float
+
+
+def _head_track(run: Run, mask: NDArray[np.bool_], name: str) -> Trajectory:
+    return Trajectory(run.t_ns[mask].astype(np.float64) * 1e-9, run.head_p_m[mask], run.head_quat_xyzw[mask], name)
+
+
+def path_comparison(hw: Run, twin: Run, seg: Segmentation) -> PathComparison:
+    """The twin's head path against the hardware's (see :class:`PathComparison`)."""
+    ref = _head_track(hw, steady_mask(hw, seg), f"{hw.name}:head")
+    est = _head_track(twin, steady_mask(twin, seg), f"{twin.name}:head")
+    raw = evaluate(est, ref, max_diff_s=0.006, align="none")
+    se3 = evaluate(est, ref, max_diff_s=0.006, align="se3")
+    t_end = np.array([hw.t_ns[steady_mask(hw, seg)][-1]])
+    d = on_samples(t_end, twin, twin.head_p_m)[0, :2] - on_samples(t_end, hw, hw.head_p_m)[0, :2]
+    return PathComparison(raw.ape_rmse_m, se3.ape_rmse_m, float(np.hypot(d[0], d[1])), raw.path_length_ref_m)
