@@ -1,7 +1,8 @@
 """One campaign task, as a worker runs it: one trial's path in, its outcome and catalog rows out.
 
 Only paths and options travel to the worker; it reads the log itself (ingest streams it),
-writes the trial's result folder through :func:`~cobra_twin.pipeline.write_analysis`, and
+writes the trial's result folder and its report through :func:`~cobra_twin.pipeline.job.analyze_into`
+(as ``analyze`` does; no rerun recording, which ``cobra-twin view RESULT`` writes on demand), and
 sends back rows, a few hundred bytes per cycle. An error about the input is an outcome, not
 an exception: the other trials go on, and the catalog records why.
 """
@@ -21,7 +22,8 @@ from cobra_twin import __version__
 from cobra_twin.campaign.digest import input_digest, skip_key
 from cobra_twin.campaign.rows import Row, cycle_rows, partition_value, trial_row
 from cobra_twin.errors import CobraTwinError
-from cobra_twin.pipeline import AnalysisConfig, analyze_trial, write_analysis
+from cobra_twin.pipeline import AnalysisConfig
+from cobra_twin.pipeline.job import analyze_into
 
 OK, SKIPPED, FAILED = "ok", "skipped", "failed"
 _log = logging.getLogger(__name__)
@@ -110,8 +112,11 @@ def _failed(task: TrialTask, digest: str | None, err: Exception, prefix: str = "
 
 
 def _analyse(task: TrialTask, key: Row) -> TrialOutcome:
-    a = analyze_trial(task.path, task.config, topic_map=task.topic_map, cache_dir=task.cache_dir)
-    write_analysis(a, Path(task.out) / task.result_dir)
+    job = analyze_into(task.path, Path(task.out) / task.result_dir, task.config, topic_map=task.topic_map,
+                       cache_dir=task.cache_dir, report=True, recording=False)
+    for note in job.notes:
+        _log.warning("%s: %s", task.trial_id, note)
+    a = job.analysis
     return TrialOutcome(task.trial_id, OK, key, trial_row(a, key, task.result_dir), tuple(cycle_rows(a, task.trial_id)))
 
 

@@ -41,10 +41,22 @@ def add_analysis_options(p: Any) -> None:
     p.add_argument("--max-unaided-s", type=float, default=0.5, metavar="S",
                    help="an estimate unaided by VO for longer than this inside the measured cycles is "
                         "marked degraded (default 0.5 s)")
+    p.add_argument("--replay-profile", default="nominal", metavar="NAME_OR_FILE",
+                   help="twin profile the trial is replayed with: a name (nominal, geared) or a profile YAML "
+                        "written by 'cobra-twin calibrate' (default nominal)")
+    p.add_argument("--no-replay", action="store_true",
+                   help="skip the replay in the twin (the result says it was skipped and why)")
     add_strict(p)
     add_topic_map(p)
     add_calibration(p)
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+
+
+def add_output_options(p: Any) -> None:
+    """What a trial's folder gets beside its results (``analyze``, ``demo``)."""
+    p.add_argument("--no-report", action="store_true", help="do not write report.html (per trial and for the set)")
+    p.add_argument("--no-recording", action="store_true",
+                   help="do not write trial.rrd (the rerun recording; 'cobra-twin view RESULT' writes one later)")
 
 
 def config_from(args: Any) -> AnalysisConfig:
@@ -68,7 +80,9 @@ def config_from(args: Any) -> AnalysisConfig:
 
     cal = load_calibration(args.calibration) if args.calibration is not None else None
     return AnalysisConfig(sensors=sensors, contact_method=args.contact_method, reference=args.reference,
-                          segment=seg, max_unaided_s=args.max_unaided_s, calibration=cal)
+                          segment=seg, max_unaided_s=args.max_unaided_s, calibration=cal,
+                          replay_profile=args.replay_profile,
+                          replay_skip="--no-replay given" if args.no_replay else "")
 
 
 class Failure:
@@ -82,11 +96,13 @@ class Failure:
 
 
 def analyze_logs(logs: Sequence[tuple[str, Path]], out: Path, cfg: AnalysisConfig, cache_dir: Path | None,
-                 topic_map: Path | None = None) -> tuple[list[TrialAnalysis], list[Failure]]:
-    """Analyse each ``(result name, log)`` into ``out/<name>/``; a failing trial is recorded, not fatal."""
+                 topic_map: Path | None = None, *, report: bool = True,
+                 recording: bool = True) -> tuple[list[TrialAnalysis], list[Failure]]:
+    """Analyse each ``(result name, log)`` into ``out/<name>/`` (:func:`cobra_twin.pipeline.job.analyze_into`:
+    results, report, recording); a failing trial is recorded, not fatal."""
     from tqdm import tqdm
 
-    from cobra_twin.pipeline import analyze_trial, write_analysis
+    from cobra_twin.pipeline.job import analyze_into
 
     results, failures = [], []
     quiet = not sys.stderr.isatty()
@@ -95,27 +111,16 @@ def analyze_logs(logs: Sequence[tuple[str, Path]], out: Path, cfg: AnalysisConfi
             with tqdm(desc=f"{log.name}: stereo VO", unit="pair", file=sys.stderr, dynamic_ncols=True,
                       leave=False, disable=quiet) as bar:
                 try:
-                    a = analyze_trial(log, cfg, topic_map=topic_map, cache_dir=cache_dir, progress=bar)
-                    write_analysis(a, out / name)
-                    _write_recording(out / name, log, topic_map)
-                    results.append(a)
+                    job = analyze_into(log, out / name, cfg, topic_map=topic_map, cache_dir=cache_dir, progress=bar,
+                                       report=report, recording=recording)
+                    results.append(job.analysis)
+                    for note in job.notes:
+                        print(f"cobra-twin: {name}: {note}", file=sys.stderr)
                 except CobraTwinError as err:
                     failures.append(Failure(log, err))
                     print(f"cobra-twin: {log}: {err}", file=sys.stderr)
             top.update(1)
     return results, failures
-
-
-def _write_recording(folder: Path, log: Path, topic_map: Path | None) -> None:
-    """``trial.rrd`` into a trial's result folder (hardware beside the twin; ``cobra_twin.viewer``)."""
-    from cobra_twin.viewer import describe, write_recording
-
-    try:
-        summary = write_recording(folder, log, topic_map=topic_map)
-    except CobraTwinError as err:
-        print(f"cobra-twin: {folder.name}: no recording: {err}", file=sys.stderr)
-        return
-    print(f"recording: {describe(summary)}", file=sys.stderr)
 
 
 def _ci(ci: tuple[float, float] | None, scale: float = 1.0) -> list[float] | None:
@@ -187,12 +192,12 @@ def print_table(analyses: Sequence[TrialAnalysis], comparisons: Sequence[Terrain
 
 
 def finish(analyses: list[TrialAnalysis], failures: list[Failure], out: Path, as_json: bool, title: str,
-           strict: bool) -> int:
+           strict: bool, *, report: bool = True) -> int:
     """Write ``summary.json``, ``summary.png`` and the reports, print, and return the exit code."""
     from cobra_twin.jsonio import to_jsonable
     from cobra_twin.pipeline import terrain_comparisons
     from cobra_twin.pipeline.output import plot_data
-    from cobra_twin.reports.html import write_reports
+    from cobra_twin.reports.html import write_set_report
     from cobra_twin.reports.summary import summary_figure
 
     comparisons = terrain_comparisons(analyses)
@@ -204,12 +209,16 @@ def finish(analyses: list[TrialAnalysis], failures: list[Failure], out: Path, as
         raise ConfigError(f"cannot write the summary into {out}: {err}") from err
     if analyses:
         summary_figure([plot_data(a) for a in analyses], out / "summary.png", title)
-    report = write_reports(out)[-1]
+    page = write_set_report(out) if report else None
     if as_json:
         print(json.dumps(data, default=to_jsonable))
     else:
         print_table(analyses, comparisons, failures, out)
-        print(f"report: {report} (one report.html per trial beside it)")
+        if page is not None:
+            print(f"report: {page} (one report.html per trial beside it)")
+        recordings = sorted(out.glob("*/trial.rrd"))
+        if recordings:
+            print(f"recordings: {', '.join(str(r) for r in recordings)} (open with 'rerun FILE')")
     if failures:
         return max(f.error.exit_code for f in failures)
     degraded = [a.trial_id for a in analyses if a.verdict.degraded]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from cobra_twin.cli._analysis import add_analysis_options, analyze_logs, config_from, finish
+from cobra_twin.cli._analysis import add_analysis_options, add_output_options, analyze_logs, config_from, finish
 
 _HELP = """\
 Analyse trial logs end to end (any format ingest reads): head trajectory from the IMU and
@@ -24,9 +24,15 @@ still start, the ramp and the stop are found from /joint_commands (override with
 with the reason; --strict makes that exit code 4. A trial that cannot be analysed is
 reported and the others go on (exit code of the worst failure).
 
+Each trial is also replayed in the twin, driven by its own /joint_commands from its first
+joint angles and head pose (--replay-profile picks the twin, --no-replay skips it): the gap
+between twin and hardware per cycle is in metrics.json 'replay' and replay_cycles.parquet.
+
 Writes into --out: one folder per trial (metrics.json, diagnostics.json, cycles.parquet,
-trajectory_tum.txt, contact_events.parquet, contact_timeline.parquet; every table with
-t_ns on the log's clock), summary.json and summary.png."""
+run_<source>.parquet incl. run_twin, trajectory_tum.txt, contact_events.parquet,
+contact_timeline.parquet; every table with t_ns on the log's clock; report.html and the
+rerun recording trial.rrd unless --no-report / --no-recording), summary.json, summary.png
+and the set's report.html."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -38,6 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--cache-dir", type=Path, default=None, metavar="DIR",
                    help="Parquet cache of ingested tables (default: none)")
     add_analysis_options(p)
+    add_output_options(p)
     p.set_defaults(func=run)
 
 
@@ -49,5 +56,7 @@ def run(args: argparse.Namespace) -> int:
     check_out_dir(args.out)
     check_cache_dir(args.cache_dir)
     logs = [(ref.trial_id, ref.path) for ref in find_trials(args.logs)]
-    analyses, failures = analyze_logs(logs, args.out, cfg, args.cache_dir, args.topic_map)
-    return finish(analyses, failures, args.out, args.json, "cobra-twin analyze", args.strict)
+    analyses, failures = analyze_logs(logs, args.out, cfg, args.cache_dir, args.topic_map,
+                                      report=not args.no_report, recording=not args.no_recording)
+    return finish(analyses, failures, args.out, args.json, "cobra-twin analyze", args.strict,
+                  report=not args.no_report)

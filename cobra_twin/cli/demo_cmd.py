@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from cobra_twin.cli._analysis import add_analysis_options, analyze_logs, config_from, finish
+from cobra_twin.cli._analysis import add_analysis_options, add_output_options, analyze_logs, config_from, finish
 
 _HELP = """\
 Run the platform's main job on the embedded sample: one rigid-ground and one sand trial
@@ -28,6 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--cache-dir", type=Path, default=None, metavar="DIR",
                    help="where the sample is kept (default $XDG_CACHE_HOME/cobra-twin or ~/.cache/cobra-twin)")
     add_analysis_options(p)
+    add_output_options(p)
     p.set_defaults(func=run)
 
 
@@ -49,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = config_from(args)
     check_out_dir(args.out)
     logs = [(paths[k].stem, paths[k]) for k in ("rigid", "sand")]
-    analyses, failures = analyze_logs(logs, args.out, cfg, None, args.topic_map)
+    analyses, failures = analyze_logs(logs, args.out, cfg, None, args.topic_map,
+                                      report=not args.no_report, recording=not args.no_recording)
     return finish(analyses, failures, args.out, args.json, "cobra-twin demo: Gait 1 at 0.3 Hz, rigid vs sand",
-                  args.strict)
+                  args.strict, report=not args.no_report)

@@ -11,10 +11,11 @@ from cobra_twin.pipeline.analysis import (
     terrain_comparisons,
     trial_cycles,
 )
+from cobra_twin.pipeline.job import TrialJob, analyze_into
 from cobra_twin.pipeline.output import analysis_metrics, write_analysis
 from cobra_twin.pipeline.results import ResultWriter, check_cache_dir, check_out_dir
 from cobra_twin.pipeline.verdict import Verdict, input_verdict
 
-__all__ = ["AnalysisConfig", "ResultWriter", "TrialAnalysis", "Verdict", "analysis_metrics", "analyze",
+__all__ = ["AnalysisConfig", "ResultWriter", "TrialAnalysis", "TrialJob", "analyze_into", "Verdict", "analysis_metrics", "analyze",
            "analyze_trial", "check_cache_dir", "check_out_dir", "input_verdict", "terrain_comparisons", "trial_cycles",
            "write_analysis"]

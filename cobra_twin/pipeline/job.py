@@ -1,0 +1,65 @@
+"""One trial from its log to a finished result folder: the analysis, its results, its report
+and its rerun recording.
+
+The unit of work that ``analyze``, ``demo`` and every campaign task share, so that a trial
+analysed on a Dask worker leaves the same folder as one analysed at the command line. The
+report and the recording are drawn from the saved folder (``reports``, ``viewer``); either
+failing leaves the results in place and says why in the job's notes.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from cobra_twin.errors import CobraTwinError
+from cobra_twin.pipeline.analysis import AnalysisConfig, TrialAnalysis, analyze_trial
+from cobra_twin.pipeline.output import write_analysis
+
+
+class TrialJob(NamedTuple):
+    """What :func:`analyze_into` left: the analysis, its folder, and the extras it wrote.
+
+    ``report``: path of ``report.html`` (None: not asked for, or failed; ``notes`` says which).
+    ``recording``: one line on ``trial.rrd`` (where, size, rate), or None likewise.
+    """
+
+    analysis: TrialAnalysis
+    folder: Path
+    report: Path | None
+    recording: str | None
+    notes: tuple[str, ...]
+
+
+def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], config: AnalysisConfig, *,
+                 topic_map: str | os.PathLike[str] | None = None, cache_dir: str | os.PathLike[str] | None = None,
+                 progress: Any = None, report: bool = True, recording: bool = True) -> TrialJob:
+    """Analyse ``log`` into ``folder`` (results, then ``report.html`` and ``trial.rrd`` when asked).
+
+    Raises
+    ------
+    CobraTwinError
+        From the analysis or the result writer (nothing is left in ``folder`` then); the
+        report and the recording never raise, they leave a note.
+    """
+    a = analyze_trial(log, config, topic_map=topic_map, cache_dir=cache_dir, progress=progress)
+    out = write_analysis(a, folder)
+    notes: list[str] = []
+    rec_line = None
+    if recording:
+        from cobra_twin.viewer import describe, write_recording
+
+        try:
+            rec_line = describe(write_recording(out, log, topic_map=topic_map))
+        except CobraTwinError as err:
+            notes.append(f"no recording: {err}")
+    page = None
+    if report:
+        from cobra_twin.reports.html import write_trial_report
+
+        try:
+            page = write_trial_report(out)
+        except CobraTwinError as err:
+            notes.append(f"no report: {err}")
+    return TrialJob(a, out, page, rec_line, tuple(notes))
