@@ -15,14 +15,14 @@ evidence to carry force.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import nnls
 
 from cobra_twin.errors import ContactError
-from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, point_jacobian
+from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState, point_jacobian
 from cobra_twin.estimation.contacts.residual import Prepared, Residual
 
 FloatArray = NDArray[np.float64]
@@ -107,8 +107,15 @@ def candidate_points(model: ChainModel, prep: Prepared, config: IsolationConfig)
     With the model's shell profile the lowest vertex of the cross-section at each station
     (the flat underside rocks onto an edge as the link rolls, 1 cm of height the round
     shell would miss); without it, the lowest point of a round shell of ``radius_m``.
+    Computed block by block (:data:`CHUNK_SAMPLES`), the per-vertex offsets of one block at a time.
     """
-    st = prep.state
+    n = prep.state.R_world_link.shape[0]
+    return np.concatenate([_shell_points(model, _rows(prep.state, sl), config) for sl in _blocks(n, False)]
+                          or [np.zeros((0, model.n_links, config.points_per_link, 3))])
+
+
+def _shell_points(model: ChainModel, st: ChainState, config: IsolationConfig) -> FloatArray:
+    """:func:`candidate_points` of the samples of one chain state (n, L, P, 3)."""
     axis = np.einsum("nlij,j->nli", st.R_world_link, np.asarray(model.body_axis_link))
     p = config.points_per_link
     stations = np.zeros(1) if p == 1 else np.linspace(-config.point_spread, config.point_spread, p)
@@ -242,66 +249,130 @@ def nnls_warm(G: FloatArray, c: FloatArray, passive: NDArray[np.bool_], max_iter
     return None
 
 
+#: samples per block of the force fit: the fit's design matrices (17 x 96 per sample) are
+#: built for one block at a time, so memory stays flat in the trial's length
+CHUNK_SAMPLES = 512
+
+
+@dataclass
+class _Warm:
+    """What one solve pass carries from sample to sample (and block to block): the last
+    sample's passive set and its solution (the smoothing prior)."""
+
+    passive: NDArray[np.bool_]
+    prev: FloatArray | None = None
+
+
+def _solve_sample(Ad: FloatArray, r: FloatArray, diag2: FloatArray, c: FloatArray, warm: NDArray[np.bool_],
+                  prior: FloatArray | None, t_s: float) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """One sample's NNLS in normal-equation form (``Ad`` (D, m) weighted design, ``r`` (D,)
+    weighted residual, ``diag2`` (m,) squared ridge, ``c`` (m,) right-hand side), warm-started
+    from ``warm``; from scratch in least-squares form if that cycles. ``prior``: the smoothing
+    term's target (already scaled into ``c``), or None."""
+    m = Ad.shape[1]
+    G = Ad.T @ Ad
+    G[np.arange(m), np.arange(m)] += diag2
+    out = nnls_warm(G, c, warm)
+    if out is not None:
+        return out
+    lhs = np.vstack([Ad, np.diag(np.sqrt(diag2))])
+    rhs = np.concatenate([r, c * 0.0])
+    if prior is not None:
+        rhs[len(r):] = prior / np.sqrt(diag2)
+    try:
+        sol, _ = nnls(lhs, rhs, maxiter=50 * m)
+    except RuntimeError as err:
+        raise ContactError(f"force fit did not converge at t = {t_s:.3f} s: {err}") from err
+    return sol, sol > 0
+
+
 def _solve_pass(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArray[np.bool_],
-                smooth: float | None, t_s: FloatArray, order: range) -> FloatArray:
+                smooth: float | None, t_s: FloatArray, order: range, warm: _Warm) -> FloatArray:
     """NNLS at each sample in ``order`` of ``[A_w; diag(ridge)] lam = [r_w; 0]`` over the
-    columns ``keep`` (built per sample to keep memory linear in the trial length); with
-    ``smooth``, extra rows ``smooth (lam - lam_prev)`` pull each sample toward the one
-    solved before it."""
+    columns ``keep`` (one block of samples: arrays (n, ...)); with ``smooth``, extra rows
+    ``smooth (lam - lam_prev)`` pull each sample toward the one solved before it. ``warm`` is
+    updated in place so that the next block continues where this one ends."""
     n, d, k = A_w.shape
     lam = np.zeros((n, k))
-    prev: FloatArray | None = None
-    use_prev = smooth is not None
-    passive = np.zeros(k, bool)
     for i in order:
         cols = np.flatnonzero(keep[i])
-        m = len(cols)
-        if m == 0:
-            prev = lam[i]
+        if len(cols) == 0:
+            warm.prev = lam[i]
             continue
         Ad = A_w[i][:, cols]
         diag2 = ridge[i, cols] ** 2
         c = Ad.T @ r_w[i]
-        if use_prev:
-            diag2 = diag2 + smooth**2  # type: ignore[operator]
-            if prev is not None:
-                c = c + smooth**2 * prev[cols]  # type: ignore[operator]
-        G = Ad.T @ Ad
-        G[np.arange(m), np.arange(m)] += diag2
-        out = nnls_warm(G, c, passive[cols])
-        if out is None:  # cycling: solve from scratch in least-squares form
-            lhs = np.vstack([Ad, np.diag(np.sqrt(diag2))])
-            rhs = np.concatenate([r_w[i], c * 0.0])
-            if use_prev and prev is not None:
-                rhs[d:] = smooth**2 * prev[cols] / np.sqrt(diag2)  # type: ignore[operator]
-            try:
-                sol, _ = nnls(lhs, rhs, maxiter=50 * m)
-            except RuntimeError as err:
-                raise ContactError(f"force fit did not converge at t = {t_s[i]:.3f} s: {err}") from err
-            pas = sol > 0
-        else:
-            sol, pas = out
+        prior = None
+        if smooth is not None:
+            diag2 = diag2 + smooth**2
+            if warm.prev is not None:
+                prior = smooth**2 * warm.prev[cols]
+                c = c + prior
+        sol, pas = _solve_sample(Ad, r_w[i], diag2, c, warm.passive[cols], prior, float(t_s[i]))
         lam[i, cols] = sol
-        passive[:] = False
-        passive[cols] = pas
-        prev = lam[i]
+        warm.passive[:] = False
+        warm.passive[cols] = pas
+        warm.prev = lam[i]
     return lam
+
+
+def _rows(st: ChainState, sl: slice) -> ChainState:
+    """The samples ``sl`` of a chain state."""
+    return ChainState(*(getattr(st, f.name)[sl] for f in fields(ChainState)))
+
+
+def _design(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray) -> FloatArray:
+    """Design matrix (n, 6+J, L*P*G): generalised force of each friction-cone edge at each
+    candidate point ``pts`` (n, L, P, 3) of the samples of ``st``."""
+    n, L, P, _ = pts.shape
+    cols = np.empty((n, model.n_dof, L, P, len(gens)))
+    for k in range(L):
+        for j in range(P):
+            Jv, _, _, _ = point_jacobian(model, st, k, pts[:, k, j])
+            cols[:, :, k, j, :] = np.einsum("nid,gi->ndg", Jv, gens)
+    return cols.reshape(n, model.n_dof, L * P * len(gens))
+
+
+def _blocks(n: int, reverse: bool) -> list[slice]:
+    """Consecutive blocks of :data:`CHUNK_SAMPLES` covering ``range(n)``, last first if ``reverse``."""
+    out = [slice(a, min(a + CHUNK_SAMPLES, n)) for a in range(0, n, CHUNK_SAMPLES)]
+    return out[::-1] if reverse else out
+
+
+def _fit(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray, r: FloatArray, w: FloatArray,
+         ridge_cols: FloatArray, keep: NDArray[np.bool_], t_s: FloatArray, smooth: float | None,
+         reverse: bool) -> tuple[FloatArray, FloatArray]:
+    """One solve pass over the whole trial, block by block (forward, or backward if ``reverse``):
+    the edge weights (N, L*P*G) and, per sample, the weighted RMS misfit (N,)."""
+    n = len(t_s)
+    k = ridge_cols.shape[1]
+    lam = np.zeros((n, k))
+    misfit = np.zeros(n)
+    warm = _Warm(np.zeros(k, bool))
+    for sl in _blocks(n, reverse):
+        A = _design(model, _rows(st, sl), pts[sl], gens)
+        m = sl.stop - sl.start
+        order = range(m - 1, -1, -1) if reverse else range(m)
+        lam[sl] = _solve_pass(A * w[None, :, None], r[sl] * w, ridge_cols[sl], keep[sl], smooth, t_s[sl], order, warm)
+        misfit[sl] = _block_misfit(A, lam[sl], r[sl], w)
+    return lam, misfit
+
+
+def _block_misfit(A: FloatArray, lam: FloatArray, r: FloatArray, w: FloatArray) -> FloatArray:
+    """Weighted RMS misfit (n,) of edge weights ``lam`` (n, K) under design ``A`` (n, D, K)."""
+    out: FloatArray = np.sqrt(np.mean((np.einsum("ndk,nk->nd", A, lam) - r) ** 2 * w**2, axis=1))
+    return out
 
 
 def isolate(model: ChainModel, prep: Prepared, residual: Residual,
             config: IsolationConfig | None = None) -> ForceEstimate:
-    """Fit non-negative friction-cone forces at the candidate points, sample by sample."""
+    """Fit non-negative friction-cone forces at the candidate points, sample by sample
+    (block by block of :data:`CHUNK_SAMPLES`: memory flat in the trial's length)."""
     cfg = config or IsolationConfig()
     pts = candidate_points(model, prep, cfg)
     n, L, P, _ = pts.shape
     gens = _generators(cfg.mu)
     G = len(gens)
-    cols = np.empty((n, model.n_dof, L, P, G))
-    for k in range(L):
-        for j in range(P):
-            Jv, _, _, _ = point_jacobian(model, prep.state, k, pts[:, k, j])
-            cols[:, :, k, j, :] = np.einsum("nid,gi->ndg", Jv, gens)
-    A = cols.reshape(n, model.n_dof, L * P * G)
     gap = link_gaps(pts, cfg.fit_ground_plane)
     sigma = noise_floor(residual.r, cfg.noise_floor_fraction)
     w = 1.0 / sigma
@@ -315,19 +386,27 @@ def isolate(model: ChainModel, prep: Prepared, residual: Residual,
         keep = np.ones_like(ridge_cols, bool)
     else:  # links far above the ground would take no load anyway: leave them out
         keep = np.repeat(gap <= cfg.drop_gap_factor * cfg.gap_scale_m, P * G, axis=1)
-    A_w = A * w[None, :, None]
-    r_w = residual.r * w
+    args = (model, prep.state, pts, gens, residual.r, w, ridge_cols, keep, residual.t_s)
     if cfg.smooth_force_n is None:
-        lam = _solve_pass(A_w, r_w, ridge_cols, keep, None, residual.t_s, range(n))
+        lam, misfit = _fit(*args, None, False)
     else:
         # forward and backward passes, each pulled toward its previous solution; their mean
         # is a zero-lag smoother that keeps a load on the link that carried it
         pull = 1.0 / cfg.smooth_force_n
-        fwd = _solve_pass(A_w, r_w, ridge_cols, keep, pull, residual.t_s, range(n))
-        bwd = _solve_pass(A_w, r_w, ridge_cols, keep, pull, residual.t_s, range(n - 1, -1, -1))
+        fwd, _ = _fit(*args, pull, False)
+        bwd, _ = _fit(*args, pull, True)
         lam = 0.5 * (fwd + bwd)
-    misfit = np.sqrt(np.mean((np.einsum("ndk,nk->nd", A, lam) - residual.r) ** 2 * w**2, axis=1))
+        misfit = _misfit(model, prep.state, pts, gens, residual.r, w, lam)
     lam5 = lam.reshape(n, L, P, G)
     fn = lam5.sum(axis=(2, 3))
     f_world = np.einsum("nlpg,gi->nli", lam5, gens)
     return ForceEstimate(residual.t_s, fn, f_world, gap, sigma, misfit, residual.method)
+
+
+def _misfit(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray, r: FloatArray, w: FloatArray,
+            lam: FloatArray) -> FloatArray:
+    """Weighted RMS misfit (N,) of edge weights ``lam`` (N, K), block by block."""
+    out = np.zeros(len(r))
+    for sl in _blocks(len(r), False):
+        out[sl] = _block_misfit(_design(model, _rows(st, sl), pts[sl], gens), lam[sl], r[sl], w)
+    return out
