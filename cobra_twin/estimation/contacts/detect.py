@@ -25,6 +25,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.depth import stance_depth
 from cobra_twin.estimation.contacts.dynamics import ChainModel
 from cobra_twin.estimation.contacts.events import (
     HysteresisConfig,
@@ -168,6 +169,10 @@ class ResidualDetector:
         fusion = self.fusion or (GAP_FUSION[self.ground] if self.ground is not None else None)
         still = find_still_start(motion.t_s, motion.q_rad) if self.still_start else StillStart(0.0, False, 0.0)
         down = (motion.t_s < still.end_s) if still.straight else None
+        depth = None
+        if fusion is not None and fusion.depth_fraction is not None:
+            depth = stance_depth(self.model, prep, res, self.isolation, forces.gap_m, still.end_s)
+            fusion = fusion.at_depth(depth.depth_m)
         if fusion is not None:
             state, sigma, on, off = fused_contact_state(fn, forces.gap_m, self.hysteresis, fusion, down)
         else:
@@ -176,6 +181,7 @@ class ResidualDetector:
                 state[down] = True
         thr = {"sigma_n": sigma, "on_n": on, "off_n": off, "ground": self.ground,
                "still_start_end_s": still.end_s, "still_start_straight": still.straight,
+               "stance_depth_m": None if depth is None else depth.depth_m,
                "gap_fusion": None if fusion is None else {"gap_mid_m": fusion.gap_mid_m,
                                                           "gap_scale_m": fusion.gap_scale_m,
                                                           "switch_cost": fusion.switch_cost}}

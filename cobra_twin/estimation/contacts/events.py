@@ -83,17 +83,33 @@ class GapFusion:
     see :func:`thresholds`), and ``(gap_mid - gap) / gap_scale``; the on/off sequence of each
     link is the one that maximises the summed evidence less ``switch_cost`` per switch
     (Viterbi, exact). See :data:`GAP_FUSION` for the constants of each ground.
+
+    ``depth_fraction``: on deformable ground, the mid-point is this fraction of the trial's
+    own stance depth (see :mod:`depth`; :meth:`at_depth`), ``gap_mid_m`` / ``gap_scale_m``
+    then give only the scale's ratio to the mid-point; None: the fixed ``gap_mid_m``.
     """
 
     gap_mid_m: float
     gap_scale_m: float
     clip: float = 3.0
     switch_cost: float = 10.0
+    depth_fraction: float | None = None
 
     def __post_init__(self) -> None:
         if not (self.gap_mid_m > 0 and self.gap_scale_m > 0 and self.clip > 0 and self.switch_cost >= 0):
             raise ContactError(f"gap fusion needs positive gap_mid_m, gap_scale_m, clip and a "
                                f"non-negative switch_cost; got {self}")
+        if self.depth_fraction is not None and not self.depth_fraction > 0:
+            raise ContactError(f"gap fusion depth_fraction {self.depth_fraction}; give a positive fraction or None")
+
+    def at_depth(self, depth_m: float) -> GapFusion:
+        """The fixed-mid-point fusion for a trial of stance depth ``depth_m`` (m): mid-point
+        ``depth_fraction * depth_m``, the scale in the same ratio to it; unchanged without a
+        ``depth_fraction`` or a finite positive depth."""
+        if self.depth_fraction is None or not (np.isfinite(depth_m) and depth_m > 0):
+            return self
+        mid = self.depth_fraction * depth_m
+        return GapFusion(mid, self.gap_scale_m / self.gap_mid_m * mid, self.clip, self.switch_cost)
 
 
 #: Fusion constants per kind of ground, chosen on the paper campaigns of seeds 0 and 5 and

@@ -110,7 +110,7 @@ def candidate_points(model: ChainModel, prep: Prepared, config: IsolationConfig)
     Computed block by block (:data:`CHUNK_SAMPLES`), the per-vertex offsets of one block at a time.
     """
     n = prep.state.R_world_link.shape[0]
-    return np.concatenate([_shell_points(model, _rows(prep.state, sl), config) for sl in _blocks(n, False)]
+    return np.concatenate([_shell_points(model, state_rows(prep.state, sl), config) for sl in _blocks(n, False)]
                           or [np.zeros((0, model.n_links, config.points_per_link, 3))])
 
 
@@ -316,7 +316,7 @@ def _solve_pass(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArr
     return lam
 
 
-def _rows(st: ChainState, sl: slice) -> ChainState:
+def state_rows(st: ChainState, sl: slice) -> ChainState:
     """The samples ``sl`` of a chain state."""
     return ChainState(*(getattr(st, f.name)[sl] for f in fields(ChainState)))
 
@@ -350,7 +350,7 @@ def _fit(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray, r
     misfit = np.zeros(n)
     warm = _Warm(np.zeros(k, bool))
     for sl in _blocks(n, reverse):
-        A = _design(model, _rows(st, sl), pts[sl], gens)
+        A = _design(model, state_rows(st, sl), pts[sl], gens)
         m = sl.stop - sl.start
         order = range(m - 1, -1, -1) if reverse else range(m)
         lam[sl] = _solve_pass(A * w[None, :, None], r[sl] * w, ridge_cols[sl], keep[sl], smooth, t_s[sl], order, warm)
@@ -408,5 +408,5 @@ def _misfit(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray
     """Weighted RMS misfit (N,) of edge weights ``lam`` (N, K), block by block."""
     out = np.zeros(len(r))
     for sl in _blocks(len(r), False):
-        out[sl] = _block_misfit(_design(model, _rows(st, sl), pts[sl], gens), lam[sl], r[sl], w)
+        out[sl] = _block_misfit(_design(model, state_rows(st, sl), pts[sl], gens), lam[sl], r[sl], w)
     return out

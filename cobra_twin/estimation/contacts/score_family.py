@@ -42,7 +42,11 @@ from cobra_twin.model.spec import COBRA
 #: the grid the fusion constants are chosen from: gap mid-point (m), scale (fraction of the
 #: mid-point), switch cost
 GRID: dict[str, tuple[float, ...]] = {"gap_mid_m": (0.006, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06),
-                                      "gap_scale": (0.3, 0.6), "switch_cost": (5.0, 10.0, 20.0)}
+                                      "gap_scale": (0.3, 0.6), "switch_cost": (5.0, 10.0, 20.0),
+                                      "depth_fraction": (0.6, 0.7, 0.8, 0.9, 1.0)}
+#: kinds of ground whose gap mid-point may also be a fraction of the trial's own stance depth
+#: (see ``depth``): the grid then offers ``depth_fraction`` in place of a fixed mid-point
+DEPTH_GROUNDS = ("deformable",)
 TARGETS = {"state_f1": 0.85, "onset_f1_5pct": 0.8, "duty_error": 0.05, "first_liftoff_s": 0.1, "rtf": 10.0}
 MAIN, BASELINE = "observer", "threshold"
 SKIP_S = 0.5  # the drop onto the ground at the very start is not scored
@@ -122,7 +126,9 @@ def scores(run: MemberRun, est: ContactEstimate, cpu_s: float) -> dict[str, Any]
     row.update({"raw_state_f1": raw.state_f1, "raw_onset_f1_50ms": raw.onset_f1, "raw_duty_error": raw.duty_error,
                 "first_liftoff_error_s": lift.first_error_s, "liftoff_median_abs_error_s": lift.median_abs_error_s,
                 "liftoff_links_within_100ms": lift.within_target, "still_down_fraction": lift.down_fraction,
-                "still_start_end_s": est.thresholds.get("still_start_end_s")})
+                "still_start_end_s": est.thresholds.get("still_start_end_s"),
+                "stance_depth_m": est.thresholds.get("stance_depth_m"),
+                "gap_mid_m": (est.thresholds.get("gap_fusion") or {}).get("gap_mid_m")})
     return row
 
 
@@ -138,16 +144,38 @@ def choose(train: list[MemberRun]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for kind in sorted({r.params.get("ground") or "none" for r in train}):
         runs = [r for r in train if (r.params.get("ground") or "none") == kind]
-        table = []
-        for mid, scale, cost in itertools.product(GRID["gap_mid_m"], GRID["gap_scale"], GRID["switch_cost"]):
-            fusion = GapFusion(gap_mid_m=mid, gap_scale_m=scale * mid, switch_cost=cost)
-            obj = [objective(scores(r, *detect(r, MAIN, fusion))) for r in runs]
-            table.append({"gap_mid_m": mid, "gap_scale_m": scale * mid, "switch_cost": cost,
-                          "objective": float(np.mean(obj))})
+        table = _evaluate(runs, fixed_candidates())
+        if kind in DEPTH_GROUNDS:  # then the stance-depth fractions, the best fixed mid-point as fallback
+            fixed = max(table, key=lambda t: t["objective"])
+            table += _evaluate(runs, depth_candidates(fixed["gap_mid_m"]))
         best = max(table, key=lambda t: t["objective"])
         out[kind] = {"members": [r.member.name for r in runs], "chosen": best, "grid": table}
         print(f"chosen on {out[kind]['members']} ({kind}): {best}", file=sys.stderr)
     return out
+
+
+def fixed_candidates() -> list[GapFusion]:
+    """The grid's fusions with a fixed gap mid-point."""
+    return [GapFusion(gap_mid_m=mid, gap_scale_m=scale * mid, switch_cost=cost)
+            for mid, scale, cost in itertools.product(GRID["gap_mid_m"], GRID["gap_scale"], GRID["switch_cost"])]
+
+
+def depth_candidates(fallback_mid_m: float) -> list[GapFusion]:
+    """The grid's fusions whose mid-point is a fraction of the trial's stance depth (see
+    ``depth``), ``fallback_mid_m`` where a trial's depth is not found."""
+    return [GapFusion(gap_mid_m=fallback_mid_m, gap_scale_m=scale * fallback_mid_m, switch_cost=cost,
+                      depth_fraction=f)
+            for f, scale, cost in itertools.product(GRID["depth_fraction"], GRID["gap_scale"], GRID["switch_cost"])]
+
+
+def _evaluate(runs: list[MemberRun], fusions: list[GapFusion]) -> list[dict[str, Any]]:
+    table: list[dict[str, Any]] = []
+    for fusion in fusions:
+        obj = [objective(scores(r, *detect(r, MAIN, fusion))) for r in runs]
+        table.append({"gap_mid_m": fusion.gap_mid_m, "gap_scale_m": fusion.gap_scale_m,
+                      "switch_cost": fusion.switch_cost, "depth_fraction": fusion.depth_fraction,
+                      "objective": float(np.mean(obj))})
+    return table
 
 
 def fusion_for(choice: dict[str, Any], run: MemberRun) -> GapFusion | None:
@@ -159,7 +187,8 @@ def fusion_for(choice: dict[str, Any], run: MemberRun) -> GapFusion | None:
     c = choice.get(kind, {}).get("chosen")
     if c is None:
         return GAP_FUSION[kind]
-    return GapFusion(gap_mid_m=c["gap_mid_m"], gap_scale_m=c["gap_scale_m"], switch_cost=c["switch_cost"])
+    return GapFusion(gap_mid_m=c["gap_mid_m"], gap_scale_m=c["gap_scale_m"], switch_cost=c["switch_cost"],
+                     depth_fraction=c.get("depth_fraction"))
 
 
 def checks(main: dict[str, Any], base: dict[str, Any]) -> dict[str, bool]:

@@ -130,3 +130,28 @@ def test_warm_started_nnls_matches_scipy() -> None:
         out = nnls_warm(A.T @ A + np.diag(d**2), A.T @ b, rng.random(48) < 0.3, max_iter=200)
         assert out is not None
         np.testing.assert_allclose(out[0], x_ref, atol=1e-7)
+
+
+@pytest.mark.parametrize("smooth", [None, 20.0])
+def test_blocks_do_not_change_the_fit(model: ChainModel, monkeypatch: pytest.MonkeyPatch, smooth: float | None) -> None:
+    """The fit runs in blocks of CHUNK_SAMPLES (memory flat in trial length), carrying the
+    warm start (and the smoothing prior) from block to block: blocks of 7 samples give the
+    forces and misfits of one block over the whole (time-varying) motion, bit for bit."""
+    import cobra_twin.estimation.contacts.isolate as iso
+
+    rng = np.random.default_rng(2)
+    n = 40
+    q = 0.3 * np.sin(np.linspace(0, 3, n)[:, None] + rng.uniform(0, 6, 11)[None, :])
+    z = np.zeros((n, 3))
+    motion = MotionInput(np.arange(n) * 0.01, q, np.zeros((n, 11)), np.zeros((n, 11)),
+                         np.tile(np.eye(3), (n, 1, 1)), z, z)
+    prep = prepare(model, motion)
+    res = Residual(motion.t_s, rng.normal(0.0, 1.0, (n, 17)) + np.r_[0, 0, 40.0, np.zeros(14)], "synthetic")
+    cfg = IsolationConfig(smooth_force_n=smooth)
+    whole = isolate(model, prep, res, cfg)
+    monkeypatch.setattr(iso, "CHUNK_SAMPLES", 7)
+    blocked = isolate(model, prep, res, cfg)
+    np.testing.assert_array_equal(blocked.fn_n, whole.fn_n)
+    np.testing.assert_array_equal(blocked.fit_rms, whole.fit_rms)
+    np.testing.assert_array_equal(blocked.gap_m, whole.gap_m)
+    assert whole.fn_n.sum(axis=1).mean() > 10.0  # the load is there to be fitted

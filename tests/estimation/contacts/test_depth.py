@@ -1,0 +1,50 @@
+"""Stance depth of a deformable ground from loaded links and their gaps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.depth import agreement_depth
+from cobra_twin.estimation.contacts.events import GapFusion
+
+
+@pytest.mark.parametrize("depth_m", [0.008, 0.02, 0.05])
+def test_the_depth_below_which_links_are_loaded_is_found(depth_m: float) -> None:
+    """Links sunk less than ``depth_m`` above the deepest carry load (a few mislabelled
+    samples aside); the gap threshold that agrees best with the loads is that depth."""
+    rng = np.random.default_rng(4)
+    gap = rng.uniform(0.0, 0.1, (2000, 12))
+    fn = np.where(gap < depth_m, rng.uniform(3.0, 20.0, gap.shape), rng.uniform(0.0, 1.0, gap.shape))
+    flip = rng.random(gap.shape) < 0.02
+    fn[flip] = 10.0 - fn[flip]
+    use = np.ones(2000, bool)
+    d = agreement_depth(fn, gap, 2.0, 0.1, use)
+    assert d.depth_m == pytest.approx(depth_m, rel=0.1)
+    assert d.agreement_f1 > 0.8
+    assert d.loaded_fraction == pytest.approx(depth_m / 0.1, abs=0.03)
+
+
+def test_no_load_gives_no_depth_and_the_fusion_keeps_its_mid_point() -> None:
+    gap = np.full((10, 3), 0.01)
+    d = agreement_depth(np.zeros((10, 3)), gap, 2.0, 0.1, np.ones(10, bool))
+    assert np.isnan(d.depth_m)
+    fusion = GapFusion(gap_mid_m=1.0, gap_scale_m=0.5, depth_fraction=0.8)
+    assert fusion.at_depth(d.depth_m) is fusion
+    at = fusion.at_depth(0.05)
+    assert (at.gap_mid_m, at.gap_scale_m, at.depth_fraction) == pytest.approx((0.04, 0.02, None))
+    with pytest.raises(ContactError, match="depth search"):
+        agreement_depth(np.zeros((10, 3)), gap, 2.0, 0.001, np.ones(10, bool))
+    with pytest.raises(ContactError, match="depth_fraction"):
+        GapFusion(gap_mid_m=1.0, gap_scale_m=0.5, depth_fraction=0.0)
+
+
+def test_agreement_that_grows_to_the_top_of_the_search_is_no_depth() -> None:
+    """Every link loaded wherever it is: "gap below d" agrees best with d above every gap or
+    at the search's top, which says nothing about the sand; the depth is not found."""
+    rng = np.random.default_rng(1)
+    for top in (0.08, 0.15):  # all gaps under the search's top, and some above it
+        gap = rng.uniform(0.0, top, (500, 12))
+        d = agreement_depth(np.full(gap.shape, 10.0), gap, 2.0, 0.1, np.ones(500, bool))
+        assert np.isnan(d.depth_m) and d.loaded_fraction == 1.0
