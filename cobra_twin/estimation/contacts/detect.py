@@ -181,7 +181,8 @@ class ResidualDetector:
                 state[down] = True
         thr = {"sigma_n": sigma, "on_n": on, "off_n": off, "ground": self.ground,
                "still_start_end_s": still.end_s, "still_start_straight": still.straight,
-               "stance_depth_m": None if depth is None else depth.depth_m,
+               # the trial's stance depth (m) where the fusion reads it; None: not read or not found
+               "stance_depth_m": depth.depth_m if depth is not None and np.isfinite(depth.depth_m) else None,
                "gap_fusion": None if fusion is None else {"gap_mid_m": fusion.gap_mid_m,
                                                           "gap_scale_m": fusion.gap_scale_m,
                                                           "switch_cost": fusion.switch_cost}}

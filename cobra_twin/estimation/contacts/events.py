@@ -112,13 +112,17 @@ class GapFusion:
         return GapFusion(mid, self.gap_scale_m / self.gap_mid_m * mid, self.clip, self.switch_cost)
 
 
-#: Fusion constants per kind of ground, chosen on the paper campaigns of seeds 0 and 5 and
-#: tested on seed 3 (closing note of issue 6). Rigid: contact within about a centimetre of
-#: the plane under the body (the gap's error behind the servo play is a few mm). Deformable
-#: (sand): within about 4 cm, the links sinking by varying depths (1.5 cm in gait in the twin).
+#: Fusion constants per kind of ground. Rigid: chosen on the paper campaigns of seeds 0 and 5
+#: and tested on seed 3 (closing note of issue 6): contact within about a centimetre of the
+#: plane under the body (the gap's error behind the servo play is a few mm). Deformable
+#: (sand): the links sink by depths that depend on the sand, so the mid-point is 0.8 of the
+#: trial's own stance depth (``depth``), 4 cm where none is found: chosen on the stand-in
+#: family's training member (``sand_nominal``, issue 12's leave-out study); on the twin's own
+#: 20 s gait1 sand trials (0.3 / 0.4 Hz) stance F1 0.901 / 0.927 against 0.888 / 0.927 with
+#: the fixed 4 cm mid-point it replaces (scale 1.5 cm, switch cost 10).
 GAP_FUSION: dict[str, GapFusion] = {
     "rigid": GapFusion(gap_mid_m=0.01, gap_scale_m=0.008, switch_cost=5.0),
-    "deformable": GapFusion(gap_mid_m=0.04, gap_scale_m=0.015),
+    "deformable": GapFusion(gap_mid_m=0.04, gap_scale_m=0.024, switch_cost=20.0, depth_fraction=0.8),
 }
 
 
