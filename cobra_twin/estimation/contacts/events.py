@@ -83,26 +83,46 @@ class GapFusion:
     see :func:`thresholds`), and ``(gap_mid - gap) / gap_scale``; the on/off sequence of each
     link is the one that maximises the summed evidence less ``switch_cost`` per switch
     (Viterbi, exact). See :data:`GAP_FUSION` for the constants of each ground.
+
+    ``depth_fraction``: on deformable ground, the mid-point is this fraction of the trial's
+    own stance depth (see :mod:`depth`; :meth:`at_depth`), ``gap_mid_m`` / ``gap_scale_m``
+    then give only the scale's ratio to the mid-point; None: the fixed ``gap_mid_m``.
     """
 
     gap_mid_m: float
     gap_scale_m: float
     clip: float = 3.0
     switch_cost: float = 10.0
+    depth_fraction: float | None = None
 
     def __post_init__(self) -> None:
         if not (self.gap_mid_m > 0 and self.gap_scale_m > 0 and self.clip > 0 and self.switch_cost >= 0):
             raise ContactError(f"gap fusion needs positive gap_mid_m, gap_scale_m, clip and a "
                                f"non-negative switch_cost; got {self}")
+        if self.depth_fraction is not None and not self.depth_fraction > 0:
+            raise ContactError(f"gap fusion depth_fraction {self.depth_fraction}; give a positive fraction or None")
+
+    def at_depth(self, depth_m: float) -> GapFusion:
+        """The fixed-mid-point fusion for a trial of stance depth ``depth_m`` (m): mid-point
+        ``depth_fraction * depth_m``, the scale in the same ratio to it; unchanged without a
+        ``depth_fraction`` or a finite positive depth."""
+        if self.depth_fraction is None or not (np.isfinite(depth_m) and depth_m > 0):
+            return self
+        mid = self.depth_fraction * depth_m
+        return GapFusion(mid, self.gap_scale_m / self.gap_mid_m * mid, self.clip, self.switch_cost)
 
 
-#: Fusion constants per kind of ground, chosen on the paper campaigns of seeds 0 and 5 and
-#: tested on seed 3 (closing note of issue 6). Rigid: contact within about a centimetre of
-#: the plane under the body (the gap's error behind the servo play is a few mm). Deformable
-#: (sand): within about 4 cm, the links sinking by varying depths (1.5 cm in gait in the twin).
+#: Fusion constants per kind of ground. Rigid: chosen on the paper campaigns of seeds 0 and 5
+#: and tested on seed 3 (closing note of issue 6): contact within about a centimetre of the
+#: plane under the body (the gap's error behind the servo play is a few mm). Deformable
+#: (sand): the links sink by depths that depend on the sand, so the mid-point is 0.8 of the
+#: trial's own stance depth (``depth``), 4 cm where none is found: chosen on the stand-in
+#: family's training member (``sand_nominal``, issue 12's leave-out study); on the twin's own
+#: 20 s gait1 sand trials (0.3 / 0.4 Hz) stance F1 0.901 / 0.927 against 0.888 / 0.927 with
+#: the fixed 4 cm mid-point it replaces (scale 1.5 cm, switch cost 10).
 GAP_FUSION: dict[str, GapFusion] = {
     "rigid": GapFusion(gap_mid_m=0.01, gap_scale_m=0.008, switch_cost=5.0),
-    "deformable": GapFusion(gap_mid_m=0.04, gap_scale_m=0.015),
+    "deformable": GapFusion(gap_mid_m=0.04, gap_scale_m=0.024, switch_cost=20.0, depth_fraction=0.8),
 }
 
 
