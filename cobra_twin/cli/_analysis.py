@@ -150,18 +150,20 @@ def _row(a: TrialAnalysis, name: str) -> str:
         return _fmt(getattr(s, attr) if s is not None else None, spec)
 
     ape = f"{ev.ape_rmse_percent_of_distance:.1f}%" if ev is not None else "-"
+    res = a.replay.result if a.replay is not None else None
+    twin = f"{100 * res.gap.advance_gap:+.1f}%" if res is not None and math.isfinite(res.gap.advance_gap) else "-"
     return (f"{name:<28} {a.terrain:<7} {fig('advance_per_cycle_m', '.3f'):>11} m "
             f"{s.n_cycles if s else 0:>2} {a.pose_source:<8} {fig('speed_mps', '.3f'):>5}/s "
             f"{fig('mean_elec_power_w', '.0f'):>5} W {fig('cot_elec_j_per_kg_m', '.0f'):>8} "
             f"{fig('cot_mech_j_per_kg_m', '.1f'):>8} {ape:>6} "
-            f"{_fmt(sc.state_f1 if sc is not None else None, '.2f'):>10}  "
+            f"{_fmt(sc.state_f1 if sc is not None else None, '.2f'):>10} {twin:>6}  "
             f"{'DEGRADED' if a.verdict.degraded else 'ok'}")
 
 
 def print_table(analyses: Sequence[TrialAnalysis], comparisons: Sequence[TerrainComparison],
                 failures: Sequence[Failure], out: Path) -> None:
     head = (f"{'trial':<28} {'terrain':<7} {'advance/cycle':>13} {'n':>2} {'from':<8} {'speed':>7} "
-            f"{'P_elec':>7} {'CoT_elec':>8} {'CoT_mech':>8} {'APE':>6} {'contact F1':>10}  verdict")
+            f"{'P_elec':>7} {'CoT_elec':>8} {'CoT_mech':>8} {'APE':>6} {'contact F1':>10} {'twin':>6}  verdict")
     print(head)
     print("-" * len(head))
     ids = [a.trial_id for a in analyses]
@@ -173,7 +175,8 @@ def print_table(analyses: Sequence[TrialAnalysis], comparisons: Sequence[Terrain
     print()
     print("units: advance m of the centre of mass per gait cycle (n whole steady cycles); speed m/s; "
           "P_elec W (servo model, logged currents); CoT J/kg/m; APE RMSE as % of distance (SE(3)); "
-          "F1 of per-link contact state")
+          "F1 of per-link contact state; twin: how much farther per cycle the twin, replayed on the trial's "
+          "own commands, went than the hardware")
     for a in analyses:
         for r in a.verdict.reasons:
             print(f"{a.trial_id}: degraded: {r}")

@@ -44,6 +44,14 @@ def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], co
         report and the recording never raise, they leave a note.
     """
     a = analyze_trial(log, config, topic_map=topic_map, cache_dir=cache_dir, progress=progress)
+    return write_trial_folder(a, folder, log=log, topic_map=topic_map, report=report, recording=recording)
+
+
+def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log: str | os.PathLike[str] | None = None,
+                       topic_map: str | os.PathLike[str] | None = None, report: bool = True,
+                       recording: bool = True) -> TrialJob:
+    """An analysis's result folder, then its report and its recording (images from ``log``,
+    default the analysis's source), as :func:`analyze_into` leaves them."""
     out = write_analysis(a, folder)
     notes: list[str] = []
     rec_line = None
@@ -51,7 +59,9 @@ def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], co
         from cobra_twin.viewer import describe, write_recording
 
         try:
-            rec_line = describe(write_recording(out, log, topic_map=topic_map))
+            # what the recording left out (no twin, images a damaged log no longer yields) is in
+            # its summary line's counts, not a warning: the results already carry the verdict
+            rec_line = describe(write_recording(out, log if log is not None else a.source, topic_map=topic_map))
         except CobraTwinError as err:
             notes.append(f"no recording: {err}")
     page = None

@@ -50,6 +50,15 @@ def estimate_metrics(a: TrialAnalysis) -> dict[str, Any]:
     return out
 
 
+def run_headers(a: TrialAnalysis) -> dict[str, Any]:
+    """The ``runs`` section: the header of every ``run_<source>.parquet`` the folder holds
+    (each head source's hardware run, and the twin's when the trial was replayed)."""
+    out = {k: run_header(r) for k, r in a.runs.items()}
+    if a.replay is not None and a.replay.result is not None:
+        out["twin"] = run_header(a.replay.result.twin.run)
+    return out
+
+
 def analysis_metrics(a: TrialAnalysis) -> dict[str, Any]:
     """JSON-ready figures of one trial (the body of its ``metrics.json``)."""
     loc = a.locomotion
@@ -58,7 +67,7 @@ def analysis_metrics(a: TrialAnalysis) -> dict[str, Any]:
             "n_cycles": loc.summary.n_cycles if loc is not None else 0,
             "verdict": a.verdict.to_dict(), "locomotion": locomotion_metrics(a),
             "estimate": estimate_metrics(a), "contacts": contact_metrics(a),
-            "runs": {k: run_header(r) for k, r in a.runs.items()}, "notes": list(a.notes),
+            "runs": run_headers(a), "notes": list(a.notes),
             "replay": a.replay.to_dict() if a.replay is not None else {"status": "skipped", "reason": "not run"}}
 
 

@@ -148,20 +148,30 @@ def _num(s: str) -> float | None:
         return None
 
 
-def _flat(prefix: str, v: Any) -> list[tuple[str, str]]:
-    if isinstance(v, dict):
-        return [kv for k, x in v.items() for kv in _flat(f"{prefix}.{k}" if prefix else str(k), x)]
-    if isinstance(v, int | float) and not isinstance(v, bool):
-        return [(prefix, _f(v, ".4g"))]
-    return []
+# the replay figures the set page lists per trial: (metrics.json replay.gap key, label, scale, format)
+_GAP_FIGURES = (("advance_per_cycle_hw_m", "advance per cycle, hardware (m)", 1.0, ".3f"),
+                ("advance_per_cycle_twin_m", "advance per cycle, twin (m)", 1.0, ".3f"),
+                ("advance_gap", "advance gap, twin / hardware - 1 (%)", 100.0, "+.1f"),
+                ("slip", "slip, 1 - hardware / twin (%)", 100.0, ".1f"),
+                ("heading_drift_per_cycle_deg", "heading drift per cycle (deg)", 1.0, "+.1f"),
+                ("joint_rms_deg", "joint tracking RMS (deg)", 1.0, ".2f"),
+                ("tau_rms_nm", "joint torque RMS error (N m)", 1.0, ".2f"))
 
 
 def _twin_gap(rows: Sequence[TrialRow], results: Sequence[TrialResults]) -> tuple[tuple[str, str, str], ...]:
-    """(trial label, figure, value) for every numeric ``replay`` figure whose name says gap or calibration."""
+    """(trial label with the twin profile, figure, value) for the gap figures of every trial replayed."""
     out = []
     for r, res in zip(rows, results, strict=True):
-        out += [(r.label, k, v) for k, v in _flat("", res.section("replay"))
-                if "gap" in k.lower() or "calib" in k.lower()]
+        rep = res.section("replay")
+        gap = rep.get("gap") if isinstance(rep, dict) else None
+        if not isinstance(gap, dict):
+            continue
+        profile = rep.get("profile")
+        label = f"{r.label} ({profile.get('name', '?') if isinstance(profile, dict) else '?'} twin)"
+        for key, name, scale, spec in _GAP_FIGURES:
+            v = gap.get(key)
+            if isinstance(v, int | float) and not isinstance(v, bool):
+                out.append((label, name, _f(scale * float(v), spec)))
     return tuple(out)
 
 

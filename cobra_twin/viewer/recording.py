@@ -38,7 +38,7 @@ import pandas as pd
 import rerun as rr
 from numpy.typing import NDArray
 
-from cobra_twin.errors import ReportError
+from cobra_twin.errors import CobraTwinError, ReportError
 from cobra_twin.ingest import ImageIndex
 from cobra_twin.locomotion.run import Run, interp_columns
 from cobra_twin.model.spec import COBRA, CobraSpec
@@ -194,18 +194,30 @@ def image_frames(t_ns: NDArray[np.int64], rate_hz: float, t_from_ns: int, t_to_n
 
 
 def _log_images(rec: rr.RecordingStream, images: ImageIndex, hw: Run, opts: RecordingOptions,
-                rows: dict[str, int]) -> int:
+                rows: dict[str, int], notes: list[str]) -> int:
+    """The left images at ``opts.image_hz``; a frame the log no longer yields (a damaged log) is
+    left out and counted in ``notes``, the others recorded."""
     idx = image_frames(images.t_ns, opts.image_hz, int(hw.t_ns[0]), int(hw.t_ns[-1]))
-    if idx.size == 0:
-        return 0
-    blobs = []
+    blobs, kept, lost, first_err = [], [], 0, ""
     for i in idx:
-        ok, buf = cv2.imencode(".jpg", images.left(int(i)), [cv2.IMWRITE_JPEG_QUALITY, opts.jpeg_quality])
+        try:
+            frame = images.left(int(i))
+        except CobraTwinError as err:
+            lost += 1
+            first_err = first_err or str(err)
+            continue
+        ok, buf = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, opts.jpeg_quality])
         if not ok:
             raise ReportError(f"left stereo frame {i} could not be encoded as JPEG")
         blobs.append(buf.tobytes())
+        kept.append(int(i))
+    if lost:
+        notes.append(f"{lost} of {idx.size} left images left out: the log no longer yields them ({first_err})")
+    if not blobs:
+        return 0
     rec.log(IMAGE, rr.EncodedImage.from_fields(media_type="image/jpeg"), static=True)
-    rec.send_columns(IMAGE, indexes=[_time(images.t_ns[idx])], columns=rr.EncodedImage.columns(blob=blobs))
+    rec.send_columns(IMAGE, indexes=[_time(images.t_ns[np.asarray(kept)])],
+                     columns=rr.EncodedImage.columns(blob=blobs))
     rows[IMAGE] = len(blobs)
     return len(blobs)
 
@@ -238,9 +250,10 @@ def log_trial(rec: rr.RecordingStream, inputs: RecordingInputs, options: Recordi
         if inputs.twin_contacts is not None:
             _log_contacts(rec, SIM, twin, twin_centres, inputs.twin_contacts, spec, rows)
         has_residual = _log_residual(rec, hw, twin, spec, rows)
-    n_images = _log_images(rec, inputs.images, hw, opts, rows) if inputs.images is not None else 0
+    notes = list(inputs.notes)
+    n_images = _log_images(rec, inputs.images, hw, opts, rows, notes) if inputs.images is not None else 0
     rec.send_blueprint(trial_blueprint(has_twin=twin is not None, has_image=n_images > 0, has_residual=has_residual))
-    return RecordingSummary(rows=rows, n_images=n_images, duration_s=hw.duration_s, notes=inputs.notes)
+    return RecordingSummary(rows=rows, n_images=n_images, duration_s=hw.duration_s, notes=tuple(notes))
 
 
 def open_stream(trial_id: str) -> rr.RecordingStream:

@@ -30,7 +30,7 @@ def test_every_signal_survives_the_table(rigid_analysis):  # type: ignore[no-unt
 def test_the_result_folder_holds_each_head_source_run(rigid_analysis, tmp_path: Path):  # type: ignore[no-untyped-def]
     out = write_analysis(rigid_analysis, tmp_path / "r")
     header = json.loads((out / "metrics.json").read_text())["runs"]
-    assert set(header) == set(rigid_analysis.runs)
+    assert set(header) == set(rigid_analysis.runs) | {"twin"}  # the analysis replayed the trial
     for source, run in rigid_analysis.runs.items():
         back = run_from_table(pd.read_parquet(out / f"run_{source}.parquet"), header[source])
         np.testing.assert_allclose(back.com_m, run.com_m)

@@ -54,9 +54,10 @@ def test_trial_and_set_reports_render_cleanly(chromium: str, rigid_results: Path
     trial = next(p for p in rigid_results.iterdir() if p.is_dir())
     with Browser(chromium) as browser:
         figs, _ = _check_page(browser, trial / "report.html", tmp_path / "trial_report.png")
-        # the shared rigid trial has mocap and contact truth: power, torque, detector signal and
-        # estimator error are interactive; head path, advance, Fig. D and the gait diagram static
-        assert len(figs["plots"]) == 4 and len(figs["images"]) == 4
+        # the shared rigid trial has mocap, contact truth and a replay: power, torque, the torque
+        # residual against the twin, detector signal and estimator error are interactive; head
+        # path, advance, Fig. D and the gait diagram static
+        assert len(figs["plots"]) == 5 and len(figs["images"]) == 4
         set_figs, page = _check_page(browser, rigid_results / "report.html", tmp_path / "set_report.png")
         assert len(set_figs["images"]) == 2 and not set_figs["plots"]
         href = page.evaluate("document.querySelector('#trials a').href")

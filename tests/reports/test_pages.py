@@ -34,8 +34,8 @@ def test_trial_page_shows_the_folder_figures(rigid_results: Path) -> None:
     assert facts["distance over the steady cycles"] == \
         f"{cycles.loc[cycles['pose_source'] == 'mocap', 'com_advance_m'].sum():.3f}"
     missing = {s.title: s.missing for s in page.sections if s.missing}
-    assert set(missing) == {"Torque residuals"} and "replay not run" in str(missing["Torque residuals"])
-    assert page.replay.startswith("replay not run")
+    assert not missing, missing  # the analysis replayed the trial: every figure is there
+    assert page.replay.startswith("replay run")
     assert len(page.validation) == len(res.diagnostics["validation"]["streams"])
 
 
@@ -63,8 +63,8 @@ def metrics_source(results: Path) -> bytes:
 
 
 def _with_twin(rigid_results: Path, tmp_path: Path) -> Path:
-    """A copy of the results with a twin run (the mocap run, torques offset by 0.1 N m and the
-    path moved 5 cm: test data standing in for a replay) and a replay section."""
+    """A copy of the results whose twin run is the mocap run with torques offset by 0.1 N m and
+    the path moved 5 cm (known residuals); the replay section is the analysis's own."""
     copy = shutil.copytree(rigid_results, tmp_path / "twin")
     trial = _trial(copy)
     run = pd.read_parquet(trial / "run_mocap.parquet")
@@ -72,9 +72,6 @@ def _with_twin(rigid_results: Path, tmp_path: Path) -> Path:
     run[tau] = run[tau] + 0.1
     run["head_x_m"] = run["head_x_m"] + 0.05
     run.to_parquet(trial / "run_twin.parquet", index=False)
-    metrics = json.loads((trial / "metrics.json").read_text())
-    metrics["replay"] = {"gap_before_calibration": {"advance_m": 0.031}, "gap_after_calibration": {"advance_m": 0.004}}
-    (trial / "metrics.json").write_text(json.dumps(metrics))
     return copy
 
 
@@ -88,9 +85,11 @@ def test_twin_path_residuals_and_gap_when_a_replay_ran(rigid_results: Path, tmp_
     y = np.concatenate([_values(trace["y"]) for trace in spec["data"]])
     assert y.size > 100 and np.allclose(y, -0.1, atol=1e-9)  # hardware minus twin: exactly the offset
     assert sections["Head path from above"].image is not None
-    gap = build_set_page(copy).twin_gap
-    assert {(k, v) for _, k, v in gap} == {("gap_before_calibration.advance_m", "0.031"),
-                                           ("gap_after_calibration.advance_m", "0.004")}
+    gap = {k: v for _, k, v in build_set_page(copy).twin_gap}
+    saved = json.loads((_trial(copy) / "metrics.json").read_text())["replay"]["gap"]
+    assert gap["advance gap, twin / hardware - 1 (%)"] == f"{100 * saved['advance_gap']:+.1f}"
+    assert gap["advance per cycle, twin (m)"] == f"{saved['advance_per_cycle_twin_m']:.3f}"
+    assert len(gap) == 7
 
 
 def _values(arr: object) -> np.ndarray:
@@ -104,6 +103,7 @@ def test_replay_not_run_says_why(rigid_results: Path, tmp_path: Path) -> None:
     copy = shutil.copytree(rigid_results, tmp_path / "noreplay")
     trial = _trial(copy)
     metrics = json.loads((trial / "metrics.json").read_text())
-    metrics["replay"] = {"skipped": True, "reason": "the log has no /joint_commands"}
+    metrics["replay"] = {"status": "skipped", "reason": "the log has no /joint_commands"}  # the stage's layout
     (trial / "metrics.json").write_text(json.dumps(metrics))
+    (trial / "run_twin.parquet").unlink()
     assert build_trial_page(TrialResults.open(trial)).replay == "replay not run: the log has no /joint_commands"

@@ -187,7 +187,7 @@ def test_view_verb_writes_a_result_folder_recording_without_its_log(result_folde
     assert main(["view", str(result_folder), "--save", str(out), "--log", str(tmp_path / "gone.mcap")]) == 0
     captured = capsys.readouterr()
     assert f"recording: {out}:" in captured.out and "kB per log second" in captured.out
-    assert "stereo images left out" in captured.err and "no twin run" in captured.err
+    assert "stereo images left out" in captured.err and "no twin run" not in captured.err  # replayed: /sim drawn
     entities = {line.split()[0] for line in RrdReader(out).store().summary().splitlines()}
     assert "/hw/robot/links" in entities and "/hw/camera/left" not in entities
     assert not any(e.startswith("/sim/") for e in entities)
