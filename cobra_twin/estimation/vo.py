@@ -114,6 +114,7 @@ class VoConfig:
     klt_window_px: int = 9
     klt_levels: int = 4
     fb_max_px: float = 1.0  # forward-backward KLT consistency
+    fb_check: bool = True  # False: no backward KLT (RANSAC and the re-gated refinement reject bad tracks)
     row_tol_px: float = 1.5  # rectified: stereo matches lie on the same row
     min_disparity_px: float = 0.5
     max_disparity_px: int = 64  # row search range (424 px wide, 5 cm baseline: down to ~0.17 m)
@@ -121,6 +122,10 @@ class VoConfig:
     match_uniqueness: int = 5  # StereoBM uniqueness ratio, %
     stereo_klt_refine: bool = True  # refine BM disparities with KLT (costs one more KLT per frame)
     stereo_half_res: bool = True  # block matching on the half-resolution pair (then KLT at full)
+    # A point tracked from the previous frame starts its stereo KLT at its previous disparity
+    # (the depth changes by about 1 % between frames at 15 Hz) instead of at a block match:
+    # block matching then runs only on frames with new corners, and only for them.
+    stereo_from_track: bool = False
     max_depth_m: float = 20.0
     ransac_px: float = 1.0
     ransac_iterations: int = 100
@@ -220,6 +225,7 @@ class StereoVO:
         self.rig = rig
         self.cfg = config or VoConfig()
         self._prev: tuple[float, NDArray[np.uint8], F64, F64] | None = None  # t, img, pts (N,2), X (N,3)
+        self._prev_disp: F64 = np.zeros(0)  # (N,) disparity px of the previous frame's stereo points
         win = self.cfg.klt_window_px
         self._lk = _LkParams(winSize=(win, win), maxLevel=self.cfg.klt_levels,
                              criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
@@ -239,14 +245,19 @@ class StereoVO:
             return keep
         return np.vstack([keep, pts.reshape(-1, 2).astype(np.float64)])
 
-    def _stereo(self, left: NDArray[np.uint8], right: NDArray[np.uint8], pts: F64) -> tuple[F64, F64]:
-        """3-D points (camera frame) of the left points that match along their row in the right."""
+    def _stereo(self, left: NDArray[np.uint8], right: NDArray[np.uint8], pts: F64,
+                prior: F64 | None = None) -> tuple[F64, F64, F64]:
+        """3-D points (camera frame) of the left points that match along their row in the right,
+        the points themselves and their disparities (px).
+
+        ``prior`` (N,): a disparity to start from (NaN: none, block matching finds it).
+        """
         if len(pts) == 0:
-            return pts, np.zeros((0, 3))
+            return pts, np.zeros((0, 3)), np.zeros(0)
         # Block matching along the rows first: KLT started at zero disparity locks onto a wrong
         # minimum on repetitive ground texture for near points (tens of px of disparity, depth
         # off by 2-3x on the renders); KLT may then refine the match to sub-pixel.
-        d0, found = self._row_search(left, right, pts)
+        d0, found = self._initial_disparity(left, right, pts, prior)
         r = self.rig
         if self.cfg.stereo_klt_refine:
             guess = pts.copy()
@@ -266,7 +277,20 @@ class StereoVO:
         ok &= Z < self.cfg.max_depth_m
         Z = Z[ok]
         X = np.column_stack([(pts[ok, 0] - r.cx) * Z / r.fx, (pts[ok, 1] - r.cy) * Z / r.fy, Z])
-        return pts[ok], X
+        return pts[ok], X, np.asarray(d[ok], np.float64)
+
+    def _initial_disparity(self, left: NDArray[np.uint8], right: NDArray[np.uint8], pts: F64,
+                           prior: F64 | None) -> tuple[F64, NDArray[np.bool_]]:
+        """Disparity (N,) to start the stereo KLT from and whether there is one: the prior where
+        finite, block matching for the rest (not run when every point has a prior)."""
+        if prior is None:
+            return self._row_search(left, right, pts)
+        d0 = np.nan_to_num(prior)
+        found = np.isfinite(prior)
+        new = ~found
+        if new.any():
+            d0[new], found[new] = self._row_search(left, right, pts[new])
+        return d0, found
 
     def _row_search(self, left: NDArray[np.uint8], right: NDArray[np.uint8], pts: F64) -> tuple[F64, NDArray[np.bool_]]:
         """Disparity (N,) of each point from OpenCV block matching along the rectified rows.
@@ -298,12 +322,14 @@ class StereoVO:
     def _track(self, img0: NDArray[np.uint8], img1: NDArray[np.uint8], pts: F64) -> tuple[F64, NDArray[np.bool_]]:
         p0 = pts.astype(np.float32).reshape(-1, 1, 2)
         p1, st, _ = cv2.calcOpticalFlowPyrLK(img0, img1, p0, None, **self._lk)
-        pb, stb, _ = cv2.calcOpticalFlowPyrLK(img1, img0, p1, None, **self._lk)
-        fb = np.linalg.norm(pb.reshape(-1, 2) - pts, axis=1)
         uv1 = p1.reshape(-1, 2).astype(np.float64)
         h, w = img1.shape
         inside = (uv1[:, 0] >= 0) & (uv1[:, 0] < w) & (uv1[:, 1] >= 0) & (uv1[:, 1] < h)
-        ok: NDArray[np.bool_] = (st.ravel() == 1) & (stb.ravel() == 1) & (fb < self.cfg.fb_max_px) & inside
+        ok: NDArray[np.bool_] = (st.ravel() == 1) & inside
+        if self.cfg.fb_check:
+            pb, stb, _ = cv2.calcOpticalFlowPyrLK(img1, img0, p1, None, **self._lk)
+            fb = np.linalg.norm(pb.reshape(-1, 2) - pts, axis=1)
+            ok &= (stb.ravel() == 1) & (fb < self.cfg.fb_max_px)
         return uv1, ok
 
     def process(self, t_s: float, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> RelativePoseEstimate | VoGap | None:
@@ -316,25 +342,34 @@ class StereoVO:
         out: RelativePoseEstimate | VoGap | None = None
         keep = np.zeros((0, 2))
         stats = {"t_s": t_s, "n_tracked": 0, "n_inliers": 0}
+        kept = np.zeros(0, np.intp)  # of each kept point, its row in the previous frame's points
         if self._prev is not None:
             t0, img0, pts0, X0 = self._prev
-            out, keep = self._step(t0, img0, pts0, X0, t_s, left, stats)
+            out, keep, kept = self._step(t0, img0, pts0, X0, t_s, left, stats)
         pts = keep if len(keep) >= self.cfg.redetect_below else self._detect(left, keep)
-        pts, X = self._stereo(left, right, pts)
+        prior = None
+        if self.cfg.stereo_from_track:
+            prior = np.full(len(pts), np.nan)
+            prior[: len(kept)] = self._prev_disp[kept]  # _detect appends after the kept points
+        pts, X, self._prev_disp = self._stereo(left, right, pts, prior)
         stats.update(n_features=len(pts), n_stereo=len(X), ok=isinstance(out, RelativePoseEstimate))
         self.last_stats = stats
         self._prev = (t_s, left, pts, X)
         return out
 
     def _step(self, t0: float, img0: NDArray[np.uint8], pts0: F64, X0: F64, t_s: float, img1: NDArray[np.uint8],
-              stats: dict[str, float]) -> tuple[RelativePoseEstimate | VoGap, F64]:
+              stats: dict[str, float]) -> tuple[RelativePoseEstimate | VoGap, F64, NDArray[np.intp]]:
+        """The step from the previous frame, the current positions of the points kept as tracks,
+        and their rows in the previous frame's points."""
         cfg = self.cfg
+        none = np.zeros(0, np.intp)
         if len(pts0) < cfg.min_inliers:
-            return VoGap(t0, t_s, f"only {len(pts0)} stereo points in the previous frame"), np.zeros((0, 2))
+            return VoGap(t0, t_s, f"only {len(pts0)} stereo points in the previous frame"), np.zeros((0, 2)), none
         p1, ok = self._track(img0, img1, pts0)
         stats["n_tracked"] = int(ok.sum())
         if ok.sum() < cfg.min_inliers:
-            return VoGap(t0, t_s, f"only {int(ok.sum())} features tracked (< {cfg.min_inliers})"), np.zeros((0, 2))
+            return (VoGap(t0, t_s, f"only {int(ok.sum())} features tracked (< {cfg.min_inliers})"), np.zeros((0, 2)),
+                    none)
         X, uv = X0[ok], p1[ok]
         found, rvec, tvec, inl = cv2.solvePnPRansac(
             X, uv, self.rig.K, None, iterationsCount=cfg.ransac_iterations,
@@ -342,13 +377,13 @@ class StereoVO:
         n_in = 0 if inl is None else len(inl)
         stats["n_inliers"] = n_in
         if not found or n_in < cfg.min_inliers:
-            return VoGap(t0, t_s, f"PnP found {n_in} inliers (< {cfg.min_inliers})"), np.zeros((0, 2))
+            return VoGap(t0, t_s, f"PnP found {n_in} inliers (< {cfg.min_inliers})"), np.zeros((0, 2)), none
         r_lm, t_lm, inl = self._refine(X, uv, np.asarray(rvec, np.float64), np.asarray(tvec, np.float64),
                                        np.asarray(inl, np.intp).ravel())
         stats["n_inliers"] = n_in = len(inl)
         cov = _pose_cov(X[inl], r_lm, t_lm, self.rig.K, cfg)
         step = RelativePoseEstimate(t0, t_s, _inv_pose(r_lm, t_lm), cov, int(ok.sum()), n_in)
-        return step, uv[inl]
+        return step, uv[inl], np.flatnonzero(ok)[inl]
 
     def _refine(self, X: F64, uv: F64, rvec: F64, tvec: F64,
                 inl: NDArray[np.intp]) -> tuple[F64, F64, NDArray[np.intp]]:

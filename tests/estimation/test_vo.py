@@ -73,9 +73,16 @@ def plane_frames(data_dir):
     return StereoRig.from_K(K, 0.05, 424, 240), frames, poses
 
 
-def test_synthetic_plane_relative_poses_exact(plane_frames) -> None:
+# the tracker's two ways to its stereo points and its outlier checks: the default, and the
+# fast one (stereo KLT of tracked points from their previous disparity, no backward KLT)
+CONFIGS = {"bm-every-frame": VoConfig(stereo_from_track=False, fb_check=True),
+           "from-track": VoConfig(stereo_from_track=True, fb_check=False)}
+
+
+@pytest.mark.parametrize("name", sorted(CONFIGS))
+def test_synthetic_plane_relative_poses_exact(plane_frames, name) -> None:
     rig, frames, poses = plane_frames
-    res = run_vo(frames, rig)
+    res = run_vo(frames, rig, CONFIGS[name])
     assert len(res.steps) == len(frames) - 1 and not res.gaps
     for s, k in zip(res.steps, range(1, len(frames))):
         T_true = np.linalg.inv(poses[k - 1]) @ poses[k]
@@ -87,13 +94,35 @@ def test_synthetic_plane_relative_poses_exact(plane_frames) -> None:
     assert end_err < 0.01
 
 
-def test_dropped_frames_and_tracking_loss_are_reported(plane_frames) -> None:
+def test_block_matching_only_for_new_corners(plane_frames, monkeypatch) -> None:
+    """From tracks: block matching runs on the frames that detect corners, for those alone."""
+    rig, frames, _ = plane_frames
+    calls: list[int] = []
+    search = StereoVO._row_search
+
+    def counted(self, left, right, pts):
+        calls.append(len(pts))
+        return search(self, left, right, pts)
+
+    monkeypatch.setattr(StereoVO, "_row_search", counted)
+    vo = StereoVO(rig, VoConfig(stereo_from_track=True, redetect_below=50))
+    n_stereo = []
+    for t, left, right in frames:
+        vo.process(t, left, right)
+        n_stereo.append(vo.last_stats["n_stereo"])
+    assert calls[0] > 100  # the first frame: all its corners
+    assert len(calls) < len(frames)  # later frames keep their tracks' disparities
+    assert min(n_stereo[1:]) >= 50
+
+
+@pytest.mark.parametrize("name", sorted(CONFIGS))
+def test_dropped_frames_and_tracking_loss_are_reported(plane_frames, name) -> None:
     rig, frames, _ = plane_frames
     seq = [f for i, f in enumerate(frames) if i not in (5, 6)]  # two dropped frames
     blank = np.zeros_like(frames[0][1])
     t_b = seq[9][0] + 1e-3
     seq = seq[:10] + [(t_b, blank, blank)] + seq[10:]  # a frame with nothing to track
-    res = run_vo(seq, rig)
+    res = run_vo(seq, rig, CONFIGS[name])
     assert res.dropped_frames == 2
     assert len(res.gaps) >= 1 and res.gaps[0].t_s == pytest.approx(t_b)
     assert "tracked" in res.gaps[0].reason or "stereo" in res.gaps[0].reason
