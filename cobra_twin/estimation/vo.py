@@ -182,15 +182,17 @@ def _pose_cov(X: F64, rvec: F64, tvec: F64, K: F64, cfg: VoConfig) -> F64:
         cov_rt = np.linalg.inv(info + 1e-9 * np.eye(6)) * cfg.cov_inflation
     except np.linalg.LinAlgError:
         return np.eye(6)
-    # map (rvec, tvec) of T_cur_prev to the local [dp, dtheta] of T_prev_cur numerically
+    # map (rvec, tvec) of T_cur_prev to the local [dp, dtheta] of T_prev_cur: p = -R^T t, so
+    # d/dtvec is -R^T on dp and nothing on dtheta; the rvec columns numerically
     rvec, tvec = np.ravel(rvec).astype(np.float64), np.ravel(tvec).astype(np.float64)
     base = _inv_pose(rvec, tvec)
     G = np.zeros((6, 6))
+    G[0:3, 3:6] = -base[:3, :3]  # base's rotation is R^T
     eps = 1e-6
-    for j in range(6):
-        d = np.zeros(6)
+    for j in range(3):
+        d = np.zeros(3)
         d[j] = eps
-        Tj = _inv_pose(rvec + d[:3], tvec + d[3:])
+        Tj = _inv_pose(rvec + d, tvec)
         G[0:3, j] = (Tj[:3, 3] - base[:3, 3]) / eps
         G[3:6, j] = so3.log(base[:3, :3].T @ Tj[:3, :3]) / eps
     cov = G @ cov_rt @ G.T

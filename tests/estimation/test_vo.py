@@ -274,3 +274,26 @@ def test_refinement_recovers_the_near_points_ransac_left_out() -> None:
     _, t, inl = vo._refine(X, uv, rvec, t0, inl0)
     assert np.isin(near, inl).all() and len(inl) > len(inl0)
     assert np.linalg.norm(t - tvec) < 0.002
+
+
+def test_pose_cov_translation_block_matches_finite_differences() -> None:
+    """The covariance of T_prev_cur: its tvec columns are exact (-R^T), the same as differencing."""
+    from cobra_twin.estimation.vo import _inv_pose, _pose_cov
+
+    rng = np.random.default_rng(4)
+    X = np.column_stack([rng.uniform(-1, 1, 60), rng.uniform(-0.5, 0.5, 60), rng.uniform(1, 4, 60)])
+    rvec, tvec = np.array([0.02, -0.05, 0.01]), np.array([0.03, -0.01, 0.02])
+    K = np.array([[215.0, 0, 212.0], [0, 215.0, 120.0], [0, 0, 1]])
+    cfg = VoConfig()
+    _, J = cv2.projectPoints(X, rvec, tvec, K, None)
+    cov_rt = np.linalg.inv(J[:, :6].T @ J[:, :6] / cfg.pixel_sigma_px**2 + 1e-9 * np.eye(6)) * cfg.cov_inflation
+    base, G, eps = _inv_pose(rvec, tvec), np.zeros((6, 6)), 1e-6
+    for j in range(6):  # every column by differences, as the covariance was first computed
+        d = np.zeros(6)
+        d[j] = eps
+        Tj = _inv_pose(rvec + d[:3], tvec + d[3:])
+        G[0:3, j] = (Tj[:3, 3] - base[:3, 3]) / eps
+        G[3:6, j] = so3.log(base[:3, :3].T @ Tj[:3, :3]) / eps
+    want = G @ cov_rt @ G.T
+    got = _pose_cov(X, rvec, tvec, K, cfg)
+    np.testing.assert_allclose(got, 0.5 * (want + want.T), rtol=1e-5, atol=1e-12)
