@@ -7,7 +7,8 @@ single-threaded BLAS and OpenCV) runs what ``cobra-twin analyze LOG --out DIR`` 
 summary.png) and reports:
 
 - ``log_s_per_cpu_s``: the log's length over the CPU time (``time.process_time``) of the
-  analysis, imports excluded (they are paid once per process; ``import_cpu_s`` beside it);
+  analysis, imports excluded (they are paid once per process; ``import_cpu_s`` beside it),
+  and ``log_s_per_cpu_s_without_contacts`` with the contacts stage's CPU time taken out;
 - ``stages_cpu_s``: exclusive CPU time per stage (read+decode, image decode, VO, filter,
   contacts, truth scoring, locomotion, verdict, writing, summary, other), by timers wrapped
   around the stage functions from outside (nothing in the package is changed for it);
@@ -197,6 +198,7 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
     res: dict[str, Any] = {
         "trial": log.stem, "terrain": a.terrain, "log_s": round(dur, 2), "cpu_s": round(cpu_s, 3),
         "log_s_per_cpu_s": round(dur / cpu_s, 2), "import_cpu_s": round(import_cpu_s, 3),
+        "log_s_per_cpu_s_without_contacts": round(dur / max(cpu_s - stages["contacts"], 1e-9), 2),
         "stages_cpu_s": {k: round(v, 3) for k, v in stages.items()},
         "vo_pairs": n_pairs, "peak_rss_mb": round(rss, 1), "rss_after_imports_mb": round(rss_imports, 1),
         "advance_per_cycle_m": a.displacement_per_cycle_m,
@@ -264,6 +266,7 @@ def table(rows: list[dict[str, Any]]) -> str:
         lines.append(f"{s:<16}" + "".join(f"{r['stages_cpu_s'][s]:>16.3f}" for r in rows))
     lines.append(f"{'total':<16}" + "".join(f"{r['cpu_s']:>16.3f}" for r in rows))
     lines.append(f"{'log s / CPU s':<16}" + "".join(f"{r['log_s_per_cpu_s']:>16.2f}" for r in rows))
+    lines.append(f"{'  w/o contacts':<16}" + "".join(f"{r['log_s_per_cpu_s_without_contacts']:>16.2f}" for r in rows))
     lines.append(f"{'peak RSS MB':<16}" + "".join(f"{r['peak_rss_mb']:>16.1f}" for r in rows))
     return "\n".join(lines)
 
@@ -300,10 +303,12 @@ def main(argv: list[str] | None = None) -> int:
     long = [r for r in rows if r["log_s"] >= 50]
     short = [r for r in rows if r["log_s"] < 50]
     worst_long = min((r["log_s_per_cpu_s"] for r in long), default=None)
+    worst_long_nc = min((r["log_s_per_cpu_s_without_contacts"] for r in long), default=None)
     rss_long = max((r["peak_rss_mb"] for r in long), default=None)
     rss_short = max((r["peak_rss_mb"] for r in short), default=None)
     summary = {
         "trials": rows, "log_s_per_cpu_s_60s_min": worst_long, "log_s_per_cpu_s_target": RTF_TARGET,
+        "log_s_per_cpu_s_60s_min_without_contacts": worst_long_nc,
         "peak_rss_mb_60s": rss_long, "peak_rss_mb_20s": rss_short, "peak_rss_mb_target": RSS_TARGET_MB,
         "rss_60s_over_20s": round(rss_long / rss_short, 3) if rss_long and rss_short else None,
         "load_average_1min": os.getloadavg()[0],

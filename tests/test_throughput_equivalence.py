@@ -6,8 +6,8 @@ throughput work (the commit is named in the file). Each figure is compared at th
 digit that matters: advance per cycle (every cycle and the mean, both head sources) to
 0.1 mm, APE to 0.1 mm, contact F1 to 0.001; counts exactly; energies and RPE to 0.1 %.
 
-Re-record (only on purpose, with the reason in the commit):
-``PYTHONPATH=. python tests/test_throughput_equivalence.py --record``.
+Re-record (only on purpose, with the reason in the commit and in the file's ``note``):
+``PYTHONPATH=. python tests/test_throughput_equivalence.py --record "why"``.
 """
 
 from __future__ import annotations
@@ -108,7 +108,7 @@ def test_a_changed_figure_is_caught() -> None:
         compare(bad, want)
 
 
-def _record() -> None:
+def _record(note: str) -> None:
     import tempfile
 
     sys.path.insert(0, str(Path(__file__).parent))
@@ -122,12 +122,13 @@ def _record() -> None:
                             cwd=Path(__file__).parent).stdout.strip()
     GOLDEN.parent.mkdir(exist_ok=True)
     GOLDEN.write_text(json.dumps({"trial": "tests/conftest.py rigid_trial (gait1 rigid 0.4 Hz, 10 s, seed 11)",
-                                  "recorded_at_commit": commit, "figures": figures(a)}, indent=1) + "\n")
+                                  "recorded_at_commit": commit, "note": note, "figures": figures(a)},
+                                 indent=1) + "\n")
     print(f"wrote {GOLDEN} at {commit}")
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] == ["--record"]:
-        _record()
+    if sys.argv[1:2] == ["--record"] and len(sys.argv) == 3:
+        _record(sys.argv[2])
     else:
         raise SystemExit(__doc__)

@@ -1,6 +1,7 @@
 """Stereo visual odometry on a rectified pair with OpenCV: GFTT corners tracked by KLT,
-stereo matching along the rows to 3-D points, frame-to-frame PnP RANSAC refined with re-gated
-inliers, a covariance per relative pose, and tracking loss reported as a gap.
+stereo matching along the rows to 3-D points (block matching for new corners, KLT from the
+previous disparity for tracked ones), frame-to-frame PnP RANSAC refined with re-gated inliers,
+a covariance per relative pose, and tracking loss reported as a gap.
 
 Frames: camera optical frame (x right, y down, z forward) of the LEFT rectified camera.
 ``T_prev_cur`` maps points of the current camera frame into the previous one.
@@ -113,19 +114,26 @@ class VoConfig:
     # out short. The fourth pyramid level keeps the capture range of the larger window.
     klt_window_px: int = 9
     klt_levels: int = 4
-    fb_max_px: float = 1.0  # forward-backward KLT consistency
-    fb_check: bool = True  # False: no backward KLT (RANSAC and the re-gated refinement reject bad tracks)
+    fb_max_px: float = 1.0  # forward-backward KLT consistency (when fb_check)
+    # No backward KLT by default: RANSAC and the re-gated refinement reject the bad tracks it
+    # caught, and without it the APE/RPE of imu+vo on the 20 s benchmark set (gait1/gait2 x
+    # rigid/sand) were as good or better for one KLT call per frame less (issue 16).
+    fb_check: bool = False
     row_tol_px: float = 1.5  # rectified: stereo matches lie on the same row
     min_disparity_px: float = 0.5
     max_disparity_px: int = 64  # row search range (424 px wide, 5 cm baseline: down to ~0.17 m)
     match_half_px: int = 4  # 9x9 block matching window
     match_uniqueness: int = 5  # StereoBM uniqueness ratio, %
     stereo_klt_refine: bool = True  # refine BM disparities with KLT (costs one more KLT per frame)
+    stereo_klt_window_px: int = 11
+    stereo_klt_levels: int = 1  # 0: full resolution only (the start is within a px or two of the match)
     stereo_half_res: bool = True  # block matching on the half-resolution pair (then KLT at full)
     # A point tracked from the previous frame starts its stereo KLT at its previous disparity
     # (the depth changes by about 1 % between frames at 15 Hz) instead of at a block match:
-    # block matching then runs only on frames with new corners, and only for them.
-    stereo_from_track: bool = False
+    # block matching then runs only on frames with new corners, and only for them. Its depth
+    # is then one continued measurement rather than a fresh match each frame (fewer jumps on
+    # repetitive ground texture): APE of imu+vo lower on all four benchmark trials (issue 16).
+    stereo_from_track: bool = True
     max_depth_m: float = 20.0
     ransac_px: float = 1.0
     ransac_iterations: int = 100
@@ -133,8 +141,9 @@ class VoConfig:
     # an LM refinement at each (LO-RANSAC's iterated least squares). Minimal samples are mostly
     # far points, which fit a wrong translation within 1 px: the few near points (the only ones
     # that see translation) fell outside the gate, were dropped as tracks, and the step's
-    # translation was unobserved (sigma 40 mm; 20 mm errors on still frames).
-    refine_gates: tuple[float, ...] = (5.0, 2.0)
+    # translation was unobserved (sigma 40 mm; 20 mm errors on still frames). One wide gate
+    # (3 px) does it with one LM round less than (5, 2) and held APE/RPE on the benchmark set.
+    refine_gates: tuple[float, ...] = (3.0,)
     min_inliers: int = 12  # fewer: tracking lost, reported as a gap
     pixel_sigma_px: float = 1.0  # reprojection noise used for the covariance
     cov_inflation: float = 4.0  # variance factor for what the reprojection Hessian ignores (3-D point error)
@@ -266,7 +275,8 @@ class StereoVO:
             guess[:, 0] -= d0
             p0 = pts.astype(np.float32).reshape(-1, 1, 2)
             p1, st, _ = cv2.calcOpticalFlowPyrLK(left, right, p0, guess.astype(np.float32).reshape(-1, 1, 2),
-                                                 winSize=(11, 11), maxLevel=1, criteria=self._lk["criteria"],
+                                                 winSize=(self.cfg.stereo_klt_window_px,) * 2,
+                                                 maxLevel=self.cfg.stereo_klt_levels, criteria=self._lk["criteria"],
                                                  flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
             p1 = p1.reshape(-1, 2)
             d = pts[:, 0] - p1[:, 0]
