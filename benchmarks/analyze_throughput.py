@@ -10,7 +10,8 @@ summary.png) and reports:
   analysis, imports excluded (they are paid once per process; ``import_cpu_s`` beside it),
   and ``log_s_per_cpu_s_without_contacts`` with the contacts stage's CPU time taken out;
 - ``stages_cpu_s``: exclusive CPU time per stage (read+decode, image decode, VO, filter,
-  contacts, truth scoring, locomotion, verdict, writing, summary, other), by timers wrapped
+  contacts, truth scoring, locomotion, verdict, writing, the viewer recording and the log's
+  second read inside it, summary, other), by timers wrapped
   around the stage functions from outside (nothing in the package is changed for it);
 - ``peak_rss_mb``: the child's VmHWM (peak resident memory), to show it is flat in length;
 - same-run reference workloads on the same file and core: a plain ``mcap`` + ``mcap_ros2``
@@ -65,10 +66,12 @@ STAGE_HOOKS = (
     ("cobra_twin.pipeline.analysis", "_locomotion", "locomotion"),
     ("cobra_twin.pipeline.analysis", "assess", "verdict"),
     ("cobra_twin.pipeline", "write_analysis", "writing"),
+    ("cobra_twin.cli._analysis", "_write_recording", "recording"),
+    ("cobra_twin.viewer.inputs", "open_trial", "recording read"),  # the log opened again for its images
     ("cobra_twin.cli._analysis", "finish", "summary"),
 )
 STAGES = ("read+decode", "image decode", "VO", "filter", "contacts", "truth scoring", "locomotion",
-          "verdict", "writing", "summary", "other")
+          "verdict", "writing", "recording", "recording read", "summary", "other")
 
 
 class StageClock:
