@@ -73,9 +73,16 @@ def plane_frames(data_dir):
     return StereoRig.from_K(K, 0.05, 424, 240), frames, poses
 
 
-def test_synthetic_plane_relative_poses_exact(plane_frames) -> None:
+# the tracker's two ways to its stereo points and its outlier checks: the default, and the
+# fast one (stereo KLT of tracked points from their previous disparity, no backward KLT)
+CONFIGS = {"bm-every-frame": VoConfig(stereo_from_track=False, fb_check=True),
+           "from-track": VoConfig(stereo_from_track=True, fb_check=False)}
+
+
+@pytest.mark.parametrize("name", sorted(CONFIGS))
+def test_synthetic_plane_relative_poses_exact(plane_frames, name) -> None:
     rig, frames, poses = plane_frames
-    res = run_vo(frames, rig)
+    res = run_vo(frames, rig, CONFIGS[name])
     assert len(res.steps) == len(frames) - 1 and not res.gaps
     for s, k in zip(res.steps, range(1, len(frames))):
         T_true = np.linalg.inv(poses[k - 1]) @ poses[k]
@@ -87,13 +94,35 @@ def test_synthetic_plane_relative_poses_exact(plane_frames) -> None:
     assert end_err < 0.01
 
 
-def test_dropped_frames_and_tracking_loss_are_reported(plane_frames) -> None:
+def test_block_matching_only_for_new_corners(plane_frames, monkeypatch) -> None:
+    """From tracks: block matching runs on the frames that detect corners, for those alone."""
+    rig, frames, _ = plane_frames
+    calls: list[int] = []
+    search = StereoVO._row_search
+
+    def counted(self, left, right, pts):
+        calls.append(len(pts))
+        return search(self, left, right, pts)
+
+    monkeypatch.setattr(StereoVO, "_row_search", counted)
+    vo = StereoVO(rig, VoConfig(stereo_from_track=True, redetect_below=50))
+    n_stereo = []
+    for t, left, right in frames:
+        vo.process(t, left, right)
+        n_stereo.append(vo.last_stats["n_stereo"])
+    assert calls[0] > 100  # the first frame: all its corners
+    assert len(calls) < len(frames)  # later frames keep their tracks' disparities
+    assert min(n_stereo[1:]) >= 50
+
+
+@pytest.mark.parametrize("name", sorted(CONFIGS))
+def test_dropped_frames_and_tracking_loss_are_reported(plane_frames, name) -> None:
     rig, frames, _ = plane_frames
     seq = [f for i, f in enumerate(frames) if i not in (5, 6)]  # two dropped frames
     blank = np.zeros_like(frames[0][1])
     t_b = seq[9][0] + 1e-3
     seq = seq[:10] + [(t_b, blank, blank)] + seq[10:]  # a frame with nothing to track
-    res = run_vo(seq, rig)
+    res = run_vo(seq, rig, CONFIGS[name])
     assert res.dropped_frames == 2
     assert len(res.gaps) >= 1 and res.gaps[0].t_s == pytest.approx(t_b)
     assert "tracked" in res.gaps[0].reason or "stereo" in res.gaps[0].reason
@@ -245,3 +274,26 @@ def test_refinement_recovers_the_near_points_ransac_left_out() -> None:
     _, t, inl = vo._refine(X, uv, rvec, t0, inl0)
     assert np.isin(near, inl).all() and len(inl) > len(inl0)
     assert np.linalg.norm(t - tvec) < 0.002
+
+
+def test_pose_cov_translation_block_matches_finite_differences() -> None:
+    """The covariance of T_prev_cur: its tvec columns are exact (-R^T), the same as differencing."""
+    from cobra_twin.estimation.vo import _inv_pose, _pose_cov
+
+    rng = np.random.default_rng(4)
+    X = np.column_stack([rng.uniform(-1, 1, 60), rng.uniform(-0.5, 0.5, 60), rng.uniform(1, 4, 60)])
+    rvec, tvec = np.array([0.02, -0.05, 0.01]), np.array([0.03, -0.01, 0.02])
+    K = np.array([[215.0, 0, 212.0], [0, 215.0, 120.0], [0, 0, 1]])
+    cfg = VoConfig()
+    _, J = cv2.projectPoints(X, rvec, tvec, K, None)
+    cov_rt = np.linalg.inv(J[:, :6].T @ J[:, :6] / cfg.pixel_sigma_px**2 + 1e-9 * np.eye(6)) * cfg.cov_inflation
+    base, G, eps = _inv_pose(rvec, tvec), np.zeros((6, 6)), 1e-6
+    for j in range(6):  # every column by differences, as the covariance was first computed
+        d = np.zeros(6)
+        d[j] = eps
+        Tj = _inv_pose(rvec + d[:3], tvec + d[3:])
+        G[0:3, j] = (Tj[:3, 3] - base[:3, 3]) / eps
+        G[3:6, j] = so3.log(base[:3, :3].T @ Tj[:3, :3]) / eps
+    want = G @ cov_rt @ G.T
+    got = _pose_cov(X, rvec, tvec, K, cfg)
+    np.testing.assert_allclose(got, 0.5 * (want + want.T), rtol=1e-5, atol=1e-12)
