@@ -190,4 +190,4 @@ def test_view_verb_writes_a_result_folder_recording_without_its_log(result_folde
     assert "stereo images left out" in captured.err and "no twin run" not in captured.err  # replayed: /sim drawn
     entities = {line.split()[0] for line in RrdReader(out).store().summary().splitlines()}
     assert "/hw/robot/links" in entities and "/hw/camera/left" not in entities
-    assert not any(e.startswith("/sim/") for e in entities)
+    assert "/sim/robot/links" in entities  # the analysis replayed the trial: its twin run is in the folder
