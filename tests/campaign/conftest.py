@@ -18,7 +18,8 @@ from cobra_twin.pipeline import AnalysisConfig
 GOOD = ("rigid", "sand", "gait2")
 BAD = ("damaged", "unreadable")
 #: IMU only: the fastest analysis that still measures every cycle (no stereo VO)
-OPTIONS = CampaignOptions(AnalysisConfig(sensors=("imu",)))
+# the engine is under test, not the stages: no replay in the twin (analyze's tests cover it)
+OPTIONS = CampaignOptions(AnalysisConfig(sensors=("imu",), replay_skip="campaign engine tests"))
 
 
 def _short_trial(out: Path, gait: str, terrain: str, seed: int) -> Path:

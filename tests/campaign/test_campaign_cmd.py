@@ -16,7 +16,8 @@ from .conftest import BAD, make_campaign
 def test_campaign_verb_counts_failures_in_its_exit_code(campaign_logs: dict[str, Path], tmp_path: Path,
                                                          capsys: pytest.CaptureFixture[str]) -> None:
     folder = make_campaign(campaign_logs, tmp_path / "trials", BAD)
-    code = main(["campaign", str(folder), "--out", str(tmp_path / "out"), "--workers", "1", "--sensors", "imu"])
+    code = main(["campaign", str(folder), "--out", str(tmp_path / "out"), "--workers", "1", "--sensors", "imu",
+                 "--no-replay"])
     out, err = capsys.readouterr()
     assert code == len(BAD)
     assert "dashboard http://" in err and "on 1 worker(s)" in err

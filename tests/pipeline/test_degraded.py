@@ -161,7 +161,9 @@ class CliRun:
 def run_cli(capsys: pytest.CaptureFixture[str], tmp_path: Path, logs: list[Path], sensors: str,
             *extra: str) -> CliRun:
     out_dir = tmp_path / "out"
-    code = main(["analyze", *map(str, logs), "--out", str(out_dir), "--sensors", sensors, *extra])
+    # the verdicts are under test: the report, the recording and the replay are other tests' subject
+    code = main(["analyze", *map(str, logs), "--out", str(out_dir), "--sensors", sensors,
+                 "--no-report", "--no-recording", "--no-replay", *extra])
     cap = capsys.readouterr()
     assert "Traceback" not in cap.err and "Traceback" not in cap.out
     return CliRun(code, cap.out, cap.err.strip().splitlines(), out_dir)
