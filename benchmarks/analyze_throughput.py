@@ -65,13 +65,15 @@ STAGE_HOOKS = (
     ("cobra_twin.pipeline.analysis", "head_sources", "locomotion"),
     ("cobra_twin.pipeline.analysis", "_locomotion", "locomotion"),
     ("cobra_twin.pipeline.analysis", "assess", "verdict"),
-    ("cobra_twin.pipeline", "write_analysis", "writing"),
-    ("cobra_twin.cli._analysis", "_write_recording", "recording"),
+    ("cobra_twin.pipeline.analysis", "replay_stage", "replay"),
+    ("cobra_twin.pipeline.job", "write_analysis", "writing"),
+    ("cobra_twin.reports.html", "write_trial_report", "report"),
+    ("cobra_twin.viewer", "write_recording", "recording"),
     ("cobra_twin.viewer.inputs", "open_trial", "recording read"),  # the log opened again for its images
     ("cobra_twin.cli._analysis", "finish", "summary"),
 )
 STAGES = ("read+decode", "image decode", "VO", "filter", "contacts", "truth scoring", "locomotion",
-          "verdict", "writing", "recording", "recording read", "summary", "other")
+          "verdict", "replay", "writing", "report", "recording", "recording read", "summary", "other")
 
 
 class StageClock:
