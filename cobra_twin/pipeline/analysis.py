@@ -9,7 +9,8 @@ The headline advance comes from motion capture where the lab had it, else from t
 own estimate, as the paper did on sand; where both exist both are measured, so the
 estimate can be held against the lab. Nothing here reads ground truth: scoring is delegated
 to the estimation package's evaluation and contact-scoring modules and to
-:mod:`cobra_twin.pipeline.truth_scoring`, the only readers of ``/groundtruth/*``.
+:mod:`cobra_twin.pipeline.truth_scoring` and :mod:`cobra_twin.pipeline.truth_series`, the only
+readers of ``/groundtruth/*``.
 """
 
 from __future__ import annotations
@@ -21,9 +22,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 from numpy.typing import NDArray
 
-from cobra_twin.errors import LocomotionError, MissingRoleError
+from cobra_twin.errors import CobraTwinError, LocomotionError, MissingRoleError
 from cobra_twin.estimation.contacts.detect import ContactEstimate
 from cobra_twin.estimation.contacts.score import ContactScore, score_trial
 from cobra_twin.estimation.contacts.stage import ContactConfig, infer_contacts
@@ -45,6 +47,7 @@ from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.pipeline.hardware import hardware_run
 from cobra_twin.pipeline.replay_stage import ReplayOutcome, replay_stage
+from cobra_twin.pipeline.truth_series import contact_truth_table
 from cobra_twin.pipeline.verdict import Verdict, assess
 
 BoolArray = NDArray[np.bool_]
@@ -94,6 +97,10 @@ class TrialAnalysis:
     validation: Mapping[str, Any]
     notes: tuple[str, ...] = ()
     replay: ReplayOutcome | None = None
+    # scoring only (simulated logs, mocap): the reference the estimate was scored against and
+    # the contact truth at the detector's stamps, kept for the report's error and gait plots
+    reference: Trajectory | None = None
+    contact_truth: pd.DataFrame | None = None
 
     @property
     def trial_id(self) -> str:
@@ -237,7 +244,17 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: Any = None,
     return TrialAnalysis(source=str(trial.source), metadata=metadata, estimate=est, evaluation=evaluation,
                          contacts=contacts, contact_score=score, pose_source=pose_source, runs=runs,
                          by_source=locs, verdicts=verdicts, validation=trial.report.to_dict(),
-                         notes=tuple(notes) + tuple(est.notes), replay=replay)
+                         notes=tuple(notes) + tuple(est.notes), replay=replay,
+                         reference=ref if evaluation is not None else None,
+                         contact_truth=_contact_truth(trial, contacts) if score is not None else None)
+
+
+def _contact_truth(trial: Trial, contacts: ContactEstimate) -> pd.DataFrame | None:
+    """The contact truth for the report's gait diagram (scoring only; None where unreadable)."""
+    try:
+        return contact_truth_table(contacts, trial)
+    except CobraTwinError:
+        return None
 
 
 def trial_cycles(a: TrialAnalysis) -> TrialCycles | None:

@@ -21,9 +21,9 @@ Written into the result folder beside the stage tables (``results.TABLES``), so 
                                ``contact_NN`` (bool), only where the contacts were scored
 =============================  ==============================================================
 
-Truth is read only through the scoring modules (``estimation.evaluate``,
-``estimation.contacts.score``), which reopen the log: that costs one more ingest pass, paid
-only for logs that carry truth (simulated ones).
+Nothing here reads the log: the estimate's reference and the contact truth are what the
+analysis scored against (``TrialAnalysis.reference``, ``contact_truth``, from the evaluation
+modules and :mod:`cobra_twin.pipeline.truth_series` on the trial it had open).
 """
 
 from __future__ import annotations
@@ -33,10 +33,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from cobra_twin.errors import CobraTwinError
-from cobra_twin.estimation.contacts.score import resample_truth, truth_from_trial
-from cobra_twin.estimation.evaluate import resolve_reference
 from cobra_twin.estimation.trajectory import Trajectory
-from cobra_twin.ingest import Trial, open_trial
 from cobra_twin.locomotion import head_advance_curve, interp_columns
 from cobra_twin.locomotion.energy import electrical_power_w, mechanical_power_w
 from cobra_twin.model.servo import ServoModel
@@ -115,37 +112,6 @@ def _mocap_reference(a: TrialAnalysis) -> Trajectory | None:
     return Trajectory(run.t_ns.astype(np.float64) * 1e-9, run.head_p_m, run.head_quat_xyzw, "mocap")
 
 
-def contact_truth_table(a: TrialAnalysis, trial: Trial) -> pd.DataFrame | None:
-    """The log's contact truth resampled onto the detector's stamps (None when it has none)."""
-    if "groundtruth_contacts" not in trial.roles:
-        return None
-    c = a.contacts
-    state, _ = resample_truth(truth_from_trial(trial, len(c.link_names)), c.t_s)
-    ids = [n.split("_")[-1] for n in c.link_names]
-    return pd.DataFrame({"t_s": c.t_s, **{f"contact_{i}": state[:, j] for j, i in enumerate(ids)}})
-
-
-def _truth_tables(a: TrialAnalysis, out: dict[str, pd.DataFrame | None]) -> None:
-    """Reopen the log for its truth (only when the analysis scored against one that is not mocap)."""
-    needs_ref = a.evaluation is not None and out.get("estimate_error") is None
-    if a.contact_score is None and not needs_ref:
-        return
-    try:
-        trial = open_trial(a.source)
-    except CobraTwinError:
-        return
-    try:
-        out["contact_truth"] = contact_truth_table(a, trial)
-        if needs_ref:
-            ref = resolve_reference(trial, "auto")
-            out["estimate_error"] = estimate_error_table(a, ref) if ref is not None else None
-    except CobraTwinError:
-        pass
-    finally:
-        if trial.images is not None:
-            trial.images.close()
-
-
 def report_series(a: TrialAnalysis) -> dict[str, pd.DataFrame]:
     """The tables of the module docstring that this analysis can give, by table name.
 
@@ -157,7 +123,7 @@ def report_series(a: TrialAnalysis) -> dict[str, pd.DataFrame]:
         out["power"] = power_table(a)
     except CobraTwinError:
         pass
-    mocap = _mocap_reference(a)
-    out["estimate_error"] = estimate_error_table(a, mocap) if mocap is not None else None
-    _truth_tables(a, out)
+    ref = _mocap_reference(a) or a.reference
+    out["estimate_error"] = estimate_error_table(a, ref) if ref is not None else None
+    out["contact_truth"] = a.contact_truth
     return {k: v for k, v in out.items() if v is not None and len(v)}

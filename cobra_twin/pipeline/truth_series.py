@@ -1,0 +1,25 @@
+"""The contact truth behind the report's gait diagram (evaluation code: reads ``/groundtruth/*``).
+
+Like :mod:`cobra_twin.pipeline.truth_scoring`, ``estimation.evaluate`` and
+``estimation.contacts.score``, this module reads the simulated log's truth, hence its name;
+the analysis calls it on the trial it already has open, where it scores the contacts, so
+the report's truth costs no second pass over the log.
+"""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from cobra_twin.estimation.contacts.detect import ContactEstimate
+from cobra_twin.estimation.contacts.score import resample_truth, truth_from_trial
+from cobra_twin.ingest import Trial
+
+
+def contact_truth_table(contacts: ContactEstimate, trial: Trial) -> pd.DataFrame | None:
+    """The log's contact truth resampled onto the detector's stamps: ``t_s`` and ``contact_NN``
+    (bool) per link; None when the log has no contact truth."""
+    if "groundtruth_contacts" not in trial.roles:
+        return None
+    state, _ = resample_truth(truth_from_trial(trial, len(contacts.link_names)), contacts.t_s)
+    ids = [n.split("_")[-1] for n in contacts.link_names]
+    return pd.DataFrame({"t_s": contacts.t_s, **{f"contact_{i}": state[:, j] for j, i in enumerate(ids)}})
