@@ -160,13 +160,20 @@ def analyze_trial(path: str | os.PathLike[str], config: AnalysisConfig | None = 
         A stage cannot run on this log; the message says which and why.
     """
     cfg = config or AnalysisConfig()
-    require = ["imu", "joint_states"] + (["left_image", "right_image"] if "vo" in cfg.sensors else [])
-    trial = open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir)
+    trial = open_for_analysis(path, cfg, topic_map=topic_map, cache_dir=cache_dir)
     try:
         return analyze(trial, cfg, progress=progress, spec=spec)
     finally:
         if trial.images is not None:
             trial.images.close()
+
+
+def open_for_analysis(path: str | os.PathLike[str], cfg: AnalysisConfig, *,
+                      topic_map: str | os.PathLike[str] | None = None,
+                      cache_dir: str | os.PathLike[str] | None = None) -> Trial:
+    """The trial opened with the roles ``cfg``'s sensors need (the caller closes its images)."""
+    require = ["imu", "joint_states"] + (["left_image", "right_image"] if "vo" in cfg.sensors else [])
+    return open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir)
 
 
 def _freq_hint(metadata: Mapping[str, str]) -> float | None:

@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from cobra_twin.errors import CobraTwinError
-from cobra_twin.pipeline.analysis import AnalysisConfig, TrialAnalysis, analyze_trial
+from cobra_twin.ingest import ImageIndex
+from cobra_twin.pipeline.analysis import AnalysisConfig, TrialAnalysis, analyze, open_for_analysis
 from cobra_twin.pipeline.output import write_analysis
 
 
@@ -43,15 +44,22 @@ def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], co
         From the analysis or the result writer (nothing is left in ``folder`` then); the
         report and the recording never raise, they leave a note.
     """
-    a = analyze_trial(log, config, topic_map=topic_map, cache_dir=cache_dir, progress=progress)
-    return write_trial_folder(a, folder, log=log, topic_map=topic_map, report=report, recording=recording)
+    trial = open_for_analysis(log, config, topic_map=topic_map, cache_dir=cache_dir)
+    try:
+        a = analyze(trial, config, progress=progress)
+        # the recording takes its images from the log already open: one read of the log per trial
+        return write_trial_folder(a, folder, log=log, topic_map=topic_map, report=report, recording=recording,
+                                  images=trial.images)
+    finally:
+        if trial.images is not None:
+            trial.images.close()
 
 
 def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log: str | os.PathLike[str] | None = None,
                        topic_map: str | os.PathLike[str] | None = None, report: bool = True,
-                       recording: bool = True) -> TrialJob:
-    """An analysis's result folder, then its report and its recording (images from ``log``,
-    default the analysis's source), as :func:`analyze_into` leaves them."""
+                       recording: bool = True, images: ImageIndex | None = None) -> TrialJob:
+    """An analysis's result folder, then its report and its recording (images from ``images``,
+    else read from ``log``, default the analysis's source), as :func:`analyze_into` leaves them."""
     out = write_analysis(a, folder)
     notes: list[str] = []
     rec_line = None
@@ -61,7 +69,8 @@ def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log:
         try:
             # what the recording left out (no twin, images a damaged log no longer yields) is in
             # its summary line's counts, not a warning: the results already carry the verdict
-            rec_line = describe(write_recording(out, log if log is not None else a.source, topic_map=topic_map))
+            rec_line = describe(write_recording(out, log if log is not None else a.source, topic_map=topic_map,
+                                                image_index=images))
         except CobraTwinError as err:
             notes.append(f"no recording: {err}")
     page = None

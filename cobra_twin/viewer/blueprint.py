@@ -14,6 +14,7 @@ import rerun.blueprint as rrb
 
 HW, SIM = "/hw", "/sim"
 IMAGE = "/hw/camera/left"
+VERDICT = "/verdict"  # the analysis's verdict on the headline figures, as text
 # signal entity folder -> tab title; each holds one Scalars entity per joint (or link)
 SIGNALS = {"q_deg": "joint angle (deg)", "tau_nm": "joint torque (N m)",
            "tau_residual_nm": "torque residual, hardware - twin (N m)", "contact": "contact state (1 = touching)"}

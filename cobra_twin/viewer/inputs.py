@@ -50,6 +50,7 @@ class RecordingInputs:
     twin_contacts: pd.DataFrame | None = None
     images: ImageIndex | None = None
     notes: tuple[str, ...] = field(default=())
+    verdict: str = ""  # the analysis's verdict on the headline figures: "ok" or "DEGRADED: reasons"
 
     @property
     def hw(self) -> Run:
@@ -100,7 +101,8 @@ def _images(log: Path | None, topic_map: str | os.PathLike[str] | None, notes: l
 
 def inputs_from_folder(folder: str | os.PathLike[str], log: str | os.PathLike[str] | None = None, *,
                        twin: Run | None = None, twin_contacts: pd.DataFrame | None = None,
-                       topic_map: str | os.PathLike[str] | None = None, images: bool = True) -> RecordingInputs:
+                       topic_map: str | os.PathLike[str] | None = None, images: bool = True,
+                       image_index: ImageIndex | None = None) -> RecordingInputs:
     """The recording's inputs from a result folder (see the module docstring).
 
     Parameters
@@ -112,6 +114,7 @@ def inputs_from_folder(folder: str | os.PathLike[str], log: str | os.PathLike[st
     twin_contacts : the twin's contact table (``t_ns``, ``contact_NN``), when it has one.
     topic_map : the log's topic map (YAML), for a log whose image topics differ from the contract.
     images : False to leave the log unopened and the images out.
+    image_index : the log's images already open (the analysis's own), so the log is not read again.
 
     Raises
     ------
@@ -134,7 +137,17 @@ def inputs_from_folder(folder: str | os.PathLike[str], log: str | os.PathLike[st
     if twin is None:
         notes.append("no twin run in the results (run_twin.parquet): /sim is empty")
     source = log if log is not None else doc.get("source")
-    index = _images(Path(source) if source else None, topic_map, notes) if images else None
+    index = image_index if image_index is not None or not images else \
+        _images(Path(source) if source else None, topic_map, notes)
     return RecordingInputs(trial_id=str(doc.get("trial_id", root.name)), hw_runs=hw, headline=headline,
                            hw_contacts=_contacts(root), twin=twin, twin_contacts=twin_contacts,
-                           images=index, notes=tuple(notes))
+                           images=index if images else None, notes=tuple(notes), verdict=_verdict(doc))
+
+
+def _verdict(doc: Mapping[str, Any]) -> str:
+    v = doc.get("verdict")
+    if not isinstance(v, dict):
+        return "verdict unknown (metrics.json has none)"
+    if not v.get("degraded"):
+        return "ok"
+    return "DEGRADED: " + "; ".join(str(r) for r in v.get("reasons", ()))

@@ -42,7 +42,7 @@ from cobra_twin.errors import CobraTwinError, ReportError
 from cobra_twin.ingest import ImageIndex
 from cobra_twin.locomotion.run import Run, interp_columns
 from cobra_twin.model.spec import COBRA, CobraSpec
-from cobra_twin.viewer.blueprint import HW, IMAGE, SIM, signal_path, trial_blueprint
+from cobra_twin.viewer.blueprint import HW, IMAGE, SIM, VERDICT, signal_path, trial_blueprint
 from cobra_twin.viewer.body import aligned_at_start, capsule_poses, nearest_rows, points_under
 from cobra_twin.viewer.inputs import RecordingInputs, inputs_from_folder
 
@@ -250,6 +250,8 @@ def log_trial(rec: rr.RecordingStream, inputs: RecordingInputs, options: Recordi
         if inputs.twin_contacts is not None:
             _log_contacts(rec, SIM, twin, twin_centres, inputs.twin_contacts, spec, rows)
         has_residual = _log_residual(rec, hw, twin, spec, rows)
+    # the analysis's verdict travels with the figures: a degraded trial says so in the viewer too
+    rec.log(VERDICT, rr.TextDocument(inputs.verdict or "verdict unknown"), static=True)
     notes = list(inputs.notes)
     n_images = _log_images(rec, inputs.images, hw, opts, rows, notes) if inputs.images is not None else 0
     rec.send_blueprint(trial_blueprint(has_twin=twin is not None, has_image=n_images > 0, has_residual=has_residual))
@@ -356,7 +358,8 @@ def stream_recording(inputs: RecordingInputs, *, spawn: bool = False, connect: s
 def write_recording(folder: str | os.PathLike[str], log: str | os.PathLike[str] | None = None, *,
                     out: str | os.PathLike[str] | None = None, twin: Run | None = None,
                     twin_contacts: pd.DataFrame | None = None, options: RecordingOptions | None = None,
-                    topic_map: str | os.PathLike[str] | None = None) -> RecordingSummary:
+                    topic_map: str | os.PathLike[str] | None = None,
+                    image_index: ImageIndex | None = None) -> RecordingSummary:
     """``trial.rrd`` in a saved result folder, from the folder (and the log, for the images).
 
     Parameters
@@ -368,12 +371,14 @@ def write_recording(folder: str | os.PathLike[str], log: str | os.PathLike[str] 
     twin, twin_contacts : a twin run (and its contact table) to draw instead of the folder's.
     options : image rate and quality.
     topic_map : the log's topic map (YAML), as the analysis was given it.
+    image_index : the log's images already open (the analysis's), instead of reading the log again.
 
     Returns
     -------
     What was written: ``path``, ``n_bytes``, ``bytes_per_log_s``, rows per entity, notes.
     """
-    inputs = inputs_from_folder(folder, log, twin=twin, twin_contacts=twin_contacts, topic_map=topic_map)
+    inputs = inputs_from_folder(folder, log, twin=twin, twin_contacts=twin_contacts, topic_map=topic_map,
+                                image_index=image_index)
     target = Path(out) if out is not None else Path(folder) / RECORDING_NAME
     return save_recording(inputs, target, options)
 

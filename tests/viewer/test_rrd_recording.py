@@ -191,3 +191,24 @@ def test_view_verb_writes_a_result_folder_recording_without_its_log(result_folde
     entities = {line.split()[0] for line in RrdReader(out).store().summary().splitlines()}
     assert "/hw/robot/links" in entities and "/hw/camera/left" not in entities
     assert "/sim/robot/links" in entities  # the analysis replayed the trial: its twin run is in the folder
+
+
+def test_the_recording_carries_the_verdict(result_folder: Path, tmp_path: Path) -> None:
+    """A degraded trial says so in the viewer too (a /verdict text beside the figures)."""
+    import json
+    import shutil
+
+    from rerun.chunk import RrdReader
+
+    from cobra_twin.viewer import inputs_from_folder, write_recording
+
+    assert inputs_from_folder(result_folder, images=False).verdict == "ok"
+    copy = Path(shutil.copytree(result_folder, tmp_path / "degraded"))
+    metrics = json.loads((copy / "metrics.json").read_text())
+    metrics["verdict"] = {"degraded": True, "reasons": ["imu: 2 gaps"]}
+    (copy / "metrics.json").write_text(json.dumps(metrics))
+    assert inputs_from_folder(copy, images=False).verdict == "DEGRADED: imu: 2 gaps"
+    summary = write_recording(copy, tmp_path / "gone.mcap")
+    assert summary.path is not None
+    entities = {line.split()[0] for line in RrdReader(summary.path).store().summary().splitlines()}
+    assert "/verdict" in entities
