@@ -79,6 +79,7 @@ def test_bag_formats_land_in_their_own_folders(tmp_path: Path, log_format: str) 
     assert (path.parent if log_format == "ros1" else path).joinpath("trial.yaml").is_file()
 
 
+@pytest.mark.slow  # two whole trials generated and compared message by message (~7 s)
 def test_same_seed_writes_the_same_messages(tmp_path: Path) -> None:
     """Decoded content, not bytes: images, IMU, joints, truth, metadata all equal."""
     opts = CampaignOptions(duration_s=1.0, images=True, seed=9)

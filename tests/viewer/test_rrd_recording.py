@@ -102,6 +102,7 @@ def test_entities_rows_and_values_against_the_log(recording: Any, data: Any, res
     joints = trial.samples("joint_states")["t_ns"].to_numpy(np.int64)
     in_run = joints[(joints >= hw.t_ns[0]) & (joints <= hw.t_ns[-1])]
     run, _ = twin
+    assert "/verdict" in data  # the analysis's verdict travels with the figures
     n_links, n_joints = COBRA.n_modules, COBRA.n_joints
 
     # every joint sample of the log the hardware run covers: one row of links, head and each series
@@ -194,13 +195,11 @@ def test_view_verb_writes_a_result_folder_recording_without_its_log(result_folde
 
 
 def test_the_recording_carries_the_verdict(result_folder: Path, tmp_path: Path) -> None:
-    """A degraded trial says so in the viewer too (a /verdict text beside the figures)."""
+    """A degraded trial says so in the viewer too (the /verdict text; its entity is checked above)."""
     import json
     import shutil
 
-    from rerun.chunk import RrdReader
-
-    from cobra_twin.viewer import inputs_from_folder, write_recording
+    from cobra_twin.viewer import inputs_from_folder
 
     assert inputs_from_folder(result_folder, images=False).verdict == "ok"
     copy = Path(shutil.copytree(result_folder, tmp_path / "degraded"))
@@ -208,7 +207,3 @@ def test_the_recording_carries_the_verdict(result_folder: Path, tmp_path: Path) 
     metrics["verdict"] = {"degraded": True, "reasons": ["imu: 2 gaps"]}
     (copy / "metrics.json").write_text(json.dumps(metrics))
     assert inputs_from_folder(copy, images=False).verdict == "DEGRADED: imu: 2 gaps"
-    summary = write_recording(copy, tmp_path / "gone.mcap")
-    assert summary.path is not None
-    entities = {line.split()[0] for line in RrdReader(summary.path).store().summary().splitlines()}
-    assert "/verdict" in entities
