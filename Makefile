@@ -29,8 +29,11 @@ browser:
 	         "the browser tests will be SKIPPED"; \
 	  fi; }
 
+# The default run spreads test files over the cores (pytest-xdist; a file's tests stay on one
+# worker, so module fixtures such as the campaign tests' LocalCluster are made once).
+TEST_WORKERS ?= auto
 test: $(STAMP) browser
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --maxprocesses=4 --dist loadfile
 	$(VENV)/bin/lint-imports
 	$(VENV)/bin/mypy
 

@@ -38,9 +38,29 @@ def rigid_trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return _generate(tmp_path_factory.mktemp("trials"), "rigid", 11)
 
 
+class StageLog:
+    """A :class:`cobra_twin.ingest.progress.StageProgress` that keeps what it was told:
+    ``stages`` holds ``[name, units announced, units updated]`` per stage, in order."""
+
+    def __init__(self) -> None:
+        self.stages: list[list[object]] = []
+
+    def stage(self, name: str, units: int | None = None) -> None:
+        self.stages.append([name, units, 0])
+
+    def update(self, n: int = 1) -> None:
+        self.stages[-1][2] = int(self.stages[-1][2]) + n  # type: ignore[call-overload]
+
+
 @pytest.fixture(scope="session")
-def rigid_analysis(rigid_trial: Path):  # type: ignore[no-untyped-def]
+def rigid_analysis_stages() -> StageLog:
+    """The progress :func:`rigid_analysis` reported (filled when that fixture is made)."""
+    return StageLog()
+
+
+@pytest.fixture(scope="session")
+def rigid_analysis(rigid_trial: Path, rigid_analysis_stages: StageLog):  # type: ignore[no-untyped-def]
     """:func:`cobra_twin.pipeline.analyze_trial` of :func:`rigid_trial`, once per session."""
     from cobra_twin.pipeline import analyze_trial
 
-    return analyze_trial(rigid_trial)
+    return analyze_trial(rigid_trial, progress=rigid_analysis_stages)

@@ -102,14 +102,15 @@ def analyze_logs(logs: Sequence[tuple[str, Path]], out: Path, cfg: AnalysisConfi
     results, report, recording); a failing trial is recorded, not fatal."""
     from tqdm import tqdm
 
+    from cobra_twin.cli._progress import StageBar
     from cobra_twin.pipeline.job import analyze_into
+    from cobra_twin.pipeline.progress import planned_stages
 
     results, failures = [], []
     quiet = not sys.stderr.isatty()
     with tqdm(total=len(logs), desc="trials", unit="trial", file=sys.stderr, disable=quiet or len(logs) < 2) as top:
         for name, log in logs:
-            with tqdm(desc=f"{log.name}: stereo VO", unit="pair", file=sys.stderr, dynamic_ncols=True,
-                      leave=False, disable=quiet) as bar:
+            with StageBar(log.name, planned_stages(report, recording), disable=quiet) as bar:
                 try:
                     job = analyze_into(log, out / name, cfg, topic_map=topic_map, cache_dir=cache_dir, progress=bar,
                                        report=report, recording=recording)

@@ -73,12 +73,12 @@ def _period_s(metadata: Any, est_period: float | None) -> float | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cobra_twin.cli._progress import StageBar
     from cobra_twin.errors import ContactError
-    from cobra_twin.estimation.contacts.plot import gait_diagram
     from cobra_twin.estimation.contacts.stage import ContactConfig, infer_contacts
     from cobra_twin.ingest import open_trial
     from cobra_twin.model.spec import COBRA
-    from cobra_twin.pipeline import ResultWriter, check_out_dir, input_verdict
+    from cobra_twin.pipeline import check_out_dir
 
     if args.skip < 0:
         raise ConfigError(f"--skip is {args.skip} s; give a non-negative number of seconds")
@@ -88,12 +88,36 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--backlash-deg / --ground: {err}") from err
     check_out_dir(args.out)
     t_start = time.perf_counter()
-    trial = open_trial(args.log, args.topic_map, require=("joint_states", "imu"))
-    est = infer_contacts(trial, cfg, COBRA, _period_s(trial.metadata, None))
-    span = float(est.t_s[-1] - est.t_s[0])
-    if args.skip >= span:
-        raise ConfigError(f"--skip {args.skip} s leaves nothing of the {span:.1f} s of {args.log} to score")
-    metrics = _score(trial, est, args)
+    with StageBar(args.log.name, ("read", "contacts", "score", "write")) as bar:
+        trial = open_trial(args.log, args.topic_map, require=("joint_states", "imu"), progress=bar)
+        bar.stage("contacts")
+        est = infer_contacts(trial, cfg, COBRA, _period_s(trial.metadata, None))
+        span = float(est.t_s[-1] - est.t_s[0])
+        if args.skip >= span:
+            raise ConfigError(f"--skip {args.skip} s leaves nothing of the {span:.1f} s of {args.log} to score")
+        bar.stage("score")
+        metrics = _score(trial, est, args)
+        bar.stage("write")
+        verdict = _write(args, trial, est, metrics)
+    elapsed = time.perf_counter() - t_start
+    if args.json:
+        print(json.dumps({"log": str(args.log), "out": str(args.out), "method": est.method, "duration_s": span,
+                          "n_events": int(len(est.events)), "duty_factor": est.duty_factor,
+                          "elapsed_s": elapsed, "metrics": metrics, "verdict": verdict.to_dict()}))
+    else:
+        line = f"{len(est.events)} events, duty factor {est.duty_factor:.3f} ({est.method})"
+        if metrics is not None:
+            line += (f"; state F1 {metrics['state_f1']:.3f}, onset F1 {metrics['onset_f1']:.3f}, "
+                     f"duty error {metrics['duty_error']:.3f}")
+        print(f"{line}; wrote {args.out}", file=sys.stdout)
+    return finish_verdict(verdict, args.strict, args.json)
+
+
+def _write(args: argparse.Namespace, trial: Any, est: Any, metrics: dict[str, Any] | None) -> Any:
+    """The result folder (events, timeline, metrics, gait diagram); returns the input verdict."""
+    from cobra_twin.estimation.contacts.plot import gait_diagram
+    from cobra_twin.pipeline import ResultWriter, input_verdict
+
     truth_state = metrics.pop("_truth_state", None) if metrics else None
     trial_id = str(trial.metadata.get("trial_id", args.log.name))
     t0_ns = int(trial.table("joint_states")["t_ns"].min())
@@ -111,18 +135,7 @@ def run(args: argparse.Namespace) -> int:
         w.json("metrics", {"metadata": dict(trial.metadata), "verdict": verdict.to_dict(), "contacts": contacts})
         gait_diagram(w.file("gait_diagram.png"), est.t_s, est.state, est.link_names,
                      f"{trial_id} ({est.method})", truth_state)
-    elapsed = time.perf_counter() - t_start
-    if args.json:
-        print(json.dumps({"log": str(args.log), "out": str(args.out), "method": est.method, "duration_s": span,
-                          "n_events": int(len(est.events)), "duty_factor": est.duty_factor,
-                          "elapsed_s": elapsed, "metrics": metrics, "verdict": verdict.to_dict()}))
-    else:
-        line = f"{len(est.events)} events, duty factor {est.duty_factor:.3f} ({est.method})"
-        if metrics is not None:
-            line += (f"; state F1 {metrics['state_f1']:.3f}, onset F1 {metrics['onset_f1']:.3f}, "
-                     f"duty error {metrics['duty_error']:.3f}")
-        print(f"{line}; wrote {args.out}", file=sys.stdout)
-    return finish_verdict(verdict, args.strict, args.json)
+    return verdict
 
 
 def _score(trial: Any, est: Any, args: argparse.Namespace) -> dict[str, Any] | None:

@@ -36,11 +36,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def run(args: argparse.Namespace) -> int:
+    from cobra_twin.cli._progress import StageBar
     from cobra_twin.ingest import open_trial
 
     require = tuple(r.strip() for item in args.require for r in item.split(",") if r.strip())
     try:
-        trial = open_trial(args.log, args.topic_map, require=require, cache_dir=args.cache_dir)
+        with StageBar(args.log.name, ("read",)) as bar:
+            trial = open_trial(args.log, args.topic_map, require=require, cache_dir=args.cache_dir, progress=bar)
     except CobraTwinError:
         raise
     except Exception as err:  # never a traceback: a reader bug still gets one line

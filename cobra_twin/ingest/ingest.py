@@ -7,7 +7,7 @@ is what the Parquet cache stores; :mod:`cobra_twin.ingest.opener` turns it into 
 from __future__ import annotations
 
 from array import array
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -89,8 +89,24 @@ class _Acc:
 BLOCK = 4096  # messages decoded column-wise at a time (bounds the raw bytes held)
 
 
-def ingest_source(src: LogSource) -> Ingested:
-    """Read every message of ``src`` once."""
+#: messages between two calls of ``ingest_source``'s progress callback
+PROGRESS_EVERY = 2000
+
+
+def declared_total(src: LogSource) -> int | None:
+    """The number of messages the log's own index declares, or None where a channel has none."""
+    counts = [ch.declared_count for ch in src.channels.values()]
+    if not counts or any(c is None for c in counts):
+        return None
+    return sum(c for c in counts if c is not None)
+
+
+def ingest_source(src: LogSource, progress: Callable[[int], object] | None = None) -> Ingested:
+    """Read every message of ``src`` once.
+
+    ``progress``, when given, is called with the number of messages read since its last
+    call, every :data:`PROGRESS_EVERY` messages and once at the end.
+    """
     accs: dict[str, _Acc] = {}
     by_id: dict[int, tuple[Channel, _Acc]] = {}
 
@@ -104,13 +120,20 @@ def ingest_source(src: LogSource) -> Ingested:
         by_id[cid] = (ch, acc)
         return by_id[cid]
 
+    n_read = 0
     for m in src.messages():
+        n_read += 1
+        if progress is not None and n_read == PROGRESS_EVERY:
+            progress(n_read)
+            n_read = 0
         entry = by_id.get(m.channel_id) or lookup(m.channel_id)
         if entry is None:
             continue
         ch, acc = entry
         if acc.layout is False or not _take_batched(ch, acc, m.log_t_ns, m.data):
             _take(ch, acc, m.log_t_ns, m.data, m.ref)
+    if progress is not None:
+        progress(n_read)
     for ch in src.channels.values():  # topics without messages
         if ch.topic not in accs:
             accs[ch.topic] = _Acc(ch)

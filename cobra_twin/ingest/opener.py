@@ -18,7 +18,8 @@ from cobra_twin.ingest import cache
 from cobra_twin.ingest.calibration import calibration_from
 from cobra_twin.ingest.discover import MANIFEST_NAME, trials_in
 from cobra_twin.ingest.images import ImageIndex
-from cobra_twin.ingest.ingest import Ingested, ingest_source
+from cobra_twin.ingest.ingest import Ingested, declared_total, ingest_source
+from cobra_twin.ingest.progress import StageProgress
 from cobra_twin.ingest.readers import detect_format, open_fetcher, open_source
 from cobra_twin.ingest.topic_map import DEFAULT_TOPICS, ROLE_TYPES, ROLES, TopicMap
 from cobra_twin.ingest.trial import TopicInfo, Trial
@@ -35,6 +36,7 @@ def open_trial(
     *,
     require: Iterable[str] = (),
     cache_dir: str | os.PathLike[str] | None = None,
+    progress: StageProgress | None = None,
 ) -> Trial:
     """Read one trial log (MCAP, ROS 2 bag folder or lone .db3, ROS 1 bag, EuRoC folder).
 
@@ -45,6 +47,9 @@ def open_trial(
     topic_map : roles -> topics (a TopicMap or a YAML path); contract defaults if None.
     require : roles that must have readable data.
     cache_dir : Parquet cache folder; a second open of the same content is read from it.
+    progress : told of the stage "read", with the number of messages the log's index declares
+        where it declares one, then advanced by the messages read (a read from the cache is
+        one stage of no units).
 
     Raises
     ------
@@ -70,8 +75,10 @@ def open_trial(
     if cache_dir is not None:  # keyed by what is read: a bag folder, not the one file named
         key = cache.cache_key(target, hints, Path(cache_dir))
         ing = cache.load(Path(cache_dir), key)
+        if ing is not None and progress is not None:
+            progress.stage("read", None)
     if ing is None:
-        ing = _read(path, hints)
+        ing = _read(path, hints, progress)
         if cache_dir is not None and key is not None:
             cache.save(Path(cache_dir), key, ing)
     return assemble(ing, tmap, required)
@@ -119,10 +126,12 @@ def _type_hints(tmap: TopicMap) -> dict[str, str]:
     return hints
 
 
-def _read(path: Path, hints: dict[str, str]) -> Ingested:
+def _read(path: Path, hints: dict[str, str], progress: StageProgress | None = None) -> Ingested:
     src = open_source(path, hints)
     try:
-        ing = ingest_source(src)
+        if progress is not None:
+            progress.stage("read", declared_total(src))
+        ing = ingest_source(src, None if progress is None else progress.update)
     finally:
         src.close()
     if not ing.metadata:

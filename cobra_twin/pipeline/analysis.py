@@ -45,6 +45,7 @@ from cobra_twin.locomotion import (
 )
 from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import COBRA, CobraSpec
+from cobra_twin.pipeline.progress import StageProgress
 from cobra_twin.pipeline.hardware import hardware_run
 from cobra_twin.pipeline.replay_stage import ReplayOutcome, replay_stage
 from cobra_twin.pipeline.truth_series import contact_truth_table
@@ -149,8 +150,8 @@ class TrialAnalysis:
 def analyze_trial(path: str | os.PathLike[str], config: AnalysisConfig | None = None, *,
                   topic_map: str | os.PathLike[str] | None = None,
                   cache_dir: str | os.PathLike[str] | None = None,
-                  progress: Any = None, spec: CobraSpec = COBRA) -> TrialAnalysis:
-    """Analyze one trial log (any format ingest reads).
+                  progress: StageProgress | None = None, spec: CobraSpec = COBRA) -> TrialAnalysis:
+    """Analyze one trial log (any format ingest reads); ``progress`` as :func:`analyze` takes it.
 
     Raises
     ------
@@ -160,7 +161,7 @@ def analyze_trial(path: str | os.PathLike[str], config: AnalysisConfig | None = 
         A stage cannot run on this log; the message says which and why.
     """
     cfg = config or AnalysisConfig()
-    trial = open_for_analysis(path, cfg, topic_map=topic_map, cache_dir=cache_dir)
+    trial = open_for_analysis(path, cfg, topic_map=topic_map, cache_dir=cache_dir, progress=progress)
     try:
         return analyze(trial, cfg, progress=progress, spec=spec)
     finally:
@@ -170,10 +171,11 @@ def analyze_trial(path: str | os.PathLike[str], config: AnalysisConfig | None = 
 
 def open_for_analysis(path: str | os.PathLike[str], cfg: AnalysisConfig, *,
                       topic_map: str | os.PathLike[str] | None = None,
-                      cache_dir: str | os.PathLike[str] | None = None) -> Trial:
+                      cache_dir: str | os.PathLike[str] | None = None,
+                      progress: StageProgress | None = None) -> Trial:
     """The trial opened with the roles ``cfg``'s sensors need (the caller closes its images)."""
     require = ["imu", "joint_states"] + (["left_image", "right_image"] if "vo" in cfg.sensors else [])
-    return open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir)
+    return open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir, progress=progress)
 
 
 def _freq_hint(metadata: Mapping[str, str]) -> float | None:
@@ -220,11 +222,14 @@ def _locomotion(trial: Trial, heads: Mapping[str, Trajectory], contacts: Contact
     return runs, locs
 
 
-def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: Any = None,
+def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None = None,
             spec: CobraSpec = COBRA) -> TrialAnalysis:
-    """The stages on an opened trial (see the module docstring)."""
+    """The stages on an opened trial (see the module docstring); ``progress`` is told of each
+    stage from "estimate" to "replay" (:data:`cobra_twin.pipeline.progress.ANALYSIS_STAGES`)."""
     notes: list[str] = []
     metadata = dict(trial.metadata)
+    if progress is not None:
+        progress.stage("estimate", len(trial.images) if "vo" in cfg.sensors and trial.images is not None else None)
     est = estimate_trial(trial, EstimateConfig(sensors=cfg.sensors, calibration=cfg.calibration), progress=progress)
     hint = cfg.segment.freq_hz or _freq_hint(metadata)
     ref = resolve_reference(trial, cfg.reference)
@@ -233,7 +238,11 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: Any = None,
         evaluation = evaluate(est.head, ref, max_diff_s=0.01, align="se3", clock_offset_s="auto",
                               gait_cycle_s=1.0 / hint if hint else None)
     # the contact detector is fed the estimator's attitude and rates: one head filter per analysis
+    if progress is not None:
+        progress.stage("contacts")
     contacts = infer_contacts(trial, ContactConfig(cfg.contact_method), spec, 1.0 / hint if hint else None, est)
+    if progress is not None:
+        progress.stage("locomotion")
     heads = head_sources(trial, est)
     failures: dict[str, str] = {}
     runs, locs = _locomotion(trial, heads, contacts, cfg, spec, failures)
@@ -245,6 +254,8 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: Any = None,
     verdicts = {src: assess(trial, est, src, locs.get(src), cfg.max_unaided_s, cfg.sensors, failures.get(src, ""))
                 for src in heads}
     head_run, head_loc = runs.get(pose_source), locs.get(pose_source)
+    if progress is not None:
+        progress.stage("replay")
     replay = replay_stage(trial, head_run, head_loc.segmentation if head_loc is not None else None,
                           _contacts_on(head_run, contacts) if head_run is not None else None,
                           profile=cfg.replay_profile, skip=cfg.replay_skip, spec=spec)

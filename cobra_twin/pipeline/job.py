@@ -17,6 +17,7 @@ from cobra_twin.errors import CobraTwinError
 from cobra_twin.ingest import ImageIndex
 from cobra_twin.pipeline.analysis import AnalysisConfig, TrialAnalysis, analyze, open_for_analysis
 from cobra_twin.pipeline.output import write_analysis
+from cobra_twin.pipeline.progress import StageProgress
 
 
 class TrialJob(NamedTuple):
@@ -35,8 +36,11 @@ class TrialJob(NamedTuple):
 
 def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], config: AnalysisConfig, *,
                  topic_map: str | os.PathLike[str] | None = None, cache_dir: str | os.PathLike[str] | None = None,
-                 progress: Any = None, report: bool = True, recording: bool = True) -> TrialJob:
+                 progress: StageProgress | None = None, report: bool = True, recording: bool = True) -> TrialJob:
     """Analyse ``log`` into ``folder`` (results, then ``report.html`` and ``trial.rrd`` when asked).
+
+    ``progress`` is told of every stage of :func:`~cobra_twin.pipeline.progress.planned_stages`
+    as it starts, the messages read counted in "read" and the stereo pairs in "estimate".
 
     Raises
     ------
@@ -44,12 +48,12 @@ def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], co
         From the analysis or the result writer (nothing is left in ``folder`` then); the
         report and the recording never raise, they leave a note.
     """
-    trial = open_for_analysis(log, config, topic_map=topic_map, cache_dir=cache_dir)
+    trial = open_for_analysis(log, config, topic_map=topic_map, cache_dir=cache_dir, progress=progress)
     try:
         a = analyze(trial, config, progress=progress)
         # the recording takes its images from the log already open: one read of the log per trial
         return write_trial_folder(a, folder, log=log, topic_map=topic_map, report=report, recording=recording,
-                                  images=trial.images)
+                                  images=trial.images, progress=progress)
     finally:
         if trial.images is not None:
             trial.images.close()
@@ -57,13 +61,18 @@ def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], co
 
 def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log: str | os.PathLike[str] | None = None,
                        topic_map: str | os.PathLike[str] | None = None, report: bool = True,
-                       recording: bool = True, images: ImageIndex | None = None) -> TrialJob:
+                       recording: bool = True, images: ImageIndex | None = None,
+                       progress: StageProgress | None = None) -> TrialJob:
     """An analysis's result folder, then its report and its recording (images from ``images``,
     else read from ``log``, default the analysis's source), as :func:`analyze_into` leaves them."""
+    if progress is not None:
+        progress.stage("write")
     out = write_analysis(a, folder)
     notes: list[str] = []
     rec_line = None
     if recording:
+        if progress is not None:
+            progress.stage("recording")
         from cobra_twin.viewer import describe, write_recording
 
         try:
@@ -75,6 +84,8 @@ def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log:
             notes.append(f"no recording: {err}")
     page = None
     if report:
+        if progress is not None:
+            progress.stage("report")
         from cobra_twin.reports.html import write_trial_report
 
         try:
