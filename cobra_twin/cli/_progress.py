@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from types import TracebackType
 from typing import Any
 
@@ -77,3 +78,32 @@ class StageBar:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
+
+
+def sample_with_bar(cache_dir: Path | None) -> dict[str, Path]:
+    """The embedded sample's paths (:func:`cobra_twin.datasets.sample.sample_paths`), with a
+    line and a bar over the stereo pairs for each trial that has to be generated first."""
+    from tqdm import tqdm
+
+    from cobra_twin.datasets.sample import sample_paths
+
+    bars: list[Any] = []
+
+    def on_trial(name: str) -> None:
+        for bar in bars:
+            bar.close()
+        print(f"generating the sample trial {name} (once; about a minute)", file=sys.stderr, flush=True)
+        bars[:] = [tqdm(desc=f"generate {name}", unit="pair", file=sys.stderr, dynamic_ncols=True, leave=False)]
+
+    def on_frame(done: int, total: int) -> None:
+        bar = bars[-1]
+        bar.total = total
+        bar.n = done
+        if done % 15 == 0 or done == total:
+            bar.refresh()
+
+    try:
+        return sample_paths(cache_dir, on_trial=on_trial, on_frame=on_frame)
+    finally:
+        for bar in bars:
+            bar.close()

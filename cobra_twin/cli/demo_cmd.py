@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
 
 from cobra_twin.cli._analysis import add_analysis_options, add_output_options, analyze_logs, config_from, finish
@@ -40,13 +39,12 @@ def _cache_dir(arg: Path | None) -> Path | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cobra_twin.datasets.sample import sample_paths
+    from cobra_twin.cli._progress import sample_with_bar
     from cobra_twin.pipeline import check_cache_dir, check_out_dir
 
     cache = _cache_dir(args.cache_dir)
     check_cache_dir(cache)
-    paths = sample_paths(cache, on_trial=lambda name: print(
-        f"generating the sample trial {name} (once; about a minute)", file=sys.stderr, flush=True))
+    paths = sample_with_bar(cache)
     cfg = config_from(args)
     check_out_dir(args.out)
     logs = [(paths[k].stem, paths[k]) for k in ("rigid", "sand")]

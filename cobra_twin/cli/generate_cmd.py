@@ -91,7 +91,8 @@ def _progress(total: int, desc: str, unit: str) -> Any:
 def _run_sample(args: argparse.Namespace) -> int:
     import os
 
-    from cobra_twin.datasets.sample import default_cache_dir, sample_paths
+    from cobra_twin.cli._progress import sample_with_bar
+    from cobra_twin.datasets.sample import default_cache_dir
     from cobra_twin.pipeline import check_cache_dir
 
     cache = args.cache_dir
@@ -99,8 +100,7 @@ def _run_sample(args: argparse.Namespace) -> int:
         cache = Path(os.environ["XDG_CACHE_HOME"]) / "cobra-twin"
     cache = cache if cache is not None else default_cache_dir()
     check_cache_dir(cache)
-    paths = sample_paths(cache, on_trial=lambda name: print(f"generating sample trial {name} (once)",
-                                                            file=sys.stderr))
+    paths = sample_with_bar(cache)
     if args.json:
         print(json.dumps({k: str(v) for k, v in paths.items()}))
     else:

@@ -26,6 +26,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from cobra_twin.datasets.bag_export import write_trial
+from cobra_twin.datasets.campaign import with_frame_callback
 from cobra_twin.datasets.hardware import HardwareConfig
 from cobra_twin.datasets.trial import DEFAULT_START_NS, TrialConfig, generate_trial
 from cobra_twin.errors import DatasetError
@@ -110,7 +111,8 @@ def _stderr_note(text: str) -> None:
 def sample_paths(cache_dir: str | os.PathLike[str] | None = None, *, duration_s: float = SAMPLE_DURATION_S,
                  on_trial: Callable[[str], None] | None = None,
                  configs: Mapping[str, TrialConfig] | None = None,
-                 on_note: Callable[[str], None] = _stderr_note) -> dict[str, Path]:
+                 on_note: Callable[[str], None] = _stderr_note,
+                 on_frame: Callable[[int, int], None] | None = None) -> dict[str, Path]:
     """Paths of the sample MCAPs (``{"rigid": ..., "sand": ...}``), generating them if absent.
 
     Generation happens once per cache folder (about two minutes on one core); later calls
@@ -126,6 +128,7 @@ def sample_paths(cache_dir: str | os.PathLike[str] | None = None, *, duration_s:
     on_trial : called with a trial's name before it is generated.
     configs : the trials to use instead of :func:`sample_configs` (for tests: tiny samples).
     on_note : receives the one-line note on a damaged cached file (default: stderr).
+    on_frame : ``on_frame(done, total)`` after each stereo pair of a trial being generated.
 
     Raises
     ------
@@ -149,7 +152,7 @@ def sample_paths(cache_dir: str | os.PathLike[str] | None = None, *, duration_s:
             path.unlink(missing_ok=True)
             if on_trial is not None:
                 on_trial(cfg.name)
-            write_trial(generate_trial(cfg).recording, path, "mcap", "png")
+            write_trial(with_frame_callback(generate_trial(cfg).recording, on_frame), path, "mcap", "png")
             try:
                 digests[path.name] = file_sha256(path)
                 _write_digests(folder, digests)

@@ -101,9 +101,12 @@ def test_sample_is_generated_once_and_reused(tmp_path: Path) -> None:
     from cobra_twin.datasets.sample import DIGEST_NAME, SAMPLE_VERSION, file_sha256, read_digests, sample_paths
 
     made: list[str] = []
-    first = sample_paths(tmp_path, duration_s=1.0, on_trial=made.append)
+    frames: list[tuple[int, int]] = []
+    first = sample_paths(tmp_path, duration_s=1.0, on_trial=made.append, on_frame=lambda *f: frames.append(f))
     assert set(first) == {"rigid", "sand"} and all(p.is_file() for p in first.values())
     assert len(made) == 2
+    per_trial = frames[0][1]  # the progress bar's total: every stereo pair of a trial, once
+    assert per_trial >= 10 and frames == [(k, per_trial) for k in range(1, per_trial + 1)] * 2
     again = sample_paths(tmp_path, duration_s=1.0, on_trial=made.append)
     assert again == first and len(made) == 2  # cached: nothing regenerated
     topics = {t for t, _, _ in decoded_digests(first["rigid"])}
