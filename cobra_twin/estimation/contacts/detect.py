@@ -42,7 +42,7 @@ from cobra_twin.estimation.contacts.events import (
 )
 from cobra_twin.estimation.contacts.inputs import backlash_corrected, condition_motion
 from cobra_twin.estimation.contacts.isolate import ForceEstimate, IsolationConfig, isolate
-from cobra_twin.estimation.contacts.still import StillStart, find_still_start
+from cobra_twin.estimation.contacts.still import PLAY_FRACTION, StillStart, find_still_start
 from cobra_twin.estimation.contacts.residual import (
     DEFAULT_OBSERVER_GAIN_PER_S,
     MotionInput,
@@ -138,8 +138,10 @@ class ResidualDetector:
     # force with that ground's GAP_FUSION constants (or ``fusion``); None: force alone
     ground: str | None = None
     fusion: GapFusion | None = None
-    # hold every link down through a still start of a straight robot (see ``still``)
+    # hold every link down through a still start of a straight robot (see ``still``), and
+    # after it until a shaft has turned through this share of the gear play
     still_start: bool = True
+    still_play_fraction: float = PLAY_FRACTION
 
     def __post_init__(self) -> None:
         if self.ground is not None and self.ground not in GAP_FUSION:
@@ -167,8 +169,10 @@ class ResidualDetector:
         fn = np.maximum(lowpass(forces.fn_n, motion.t_s, self.force_cutoff_hz), 0.0)
         forces = replace(forces, fn_n=fn)
         fusion = self.fusion or (GAP_FUSION[self.ground] if self.ground is not None else None)
-        still = find_still_start(motion.t_s, motion.q_rad) if self.still_start else StillStart(0.0, False, 0.0)
-        down = (motion.t_s < still.end_s) if still.straight else None
+        still = (find_still_start(motion.t_s, motion.q_rad, play_rad=self.backlash_rad,
+                                  play_fraction=self.still_play_fraction)
+                 if self.still_start else StillStart(0.0, False, 0.0))
+        down = (motion.t_s < still.hold_s) if still.straight else None
         depth = None
         if fusion is not None and fusion.depth_fraction is not None:
             depth = stance_depth(self.model, prep, res, self.isolation, forces.gap_m, still.end_s)
@@ -181,6 +185,7 @@ class ResidualDetector:
                 state[down] = True
         thr = {"sigma_n": sigma, "on_n": on, "off_n": off, "ground": self.ground,
                "still_start_end_s": still.end_s, "still_start_straight": still.straight,
+               "still_hold_s": still.hold_s,
                # the trial's stance depth (m) where the fusion reads it; None: not read or not found
                "stance_depth_m": depth.depth_m if depth is not None and np.isfinite(depth.depth_m) else None,
                "gap_fusion": None if fusion is None else {"gap_mid_m": fusion.gap_mid_m,

@@ -34,6 +34,7 @@ from cobra_twin.estimation.contacts.residual import MotionInput
 from cobra_twin.estimation.contacts.score import ContactTruth, score_estimate, truth_from_trial
 from cobra_twin.estimation.contacts.score_stance import WEIGHT_FRACTIONS, score_stance, still_start_liftoff
 from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.still import PLAY_FRACTION
 from cobra_twin.estimation.contacts.stage import ContactConfig, body_model, detector_params, motion_of
 from cobra_twin.estimation.pipeline import EstimateConfig, estimate_trial
 from cobra_twin.ingest import open_trial
@@ -43,7 +44,8 @@ from cobra_twin.model.spec import COBRA
 #: mid-point), switch cost
 GRID: dict[str, tuple[float, ...]] = {"gap_mid_m": (0.006, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06),
                                       "gap_scale": (0.3, 0.6), "switch_cost": (5.0, 10.0, 20.0),
-                                      "depth_fraction": (0.6, 0.7, 0.8, 0.9, 1.0)}
+                                      "depth_fraction": (0.6, 0.7, 0.8, 0.9, 1.0),
+                                      "still_play_fraction": (0.0, 0.5, 1.0, 1.5)}
 #: kinds of ground whose gap mid-point may also be a fraction of the trial's own stance depth
 #: (see ``depth``): the grid then offers ``depth_fraction`` in place of a fixed mid-point
 DEPTH_GROUNDS = ("deformable",)
@@ -100,9 +102,12 @@ def read_member(member: FamilyLog, motion_source: str = "imu") -> MemberRun:
                      body.source)
 
 
-def detect(run: MemberRun, method: str, fusion: GapFusion | None = None) -> tuple[ContactEstimate, float]:
-    """Run one detector on a member; the estimate and its CPU time (s)."""
-    params = {} if method == BASELINE else {**run.params, **({"fusion": fusion} if fusion else {})}
+def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
+           play_fraction: float | None = None) -> tuple[ContactEstimate, float]:
+    """Run one detector on a member (``play_fraction``: the still start's hold, see
+    ``still``; None: the detector's default); the estimate and its CPU time (s)."""
+    params = {} if method == BASELINE else {**run.params, **({"fusion": fusion} if fusion else {}),
+                                           **({} if play_fraction is None else {"still_play_fraction": play_fraction})}
     c0 = time.process_time()
     est = make_detector(method, run.model, **params).detect(run.motion, run.period_s)
     return est, time.process_time() - c0
@@ -139,6 +144,14 @@ def objective(row: dict[str, Any]) -> float:
                  - 2.0 * row["duty_error_2pct"])
 
 
+def hold_objective(row: dict[str, Any]) -> float:
+    """What the still-start hold is chosen by: :func:`objective` less the error (s) of the
+    first lift-off after the still start (1 s where it is missed)."""
+    lift = row["first_liftoff_error_s"]
+    miss = abs(lift) if np.isfinite(lift) else 1.0
+    return objective(row) - min(miss, 1.0)
+
+
 def choose(train: list[MemberRun]) -> dict[str, Any]:
     """Per kind of ground of the training members: the grid point with the best mean objective."""
     out: dict[str, Any] = {}
@@ -149,7 +162,13 @@ def choose(train: list[MemberRun]) -> dict[str, Any]:
             fixed = max(table, key=lambda t: t["objective"])
             table += _evaluate(runs, depth_candidates(fixed["gap_mid_m"]))
         best = max(table, key=lambda t: t["objective"])
-        out[kind] = {"members": [r.member.name for r in runs], "chosen": best, "grid": table}
+        # then the still start's hold, with the chosen fusion (on a tie, the detector's default)
+        holds = _evaluate_holds(runs, fusion_of(best))
+        top = max(t["hold_objective"] for t in holds)
+        hold = next((t for t in holds if t["hold_objective"] == top and t["still_play_fraction"] == PLAY_FRACTION),
+                    next(t for t in holds if t["hold_objective"] == top))
+        best = {**best, "still_play_fraction": hold["still_play_fraction"], "hold_objective": top}
+        out[kind] = {"members": [r.member.name for r in runs], "chosen": best, "grid": table + holds}
         print(f"chosen on {out[kind]['members']} ({kind}): {best}", file=sys.stderr)
     return out
 
@@ -166,6 +185,18 @@ def depth_candidates(fallback_mid_m: float) -> list[GapFusion]:
     return [GapFusion(gap_mid_m=fallback_mid_m, gap_scale_m=scale * fallback_mid_m, switch_cost=cost,
                       depth_fraction=f)
             for f, scale, cost in itertools.product(GRID["depth_fraction"], GRID["gap_scale"], GRID["switch_cost"])]
+
+
+def _evaluate_holds(runs: list[MemberRun], fusion: GapFusion) -> list[dict[str, Any]]:
+    """The grid's still-start play fractions (see ``still``) with one fusion: objective of each."""
+    return [{"still_play_fraction": f, "hold_objective": float(np.mean(
+        [hold_objective(scores(r, *detect(r, MAIN, fusion, f))) for r in runs]))} for f in GRID["still_play_fraction"]]
+
+
+def fusion_of(c: dict[str, Any]) -> GapFusion:
+    """The fusion of a row of the grid's table."""
+    return GapFusion(gap_mid_m=c["gap_mid_m"], gap_scale_m=c["gap_scale_m"], switch_cost=c["switch_cost"],
+                     depth_fraction=c.get("depth_fraction"))
 
 
 def _evaluate(runs: list[MemberRun], fusions: list[GapFusion]) -> list[dict[str, Any]]:
@@ -187,8 +218,14 @@ def fusion_for(choice: dict[str, Any], run: MemberRun) -> GapFusion | None:
     c = choice.get(kind, {}).get("chosen")
     if c is None:
         return GAP_FUSION[kind]
-    return GapFusion(gap_mid_m=c["gap_mid_m"], gap_scale_m=c["gap_scale_m"], switch_cost=c["switch_cost"],
-                     depth_fraction=c.get("depth_fraction"))
+    return fusion_of(c)
+
+
+def play_fraction_for(choice: dict[str, Any], run: MemberRun) -> float | None:
+    """The chosen still-start play fraction for a member's kind of ground (None: the default)."""
+    c = choice.get(run.params.get("ground") or "none", {}).get("chosen") or {}
+    f = c.get("still_play_fraction")
+    return None if f is None else float(f)
 
 
 def checks(main: dict[str, Any], base: dict[str, Any]) -> dict[str, bool]:
@@ -230,7 +267,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None,
     for r in runs:
         if r.member.train:
             continue
-        main = scores(r, *detect(r, MAIN, fusion_for(choice, r)))
+        main = scores(r, *detect(r, MAIN, fusion_for(choice, r), play_fraction_for(choice, r)))
         base = scores(r, *detect(r, BASELINE))
         rows += [main, base]
         print(_line(main) + "\n" + _line(base), file=sys.stderr)

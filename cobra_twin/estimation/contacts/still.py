@@ -8,6 +8,13 @@ in contact through it, so that each link's first lift-off is the one the gait ma
 The span ends at the first sample where any joint leaves its resting angle by more than
 ``k_sigma`` times the angles' own white-noise level (MAD of first differences over the
 first ``probe_s``), or by ``min_move_rad`` when the encoders are quieter than that.
+
+The encoders read the servo shafts, and a shaft turns through its gear play before the link
+behind it moves: the links stay down after the span ends until some joint has left its
+resting angle by ``play_fraction`` of the play the robot description gives (``hold_s``;
+the span's end where the play is zero). ``play_fraction`` 1 is the leave-out study's
+choice on its training members (``rigid_nominal``: first lift-off -50 ms at 0, +20 ms at
+1, +200 ms at 1.5; ``sand_nominal`` the same at 0 to 1.5).
 """
 
 from __future__ import annotations
@@ -20,15 +27,20 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
+#: share of the gear play a shaft turns before the links move (see module doc)
+PLAY_FRACTION = 1.0
+
 
 @dataclass(frozen=True)
 class StillStart:
     """A still start found in a trial: ``end_s`` (s, on the motion's clock; 0 = none),
-    ``straight`` (every joint within ``straight_rad`` of 0), the threshold used (rad)."""
+    ``straight`` (every joint within ``straight_rad`` of 0), the threshold used (rad), and
+    ``hold_s`` (s): until when the links stay down (see module doc; ``end_s`` without play)."""
 
     end_s: float
     straight: bool
     threshold_rad: float
+    hold_s: float = 0.0
 
     @property
     def found(self) -> bool:
@@ -37,8 +49,10 @@ class StillStart:
 
 def find_still_start(t_s: FloatArray, q_rad: FloatArray, probe_s: float = 0.5, k_sigma: float = 8.0,
                      min_move_rad: float = math.radians(0.5), straight_rad: float = math.radians(5.0),
-                     min_still_s: float = 0.5) -> StillStart:
-    """The still start of joint angles ``q_rad`` (N, J) at ``t_s`` (N,) (see module doc).
+                     min_still_s: float = 0.5, play_rad: float | None = None,
+                     play_fraction: float = PLAY_FRACTION) -> StillStart:
+    """The still start of joint angles ``q_rad`` (N, J) at ``t_s`` (N,) (see module doc);
+    ``play_rad``: the servos' gear play (rad; None or 0: none).
 
     Returns ``end_s`` 0 when the log does not begin still for at least ``min_still_s``.
     """
@@ -52,4 +66,17 @@ def find_still_start(t_s: FloatArray, q_rad: FloatArray, probe_s: float = 0.5, k
     end = float(t_s[moved[0]]) if moved.size else float(t_s[-1])
     if end - t_s[0] < min_still_s:
         return StillStart(0.0, False, float(thr.max()))
-    return StillStart(end, bool(np.all(np.abs(rest) <= straight_rad)), float(thr.max()))
+    hold = play_taken_up_s(t_s, q_rad, rest, thr, end, play_fraction * (play_rad or 0.0))
+    return StillStart(end, bool(np.all(np.abs(rest) <= straight_rad)), float(thr.max()), hold)
+
+
+def play_taken_up_s(t_s: FloatArray, q_rad: FloatArray, rest_rad: FloatArray, threshold_rad: FloatArray,
+                    end_s: float, play_rad: float) -> float:
+    """First time (s) from ``end_s`` at which a joint of ``q_rad`` (N, J) has left its resting
+    angle ``rest_rad`` (J,) by more than ``play_rad`` (and by more than ``threshold_rad`` (J,));
+    ``end_s`` if none does, or without play."""
+    if not play_rad > 0:
+        return end_s
+    after = t_s >= end_s
+    moved = np.flatnonzero(after & (np.abs(q_rad - rest_rad) > np.maximum(threshold_rad, play_rad)).any(axis=1))
+    return float(t_s[moved[0]]) if moved.size else end_s

@@ -43,3 +43,16 @@ def test_links_held_down_through_the_still_start_then_free() -> None:
     down = T < 2.0
     held, *_ = fused_contact_state(fn, gap, HysteresisConfig(), fusion, down)
     assert held[down].all() and not held[~down].any()  # lift-off at the first sample after the still start
+
+
+def test_links_held_until_a_shaft_has_turned_through_its_gear_play() -> None:
+    q = _angles(2.0)
+    play = math.radians(6.0)
+    no_play = find_still_start(T, q)
+    assert no_play.hold_s == no_play.end_s  # without play the links move with the shafts
+    s = find_still_start(T, q, play_rad=play, play_fraction=1.0)
+    assert s.end_s == no_play.end_s  # the still span itself does not depend on the play
+    moved = np.flatnonzero((np.abs(q) > play).any(axis=1))
+    assert abs(s.hold_s - T[moved[0]]) <= 0.02 and s.hold_s > s.end_s + 0.2  # rest: the noisy median
+    half = find_still_start(T, q, play_rad=play, play_fraction=0.5)
+    assert s.end_s < half.hold_s < s.hold_s
