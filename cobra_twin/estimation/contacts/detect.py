@@ -25,7 +25,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from cobra_twin.errors import ContactError
-from cobra_twin.estimation.contacts.depth import stance_depth
+from cobra_twin.estimation.contacts.depth import StanceDepth, stance_depth
 from cobra_twin.estimation.contacts.dynamics import ChainModel
 from cobra_twin.estimation.contacts.events import (
     HysteresisConfig,
@@ -46,6 +46,8 @@ from cobra_twin.estimation.contacts.still import PLAY_FRACTION, StillStart, find
 from cobra_twin.estimation.contacts.residual import (
     DEFAULT_OBSERVER_GAIN_PER_S,
     MotionInput,
+    Prepared,
+    Residual,
     inverse_dynamics_residual,
     momentum_observer,
     prepare,
@@ -122,6 +124,19 @@ def _finish(name: str, model_links: tuple[str, ...], motion: MotionInput, signal
 
 
 @dataclass(frozen=True)
+class ForceFit:
+    """What the residual detector computes before deciding contact: the motion it ran on, the
+    prepared chain and residual, the force fit (normal force low-passed and clipped at 0), and
+    the trial's stance depth (None where the detector's fusion does not read one)."""
+
+    motion: MotionInput
+    prep: Prepared
+    residual: Residual
+    forces: ForceEstimate
+    depth: StanceDepth | None
+
+
+@dataclass(frozen=True)
 class ResidualDetector:
     """Residual (observer or inverse dynamics) + force isolation + hysteresis."""
 
@@ -152,6 +167,15 @@ class ResidualDetector:
         return self.residual
 
     def detect(self, motion: MotionInput, period_s: float | None = None) -> ContactEstimate:
+        return self.decide(self.fit(motion), period_s)
+
+    def effective_fusion(self) -> GapFusion | None:
+        """The gap fusion this detector decodes with (``fusion``, else its ground's constants)."""
+        return self.fusion or (GAP_FUSION[self.ground] if self.ground is not None else None)
+
+    def fit(self, motion: MotionInput) -> ForceFit:
+        """Residual and force fit of one trial (the costly part), and its stance depth where
+        this detector's fusion reads one; :meth:`decide` turns it into contact states."""
         conditioned = condition_motion(backlash_corrected(motion, self.backlash_rad), self.motion_cutoff_hz)
         prep = prepare(self.model, conditioned)
         if self.residual == "observer":
@@ -168,17 +192,33 @@ class ResidualDetector:
         # a zero-phase low-pass (offline, no lag) keeps the contact episodes whole
         fn = np.maximum(lowpass(forces.fn_n, motion.t_s, self.force_cutoff_hz), 0.0)
         forces = replace(forces, fn_n=fn)
-        fusion = self.fusion or (GAP_FUSION[self.ground] if self.ground is not None else None)
-        still = (find_still_start(motion.t_s, motion.q_rad, play_rad=self.backlash_rad,
-                                  play_fraction=self.still_play_fraction)
-                 if self.still_start else StillStart(0.0, False, 0.0))
+        out = ForceFit(motion, prep, res, forces, None)
+        fusion = self.effective_fusion()
+        return out if fusion is None or fusion.depth_fraction is None else replace(out, depth=self._depth(out))
+
+    def _depth(self, fit: ForceFit) -> StanceDepth:
+        still = self._still(fit.motion)
+        return stance_depth(self.model, fit.prep, fit.residual, self.isolation, fit.forces.gap_m, still.end_s)
+
+    def _still(self, motion: MotionInput) -> StillStart:
+        if not self.still_start:
+            return StillStart(0.0, False, 0.0)
+        return find_still_start(motion.t_s, motion.q_rad, play_rad=self.backlash_rad,
+                                play_fraction=self.still_play_fraction)
+
+    def decide(self, fit: ForceFit, period_s: float | None = None) -> ContactEstimate:
+        """Contact states from a force fit (of this detector's residual and isolation) with
+        this detector's fusion and still-start hold."""
+        motion, fn, gap = fit.motion, fit.forces.fn_n, fit.forces.gap_m
+        fusion = self.effective_fusion()
+        still = self._still(motion)
         down = (motion.t_s < still.hold_s) if still.straight else None
         depth = None
         if fusion is not None and fusion.depth_fraction is not None:
-            depth = stance_depth(self.model, prep, res, self.isolation, forces.gap_m, still.end_s)
+            depth = fit.depth if fit.depth is not None else self._depth(fit)
             fusion = fusion.at_depth(depth.depth_m)
         if fusion is not None:
-            state, sigma, on, off = fused_contact_state(fn, forces.gap_m, self.hysteresis, fusion, down)
+            state, sigma, on, off = fused_contact_state(fn, gap, self.hysteresis, fusion, down)
         else:
             state, sigma, on, off = contact_state(fn, motion.t_s, self.hysteresis)
             if down is not None:
@@ -191,7 +231,7 @@ class ResidualDetector:
                "gap_fusion": None if fusion is None else {"gap_mid_m": fusion.gap_mid_m,
                                                           "gap_scale_m": fusion.gap_scale_m,
                                                           "switch_cost": fusion.switch_cost}}
-        return _finish(self.name, self.model.link_names, motion, fn, state, period_s, thr, forces)
+        return _finish(self.name, self.model.link_names, motion, fn, state, period_s, thr, fit.forces)
 
 
 @dataclass(frozen=True)

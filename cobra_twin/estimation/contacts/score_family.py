@@ -26,7 +26,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from cobra_twin.estimation.contacts.detect import ContactEstimate, make_detector
+from cobra_twin.estimation.contacts.detect import ContactEstimate, ForceFit, ResidualDetector, make_detector
 from cobra_twin.estimation.contacts.dynamics import ChainModel
 from cobra_twin.estimation.contacts.events import GAP_FUSION, GapFusion
 from cobra_twin.estimation.contacts.inputs import motion_from_trial
@@ -103,14 +103,29 @@ def read_member(member: FamilyLog, motion_source: str = "imu") -> MemberRun:
 
 
 def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
-           play_fraction: float | None = None) -> tuple[ContactEstimate, float]:
+           play_fraction: float | None = None, fit: ForceFit | None = None) -> tuple[ContactEstimate, float]:
     """Run one detector on a member (``play_fraction``: the still start's hold, see
-    ``still``; None: the detector's default); the estimate and its CPU time (s)."""
+    ``still``; None: the detector's default); the estimate and its CPU time (s). ``fit``: the
+    member's force fit (:func:`force_fit`) to decide from instead of fitting again (the grid's
+    candidates differ only in how they decide)."""
     params = {} if method == BASELINE else {**run.params, **({"fusion": fusion} if fusion else {}),
                                            **({} if play_fraction is None else {"still_play_fraction": play_fraction})}
     c0 = time.process_time()
-    est = make_detector(method, run.model, **params).detect(run.motion, run.period_s)
+    detector = make_detector(method, run.model, **params)
+    if fit is not None and isinstance(detector, ResidualDetector):
+        est = detector.decide(fit, run.period_s)
+    else:
+        est = detector.detect(run.motion, run.period_s)
     return est, time.process_time() - c0
+
+
+def force_fit(run: MemberRun) -> ForceFit:
+    """The main detector's force fit of a member (with its stance depth where its ground's
+    fusion reads one), for the grid's candidates to decide from."""
+    detector = make_detector(MAIN, run.model, **run.params)
+    if not isinstance(detector, ResidualDetector):  # pragma: no cover - MAIN is a residual detector
+        raise ContactError(f"{MAIN} is not a residual detector")
+    return detector.fit(run.motion)
 
 
 def scores(run: MemberRun, est: ContactEstimate, cpu_s: float) -> dict[str, Any]:
@@ -156,7 +171,7 @@ def choose(train: list[MemberRun]) -> dict[str, Any]:
     """Per kind of ground of the training members: the grid point with the best mean objective."""
     out: dict[str, Any] = {}
     for kind in sorted({r.params.get("ground") or "none" for r in train}):
-        runs = [r for r in train if (r.params.get("ground") or "none") == kind]
+        runs = [(r, force_fit(r)) for r in train if (r.params.get("ground") or "none") == kind]
         table = _evaluate(runs, fixed_candidates())
         if kind in DEPTH_GROUNDS:  # then the stance-depth fractions, the best fixed mid-point as fallback
             fixed = max(table, key=lambda t: t["objective"])
@@ -168,7 +183,7 @@ def choose(train: list[MemberRun]) -> dict[str, Any]:
         hold = next((t for t in holds if t["hold_objective"] == top and t["still_play_fraction"] == PLAY_FRACTION),
                     next(t for t in holds if t["hold_objective"] == top))
         best = {**best, "still_play_fraction": hold["still_play_fraction"], "hold_objective": top}
-        out[kind] = {"members": [r.member.name for r in runs], "chosen": best, "grid": table + holds}
+        out[kind] = {"members": [r.member.name for r, _ in runs], "chosen": best, "grid": table + holds}
         print(f"chosen on {out[kind]['members']} ({kind}): {best}", file=sys.stderr)
     return out
 
@@ -187,10 +202,11 @@ def depth_candidates(fallback_mid_m: float) -> list[GapFusion]:
             for f, scale, cost in itertools.product(GRID["depth_fraction"], GRID["gap_scale"], GRID["switch_cost"])]
 
 
-def _evaluate_holds(runs: list[MemberRun], fusion: GapFusion) -> list[dict[str, Any]]:
+def _evaluate_holds(runs: list[tuple[MemberRun, ForceFit]], fusion: GapFusion) -> list[dict[str, Any]]:
     """The grid's still-start play fractions (see ``still``) with one fusion: objective of each."""
     return [{"still_play_fraction": f, "hold_objective": float(np.mean(
-        [hold_objective(scores(r, *detect(r, MAIN, fusion, f))) for r in runs]))} for f in GRID["still_play_fraction"]]
+        [hold_objective(scores(r, *detect(r, MAIN, fusion, f, fit))) for r, fit in runs]))}
+            for f in GRID["still_play_fraction"]]
 
 
 def fusion_of(c: dict[str, Any]) -> GapFusion:
@@ -199,10 +215,10 @@ def fusion_of(c: dict[str, Any]) -> GapFusion:
                      depth_fraction=c.get("depth_fraction"))
 
 
-def _evaluate(runs: list[MemberRun], fusions: list[GapFusion]) -> list[dict[str, Any]]:
+def _evaluate(runs: list[tuple[MemberRun, ForceFit]], fusions: list[GapFusion]) -> list[dict[str, Any]]:
     table: list[dict[str, Any]] = []
     for fusion in fusions:
-        obj = [objective(scores(r, *detect(r, MAIN, fusion))) for r in runs]
+        obj = [objective(scores(r, *detect(r, MAIN, fusion, fit=fit))) for r, fit in runs]
         table.append({"gap_mid_m": fusion.gap_mid_m, "gap_scale_m": fusion.gap_scale_m,
                       "switch_cost": fusion.switch_cost, "depth_fraction": fusion.depth_fraction,
                       "objective": float(np.mean(obj))})

@@ -68,3 +68,23 @@ def test_on_rigid_ground_the_weight_still_lands_on_the_ground() -> None:
     assert est.thresholds["ground"] == "rigid"
     assert est.state[100:].all()
     assert est.forces.fn_n[100:].sum(axis=1) == pytest.approx(model.total_mass_kg * GRAVITY_MPS2, rel=0.02)
+
+
+def test_deciding_from_one_force_fit_equals_detecting_again() -> None:
+    """The leave-out grid decides many fusions from one fit: the same states as a full detect."""
+    from dataclasses import replace
+
+    from cobra_twin.estimation.contacts.detect import ResidualDetector
+    from cobra_twin.estimation.contacts.events import GapFusion
+
+    tau = np.zeros((300, 11))
+    tau[120:220, 3:6] = 0.6  # a bend: some links take more load than others
+    motion = _motion(tau)
+    base = ResidualDetector(ChainModel.from_spec(COBRA), ground="deformable")
+    fit = base.fit(motion)
+    assert fit.depth is not None  # the deformable ground's fusion reads the trial's stance depth
+    other = replace(base, fusion=GapFusion(gap_mid_m=0.02, gap_scale_m=0.01, switch_cost=5.0))
+    for det in (base, other):
+        direct, decided = det.detect(motion), det.decide(fit)
+        assert np.array_equal(direct.state, decided.state)
+        assert direct.thresholds == decided.thresholds
