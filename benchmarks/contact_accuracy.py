@@ -21,9 +21,12 @@ one JSON object. Speeds measured on a shared 2-core machine are noisy.
 
 ``--leave-out`` (issue 12): the robustness study on the family of hardware stand-ins and
 grounds of :mod:`cobra_twin.datasets.standin_family` (logs cached in ``--cache``). The
-residual detector's gap-fusion constants (gap mid-point, scale, switch cost, per kind of
-ground; on sand also the mid-point as a fraction of the trial's own stance depth, see
-``estimation/contacts/depth.py``) are chosen on the training members (``standin_family.TRAIN``) by a grid search, and
+residual detector's gap-fusion constants (gap mid-point, scale, switch cost, the force
+term's mid-point as a share of the robot's weight or from the noise alone, a cap on the gap's
+evidence, per kind of ground; on sand also the mid-point as a fraction of the trial's own
+stance depth, see ``estimation/contacts/depth.py``), then the still start's hold (the share of
+the gear play a shaft turns before the links move, see ``estimation/contacts/still.py``) are
+chosen on the training members (``standin_family.TRAIN``) by a grid search, and
 every figure is measured on the other members only: stance as gait analysis counts it
 (force above 1/2/5 % of the weight, gaps < 30 ms merged, episodes < 100 ms dropped), onset
 and lift-off F1 within 50 / 100 ms and 5 % of the gait period, duty error, the raw

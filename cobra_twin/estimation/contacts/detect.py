@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.depth import StanceDepth, stance_depth
-from cobra_twin.estimation.contacts.dynamics import ChainModel
+from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel
 from cobra_twin.estimation.contacts.events import (
     HysteresisConfig,
     GAP_FUSION,
@@ -218,7 +218,8 @@ class ResidualDetector:
             depth = fit.depth if fit.depth is not None else self._depth(fit)
             fusion = fusion.at_depth(depth.depth_m)
         if fusion is not None:
-            state, sigma, on, off = fused_contact_state(fn, gap, self.hysteresis, fusion, down)
+            state, sigma, on, off = fused_contact_state(fn, gap, self.hysteresis, fusion, down,
+                                                        self.model.total_mass_kg * abs(float(G_WORLD_MPS2[2])))
         else:
             state, sigma, on, off = contact_state(fn, motion.t_s, self.hysteresis)
             if down is not None:
@@ -230,7 +231,9 @@ class ResidualDetector:
                "stance_depth_m": depth.depth_m if depth is not None and np.isfinite(depth.depth_m) else None,
                "gap_fusion": None if fusion is None else {"gap_mid_m": fusion.gap_mid_m,
                                                           "gap_scale_m": fusion.gap_scale_m,
-                                                          "switch_cost": fusion.switch_cost}}
+                                                          "switch_cost": fusion.switch_cost,
+                                                          "force_weight_fraction": fusion.force_weight_fraction,
+                                                          "gap_clip_on": fusion.gap_clip_on}}
         return _finish(self.name, self.model.link_names, motion, fn, state, period_s, thr, fit.forces)
 
 

@@ -10,7 +10,7 @@ same rule, with the same constants, serves every trial: nothing is tuned per tri
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -87,6 +87,12 @@ class GapFusion:
     ``depth_fraction``: on deformable ground, the mid-point is this fraction of the trial's
     own stance depth (see :mod:`depth`; :meth:`at_depth`), ``gap_mid_m`` / ``gap_scale_m``
     then give only the scale's ratio to the mid-point; None: the fixed ``gap_mid_m``.
+
+    ``force_weight_fraction``: the force term's mid-point is at least this fraction of the
+    robot's weight (stance as force-plate practice counts it, see ``score_stance``), the
+    noise-based one where that is higher; None: the noise-based one alone. ``gap_clip_on``:
+    the most evidence for contact a small gap alone can give (a link near the ground need not
+    carry load), ``clip`` when None.
     """
 
     gap_mid_m: float
@@ -94,6 +100,8 @@ class GapFusion:
     clip: float = 3.0
     switch_cost: float = 10.0
     depth_fraction: float | None = None
+    force_weight_fraction: float | None = None
+    gap_clip_on: float | None = None
 
     def __post_init__(self) -> None:
         if not (self.gap_mid_m > 0 and self.gap_scale_m > 0 and self.clip > 0 and self.switch_cost >= 0):
@@ -101,6 +109,11 @@ class GapFusion:
                                f"non-negative switch_cost; got {self}")
         if self.depth_fraction is not None and not self.depth_fraction > 0:
             raise ContactError(f"gap fusion depth_fraction {self.depth_fraction}; give a positive fraction or None")
+        if self.force_weight_fraction is not None and not 0 < self.force_weight_fraction < 1:
+            raise ContactError(f"gap fusion force_weight_fraction {self.force_weight_fraction}; give one in (0, 1) "
+                               "or None")
+        if self.gap_clip_on is not None and not 0 <= self.gap_clip_on <= self.clip:
+            raise ContactError(f"gap fusion gap_clip_on {self.gap_clip_on}; give one in [0, clip = {self.clip}] or None")
 
     def at_depth(self, depth_m: float) -> GapFusion:
         """The fixed-mid-point fusion for a trial of stance depth ``depth_m`` (m): mid-point
@@ -109,7 +122,7 @@ class GapFusion:
         if self.depth_fraction is None or not (np.isfinite(depth_m) and depth_m > 0):
             return self
         mid = self.depth_fraction * depth_m
-        return GapFusion(mid, self.gap_scale_m / self.gap_mid_m * mid, self.clip, self.switch_cost)
+        return replace(self, gap_mid_m=mid, gap_scale_m=self.gap_scale_m / self.gap_mid_m * mid, depth_fraction=None)
 
 
 #: Fusion constants per kind of ground. Rigid: chosen on the paper campaigns of seeds 0 and 5
@@ -149,17 +162,24 @@ def viterbi_two_state(evidence: FloatArray, switch_cost: float) -> BoolArray:
 
 
 def fused_contact_state(signal: FloatArray, gap_m: FloatArray, config: HysteresisConfig,
-                        fusion: GapFusion, down: BoolArray | None = None) -> tuple[BoolArray, float, float, float]:
+                        fusion: GapFusion, down: BoolArray | None = None,
+                        weight_n: float | None = None) -> tuple[BoolArray, float, float, float]:
     """Per-link contact state (N, L) from force and gap (see :class:`GapFusion`),
-    and the (sigma, on, off) thresholds of the force term.
+    and the (sigma, on, off) thresholds of the force term (``off``: its mid-point).
 
     ``down`` (N,) marks samples where every link is known to be down (a straight robot's
     still start): there the evidence is pinned to "on" (enough to outweigh any switch), so
-    the decoder leaves that span only when the gait lifts a link.
+    the decoder leaves that span only when the gait lifts a link. ``weight_n``: the robot's
+    weight (N), needed by a fusion with a ``force_weight_fraction``.
     """
     sigma, on, off = thresholds(signal, config)
+    if fusion.force_weight_fraction is not None:
+        if weight_n is None or not weight_n > 0:
+            raise ContactError(f"gap fusion with force_weight_fraction needs the robot's weight; got {weight_n}")
+        off = max(off, fusion.force_weight_fraction * weight_n)
     force = np.clip((signal - off) / off, -fusion.clip, fusion.clip)
-    gap = np.clip((fusion.gap_mid_m - gap_m) / fusion.gap_scale_m, -fusion.clip, fusion.clip)
+    gap_on = fusion.clip if fusion.gap_clip_on is None else fusion.gap_clip_on
+    gap = np.clip((fusion.gap_mid_m - gap_m) / fusion.gap_scale_m, -fusion.clip, gap_on)
     evidence = force + gap
     if down is not None and down.any():
         evidence[down] = 2.0 * fusion.clip + fusion.switch_cost

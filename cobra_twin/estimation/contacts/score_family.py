@@ -6,9 +6,11 @@ not import the log generators) is run from its own log as the stage runs it: the
 from the log's robot description, the kind of ground from its metadata, the head's attitude,
 rate and velocity from the detector's own filter on the IMU (``motion_source="imu"``), or from
 the head estimator as ``analyze`` feeds it (``"estimate"``; on the family's logs, whose images
-are black, that is its error-state filter on the IMU alone: dead reckoning, no VO). The residual detector's gap-fusion constants (per kind of
-ground) are chosen on the training members by a grid search (:data:`GRID`, objective
-:func:`objective`); every figure is then measured on the other members only, for the
+are black, that is its error-state filter on the IMU alone: dead reckoning, no VO). The residual
+detector's gap-fusion constants (per kind of ground) are chosen on the training members by a
+grid search (:data:`GRID`, objective :func:`objective`), then, with them, the still start's
+hold (:func:`hold_objective`); each candidate is decided from one force fit per member
+(``ResidualDetector.fit`` / ``decide``). Every figure is then measured on the other members only, for the
 observer and for the |torque| threshold baseline, at 1, 2 and 5 % of the weight; the raw
 per-sample figures (the simulator's own contact flags) are printed beside them.
 """
@@ -42,10 +44,13 @@ from cobra_twin.model.spec import COBRA
 
 #: the grid the fusion constants are chosen from: gap mid-point (m), scale (fraction of the
 #: mid-point), switch cost
-GRID: dict[str, tuple[float, ...]] = {"gap_mid_m": (0.006, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06),
+GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.006, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06),
                                       "gap_scale": (0.3, 0.6), "switch_cost": (5.0, 10.0, 20.0),
                                       "depth_fraction": (0.6, 0.7, 0.8, 0.9, 1.0),
-                                      "still_play_fraction": (0.0, 0.5, 1.0, 1.5)}
+                                      "still_play_fraction": (0.0, 0.5, 1.0, 1.5),
+                                      # the force term's mid-point at least this share of the weight
+                                      # (None: noise-based alone), the gap's evidence for contact capped
+                                      "force_weight_fraction": (None, 0.02), "gap_clip_on": (None, 1.0)}
 #: kinds of ground whose gap mid-point may also be a fraction of the trial's own stance depth
 #: (see ``depth``): the grid then offers ``depth_fraction`` in place of a fixed mid-point
 DEPTH_GROUNDS = ("deformable",)
@@ -188,31 +193,43 @@ def choose(train: list[MemberRun]) -> dict[str, Any]:
     return out
 
 
+def _force_terms() -> list[tuple[float | None, float | None]]:
+    return list(itertools.product(GRID["force_weight_fraction"], GRID["gap_clip_on"]))
+
+
+def _grid(key: str) -> list[float]:
+    return [float(v) for v in GRID[key] if v is not None]
+
+
 def fixed_candidates() -> list[GapFusion]:
     """The grid's fusions with a fixed gap mid-point."""
-    return [GapFusion(gap_mid_m=mid, gap_scale_m=scale * mid, switch_cost=cost)
-            for mid, scale, cost in itertools.product(GRID["gap_mid_m"], GRID["gap_scale"], GRID["switch_cost"])]
+    return [GapFusion(gap_mid_m=mid, gap_scale_m=scale * mid, switch_cost=cost, force_weight_fraction=fw,
+                      gap_clip_on=cap)
+            for mid, scale, cost, (fw, cap) in itertools.product(_grid("gap_mid_m"), _grid("gap_scale"),
+                                                                  _grid("switch_cost"), _force_terms())]
 
 
 def depth_candidates(fallback_mid_m: float) -> list[GapFusion]:
     """The grid's fusions whose mid-point is a fraction of the trial's stance depth (see
     ``depth``), ``fallback_mid_m`` where a trial's depth is not found."""
     return [GapFusion(gap_mid_m=fallback_mid_m, gap_scale_m=scale * fallback_mid_m, switch_cost=cost,
-                      depth_fraction=f)
-            for f, scale, cost in itertools.product(GRID["depth_fraction"], GRID["gap_scale"], GRID["switch_cost"])]
+                      depth_fraction=f, force_weight_fraction=fw, gap_clip_on=cap)
+            for f, scale, cost, (fw, cap) in itertools.product(_grid("depth_fraction"), _grid("gap_scale"),
+                                                                _grid("switch_cost"), _force_terms())]
 
 
 def _evaluate_holds(runs: list[tuple[MemberRun, ForceFit]], fusion: GapFusion) -> list[dict[str, Any]]:
     """The grid's still-start play fractions (see ``still``) with one fusion: objective of each."""
     return [{"still_play_fraction": f, "hold_objective": float(np.mean(
         [hold_objective(scores(r, *detect(r, MAIN, fusion, f, fit))) for r, fit in runs]))}
-            for f in GRID["still_play_fraction"]]
+            for f in _grid("still_play_fraction")]
 
 
 def fusion_of(c: dict[str, Any]) -> GapFusion:
     """The fusion of a row of the grid's table."""
     return GapFusion(gap_mid_m=c["gap_mid_m"], gap_scale_m=c["gap_scale_m"], switch_cost=c["switch_cost"],
-                     depth_fraction=c.get("depth_fraction"))
+                     depth_fraction=c.get("depth_fraction"), force_weight_fraction=c.get("force_weight_fraction"),
+                     gap_clip_on=c.get("gap_clip_on"))
 
 
 def _evaluate(runs: list[tuple[MemberRun, ForceFit]], fusions: list[GapFusion]) -> list[dict[str, Any]]:
@@ -221,6 +238,7 @@ def _evaluate(runs: list[tuple[MemberRun, ForceFit]], fusions: list[GapFusion]) 
         obj = [objective(scores(r, *detect(r, MAIN, fusion, fit=fit))) for r, fit in runs]
         table.append({"gap_mid_m": fusion.gap_mid_m, "gap_scale_m": fusion.gap_scale_m,
                       "switch_cost": fusion.switch_cost, "depth_fraction": fusion.depth_fraction,
+                      "force_weight_fraction": fusion.force_weight_fraction, "gap_clip_on": fusion.gap_clip_on,
                       "objective": float(np.mean(obj))})
     return table
 

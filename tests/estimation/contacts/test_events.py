@@ -121,3 +121,35 @@ def test_rigid_ground_fusion_needs_force_and_a_small_gap() -> None:
     assert sand[100:200, 0].all()
     with pytest.raises(ContactError, match="fusion"):
         GapFusion(gap_mid_m=0.01, gap_scale_m=0.0)
+
+
+def test_fusion_force_term_at_a_share_of_the_weight_and_gap_evidence_capped() -> None:
+    """With the force mid-point at 5 % of a 70.6 N weight (3.5 N), 2 N is no longer load; with
+    the gap's evidence capped at 0.5, an unloaded link at the ground is not in contact."""
+    from cobra_twin.estimation.contacts.events import GapFusion, fused_contact_state
+
+    n = 300
+    fn = np.zeros((n, 2))
+    fn[100:200] = 2.0
+    gap = np.zeros((n, 2))
+    base = GapFusion(gap_mid_m=0.01, gap_scale_m=0.008, switch_cost=5.0)
+    plain, _, _, off = fused_contact_state(fn, gap, HysteresisConfig(), base)
+    assert off == pytest.approx(1.0) and plain.all()  # at the ground: contact, loaded or not
+    weighted = GapFusion(gap_mid_m=0.01, gap_scale_m=0.008, switch_cost=5.0, force_weight_fraction=0.05,
+                         gap_clip_on=0.5)
+    state, _, _, off = fused_contact_state(fn, gap, HysteresisConfig(), weighted, weight_n=70.6)
+    assert off == pytest.approx(0.05 * 70.6)
+    assert not state.any()  # 2 N < 3.5 N: the force says no (-0.43) more than the capped gap says yes
+    fn[100:200] = 10.0
+    state, *_ = fused_contact_state(fn, gap, HysteresisConfig(), weighted, weight_n=70.6)
+    assert state[100:200].all() and not state[:100].any() and not state[200:].any()
+    with pytest.raises(ContactError, match="weight"):
+        fused_contact_state(fn, gap, HysteresisConfig(), weighted)
+    with pytest.raises(ContactError, match="force_weight_fraction"):
+        GapFusion(gap_mid_m=0.01, gap_scale_m=0.008, force_weight_fraction=1.5)
+    with pytest.raises(ContactError, match="gap_clip_on"):
+        GapFusion(gap_mid_m=0.01, gap_scale_m=0.008, gap_clip_on=4.0)
+    from dataclasses import replace
+
+    deep = replace(weighted, depth_fraction=0.8).at_depth(0.05)  # a trial's depth keeps the force term
+    assert deep.gap_mid_m == pytest.approx(0.04) and deep.force_weight_fraction == 0.05 and deep.gap_clip_on == 0.5
