@@ -12,7 +12,8 @@ grid search (:data:`GRID`, objective :func:`objective`), then, with them, the st
 hold (:func:`hold_objective`); each candidate is decided from one force fit per member
 (``ResidualDetector.fit`` / ``decide``). Every figure is then measured on the other members only, for the
 observer and for the |torque| threshold baseline, at 1, 2 and 5 % of the weight; the raw
-per-sample figures (the simulator's own contact flags) are printed beside them.
+per-sample figures (the simulator's own contact flags) are printed beside them. The speed
+(``rtf``: trial length over detection CPU time) is the least of :data:`TIMING_REPEATS` runs.
 """
 
 from __future__ import annotations
@@ -57,6 +58,9 @@ DEPTH_GROUNDS = ("deformable",)
 TARGETS = {"state_f1": 0.85, "onset_f1_5pct": 0.8, "duty_error": 0.05, "first_liftoff_s": 0.1, "rtf": 10.0}
 MAIN, BASELINE = "observer", "threshold"
 SKIP_S = 0.5  # the drop onto the ground at the very start is not scored
+#: a held-out member's detection is timed this many times and the least CPU time kept (as
+#: ``timeit`` does: the other jobs on a shared machine only ever add to it)
+TIMING_REPEATS = 3
 
 
 class FamilyLog(NamedTuple):
@@ -122,6 +126,13 @@ def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
     else:
         est = detector.detect(run.motion, run.period_s)
     return est, time.process_time() - c0
+
+
+def timed(run: MemberRun, method: str, fusion: GapFusion | None = None,
+          play_fraction: float | None = None) -> tuple[ContactEstimate, float]:
+    """:func:`detect` run :data:`TIMING_REPEATS` times: the estimate and the least CPU time (s)."""
+    runs = [detect(run, method, fusion, play_fraction) for _ in range(TIMING_REPEATS)]
+    return runs[0][0], min(cpu for _, cpu in runs)
 
 
 def force_fit(run: MemberRun) -> ForceFit:
@@ -301,7 +312,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None,
     for r in runs:
         if r.member.train:
             continue
-        main = scores(r, *detect(r, MAIN, fusion_for(choice, r), play_fraction_for(choice, r)))
+        main = scores(r, *timed(r, MAIN, fusion_for(choice, r), play_fraction_for(choice, r)))
         base = scores(r, *detect(r, BASELINE))
         rows += [main, base]
         print(_line(main) + "\n" + _line(base), file=sys.stderr)
