@@ -6,11 +6,14 @@ not import the log generators) is run from its own log as the stage runs it: the
 from the log's robot description, the kind of ground from its metadata, the head's attitude,
 rate and velocity from the detector's own filter on the IMU (``motion_source="imu"``), or from
 the head estimator as ``analyze`` feeds it (``"estimate"``; on the family's logs, whose images
-are black, that is its error-state filter on the IMU alone: dead reckoning, no VO). The residual detector's gap-fusion constants (per kind of
-ground) are chosen on the training members by a grid search (:data:`GRID`, objective
-:func:`objective`); every figure is then measured on the other members only, for the
+are black, that is its error-state filter on the IMU alone: dead reckoning, no VO). The residual
+detector's gap-fusion constants (per kind of ground) are chosen on the training members by a
+grid search (:data:`GRID`, objective :func:`objective`), then, with them, the still start's
+hold (:func:`hold_objective`); each candidate is decided from one force fit per member
+(``ResidualDetector.fit`` / ``decide``). Every figure is then measured on the other members only, for the
 observer and for the |torque| threshold baseline, at 1, 2 and 5 % of the weight; the raw
-per-sample figures (the simulator's own contact flags) are printed beside them.
+per-sample figures (the simulator's own contact flags) are printed beside them. The speed
+(``rtf``: trial length over detection CPU time) is the least of :data:`TIMING_REPEATS` runs.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from cobra_twin.estimation.contacts.detect import ContactEstimate, make_detector
+from cobra_twin.estimation.contacts.detect import ContactEstimate, ForceFit, ResidualDetector, make_detector
 from cobra_twin.estimation.contacts.dynamics import ChainModel
 from cobra_twin.estimation.contacts.events import GAP_FUSION, GapFusion
 from cobra_twin.estimation.contacts.inputs import motion_from_trial
@@ -34,6 +37,7 @@ from cobra_twin.estimation.contacts.residual import MotionInput
 from cobra_twin.estimation.contacts.score import ContactTruth, score_estimate, truth_from_trial
 from cobra_twin.estimation.contacts.score_stance import WEIGHT_FRACTIONS, score_stance, still_start_liftoff
 from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.still import PLAY_FRACTION
 from cobra_twin.estimation.contacts.stage import ContactConfig, body_model, detector_params, motion_of
 from cobra_twin.estimation.pipeline import EstimateConfig, estimate_trial
 from cobra_twin.ingest import open_trial
@@ -41,15 +45,22 @@ from cobra_twin.model.spec import COBRA
 
 #: the grid the fusion constants are chosen from: gap mid-point (m), scale (fraction of the
 #: mid-point), switch cost
-GRID: dict[str, tuple[float, ...]] = {"gap_mid_m": (0.006, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06),
+GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.006, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06),
                                       "gap_scale": (0.3, 0.6), "switch_cost": (5.0, 10.0, 20.0),
-                                      "depth_fraction": (0.6, 0.7, 0.8, 0.9, 1.0)}
+                                      "depth_fraction": (0.6, 0.7, 0.8, 0.9, 1.0),
+                                      "still_play_fraction": (0.0, 0.5, 1.0, 1.5),
+                                      # the force term's mid-point at least this share of the weight
+                                      # (None: noise-based alone), the gap's evidence for contact capped
+                                      "force_weight_fraction": (None, 0.02), "gap_clip_on": (None, 1.0)}
 #: kinds of ground whose gap mid-point may also be a fraction of the trial's own stance depth
 #: (see ``depth``): the grid then offers ``depth_fraction`` in place of a fixed mid-point
 DEPTH_GROUNDS = ("deformable",)
 TARGETS = {"state_f1": 0.85, "onset_f1_5pct": 0.8, "duty_error": 0.05, "first_liftoff_s": 0.1, "rtf": 10.0}
 MAIN, BASELINE = "observer", "threshold"
 SKIP_S = 0.5  # the drop onto the ground at the very start is not scored
+#: a held-out member's detection is timed this many times and the least CPU time kept (as
+#: ``timeit`` does: the other jobs on a shared machine only ever add to it)
+TIMING_REPEATS = 3
 
 
 class FamilyLog(NamedTuple):
@@ -100,12 +111,37 @@ def read_member(member: FamilyLog, motion_source: str = "imu") -> MemberRun:
                      body.source)
 
 
-def detect(run: MemberRun, method: str, fusion: GapFusion | None = None) -> tuple[ContactEstimate, float]:
-    """Run one detector on a member; the estimate and its CPU time (s)."""
-    params = {} if method == BASELINE else {**run.params, **({"fusion": fusion} if fusion else {})}
+def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
+           play_fraction: float | None = None, fit: ForceFit | None = None) -> tuple[ContactEstimate, float]:
+    """Run one detector on a member (``play_fraction``: the still start's hold, see
+    ``still``; None: the detector's default); the estimate and its CPU time (s). ``fit``: the
+    member's force fit (:func:`force_fit`) to decide from instead of fitting again (the grid's
+    candidates differ only in how they decide)."""
+    params = {} if method == BASELINE else {**run.params, **({"fusion": fusion} if fusion else {}),
+                                           **({} if play_fraction is None else {"still_play_fraction": play_fraction})}
     c0 = time.process_time()
-    est = make_detector(method, run.model, **params).detect(run.motion, run.period_s)
+    detector = make_detector(method, run.model, **params)
+    if fit is not None and isinstance(detector, ResidualDetector):
+        est = detector.decide(fit, run.period_s)
+    else:
+        est = detector.detect(run.motion, run.period_s)
     return est, time.process_time() - c0
+
+
+def timed(run: MemberRun, method: str, fusion: GapFusion | None = None,
+          play_fraction: float | None = None) -> tuple[ContactEstimate, float]:
+    """:func:`detect` run :data:`TIMING_REPEATS` times: the estimate and the least CPU time (s)."""
+    runs = [detect(run, method, fusion, play_fraction) for _ in range(TIMING_REPEATS)]
+    return runs[0][0], min(cpu for _, cpu in runs)
+
+
+def force_fit(run: MemberRun) -> ForceFit:
+    """The main detector's force fit of a member (with its stance depth where its ground's
+    fusion reads one), for the grid's candidates to decide from."""
+    detector = make_detector(MAIN, run.model, **run.params)
+    if not isinstance(detector, ResidualDetector):  # pragma: no cover - MAIN is a residual detector
+        raise ContactError(f"{MAIN} is not a residual detector")
+    return detector.fit(run.motion)
 
 
 def scores(run: MemberRun, est: ContactEstimate, cpu_s: float) -> dict[str, Any]:
@@ -139,41 +175,81 @@ def objective(row: dict[str, Any]) -> float:
                  - 2.0 * row["duty_error_2pct"])
 
 
+def hold_objective(row: dict[str, Any]) -> float:
+    """What the still-start hold is chosen by: :func:`objective` less the error (s) of the
+    first lift-off after the still start (1 s where it is missed)."""
+    lift = row["first_liftoff_error_s"]
+    miss = abs(lift) if np.isfinite(lift) else 1.0
+    return objective(row) - min(miss, 1.0)
+
+
 def choose(train: list[MemberRun]) -> dict[str, Any]:
     """Per kind of ground of the training members: the grid point with the best mean objective."""
     out: dict[str, Any] = {}
     for kind in sorted({r.params.get("ground") or "none" for r in train}):
-        runs = [r for r in train if (r.params.get("ground") or "none") == kind]
+        runs = [(r, force_fit(r)) for r in train if (r.params.get("ground") or "none") == kind]
         table = _evaluate(runs, fixed_candidates())
         if kind in DEPTH_GROUNDS:  # then the stance-depth fractions, the best fixed mid-point as fallback
             fixed = max(table, key=lambda t: t["objective"])
             table += _evaluate(runs, depth_candidates(fixed["gap_mid_m"]))
         best = max(table, key=lambda t: t["objective"])
-        out[kind] = {"members": [r.member.name for r in runs], "chosen": best, "grid": table}
+        # then the still start's hold, with the chosen fusion (on a tie, the detector's default)
+        holds = _evaluate_holds(runs, fusion_of(best))
+        top = max(t["hold_objective"] for t in holds)
+        hold = next((t for t in holds if t["hold_objective"] == top and t["still_play_fraction"] == PLAY_FRACTION),
+                    next(t for t in holds if t["hold_objective"] == top))
+        best = {**best, "still_play_fraction": hold["still_play_fraction"], "hold_objective": top}
+        out[kind] = {"members": [r.member.name for r, _ in runs], "chosen": best, "grid": table + holds}
         print(f"chosen on {out[kind]['members']} ({kind}): {best}", file=sys.stderr)
     return out
 
 
+def _force_terms() -> list[tuple[float | None, float | None]]:
+    return list(itertools.product(GRID["force_weight_fraction"], GRID["gap_clip_on"]))
+
+
+def _grid(key: str) -> list[float]:
+    return [float(v) for v in GRID[key] if v is not None]
+
+
 def fixed_candidates() -> list[GapFusion]:
     """The grid's fusions with a fixed gap mid-point."""
-    return [GapFusion(gap_mid_m=mid, gap_scale_m=scale * mid, switch_cost=cost)
-            for mid, scale, cost in itertools.product(GRID["gap_mid_m"], GRID["gap_scale"], GRID["switch_cost"])]
+    return [GapFusion(gap_mid_m=mid, gap_scale_m=scale * mid, switch_cost=cost, force_weight_fraction=fw,
+                      gap_clip_on=cap)
+            for mid, scale, cost, (fw, cap) in itertools.product(_grid("gap_mid_m"), _grid("gap_scale"),
+                                                                  _grid("switch_cost"), _force_terms())]
 
 
 def depth_candidates(fallback_mid_m: float) -> list[GapFusion]:
     """The grid's fusions whose mid-point is a fraction of the trial's stance depth (see
     ``depth``), ``fallback_mid_m`` where a trial's depth is not found."""
     return [GapFusion(gap_mid_m=fallback_mid_m, gap_scale_m=scale * fallback_mid_m, switch_cost=cost,
-                      depth_fraction=f)
-            for f, scale, cost in itertools.product(GRID["depth_fraction"], GRID["gap_scale"], GRID["switch_cost"])]
+                      depth_fraction=f, force_weight_fraction=fw, gap_clip_on=cap)
+            for f, scale, cost, (fw, cap) in itertools.product(_grid("depth_fraction"), _grid("gap_scale"),
+                                                                _grid("switch_cost"), _force_terms())]
 
 
-def _evaluate(runs: list[MemberRun], fusions: list[GapFusion]) -> list[dict[str, Any]]:
+def _evaluate_holds(runs: list[tuple[MemberRun, ForceFit]], fusion: GapFusion) -> list[dict[str, Any]]:
+    """The grid's still-start play fractions (see ``still``) with one fusion: objective of each."""
+    return [{"still_play_fraction": f, "hold_objective": float(np.mean(
+        [hold_objective(scores(r, *detect(r, MAIN, fusion, f, fit))) for r, fit in runs]))}
+            for f in _grid("still_play_fraction")]
+
+
+def fusion_of(c: dict[str, Any]) -> GapFusion:
+    """The fusion of a row of the grid's table."""
+    return GapFusion(gap_mid_m=c["gap_mid_m"], gap_scale_m=c["gap_scale_m"], switch_cost=c["switch_cost"],
+                     depth_fraction=c.get("depth_fraction"), force_weight_fraction=c.get("force_weight_fraction"),
+                     gap_clip_on=c.get("gap_clip_on"))
+
+
+def _evaluate(runs: list[tuple[MemberRun, ForceFit]], fusions: list[GapFusion]) -> list[dict[str, Any]]:
     table: list[dict[str, Any]] = []
     for fusion in fusions:
-        obj = [objective(scores(r, *detect(r, MAIN, fusion))) for r in runs]
+        obj = [objective(scores(r, *detect(r, MAIN, fusion, fit=fit))) for r, fit in runs]
         table.append({"gap_mid_m": fusion.gap_mid_m, "gap_scale_m": fusion.gap_scale_m,
                       "switch_cost": fusion.switch_cost, "depth_fraction": fusion.depth_fraction,
+                      "force_weight_fraction": fusion.force_weight_fraction, "gap_clip_on": fusion.gap_clip_on,
                       "objective": float(np.mean(obj))})
     return table
 
@@ -187,8 +263,14 @@ def fusion_for(choice: dict[str, Any], run: MemberRun) -> GapFusion | None:
     c = choice.get(kind, {}).get("chosen")
     if c is None:
         return GAP_FUSION[kind]
-    return GapFusion(gap_mid_m=c["gap_mid_m"], gap_scale_m=c["gap_scale_m"], switch_cost=c["switch_cost"],
-                     depth_fraction=c.get("depth_fraction"))
+    return fusion_of(c)
+
+
+def play_fraction_for(choice: dict[str, Any], run: MemberRun) -> float | None:
+    """The chosen still-start play fraction for a member's kind of ground (None: the default)."""
+    c = choice.get(run.params.get("ground") or "none", {}).get("chosen") or {}
+    f = c.get("still_play_fraction")
+    return None if f is None else float(f)
 
 
 def checks(main: dict[str, Any], base: dict[str, Any]) -> dict[str, bool]:
@@ -230,7 +312,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None,
     for r in runs:
         if r.member.train:
             continue
-        main = scores(r, *detect(r, MAIN, fusion_for(choice, r)))
+        main = scores(r, *timed(r, MAIN, fusion_for(choice, r), play_fraction_for(choice, r)))
         base = scores(r, *detect(r, BASELINE))
         rows += [main, base]
         print(_line(main) + "\n" + _line(base), file=sys.stderr)
