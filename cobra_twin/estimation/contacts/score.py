@@ -89,7 +89,16 @@ def _f1(tp: int, fp: int, fn: int) -> float:
 
 
 def resample_truth(truth: ContactTruth, t_s: FloatArray) -> tuple[BoolArray, FloatArray]:
-    """Truth state (nearest sample) and interval-mean force at the stamps ``t_s``."""
+    """Truth state (nearest sample) and interval-mean force at the stamps ``t_s``.
+
+    Raises
+    ------
+    ContactError
+        The truth or the stamps have fewer than two samples (nothing to resample between).
+    """
+    if len(truth.t_s) < 2 or len(t_s) < 2:
+        raise ContactError(f"contact truth of {len(truth.t_s)} sample(s) cannot be resampled to {len(t_s)} "
+                           "stamp(s): at least two of each are needed to score contacts")
     idx = np.clip(np.searchsorted(truth.t_s, t_s), 1, len(truth.t_s) - 1)
     nearest = np.where(np.abs(truth.t_s[idx - 1] - t_s) <= np.abs(truth.t_s[idx] - t_s), idx - 1, idx)
     state = truth.in_contact[nearest]
@@ -183,7 +192,11 @@ def truth_from_trial(trial: Any, n_links: int = 12) -> ContactTruth:
 
 
 def score_trial(trial: Any, est: ContactEstimate, **kw: Any) -> ContactScore | None:
-    """Score against a log's ``groundtruth_contacts`` role, or None when the log has none."""
+    """Score against a log's ``groundtruth_contacts`` role, or None when the log has none or
+    too little of it to score (fewer than two truth samples, or of the estimate's)."""
     if "groundtruth_contacts" not in getattr(trial, "roles", {}):
         return None
-    return score_estimate(est, truth_from_trial(trial, len(est.link_names)), **kw)
+    truth = truth_from_trial(trial, len(est.link_names))
+    if len(truth.t_s) < 2 or np.count_nonzero(est.t_s >= kw.get("t_from_s", 0.0)) < 2:
+        return None
+    return score_estimate(est, truth, **kw)

@@ -77,3 +77,20 @@ def test_short_episode_fraction_counts_bounces() -> None:
     assert short_episode_fraction(state, t) == pytest.approx(4 / 28)
     assert np.isnan(short_episode_fraction(np.zeros((10, 3), bool), t[:10]))
     assert score_estimate(_estimate(0.0), truth_from_table(_truth())).truth_short_episode_fraction == 0.0
+
+
+def test_a_truth_of_one_sample_is_refused_in_one_line_and_not_scored() -> None:
+    from types import SimpleNamespace
+
+    from cobra_twin.errors import ContactError
+    from cobra_twin.estimation.contacts.score import resample_truth, score_trial
+
+    one = _truth().iloc[:1]
+    with pytest.raises(ContactError, match="1 sample"):
+        resample_truth(truth_from_table(one), T_EST)
+    t0 = 1_700_000_000 * 10**9
+    table = one.assign(t_ns=t0 + np.round(one["t_s"].to_numpy() * 1e9).astype(np.int64)).drop(columns="t_s")
+    trial = SimpleNamespace(roles={"groundtruth_contacts": "/groundtruth/contacts"},
+                            table=lambda role: table if role == "groundtruth_contacts"
+                            else pd.DataFrame({"t_ns": [t0, t0 + 10**7]}))
+    assert score_trial(trial, _estimate(0.0)) is None  # a cut truth: no score rather than a crash
