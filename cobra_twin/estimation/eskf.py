@@ -35,6 +35,7 @@ from cobra_twin.estimation import so3
 from cobra_twin.estimation.measurements import (
     BA_, BG_, N_ERR, P_, TH_, V_, BodyVelocity, Linearized, Measurement,
 )
+from cobra_twin.estimation.smoother import SmootherTape, apply_corrections
 from cobra_twin.estimation.trajectory import Trajectory
 
 F64 = NDArray[np.float64]
@@ -94,12 +95,17 @@ class EskfConfig:
     # which is worse than the slip
     ungated_kinds: tuple[str, ...] = ("body_velocity",)
     record_every: int = 1  # keep every k-th propagated state in the result
+    # the output poses and velocities are RTS-smoothed (each uses the measurements after it
+    # too: :mod:`cobra_twin.estimation.smoother`); False: the forward filter's, e.g. for NEES
+    # against the recorded covariance
+    smooth: bool = True
     record_covariance: bool = False  # keep the full 15x15 P at each record (NEES studies)
 
 
 @dataclass(frozen=True)
 class EskfResult:
-    """Filter output. States are at the recorded IMU stamps, world frame z up, body = IMU frame.
+    """Filter output. States are at the recorded IMU stamps, world frame z up, body = IMU frame;
+    p, v and the attitude smoothed when ``EskfConfig.smooth`` (biases, sigma and P: the forward filter's).
 
     ``sigma`` (M, 15) are the 1-sigma of the error states; ``updates`` has one row per
     measurement (t_s, kind, nis, dof, accepted, reason); ``imu_gaps`` are (t_start, t_end) s.
@@ -272,6 +278,7 @@ class _Propagator:
         self._dt_idx = (np.array([0, 1, 2, 6, 7, 8]), np.array([3, 4, 5, 12, 13, 14]))
         self._dt_sign = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
         self._diag = np.diag_indices(N_ERR)
+        self.tape: SmootherTape | None = None
 
     def step(self, x: _State, a_m: F64, w_m: F64, dt: float, q_extra: F64 | None = None) -> None:
         a = a_m - x.ba
@@ -295,6 +302,8 @@ class _Propagator:
         Pn = F @ x.P @ F.T
         Pn[self._diag] += self.q_rate * dt if q_extra is None else self.q_rate * dt + q_extra
         x.P = Pn
+        if self.tape is not None:
+            self.tape.step(dt, F[3:6, 6:9], F[3:6, 9:12], F[6:9, 6:9])
 
 
     def run(self, x: _State, a_m: F64, w_m: F64, dt: F64) -> _Block:
@@ -334,16 +343,21 @@ class _Propagator:
             P[self._diag] += qd[k]
             P_all[k] = P
         x.p, x.v, x.R, x.P = p[-1].copy(), v[-1].copy(), R[-1].copy(), P
-        return _Block(p[1:], v[1:], R[1:], P_all)
+        return _Block(p[1:], v[1:], R[1:], P_all, dt, FA, FR, dRT)
 
 
 class _Block(NamedTuple):
-    """States after each step of :meth:`_Propagator.run`: p, v (n, 3), R (n, 3, 3), P (n, m, m)."""
+    """States after each step of :meth:`_Propagator.run`: p, v (n, 3), R (n, 3, 3), P (n, m, m);
+    and the steps' dt (n,) and F blocks FA = F[v, th], FR = F[v, ba], dRT = F[th, th] (n, 3, 3)."""
 
     p: F64
     v: F64
     R: F64
     P: F64
+    dt: F64
+    FA: F64
+    FR: F64
+    dRT: F64
 
 
 def _inject(x: _State, dx: F64) -> None:
@@ -374,8 +388,10 @@ def _make_clone(x: _State, t_s: float) -> None:
     x.clone_t_s, x.clone_p, x.clone_R = t_s, x.p.copy(), x.R.copy()
 
 
-def _update(x: _State, m: Measurement, cfg: EskfConfig, n_rejected: int = 0) -> tuple[float, int, bool, str]:
-    """One measurement: linearize, gate on the NIS, Joseph-form update via filterpy, inject."""
+def _update(x: _State, m: Measurement, cfg: EskfConfig, n_rejected: int = 0,
+            tape: SmootherTape | None = None) -> tuple[float, int, bool, str]:
+    """One measurement: linearize, gate on the NIS, Joseph-form update via filterpy, inject
+    (and, with a ``tape``, what the smoother needs of it)."""
     lin = m.linearize(x)
     if isinstance(lin, str):
         return math.nan, 0, False, lin
@@ -392,8 +408,11 @@ def _update(x: _State, m: Measurement, cfg: EskfConfig, n_rejected: int = 0) -> 
     if gate_on and nis > _gate(cfg.gate_probability, len(y)):
         return nis, len(y), False, "gate"
     dx, P = kf_update(np.zeros(x.n), x.P, y, Rm, H)
+    dx = np.asarray(dx, dtype=np.float64).ravel()
+    if tape is not None:
+        tape.update(y, H, S, x.P, dx)
     x.P = P
-    _inject(x, np.asarray(dx, dtype=np.float64).ravel())
+    _inject(x, dx)
     return nis, len(y), True, ""
 
 
@@ -474,14 +493,16 @@ def run_eskf(
     ei = 0
     ev = events.items
     rejected: dict[str, int] = {}
-    rec.add(t[0], x)
+    tape = SmootherTape() if cfg.smooth else None
+    prop.tape = tape
+    rec.add(t[0], x, tape)
     plain = _PlainSteps(t, [e[0] for e in ev], cfg.max_imu_dt_s)
     k = 0
     while k < len(t) - 1:
         end = plain.until(k, ei)
         if end - k >= 2:  # whole IMU intervals without an event or gap: one block
             block = prop.run(x, acc[k:end], gyr[k:end], plain.dt[k:end])
-            rec.add_block(t, k, block, x)
+            rec.add_block(t, k, block, x, tape)
             k = end
             continue
         t_now, t_next = t[k], t[k + 1]
@@ -492,16 +513,20 @@ def run_eskf(
             _advance(prop, x, acc[k], gyr[k], t_ev - t_now, nominal_dt, cfg, t_next - t[k])
             t_now = t_ev
             if is_clone or m is None:  # clone events carry no measurement
+                if tape is not None:
+                    tape.clone(x.n)
                 _make_clone(x, t_ev)
             else:
-                nis, dof, ok, why = _update(x, m, cfg, rejected.get(m.kind, 0))
+                nis, dof, ok, why = _update(x, m, cfg, rejected.get(m.kind, 0), tape)
                 rejected[m.kind] = rejected.get(m.kind, 0) + 1 if why == "gate" else 0
                 rows.append((float(t_ev), m.kind, nis, dof, ok, why))
             ei += 1
         _advance(prop, x, acc[k], gyr[k], t_next - t_now, nominal_dt, cfg, t_next - t[k])
         if (k + 1) % cfg.record_every == 0:
-            rec.add(t_next, x)
+            rec.add(t_next, x, tape)
         k += 1
+    if tape is not None:
+        rec.smooth(tape, x.n)
     info = {**info, "imu_samples": int(len(t)), "t0_s": float(t[0])}
     updates = pd.DataFrame(rows, columns=["t_s", "kind", "nis", "dof", "accepted", "reason"])
     return rec.result(updates.sort_values("t_s", kind="stable").reset_index(drop=True), gaps, info)
@@ -579,8 +604,10 @@ class _Recorder:
         self.i = 0
         self.record_every = cfg.record_every
 
-    def add(self, t: float, x: _State) -> None:
+    def add(self, t: float, x: _State, tape: SmootherTape | None = None) -> None:
         i = self.i
+        if tape is not None:
+            tape.record(i, x.P)
         self.t[i] = t
         row = self.X[i]
         row[0:3], row[3:6], row[6:15], row[15:18], row[18:21] = x.p, x.v, x.R.ravel(), x.ba, x.bg
@@ -589,11 +616,15 @@ class _Recorder:
             self.P[i] = x.P[:N_ERR, :N_ERR]
         self.i += 1
 
-    def add_block(self, t: F64, k0: int, b: _Block, x: _State) -> None:
+    def add_block(self, t: F64, k0: int, b: _Block, x: _State, tape: SmootherTape | None = None) -> None:
         """The states of a block that started at IMU sample ``k0`` (every ``record_every``-th)."""
         k = np.arange(k0 + 1, k0 + 1 + len(b.p))
         keep = np.flatnonzero(k % self.record_every == 0)
         i, m = self.i, len(keep)
+        if tape is not None:
+            rows = np.full(len(k), -1, np.int64)
+            rows[keep] = np.arange(i, i + m)
+            tape.steps(b.dt, b.FA, b.FR, b.dRT, rows, b.P)
         self.t[i : i + m] = t[k[keep]]
         X = self.X[i : i + m]
         X[:, 0:3], X[:, 3:6], X[:, 6:15] = b.p[keep], b.v[keep], b.R[keep].reshape(m, 9)
@@ -603,6 +634,10 @@ class _Recorder:
         if self.P is not None:
             self.P[i : i + m] = P[:, :N_ERR, :N_ERR]
         self.i += m
+
+    def smooth(self, tape: SmootherTape, n_end: int) -> None:
+        """Replace the recorded p, v and attitude by the RTS-smoothed ones."""
+        apply_corrections(self.X[: self.i], tape.corrections(self.i, n_end))
 
     def result(self, updates: pd.DataFrame, gaps: list[tuple[float, float]], info: dict[str, object]) -> EskfResult:
         n = self.i

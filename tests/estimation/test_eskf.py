@@ -79,8 +79,9 @@ def _nees_run(seed: int, cfg: EskfConfig):
 
 
 def test_nees_within_chi2_bounds() -> None:
+    # the forward filter's states against its own covariance (smoothed states are more accurate)
     cfg = EskfConfig(record_covariance=True, gate_probability=1.0, static_init_s=0.0,
-                     init_sigma_att_rad=(0.02, 0.02, 0.02))
+                     init_sigma_att_rad=(0.02, 0.02, 0.02), smooth=False)
     runs = 6
     nees = np.vstack([_nees_run(s, cfg) for s in range(runs)])  # (runs, steps)
     anees = nees.mean(axis=0)

@@ -1,0 +1,162 @@
+"""Rauch-Tung-Striebel smoothing of the error-state EKF's output, as a backward adjoint sweep.
+
+A forward filter's state at an instant knows only the measurements before it: between two VO
+frames it is the IMU's prediction, which drifts from the truth until the next update pulls it
+back (on EuRoC V1_02 the prediction over one 50 ms frame interval is off by 0.1-0.2 mm, while
+stereo VO's increments are good to a few hundredths of a millimetre). A camera frame stamped on
+an IMU sample is updated just *after* the sample (the camera-IMU offset moves its stamp by a
+few microseconds), so the filter's pose at the frame's own instant is that prediction, not the
+VO-corrected pose. For offline analysis every pose can use every measurement: this module runs
+the fixed-interval RTS smoother backwards over a tape of what the forward pass did.
+
+The sweep carries the adjoint ``mu`` (n,) of the error state, with the smoothed correction of
+the filtered state ``delta_k = P_k mu_k`` (Bryson-Frazier form of RTS):
+
+- propagation ``x_{k+1} = F_k x_k + w_k``: ``mu_k = F_k^T mu_{k+1}`` (process noise enters only
+  through ``P_k``);
+- an accepted update (residual ``y``, Jacobian ``H``, innovation covariance ``S``, prior
+  ``P^-``): ``mu^- = mu^+ + H^T S^-1 (y - H P^- mu^+)``;
+- a deterministic map ``x' = J x`` (the injection reset, the cloning of a pose): ``mu = J^T mu'``.
+
+The cost is bounded: one 9 x n covariance slice per recorded state and the three 3 x 3 blocks
+of ``F`` per IMU step are kept (about 1.6 kB per state with a clone), and the sweep is a few
+3-vector products per step. Only position, velocity and attitude are smoothed; the biases and
+the reported sigmas stay the forward filter's (the sigmas are then upper bounds).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cobra_twin.estimation import so3
+from cobra_twin.estimation.measurements import BA_, BG_, N_ERR, P_, TH_, V_
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+N_SMOOTHED = 9  # p, v, theta: the rows of P kept per recorded state
+
+
+class _Steps(NamedTuple):
+    """IMU steps in forward order: dt (m,), the F blocks FA = F[v, th], FR = F[v, ba], dRT = F[th, th]
+    (m, 3, 3); the recorder row of the state after each step (-1: not recorded) and, for those, P[:9]."""
+
+    dt: F64
+    FA: F64
+    FR: F64
+    dRT: F64
+    rec: I64
+    P_rows: F64 | None  # (m, 9, n), rows where rec < 0 unused
+
+
+class _Update(NamedTuple):
+    y: F64
+    H: F64
+    S: F64
+    HP: F64  # H P^- (m, n)
+    G_th: F64 | None  # (3, 3) reset Jacobian block of the attitude (None: identity)
+    G_clone: F64 | None
+
+
+class _Clone(NamedTuple):
+    n_before: int
+
+
+class _Record(NamedTuple):
+    row: int
+    P_rows: F64  # (9, n)
+
+
+class SmootherTape:
+    """What the forward pass did, in order; :meth:`corrections` runs the backward sweep."""
+
+    def __init__(self) -> None:
+        self.ops: list[_Steps | _Update | _Clone | _Record] = []
+
+    def step(self, dt: float, FA: F64, FR: F64, dRT: F64) -> None:
+        """One IMU step (or part of one, up to a measurement) not followed by a record."""
+        self.ops.append(_Steps(np.array([dt]), FA[None].copy(), FR[None].copy(), dRT[None].copy(),
+                               np.array([-1], np.int64), None))
+
+    def steps(self, dt: F64, FA: F64, FR: F64, dRT: F64, rec: I64, P: F64) -> None:
+        """A block of whole IMU steps; ``P`` (m, n, n) after each, ``rec`` (m,) recorder rows or -1."""
+        rows = np.ascontiguousarray(P[:, :N_SMOOTHED, :]) if (rec >= 0).any() else None
+        self.ops.append(_Steps(dt.copy(), FA, FR, dRT, rec, rows))
+
+    def record(self, index: int, P: F64) -> None:
+        self.ops.append(_Record(index, P[:N_SMOOTHED].copy()))
+
+    def update(self, y: F64, H: F64, S: F64, P_prior: F64, dx: F64) -> None:
+        """An accepted update and the reset of its injection (``dx`` the injected error)."""
+        g = np.eye(3) - so3.skew(0.5 * dx[TH_])
+        gc = np.eye(3) - so3.skew(0.5 * dx[18:21]) if len(dx) > N_ERR else None
+        self.ops.append(_Update(y, H, S, H @ P_prior, g, gc))
+
+    def clone(self, n_before: int) -> None:
+        self.ops.append(_Clone(n_before))
+
+    def corrections(self, n_records: int, n_end: int) -> F64:
+        """(n_records, 9) smoothed corrections [dp m, dv m/s, dtheta rad (local)] of the recorded
+        states; ``n_end`` is the error-state size at the end (the last state is its own smoothed one)."""
+        out = np.zeros((n_records, N_SMOOTHED))
+        mu = np.zeros(n_end)
+        for op in reversed(self.ops):
+            if isinstance(op, _Record):
+                out[op.row] = op.P_rows @ mu
+            elif isinstance(op, _Steps):
+                mu = _sweep_steps(op, mu, out)
+            elif isinstance(op, _Update):
+                mu = _through_update(op, mu)
+            else:
+                mu = _through_clone(op, mu)
+        return out
+
+
+def _sweep_steps(op: _Steps, mu: F64, out: F64) -> F64:
+    """``mu_k = F_k^T mu_{k+1}`` backwards over the steps, recording ``P mu`` where recorded."""
+    mu = mu.copy()
+    for k in range(len(op.dt) - 1, -1, -1):
+        if op.rec[k] >= 0 and op.P_rows is not None:
+            out[op.rec[k]] = op.P_rows[k] @ mu
+        dt = op.dt[k]
+        mv, mth = mu[V_].copy(), mu[TH_].copy()
+        mu[V_] += dt * mu[P_]
+        mu[TH_] = op.FA[k].T @ mv + op.dRT[k].T @ mth
+        mu[BA_] += op.FR[k].T @ mv
+        mu[BG_] -= dt * mth
+    return mu
+
+
+def _through_update(op: _Update, mu: F64) -> F64:
+    mu = mu.copy()
+    if op.G_th is not None:  # P^+ = G P G^T: mu before the reset is G^T mu
+        mu[TH_] = op.G_th.T @ mu[TH_]
+    if op.G_clone is not None:
+        mu[18:21] = op.G_clone.T @ mu[18:21]
+    r = op.y - op.HP @ mu
+    try:
+        return mu + op.H.T @ np.linalg.solve(op.S, r)
+    except np.linalg.LinAlgError:
+        return mu
+
+
+def _through_clone(op: _Clone, mu: F64) -> F64:
+    """Cloning maps [x, old clone] to [x, (p, theta) of x]: ``mu_before = J^T mu``."""
+    before = np.zeros(op.n_before)
+    before[:N_ERR] = mu[:N_ERR]
+    if len(mu) > N_ERR:
+        before[P_] += mu[15:18]
+        before[TH_] += mu[18:21]
+    return before
+
+
+def apply_corrections(X: F64, corr: F64) -> None:
+    """Add ``corr`` (N, 9) to recorded rows ``X`` (N, 21: p, v, R row-major, ba, bg) in place."""
+    X[:, 0:3] += corr[:, 0:3]
+    X[:, 3:6] += corr[:, 3:6]
+    moved = np.flatnonzero(np.any(corr[:, 6:9] != 0.0, axis=1))
+    if len(moved):
+        R = X[moved, 6:15].reshape(-1, 3, 3)
+        X[moved, 6:15] = np.matmul(R, so3.exp_many(corr[moved, 6:9])).reshape(-1, 9)
