@@ -9,7 +9,8 @@
    poses reported past the last aiding measurement, and APE RMSE (evo, SE(3), at the camera's
    instants) of VO alone and IMU+VO with the generic IMU noise and with VINS-Mono's EuRoC noise
    in a calibration file; then the same IMU+VO run with this issue's parts switched off, in the
-   library (no still start, no zero-velocity start, no VO covariance matching).
+   library (no still start, no zero-velocity start, no VO covariance matching, no smoothing: the
+   forward filter's poses, VO's covariance from a fixed 1 px instead of its residuals).
 
 Run: ``.venv/bin/python benchmarks/other_robots_logs.py`` (about a minute). The last line is one
 JSON object.
@@ -123,7 +124,9 @@ def _ablations(log: Path, gt: np.ndarray, t: np.ndarray) -> dict[str, float]:
     out = {}
     for name, cfg in (("all_on", base), ("no_vo_covariance_matching", replace(base, vo_nis_tighten_below=0.0)),
                       ("no_zero_velocity_start", replace(base, eskf=replace(base.eskf, still_zupt_rate_hz=0.0))),
-                      ("no_still_start", replace(base, eskf=replace(base.eskf, static_init_s=0.0)))):
+                      ("no_still_start", replace(base, eskf=replace(base.eskf, static_init_s=0.0))),
+                      ("no_smoothing", replace(base, eskf=replace(base.eskf, smooth=False))),
+                      ("fixed_vo_pixel_sigma", replace(base, vo=replace(base.vo, pixel_sigma_from_residuals=False)))):
         h = estimate_trial(trial, cfg).aided_head()
         tum = np.column_stack([h.t_s, h.p_xyz_m, h.quat_xyzw])
         out[f"euroc_ape_imu_vo_{name}_mm"] = 1e3 * _ape_at(tum, gt, t)

@@ -145,7 +145,15 @@ class VoConfig:
     # (3 px) does it with one LM round less than (5, 2) and held APE/RPE on the benchmark set.
     refine_gates: tuple[float, ...] = (3.0,)
     min_inliers: int = 12  # fewer: tracking lost, reported as a gap
-    pixel_sigma_px: float = 1.0  # reprojection noise used for the covariance
+    # The covariance's reprojection noise: pixel_sigma_px, or (True) the step's own a-posteriori
+    # sigma (its inliers' residuals over 2N - 6 degrees of freedom). On the EuRoC V1_02 renders
+    # of tests/estimation/euroc_partial.py a fixed 1 px claims 100x the steps' error against the
+    # ground truth (4-5 mm of translation against 0.03-0.05 mm), the residuals' sigma within
+    # 20 % of it; but on COBRA's renders, whose VO errors are mostly not in the residuals
+    # (depth on sand, few near points), the residuals' sigma made imu+vo worse on 2 of 4
+    # trials (APE +0.6 and +0.9 mm), so it is not the default
+    pixel_sigma_from_residuals: bool = False
+    pixel_sigma_px: float = 1.0
     cov_inflation: float = 4.0  # variance factor for what the reprojection Hessian ignores (3-D point error)
     redetect_below: int = 200
     seed: int = 0  # OpenCV's RANSAC draws from its global RNG: reseeded per sequence, for repeatable runs
@@ -182,11 +190,12 @@ class VoResult:
     T_world_cam: F64 = field(default_factory=lambda: np.zeros((0, 4, 4)))
 
 
-def _pose_cov(X: F64, rvec: F64, tvec: F64, K: F64, cfg: VoConfig) -> F64:
-    """Covariance (6, 6) of T_prev_cur = inv(T_cur_prev) over [dp, dtheta] from the PnP Hessian."""
+def _pose_cov(X: F64, rvec: F64, tvec: F64, K: F64, cfg: VoConfig, sigma_px: float | None = None) -> F64:
+    """Covariance (6, 6) of T_prev_cur = inv(T_cur_prev) over [dp, dtheta] from the PnP Hessian,
+    for a reprojection noise of ``sigma_px`` (default ``cfg.pixel_sigma_px``)."""
     _, J = cv2.projectPoints(X, rvec, tvec, K, None)
     J6 = J[:, :6]  # d(u,v)/d(rvec, tvec)
-    info = J6.T @ J6 / cfg.pixel_sigma_px**2
+    info = J6.T @ J6 / (cfg.pixel_sigma_px if sigma_px is None else sigma_px) ** 2
     try:
         cov_rt = np.linalg.inv(info + 1e-9 * np.eye(6)) * cfg.cov_inflation
     except np.linalg.LinAlgError:
@@ -393,7 +402,7 @@ class StereoVO:
         r_lm, t_lm, inl = self._refine(X, uv, np.asarray(rvec, np.float64), np.asarray(tvec, np.float64),
                                        np.asarray(inl, np.intp).ravel())
         stats["n_inliers"] = n_in = len(inl)
-        cov = _pose_cov(X[inl], r_lm, t_lm, self.rig.K, cfg)
+        cov = _pose_cov(X[inl], r_lm, t_lm, self.rig.K, cfg, self._residual_sigma_px(X[inl], uv[inl], r_lm, t_lm))
         step = RelativePoseEstimate(t0, t_s, _inv_pose(r_lm, t_lm), cov, int(ok.sum()), n_in)
         return step, uv[inl], np.flatnonzero(ok)[inl]
 
@@ -422,6 +431,14 @@ class StereoVO:
         shaped (3, 1): given (3,) arrays OpenCV 5.1 returns them unchanged, with no error."""
         r, t = cv2.solvePnPRefineLM(X, uv, self.rig.K, None, rvec.reshape(3, 1).copy(), tvec.reshape(3, 1).copy())
         return np.asarray(r, np.float64), np.asarray(t, np.float64)  # CV_64F already: no copy
+
+    def _residual_sigma_px(self, X: F64, uv: F64, rvec: F64, tvec: F64) -> float | None:
+        """A-posteriori reprojection sigma (px per coordinate) of the fitted step: residuals over
+        2N - 6 degrees of freedom. None when not configured (``pixel_sigma_px`` is used)."""
+        if not self.cfg.pixel_sigma_from_residuals or len(X) < 4:
+            return None
+        e = self._reprojection_px(X, uv, rvec, tvec)
+        return float(np.sqrt(np.sum(e**2) / (2 * len(X) - 6)))
 
     def _reprojection_px(self, X: F64, uv: F64, rvec: F64, tvec: F64) -> F64:
         proj, _ = cv2.projectPoints(X, rvec, tvec, self.rig.K, None)

@@ -168,7 +168,9 @@ def test_camera_over_part_of_the_log_no_pose_past_it_is_aided_and_imu_helps(
         partial_euroc, shared_data, tmp_path, capsys) -> None:
     """Must show 3: cameras over 4.7 s of 40 s of IMU. No pose after the last VO step is reported as
     aided (cut by default; with --dead-reckoning keep, inside a dead-reckoning span that runs to the
-    end); over the camera window IMU+VO is no worse than VO alone (evo, same instants)."""
+    end); over the camera window IMU+VO (the IMU noise from a calibration file) is no worse than VO
+    alone (evo, same instants): the poses at the frames' instants are the smoothed ones, which the
+    frame after them corrects too (the forward filter's were the IMU's prediction, 0.25 mm)."""
     import yaml
 
     log, stamps = partial_euroc
@@ -202,9 +204,8 @@ def test_camera_over_part_of_the_log_no_pose_past_it_is_aided_and_imu_helps(
     vo = runs["vo"][1]
     t = vo[(vo[:, 0] >= cut[0, 0]) & (vo[:, 0] <= cut[-1, 0]), 0]
     assert len(t) > 80
-    ape_vo, ape_fused = _ape_at(vo, gt, t), _ape_at(cut, gt, t)
-    # Issue 11 asks for "no worse than VO alone". Since the VO fix (9 px KLT window, re-gated
-    # refinement) VO alone is 0.19 mm here and IMU+VO 0.26 mm: the fusion, not VO, is short of
-    # that bar (a known shortfall, in the closing note). Held here: within 0.1 mm of VO alone.
-    assert ape_fused <= ape_vo + 1e-4, (ape_fused, ape_vo)
+    ape_vo = _ape_at(vo, gt, t)
     assert ape_vo < 0.005  # the camera window is well measured: the comparison is not between two failures
+    ape_fused = _ape_at(cut, gt, t)
+    assert ape_fused <= ape_vo, (f"IMU+VO APE {ape_fused * 1e3:.4f} mm over the camera window, VO alone "
+                                 f"{ape_vo * 1e3:.4f} mm ({len(t)} instants)")

@@ -297,3 +297,25 @@ def test_pose_cov_translation_block_matches_finite_differences() -> None:
     want = G @ cov_rt @ G.T
     got = _pose_cov(X, rvec, tvec, K, cfg)
     np.testing.assert_allclose(got, 0.5 * (want + want.T), rtol=1e-5, atol=1e-12)
+
+
+def test_step_covariance_uses_the_residuals_sigma() -> None:
+    """The a-posteriori reprojection sigma of a fitted step (residuals over 2N - 6 dof) recovers the
+    pixel noise the points were observed with; the covariance scales with its square."""
+    from cobra_twin.estimation.vo import _pose_cov
+
+    rng = np.random.default_rng(5)
+    rig = StereoRig(215.0, 215.0, 212.0, 120.0, 0.05, 424, 240)
+    X = np.column_stack([rng.uniform(-1, 1, 300), rng.uniform(-0.5, 0.5, 300), rng.uniform(1, 4, 300)])
+    rvec, tvec = np.array([[0.02], [-0.05], [0.01]]), np.array([[0.03], [-0.01], [0.02]])
+    uv0, _ = cv2.projectPoints(X, rvec, tvec, rig.K, None)
+    vo = StereoVO(rig)
+    for sigma in (0.05, 0.4):
+        uv = uv0.reshape(-1, 2) + rng.normal(0, sigma, (len(X), 2))
+        _, r, t = cv2.solvePnP(X, uv, rig.K, None, rvec.copy(), tvec.copy(), useExtrinsicGuess=True,
+                               flags=cv2.SOLVEPNP_ITERATIVE)
+        got = vo._residual_sigma_px(X, uv, r, t)
+        assert got == pytest.approx(sigma, rel=0.1)
+        np.testing.assert_allclose(_pose_cov(X, r, t, rig.K, vo.cfg, got),
+                                   _pose_cov(X, r, t, rig.K, vo.cfg) * got**2, rtol=1e-9)
+    assert StereoVO(rig, VoConfig(pixel_sigma_from_residuals=False))._residual_sigma_px(X, uv, r, t) is None
