@@ -18,9 +18,10 @@ the filtered state ``delta_k = P_k mu_k`` (Bryson-Frazier form of RTS):
   ``P^-``): ``mu^- = mu^+ + H^T S^-1 (y - H P^- mu^+)``;
 - a deterministic map ``x' = J x`` (the injection reset, the cloning of a pose): ``mu = J^T mu'``.
 
-The cost is bounded: one 9 x n covariance slice per recorded state and the three 3 x 3 blocks
-of ``F`` per IMU step are kept (about 1.6 kB per state with a clone), and the sweep is a few
-3-vector products per step. Only position, velocity and attitude are smoothed; the biases and
+The cost is bounded: one 9 x n covariance slice per recorded state (float32: the corrections
+need no more) and the three 3 x 3 blocks of ``F`` per IMU step are kept (about 1 kB per state
+with a clone), and the sweep is a few 3-vector products per step (on a 20 s COBRA trial at
+200 Hz: +0.08 s of CPU on 1.0 s of estimate). Only position, velocity and attitude are smoothed; the biases and
 the reported sigmas stay the forward filter's (the sigmas are then upper bounds).
 """
 
@@ -48,7 +49,7 @@ class _Steps(NamedTuple):
     FR: F64
     dRT: F64
     rec: I64
-    P_rows: F64 | None  # (m, 9, n), rows where rec < 0 unused
+    P_rows: NDArray[np.float32] | None  # (r, 9, n) of the r recorded states, in order
 
 
 class _Update(NamedTuple):
@@ -66,7 +67,7 @@ class _Clone(NamedTuple):
 
 class _Record(NamedTuple):
     row: int
-    P_rows: F64  # (9, n)
+    P_rows: NDArray[np.float32]  # (9, n)
 
 
 class SmootherTape:
@@ -82,11 +83,11 @@ class SmootherTape:
 
     def steps(self, dt: F64, FA: F64, FR: F64, dRT: F64, rec: I64, P: F64) -> None:
         """A block of whole IMU steps; ``P`` (m, n, n) after each, ``rec`` (m,) recorder rows or -1."""
-        rows = np.ascontiguousarray(P[:, :N_SMOOTHED, :]) if (rec >= 0).any() else None
+        rows = P[rec >= 0, :N_SMOOTHED, :].astype(np.float32) if (rec >= 0).any() else None
         self.ops.append(_Steps(dt.copy(), FA, FR, dRT, rec, rows))
 
     def record(self, index: int, P: F64) -> None:
-        self.ops.append(_Record(index, P[:N_SMOOTHED].copy()))
+        self.ops.append(_Record(index, P[:N_SMOOTHED].astype(np.float32)))
 
     def update(self, y: F64, H: F64, S: F64, P_prior: F64, dx: F64) -> None:
         """An accepted update and the reset of its injection (``dx`` the injected error)."""
@@ -117,9 +118,11 @@ class SmootherTape:
 def _sweep_steps(op: _Steps, mu: F64, out: F64) -> F64:
     """``mu_k = F_k^T mu_{k+1}`` backwards over the steps, recording ``P mu`` where recorded."""
     mu = mu.copy()
+    j = int(np.count_nonzero(op.rec >= 0))  # P_rows holds the recorded steps only
     for k in range(len(op.dt) - 1, -1, -1):
         if op.rec[k] >= 0 and op.P_rows is not None:
-            out[op.rec[k]] = op.P_rows[k] @ mu
+            j -= 1
+            out[op.rec[k]] = op.P_rows[j] @ mu
         dt = op.dt[k]
         mv, mth = mu[V_].copy(), mu[TH_].copy()
         mu[V_] += dt * mu[P_]

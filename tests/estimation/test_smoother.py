@@ -161,4 +161,4 @@ def test_adjoint_sweep_is_the_batch_smoother() -> None:
         L += B.T @ np.linalg.solve(R, B)
         eta += B.T @ np.linalg.solve(R, z)
     smoothed = np.linalg.solve(L, eta).reshape(K + 1, n0)[:, :9]
-    np.testing.assert_allclose(np.asarray(filtered) + corr, smoothed, atol=1e-9, rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(filtered) + corr, smoothed, atol=1e-7, rtol=1e-5)
