@@ -12,6 +12,10 @@ and its ``predict`` knows only ``x' = F x``; so the nominal propagation, the inj
 error into the nominal state (``R <- R exp(dtheta)``) and the reset of the covariance after it
 are done here. The covariance prediction ``F P F^T + Q`` is inlined, because it runs 200
 times a second and filterpy's generic ``predict`` would re-propagate a zero error mean.
+
+The output is RTS-smoothed by default (:mod:`cobra_twin.estimation.smoother`): the forward pass
+writes a tape of its steps, updates and clones, and a backward sweep corrects every recorded pose
+with the measurements after it.
 """
 
 from __future__ import annotations
@@ -527,7 +531,7 @@ def run_eskf(
         k += 1
     if tape is not None:
         rec.smooth(tape, x.n)
-    info = {**info, "imu_samples": int(len(t)), "t0_s": float(t[0])}
+    info = {**info, "imu_samples": int(len(t)), "t0_s": float(t[0]), "smoothed": tape is not None}
     updates = pd.DataFrame(rows, columns=["t_s", "kind", "nis", "dof", "accepted", "reason"])
     return rec.result(updates.sort_values("t_s", kind="stable").reset_index(drop=True), gaps, info)
 
