@@ -309,7 +309,7 @@ def test_step_covariance_uses_the_residuals_sigma() -> None:
     X = np.column_stack([rng.uniform(-1, 1, 300), rng.uniform(-0.5, 0.5, 300), rng.uniform(1, 4, 300)])
     rvec, tvec = np.array([[0.02], [-0.05], [0.01]]), np.array([[0.03], [-0.01], [0.02]])
     uv0, _ = cv2.projectPoints(X, rvec, tvec, rig.K, None)
-    vo = StereoVO(rig)
+    vo = StereoVO(rig, VoConfig(pixel_sigma_from_residuals=True))
     for sigma in (0.05, 0.4):
         uv = uv0.reshape(-1, 2) + rng.normal(0, sigma, (len(X), 2))
         _, r, t = cv2.solvePnP(X, uv, rig.K, None, rvec.copy(), tvec.copy(), useExtrinsicGuess=True,
@@ -318,4 +318,4 @@ def test_step_covariance_uses_the_residuals_sigma() -> None:
         assert got == pytest.approx(sigma, rel=0.1)
         np.testing.assert_allclose(_pose_cov(X, r, t, rig.K, vo.cfg, got),
                                    _pose_cov(X, r, t, rig.K, vo.cfg) * got**2, rtol=1e-9)
-    assert StereoVO(rig, VoConfig(pixel_sigma_from_residuals=False))._residual_sigma_px(X, uv, r, t) is None
+    assert StereoVO(rig)._residual_sigma_px(X, uv, r, t) is None  # the default: a fixed pixel_sigma_px
