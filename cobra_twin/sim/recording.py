@@ -18,6 +18,7 @@ Tables (pandas, one row per record sample, ``t_s`` seconds since the start):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -81,6 +82,8 @@ class Recorder:
         self.head = np.zeros((n_rec, 13))
         self.link_pos = np.zeros((n_rec, nl, 3))
         self.link_quat = np.zeros((n_rec, nl, 4))
+        self._link_pos_rows = self.link_pos.reshape(n_rec, nl * 3)  # views: a sample writes one row
+        self._link_quat_rows = self.link_quat.reshape(n_rec, nl * 4)
         self.fn = np.zeros((n_rec, nl))
 
     def joint_step(self, i: int, q: NDArray[np.float64], dq: NDArray[np.float64],
@@ -90,15 +93,15 @@ class Recorder:
         self.tau[i] = tau
 
     def sample(self, i: int, cid: int, robot: int, ground: int, links: list[int]) -> None:
+        # Every rec.every steps: the rows are filled from flat tuples (one conversion per
+        # table row, no nested list per link), into (n_rec, 3 L) / (n_rec, 4 L) views.
         k = i // self.every
         pos, orn = p.getBasePositionAndOrientation(robot, physicsClientId=cid)
         v, w = p.getBaseVelocity(robot, physicsClientId=cid)
-        self.head[k] = (*pos, *orn, *v, *w)
+        self.head[k] = pos + orn + v + w
         ls = p.getLinkStates(robot, links, physicsClientId=cid)
-        self.link_pos[k, 0] = pos
-        self.link_quat[k, 0] = orn
-        self.link_pos[k, 1:] = [s[0] for s in ls]
-        self.link_quat[k, 1:] = [s[1] for s in ls]
+        self._link_pos_rows[k] = pos + tuple(chain.from_iterable([s[0] for s in ls]))
+        self._link_quat_rows[k] = orn + tuple(chain.from_iterable([s[1] for s in ls]))
         fn = self.fn[k]
         for c in p.getContactPoints(bodyA=robot, bodyB=ground, physicsClientId=cid):
             fn[c[3] + 1] += c[9]

@@ -67,16 +67,20 @@ class PidServo:
         self._dt = 1e-3
         self._i_max = np.inf
         self._kd_mat: NDArray[np.float64] = np.zeros((0, 0))
+        self._eye: NDArray[np.float64] = np.zeros((0, 0))
+        self._kd_eye: NDArray[np.float64] = np.zeros((0, 0))
         self._kp = float(self.gains.kp)
         self._ki = float(self.gains.ki)
 
     def set_plant(self, joint_mobility: NDArray[np.float64]) -> None:
         """Refresh A (n_joints, n_joints), 1/(kg m^2), for the implicit derivative term."""
         n = joint_mobility.shape[0]
-        kd = self.gains.kd
+        if self._eye.shape[0] != n:  # the identity and Kd I are kept: this runs every 20 ms of a run
+            self._eye = np.eye(n)
+            self._kd_eye = self.gains.kd * self._eye
         # float64 operands give a float64 solution; numpy's stubs only promise floating[Any]
         self._kd_mat = cast(NDArray[np.float64],
-                            np.linalg.solve(np.eye(n) + self._dt * kd * joint_mobility, kd * np.eye(n)))
+                            np.linalg.solve(self._eye + self._dt * self.gains.kd * joint_mobility, self._kd_eye))
 
     def reset(self, n_joints: int, dt_s: float, rng: np.random.Generator) -> None:
         self._integral = np.zeros(n_joints)

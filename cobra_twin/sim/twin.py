@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import math
 import tempfile
+from collections.abc import Sequence
+from itertools import chain
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -328,8 +330,10 @@ class Twin:
     def _loop(self, cid: int, robot: int, ground: int, servo: ServoEmulator,
               qcmd: NDArray[np.float64], dqcmd: NDArray[np.float64], rec: Recorder) -> None:
         # The hot loop: one getJointStates, one setJointMotorControlArray, one step per
-        # millisecond, everything else vectorised or amortised (plant every PLANT_EVERY
-        # steps, tables every rec.every steps). Keep it lean: it sets the real-time factor.
+        # millisecond, everything else amortised (plant every PLANT_EVERY steps, tables every
+        # rec.every steps). Keep it lean: it sets the real-time factor. The joint state goes
+        # straight from PyBullet's tuples into the recorder's rows (zip(*), no per-step array
+        # built from a list comprehension), and the servo reads those rows: each is written once.
         nj = self.spec.n_joints
         joints = list(range(nj))
         drag = self.terrain.has_drag
@@ -337,20 +341,20 @@ class Twin:
         torque = p.TORQUE_CONTROL
         get_js, set_js, step = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
         set_plant = getattr(servo, "set_plant", None)
+        plant_every = PLANT_EVERY if set_plant is not None else 0
         servo_torque = servo.torque_nm
         drag_every = self.config.drag_every
         held = None
         q_all, dq_all, tau_all = rec.q, rec.dq, rec.tau
         for i in range(qcmd.shape[0]):
-            state = np.array([s[:2] for s in get_js(robot, joints, physicsClientId=cid)])
-            q = state[:, 0]
-            dq = state[:, 1]
-            if set_plant is not None and i % PLANT_EVERY == 0:
-                set_plant(self._joint_mobility(cid, robot, q))
+            pos, vel, _, _ = zip(*get_js(robot, joints, physicsClientId=cid))
+            q_all[i] = pos
+            dq_all[i] = vel
+            q, dq = q_all[i], dq_all[i]
+            if plant_every and i % plant_every == 0:
+                set_plant(self._joint_mobility(cid, robot, pos))
             tau = servo_torque(qcmd[i], dqcmd[i], q, dq)
             set_js(robot, joints, torque, forces=tau.tolist(), physicsClientId=cid)
-            q_all[i] = q
-            dq_all[i] = dq
             tau_all[i] = tau
             if i % every == 0:
                 rec.sample(i, cid, robot, ground, joints)
@@ -363,11 +367,17 @@ class Twin:
         if not np.all(np.isfinite(q_all)):
             raise SimulationError("the twin diverged (non-finite joint state); reduce dt_s")
 
-    def _joint_mobility(self, cid: int, robot: int, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Joint block (n_joints, n_joints) of the free robot's inverse inertia, 1/(kg m^2)."""
-        M = np.asarray(p.calculateMassMatrix(robot, q.tolist(), physicsClientId=cid))
+    def _joint_mobility(self, cid: int, robot: int, q: Sequence[float]) -> NDArray[np.float64]:
+        """Joint block (n_joints, n_joints) of the free robot's inverse inertia, 1/(kg m^2).
+
+        ``q``: the joint angles (n_joints,), rad. PyBullet's (6 + n) x (6 + n) mass matrix
+        comes as nested lists; ``fromiter`` over them is about twice as fast as ``asarray``.
+        """
+        M = p.calculateMassMatrix(robot, list(q), physicsClientId=cid)
+        n = len(M)
+        Minv = np.linalg.inv(np.fromiter(chain.from_iterable(M), np.float64, n * n).reshape(n, n))
         nj = self.spec.n_joints
-        return np.linalg.inv(M)[-nj:, -nj:]
+        return Minv[-nj:, -nj:]
 
     def _drag(self, cid: int, robot: int, links: list[int]) -> HeldForces | None:
         base_pos, base_orn = p.getBasePositionAndOrientation(robot, physicsClientId=cid)
