@@ -90,13 +90,14 @@ class PidServo:
 
     def torque_nm(self, qcmd_rad: NDArray[np.float64], dqcmd_radps: NDArray[np.float64],
                   q_rad: NDArray[np.float64], dq_radps: NDArray[np.float64]) -> NDArray[np.float64]:
-        # ufunc min/max rather than np.clip: this runs 1000 times per simulated second
+        # ufunc min/max rather than np.clip, the integral updated in place and ndarray.dot
+        # (the same BLAS gemv as @, with less dispatch): this runs 1000 times per simulated second
         err = qcmd_rad - q_rad
-        integ = self._integral + err * self._dt
+        integ = self._integral
+        integ += err * self._dt
         np.minimum(integ, self._i_max, out=integ)
         np.maximum(integ, -self._i_max, out=integ)
-        self._integral = integ
-        tau = self._kd_mat @ (dqcmd_radps - dq_radps)
+        tau: NDArray[np.float64] = self._kd_mat.dot(dqcmd_radps - dq_radps)
         tau += self._kp * err
         tau += self._ki * integ
         np.minimum(tau, self.tau_limit_nm, out=tau)

@@ -38,7 +38,7 @@ from collections.abc import Sequence
 from itertools import chain
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pybullet as p
@@ -341,7 +341,6 @@ class Twin:
         torque = p.TORQUE_CONTROL
         get_js, set_js, step = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
         set_plant = getattr(servo, "set_plant", None)
-        plant_every = PLANT_EVERY if set_plant is not None else 0
         servo_torque = servo.torque_nm
         drag_every = self.config.drag_every
         held = None
@@ -351,7 +350,7 @@ class Twin:
             q_all[i] = pos
             dq_all[i] = vel
             q, dq = q_all[i], dq_all[i]
-            if plant_every and i % plant_every == 0:
+            if set_plant is not None and i % PLANT_EVERY == 0:
                 set_plant(self._joint_mobility(cid, robot, pos))
             tau = servo_torque(qcmd[i], dqcmd[i], q, dq)
             set_js(robot, joints, torque, forces=tau.tolist(), physicsClientId=cid)
@@ -377,7 +376,8 @@ class Twin:
         n = len(M)
         Minv = np.linalg.inv(np.fromiter(chain.from_iterable(M), np.float64, n * n).reshape(n, n))
         nj = self.spec.n_joints
-        return Minv[-nj:, -nj:]
+        # float64 in, float64 out; numpy's stubs only promise floating[Any]
+        return cast(NDArray[np.float64], Minv[-nj:, -nj:])
 
     def _drag(self, cid: int, robot: int, links: list[int]) -> HeldForces | None:
         base_pos, base_orn = p.getBasePositionAndOrientation(robot, physicsClientId=cid)
