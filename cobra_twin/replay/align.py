@@ -15,18 +15,20 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import copy
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize_scalar
 
-from cobra_twin.errors import ReplayError
-from cobra_twin.estimation.evaluate import evaluate
+from cobra_twin.errors import EstimationError, ReplayError
+from cobra_twin.estimation.evaluate import associate, path_length_m, path_step_m
 from cobra_twin.estimation.trajectory import Trajectory
 from cobra_twin.locomotion import Run, Segmentation, interp_columns
 
 F64 = NDArray[np.float64]
+_PATH_MAX_DIFF_S = 0.006  # head-pose pairing window, s (the runs' 200 Hz / 100 Hz samples)
 
 
 def on_samples(t_ns: NDArray[np.int64], src: Run, values: F64) -> F64:
@@ -99,12 +101,44 @@ def _head_track(run: Run, mask: NDArray[np.bool_], name: str) -> Trajectory:
     return Trajectory(run.t_ns[mask].astype(np.float64) * 1e-9, run.head_p_m[mask], run.head_quat_xyzw[mask], name)
 
 
+def _ape_rmse_m(ref_sync: Any, est_sync: Any, *, se3: bool) -> float:
+    """evo's APE (translation part) RMSE, m, optionally after its SE(3) Umeyama alignment.
+
+    ``evo.main_ape.ape`` aligns the estimate in place, so it gets a copy when aligning.
+    """
+    from evo import main_ape
+    from evo.core import metrics
+
+    est = copy.deepcopy(est_sync) if se3 else est_sync
+    res = main_ape.ape(ref_sync, est, metrics.PoseRelation.translation_part, align=se3, correct_scale=False)
+    return float(res.stats["rmse"])
+
+
 def path_comparison(hw: Run, twin: Run, seg: Segmentation) -> PathComparison:
-    """The twin's head path against the hardware's (see :class:`PathComparison`)."""
+    """The twin's head path against the hardware's (see :class:`PathComparison`).
+
+    The figures of ``estimation.evaluate.evaluate`` (``max_diff_s`` 6 ms, alignment none and
+    se3), from one evo association and two APE calls: the relative pose errors ``evaluate``
+    also computes (two evo RPE runs per call, most of its cost) are not part of the path gap.
+
+    Raises
+    ------
+    ReplayError if fewer than 3 head poses pair up within 6 ms.
+    """
     ref = _head_track(hw, steady_mask(hw, seg), f"{hw.name}:head")
     est = _head_track(twin, steady_mask(twin, seg), f"{twin.name}:head")
-    raw = evaluate(est, ref, max_diff_s=0.006, align="none")
-    se3 = evaluate(est, ref, max_diff_s=0.006, align="se3")
+    try:
+        ref_sync, est_sync = associate(est, ref, max_diff_s=_PATH_MAX_DIFF_S, offset_s=0.0)
+    except EstimationError as err:
+        raise ReplayError(f"run {twin.name}: head paths do not pair up ({err})") from err
+    if ref_sync.num_poses < 3:
+        raise ReplayError(f"run {twin.name}: only {ref_sync.num_poses} head poses pair up within "
+                          f"{_PATH_MAX_DIFF_S} s of the hardware's; the runs do not overlap")
+    raw = _ape_rmse_m(ref_sync, est_sync, se3=False)
+    se3 = _ape_rmse_m(ref_sync, est_sync, se3=True)
+    t0, t1 = float(ref_sync.timestamps[0]), float(ref_sync.timestamps[-1])
+    span = ref.p_xyz_m[(ref.t_s >= t0) & (ref.t_s <= t1)]
+    length = path_length_m(span, path_step_m(span))
     t_end = np.array([hw.t_ns[steady_mask(hw, seg)][-1]])
     d = on_samples(t_end, twin, twin.head_p_m)[0, :2] - on_samples(t_end, hw, hw.head_p_m)[0, :2]
-    return PathComparison(raw.ape_rmse_m, se3.ape_rmse_m, float(np.hypot(d[0], d[1])), raw.path_length_ref_m)
+    return PathComparison(raw, se3, float(np.hypot(d[0], d[1])), length)

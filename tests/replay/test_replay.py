@@ -37,6 +37,24 @@ def test_nominal_trial_replays_within_two_percent_and_one_degree(nominal_replay)
     assert gap.path.ape_rmse_m < 0.05 and gap.path.ape_se3_rmse_m <= gap.path.ape_rmse_m + 1e-9
 
 
+def test_path_comparison_keeps_evaluates_evo_figures(nominal_replay) -> None:  # type: ignore[no-untyped-def]
+    """The path gap (one association, two APE calls) is what ``evaluate`` (evo, RPE included) gives."""
+    from cobra_twin.estimation.evaluate import evaluate
+    from cobra_twin.replay.align import _head_track, steady_mask
+
+    case, res = nominal_replay
+    hw, twin, seg = res.hw, res.twin.run, case.segmentation
+    ref = _head_track(hw, steady_mask(hw, seg), "hw")
+    est = _head_track(twin, steady_mask(twin, seg), "twin")
+    raw = evaluate(est, ref, max_diff_s=0.006, align="none")
+    se3 = evaluate(est, ref, max_diff_s=0.006, align="se3")
+    path = res.gap.path
+    assert path.ape_rmse_m == raw.ape_rmse_m
+    assert path.ape_se3_rmse_m == se3.ape_rmse_m
+    assert path.path_length_hw_m == raw.path_length_ref_m
+    assert 0.0 < path.ape_se3_rmse_m < path.ape_rmse_m
+
+
 def test_both_sides_cut_into_the_same_cycles(nominal_replay) -> None:  # type: ignore[no-untyped-def]
     case, res = nominal_replay
     assert list(res.cycles.columns) == list(GAP_CYCLE_COLUMNS)
