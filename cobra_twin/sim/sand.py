@@ -206,6 +206,7 @@ class SandTerrain(FlatGround):
                 "v_reg_mps": self.v_reg_mps, "drag_scale": self.drag_scale}
 
 
+_SEVEN = np.arange(7)
 HeldForces = list[tuple[int, list[float], list[float]]]
 """Per-link totals of a ``LinkForces`` as ``applyExternalForce`` takes them: (PyBullet link
 index, world force (N), world point (m)), one entry per pushed link."""
@@ -221,13 +222,18 @@ def hold_link_forces(forces: LinkForces) -> HeldForces:
         return []
     n = int(links.max()) + 1
     mag = np.sqrt(np.einsum("ij,ij->i", forces.force_n, forces.force_n)) + 1e-12
-    w = np.bincount(links, weights=mag, minlength=n)
-    f = np.column_stack([np.bincount(links, weights=forces.force_n[:, k], minlength=n) for k in range(3)])
-    pw = np.column_stack([np.bincount(links, weights=forces.point_m[:, k] * mag, minlength=n)
-                          for k in range(3)])
+    # one bincount for |F|, F and |F|-weighted point, bin (link, column): per bin the same
+    # additions in the same order as a bincount per column
+    cols = np.empty((links.size, 7))
+    cols[:, 0] = mag
+    cols[:, 1:4] = forces.force_n
+    np.multiply(forces.point_m, mag[:, None], out=cols[:, 4:7])
+    bins = (links[:, None] * 7 + _SEVEN).ravel()
+    sums = np.bincount(bins, weights=cols.ravel(), minlength=7 * n).reshape(n, 7)
+    w = sums[:, 0]
     used = np.flatnonzero(w > 0.0)
-    pts = pw[used] / w[used, None]
-    return list(zip((used - 1).tolist(), f[used].tolist(), pts.tolist()))
+    pts = sums[used, 4:7] / w[used, None]
+    return list(zip((used - 1).tolist(), sums[used, 1:4].tolist(), pts.tolist()))
 
 
 def apply_held_forces(client_id: int, body: int, held: HeldForces) -> None:

@@ -383,29 +383,35 @@ class Twin:
         base_pos, base_orn = p.getBasePositionAndOrientation(robot, physicsClientId=cid)
         base_v, base_w = p.getBaseVelocity(robot, physicsClientId=cid)
         ls = p.getLinkStates(robot, links, computeLinkVelocity=1, physicsClientId=cid)
-        pos = np.array([base_pos] + [s[0] for s in ls])
-        quat = np.array([base_orn] + [s[1] for s in ls])
-        v = np.array([base_v] + [s[6] for s in ls])
-        w = np.array([base_w] + [s[7] for s in ls])
-        R = _rotations(quat)
-        forces = self.terrain.drag_forces(pos, R, v, w, self.shell)
+        # one (n, 13) conversion: position, xyzw quaternion, linear and angular velocity
+        state = np.array([base_pos + base_orn + base_v + base_w] + [s[0] + s[1] + s[6] + s[7] for s in ls])
+        R = _rotations(state[:, 3:7])
+        forces = self.terrain.drag_forces(state[:, 0:3], R, state[:, 7:10], state[:, 10:13], self.shell)
         return None if forces is None else hold_link_forces(forces)
 
 
+# _rotations: the quaternion products each matrix entry needs (x y z w = 0 1 2 3), and which
+# two products each entry adds or subtracts, entries in row-major order
+_PROD_A = np.array([0, 0, 0, 0, 1, 1, 1, 2, 2])  # xx xy xz xw yy yz yw zz zw
+_PROD_B = np.array([0, 1, 2, 3, 1, 2, 3, 2, 3])
+_XX, _XY, _XZ, _XW, _YY, _YZ, _YW, _ZZ, _ZW = range(9)
+_ENTRY_U = np.array([_YY, _XY, _XZ, _XY, _XX, _YZ, _XZ, _YZ, _XX])
+_ENTRY_V = np.array([_ZZ, _ZW, _YW, _ZW, _ZZ, _XW, _YW, _XW, _YY])
+_ENTRY_SIGN = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0])  # u + v or u - v (= u + (-v), exactly)
+_DIAGONAL = np.array([0, 4, 8])
+
+
 def _rotations(quat_xyzw: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(n, 3, 3) rotation matrices from unit (n, 4) xyzw quaternions (PyBullet's, already unit)."""
-    x, y, z, w = quat_xyzw.T
-    R = np.empty((quat_xyzw.shape[0], 3, 3))
-    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    R[:, 0, 1] = 2 * (x * y - z * w)
-    R[:, 0, 2] = 2 * (x * z + y * w)
-    R[:, 1, 0] = 2 * (x * y + z * w)
-    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    R[:, 1, 2] = 2 * (y * z - x * w)
-    R[:, 2, 0] = 2 * (x * z - y * w)
-    R[:, 2, 1] = 2 * (y * z + x * w)
-    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
+    """(n, 3, 3) rotation matrices from unit (n, 4) xyzw quaternions (PyBullet's, already unit).
+
+    Entry by entry the textbook formula (R00 = 1 - 2 (y y + z z), R01 = 2 (x y - z w), ...),
+    with each product formed once and the nine entries in a few whole-array operations: this
+    runs every drag update on sand, where per-entry numpy calls cost more than the arithmetic.
+    """
+    prod = quat_xyzw[:, _PROD_A] * quat_xyzw[:, _PROD_B]  # (n, 9)
+    R = 2 * (prod[:, _ENTRY_U] + _ENTRY_SIGN * prod[:, _ENTRY_V])
+    R[:, _DIAGONAL] = 1 - R[:, _DIAGONAL]
+    return R.reshape(-1, 3, 3)
 
 
 def run_twin(gait: Any, duration_s: float, terrain: Terrain | None = None,

@@ -189,3 +189,19 @@ def test_hex_ring_tip_release_falls_forward_on_level_ground() -> None:
                 config=SimConfig(record_hz=50.0, hex_release="rest")).run(make_gait("hex_ring"), 1.0)
     xr = rest.links.filter(regex=r"^x_\d\d_m").to_numpy().mean(axis=1)
     assert abs(xr[-1] - xr[0]) < 0.01
+
+
+def test_rotations_are_the_textbook_formula_entry_by_entry() -> None:
+    """``_rotations`` (shared products, whole-array entries) gives the per-entry formula's bits."""
+    from scipy.spatial.transform import Rotation
+
+    from cobra_twin.sim.twin import _rotations
+
+    q = Rotation.random(64, random_state=3).as_quat()  # xyzw, unit
+    x, y, z, w = q.T
+    want = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+                     2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                     2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1).reshape(-1, 3, 3)
+    got = _rotations(q)
+    assert np.array_equal(got, want)
+    assert np.allclose(got, Rotation.from_quat(q).as_matrix(), atol=1e-14)
