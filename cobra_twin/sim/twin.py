@@ -73,6 +73,7 @@ SPEED_PROFILES: dict[str, dict[str, Any]] = {
     "fast": {"dt_s": 2.0e-3, "record_hz": 100.0},
 }
 PLANT_EVERY = 20  # steps between refreshes of the servo emulator's plant inertia (20 ms)
+_F64 = NDArray[np.float64]  # for cast() in the loop: subscripting NDArray there costs ~3.4 us a call
 
 
 @dataclass(frozen=True)
@@ -377,7 +378,7 @@ class Twin:
         Minv = np.linalg.inv(np.fromiter(chain.from_iterable(M), np.float64, n * n).reshape(n, n))
         nj = self.spec.n_joints
         # float64 in, float64 out; numpy's stubs only promise floating[Any]
-        return cast(NDArray[np.float64], Minv[-nj:, -nj:])
+        return cast(_F64, Minv[-nj:, -nj:])
 
     def _drag(self, cid: int, robot: int, links: list[int]) -> HeldForces | None:
         base_pos, base_orn = p.getBasePositionAndOrientation(robot, physicsClientId=cid)
