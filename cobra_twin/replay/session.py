@@ -2,7 +2,7 @@
 
 :class:`ReplayCase` is everything a replay needs from a trial, gathered once (and small
 enough to send to a worker process, as calibration does); :func:`replay_case` drives the
-twin (``drive``), aligns it (``align``) and measures the gap (``gap``).
+twin (``drive``), then :func:`measure_gap` aligns it (``align``) and measures the gap (``gap``).
 """
 
 from __future__ import annotations
@@ -96,10 +96,22 @@ def replay_case(case: ReplayCase, profile: TwinProfile = NOMINAL, spec: CobraSpe
     ReplayError, SimulationError, LocomotionError
         The commands do not cover the run, the twin failed, or a cycle cannot be measured.
     """
+    twin = drive(case.track, ReplayStart.of_run(case.hw), case.hw.duration_s + _TAIL_S, case.terrain,
+                 profile=profile, spec=spec, t0_ns=case.hw.t0_ns, name=f"twin:{case.trial_id}")
+    return measure_gap(case, twin, profile, spec, servo)
+
+
+def measure_gap(case: ReplayCase, twin: TwinReplay, profile: TwinProfile = NOMINAL, spec: CobraSpec = COBRA,
+                servo: ServoModel | None = None) -> ReplayResult:
+    """The gap of a driven twin (``drive``, as :func:`replay_case` runs it) against ``case``'s hardware.
+
+    Raises
+    ------
+    ReplayError, LocomotionError
+        A cycle cannot be measured, or the runs do not overlap.
+    """
     hw = case.hw
     sm = servo if servo is not None else ServoModel()
-    twin = drive(case.track, ReplayStart.of_run(hw), hw.duration_s + _TAIL_S, case.terrain, profile=profile,
-                 spec=spec, t0_ns=hw.t0_ns, name=f"twin:{case.trial_id}")
     contacts_twin = twin_contacts(twin)
     cycles = cycle_gap_table(hw, twin.run, case.segmentation, sm, case.hw_contacts, contacts_twin)
     gap = replay_gap(hw, twin.run, case.segmentation, cycles, hw_contacts=case.hw_contacts,
