@@ -19,15 +19,18 @@ Choices worth knowing (each documented where it is made):
   on a side, tipped 5 deg past its downhill corner (``placement``): the paper sets the ring
   going by a centre-of-mass shift, and a regular hexagon does not tip on 10 deg from rest;
 - contact values: rigid ground per contact point, sand per link (``terrain``, ``sand``);
-- speed (``benchmarks/twin_speed.py``, Gait 1 on rigid ground): per 1 ms step about half
+- speed (``benchmarks/twin_speed.py``, Gait 1 on rigid ground): per 1 ms step some 48 us
   PyBullet (some 5 us per contact point on top of some 10 us for the bare 12-link body: 5-8
-  points during a gait) and half Python (getJointStates, the PID, setJointMotorControlArray,
-  the tables every 5th step); the default runs at about 13x real time on an idle core. The
+  points during a gait) and some 35 us Python, measured in thread CPU time per step: joint
+  read 7, PID 8, torque write 3, tables 6 and plant refresh 5 (both amortised), the rest the
+  loop; nearly all of it numpy and PyBullet call overhead on 11-element arrays, at the same
+  bits as the arithmetic needs. The default runs at about 12-13x real time on one core. The
   collision set-ups tried cut the PyBullet half by a fifth at most (crowned hull: 5.4 instead
   of 6.6 points; 20 solver iterations or a 1e-4 solver residual: the solver converges first;
   no rows for separated points: there are almost none), so 20x takes the ``fast`` profile of
   ``SPEED_PROFILES`` (a 2 ms step), at the cost in the paper table given there. On sand the
-  RFT drag (numpy, every ``drag_every`` steps) about doubles the Python half.
+  RFT drag (numpy, every ``drag_every`` steps: some 160 us an update, a third of it the RFT
+  forces) about triples the Python part.
 """
 
 from __future__ import annotations
