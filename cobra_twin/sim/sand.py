@@ -55,6 +55,7 @@ part of the normal force.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -98,6 +99,19 @@ def rft_alpha_n_per_m3(beta_rad: ArrayLike, gamma_rad: ArrayLike,
     ax = (c["C11"] * np.cos(2 * b + g) + c["C01"] * np.cos(g) + c["Cm11"] * np.cos(-2 * b + g)
           + c["D10"] * np.sin(2 * b))
     return zeta * ax * _CM3_TO_M3, zeta * az * _CM3_TO_M3
+
+
+_ZX = np.array([2, 0])  # columns (z, x) of a (K, 3) array
+_MINUS_PLUS = np.array([-1.0, 1.0])  # a - b as a + (-1) b: the same bits
+
+
+@functools.lru_cache(maxsize=8)
+def _segment_centres_m(n_segments: int, length_m: float) -> NDArray[np.float64]:
+    """(S,) centres of a link's ``n_segments`` equal parts along its axis, from its centre, m (read-only)."""
+    ds = length_m / n_segments
+    s: NDArray[np.float64] = (np.arange(n_segments, dtype=np.float64) + 0.5) * ds - length_m / 2.0
+    s.flags.writeable = False
+    return s
 
 
 def _flat_width_m(radius_m: float, flat_cut_m: float) -> float:
@@ -167,7 +181,7 @@ class SandTerrain(FlatGround):
         n_seg = self.n_segments
         L = shell.length_m
         ds = L / n_seg
-        s = (np.arange(n_seg) + 0.5) * ds - L / 2.0  # (S,) along the link axis
+        s = _segment_centres_m(n_seg, L)  # (S,) along the link axis
         prof = shell.profile_yz_m
         # lowest point of each cross-section below the link axis (profile in link y-z)
         low = (R_world_link[:, 2, 1, None] * prof[None, :, 0]
@@ -180,21 +194,21 @@ class SandTerrain(FlatGround):
         axis = R_world_link[li, :, 0]  # (K, 3)
         r = axis * s[si, None]  # segment centre relative to the link centre
         w = w_radps[li]
-        # v + w x r, horizontal part only (written out: np.cross is slow on small arrays)
-        vx = v_mps[li, 0] + w[:, 1] * r[:, 2] - w[:, 2] * r[:, 1]
-        vy = v_mps[li, 1] + w[:, 2] * r[:, 0] - w[:, 0] * r[:, 2]
-        speed = np.sqrt(vx * vx + vy * vy)
-        inv = 1.0 / np.maximum(speed, 1e-12)
-        ux, uy = vx * inv, vy * inv
-        along = np.abs(axis[:, 0] * uy - axis[:, 1] * ux)  # |sin| between axis and motion
-        across = np.abs(axis[:, 0] * ux + axis[:, 1] * uy)
+        # horizontal x and y as the two columns of (K, 2) arrays (fewer numpy calls: this runs
+        # every drag update). v + w x r, horizontal part (np.cross is slow on small arrays):
+        # (v_x + w_y r_z - w_z r_y, v_y + w_z r_x - w_x r_z)
+        vh = v_mps[li, :2] + w[:, 1:] * r[:, _ZX] - w[:, _ZX] * r[:, 1:]
+        sq = vh * vh
+        speed = np.sqrt(sq[:, 0] + sq[:, 1])
+        u = vh * (1.0 / np.maximum(speed, 1e-12))[:, None]  # (ux, uy)
+        # (|a_x u_y - a_y u_x|, |a_x u_x + a_y u_y|): |sin| and |cos| between axis and motion
+        along, across = np.abs(axis[:, :1] * u[:, ::-1] + _MINUS_PLUS * (axis[:, 1:2] * u)).T
         off = np.maximum(shell.flat_offset_m - d, 0.0)
         chord = 2.0 * np.sqrt(np.maximum(shell.radius_m ** 2 - off * off, 0.0))
         width = ds * along + chord * across
         mag = self._face_alpha * width * d * d * 0.5 * np.tanh(speed / self.v_reg_mps)
         force = np.zeros((li.size, 3))
-        force[:, 0] = -mag * ux
-        force[:, 1] = -mag * uy
+        force[:, :2] = -mag[:, None] * u
         point = centre_m[li] + r
         point[:, 2] = -2.0 * d / 3.0
         return LinkForces(li.astype(np.int64), point, force)
