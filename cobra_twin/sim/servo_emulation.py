@@ -31,6 +31,8 @@ from numpy.typing import NDArray
 from cobra_twin.errors import ConfigError
 from cobra_twin.model.spec import PidGains
 
+_F64 = NDArray[np.float64]  # for cast() in set_plant: subscripting NDArray per call costs ~3.4 us
+
 
 @runtime_checkable
 class ServoEmulator(Protocol):
@@ -67,16 +69,20 @@ class PidServo:
         self._dt = 1e-3
         self._i_max = np.inf
         self._kd_mat: NDArray[np.float64] = np.zeros((0, 0))
+        self._eye: NDArray[np.float64] = np.zeros((0, 0))
+        self._kd_eye: NDArray[np.float64] = np.zeros((0, 0))
         self._kp = float(self.gains.kp)
         self._ki = float(self.gains.ki)
 
     def set_plant(self, joint_mobility: NDArray[np.float64]) -> None:
         """Refresh A (n_joints, n_joints), 1/(kg m^2), for the implicit derivative term."""
         n = joint_mobility.shape[0]
-        kd = self.gains.kd
+        if self._eye.shape[0] != n:  # the identity and Kd I are kept: this runs every 20 ms of a run
+            self._eye = np.eye(n)
+            self._kd_eye = self.gains.kd * self._eye
         # float64 operands give a float64 solution; numpy's stubs only promise floating[Any]
-        self._kd_mat = cast(NDArray[np.float64],
-                            np.linalg.solve(np.eye(n) + self._dt * kd * joint_mobility, kd * np.eye(n)))
+        self._kd_mat = cast(_F64,
+                            np.linalg.solve(self._eye + self._dt * self.gains.kd * joint_mobility, self._kd_eye))
 
     def reset(self, n_joints: int, dt_s: float, rng: np.random.Generator) -> None:
         self._integral = np.zeros(n_joints)
@@ -86,13 +92,14 @@ class PidServo:
 
     def torque_nm(self, qcmd_rad: NDArray[np.float64], dqcmd_radps: NDArray[np.float64],
                   q_rad: NDArray[np.float64], dq_radps: NDArray[np.float64]) -> NDArray[np.float64]:
-        # ufunc min/max rather than np.clip: this runs 1000 times per simulated second
+        # ufunc min/max rather than np.clip, the integral updated in place and ndarray.dot
+        # (the same BLAS gemv as @, with less dispatch): this runs 1000 times per simulated second
         err = qcmd_rad - q_rad
-        integ = self._integral + err * self._dt
+        integ = self._integral
+        integ += err * self._dt
         np.minimum(integ, self._i_max, out=integ)
         np.maximum(integ, -self._i_max, out=integ)
-        self._integral = integ
-        tau = self._kd_mat @ (dqcmd_radps - dq_radps)
+        tau: NDArray[np.float64] = self._kd_mat.dot(dqcmd_radps - dq_radps)
         tau += self._kp * err
         tau += self._ki * integ
         np.minimum(tau, self.tau_limit_nm, out=tau)

@@ -19,24 +19,29 @@ Choices worth knowing (each documented where it is made):
   on a side, tipped 5 deg past its downhill corner (``placement``): the paper sets the ring
   going by a centre-of-mass shift, and a regular hexagon does not tip on 10 deg from rest;
 - contact values: rigid ground per contact point, sand per link (``terrain``, ``sand``);
-- speed (``benchmarks/twin_speed.py``, Gait 1 on rigid ground): per 1 ms step about half
+- speed (``benchmarks/twin_speed.py``, Gait 1 on rigid ground): per 1 ms step some 48 us
   PyBullet (some 5 us per contact point on top of some 10 us for the bare 12-link body: 5-8
-  points during a gait) and half Python (getJointStates, the PID, setJointMotorControlArray,
-  the tables every 5th step); the default runs at about 13x real time on an idle core. The
+  points during a gait) and some 35 us Python, measured in thread CPU time per step: joint
+  read 7, PID 8, torque write 3, tables 6 and plant refresh 5 (both amortised), the rest the
+  loop; nearly all of it numpy and PyBullet call overhead on 11-element arrays, at the same
+  bits as the arithmetic needs. The default runs at about 12-13x real time on one core. The
   collision set-ups tried cut the PyBullet half by a fifth at most (crowned hull: 5.4 instead
   of 6.6 points; 20 solver iterations or a 1e-4 solver residual: the solver converges first;
   no rows for separated points: there are almost none), so 20x takes the ``fast`` profile of
   ``SPEED_PROFILES`` (a 2 ms step), at the cost in the paper table given there. On sand the
-  RFT drag (numpy, every ``drag_every`` steps) about doubles the Python half.
+  RFT drag (numpy, every ``drag_every`` steps: some 160 us an update, a third of it the RFT
+  forces) about triples the Python part.
 """
 
 from __future__ import annotations
 
 import math
 import tempfile
+from collections.abc import Sequence
+from itertools import chain
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pybullet as p
@@ -71,6 +76,7 @@ SPEED_PROFILES: dict[str, dict[str, Any]] = {
     "fast": {"dt_s": 2.0e-3, "record_hz": 100.0},
 }
 PLANT_EVERY = 20  # steps between refreshes of the servo emulator's plant inertia (20 ms)
+_F64 = NDArray[np.float64]  # for cast() in the loop: subscripting NDArray there costs ~3.4 us a call
 
 
 @dataclass(frozen=True)
@@ -328,8 +334,10 @@ class Twin:
     def _loop(self, cid: int, robot: int, ground: int, servo: ServoEmulator,
               qcmd: NDArray[np.float64], dqcmd: NDArray[np.float64], rec: Recorder) -> None:
         # The hot loop: one getJointStates, one setJointMotorControlArray, one step per
-        # millisecond, everything else vectorised or amortised (plant every PLANT_EVERY
-        # steps, tables every rec.every steps). Keep it lean: it sets the real-time factor.
+        # millisecond, everything else amortised (plant every PLANT_EVERY steps, tables every
+        # rec.every steps). Keep it lean: it sets the real-time factor. The joint state goes
+        # straight from PyBullet's tuples into the recorder's rows (zip(*), no per-step array
+        # built from a list comprehension), and the servo reads those rows: each is written once.
         nj = self.spec.n_joints
         joints = list(range(nj))
         drag = self.terrain.has_drag
@@ -342,15 +350,14 @@ class Twin:
         held = None
         q_all, dq_all, tau_all = rec.q, rec.dq, rec.tau
         for i in range(qcmd.shape[0]):
-            state = np.array([s[:2] for s in get_js(robot, joints, physicsClientId=cid)])
-            q = state[:, 0]
-            dq = state[:, 1]
+            pos, vel, _, _ = zip(*get_js(robot, joints, physicsClientId=cid))
+            q_all[i] = pos
+            dq_all[i] = vel
+            q, dq = q_all[i], dq_all[i]
             if set_plant is not None and i % PLANT_EVERY == 0:
-                set_plant(self._joint_mobility(cid, robot, q))
+                set_plant(self._joint_mobility(cid, robot, pos))
             tau = servo_torque(qcmd[i], dqcmd[i], q, dq)
             set_js(robot, joints, torque, forces=tau.tolist(), physicsClientId=cid)
-            q_all[i] = q
-            dq_all[i] = dq
             tau_all[i] = tau
             if i % every == 0:
                 rec.sample(i, cid, robot, ground, joints)
@@ -363,39 +370,52 @@ class Twin:
         if not np.all(np.isfinite(q_all)):
             raise SimulationError("the twin diverged (non-finite joint state); reduce dt_s")
 
-    def _joint_mobility(self, cid: int, robot: int, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Joint block (n_joints, n_joints) of the free robot's inverse inertia, 1/(kg m^2)."""
-        M = np.asarray(p.calculateMassMatrix(robot, q.tolist(), physicsClientId=cid))
+    def _joint_mobility(self, cid: int, robot: int, q: Sequence[float]) -> NDArray[np.float64]:
+        """Joint block (n_joints, n_joints) of the free robot's inverse inertia, 1/(kg m^2).
+
+        ``q``: the joint angles (n_joints,), rad. PyBullet's (6 + n) x (6 + n) mass matrix
+        comes as nested lists; ``fromiter`` over them is about twice as fast as ``asarray``.
+        """
+        M = p.calculateMassMatrix(robot, list(q), physicsClientId=cid)
+        n = len(M)
+        Minv = np.linalg.inv(np.fromiter(chain.from_iterable(M), np.float64, n * n).reshape(n, n))
         nj = self.spec.n_joints
-        return np.linalg.inv(M)[-nj:, -nj:]
+        # float64 in, float64 out; numpy's stubs only promise floating[Any]
+        return cast(_F64, Minv[-nj:, -nj:])
 
     def _drag(self, cid: int, robot: int, links: list[int]) -> HeldForces | None:
         base_pos, base_orn = p.getBasePositionAndOrientation(robot, physicsClientId=cid)
         base_v, base_w = p.getBaseVelocity(robot, physicsClientId=cid)
         ls = p.getLinkStates(robot, links, computeLinkVelocity=1, physicsClientId=cid)
-        pos = np.array([base_pos] + [s[0] for s in ls])
-        quat = np.array([base_orn] + [s[1] for s in ls])
-        v = np.array([base_v] + [s[6] for s in ls])
-        w = np.array([base_w] + [s[7] for s in ls])
-        R = _rotations(quat)
-        forces = self.terrain.drag_forces(pos, R, v, w, self.shell)
+        # one (n, 13) conversion: position, xyzw quaternion, linear and angular velocity
+        state = np.array([base_pos + base_orn + base_v + base_w] + [s[0] + s[1] + s[6] + s[7] for s in ls])
+        R = _rotations(state[:, 3:7])
+        forces = self.terrain.drag_forces(state[:, 0:3], R, state[:, 7:10], state[:, 10:13], self.shell)
         return None if forces is None else hold_link_forces(forces)
 
 
+# _rotations: the quaternion products each matrix entry needs (x y z w = 0 1 2 3), and which
+# two products each entry adds or subtracts, entries in row-major order
+_PROD_A = np.array([0, 0, 0, 0, 1, 1, 1, 2, 2])  # xx xy xz xw yy yz yw zz zw
+_PROD_B = np.array([0, 1, 2, 3, 1, 2, 3, 2, 3])
+_XX, _XY, _XZ, _XW, _YY, _YZ, _YW, _ZZ, _ZW = range(9)
+_ENTRY_U = np.array([_YY, _XY, _XZ, _XY, _XX, _YZ, _XZ, _YZ, _XX])
+_ENTRY_V = np.array([_ZZ, _ZW, _YW, _ZW, _ZZ, _XW, _YW, _XW, _YY])
+_ENTRY_SIGN = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0])  # u + v or u - v (= u + (-v), exactly)
+_DIAGONAL = np.array([0, 4, 8])
+
+
 def _rotations(quat_xyzw: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(n, 3, 3) rotation matrices from unit (n, 4) xyzw quaternions (PyBullet's, already unit)."""
-    x, y, z, w = quat_xyzw.T
-    R = np.empty((quat_xyzw.shape[0], 3, 3))
-    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    R[:, 0, 1] = 2 * (x * y - z * w)
-    R[:, 0, 2] = 2 * (x * z + y * w)
-    R[:, 1, 0] = 2 * (x * y + z * w)
-    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    R[:, 1, 2] = 2 * (y * z - x * w)
-    R[:, 2, 0] = 2 * (x * z - y * w)
-    R[:, 2, 1] = 2 * (y * z + x * w)
-    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
+    """(n, 3, 3) rotation matrices from unit (n, 4) xyzw quaternions (PyBullet's, already unit).
+
+    Entry by entry the textbook formula (R00 = 1 - 2 (y y + z z), R01 = 2 (x y - z w), ...),
+    with each product formed once and the nine entries in a few whole-array operations: this
+    runs every drag update on sand, where per-entry numpy calls cost more than the arithmetic.
+    """
+    prod = quat_xyzw[:, _PROD_A] * quat_xyzw[:, _PROD_B]  # (n, 9)
+    R = 2 * (prod[:, _ENTRY_U] + _ENTRY_SIGN * prod[:, _ENTRY_V])
+    R[:, _DIAGONAL] = 1 - R[:, _DIAGONAL]
+    return R.reshape(-1, 3, 3)
 
 
 def run_twin(gait: Any, duration_s: float, terrain: Terrain | None = None,
