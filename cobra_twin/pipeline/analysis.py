@@ -46,6 +46,7 @@ from cobra_twin.locomotion import (
 from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.pipeline.hardware import hardware_run
+from cobra_twin.pipeline.memory import release_freed
 from cobra_twin.pipeline.replay_stage import ReplayOutcome, replay_stage
 from cobra_twin.pipeline.truth_series import contact_truth_table
 from cobra_twin.pipeline.verdict import Verdict, assess
@@ -173,7 +174,9 @@ def open_for_analysis(path: str | os.PathLike[str], cfg: AnalysisConfig, *,
                       cache_dir: str | os.PathLike[str] | None = None) -> Trial:
     """The trial opened with the roles ``cfg``'s sensors need (the caller closes its images)."""
     require = ["imu", "joint_states"] + (["left_image", "right_image"] if "vo" in cfg.sensors else [])
-    return open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir)
+    trial = open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir)
+    release_freed()  # the decoder's blocks: freed, but held by the allocator (see pipeline.memory)
+    return trial
 
 
 def _freq_hint(metadata: Mapping[str, str]) -> float | None:
@@ -234,6 +237,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: Any = None,
                               gait_cycle_s=1.0 / hint if hint else None)
     # the contact detector is fed the estimator's attitude and rates: one head filter per analysis
     contacts = infer_contacts(trial, ContactConfig(cfg.contact_method), spec, 1.0 / hint if hint else None, est)
+    release_freed()  # the contact fit's per-sample temporaries
     heads = head_sources(trial, est)
     failures: dict[str, str] = {}
     runs, locs = _locomotion(trial, heads, contacts, cfg, spec, failures)
@@ -248,6 +252,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: Any = None,
     replay = replay_stage(trial, head_run, head_loc.segmentation if head_loc is not None else None,
                           _contacts_on(head_run, contacts) if head_run is not None else None,
                           profile=cfg.replay_profile, skip=cfg.replay_skip, spec=spec)
+    release_freed()  # the twin's per-step buffers
     return TrialAnalysis(source=str(trial.source), metadata=metadata, estimate=est, evaluation=evaluation,
                          contacts=contacts, contact_score=score, pose_source=pose_source, runs=runs,
                          by_source=locs, verdicts=verdicts, validation=trial.report.to_dict(),

@@ -16,6 +16,7 @@ from typing import Any, NamedTuple
 from cobra_twin.errors import CobraTwinError
 from cobra_twin.ingest import ImageIndex
 from cobra_twin.pipeline.analysis import AnalysisConfig, TrialAnalysis, analyze, open_for_analysis
+from cobra_twin.pipeline.memory import release_freed
 from cobra_twin.pipeline.output import write_analysis
 
 
@@ -45,14 +46,20 @@ def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], co
         report and the recording never raise, they leave a note.
     """
     trial = open_for_analysis(log, config, topic_map=topic_map, cache_dir=cache_dir)
+    images = trial.images
     try:
         a = analyze(trial, config, progress=progress)
-        # the recording takes its images from the log already open: one read of the log per trial
+        # the trial's tables (every topic of the log, 1 kHz truth included) are not needed past the
+        # analysis: released here, before the folder, the recording and the report are written, so
+        # they do not sit under those stages' own peaks. The recording takes its images from the
+        # log already open (one read of the log per trial).
+        del trial
+        release_freed()
         return write_trial_folder(a, folder, log=log, topic_map=topic_map, report=report, recording=recording,
-                                  images=trial.images)
+                                  images=images)
     finally:
-        if trial.images is not None:
-            trial.images.close()
+        if images is not None:
+            images.close()
 
 
 def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log: str | os.PathLike[str] | None = None,
@@ -61,6 +68,7 @@ def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log:
     """An analysis's result folder, then its report and its recording (images from ``images``,
     else read from ``log``, default the analysis's source), as :func:`analyze_into` leaves them."""
     out = write_analysis(a, folder)
+    release_freed()  # the tables' Parquet buffers (see pipeline.memory)
     notes: list[str] = []
     rec_line = None
     if recording:
@@ -73,6 +81,7 @@ def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log:
                                                 image_index=images))
         except CobraTwinError as err:
             notes.append(f"no recording: {err}")
+        release_freed()
     page = None
     if report:
         from cobra_twin.reports.html import write_trial_report
@@ -81,4 +90,5 @@ def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log:
             page = write_trial_report(out)
         except CobraTwinError as err:
             notes.append(f"no report: {err}")
+        release_freed()
     return TrialJob(a, out, page, rec_line, tuple(notes))
