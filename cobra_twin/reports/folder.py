@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -39,9 +39,15 @@ def is_result_folder(path: Path) -> bool:
 
 @dataclass(frozen=True)
 class TrialResults:
-    """One trial's result folder (``path``), read lazily: documents once, tables on first use."""
+    """One trial's result folder (``path``), read lazily: documents once, tables on first use.
+
+    Each table is read once and shared by every section that draws it (the page draws the runs
+    in four sections: reading them each time held several copies of the same whole-trial
+    tables at once); the frames handed out are the cached ones, not to be changed in place.
+    """
 
     path: Path
+    _tables: dict[str, pd.DataFrame | None] = field(default_factory=dict, compare=False, repr=False)
 
     @classmethod
     def open(cls, path: str | Path) -> TrialResults:
@@ -63,8 +69,18 @@ class TrialResults:
         p = self.path / "diagnostics.json"
         return _read_json(p) if p.is_file() else {}
 
+    def has_table(self, name: str) -> bool:
+        """Whether the folder holds ``<name>.parquet`` (without reading it)."""
+        return (self.path / f"{name}.parquet").is_file()
+
     def table(self, name: str) -> pd.DataFrame | None:
-        """``<name>.parquet`` of the folder, or None when it was not written."""
+        """``<name>.parquet`` of the folder (read on first use, then shared: do not modify it),
+        or None when it was not written."""
+        if name not in self._tables:
+            self._tables[name] = self._read(name)
+        return self._tables[name]
+
+    def _read(self, name: str) -> pd.DataFrame | None:
         p = self.path / f"{name}.parquet"
         if not p.is_file():
             return None

@@ -141,6 +141,12 @@ def fig_d(curves: pd.DataFrame) -> str:
     return png_uri(fig)
 
 
+#: Time columns the gait diagram's images keep at most (over twice the plot's width in pixels):
+#: a longer trial is drawn from every k-th sample, as the nearest-pixel resampling would draw
+#: it anyway, so the images' size (and the memory the renderer takes) does not grow with it.
+MAX_DIAGRAM_COLUMNS = 2000
+
+
 def gait_diagram(t_s: F64, state: NDArray[np.bool_], truth: NDArray[np.bool_] | None,
                  link_labels: Sequence[str]) -> str:
     """Contact state per link over time: inferred (dark bars) in front of the truth (light
@@ -150,6 +156,9 @@ def gait_diagram(t_s: F64, state: NDArray[np.bool_], truth: NDArray[np.bool_] | 
     fig = new_figure(9.0, 0.28 * state.shape[1] + 1.4)
     ax = fig.add_subplot(1, 1, 1)
     extent = (float(t_s[0]), float(t_s[-1]), state.shape[1] - 0.5, -0.5)
+    step = max(1, -(-state.shape[0] // MAX_DIAGRAM_COLUMNS))
+    state = state[::step]
+    truth = truth[::step] if truth is not None else None
     handles = [Patch(color="tab:blue", label="inferred (torque residuals)")]
     if truth is not None:
         ax.imshow(truth.T, aspect="auto", extent=extent, cmap="Greys", vmin=0, vmax=2.5, interpolation="nearest")

@@ -61,7 +61,7 @@ def _fmt(v: Any, spec: str) -> str:
 
 def replay_reason(res: TrialResults) -> str | None:
     """None when a replay ran (the folder has the twin's run), else why not ("" when unsaid)."""
-    if res.table("run_twin") is not None:
+    if res.has_table("run_twin"):
         return None
     rep = res.metrics.get("replay")
     if isinstance(rep, dict) and rep.get("reason"):

@@ -33,7 +33,7 @@ class Section:
 
 def decimate(df: pd.DataFrame) -> pd.DataFrame:
     """Every k-th row so that at most :data:`MAX_PLOT_POINTS` remain."""
-    step = max(1, len(df) // MAX_PLOT_POINTS)
+    step = max(1, -(-len(df) // MAX_PLOT_POINTS))  # ceil: a floor kept up to twice as many
     return df.iloc[::step]
 
 
