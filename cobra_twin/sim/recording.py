@@ -30,6 +30,8 @@ from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import CobraSpec
 
 CONTACT_FORCE_THRESHOLD_N = 0.01
+#: Steps the record-interval power means are computed over at a time (rounded to whole intervals).
+POWER_BLOCK_STEPS = 8192
 
 
 @dataclass(frozen=True)
@@ -141,19 +143,29 @@ class Recorder:
                       spec=spec, config=config, info=info)
 
     def _power(self, t: NDArray[np.float64], servo_model: ServoModel, v_bus_v: float) -> pd.DataFrame:
+        """Per record interval, the mean of the per-step powers (see the module doc).
+
+        Computed a block of whole record intervals at a time (:data:`POWER_BLOCK_STEPS`
+        steps): the per-step, per-joint temporaries of the servo model stay a block long
+        instead of the run's length; every value is the same as over the whole run at once.
+        """
         every, n = self.every, self.q.shape[0]
-        pj = self.tau * self.dq
-        p_elec = servo_model.electrical_power_w(self.tau, self.dq, v_bus_v).sum(axis=1)
-        pad = (-n) % every
+        block = max(POWER_BLOCK_STEPS // every, 1) * every
+        parts = [self._power_block(a, min(a + block, n), servo_model, v_bus_v) for a in range(0, n, block)]
+        cols = np.concatenate(parts, axis=0) if parts else np.zeros((0, 3))
+        return pd.DataFrame({"t_s": t, "p_mech_w": cols[:, 0], "p_mech_abs_w": cols[:, 1], "p_elec_w": cols[:, 2]})
+
+    def _power_block(self, a: int, b: int, servo_model: ServoModel, v_bus_v: float) -> NDArray[np.float64]:
+        """(K, 3) interval means of p_mech, p_mech_abs, p_elec over steps [a, b) (``a`` starts an interval)."""
+        every = self.every
+        tau, dq = self.tau[a:b], self.dq[a:b]
+        pj = tau * dq
+        pad = (-(b - a)) % every
 
         def interval_mean(x: NDArray[np.float64]) -> NDArray[np.float64]:
             xp = np.concatenate([x, np.full(pad, np.nan)])
             result: NDArray[np.float64] = np.nanmean(xp.reshape(-1, every), axis=1)
             return result
 
-        return pd.DataFrame({
-            "t_s": t,
-            "p_mech_w": interval_mean(pj.sum(axis=1)),
-            "p_mech_abs_w": interval_mean(np.abs(pj).sum(axis=1)),
-            "p_elec_w": interval_mean(p_elec),
-        })
+        return np.stack([interval_mean(pj.sum(axis=1)), interval_mean(np.abs(pj).sum(axis=1)),
+                         interval_mean(servo_model.electrical_power_w(tau, dq, v_bus_v).sum(axis=1))], axis=1)
