@@ -23,7 +23,11 @@ summary.png) and reports:
 top-20 text beside it. With ``--cache`` a second run reads the Parquet cache a first one filled
 (``cached``: the figures of that second run).
 
-Usage: ``python benchmarks/analyze_throughput.py [--work DIR] [--logs LOG ...] [--profile]``.
+``--lengths 20 60 120`` analyses generated rigid trials of those lengths instead (generated once
+into ``--work`` like the others); the summary then holds ``peak_rss_mb_by_length`` and
+``rss_slope_mb_per_log_s`` (least squares over the lengths, per terrain): is the peak flat?
+
+Usage: ``python benchmarks/analyze_throughput.py [--work DIR] [--logs LOG ... | --lengths S ...] [--profile]``.
 The last line printed is one JSON object.
 """
 
@@ -245,14 +249,14 @@ def run_child(log: Path, cache_dir: Path | None, profile: Path | None) -> dict[s
     return result
 
 
-def make_trials(work: Path) -> list[Path]:
+def make_trials(work: Path, trials: tuple[tuple[str, float], ...] = TRIALS) -> list[Path]:
     """The benchmark's trials (generated once into ``work``; same seed, so the same files)."""
     from cobra_twin.datasets.bag_export import write_trial
     from cobra_twin.datasets.trial import TrialConfig, generate_trial
 
     work.mkdir(parents=True, exist_ok=True)
     out = []
-    for terrain, dur in TRIALS:
+    for terrain, dur in trials:
         name = f"thr_gait1_{terrain}_{dur:.0f}s"
         path = work / f"{name}.mcap"
         if not path.exists():
@@ -276,11 +280,31 @@ def table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def rss_by_length(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Peak RSS per trial length and its least-squares slope (MB per log second), per terrain."""
+    import numpy as np
+
+    by: dict[str, dict[str, float]] = {}
+    slope: dict[str, float | None] = {}
+    for terrain in sorted({r["terrain"] for r in rows}):
+        part = sorted((r for r in rows if r["terrain"] == terrain), key=lambda r: r["log_s"])
+        by[terrain] = {f"{r['log_s']:.0f}s": r["peak_rss_mb"] for r in part}
+        x = np.array([r["log_s"] for r in part], float)
+        y = np.array([r["peak_rss_mb"] for r in part], float)
+        slope[terrain] = round(float(np.polyfit(x, y, 1)[0]), 3) if np.unique(x).size >= 2 else None
+    return {"peak_rss_mb_by_length": by, "rss_slope_mb_per_log_s": slope}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "cobra-twin-throughput",
                     help="folder of the generated trials (kept, reused)")
     ap.add_argument("--logs", type=Path, nargs="*", default=None, help="analyse these logs instead")
+    ap.add_argument("--lengths", type=float, nargs="+", default=None, metavar="S",
+                    help="generated trials of these lengths (s) instead of the default set, on --terrains "
+                         "(e.g. --lengths 20 60 120: is peak RSS flat in the trial's length?)")
+    ap.add_argument("--terrains", nargs="+", default=["rigid"], choices=("rigid", "sand"),
+                    help="terrains of the --lengths trials (default rigid)")
     ap.add_argument("--profile", action="store_true",
                     help="also write benchmarks/profiles/<trial>.prof and .txt (top 20) per trial")
     ap.add_argument("--cache", action="store_true", help="also a second run from the Parquet cache")
@@ -292,7 +316,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.child is not None:
         print(json.dumps(child(args.child, args.out, args.cache_dir, args.profile_to)))
         return 0
-    logs = args.logs or make_trials(args.work)
+    trials = tuple((t, float(d)) for t in args.terrains for d in args.lengths) if args.lengths else TRIALS
+    logs = args.logs or make_trials(args.work, trials)
     rows = []
     for log in logs:
         row = run_child(log, None, None)
@@ -316,6 +341,7 @@ def main(argv: list[str] | None = None) -> int:
         "log_s_per_cpu_s_60s_min_without_contacts": worst_long_nc,
         "peak_rss_mb_60s": rss_long, "peak_rss_mb_20s": rss_short, "peak_rss_mb_target": RSS_TARGET_MB,
         "rss_60s_over_20s": round(rss_long / rss_short, 3) if rss_long and rss_short else None,
+        **rss_by_length(rows),
         "load_average_1min": os.getloadavg()[0],
     }
     summary["pass"] = bool(worst_long is not None and worst_long >= RTF_TARGET and rss_long is not None
