@@ -325,8 +325,27 @@ class Dynamics:
     coriolis_T_u: FloatArray
 
 
+#: Instants the rigid-body terms are computed over at a time: each link's (N, D, D) products
+#: are temporaries a block long, not the trial's length (every instant's terms are the same).
+DYNAMICS_BLOCK = 2048
+
+
 def dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray = G_WORLD_MPS2) -> Dynamics:
-    """Mass matrix, bias forces and momentum terms for a chain state (see :class:`Dynamics`)."""
+    """Mass matrix, bias forces and momentum terms for a chain state (see :class:`Dynamics`),
+    :data:`DYNAMICS_BLOCK` instants at a time."""
+    n = st.u.shape[0]
+    if n <= DYNAMICS_BLOCK:
+        return _dynamics(model, st, gravity_mps2)
+    parts = [_dynamics(model, ChainState(*(np.asarray(getattr(st, f))[a:a + DYNAMICS_BLOCK] for f in _STATE_FIELDS)),
+                       gravity_mps2) for a in range(0, n, DYNAMICS_BLOCK)]
+    return Dynamics(*(np.concatenate([getattr(d, f) for d in parts]) for f in _DYNAMICS_FIELDS))
+
+
+_STATE_FIELDS = ("R_world_link", "p_world_link", "z_world_joint", "com_world", "w_world_link", "v_world_link", "u")
+_DYNAMICS_FIELDS = ("M", "h", "g", "p", "coriolis_T_u")
+
+
+def _dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray) -> Dynamics:
     n, nd = st.u.shape
     M = np.zeros((n, nd, nd))
     h = np.zeros((n, nd))
