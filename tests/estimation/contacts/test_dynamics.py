@@ -166,3 +166,21 @@ def test_cobra_model_from_twin_urdf_matches_pybullet(tmp_path: Path, client: int
     st = chain_state(model, np.eye(3)[None], np.zeros((1, 3)), q[None])
     perm = np.r_[3, 4, 5, 0, 1, 2, 6:17]
     np.testing.assert_allclose(dynamics(model, st).M[0][np.ix_(perm, perm)], M_pb, atol=1e-12)
+
+
+def test_dynamics_in_blocks_equals_all_at_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The terms computed a block of instants at a time are the same, bit for bit, as at once."""
+    import cobra_twin.estimation.contacts.dynamics as dyn
+
+    model = ChainModel.from_urdf(random_chain_urdf(tmp_path / "c.urdf", N_LINKS, seed=5), 0.05, 0.14)
+    rng = np.random.default_rng(6)
+    n = 23
+    quat = rng.normal(size=(n, 4))
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    st = chain_state(model, quat_xyzw_to_matrix(quat), rng.normal(size=(n, 3)),
+                     rng.uniform(-1.0, 1.0, (n, N_LINKS - 1)), rng.normal(size=(n, 6 + N_LINKS - 1)))
+    whole = dynamics(model, st)
+    monkeypatch.setattr(dyn, "DYNAMICS_BLOCK", 5)  # 23 instants: four whole blocks and a part
+    blocks = dynamics(model, st)
+    for f in dyn._DYNAMICS_FIELDS:
+        assert np.array_equal(getattr(blocks, f), getattr(whole, f)), f
