@@ -33,7 +33,7 @@ def _libc() -> Any:
 
 
 def release_freed() -> bool:
-    """Give the C heap's free pages back to the kernel; True when the allocator could.
+    """Give the C heap's free pages back to the kernel; True where the C library can (glibc).
 
     Nothing alive is touched: only memory already freed is returned. A no-op (False) where
     the C library has no ``malloc_trim``.
