@@ -45,8 +45,9 @@ from cobra_twin.locomotion import (
 )
 from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import COBRA, CobraSpec
-from cobra_twin.pipeline.progress import StageProgress
 from cobra_twin.pipeline.hardware import hardware_run
+from cobra_twin.pipeline.memory import release_freed
+from cobra_twin.pipeline.progress import StageProgress
 from cobra_twin.pipeline.replay_stage import ReplayOutcome, replay_stage
 from cobra_twin.pipeline.truth_series import contact_truth_table
 from cobra_twin.pipeline.verdict import Verdict, assess
@@ -175,7 +176,9 @@ def open_for_analysis(path: str | os.PathLike[str], cfg: AnalysisConfig, *,
                       progress: StageProgress | None = None) -> Trial:
     """The trial opened with the roles ``cfg``'s sensors need (the caller closes its images)."""
     require = ["imu", "joint_states"] + (["left_image", "right_image"] if "vo" in cfg.sensors else [])
-    return open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir, progress=progress)
+    trial = open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir, progress=progress)
+    release_freed()  # the decoder's blocks: freed, but held by the allocator (see pipeline.memory)
+    return trial
 
 
 def _freq_hint(metadata: Mapping[str, str]) -> float | None:
@@ -241,6 +244,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     if progress is not None:
         progress.stage("contacts")
     contacts = infer_contacts(trial, ContactConfig(cfg.contact_method), spec, 1.0 / hint if hint else None, est)
+    release_freed()  # the contact fit's per-sample temporaries
     if progress is not None:
         progress.stage("locomotion")
     heads = head_sources(trial, est)
@@ -259,6 +263,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     replay = replay_stage(trial, head_run, head_loc.segmentation if head_loc is not None else None,
                           _contacts_on(head_run, contacts) if head_run is not None else None,
                           profile=cfg.replay_profile, skip=cfg.replay_skip, spec=spec)
+    release_freed()  # the twin's per-step buffers
     return TrialAnalysis(source=str(trial.source), metadata=metadata, estimate=est, evaluation=evaluation,
                          contacts=contacts, contact_score=score, pose_source=pose_source, runs=runs,
                          by_source=locs, verdicts=verdicts, validation=trial.report.to_dict(),
