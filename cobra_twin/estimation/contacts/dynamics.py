@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import tempfile
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -336,13 +336,10 @@ def dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray = G_WOR
     n = st.u.shape[0]
     if n <= DYNAMICS_BLOCK:
         return _dynamics(model, st, gravity_mps2)
-    parts = [_dynamics(model, ChainState(*(np.asarray(getattr(st, f))[a:a + DYNAMICS_BLOCK] for f in _STATE_FIELDS)),
-                       gravity_mps2) for a in range(0, n, DYNAMICS_BLOCK)]
-    return Dynamics(*(np.concatenate([getattr(d, f) for d in parts]) for f in _DYNAMICS_FIELDS))
-
-
-_STATE_FIELDS = ("R_world_link", "p_world_link", "z_world_joint", "com_world", "w_world_link", "v_world_link", "u")
-_DYNAMICS_FIELDS = ("M", "h", "g", "p", "coriolis_T_u")
+    parts = [_dynamics(model, ChainState(**{f.name: np.asarray(getattr(st, f.name))[a:a + DYNAMICS_BLOCK]
+                                            for f in fields(ChainState)}), gravity_mps2)
+             for a in range(0, n, DYNAMICS_BLOCK)]
+    return Dynamics(**{f.name: np.concatenate([getattr(d, f.name) for d in parts]) for f in fields(Dynamics)})
 
 
 def _dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray) -> Dynamics:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -182,5 +183,5 @@ def test_dynamics_in_blocks_equals_all_at_once(tmp_path: Path, monkeypatch: pyte
     whole = dynamics(model, st)
     monkeypatch.setattr(dyn, "DYNAMICS_BLOCK", 5)  # 23 instants: four whole blocks and a part
     blocks = dynamics(model, st)
-    for f in dyn._DYNAMICS_FIELDS:
-        assert np.array_equal(getattr(blocks, f), getattr(whole, f)), f
+    for f in fields(dyn.Dynamics):
+        assert np.array_equal(getattr(blocks, f.name), getattr(whole, f.name)), f.name
