@@ -6,7 +6,8 @@ loaded machine), best of ``--repeats`` rounds, the four interleaved in every rou
 change of the machine's load falls on all of them alike:
 
 - ``bare``: the replay's scene (the twin's own set-up: URDF, ground, start pose) stepped by
-  PyBullet alone for the same number of 1 ms steps, the replay's recorded torques applied
+  PyBullet alone for the same number of steps (1 ms; 2 ms for ``--profile fast``, the
+  twin's ``fast`` speed set-up), the replay's recorded torques applied
   each step (one setJointMotorControlArray + stepSimulation): the physics floor;
 - ``twin``: ``replay.drive`` (the twin on the log's commands: servo emulation, state reads,
   recording, run view);
@@ -18,7 +19,7 @@ change of the machine's load falls on all of them alike:
 top of the physics (the collision cost itself is the twin-speed work, not replay's). Target:
 replay >= 20x real time on one core. The last line is one JSON object.
 
-    python benchmarks/replay_speed.py [--duration 10] [--repeats 3] [--terrain rigid]
+    python benchmarks/replay_speed.py [--duration 10] [--repeats 3] [--terrain rigid] [--profile fast]
 """
 
 from __future__ import annotations
@@ -42,8 +43,9 @@ def _cpu(fn: Any) -> tuple[float, Any]:
     return time.process_time() - c0, out
 
 
-def bare_stepping(case: Any, tau: np.ndarray, n_steps: int) -> None:
-    """The replay's scene stepped by PyBullet alone, the recorded torques held between samples."""
+def bare_stepping(case: Any, tau: np.ndarray, span_s: float, speed: str = "paper") -> int:
+    """The replay's scene stepped by PyBullet alone at the step of the speed set-up ``speed``,
+    the recorded torques held between samples; returns the number of steps."""
     import pybullet as p
 
     from cobra_twin.model.spec import COBRA
@@ -53,8 +55,9 @@ def bare_stepping(case: Any, tau: np.ndarray, n_steps: int) -> None:
     from cobra_twin.sim.twin import SimConfig, Twin
 
     start = ReplayStart.of_run(case.hw)
-    cfg = SimConfig(start_xy_m=start.head_xy_m, start_heading_rad=start.heading_rad,
-                    initial_q_rad=tuple(float(x) for x in start.q0_rad))
+    cfg = SimConfig.profile(speed, start_xy_m=start.head_xy_m, start_heading_rad=start.heading_rad,
+                            initial_q_rad=tuple(float(x) for x in start.q0_rad))
+    n_steps = int(round(span_s / cfg.dt_s))
     twin = Twin(COBRA, NOMINAL.terrain(case.terrain), cfg)
     cid = p.connect(p.DIRECT)
     try:
@@ -70,6 +73,7 @@ def bare_stepping(case: Any, tau: np.ndarray, n_steps: int) -> None:
             step(physicsClientId=cid)
     finally:
         p.disconnect(physicsClientId=cid)
+    return n_steps
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -94,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         log = write_trial(generate_trial(cfg).recording, Path(tmp) / "t.mcap", "mcap")
         t_open, (case, _, _) = _cpu(lambda: open_case(log, contacts=False))
     span = case.hw.duration_s + 0.05
-    n_steps = int(round(span / 1e-3))
+    n_steps = 0
     best = dict.fromkeys(("twin", "bare", "gap", "replay"), float("inf"))
     tau = None
     for _ in range(max(1, args.repeats)):
@@ -103,7 +107,8 @@ def main(argv: list[str] | None = None) -> int:
         best["twin"] = min(best["twin"], t)
         if tau is None:
             tau = rep.sim.joints.filter(like="tau_").to_numpy(np.float64)
-        times = {"bare": _cpu(lambda: bare_stepping(case, tau, n_steps))[0],
+        t_bare, n_steps = _cpu(lambda: bare_stepping(case, tau, span, profile.speed))
+        times = {"bare": t_bare,
                  "gap": _cpu(lambda: measure_gap(case, rep, profile))[0],
                  "replay": _cpu(lambda: replay_case(case, profile))[0]}
         best.update({k: min(best[k], v) for k, v in times.items()})
@@ -113,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
            "ratio_twin_to_bare": round(rtf["twin"] / rtf["bare"], 3),
            "gap_measure_cpu_s": round(best["gap"], 3), "open_log_cpu_s": round(t_open, 3),
            "sim_s": round(span, 3), "steps": n_steps, "terrain": args.terrain, "profile": profile.name,
+           "speed_setup": profile.speed,
            "load_avg_1min": round(os.getloadavg()[0], 2), "pass": bool(rtf["replay"] >= RTF_TARGET)}
     print(json.dumps(out))
     return 0

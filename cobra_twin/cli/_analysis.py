@@ -42,8 +42,9 @@ def add_analysis_options(p: Any) -> None:
                    help="an estimate unaided by VO for longer than this inside the measured cycles is "
                         "marked degraded (default 0.5 s)")
     p.add_argument("--replay-profile", default="nominal", metavar="NAME_OR_FILE",
-                   help="twin profile the trial is replayed with: a name (nominal, geared) or a profile YAML "
-                        "written by 'cobra-twin calibrate' (default nominal)")
+                   help="twin profile the trial is replayed with: a name (nominal: the paper's twin at its "
+                        "1 ms step; fast: the same at 2 ms, about 1.7x quicker) or a profile YAML written by "
+                        "'cobra-twin calibrate' (default nominal)")
     p.add_argument("--no-replay", action="store_true",
                    help="skip the replay in the twin (the result says it was skipped and why)")
     add_strict(p)

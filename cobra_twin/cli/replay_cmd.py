@@ -34,8 +34,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("log", type=Path, help="log file or folder (MCAP, ROS 2 bag, ROS 1 bag)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (created)")
     p.add_argument("--terrain-profile", default="nominal", metavar="NAME_OR_FILE",
-                   help="twin profile: 'nominal' (default, the paper's twin) or a YAML file from "
-                        "cobra-twin calibrate")
+                   help="twin profile: 'nominal' (default, the paper's twin at its 1 ms step), 'fast' (the "
+                        "same at 2 ms, about 1.7x quicker) or a YAML file from cobra-twin calibrate")
     p.add_argument("--terrain", default=None, choices=("rigid", "sand"),
                    help="the ground to replay on (default: the trial's metadata)")
     add_topic_map(p)

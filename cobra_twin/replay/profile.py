@@ -32,6 +32,7 @@ from cobra_twin.errors import ConfigError
 from cobra_twin.model.spec import COBRA, CobraSpec, PidGains
 from cobra_twin.sim.servo_emulation import PidServo, ServoEmulator
 from cobra_twin.sim.terrain import Terrain, make_terrain
+from cobra_twin.sim.twin import SPEED_PROFILES
 
 PROFILE_SCHEMA = "cobra-twin/twin-profile/1"
 SERVO_KINDS = ("pid", "geared")
@@ -90,10 +91,15 @@ class TwinProfile:
     servo: str = "pid"
     params: TwinParams = field(default_factory=TwinParams)
     fit: Mapping[str, Any] = field(default_factory=dict)
+    #: the twin's simulation set-up (``sim.twin.SPEED_PROFILES``): ``paper`` (1 ms, as the paper
+    #: simulated) or ``fast`` (a 2 ms step; its cost in the paper table is in the README)
+    speed: str = "paper"
 
     def __post_init__(self) -> None:
         if self.servo not in SERVO_KINDS:
             raise ConfigError(f"profile {self.name}: servo {self.servo!r} is not one of {SERVO_KINDS}")
+        if self.speed not in SPEED_PROFILES:
+            raise ConfigError(f"profile {self.name}: speed {self.speed!r} is not one of {sorted(SPEED_PROFILES)}")
         if not self.name:
             raise ConfigError("a twin profile needs a name")
 
@@ -139,13 +145,13 @@ class TwinProfile:
 
     def to_dict(self) -> dict[str, Any]:
         return {"profile": PROFILE_SCHEMA, "name": self.name, "version": self.version, "servo": self.servo,
-                "params": {f.name: float(getattr(self.params, f.name)) for f in fields(TwinParams)},
+                "speed": self.speed, "params": {f.name: float(getattr(self.params, f.name)) for f in fields(TwinParams)},
                 "fit": dict(self.fit)}
 
 
 NOMINAL = TwinProfile()
-#: Named profiles replay knows without a file.
-PROFILES: dict[str, TwinProfile] = {"nominal": NOMINAL}
+#: Named profiles replay knows without a file: the paper's twin, and the same at a 2 ms step.
+PROFILES: dict[str, TwinProfile] = {"nominal": NOMINAL, "fast": TwinProfile(name="fast", speed="fast")}
 
 
 def profile_from_dict(doc: Mapping[str, Any], where: str = "profile") -> TwinProfile:
@@ -167,7 +173,8 @@ def profile_from_dict(doc: Mapping[str, Any], where: str = "profile") -> TwinPro
     except (TypeError, ValueError) as err:
         raise ConfigError(f"{where}: version {doc.get('version')!r} is not an integer") from err
     base = TwinProfile(name=str(doc.get("name") or Path(where).stem), version=version,
-                       servo=str(doc.get("servo", "pid")), fit=dict(doc.get("fit") or {}))
+                       servo=str(doc.get("servo", "pid")), fit=dict(doc.get("fit") or {}),
+                       speed=str(doc.get("speed", "paper")))
     try:
         return base.with_params(**{str(k): float(v) for k, v in params.items()})
     except (TypeError, ValueError) as err:

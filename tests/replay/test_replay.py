@@ -123,3 +123,22 @@ def test_replay_stage_skips_with_its_reason(nominal_trial: Path) -> None:
     out = replay_stage(trial, None, None, None, skip="campaign asked for no replay")
     assert out.status == "skipped" and out.to_dict()["reason"] == "campaign asked for no replay"
     assert replay_stage(trial, None, None, None).status == "skipped"
+
+
+def test_the_fast_set_up_is_a_named_profile_and_costs_little_gap(nominal_replay) -> None:  # type: ignore[no-untyped-def]
+    """``fast`` is the paper's twin at a 2 ms step (``sim.twin.SPEED_PROFILES``): the nominal
+    trial, generated at 1 ms, replays with it within the same targets as at 1 ms (measured:
+    +0.05 % advance, 0.63 deg, against -0.63 %, 0.54 deg at 1 ms)."""
+    from cobra_twin.replay.profile import load_profile, profile_from_dict
+
+    fast = load_profile("fast")
+    assert fast.speed == "fast" and fast.params == load_profile("nominal").params
+    assert profile_from_dict(fast.to_dict()) == fast
+    case, paper = nominal_replay
+    res = replay_case(case, fast)
+    assert res.twin.sim.config.dt_s == 2.0e-3
+    gap, ref = res.gap, paper.gap
+    print(f"fast: advance gap {gap.advance_gap:+.4f} (paper step {ref.advance_gap:+.4f}), "
+          f"joint RMS {gap.joint_rms_deg:.3f} deg ({ref.joint_rms_deg:.3f})")
+    assert abs(gap.advance_gap) < 0.02 and abs(gap.advance_gap - ref.advance_gap) < 0.02
+    assert gap.joint_rms_deg < 1.0
