@@ -330,7 +330,8 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(row)
         print(json.dumps(row), file=sys.stderr)
     print(table(rows))
-    long = [r for r in rows if r["log_s"] >= 50]
+    # the targets are held on the 60 s trials (the 20 s ones beside them; longer ones show the slope)
+    long = [r for r in rows if 50 <= r["log_s"] < 70]
     short = [r for r in rows if r["log_s"] < 50]
     worst_long = min((r["log_s_per_cpu_s"] for r in long), default=None)
     worst_long_nc = min((r["log_s_per_cpu_s_without_contacts"] for r in long), default=None)

@@ -60,3 +60,11 @@ def test_a_failed_write_leaves_the_old_results_as_they_were(tmp_path: Path) -> N
         raise RuntimeError("the analysis failed half way")
     assert json.loads((out / "metrics.json").read_text())["figure"] == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["trial"]
+
+
+def test_the_analysis_keeps_the_twins_run_view_not_its_raw_run(rigid_analysis: TrialAnalysis) -> None:
+    """The raw twin run (200 Hz tables of every link) is let go once the gap is measured: the
+    analysis is held through the folder, the report and the recording, and its memory with it."""
+    assert rigid_analysis.replay is not None and rigid_analysis.replay.result is not None
+    twin = rigid_analysis.replay.result.twin
+    assert twin.sim is None and len(twin.run.t_ns) > 100

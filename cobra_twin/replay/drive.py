@@ -108,10 +108,16 @@ class ReplayStart(NamedTuple):
 
 
 class TwinReplay(NamedTuple):
-    """A replay's twin side: the raw twin run and its run-model view (``run``)."""
+    """A replay's twin side: the raw twin run (None once let go: :meth:`view_only`) and its
+    run-model view (``run``), which is what every measure of the gap reads."""
 
-    sim: SimRun
+    sim: SimRun | None
     run: Run
+
+    def view_only(self) -> TwinReplay:
+        """The same replay without the raw twin run (its 200 Hz link, joint and contact tables:
+        some 0.26 MB per simulated second), for results kept past the gap's measurement."""
+        return TwinReplay(None, self.run)
 
 
 def _encoder_view(run: Run, sim: SimRun, servo: object, servo_model: ServoModel) -> Run:
@@ -171,8 +177,16 @@ def drive(track: CommandTrack, start: ReplayStart, duration_s: float, terrain: s
 
 
 def twin_contacts(replay: TwinReplay) -> NDArray[np.bool_]:
-    """(N, L) the twin's contact truth on its run view's samples."""
+    """(N, L) the twin's contact truth on its run view's samples.
+
+    Raises
+    ------
+    ReplayError
+        The replay kept its run view only (:meth:`TwinReplay.view_only`).
+    """
     sim, run = replay.sim, replay.run
+    if sim is None:
+        raise ReplayError("the twin's contacts need its raw run, which this replay no longer holds")
     cols = [c for c in sim.contacts.columns if c.startswith("contact_")]
     t_rel = (run.t_ns - run.t_ns[0]).astype(np.float64) * 1e-9
     idx = np.clip(np.searchsorted(sim.t_s, t_rel - 1e-9), 0, sim.t_s.size - 1)
