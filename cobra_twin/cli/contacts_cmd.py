@@ -139,13 +139,14 @@ def _write(args: argparse.Namespace, trial: Any, est: Any, metrics: dict[str, An
 
 
 def _score(trial: Any, est: Any, args: argparse.Namespace) -> dict[str, Any] | None:
-    from cobra_twin.estimation.contacts.score import resample_truth, score_trial, truth_from_trial
+    from cobra_twin.estimation.contacts.score import score_trial
+    from cobra_twin.pipeline.truth_series import contact_truth_table
 
     score = score_trial(trial, est, t_from_s=args.skip)
     if score is None:
         return None
     out = score.to_dict()
     out["skip_s"] = args.skip
-    state, _ = resample_truth(truth_from_trial(trial, len(est.link_names)), est.t_s)
-    out["_truth_state"] = state
+    truth = contact_truth_table(est, trial)  # the gait diagram's truth, from the evaluation module
+    out["_truth_state"] = None if truth is None else truth.filter(like="contact_").to_numpy(bool)
     return out

@@ -19,7 +19,7 @@ from cobra_twin.ingest.calibration import calibration_from
 from cobra_twin.ingest.discover import MANIFEST_NAME, trials_in
 from cobra_twin.ingest.images import ImageIndex
 from cobra_twin.ingest.ingest import Ingested, declared_total, ingest_source
-from cobra_twin.ingest.progress import StageProgress
+from cobra_twin.ingest.progress import StageProgress, reporting_to
 from cobra_twin.ingest.readers import detect_format, open_fetcher, open_source
 from cobra_twin.ingest.topic_map import DEFAULT_TOPICS, ROLE_TYPES, ROLES, TopicMap
 from cobra_twin.ingest.trial import TopicInfo, Trial
@@ -62,6 +62,7 @@ def open_trial(
         A role's default topic is absent and several topics carry its type.
     """
     path = one_trial(Path(path))
+    progress = reporting_to(progress)
     tmap = topic_map if isinstance(topic_map, TopicMap) else (
         TopicMap.from_yaml(Path(topic_map)) if topic_map is not None else TopicMap.default())
     required = tuple(require)
@@ -75,7 +76,7 @@ def open_trial(
     if cache_dir is not None:  # keyed by what is read: a bag folder, not the one file named
         key = cache.cache_key(target, hints, Path(cache_dir))
         ing = cache.load(Path(cache_dir), key)
-        if ing is not None and progress is not None:
+        if ing is not None:
             progress.stage("read", None)
     if ing is None:
         ing = _read(path, hints, progress)
@@ -126,12 +127,11 @@ def _type_hints(tmap: TopicMap) -> dict[str, str]:
     return hints
 
 
-def _read(path: Path, hints: dict[str, str], progress: StageProgress | None = None) -> Ingested:
+def _read(path: Path, hints: dict[str, str], progress: StageProgress) -> Ingested:
     src = open_source(path, hints)
     try:
-        if progress is not None:
-            progress.stage("read", declared_total(src))
-        ing = ingest_source(src, None if progress is None else progress.update)
+        progress.stage("read", declared_total(src))
+        ing = ingest_source(src, progress.update)
     finally:
         src.close()
     if not ing.metadata:

@@ -20,3 +20,18 @@ class StageProgress(Protocol):
     def update(self, n: int = 1) -> object:
         """``n`` units of the current stage done."""
         ...
+
+
+class NoProgress:
+    """A :class:`StageProgress` that reports nowhere (what work is told when nobody watches)."""
+
+    def stage(self, name: str, units: int | None = None) -> None:
+        pass
+
+    def update(self, n: int = 1) -> None:
+        pass
+
+
+def reporting_to(progress: StageProgress | None) -> StageProgress:
+    """``progress``, or a :class:`NoProgress` for None: work reports without asking who listens."""
+    return progress if progress is not None else NoProgress()

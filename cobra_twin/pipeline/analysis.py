@@ -47,7 +47,7 @@ from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.pipeline.hardware import hardware_run
 from cobra_twin.pipeline.memory import release_freed
-from cobra_twin.pipeline.progress import StageProgress
+from cobra_twin.pipeline.progress import StageProgress, reporting_to
 from cobra_twin.pipeline.replay_stage import ReplayOutcome, replay_stage
 from cobra_twin.pipeline.truth_series import contact_truth_table
 from cobra_twin.pipeline.verdict import Verdict, assess
@@ -231,8 +231,8 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     stage from "estimate" to "replay" (:data:`cobra_twin.pipeline.progress.ANALYSIS_STAGES`)."""
     notes: list[str] = []
     metadata = dict(trial.metadata)
-    if progress is not None:
-        progress.stage("estimate", len(trial.images) if "vo" in cfg.sensors and trial.images is not None else None)
+    progress = reporting_to(progress)
+    progress.stage("estimate", len(trial.images) if "vo" in cfg.sensors and trial.images is not None else None)
     est = estimate_trial(trial, EstimateConfig(sensors=cfg.sensors, calibration=cfg.calibration), progress=progress)
     hint = cfg.segment.freq_hz or _freq_hint(metadata)
     ref = resolve_reference(trial, cfg.reference)
@@ -241,12 +241,10 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
         evaluation = evaluate(est.head, ref, max_diff_s=0.01, align="se3", clock_offset_s="auto",
                               gait_cycle_s=1.0 / hint if hint else None)
     # the contact detector is fed the estimator's attitude and rates: one head filter per analysis
-    if progress is not None:
-        progress.stage("contacts")
+    progress.stage("contacts")
     contacts = infer_contacts(trial, ContactConfig(cfg.contact_method), spec, 1.0 / hint if hint else None, est)
     release_freed()  # the contact fit's per-sample temporaries
-    if progress is not None:
-        progress.stage("locomotion")
+    progress.stage("locomotion")
     heads = head_sources(trial, est)
     failures: dict[str, str] = {}
     runs, locs = _locomotion(trial, heads, contacts, cfg, spec, failures)
@@ -258,8 +256,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     verdicts = {src: assess(trial, est, src, locs.get(src), cfg.max_unaided_s, cfg.sensors, failures.get(src, ""))
                 for src in heads}
     head_run, head_loc = runs.get(pose_source), locs.get(pose_source)
-    if progress is not None:
-        progress.stage("replay")
+    progress.stage("replay")
     replay = replay_stage(trial, head_run, head_loc.segmentation if head_loc is not None else None,
                           _contacts_on(head_run, contacts) if head_run is not None else None,
                           profile=cfg.replay_profile, skip=cfg.replay_skip, spec=spec)

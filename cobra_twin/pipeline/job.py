@@ -18,7 +18,7 @@ from cobra_twin.ingest import ImageIndex
 from cobra_twin.pipeline.analysis import AnalysisConfig, TrialAnalysis, analyze, open_for_analysis
 from cobra_twin.pipeline.memory import release_freed
 from cobra_twin.pipeline.output import write_analysis
-from cobra_twin.pipeline.progress import StageProgress
+from cobra_twin.pipeline.progress import StageProgress, reporting_to
 
 
 class TrialJob(NamedTuple):
@@ -72,15 +72,14 @@ def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log:
                        progress: StageProgress | None = None) -> TrialJob:
     """An analysis's result folder, then its report and its recording (images from ``images``,
     else read from ``log``, default the analysis's source), as :func:`analyze_into` leaves them."""
-    if progress is not None:
-        progress.stage("write")
+    progress = reporting_to(progress)
+    progress.stage("write")
     out = write_analysis(a, folder)
     release_freed()  # the tables' Parquet buffers (see pipeline.memory)
     notes: list[str] = []
     rec_line = None
     if recording:
-        if progress is not None:
-            progress.stage("recording")
+        progress.stage("recording")
         from cobra_twin.viewer import describe, write_recording
 
         try:
@@ -93,8 +92,7 @@ def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log:
         release_freed()
     page = None
     if report:
-        if progress is not None:
-            progress.stage("report")
+        progress.stage("report")
         from cobra_twin.reports.html import write_trial_report
 
         try:

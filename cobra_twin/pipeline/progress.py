@@ -8,9 +8,9 @@ estimate's visual odometry); the other stages are one unit each.
 
 from __future__ import annotations
 
-from cobra_twin.ingest.progress import StageProgress
+from cobra_twin.ingest.progress import NoProgress, StageProgress, reporting_to
 
-__all__ = ["ANALYSIS_STAGES", "StageProgress", "planned_stages"]
+__all__ = ["ANALYSIS_STAGES", "NoProgress", "StageProgress", "planned_stages", "reporting_to"]
 
 #: the stages every analysis runs, in order (the replay is entered even when it is skipped)
 ANALYSIS_STAGES = ("read", "estimate", "contacts", "locomotion", "replay", "write")

@@ -35,7 +35,7 @@ from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.replay.profile import NOMINAL, TwinProfile
 from cobra_twin.sim.recording import SimRun
 from cobra_twin.sim.run_view import run_of
-from cobra_twin.sim.twin import SPEED_PROFILES, SimConfig, Twin
+from cobra_twin.sim.twin import SimConfig, Twin
 
 F64 = NDArray[np.float64]
 
@@ -161,10 +161,9 @@ def drive(track: CommandTrack, start: ReplayStart, duration_s: float, terrain: s
     if not (rel[-1] > 0 and rel[0] < duration_s):
         raise ReplayError(f"the commands span [{rel[0]:.2f}, {rel[-1]:.2f}] s from the run's start, "
                           f"outside the replayed [0, {duration_s:.2f}] s")
-    # tables at 200 Hz unless the speed set-up fixes its own rate (the 2 ms step: 100 Hz)
-    record_hz = float(SPEED_PROFILES[profile.speed].get("record_hz", 200.0))
-    cfg = SimConfig.profile(profile.speed, record_hz=record_hz, start_xy_m=start.head_xy_m,
-                            start_heading_rad=start.heading_rad, initial_q_rad=tuple(float(x) for x in start.q0_rad))
+    # the speed set-up fixes the step and the table rate (paper: 1 ms, 200 Hz; fast: 2 ms, 100 Hz)
+    cfg = SimConfig.profile(profile.speed, start_xy_m=start.head_xy_m, start_heading_rad=start.heading_rad,
+                            initial_q_rad=tuple(float(x) for x in start.q0_rad))
     servo = profile.servo_emulator(spec)
     servo_model = ServoModel()
     twin = Twin(spec, profile.terrain(terrain), cfg, servo=servo, servo_model=servo_model)
