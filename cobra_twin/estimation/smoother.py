@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cobra_twin.estimation import so3
-from cobra_twin.estimation.measurements import BA_, BG_, N_ERR, P_, TH_, V_
+from cobra_twin.estimation.measurements import BA_, BG_, CP_, CTH_, N_ERR, P_, TH_, V_
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -92,7 +92,7 @@ class SmootherTape:
     def update(self, y: F64, H: F64, S: F64, P_prior: F64, dx: F64) -> None:
         """An accepted update and the reset of its injection (``dx`` the injected error)."""
         g = np.eye(3) - so3.skew(0.5 * dx[TH_])
-        gc = np.eye(3) - so3.skew(0.5 * dx[18:21]) if len(dx) > N_ERR else None
+        gc = np.eye(3) - so3.skew(0.5 * dx[CTH_]) if len(dx) > N_ERR else None
         self.ops.append(_Update(y, H, S, H @ P_prior, g, gc))
 
     def clone(self, n_before: int) -> None:
@@ -137,7 +137,7 @@ def _through_update(op: _Update, mu: F64) -> F64:
     if op.G_th is not None:  # P^+ = G P G^T: mu before the reset is G^T mu
         mu[TH_] = op.G_th.T @ mu[TH_]
     if op.G_clone is not None:
-        mu[18:21] = op.G_clone.T @ mu[18:21]
+        mu[CTH_] = op.G_clone.T @ mu[CTH_]
     r = op.y - op.HP @ mu
     try:
         return mu + op.H.T @ np.linalg.solve(op.S, r)
@@ -150,8 +150,8 @@ def _through_clone(op: _Clone, mu: F64) -> F64:
     before = np.zeros(op.n_before)
     before[:N_ERR] = mu[:N_ERR]
     if len(mu) > N_ERR:
-        before[P_] += mu[15:18]
-        before[TH_] += mu[18:21]
+        before[P_] += mu[CP_]
+        before[TH_] += mu[CTH_]
     return before
 
 
