@@ -38,8 +38,8 @@ from __future__ import annotations
 import math
 import tempfile
 from collections.abc import Sequence
-from itertools import chain
 from dataclasses import dataclass
+from itertools import chain
 from pathlib import Path
 from typing import Any, cast
 
