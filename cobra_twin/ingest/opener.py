@@ -127,7 +127,8 @@ def _type_hints(tmap: TopicMap) -> dict[str, str]:
     return hints
 
 
-def _read(path: Path, hints: dict[str, str], progress: StageProgress) -> Ingested:
+def _read(path: Path, hints: dict[str, str], progress: StageProgress | None = None) -> Ingested:
+    progress = reporting_to(progress)
     src = open_source(path, hints)
     try:
         progress.stage("read", declared_total(src))
