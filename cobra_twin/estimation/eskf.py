@@ -473,6 +473,41 @@ def run_eskf(
     EstimationError
         On malformed IMU input.
     """
+    return forward_pass(imu, measurements, config, R0=R0, p0=p0, v0=v0, T_body_imu=T_body_imu,
+                        still_until_s=still_until_s).finish()
+
+
+class ForwardPass:
+    """The filter's forward pass over a log, before the smoother: its ``updates`` (one row per
+    measurement: t_s, kind, nis, dof, accepted, reason) are final, and :meth:`finish` smooths
+    (when configured) and returns the :class:`EskfResult`. A caller that only needs the
+    innovations of a pass (to decide whether to filter again) skips the smoother's cost."""
+
+    def __init__(self, rec: _Recorder, tape: SmootherTape | None, n_end: int, updates: pd.DataFrame,
+                 gaps: list[tuple[float, float]], info: dict[str, object]) -> None:
+        self._rec, self._tape, self._n_end = rec, tape, n_end
+        self.updates, self._gaps, self._info = updates, gaps, info
+
+    def finish(self) -> EskfResult:
+        """The result: the RTS-smoothed states when the config smooths, else the forward ones."""
+        if self._tape is not None:
+            self._rec.smooth(self._tape, self._n_end)
+            self._tape = None
+        return self._rec.result(self.updates, self._gaps, self._info)
+
+
+def forward_pass(
+    imu: ImuArrays,
+    measurements: Iterable[Measurement] = (),
+    config: EskfConfig | None = None,
+    *,
+    R0: F64 | None = None,
+    p0: F64 | None = None,
+    v0: F64 | None = None,
+    T_body_imu: F64 | None = None,
+    still_until_s: float | None = None,
+) -> ForwardPass:
+    """:func:`run_eskf`'s forward pass (same arguments): call :meth:`ForwardPass.finish` for its result."""
     cfg = config or EskfConfig()
     _check_imu(imu)
     t = np.asarray(imu.t_s, dtype=np.float64)
@@ -529,11 +564,10 @@ def run_eskf(
         if (k + 1) % cfg.record_every == 0:
             rec.add(t_next, x, tape)
         k += 1
-    if tape is not None:
-        rec.smooth(tape, x.n)
     info = {**info, "imu_samples": int(len(t)), "t0_s": float(t[0]), "smoothed": tape is not None}
     updates = pd.DataFrame(rows, columns=["t_s", "kind", "nis", "dof", "accepted", "reason"])
-    return rec.result(updates.sort_values("t_s", kind="stable").reset_index(drop=True), gaps, info)
+    return ForwardPass(rec, tape, x.n, updates.sort_values("t_s", kind="stable").reset_index(drop=True),
+                       gaps, info)
 
 
 def _advance(prop: _Propagator, x: _State, a: F64, w: F64, dt: float, nominal_dt: float,

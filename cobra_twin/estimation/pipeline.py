@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from cobra_twin.errors import EstimationError, MissingRoleError
 from cobra_twin.estimation import so3
 from cobra_twin.estimation.aiding import Aiding, aiding_notes, assess_aiding
-from cobra_twin.estimation.eskf import EskfConfig, EskfResult, ImuArrays, run_eskf
+from cobra_twin.estimation.eskf import EskfConfig, EskfResult, ImuArrays, forward_pass, run_eskf
 from cobra_twin.estimation.from_log import (
     Rig, cam_imu_offset, commands_start_s, has_orientation, imu_from_trial, imu_noise, mocap_measurements,
     odom_measurements, orientation_measurements, rig_for, vo_from_trial, vo_measurements,
@@ -267,9 +267,12 @@ def estimate_trial(trial: Any, config: EstimateConfig | None = None, *, stance: 
     notes += noise_notes
     eskf_cfg = replace(cfg.eskf, noise=noise)
     still_until = commands_start_s(trial, t0_ns)
-    res = run_eskf(imu, ms, eskf_cfg, R0=R0, p0=p0, T_body_imu=rig.T_body_imu, still_until_s=still_until)
-    scaled = _consistent_vo(ms, res, cfg.vo_nis_tighten_below)
-    if scaled is not None:
+    first = forward_pass(imu, ms, eskf_cfg, R0=R0, p0=p0, T_body_imu=rig.T_body_imu, still_until_s=still_until)
+    scaled = _consistent_vo(ms, first.updates, cfg.vo_nis_tighten_below)
+    if scaled is None:
+        res = first.finish()
+    else:  # the first pass is only read for its innovations: it is never smoothed
+        del first
         ms, scale = scaled
         notes.append(f"VO covariance x{scale:.3g}: its innovations were {scale:.3g} of what it claimed on a "
                      f"first pass (mean NIS {scale * 6:.2f} for 6 dof); refiltered with it")
@@ -287,14 +290,14 @@ def estimate_trial(trial: Any, config: EstimateConfig | None = None, *, stance: 
                           rig.calibration)
 
 
-def _consistent_vo(ms: list[Measurement], res: EskfResult,
+def _consistent_vo(ms: list[Measurement], u: pd.DataFrame,
                    below: float) -> tuple[list[Measurement], float] | None:
     """VO relative poses with their covariance scaled to what the filter saw (covariance matching),
     when VO claimed far less accuracy than it had: its mean NIS below ``below`` x its dof.
 
     Only ever tightened: a VO that claims too much is the gate's business. None: no change.
+    ``u``: the first pass's updates (:attr:`EskfResult.updates`).
     """
-    u = res.updates
     acc = u[(u["kind"] == "relative_pose") & u["accepted"].astype(bool)]
     if len(acc) < 20 or below <= 0:
         return None
