@@ -19,7 +19,7 @@ from cobra_twin.ingest import batch
 from cobra_twin.ingest.calibration import Calibration
 from cobra_twin.ingest.decode import IMAGE_TYPES, normalize_type, row_function, stamp_ns
 from cobra_twin.ingest.images import header_stamp_ns
-from cobra_twin.ingest.readers import Channel, LogSource, Loss
+from cobra_twin.ingest.readers import Channel, LogSource, Loss, RawBlock, RawMessage
 from cobra_twin.ingest.typestores import RosbagsDecoder
 from cobra_twin.ingest.validate import StreamStats, stream_stats
 
@@ -121,17 +121,21 @@ def ingest_source(src: LogSource, progress: Callable[[int], object] | None = Non
         return by_id[cid]
 
     n_read = 0
-    for m in src.messages():
-        n_read += 1
-        if progress is not None and n_read == PROGRESS_EVERY:
+    blocks = getattr(src, "message_blocks", None)
+    for m in src.messages() if blocks is None else blocks():
+        n = 1 if isinstance(m, RawMessage) else len(m.log_t_ns)
+        n_read += n
+        if progress is not None and n_read >= PROGRESS_EVERY:
             progress(n_read)
             n_read = 0
         entry = by_id.get(m.channel_id) or lookup(m.channel_id)
         if entry is None:
             continue
         ch, acc = entry
-        if acc.layout is False or not _take_batched(ch, acc, m.log_t_ns, m.data):
-            _take(ch, acc, m.log_t_ns, m.data, m.ref)
+        if isinstance(m, RawMessage):
+            _take_message(ch, acc, m)
+        elif n:
+            _take_block(ch, acc, m)
     if progress is not None:
         progress(n_read)
     for ch in src.channels.values():  # topics without messages
@@ -140,6 +144,39 @@ def ingest_source(src: LogSource, progress: Callable[[int], object] | None = Non
         else:
             _flush(ch, accs[ch.topic])
     return _finish(src, accs)
+
+
+def _take_message(ch: Channel, acc: _Acc, m: RawMessage) -> None:
+    if acc.layout is False or not _take_batched(ch, acc, m.log_t_ns, m.data):
+        _take(ch, acc, m.log_t_ns, m.data, m.ref)
+
+
+def _take_block(ch: Channel, acc: _Acc, b: RawBlock) -> None:
+    """A channel's messages of one chunk: queued for column-wise decoding at once when they all
+    have the topic's layout size, else one by one (the same rows either way)."""
+    k0 = 0
+    if acc.layout is None:  # the topic's first message sets its layout
+        _take_message(ch, acc, b.message(0))
+        k0 = 1
+    layout = acc.layout
+    sizes = b.lengths[k0:]
+    if isinstance(layout, batch.Layout) and bool(np.all(sizes == layout.size)):
+        if len(sizes):
+            acc.pending += _rows(b.buf, b.starts[k0:], layout.size).tobytes()
+            acc.pending_log_t.extend(b.log_t_ns[k0:].tolist())
+            if len(acc.pending_log_t) >= BLOCK:
+                _flush(ch, acc)
+        return
+    for k in range(k0, len(b.log_t_ns)):
+        _take_message(ch, acc, b.message(k))
+
+
+def _rows(buf: memoryview, starts: Any, size: int) -> Any:
+    """The ``size`` bytes at each of ``starts`` in ``buf``, as a (n, size) uint8 array: rows of a
+    read-only sliding window over the buffer, so each row is one contiguous copy."""
+    arr = np.frombuffer(buf, np.uint8)
+    win = np.lib.stride_tricks.as_strided(arr, (len(arr) - size + 1, size), (1, 1), writeable=False)
+    return win[starts]
 
 
 def _take_batched(ch: Channel, acc: _Acc, log_t: int, data: Any) -> bool:

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from cobra_twin.errors import IngestError
-from cobra_twin.ingest.readers.base import Channel, ImageFetcher, LogSource, Loss, RawMessage
+from cobra_twin.ingest.readers.base import Channel, ImageFetcher, LogSource, Loss, RawBlock, RawMessage
 from cobra_twin.ingest.readers.euroc import EurocFetcher, EurocSource, is_euroc
 from cobra_twin.ingest.readers.layout import (
     LOG_SUFFIXES,
@@ -20,7 +20,7 @@ from cobra_twin.ingest.readers.mcap_records import MAGIC
 from cobra_twin.ingest.readers.rosbag1 import Rosbag1Fetcher, Rosbag1Source
 from cobra_twin.ingest.readers.rosbag2 import Rosbag2Fetcher, Rosbag2Source
 
-__all__ = ["FORMATS", "LOG_SUFFIXES", "Channel", "ImageFetcher", "LogSource", "Loss", "RawMessage",
+__all__ = ["FORMATS", "LOG_SUFFIXES", "Channel", "ImageFetcher", "LogSource", "Loss", "RawBlock", "RawMessage",
            "bag_member", "detect_format", "is_split_bag", "open_fetcher", "open_source",
            "storage_files"]
 

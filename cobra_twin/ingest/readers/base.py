@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import pandas as pd
 
@@ -53,6 +53,27 @@ class RawMessage(NamedTuple):
     log_t_ns: int
     data: bytes | memoryview
     ref: tuple[int, int, int]
+
+
+class RawBlock(NamedTuple):
+    """The messages of one channel inside one chunk, located by the chunk's message index:
+    payload ``k`` is ``buf[starts[k] : starts[k] + lengths[k]]``, logged at ``log_t_ns[k]``,
+    in file order. ``pos``: the chunk's file offset (a message's fetch reference is
+    ``(pos, starts[k] - header, lengths[k] + header)`` as :meth:`message` gives it)."""
+
+    channel_id: int
+    log_t_ns: Any  # (n,) int64
+    starts: Any  # (n,) int64 offsets into buf
+    lengths: Any  # (n,) int64
+    buf: memoryview
+    pos: int
+    header: int  # bytes of record body before the payload
+
+    def message(self, k: int) -> RawMessage:
+        """Message ``k`` of the block as the per-message reader yields it."""
+        s, n = int(self.starts[k]), int(self.lengths[k])
+        return RawMessage(self.channel_id, int(self.log_t_ns[k]), self.buf[s : s + n],
+                          (self.pos, s - self.header, n + self.header))
 
 
 class LogSource(Protocol):

@@ -13,14 +13,15 @@ import struct
 import zlib
 from collections.abc import Generator, Iterator, Mapping
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import pandas as pd
 
 from cobra_twin.errors import IngestError
 from cobra_twin.ingest.decode import normalize_type
 from cobra_twin.ingest.readers import mcap_records as rec
-from cobra_twin.ingest.readers.base import Channel, Loss, RawMessage
+from cobra_twin.ingest.readers.base import Channel, Loss, RawBlock, RawMessage
+from cobra_twin.ingest.readers.mcap_index import MSG_HEADER, IndexedChunk, indexed_chunk
 from cobra_twin.ingest.readers.definitions import channel_decoder
 from cobra_twin.ingest.typestores import DecoderUnavailable, store_for_distro
 
@@ -143,6 +144,17 @@ class McapSource:
 
     def messages(self) -> Iterator[RawMessage]:
         """Every readable message in file order; damage is recorded in :meth:`losses`."""
+        for m in self._walk(blocks=False):
+            assert isinstance(m, RawMessage)
+            yield m
+
+    def message_blocks(self) -> Iterator[RawMessage | RawBlock]:
+        """The messages of :meth:`messages`, but those of a chunk that its message indexes
+        describe exactly come as one :class:`RawBlock` per channel (in the order of the
+        channels' first messages), not one by one: the same messages, losses and counts."""
+        return self._walk(blocks=True)
+
+    def _walk(self, blocks: bool) -> Iterator[RawMessage | RawBlock]:
         pos = 8
         failed: _FailedChunk | None = None
         clean = False
@@ -177,7 +189,7 @@ class McapSource:
                 break
             try:
                 if op == rec.OP_CHUNK:
-                    failed = yield from self._chunk(pos, body)
+                    failed = yield from self._chunk(pos, body, self._index_after(end) if blocks else None)
                 elif op == rec.OP_MESSAGE_INDEX:
                     if failed is not None:
                         cid, times = rec.parse_message_index(body)
@@ -221,7 +233,8 @@ class McapSource:
         self._seen[cid] = self._seen.get(cid, 0) + 1
         yield RawMessage(cid, log_t, data, ref)
 
-    def _chunk(self, pos: int, body: memoryview) -> Generator[RawMessage, None, _FailedChunk | None]:
+    def _chunk(self, pos: int, body: memoryview,
+               index: dict[int, Any] | None = None) -> Generator[RawMessage | RawBlock, None, _FailedChunk | None]:
         try:
             chunk = rec.parse_chunk(body)
         except rec.ParseError as err:
@@ -230,8 +243,47 @@ class McapSource:
             data = rec.decompress_chunk(chunk)
         except rec.ParseError as err:
             return _FailedChunk(pos, chunk.start_ns, chunk.end_ns, f"chunk at byte {pos}: {err}")
-        yield from self._chunk_records(pos, data)
+        laid = None if index is None else indexed_chunk(data, index)
+        if laid is None:
+            yield from self._chunk_records(pos, data)
+        else:
+            yield from self._chunk_blocks(pos, data, laid)
         return None
+
+    def _index_after(self, end: int) -> dict[int, Any] | None:
+        """The message indexes that follow the chunk ending at ``end`` (channel -> record
+        offsets); None when there are none or one is unreadable."""
+        out: dict[int, Any] = {}
+        pos = end
+        while pos + 9 <= self._size:
+            self._f.seek(pos)
+            op, length = rec._REC_HDR.unpack(self._f.read(9))
+            if op != rec.OP_MESSAGE_INDEX or pos + 9 + length > self._size:
+                break
+            try:
+                cid, offsets = rec.parse_message_index_offsets(memoryview(self._f.read(length)))
+            except rec.ParseError:
+                return None
+            out[cid] = offsets
+            pos += 9 + length
+        return out or None
+
+    def _chunk_blocks(self, pos: int, data: bytes | memoryview,
+                      laid: IndexedChunk) -> Iterator[RawMessage | RawBlock]:
+        view = memoryview(data)
+        for op, start, length in laid.others:  # schemas and channels first: the messages need them
+            try:  # none of these is a message (indexed_chunk checked): nothing is yielded
+                yield from self._record(op, view[start : start + length], (pos, start, length))
+            except rec.ParseError as err:
+                self._losses.append(Loss("*", 1, None, None, f"record inside chunk at byte {pos}: {err}"))
+        for run in laid.runs:
+            cid = run.channel_id
+            if cid not in self._chan_recs:
+                self._orphans.setdefault(cid, []).extend(run.log_t_ns.tolist())
+                continue
+            self._channel(cid)
+            self._seen[cid] = self._seen.get(cid, 0) + len(run.log_t_ns)
+            yield RawBlock(cid, run.log_t_ns, run.starts, run.lengths, view, pos, MSG_HEADER)
 
     def _chunk_records(self, pos: int, data: bytes | memoryview) -> Iterator[RawMessage]:
         # hot loop: messages are unpacked inline rather than through _record/_message

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import struct
 import zlib
-from typing import NamedTuple
+from typing import Any, NamedTuple
+
+import numpy as np
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -205,6 +207,18 @@ def parse_message_index(body: memoryview) -> tuple[int, list[int]]:
     raw = c.raw(size)
     times = [int(v) for v in struct.unpack_from(f"<{size // 16 * 2}Q", raw, 0)[0::2]]
     return cid, times
+
+
+def parse_message_index_offsets(body: memoryview) -> tuple[int, Any]:
+    """``(channel_id, record offsets (n,) int64)`` of a MessageIndex record: where each of the
+    channel's message records starts inside the chunk's decompressed records."""
+    c = Cursor(body)
+    cid = c.u16()
+    size = c.u32()
+    if size % 16:
+        raise ParseError(f"message index of channel {cid}: {size} bytes is not a whole number of entries")
+    pairs = np.frombuffer(c.raw(size), dtype="<u8").reshape(-1, 2)
+    return cid, pairs[:, 1].astype(np.int64)
 
 
 def parse_statistics(body: memoryview) -> dict[int, int]:

@@ -19,7 +19,7 @@ import pandas as pd
 import yaml
 
 from cobra_twin.errors import IngestError
-from cobra_twin.ingest.readers.base import Channel, Loss, RawMessage
+from cobra_twin.ingest.readers.base import Channel, Loss, RawBlock, RawMessage
 from cobra_twin.ingest.readers.definitions import channel_decoder
 from cobra_twin.ingest.readers.layout import split_order, storage_files
 from cobra_twin.ingest.readers.mcap import McapFetcher, McapSource
@@ -200,12 +200,26 @@ class Rosbag2Source:
         return out
 
     def messages(self) -> Iterator[RawMessage]:
+        for m in self._walk(blocks=False):
+            assert isinstance(m, RawMessage)
+            yield m
+
+    def message_blocks(self) -> Iterator[RawMessage | RawBlock]:
+        """:meth:`messages`, with the chunks of MCAP files their indexes describe as
+        :class:`RawBlock` s (see :meth:`McapSource.message_blocks`)."""
+        return self._walk(blocks=True)
+
+    def _walk(self, blocks: bool) -> Iterator[RawMessage | RawBlock]:
         for k in range(len(self._files)):
             if k in self._mcaps:
-                for m in self._mcaps[k].messages():
-                    yield RawMessage((k << _FILE_SHIFT) | m.channel_id, m.log_t_ns, m.data,
-                                     ((k << _FILE_SHIFT) | m.ref[0] if m.ref[0] >= 0 else
-                                      -((k << _FILE_SHIFT) | 1), m.ref[1], m.ref[2]))
+                src = self._mcaps[k]
+                high = k << _FILE_SHIFT
+                for m in src.message_blocks() if blocks else src.messages():
+                    if isinstance(m, RawBlock):
+                        yield m._replace(channel_id=high | m.channel_id, pos=high | m.pos)
+                    else:
+                        yield RawMessage(high | m.channel_id, m.log_t_ns, m.data,
+                                         (high | m.ref[0] if m.ref[0] >= 0 else -(high | 1), m.ref[1], m.ref[2]))
                 self.channels  # noqa: B018 - register channels met inside chunks
             elif k in self._dbs:
                 yield from self._db_messages(k, self._dbs[k])
