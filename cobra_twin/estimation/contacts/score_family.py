@@ -35,7 +35,14 @@ from cobra_twin.estimation.contacts.events import GAP_FUSION, GapFusion
 from cobra_twin.estimation.contacts.inputs import motion_from_trial
 from cobra_twin.estimation.contacts.residual import MotionInput
 from cobra_twin.estimation.contacts.score import ContactTruth, score_estimate, truth_from_trial
-from cobra_twin.estimation.contacts.score_stance import WEIGHT_FRACTIONS, score_stance, still_start_liftoff
+from cobra_twin.estimation.contacts.score_stance import (
+    WEIGHT_FRACTIONS,
+    OnsetMisses,
+    definition_ceiling,
+    diagnose_onsets,
+    score_stance,
+    still_start_liftoff,
+)
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.still import PLAY_FRACTION
 from cobra_twin.estimation.contacts.stage import ContactConfig, body_model, detector_params, motion_of
@@ -298,6 +305,14 @@ def _line(row: dict[str, Any]) -> str:
             f"{row['liftoff_links_within_100ms']:.2f} | rtf {row['rtf_cpu']:.0f}")
 
 
+def _misses_line(m: OnsetMisses, ceiling: dict[str, float]) -> str:
+    return (f"{'':20s} onsets (2 %, 5 % of the period) true {m.n_true} est {m.n_est} matched {m.matched} | "
+            f"timing {m.timing} | split {m.split} spurious stance {m.spurious_stance} other {m.other_est} | "
+            f"merged {m.merged} missed {m.missed} (lengths {', '.join(f'{d:.2f}' for d in m.missed_durations_s)} s)"
+            f" other {m.other_true} | true swings < {m.short_swing_s:.2f} s: {m.true_short_swings} | truth at 1 % "
+            f"vs 2 % / 5 %: {ceiling['2pct_5pct']:.2f} / {ceiling['5pct_5pct']:.2f}")
+
+
 def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None,
                     motion_source: str = "imu") -> dict[str, Any]:
     """The whole study (see module doc): one JSON-able summary."""
@@ -312,12 +327,16 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None,
     for r in runs:
         if r.member.train:
             continue
-        main = scores(r, *timed(r, MAIN, fusion_for(choice, r), play_fraction_for(choice, r)))
+        est, cpu = timed(r, MAIN, fusion_for(choice, r), play_fraction_for(choice, r))
+        main = scores(r, est, cpu)
         base = scores(r, *detect(r, BASELINE))
         rows += [main, base]
-        print(_line(main) + "\n" + _line(base), file=sys.stderr)
+        misses = diagnose_onsets(est.state, est.t_s, r.truth, r.mass_kg, r.period_s, t_from_s=SKIP_S)
+        ceiling = definition_ceiling(r.truth, est.t_s, r.mass_kg, r.period_s, t_from_s=SKIP_S)
+        print(_line(main) + "\n" + _line(base) + "\n" + _misses_line(misses, ceiling), file=sys.stderr)
         per_member[r.member.name] = {"ground": r.member.ground, "checks": checks(main, base),
-                                     "observer": main, "baseline": base}
+                                     "observer": main, "baseline": base, "onset_misses": misses.to_dict(),
+                                     "definition_ceiling": ceiling}
     if rows_path is not None:
         rows_path.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     summary = summarize_study(logs, choice, per_member)

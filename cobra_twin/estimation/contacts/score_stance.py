@@ -10,6 +10,13 @@ one, nearest first, within a tolerance given in ms or as a fraction of the gait 
 The still start: a straight robot at rest has every link down; :func:`still_start_liftoff`
 measures how late the estimate sees each link leave the ground when the gait begins.
 
+Where the onsets are missed (:func:`onset_misses`): each onset left unmatched is put in one
+class, timing (an estimated onset of the same link within twice the tolerance), split or
+spurious (the estimate's extra episodes), merged or missed (the truth's episodes the estimate
+did not see), so a fix can go after the class that dominates; :func:`definition_ceiling`
+scores the truth at one weight fraction against the truth at the others (how far the stance
+definition itself moves the onsets).
+
 The raw per-sample scores (truth flags as the simulator sets them) stay in :mod:`score`.
 """
 
@@ -219,3 +226,137 @@ def _first_fall(col: BoolArray, t_s: FloatArray, after: BoolArray) -> float | No
         return None
     falls = np.flatnonzero(~col[idx])
     return None if falls.size == 0 else float(t_s[idx[falls[0]]])
+
+
+@dataclass(frozen=True)
+class OnsetMisses:
+    """Where one trial's onsets are missed (counts over links; see :func:`onset_misses`).
+
+    ``matched``: onsets matched one to one within the tolerance; ``timing``: pairs left over,
+    one true and one estimated onset of the same link, matched within twice the tolerance.
+    Of the estimated onsets still left: ``split`` (a short estimated swing inside one true
+    stance: the truth is in stance from the estimate's lift-off to this onset),
+    ``spurious_stance`` (an estimated episode more than half in true swing), ``other_est``.
+    Of the true onsets still left: ``merged`` (the estimate stayed in stance through the
+    true swing before it), ``missed`` (the estimate in swing through the whole true episode;
+    ``missed_durations_s`` their lengths), ``other_true``. ``true_short_swings``: true swings
+    shorter than ``short_swing_s`` (a tenth of the period), which the truth's clean-up (gaps
+    < 30 ms merged) leaves.
+    """
+
+    n_true: int
+    n_est: int
+    matched: int
+    timing: int
+    split: int
+    spurious_stance: int
+    other_est: int
+    merged: int
+    missed: int
+    other_true: int
+    missed_durations_s: tuple[float, ...]
+    true_short_swings: int
+    short_swing_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+
+def _bounds(col: BoolArray) -> list[tuple[int, int]]:
+    """Stance episodes of one link as [start, end) sample ranges (ends of the log included)."""
+    d = np.diff(col.astype(np.int8))
+    starts = np.flatnonzero(d > 0) + 1
+    ends = np.flatnonzero(d < 0) + 1
+    if col.size and col[0]:
+        starts = np.r_[0, starts]
+    if col.size and col[-1]:
+        ends = np.r_[ends, col.size]
+    return [(int(a), int(b)) for a, b in zip(starts, ends, strict=True)]
+
+
+def _left(times: FloatArray, used: list[float]) -> FloatArray:
+    return np.array([x for x in times if x not in set(used)])
+
+
+def _classify_true(i: int, eps: list[tuple[int, int]], est: BoolArray) -> str:
+    """Class of an unmatched true onset at sample ``i`` of one link (see :class:`OnsetMisses`)."""
+    before = [b for _, b in eps if b <= i]
+    swing_from = before[-1] if before else 0
+    if est[swing_from:i].all() and est[i]:
+        return "merged"
+    end = next(b for a, b in eps if a == i)
+    return "missed" if not est[i:end].any() else "other_true"
+
+
+def _classify_est(i: int, eps: list[tuple[int, int]], true: BoolArray) -> str:
+    """Class of an unmatched estimated onset at sample ``i`` of one link."""
+    before = [b for _, b in eps if b <= i]
+    if before and true[before[-1]:i + 1].all():
+        return "split"
+    end = next(b for a, b in eps if a == i)
+    return "spurious_stance" if true[i:end].mean() < 0.5 else "other_est"
+
+
+def onset_misses(est: BoolArray, true: BoolArray, t_s: FloatArray, tol_s: float,
+                 period_s: float | None = None) -> OnsetMisses:
+    """Classify the onsets of an estimated stance (N, L) against a true one (N, L) at ``t_s``
+    (both already cleaned, see :func:`clean_phases`) with the tolerance ``tol_s``."""
+    counts = dict.fromkeys(("matched", "timing", "split", "spurious_stance", "other_est", "merged", "missed",
+                            "other_true"), 0)
+    durations: list[float] = []
+    short = 0.1 * period_s if period_s else 0.3
+    n_short = 0
+    for j in range(true.shape[1]):
+        on_t, on_e = edges(true[:, j:j + 1], t_s, True)[0], edges(est[:, j:j + 1], t_s, True)[0]
+        first = match_onsets(on_t, on_e, tol_s)
+        left_t, left_e = _left(on_t, [a for a, _ in first]), _left(on_e, [b for _, b in first])
+        second = match_onsets(left_t, left_e, 2.0 * tol_s)
+        counts["matched"] += len(first)
+        counts["timing"] += len(second)
+        eps_t, eps_e = _bounds(true[:, j]), _bounds(est[:, j])
+        for x in _left(left_t, [a for a, _ in second]):
+            i = int(np.searchsorted(t_s, x))
+            kind = _classify_true(i, eps_t, est[:, j])
+            counts[kind] += 1
+            if kind == "missed":
+                end = next(b for a, b in eps_t if a == i)
+                durations.append(float(t_s[end - 1] - t_s[i]))
+        for x in _left(left_e, [b for _, b in second]):
+            counts[_classify_est(int(np.searchsorted(t_s, x)), eps_e, true[:, j])] += 1
+        gaps = [t_s[b[0]] - t_s[a[1]] for a, b in zip(eps_t[:-1], eps_t[1:], strict=True)]
+        n_short += int(np.sum(np.array(gaps) < short)) if gaps else 0
+    n_true = sum(len(x) for x in edges(true, t_s, True))
+    n_est = sum(len(x) for x in edges(est, t_s, True))
+    return OnsetMisses(n_true, n_est, counts["matched"], counts["timing"], counts["split"],
+                       counts["spurious_stance"], counts["other_est"], counts["merged"], counts["missed"],
+                       counts["other_true"], tuple(durations), n_short, float(short))
+
+
+def definition_ceiling(truth: ContactTruth, t_s: FloatArray, total_mass_kg: float, period_s: float | None, *,
+                       reference: float = 0.01, others: tuple[float, ...] = (0.02, 0.05), t_from_s: float = 0.0
+                       ) -> dict[str, float]:
+    """Onset F1 of the truth's stance at ``reference`` of the weight scored against the truth at
+    each of ``others`` (label ``<pct>pct_<tol>``, e.g. ``2pct_5pct``), at the stamps ``t_s``
+    from ``t_from_s``: 1 where the stance definition does not move the onsets."""
+    weight = total_mass_kg * GRAVITY_MPS2
+    sel = t_s >= t_from_s
+    ref = edges(true_stance(truth, t_s, weight, StanceRule(reference))[sel], t_s[sel], True)
+    out = {}
+    for f in others:
+        other = edges(true_stance(truth, t_s, weight, StanceRule(f))[sel], t_s[sel], True)
+        for label, tol in tolerances(period_s).items():
+            out[f"{round(100 * f)}pct_{label}"] = event_f1(other, ref, tol)[0]
+    return out
+
+
+def diagnose_onsets(est_state: BoolArray, t_s: FloatArray, truth: ContactTruth, total_mass_kg: float,
+                    period_s: float, *, t_from_s: float = 0.0, weight_fraction: float = 0.02,
+                    period_fraction: float = TOLERANCE_PERIOD_FRACTIONS[0]) -> OnsetMisses:
+    """:func:`onset_misses` of an estimate (N, L) at ``t_s`` against the truth's stance at
+    ``weight_fraction`` of the weight, both cleaned by the stance rule, from ``t_from_s``, with
+    the tolerance ``period_fraction`` of the gait period."""
+    rule = StanceRule(weight_fraction=weight_fraction)
+    sel = t_s >= t_from_s
+    est = clean_phases(est_state, t_s, rule)[sel]
+    true = true_stance(truth, t_s, total_mass_kg * GRAVITY_MPS2, rule)[sel]
+    return onset_misses(est, true, t_s[sel], period_fraction * period_s, period_s)

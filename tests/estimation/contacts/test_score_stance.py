@@ -9,7 +9,9 @@ from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.estimation.contacts.score import ContactTruth
 from cobra_twin.estimation.contacts.score_stance import (
     StanceRule,
+    definition_ceiling,
     edges,
+    onset_misses,
     score_phases,
     score_stance,
     stance_from_force,
@@ -104,3 +106,42 @@ def test_score_stance_cleans_the_estimate_with_the_same_rule() -> None:
     out = score_stance(est, t, _truth_of(fn), 20.0 / GRAVITY_MPS2, 2.0)
     assert [s.weight_fraction for s in out] == [0.01, 0.02, 0.05]
     assert all(s.state_f1 == 1.0 and s.onset_f1["50ms"] == 1.0 for s in out)
+
+
+def _episodes(t: np.ndarray, spans: list[tuple[float, float]]) -> np.ndarray:
+    col = np.zeros(len(t), bool)
+    for a, b in spans:
+        col[(t >= a - 1e-9) & (t < b - 1e-9)] = True
+    return col
+
+
+def test_onset_misses_put_each_unmatched_onset_in_one_class() -> None:
+    """Tolerance 0.1 s, period 4 s. Link 0: one onset 0.15 s late (timing), a
+    0.3 s estimated gap inside a true stance (split); link 1: a true 0.3 s swing the estimate
+    stays down through (merged), a true stance it never sees (missed), an estimated stance
+    in true swing (spurious)."""
+    t = np.round(np.arange(0.0, 12.0, 0.01), 6)
+    true = np.stack([_episodes(t, [(1.0, 2.0), (4.0, 6.0)]),
+                     _episodes(t, [(1.0, 2.0), (2.3, 3.0), (5.0, 5.5), (9.0, 10.0)])], axis=1)
+    est = np.stack([_episodes(t, [(1.15, 2.0), (4.0, 4.8), (5.1, 6.0)]),
+                    _episodes(t, [(1.0, 3.0), (7.0, 7.5), (9.0, 10.0)])], axis=1)
+    m = onset_misses(est, true, t, 0.1, 4.0)
+    assert (m.n_true, m.n_est) == (6, 6)
+    assert (m.matched, m.timing, m.split, m.spurious_stance, m.other_est) == (3, 1, 1, 1, 0)
+    assert (m.merged, m.missed, m.other_true) == (1, 1, 0)
+    assert m.missed_durations_s == pytest.approx((0.49,))
+    assert m.true_short_swings == 1 and m.short_swing_s == pytest.approx(0.4)  # link 1's 0.3 s swing
+    # every true onset and every estimated one is counted once
+    assert m.matched + m.timing + m.merged + m.missed + m.other_true == m.n_true
+    assert m.matched + m.timing + m.split + m.spurious_stance + m.other_est == m.n_est
+
+
+def test_definition_ceiling_says_how_far_the_threshold_moves_onsets() -> None:
+    """A force ramping to 10 N over 0.4 s crosses 1 % of the 100 N weight 0.16 s before 5 %:
+    within 5 % of a 4 s period (0.2 s), not within 50 ms; 1 % and 2 % 0.04 s apart."""
+    fn = np.zeros((len(T), 1))
+    for a in (1.0, 3.0):
+        fn[:, 0] += np.clip((T - a) / 0.4, 0.0, 1.0) * 10.0 * (T < a + 1.0)
+    c = definition_ceiling(_truth_of(fn), np.round(np.arange(0.0, 6.0, 0.01), 6), W / GRAVITY_MPS2, 4.0)
+    assert c["5pct_5pct"] == 1.0 and c["5pct_50ms"] == 0.0
+    assert c["2pct_50ms"] == 1.0
