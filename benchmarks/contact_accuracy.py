@@ -32,6 +32,10 @@ every figure is measured on the other members only: stance as gait analysis coun
 and lift-off F1 within 50 / 100 ms and 5 % of the gait period, duty error, the raw
 per-sample figures beside them, the lift-off at the end of the still start, and the same for
 the |torque| threshold baseline. The choice (grid, constants, training scores) is in the output.
+Beside each held-out member's figures: where its onsets are missed (``onset_diagnosis``: matched
+within 5 % of the period, timing errors within twice that, split and spurious estimated
+episodes, true episodes merged or missed, the truth's short swings) and the truth's own
+ceiling (``definition_ceiling``: onset F1 of the truth at 1 % of the weight against 2 % / 5 %).
 """
 
 from __future__ import annotations

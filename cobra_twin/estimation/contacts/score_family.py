@@ -12,7 +12,9 @@ grid search (:data:`GRID`, objective :func:`objective`), then, with them, the st
 hold (:func:`hold_objective`); each candidate is decided from one force fit per member
 (``ResidualDetector.fit`` / ``decide``). Every figure is then measured on the other members only, for the
 observer and for the |torque| threshold baseline, at 1, 2 and 5 % of the weight; the raw
-per-sample figures (the simulator's own contact flags) are printed beside them. The speed
+per-sample figures (the simulator's own contact flags) are printed beside them, and where the
+observer's onsets are missed (``score_stance.onset_misses``: timing, split, spurious, merged,
+missed) beside how far the truth's own stance definition moves them (``definition_ceiling``). The speed
 (``rtf``: trial length over detection CPU time) is the least of :data:`TIMING_REPEATS` runs.
 """
 
@@ -360,6 +362,10 @@ def summarize_study(logs: Sequence[FamilyLog], choice: dict[str, Any], per_membe
         "held_out_max": {k: float(max(abs(r[k]) for r in mains)) for k in
                          ("duty_error_2pct", "first_liftoff_error_s")} if mains else {},
         "per_member": per_member, "misses": {n: f for n, f in failed.items() if f},
+        # where each held-out member's onsets are missed (2 %, 5 % of the period; see score_stance.OnsetMisses)
+        "onset_diagnosis": {n: {k: v for k, v in d["onset_misses"].items() if k != "missed_durations_s"}
+                            for n, d in per_member.items() if "onset_misses" in d},
+        "definition_ceiling": {n: d["definition_ceiling"] for n, d in per_member.items() if "definition_ceiling" in d},
     }
     summary["rtf_pass"] = summary["rtf"] >= TARGETS["rtf"]
     summary["pass"] = bool(per_member) and not summary["misses"] and summary["rtf_pass"]
