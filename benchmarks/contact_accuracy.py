@@ -202,10 +202,10 @@ def family_logs(cache: Path) -> list[Any]:
     return out
 
 
-def leave_out_study(logs: list[Any], rows: Path | None, motion: str) -> dict[str, Any]:
+def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth: bool = False) -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_family import leave_out_study as study
 
-    return study(logs, rows, motion)
+    return study(logs, rows, motion, joint_truth)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -224,9 +224,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--motion", choices=("imu", "estimate"), default="imu",
                     help="--leave-out: the head motion from the detector's own filter on the IMU, or from the head "
                          "estimator run on the IMU alone (the family's images are black: no VO, dead reckoning)")
+    ap.add_argument("--joint-truth", action="store_true",
+                    help="--leave-out, an oracle: the true link angles (/groundtruth/joint_states) in place of the "
+                         "measured shaft angles, no backlash correction, constants chosen again on them: how much "
+                         "of each miss the joint-angle error behind the gear play makes")
     args = ap.parse_args(argv)
     if args.leave_out:
-        summary = leave_out_study(family_logs(args.cache), args.rows, args.motion)
+        summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth)
         print(json.dumps(summary, default=float))
         return 0
     with tempfile.TemporaryDirectory(prefix="cobra_contacts_bench_") as tmp:

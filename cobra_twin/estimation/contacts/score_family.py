@@ -25,16 +25,17 @@ import json
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 from cobra_twin.estimation.contacts.detect import ContactEstimate, ForceFit, ResidualDetector, make_detector
 from cobra_twin.estimation.contacts.dynamics import ChainModel
 from cobra_twin.estimation.contacts.events import GAP_FUSION, GapFusion
-from cobra_twin.estimation.contacts.inputs import motion_from_trial
+from cobra_twin.estimation.contacts.inputs import joint_arrays, motion_from_trial
 from cobra_twin.estimation.contacts.residual import MotionInput
 from cobra_twin.estimation.contacts.score import ContactTruth, score_estimate, truth_from_trial
 from cobra_twin.estimation.contacts.score_stance import (
@@ -51,6 +52,8 @@ from cobra_twin.estimation.contacts.stage import ContactConfig, body_model, dete
 from cobra_twin.estimation.pipeline import EstimateConfig, estimate_trial
 from cobra_twin.ingest import open_trial
 from cobra_twin.model.spec import COBRA
+
+FloatArray = NDArray[np.float64]
 
 #: the grid the fusion constants are chosen from: gap mid-point (m), scale (fraction of the
 #: mid-point), switch cost
@@ -102,9 +105,11 @@ class MemberRun:
 MOTIONS = ("estimate", "imu")
 
 
-def read_member(member: FamilyLog, motion_source: str = "imu") -> MemberRun:
+def read_member(member: FamilyLog, motion_source: str = "imu", joint_truth: bool = False) -> MemberRun:
     """Open a member's log and prepare the detector's input: the head motion from the head
-    estimator (``estimate``) or from the IMU alone (``imu``)."""
+    estimator (``estimate``) or from the IMU alone (``imu``). ``joint_truth`` (an oracle, for
+    the study only): the true link angles in place of the measured shaft angles, and no
+    backlash correction (see :func:`true_link_angles`)."""
     if motion_source not in MOTIONS:
         raise ContactError(f"motion source {motion_source!r}; choose one of {', '.join(MOTIONS)}")
     trial = open_trial(member.path)
@@ -115,9 +120,27 @@ def read_member(member: FamilyLog, motion_source: str = "imu") -> MemberRun:
         motion = motion_of(trial, body.spec, estimate)
     else:
         motion = motion_from_trial(trial, body.spec.n_joints)
-    return MemberRun(member, motion, ChainModel.from_spec(body.spec), detector_params(config, trial, body),
+    params = detector_params(config, trial, body)
+    if joint_truth:
+        motion = replace(motion, q_rad=true_link_angles(trial, motion.t_s, body.spec.n_joints))
+        params = {**params, "backlash_rad": None}
+    return MemberRun(member, motion, ChainModel.from_spec(body.spec), params,
                      truth_from_trial(trial, body.spec.n_modules), body.spec.total_mass_kg, 1.0 / member.freq_hz,
                      body.source)
+
+
+def true_link_angles(trial: Any, t_s: FloatArray, n_joints: int) -> FloatArray:
+    """The log's true link angles (``groundtruth_joint_states``, the simulator's joints behind
+    the gear play) at the detector's stamps ``t_s`` (s since the first ``joint_states``
+    stamp), (N, J) rad: how much of a miss the joint-angle error behind the play makes."""
+    if "groundtruth_joint_states" not in trial.roles:
+        raise ContactError(f"{trial.source}: no /groundtruth/joint_states role; the joint-truth oracle needs one "
+                           "(a simulated log of the stand-in family has it)")
+    js = trial.table("groundtruth_joint_states")
+    t0 = int(trial.table("joint_states")["t_ns"].iloc[0])
+    t_true = (js["t_ns"].to_numpy(np.int64) - t0) * 1e-9
+    q, _, _ = joint_arrays(js, n_joints)
+    return np.stack([np.interp(t_s, t_true, q[:, k]) for k in range(n_joints)], axis=1)
 
 
 def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
@@ -316,12 +339,13 @@ def _misses_line(m: OnsetMisses, ceiling: dict[str, float]) -> str:
 
 
 def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None,
-                    motion_source: str = "imu") -> dict[str, Any]:
-    """The whole study (see module doc): one JSON-able summary."""
+                    motion_source: str = "imu", joint_truth: bool = False) -> dict[str, Any]:
+    """The whole study (see module doc): one JSON-able summary; ``joint_truth``: the oracle of
+    :func:`read_member` (constants chosen and members scored on the true link angles)."""
     runs = []
     for m in logs:
         t0 = time.perf_counter()
-        runs.append(read_member(m, motion_source))
+        runs.append(read_member(m, motion_source, joint_truth))
         print(f"{m.name}: {m.path.name} read in {time.perf_counter() - t0:.1f} s, body model: {runs[-1].body_source}",
               file=sys.stderr)
     choice = choose([r for r in runs if r.member.train])
@@ -343,6 +367,8 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None,
         rows_path.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     summary = summarize_study(logs, choice, per_member)
     summary["motion_source"] = motion_source
+    summary["joint_angles"] = "truth (oracle: /groundtruth/joint_states, no backlash correction)" if joint_truth \
+        else "measured (shaft angles, backlash-corrected)"
     return summary
 
 
