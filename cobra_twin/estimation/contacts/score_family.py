@@ -335,7 +335,8 @@ def _misses_line(m: OnsetMisses, ceiling: dict[str, float]) -> str:
             f"timing {m.timing} | split {m.split} spurious stance {m.spurious_stance} other {m.other_est} | "
             f"merged {m.merged} missed {m.missed} (lengths {', '.join(f'{d:.2f}' for d in m.missed_durations_s)} s)"
             f" other {m.other_true} | true swings < {m.short_swing_s:.2f} s: {m.true_short_swings} | truth at 1 % "
-            f"vs 2 % / 5 %: {ceiling['2pct_5pct']:.2f} / {ceiling['5pct_5pct']:.2f}")
+            f"vs 2 % / 5 %: {ceiling['2pct_5pct']:.2f} / {ceiling['5pct_5pct']:.2f}, with the short swings filled "
+            f"{ceiling.get('short_swings_filled_5pct', float('nan')):.2f}")
 
 
 def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None,

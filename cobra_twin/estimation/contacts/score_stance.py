@@ -337,7 +337,11 @@ def definition_ceiling(truth: ContactTruth, t_s: FloatArray, total_mass_kg: floa
                        ) -> dict[str, float]:
     """Onset F1 of the truth's stance at ``reference`` of the weight scored against the truth at
     each of ``others`` (label ``<pct>pct_<tol>``, e.g. ``2pct_5pct``), at the stamps ``t_s``
-    from ``t_from_s``: 1 where the stance definition does not move the onsets."""
+    from ``t_from_s``: 1 where the stance definition does not move the onsets.
+
+    With the period known, also ``short_swings_filled_<tol>``: onset F1 of the truth at 2 %
+    with its swings shorter than a tenth of the period filled, against itself: the most an
+    estimate that never sees those brief lifts can reach."""
     weight = total_mass_kg * GRAVITY_MPS2
     sel = t_s >= t_from_s
     ref = edges(true_stance(truth, t_s, weight, StanceRule(reference))[sel], t_s[sel], True)
@@ -346,6 +350,13 @@ def definition_ceiling(truth: ContactTruth, t_s: FloatArray, total_mass_kg: floa
         other = edges(true_stance(truth, t_s, weight, StanceRule(f))[sel], t_s[sel], True)
         for label, tol in tolerances(period_s).items():
             out[f"{round(100 * f)}pct_{label}"] = event_f1(other, ref, tol)[0]
+    if period_s:
+        rule = StanceRule()
+        true = true_stance(truth, t_s, weight, rule)[sel]
+        filled = remove_short(true, t_s[sel], rule.min_episode_s, 0.1 * period_s)
+        on_true, on_filled = edges(true, t_s[sel], True), edges(filled, t_s[sel], True)
+        for label, tol in tolerances(period_s).items():
+            out[f"short_swings_filled_{label}"] = event_f1(on_true, on_filled, tol)[0]
     return out
 
 

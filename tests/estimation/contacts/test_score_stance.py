@@ -145,3 +145,14 @@ def test_definition_ceiling_says_how_far_the_threshold_moves_onsets() -> None:
     c = definition_ceiling(_truth_of(fn), np.round(np.arange(0.0, 6.0, 0.01), 6), W / GRAVITY_MPS2, 4.0)
     assert c["5pct_5pct"] == 1.0 and c["5pct_50ms"] == 0.0
     assert c["2pct_50ms"] == 1.0
+    assert c["short_swings_filled_5pct"] == 1.0  # no swing shorter than 0.4 s to fill
+
+
+def test_definition_ceiling_with_the_short_swings_filled() -> None:
+    """Stances [1, 2) and [2.2, 3) s with a 0.2 s swing between (under a tenth of a 4 s
+    period), and [4, 5): filling the swing loses one of three onsets: F1 2 * 2 / (3 + 2)."""
+    fn = np.zeros((len(T), 1))
+    for a, b in ((1.0, 2.0), (2.2, 3.0), (4.0, 5.0)):
+        fn[(T >= a) & (T < b), 0] = 10.0
+    c = definition_ceiling(_truth_of(fn), np.round(np.arange(0.0, 6.0, 0.01), 6), W / GRAVITY_MPS2, 4.0)
+    assert c["short_swings_filled_5pct"] == pytest.approx(0.8)
