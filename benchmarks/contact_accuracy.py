@@ -32,6 +32,10 @@ every figure is measured on the other members only: stance as gait analysis coun
 and lift-off F1 within 50 / 100 ms and 5 % of the gait period, duty error, the raw
 per-sample figures beside them, the lift-off at the end of the still start, and the same for
 the |torque| threshold baseline. The choice (grid, constants, training scores) is in the output.
+Beside each held-out member's figures: where its onsets are missed (``onset_diagnosis``: matched
+within 5 % of the period, timing errors within twice that, split and spurious estimated
+episodes, true episodes merged or missed, the truth's short swings) and the truth's own
+ceiling (``definition_ceiling``: onset F1 of the truth at 1 % of the weight against 2 % / 5 %).
 """
 
 from __future__ import annotations
@@ -198,10 +202,10 @@ def family_logs(cache: Path) -> list[Any]:
     return out
 
 
-def leave_out_study(logs: list[Any], rows: Path | None, motion: str) -> dict[str, Any]:
+def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth: bool = False) -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_family import leave_out_study as study
 
-    return study(logs, rows, motion)
+    return study(logs, rows, motion, joint_truth)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -220,9 +224,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--motion", choices=("imu", "estimate"), default="imu",
                     help="--leave-out: the head motion from the detector's own filter on the IMU, or from the head "
                          "estimator run on the IMU alone (the family's images are black: no VO, dead reckoning)")
+    ap.add_argument("--joint-truth", action="store_true",
+                    help="--leave-out, an oracle: the true link angles (/groundtruth/joint_states) in place of the "
+                         "measured shaft angles, no backlash correction, constants chosen again on them: how much "
+                         "of each miss the joint-angle error behind the gear play makes")
     args = ap.parse_args(argv)
     if args.leave_out:
-        summary = leave_out_study(family_logs(args.cache), args.rows, args.motion)
+        summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth)
         print(json.dumps(summary, default=float))
         return 0
     with tempfile.TemporaryDirectory(prefix="cobra_contacts_bench_") as tmp:

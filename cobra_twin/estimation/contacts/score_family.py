@@ -12,7 +12,9 @@ grid search (:data:`GRID`, objective :func:`objective`), then, with them, the st
 hold (:func:`hold_objective`); each candidate is decided from one force fit per member
 (``ResidualDetector.fit`` / ``decide``). Every figure is then measured on the other members only, for the
 observer and for the |torque| threshold baseline, at 1, 2 and 5 % of the weight; the raw
-per-sample figures (the simulator's own contact flags) are printed beside them. The speed
+per-sample figures (the simulator's own contact flags) are printed beside them, and where the
+observer's onsets are missed (``score_stance.onset_misses``: timing, split, spurious, merged,
+missed) beside how far the truth's own stance definition moves them (``definition_ceiling``). The speed
 (``rtf``: trial length over detection CPU time) is the least of :data:`TIMING_REPEATS` runs.
 """
 
@@ -23,25 +25,35 @@ import json
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 from cobra_twin.estimation.contacts.detect import ContactEstimate, ForceFit, ResidualDetector, make_detector
 from cobra_twin.estimation.contacts.dynamics import ChainModel
 from cobra_twin.estimation.contacts.events import GAP_FUSION, GapFusion
-from cobra_twin.estimation.contacts.inputs import motion_from_trial
+from cobra_twin.estimation.contacts.inputs import joint_arrays, motion_from_trial
 from cobra_twin.estimation.contacts.residual import MotionInput
 from cobra_twin.estimation.contacts.score import ContactTruth, score_estimate, truth_from_trial
-from cobra_twin.estimation.contacts.score_stance import WEIGHT_FRACTIONS, score_stance, still_start_liftoff
+from cobra_twin.estimation.contacts.score_stance import (
+    WEIGHT_FRACTIONS,
+    OnsetMisses,
+    definition_ceiling,
+    diagnose_onsets,
+    score_stance,
+    still_start_liftoff,
+)
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.still import PLAY_FRACTION
 from cobra_twin.estimation.contacts.stage import ContactConfig, body_model, detector_params, motion_of
 from cobra_twin.estimation.pipeline import EstimateConfig, estimate_trial
 from cobra_twin.ingest import open_trial
 from cobra_twin.model.spec import COBRA
+
+FloatArray = NDArray[np.float64]
 
 #: the grid the fusion constants are chosen from: gap mid-point (m), scale (fraction of the
 #: mid-point), switch cost
@@ -93,9 +105,11 @@ class MemberRun:
 MOTIONS = ("estimate", "imu")
 
 
-def read_member(member: FamilyLog, motion_source: str = "imu") -> MemberRun:
+def read_member(member: FamilyLog, motion_source: str = "imu", joint_truth: bool = False) -> MemberRun:
     """Open a member's log and prepare the detector's input: the head motion from the head
-    estimator (``estimate``) or from the IMU alone (``imu``)."""
+    estimator (``estimate``) or from the IMU alone (``imu``). ``joint_truth`` (an oracle, for
+    the study only): the true link angles in place of the measured shaft angles, and no
+    backlash correction (see :func:`true_link_angles`)."""
     if motion_source not in MOTIONS:
         raise ContactError(f"motion source {motion_source!r}; choose one of {', '.join(MOTIONS)}")
     trial = open_trial(member.path)
@@ -106,9 +120,27 @@ def read_member(member: FamilyLog, motion_source: str = "imu") -> MemberRun:
         motion = motion_of(trial, body.spec, estimate)
     else:
         motion = motion_from_trial(trial, body.spec.n_joints)
-    return MemberRun(member, motion, ChainModel.from_spec(body.spec), detector_params(config, trial, body),
+    params = detector_params(config, trial, body)
+    if joint_truth:
+        motion = replace(motion, q_rad=true_link_angles(trial, motion.t_s, body.spec.n_joints))
+        params = {**params, "backlash_rad": None}
+    return MemberRun(member, motion, ChainModel.from_spec(body.spec), params,
                      truth_from_trial(trial, body.spec.n_modules), body.spec.total_mass_kg, 1.0 / member.freq_hz,
                      body.source)
+
+
+def true_link_angles(trial: Any, t_s: FloatArray, n_joints: int) -> FloatArray:
+    """The log's true link angles (``groundtruth_joint_states``, the simulator's joints behind
+    the gear play) at the detector's stamps ``t_s`` (s since the first ``joint_states``
+    stamp), (N, J) rad: how much of a miss the joint-angle error behind the play makes."""
+    if "groundtruth_joint_states" not in trial.roles:
+        raise ContactError(f"{trial.source}: no /groundtruth/joint_states role; the joint-truth oracle needs one "
+                           "(a simulated log of the stand-in family has it)")
+    js = trial.table("groundtruth_joint_states")
+    t0 = int(trial.table("joint_states")["t_ns"].iloc[0])
+    t_true = (js["t_ns"].to_numpy(np.int64) - t0) * 1e-9
+    q, _, _ = joint_arrays(js, n_joints)
+    return np.stack([np.interp(t_s, t_true, q[:, k]) for k in range(n_joints)], axis=1)
 
 
 def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
@@ -298,13 +330,23 @@ def _line(row: dict[str, Any]) -> str:
             f"{row['liftoff_links_within_100ms']:.2f} | rtf {row['rtf_cpu']:.0f}")
 
 
+def _misses_line(m: OnsetMisses, ceiling: dict[str, float]) -> str:
+    return (f"{'':20s} onsets (2 %, 5 % of the period) true {m.n_true} est {m.n_est} matched {m.matched} | "
+            f"timing {m.timing} | split {m.split} spurious stance {m.spurious_stance} other {m.other_est} | "
+            f"merged {m.merged} missed {m.missed} (lengths {', '.join(f'{d:.2f}' for d in m.missed_durations_s)} s)"
+            f" other {m.other_true} | true swings < {m.short_swing_s:.2f} s: {m.true_short_swings} | truth at 1 % "
+            f"vs 2 % / 5 %: {ceiling['2pct_5pct']:.2f} / {ceiling['5pct_5pct']:.2f}, with the short swings filled "
+            f"{ceiling.get('short_swings_filled_5pct', float('nan')):.2f}")
+
+
 def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None,
-                    motion_source: str = "imu") -> dict[str, Any]:
-    """The whole study (see module doc): one JSON-able summary."""
+                    motion_source: str = "imu", joint_truth: bool = False) -> dict[str, Any]:
+    """The whole study (see module doc): one JSON-able summary; ``joint_truth``: the oracle of
+    :func:`read_member` (constants chosen and members scored on the true link angles)."""
     runs = []
     for m in logs:
         t0 = time.perf_counter()
-        runs.append(read_member(m, motion_source))
+        runs.append(read_member(m, motion_source, joint_truth))
         print(f"{m.name}: {m.path.name} read in {time.perf_counter() - t0:.1f} s, body model: {runs[-1].body_source}",
               file=sys.stderr)
     choice = choose([r for r in runs if r.member.train])
@@ -312,16 +354,22 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None,
     for r in runs:
         if r.member.train:
             continue
-        main = scores(r, *timed(r, MAIN, fusion_for(choice, r), play_fraction_for(choice, r)))
+        est, cpu = timed(r, MAIN, fusion_for(choice, r), play_fraction_for(choice, r))
+        main = scores(r, est, cpu)
         base = scores(r, *detect(r, BASELINE))
         rows += [main, base]
-        print(_line(main) + "\n" + _line(base), file=sys.stderr)
+        misses = diagnose_onsets(est.state, est.t_s, r.truth, r.mass_kg, r.period_s, t_from_s=SKIP_S)
+        ceiling = definition_ceiling(r.truth, est.t_s, r.mass_kg, r.period_s, t_from_s=SKIP_S)
+        print(_line(main) + "\n" + _line(base) + "\n" + _misses_line(misses, ceiling), file=sys.stderr)
         per_member[r.member.name] = {"ground": r.member.ground, "checks": checks(main, base),
-                                     "observer": main, "baseline": base}
+                                     "observer": main, "baseline": base, "onset_misses": misses.to_dict(),
+                                     "definition_ceiling": ceiling}
     if rows_path is not None:
         rows_path.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     summary = summarize_study(logs, choice, per_member)
     summary["motion_source"] = motion_source
+    summary["joint_angles"] = "truth (oracle: /groundtruth/joint_states, no backlash correction)" if joint_truth \
+        else "measured (shaft angles, backlash-corrected)"
     return summary
 
 
@@ -341,6 +389,10 @@ def summarize_study(logs: Sequence[FamilyLog], choice: dict[str, Any], per_membe
         "held_out_max": {k: float(max(abs(r[k]) for r in mains)) for k in
                          ("duty_error_2pct", "first_liftoff_error_s")} if mains else {},
         "per_member": per_member, "misses": {n: f for n, f in failed.items() if f},
+        # where each held-out member's onsets are missed (2 %, 5 % of the period; see score_stance.OnsetMisses)
+        "onset_diagnosis": {n: {k: v for k, v in d["onset_misses"].items() if k != "missed_durations_s"}
+                            for n, d in per_member.items() if "onset_misses" in d},
+        "definition_ceiling": {n: d["definition_ceiling"] for n, d in per_member.items() if "definition_ceiling" in d},
     }
     summary["rtf_pass"] = summary["rtf"] >= TARGETS["rtf"]
     summary["pass"] = bool(per_member) and not summary["misses"] and summary["rtf_pass"]
