@@ -4,8 +4,10 @@ At every sample the 17-dof residual ``r`` (head rows from the IMU-driven floatin
 rows from the torques) is explained by forces at candidate points under each link (the
 lowest points of its shell at ``points_per_link`` stations along the body), each force a
 non-negative combination of the edges of a linearised friction cone (a 4-sided pyramid with
-the ground normal, world z). The per-sample problem is a small non-negative least squares
-(``scipy.optimize.nnls``), rows weighted by the residual's measured noise floor, with a
+the ground normal, world z). The per-sample problem is a small non-negative least squares,
+solved for a whole block of samples at once through its 17-dimensional dual
+(:mod:`~cobra_twin.estimation.contacts.dual_nnls`; with the smoothing prior, sample by
+sample by warm-started active sets), rows weighted by the residual's measured noise floor, with a
 ridge that grows with the link's kinematic gap: the height of its lowest point above the
 lowest point of the whole body, from joint angles and head attitude alone. That is the
 complementarity of the paper's contact-implicit formulation (``g_i f_N,i = 0``,
@@ -22,6 +24,7 @@ from numpy.typing import NDArray
 from scipy.optimize import nnls
 
 from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.dual_nnls import dual_nnls
 from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState, point_jacobian
 from cobra_twin.estimation.contacts.residual import Prepared, Residual
 
@@ -291,7 +294,11 @@ def _solve_pass(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArr
     """NNLS at each sample in ``order`` of ``[A_w; diag(ridge)] lam = [r_w; 0]`` over the
     columns ``keep`` (one block of samples: arrays (n, ...)); with ``smooth``, extra rows
     ``smooth (lam - lam_prev)`` pull each sample toward the one solved before it. ``warm`` is
-    updated in place so that the next block continues where this one ends."""
+    updated in place so that the next block continues where this one ends. Without
+    ``smooth`` the samples are independent and the block is solved at once
+    (:func:`_solve_block`)."""
+    if smooth is None:
+        return _solve_block(A_w, r_w, ridge, keep, t_s)
     n, d, k = A_w.shape
     lam = np.zeros((n, k))
     for i in order:
@@ -313,6 +320,23 @@ def _solve_pass(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArr
         warm.passive[:] = False
         warm.passive[cols] = pas
         warm.prev = lam[i]
+    return lam
+
+
+def _solve_block(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArray[np.bool_],
+                 t_s: FloatArray) -> FloatArray:
+    """The unsmoothed fit of one block of independent samples (arrays (n, ...) as in
+    :func:`_solve_pass`), all at once through the dual (:func:`~.dual_nnls.dual_nnls`); a
+    sample whose Newton iteration does not settle is solved alone (:func:`_solve_sample`)."""
+    sol = dual_nnls(A_w, r_w, ridge**2, keep=keep)
+    lam = sol.x
+    for i in np.flatnonzero(~sol.converged):
+        cols = np.flatnonzero(keep[i])
+        if len(cols) == 0:
+            continue
+        Ad = A_w[i][:, cols]
+        lam[i, cols], _ = _solve_sample(Ad, r_w[i], ridge[i, cols] ** 2, Ad.T @ r_w[i], np.zeros(len(cols), bool),
+                                        None, float(t_s[i]))
     return lam
 
 
