@@ -33,9 +33,11 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-#: Armijo sufficient-ascent fraction and the number of step halvings tried
+#: Armijo sufficient-ascent fraction of the full Newton step
 ARMIJO = 1e-4
-MAX_HALVINGS = 40
+#: steps of the line search where the full step fails, and the slope fraction it stops at
+MAX_LINE_STEPS = 30
+LINE_TOL = 1e-6
 #: gradient norm, relative to the row scale, accepted as stationary when the active set
 #: still flips on edges at the kink (``v_k`` within rounding of 0)
 GRAD_TOL = 1e-12
@@ -71,75 +73,122 @@ def _rmatvec(M: FloatArray, v: FloatArray) -> FloatArray:
 
 
 class _Block(NamedTuple):
-    """The data of the samples still iterating: ``A`` (m, D, K), ``r`` (m, D), ``d``, ``b``,
-    ``keep`` (m, K), and their row numbers in the whole block (m,)."""
+    """The samples still iterating, in the scaled variables ``y = sqrt(d) x`` (ridge 1):
+    ``As = A / sqrt(d)`` (m, D, K), ``r`` (m, D), ``bs = b / sqrt(d)`` and ``keep`` (m, K),
+    and their row numbers in the whole block (m,)."""
 
-    A: FloatArray
+    As: FloatArray
     r: FloatArray
-    d: FloatArray
-    b: FloatArray
+    bs: FloatArray
     keep: BoolArray
     rows: NDArray[np.intp]
 
     def take(self, sel: NDArray[np.intp] | BoolArray) -> _Block:
         """The samples ``sel`` of this block."""
-        return _Block(self.A[sel], self.r[sel], self.d[sel], self.b[sel], self.keep[sel], self.rows[sel])
+        return _Block(self.As[sel], self.r[sel], self.bs[sel], self.keep[sel], self.rows[sel])
 
 
 class _Point(NamedTuple):
-    """The dual at a point ``u`` (m, D) of a block's samples: ``v = b - A'u`` (m, K), the active
-    edges S (m, K), the primal ``x(u)`` (m, K), ``g(u)`` (m,) and its gradient (m, D)."""
+    """The dual at a point ``u`` (m, D) of a block's samples: ``v = bs - As'u`` (m, K), the
+    active edges S (m, K), the scaled primal ``y(u) = max(0, v)`` on S (m, K), ``g(u)`` (m,)
+    and its gradient (m, D)."""
 
     u: FloatArray
+    v: FloatArray
     active: BoolArray
-    x: FloatArray
+    y: FloatArray
     g: FloatArray
     grad: FloatArray
 
     def take(self, sel: NDArray[np.intp] | BoolArray) -> _Point:
         """The samples ``sel`` of this point."""
-        return _Point(self.u[sel], self.active[sel], self.x[sel], self.g[sel], self.grad[sel])
+        return _Point(self.u[sel], self.v[sel], self.active[sel], self.y[sel], self.g[sel], self.grad[sel])
 
 
 def _evaluate(blk: _Block, u: FloatArray) -> _Point:
     """The dual's value and gradient at ``u`` (m, D) for the samples of ``blk``."""
-    v = blk.b - _rmatvec(blk.A, u)
+    v = blk.bs - _rmatvec(blk.As, u)
     active = blk.keep & (v > 0)
-    vp = np.where(active, v, 0.0)
-    x = vp / blk.d
-    g = -0.5 * np.einsum("nd,nd->n", u, u + 2.0 * blk.r) - 0.5 * np.einsum("nk,nk->n", vp, x)
-    grad = _matvec(blk.A, x) - u - blk.r
-    return _Point(u, active, x, g, grad)
+    y = np.where(active, v, 0.0)
+    g = -0.5 * (np.einsum("nd,nd->n", u, u + 2.0 * blk.r) + np.einsum("nk,nk->n", y, y))
+    grad = _matvec(blk.As, y) - u - blk.r
+    return _Point(u, v, active, y, g, grad)
 
 
-def _newton_direction(blk: _Block, p: _Point) -> FloatArray:
-    """Ascent direction (m, D): ``(I + A_S diag(1/d_S) A_S') du = grad``, stacked."""
-    D = blk.A.shape[1]
-    H = np.matmul(blk.A * (p.active / blk.d)[:, None, :], blk.A.transpose(0, 2, 1))
+def _newton_direction(blk: _Block, p: _Point, work: FloatArray) -> FloatArray:
+    """Ascent direction (m, D): ``(I + As_S As_S') du = grad``, stacked; ``work`` at least
+    as large as ``blk.As`` (reused for the masked design)."""
+    m, D, K = blk.As.shape
+    masked = np.multiply(blk.As, p.active[:, None, :], out=work[:m])
+    H = np.matmul(masked, blk.As.transpose(0, 2, 1))
     H[:, np.arange(D), np.arange(D)] += 1.0
     du: FloatArray = np.asarray(np.linalg.solve(H, p.grad[:, :, None]), np.float64)[:, :, 0]
     return du
 
 
-def _line_search(blk: _Block, p: _Point, du: FloatArray) -> tuple[_Point, BoolArray]:
-    """Armijo backtracking from ``p`` along ``du``: the accepted points and, per sample,
-    whether the full step was taken."""
-    slope = np.einsum("nd,nd->n", p.grad, du)
-    new = _evaluate(blk, p.u + du)
-    ok = new.g >= p.g + ARMIJO * slope
-    full = ok.copy()
-    step = 1.0
-    for _ in range(MAX_HALVINGS):
-        if ok.all():
+class _Line(NamedTuple):
+    """The dual along ``u + t du`` from a point ``p``, for steps ``t`` at O(K) a sample (no
+    product with the design): ``phi(t) - phi(0) = -t a - t^2 q / 2 - sum_S' (max(0, v - t w)^2
+    - y^2) / 2`` with ``w = As'du``, ``a = du'(u + r)``, ``q = du'du``; ``slope = phi'(0)``."""
+
+    v: FloatArray
+    w: FloatArray
+    keep: BoolArray
+    y: FloatArray
+    a: FloatArray
+    q: FloatArray
+    slope: FloatArray
+
+    def gain(self, t: FloatArray) -> FloatArray:
+        """``phi(t) - phi(0)`` (m,) at steps ``t`` (m,)."""
+        z = np.where(self.keep, np.maximum(self.v - t[:, None] * self.w, 0.0), 0.0)
+        out: FloatArray = -t * self.a - 0.5 * t**2 * self.q - 0.5 * (np.einsum("nk,nk->n", z, z)
+                                                                     - np.einsum("nk,nk->n", self.y, self.y))
+        return out
+
+    def derivatives(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``phi'(t)`` and ``phi''(t)`` (m,) at steps ``t`` (m,)."""
+        z = np.where(self.keep, np.maximum(self.v - t[:, None] * self.w, 0.0), 0.0)
+        d1: FloatArray = np.einsum("nk,nk->n", self.w, z) - self.a - t * self.q
+        d2: FloatArray = -self.q - np.einsum("nk,nk->n", self.w**2, z > 0)
+        return d1, d2
+
+    def take(self, sel: NDArray[np.intp]) -> _Line:
+        """The samples ``sel`` of this line."""
+        return _Line(self.v[sel], self.w[sel], self.keep[sel], self.y[sel], self.a[sel], self.q[sel], self.slope[sel])
+
+
+def _maximise(line: _Line) -> FloatArray:
+    """The step (m,) in (0, 1] that maximises the dual along each line: the root of the
+    piecewise-linear, decreasing ``phi'`` by Newton steps kept inside a bracket (bisection
+    where a step leaves it); a piece without a kink is solved in one step."""
+    m = len(line.a)
+    lo, hi, t = np.zeros(m), np.ones(m), np.ones(m)
+    moving = np.ones(m, bool)  # a sample stops once its slope is small: its step is its own
+    for _ in range(MAX_LINE_STEPS):
+        d1, d2 = line.derivatives(t)
+        up = d1 > 0
+        lo, hi = np.where(up, t, lo), np.where(up, hi, t)
+        moving &= np.abs(d1) > LINE_TOL * line.slope
+        if not moving.any():
             break
-        step *= 0.5
-        bad = np.flatnonzero(~ok)
-        trial = _evaluate(blk.take(bad), p.u[bad] + step * du[bad])
-        good = trial.g >= p.g[bad] + ARMIJO * step * slope[bad]
-        for a, t in zip(new, trial):
-            a[bad[good]] = t[good]
-        ok[bad[good]] = True
-    return new, full
+        with np.errstate(divide="ignore", invalid="ignore"):
+            nt = t - d1 / d2
+        t = np.where(moving, np.where((nt > lo) & (nt < hi), nt, 0.5 * (lo + hi)), t)
+    return t
+
+
+def _step_length(blk: _Block, p: _Point, du: FloatArray) -> tuple[FloatArray, BoolArray]:
+    """The step (m,) along ``du`` from ``p``: the full Newton step where it ascends enough
+    (Armijo), else the maximiser along the line; and, per sample, whether it was the full step."""
+    line = _Line(p.v, _rmatvec(blk.As, du), blk.keep, p.y, np.einsum("nd,nd->n", du, p.u + blk.r),
+                 np.einsum("nd,nd->n", du, du), np.einsum("nd,nd->n", p.grad, du))
+    full = line.gain(np.ones(len(du))) >= ARMIJO * line.slope
+    t = np.ones(len(du))
+    short = np.flatnonzero(~full)
+    if len(short):
+        t[short] = _maximise(line.take(short))
+    return t, full
 
 
 def dual_nnls(A: FloatArray, r: FloatArray, d: FloatArray, b: FloatArray | None = None,
@@ -159,9 +208,12 @@ def dual_nnls(A: FloatArray, r: FloatArray, d: FloatArray, b: FloatArray | None 
         (``converged`` False: solve them another way).
     """
     n, D, K = A.shape
-    blk = _Block(A, r, d, np.zeros((n, K)) if b is None else b, np.ones((n, K), bool) if keep is None else keep,
+    sd = np.sqrt(d)
+    As = A / sd[:, None, :]
+    blk = _Block(As, r, np.zeros((n, K)) if b is None else b / sd, np.ones((n, K), bool) if keep is None else keep,
                  np.arange(n))
-    x = np.zeros((n, K))
+    work = np.empty_like(As)
+    y = np.zeros((n, K))
     u = np.zeros((n, D))
     converged = np.zeros(n, bool)
     scale = GRAD_TOL * (1.0 + np.abs(r).max(axis=1))
@@ -169,13 +221,15 @@ def dual_nnls(A: FloatArray, r: FloatArray, d: FloatArray, b: FloatArray | None 
     steps = 0
     while len(blk.rows) and steps < max_iter:
         steps += 1
-        new, full = _line_search(blk, p, _newton_direction(blk, p))
+        du = _newton_direction(blk, p, work)
+        t, full = _step_length(blk, p, du)
+        new = _evaluate(blk, p.u + t[:, None] * du)
         done = (full & (new.active == p.active).all(axis=1)) | (np.abs(new.grad).max(axis=1) <= scale[blk.rows])
-        x[blk.rows[done]] = new.x[done]
+        y[blk.rows[done]] = new.y[done]
         u[blk.rows[done]] = new.u[done]
         converged[blk.rows[done]] = True
         if done.any():
             blk, p = blk.take(~done), new.take(~done)
         else:
             p = new
-    return DualSolution(x, u, converged, steps)
+    return DualSolution(y / sd, u, converged, steps)

@@ -307,6 +307,31 @@ def point_jacobian(
     return Jv, Jw, Jv_d, Jw_d
 
 
+def points_jacobian(model: ChainModel, st: ChainState, links: NDArray[np.intp], x_world: FloatArray) -> FloatArray:
+    """Linear Jacobians of many points at once, each fixed to its link (``point_jacobian``'s
+    ``Jv`` for every point, column for column the same numbers).
+
+    Parameters
+    ----------
+    links : (Q,) link of each point.
+    x_world : (N, Q, 3) world positions of the points.
+
+    Returns
+    -------
+    Jv : (N, Q, 3, 6+J) with ``v_point = Jv u``.
+    """
+    n, q, _ = x_world.shape
+    Jv = np.zeros((n, q, 3, model.n_dof))
+    Jv[..., 0:3] = np.eye(3)
+    Jv[..., 3:6] = -_skew(x_world - st.p_world_link[:, None, 0])
+    for k in range(1, model.n_links):
+        on = np.flatnonzero(links >= k)  # points on links after joint k move with it
+        if len(on):
+            col = Jv[..., 5 + k]  # (N, Q, 3) view
+            col[:, on] = np.cross(st.z_world_joint[:, None, k], x_world[:, on] - st.p_world_link[:, None, k])
+    return Jv
+
+
 @dataclass(frozen=True)
 class Dynamics:
     """Rigid-body terms at N instants, ``M u_dot + h = S^T tau + sum J_c^T f``.

@@ -25,7 +25,7 @@ from scipy.optimize import nnls
 
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.dual_nnls import dual_nnls
-from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState, point_jacobian
+from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState, points_jacobian
 from cobra_twin.estimation.contacts.residual import Prepared, Residual
 
 FloatArray = NDArray[np.float64]
@@ -349,11 +349,9 @@ def _design(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray
     """Design matrix (n, 6+J, L*P*G): generalised force of each friction-cone edge at each
     candidate point ``pts`` (n, L, P, 3) of the samples of ``st``."""
     n, L, P, _ = pts.shape
-    cols = np.empty((n, model.n_dof, L, P, len(gens)))
-    for k in range(L):
-        for j in range(P):
-            Jv, _, _, _ = point_jacobian(model, st, k, pts[:, k, j])
-            cols[:, :, k, j, :] = np.einsum("nid,gi->ndg", Jv, gens)
+    links = np.repeat(np.arange(L), P)
+    Jv = points_jacobian(model, st, links, pts.reshape(n, L * P, 3))  # (n, L*P, 3, 6+J)
+    cols = np.einsum("nqid,gi->ndqg", Jv, gens)
     return cols.reshape(n, model.n_dof, L * P * len(gens))
 
 
