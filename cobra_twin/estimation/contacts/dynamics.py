@@ -350,9 +350,10 @@ class Dynamics:
     coriolis_T_u: FloatArray
 
 
-#: Instants the rigid-body terms are computed over at a time: each link's (N, D, D) products
-#: are temporaries a block long, not the trial's length (every instant's terms are the same).
-DYNAMICS_BLOCK = 2048
+#: Instants the rigid-body terms are computed over at a time: the links' stacked Jacobians
+#: (N, L, 3, D) and the (N, 6 L, D) factor of the mass matrix are temporaries a block long, not
+#: the trial's length (every instant's terms are the same); a block this size stays in cache.
+DYNAMICS_BLOCK = 512
 
 
 def dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray = G_WORLD_MPS2) -> Dynamics:
@@ -367,30 +368,64 @@ def dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray = G_WOR
     return Dynamics(**{f.name: np.concatenate([getattr(d, f.name) for d in parts]) for f in fields(Dynamics)})
 
 
+def _link_jacobians(model: ChainModel, st: ChainState) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Jacobians of every link's centre of mass and their time derivatives, all links at once
+    (``point_jacobian(..., with_dot=True)`` of each link's ``com_world``, stacked).
+
+    Returns
+    -------
+    Jv, Jw, Jv_dot, Jw_dot : (N, L, 3, 6+J).
+    """
+    L = model.n_links
+    x, p, z, w, v = st.com_world, st.p_world_link, st.z_world_joint, st.w_world_link, st.v_world_link
+    Jv = points_jacobian(model, st, np.arange(L), x)
+    Jw, Jv_d, Jw_d = np.zeros_like(Jv), np.zeros_like(Jv), np.zeros_like(Jv)
+    Jw[..., 3:6] = np.eye(3)
+    xdot = v + np.cross(w, x - p)  # velocity of each link's centre of mass
+    Jv_d[..., 3:6] = -_skew(xdot - v[:, None, 0])
+    # joint k (rows, from 1) moves links l >= k (columns): (N, k, l, 3) terms, then masked
+    moved = (np.arange(L)[None, :] >= np.arange(1, L)[:, None])[None, :, :, None]
+    zk, zdot = z[:, 1:, None], np.cross(w, z)[:, 1:, None]
+    dv = np.cross(zdot, x[:, None] - p[:, 1:, None]) + np.cross(zk, xdot[:, None] - v[:, 1:, None])
+    for J, col in ((Jw, zk), (Jw_d, zdot), (Jv_d, dv)):
+        J[..., 6:] = np.moveaxis(np.where(moved, col, 0.0), 1, 3)  # (N, l, 3, k)
+    return Jv, Jw, Jv_d, Jw_d
+
+
+def _inertia_sqrt(model: ChainModel) -> FloatArray:
+    """Symmetric square roots (L, 3, 3) of the links' inertias about their centres of mass."""
+    lam, V = np.linalg.eigh(model.inertia_com_link_kgm2)
+    root: FloatArray = np.einsum("lij,lj,lkj->lik", V, np.sqrt(np.maximum(lam, 0.0)), V)
+    return root
+
+
+def _transpose_sum(J: FloatArray, f: FloatArray) -> FloatArray:
+    """``sum_l J_l' f_l`` (N, 6+J) of per-link Jacobians ``J`` (N, L, 3, 6+J) and vectors
+    ``f`` (N, L, 3) (or broadcastable to it), as one product per instant."""
+    n, L, _, nd = J.shape
+    f = np.broadcast_to(f, (n, L, 3)).reshape(n, 1, 3 * L)
+    out: FloatArray = np.matmul(f, J.reshape(n, 3 * L, nd))[:, 0]
+    return out
+
+
 def _dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray) -> Dynamics:
+    """:func:`dynamics` of one block of instants, all links at once: the mass matrix as
+    ``B'B`` with ``B`` the links' ``sqrt(m) Jv`` and ``sqrt(I) R' Jw`` stacked (one product of
+    (N, 6 L, 6+J) blocks)."""
     n, nd = st.u.shape
-    M = np.zeros((n, nd, nd))
-    h = np.zeros((n, nd))
-    g = np.zeros((n, nd))
-    ctu = np.zeros((n, nd))
-    u = st.u
-    for k in range(model.n_links):
-        m = model.mass_kg[k]
-        I_w = st.R_world_link[:, k] @ model.inertia_com_link_kgm2[k] @ np.swapaxes(st.R_world_link[:, k], 1, 2)
-        Jv, Jw, Jv_d, Jw_d = point_jacobian(model, st, k, st.com_world[:, k], with_dot=True)
-        if Jv_d is None or Jw_d is None:  # pragma: no cover - with_dot=True always fills them
-            raise ContactError("point_jacobian returned no derivatives with with_dot=True")
-        JvT, JwT = np.swapaxes(Jv, 1, 2), np.swapaxes(Jw, 1, 2)
-        M += m * JvT @ Jv + JwT @ I_w @ Jw
-        v_c = np.einsum("nij,nj->ni", Jv, u)
-        w = st.w_world_link[:, k]
-        a_bias = np.einsum("nij,nj->ni", Jv_d, u)
-        al_bias = np.einsum("nij,nj->ni", Jw_d, u)
-        Iw = np.einsum("nij,nj->ni", I_w, w)
-        torque = np.einsum("nij,nj->ni", I_w, al_bias) + np.cross(w, Iw)
-        g_k = -m * np.einsum("nji,j->ni", Jv, gravity_mps2)
-        h += m * np.einsum("nji,nj->ni", Jv, a_bias) + np.einsum("nji,nj->ni", Jw, torque) + g_k
-        g += g_k
-        ctu += m * np.einsum("nji,nj->ni", Jv_d, v_c) + np.einsum("nji,nj->ni", Jw_d, Iw)
-    p = np.einsum("nij,nj->ni", M, u)
+    u, w, R = st.u, st.w_world_link, st.R_world_link
+    m = model.mass_kg[None, :, None]
+    Jv, Jw, Jv_d, Jw_d = _link_jacobians(model, st)
+    Rt = np.swapaxes(R, 2, 3)
+    B = np.concatenate([np.sqrt(m)[..., None] * Jv, _inertia_sqrt(model)[None] @ Rt @ Jw], axis=2).reshape(n, -1, nd)
+    M = np.matmul(B.transpose(0, 2, 1), B)
+    I_w = R @ model.inertia_com_link_kgm2[None] @ Rt
+    u4 = u[:, None, :, None]
+    v_c, a_bias, al_bias = (np.matmul(J, u4)[..., 0] for J in (Jv, Jv_d, Jw_d))  # (n, L, 3)
+    Iw = np.matmul(I_w, w[..., None])[..., 0]
+    torque = np.matmul(I_w, al_bias[..., None])[..., 0] + np.cross(w, Iw)
+    g = -_transpose_sum(Jv, m * gravity_mps2)
+    h = _transpose_sum(Jv, m * a_bias) + _transpose_sum(Jw, torque) + g
+    ctu = _transpose_sum(Jv_d, m * v_c) + _transpose_sum(Jw_d, Iw)
+    p = np.matmul(M, u[:, :, None])[:, :, 0]
     return Dynamics(M=M, h=h, g=g, p=p, coriolis_T_u=ctu)

@@ -351,8 +351,8 @@ def _design(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray
     n, L, P, _ = pts.shape
     links = np.repeat(np.arange(L), P)
     Jv = points_jacobian(model, st, links, pts.reshape(n, L * P, 3))  # (n, L*P, 3, 6+J)
-    cols = np.einsum("nqid,gi->ndqg", Jv, gens)
-    return cols.reshape(n, model.n_dof, L * P * len(gens))
+    cols: FloatArray = np.einsum("nqid,gi->ndqg", Jv, gens).reshape(n, model.n_dof, L * P * len(gens))
+    return cols
 
 
 def _blocks(n: int, reverse: bool) -> list[slice]:
