@@ -115,15 +115,26 @@ def _evaluate(blk: _Block, u: FloatArray) -> _Point:
     return _Point(u, v, active, y, g, grad)
 
 
-def _newton_direction(blk: _Block, p: _Point, work: FloatArray) -> FloatArray:
-    """Ascent direction (m, D): ``(I + As_S As_S') du = grad``, stacked; ``work`` at least
-    as large as ``blk.As`` (reused for the masked design)."""
+def _solve_piece(blk: _Block, active: BoolArray, rhs: FloatArray, work: FloatArray) -> FloatArray:
+    """``(I + As_S As_S')^-1 rhs`` (m, D) for the edges S = ``active`` (m, K), stacked;
+    ``work`` at least as large as ``blk.As`` (reused for the masked design)."""
     m, D, K = blk.As.shape
-    masked = np.multiply(blk.As, p.active[:, None, :], out=work[:m])
+    masked = np.multiply(blk.As, active[:, None, :], out=work[:m])
     H = np.matmul(masked, blk.As.transpose(0, 2, 1))
     H[:, np.arange(D), np.arange(D)] += 1.0
-    du: FloatArray = np.asarray(np.linalg.solve(H, p.grad[:, :, None]), np.float64)[:, :, 0]
-    return du
+    out: FloatArray = np.asarray(np.linalg.solve(H, rhs[:, :, None]), np.float64)[:, :, 0]
+    return out
+
+
+def _newton_direction(blk: _Block, p: _Point, work: FloatArray) -> FloatArray:
+    """Ascent direction (m, D): ``(I + As_S As_S') du = grad`` with S the active edges at ``p``."""
+    return _solve_piece(blk, p.active, p.grad, work)
+
+
+def _piece_maximiser(blk: _Block, active: BoolArray, work: FloatArray) -> FloatArray:
+    """The maximiser (m, D) of the quadratic that equals the dual where exactly the edges
+    ``active`` are active: ``(I + As_S As_S') u = As_S bs_S - r``."""
+    return _solve_piece(blk, active, _matvec(blk.As, np.where(active, blk.bs, 0.0)) - blk.r, work)
 
 
 class _Line(NamedTuple):
@@ -192,7 +203,7 @@ def _step_length(blk: _Block, p: _Point, du: FloatArray) -> tuple[FloatArray, Bo
 
 
 def dual_nnls(A: FloatArray, r: FloatArray, d: FloatArray, b: FloatArray | None = None,
-              keep: BoolArray | None = None, u0: FloatArray | None = None, max_iter: int = 60) -> DualSolution:
+              keep: BoolArray | None = None, guess: BoolArray | None = None, max_iter: int = 60) -> DualSolution:
     """Solve the block of ridge-regularised NNLS problems of the module doc.
 
     Parameters
@@ -202,8 +213,9 @@ def dual_nnls(A: FloatArray, r: FloatArray, d: FloatArray, b: FloatArray | None 
     d : (n, K) ridge (squared weights of the regularising rows), all positive.
     b : (n, K) extra linear term (e.g. a smoothing prior's pull), zero if None.
     keep : (n, K) edges allowed to carry force; all if None.
-    u0 : (n, D) starting point of the dual (e.g. a neighbouring sample's ``u``); ``-r``
-        (the dual of ``x = 0``) if None.
+    guess : (n, K) edges expected to carry force (e.g. a neighbouring sample's ``x > 0``):
+        the iteration starts at the maximiser of the dual's piece on that set, done at once
+        where the guess is right; at ``u = -r`` (the dual of ``x = 0``) if None.
     max_iter : Newton steps before the samples still iterating are given up
         (``converged`` False: solve them another way).
     """
@@ -213,23 +225,26 @@ def dual_nnls(A: FloatArray, r: FloatArray, d: FloatArray, b: FloatArray | None 
     blk = _Block(As, r, np.zeros((n, K)) if b is None else b / sd, np.ones((n, K), bool) if keep is None else keep,
                  np.arange(n))
     work = np.empty_like(As)
-    y = np.zeros((n, K))
+    x = np.zeros((n, K))  # scaled (y) until the end
     u = np.zeros((n, D))
     converged = np.zeros(n, bool)
     scale = GRAD_TOL * (1.0 + np.abs(r).max(axis=1))
-    p = _evaluate(blk, -r if u0 is None else u0)
+    if guess is None:
+        new, done = _evaluate(blk, -r), np.zeros(n, bool)
+    else:
+        new = _evaluate(blk, _piece_maximiser(blk, guess & blk.keep, work))
+        done = (new.active == (guess & blk.keep)).all(axis=1)
     steps = 0
-    while len(blk.rows) and steps < max_iter:
+    while True:
+        x[blk.rows[done]] = new.y[done]
+        u[blk.rows[done]] = new.u[done]
+        converged[blk.rows[done]] = True
+        blk, p = (blk.take(~done), new.take(~done)) if done.any() else (blk, new)
+        if not len(blk.rows) or steps == max_iter:
+            break
         steps += 1
         du = _newton_direction(blk, p, work)
         t, full = _step_length(blk, p, du)
         new = _evaluate(blk, p.u + t[:, None] * du)
         done = (full & (new.active == p.active).all(axis=1)) | (np.abs(new.grad).max(axis=1) <= scale[blk.rows])
-        y[blk.rows[done]] = new.y[done]
-        u[blk.rows[done]] = new.u[done]
-        converged[blk.rows[done]] = True
-        if done.any():
-            blk, p = blk.take(~done), new.take(~done)
-        else:
-            p = new
-    return DualSolution(y / sd, u, converged, steps)
+    return DualSolution(x / sd, u, converged, steps)

@@ -252,6 +252,10 @@ def nnls_warm(G: FloatArray, c: FloatArray, passive: NDArray[np.bool_], max_iter
     return None
 
 
+#: the unsmoothed fit solves every GUESS_STRIDE-th sample from scratch, and the others phase by
+#: phase from the loaded edges of the sample before them (most of them right at once)
+GUESS_STRIDE = 4
+
 #: samples per block of the force fit: the fit's design matrices (17 x 96 per sample) are
 #: built for one block at a time, so memory stays flat in the trial's length
 CHUNK_SAMPLES = 512
@@ -264,6 +268,7 @@ class _Warm:
 
     passive: NDArray[np.bool_]
     prev: FloatArray | None = None
+    count: int = 0  # samples solved before this block
 
 
 def _solve_sample(Ad: FloatArray, r: FloatArray, diag2: FloatArray, c: FloatArray, warm: NDArray[np.bool_],
@@ -298,7 +303,7 @@ def _solve_pass(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArr
     ``smooth`` the samples are independent and the block is solved at once
     (:func:`_solve_block`)."""
     if smooth is None:
-        return _solve_block(A_w, r_w, ridge, keep, t_s)
+        return _solve_block(A_w, r_w, ridge, keep, t_s, warm)
     n, d, k = A_w.shape
     lam = np.zeros((n, k))
     for i in order:
@@ -324,19 +329,35 @@ def _solve_pass(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArr
 
 
 def _solve_block(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArray[np.bool_],
-                 t_s: FloatArray) -> FloatArray:
+                 t_s: FloatArray, warm: _Warm) -> FloatArray:
     """The unsmoothed fit of one block of independent samples (arrays (n, ...) as in
-    :func:`_solve_pass`), all at once through the dual (:func:`~.dual_nnls.dual_nnls`); a
-    sample whose Newton iteration does not settle is solved alone (:func:`_solve_sample`)."""
-    sol = dual_nnls(A_w, r_w, ridge**2, keep=keep)
-    lam = sol.x
-    for i in np.flatnonzero(~sol.converged):
-        cols = np.flatnonzero(keep[i])
-        if len(cols) == 0:
+    :func:`_solve_pass`), through the dual (:func:`~.dual_nnls.dual_nnls`) in
+    :data:`GUESS_STRIDE` batches: every ``GUESS_STRIDE``-th sample of the trial from scratch,
+    then each following phase at once with the loaded edges of the sample before it as the
+    guess (``warm.passive`` for the block's first). A sample whose Newton iteration does not
+    settle is solved alone (:func:`_solve_sample`). Each sample's result depends on the trial,
+    not on where the blocks fall."""
+    n, k = ridge.shape
+    lam = np.zeros((n, k))
+    phase = (warm.count + np.arange(n)) % GUESS_STRIDE
+    for ph in range(GUESS_STRIDE):
+        idx = np.flatnonzero(phase == ph)
+        if len(idx) == 0:
             continue
-        Ad = A_w[i][:, cols]
-        lam[i, cols], _ = _solve_sample(Ad, r_w[i], ridge[i, cols] ** 2, Ad.T @ r_w[i], np.zeros(len(cols), bool),
-                                        None, float(t_s[i]))
+        guess = None
+        if ph > 0:
+            before = lam[np.maximum(idx - 1, 0)] > 0
+            guess = np.where((idx == 0)[:, None], warm.passive[None, :], before)
+        sol = dual_nnls(A_w[idx], r_w[idx], ridge[idx] ** 2, keep=keep[idx], guess=guess)
+        lam[idx] = sol.x
+        for i in idx[~sol.converged]:
+            cols = np.flatnonzero(keep[i])
+            if len(cols):
+                Ad = A_w[i][:, cols]
+                lam[i, cols], _ = _solve_sample(Ad, r_w[i], ridge[i, cols] ** 2, Ad.T @ r_w[i],
+                                                np.zeros(len(cols), bool), None, float(t_s[i]))
+    warm.passive = lam[-1] > 0
+    warm.count += n
     return lam
 
 

@@ -42,7 +42,7 @@ def test_matches_scipy_nnls(seed: int) -> None:
     assert (sol.x > 0).any(axis=1).all() and (sol.x == 0).any(axis=1).all()  # the bounds are active
 
 
-def test_linear_term_dropped_columns_and_warm_start() -> None:
+def test_linear_term_dropped_columns_and_guessed_sets() -> None:
     A, r, d = _problems(3)
     rng = np.random.default_rng(4)
     b = rng.uniform(0.0, 1.0, d.shape) * np.sqrt(d) * 20.0
@@ -54,8 +54,11 @@ def test_linear_term_dropped_columns_and_warm_start() -> None:
     x_ref = _reference(A, r, d, b, keep)
     np.testing.assert_allclose(sol.x, x_ref, rtol=0, atol=1e-9 * np.abs(x_ref).max())
     assert (sol.x[~keep] == 0).all()
-    warm = dual_nnls(A, r, d, b, keep, u0=np.roll(sol.u, 1, axis=0), max_iter=200)  # a neighbour's dual as the start
-    np.testing.assert_allclose(warm.x, x_ref, rtol=0, atol=1e-9 * np.abs(x_ref).max())
+    for guess in (sol.x > 0, np.roll(sol.x > 0, 1, axis=0), ~keep):  # right, a neighbour's, wrong
+        warm = dual_nnls(A, r, d, b, keep, guess=guess, max_iter=200)
+        assert warm.converged.all()
+        np.testing.assert_allclose(warm.x, x_ref, rtol=0, atol=1e-9 * np.abs(x_ref).max())
+    assert dual_nnls(A, r, d, b, keep, guess=sol.x > 0).iterations == 0  # the right set: no Newton step
 
 
 def test_unconverged_samples_are_flagged() -> None:
