@@ -372,8 +372,9 @@ def _design(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray
     n, L, P, _ = pts.shape
     links = np.repeat(np.arange(L), P)
     Jv = points_jacobian(model, st, links, pts.reshape(n, L * P, 3))  # (n, L*P, 3, 6+J)
-    cols: FloatArray = np.einsum("nqid,gi->ndqg", Jv, gens).reshape(n, model.n_dof, L * P * len(gens))
-    return cols
+    cols = np.matmul(gens, Jv)  # (n, L*P, G, 6+J)
+    out: FloatArray = np.ascontiguousarray(np.moveaxis(cols, 3, 1)).reshape(n, model.n_dof, L * P * len(gens))
+    return out
 
 
 def _blocks(n: int, reverse: bool) -> list[slice]:
@@ -403,7 +404,7 @@ def _fit(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray, r
 
 def _block_misfit(A: FloatArray, lam: FloatArray, r: FloatArray, w: FloatArray) -> FloatArray:
     """Weighted RMS misfit (n,) of edge weights ``lam`` (n, K) under design ``A`` (n, D, K)."""
-    out: FloatArray = np.sqrt(np.mean((np.einsum("ndk,nk->nd", A, lam) - r) ** 2 * w**2, axis=1))
+    out: FloatArray = np.sqrt(np.mean((np.matmul(A, lam[:, :, None])[:, :, 0] - r) ** 2 * w**2, axis=1))
     return out
 
 
