@@ -383,12 +383,16 @@ def _link_jacobians(model: ChainModel, st: ChainState) -> tuple[FloatArray, Floa
     Jw[..., 3:6] = np.eye(3)
     xdot = v + np.cross(w, x - p)  # velocity of each link's centre of mass
     Jv_d[..., 3:6] = -_skew(xdot - v[:, None, 0])
-    # joint k (rows, from 1) moves links l >= k (columns): (N, k, l, 3) terms, then masked
-    moved = (np.arange(L)[None, :] >= np.arange(1, L)[:, None])[None, :, :, None]
-    zk, zdot = z[:, 1:, None], np.cross(w, z)[:, 1:, None]
-    dv = np.cross(zdot, x[:, None] - p[:, 1:, None]) + np.cross(zk, xdot[:, None] - v[:, 1:, None])
-    for J, col in ((Jw, zk), (Jw_d, zdot), (Jv_d, dv)):
-        J[..., 6:] = np.moveaxis(np.where(moved, col, 0.0), 1, 3)  # (N, l, 3, k)
+    # joint k (from 1) moves links l >= k: column 5 + k of link l's rows, masked by moved[l, k - 1]
+    moved = (np.arange(L)[:, None] >= np.arange(1, L)[None, :])[None, :, None, :].astype(float)
+    zk, zdot = z[:, 1:], np.cross(w, z)[:, 1:]  # (N, J, 3)
+    np.multiply(zk.transpose(0, 2, 1)[:, None], moved, out=Jw[..., 6:])
+    np.multiply(zdot.transpose(0, 2, 1)[:, None], moved, out=Jw_d[..., 6:])
+    # zdot_k x (x_l - p_k) + z_k x (xdot_l - v_k), for every k and l in one product per instant
+    rot = np.concatenate([_skew(zdot), _skew(zk)], axis=3)  # (N, J, 3, 6)
+    at = np.concatenate([x, xdot], axis=2).transpose(0, 2, 1)[:, None]  # (N, 1, 6, L)
+    dv = np.matmul(rot, at) - (np.cross(zdot, p[:, 1:]) + np.cross(zk, v[:, 1:]))[..., None]  # (N, J, 3, L)
+    np.multiply(dv.transpose(0, 3, 2, 1), moved, out=Jv_d[..., 6:])
     return Jv, Jw, Jv_d, Jw_d
 
 
