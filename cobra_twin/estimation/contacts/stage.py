@@ -10,8 +10,7 @@ import numpy as np
 
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.detect import DETECTORS, ContactEstimate, ground_kind, make_detector
-from cobra_twin.estimation.contacts.dynamics import ChainModel
-from cobra_twin.estimation import so3
+from cobra_twin.estimation.contacts.dynamics import ChainModel, quat_xyzw_to_matrix
 from cobra_twin.estimation.contacts.inputs import motion_from_estimate, motion_from_trial
 from cobra_twin.estimation.contacts.residual import MotionInput
 from cobra_twin.estimation.pipeline import EstimateResult
@@ -65,7 +64,7 @@ def motion_of(trial: Trial, spec: CobraSpec, estimate: EstimateResult | None) ->
     if eskf is None or calib is None or calib.T_head_imu is None or "joint_states" not in trial.roles:
         return motion_from_trial(trial, spec.n_joints)
     imu = trial.samples("imu")
-    R = np.stack([so3.quat_to_matrix(q) for q in eskf.quat_xyzw])
+    R = quat_xyzw_to_matrix(np.asarray(eskf.quat_xyzw, float))  # all samples at once
     t0_imu_ns = int(imu["t_ns"].iloc[0])
     joints = trial.samples("joint_states")
     return motion_from_estimate(joints, imu, eskf.t_s, R, eskf.v_mps, eskf.bg_radps, t0_imu_ns,
