@@ -119,7 +119,7 @@ def candidate_points(model: ChainModel, prep: Prepared, config: IsolationConfig)
 
 def _shell_points(model: ChainModel, st: ChainState, config: IsolationConfig) -> FloatArray:
     """:func:`candidate_points` of the samples of one chain state (n, L, P, 3)."""
-    axis = np.einsum("nlij,j->nli", st.R_world_link, np.asarray(model.body_axis_link))
+    axis = np.matmul(st.R_world_link, np.asarray(model.body_axis_link, float))  # (n, L, 3)
     p = config.points_per_link
     stations = np.zeros(1) if p == 1 else np.linspace(-config.point_spread, config.point_spread, p)
     s = stations * model.module_length_m
@@ -127,14 +127,13 @@ def _shell_points(model: ChainModel, st: ChainState, config: IsolationConfig) ->
     if model.shell_profile_yz is not None:
         prof = np.asarray(model.shell_profile_yz, float)  # (K, 2): link y, z
         # world offset of each profile vertex: y along the link's y axis, z along its z axis
-        off = np.einsum("nli,k->nlki", st.R_world_link[..., :, 1], prof[:, 0]) \
-            + np.einsum("nli,k->nlki", st.R_world_link[..., :, 2], prof[:, 1])  # (N, L, K, 3)
+        off = np.matmul(st.R_world_link[..., :, 1:3], prof.T)  # (N, L, 3, K)
         # a soft minimum over the vertices: on the flat (both chord ends lowest) the point is
         # the centre of the flat, as the centre of pressure of a face resting on the ground;
         # a degree or two of roll moves it onto the lower edge
-        dz = off[..., 2] - off[..., 2].min(axis=2, keepdims=True)
+        dz = off[..., 2, :] - off[..., 2, :].min(axis=2, keepdims=True)
         w = np.exp(-dz / FLAT_SUPPORT_SOFTNESS_M)
-        low = np.einsum("nlk,nlki->nli", w / w.sum(axis=2, keepdims=True), off)
+        low = np.matmul(off, (w / w.sum(axis=2, keepdims=True))[..., None])[..., 0]  # (N, L, 3)
         flat: FloatArray = centres + low[:, :, None, :]
         return flat
     down = np.array([0.0, 0.0, -1.0])
@@ -170,8 +169,9 @@ def kinematic_gap(lowest_world: FloatArray, select_m: float = 0.02, tilt_prior_r
         gap = gap - gap.min(axis=1, keepdims=True)
         w = (gap < select_m).astype(float) / select_m**2  # a point's weight: 1 / (select_m)^2
         A = np.stack([x, y, np.ones_like(x)], axis=-1)  # (N, L, 3)
-        N_ = np.einsum("nl,nli,nlj->nij", w, A, A) + np.diag([prior, prior, 1e-9])
-        rhs = np.einsum("nl,nli,nl->ni", w, A, z)
+        wA = w[..., None] * A
+        N_ = np.matmul(wA.transpose(0, 2, 1), A) + np.diag([prior, prior, 1e-9])
+        rhs = np.matmul(z[:, None, :], wA)[:, 0]
         sol = np.linalg.solve(N_, rhs[..., None])[..., 0]
         a, b, c = sol[:, 0], sol[:, 1], sol[:, 2]
     gap = z - (a[:, None] * x + b[:, None] * y + c[:, None])
