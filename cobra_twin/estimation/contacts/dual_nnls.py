@@ -219,13 +219,23 @@ def dual_nnls(A: FloatArray, r: FloatArray, d: FloatArray, b: FloatArray | None 
     max_iter : Newton steps before the samples still iterating are given up
         (``converged`` False: solve them another way).
     """
-    n, D, K = A.shape
     sd = np.sqrt(d)
-    As = A / sd[:, None, :]
-    blk = _Block(As, r, np.zeros((n, K)) if b is None else b / sd, np.ones((n, K), bool) if keep is None else keep,
+    sol = scaled_dual_nnls(A / sd[:, None, :], r, None if b is None else b / sd, keep, guess, max_iter)
+    return sol._replace(x=sol.x / sd)
+
+
+def scaled_dual_nnls(As: FloatArray, r: FloatArray, bs: FloatArray | None = None, keep: BoolArray | None = None,
+                     guess: BoolArray | None = None, max_iter: int = 60,
+                     work: FloatArray | None = None) -> DualSolution:
+    """:func:`dual_nnls` with the ridge scaled out: in ``y = sqrt(d) x`` the problem has
+    design ``As = A / sqrt(d)`` (n, D, K), linear term ``bs = b / sqrt(d)`` (n, K) and ridge 1;
+    the solution's ``x`` is ``y``. ``work``: a buffer at least (n, D, K) to reuse across calls
+    (one is allocated if None)."""
+    n, D, K = As.shape
+    blk = _Block(As, r, np.zeros((n, K)) if bs is None else bs, np.ones((n, K), bool) if keep is None else keep,
                  np.arange(n))
-    work = np.empty_like(As)
-    x = np.zeros((n, K))  # scaled (y) until the end
+    work = np.empty_like(As) if work is None else work
+    x = np.zeros((n, K))
     u = np.zeros((n, D))
     converged = np.zeros(n, bool)
     scale = GRAD_TOL * (1.0 + np.abs(r).max(axis=1))
@@ -247,4 +257,4 @@ def dual_nnls(A: FloatArray, r: FloatArray, d: FloatArray, b: FloatArray | None 
         t, full = _step_length(blk, p, du)
         new = _evaluate(blk, p.u + t[:, None] * du)
         done = (full & (new.active == p.active).all(axis=1)) | (np.abs(new.grad).max(axis=1) <= scale[blk.rows])
-    return DualSolution(x / sd, u, converged, steps)
+    return DualSolution(x, u, converged, steps)

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from scipy.optimize import nnls
 
 from cobra_twin.errors import ContactError
-from cobra_twin.estimation.contacts.dual_nnls import dual_nnls
+from cobra_twin.estimation.contacts.dual_nnls import scaled_dual_nnls
 from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState, points_jacobian
 from cobra_twin.estimation.contacts.residual import Prepared, Residual
 
@@ -331,7 +331,7 @@ def _solve_pass(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArr
 def _solve_block(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArray[np.bool_],
                  t_s: FloatArray, warm: _Warm) -> FloatArray:
     """The unsmoothed fit of one block of independent samples (arrays (n, ...) as in
-    :func:`_solve_pass`), through the dual (:func:`~.dual_nnls.dual_nnls`) in
+    :func:`_solve_pass`), through the dual (:func:`~.dual_nnls.scaled_dual_nnls`) in
     :data:`GUESS_STRIDE` batches: every ``GUESS_STRIDE``-th sample of the trial from scratch,
     then each following phase at once with the loaded edges of the sample before it as the
     guess (``warm.passive`` for the block's first). A sample whose Newton iteration does not
@@ -340,16 +340,21 @@ def _solve_block(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDAr
     n, k = ridge.shape
     lam = np.zeros((n, k))
     phase = (warm.count + np.arange(n)) % GUESS_STRIDE
+    order = np.argsort(phase, kind="stable")  # phase by phase, each phase contiguous
+    scaled = A_w[order]
+    scaled /= ridge[order][:, None, :]  # the ridge scaled out (see scaled_dual_nnls)
+    starts = np.searchsorted(phase[order], np.arange(GUESS_STRIDE + 1))
+    work = np.empty((int(np.diff(starts).max()),) + A_w.shape[1:])
     for ph in range(GUESS_STRIDE):
-        idx = np.flatnonzero(phase == ph)
+        idx = order[starts[ph]:starts[ph + 1]]
         if len(idx) == 0:
             continue
         guess = None
         if ph > 0:
             before = lam[np.maximum(idx - 1, 0)] > 0
             guess = np.where((idx == 0)[:, None], warm.passive[None, :], before)
-        sol = dual_nnls(A_w[idx], r_w[idx], ridge[idx] ** 2, keep=keep[idx], guess=guess)
-        lam[idx] = sol.x
+        sol = scaled_dual_nnls(scaled[starts[ph]:starts[ph + 1]], r_w[idx], None, keep[idx], guess, work=work)
+        lam[idx] = sol.x / ridge[idx]
         for i in idx[~sol.converged]:
             cols = np.flatnonzero(keep[i])
             if len(cols):
