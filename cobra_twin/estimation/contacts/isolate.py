@@ -25,7 +25,7 @@ from scipy.optimize import nnls
 
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.dual_nnls import scaled_dual_nnls
-from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState, points_jacobian
+from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState
 from cobra_twin.estimation.contacts.residual import Prepared, Residual
 
 FloatArray = NDArray[np.float64]
@@ -373,13 +373,23 @@ def state_rows(st: ChainState, sl: slice) -> ChainState:
 
 def _design(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray) -> FloatArray:
     """Design matrix (n, 6+J, L*P*G): generalised force of each friction-cone edge at each
-    candidate point ``pts`` (n, L, P, 3) of the samples of ``st``."""
+    candidate point ``pts`` (n, L, P, 3) of the samples of ``st``, ``e' Jv`` of each edge ``e``
+    and point Jacobian ``Jv`` without forming ``Jv``: ``e`` on the base's translation rows,
+    ``r_b x e`` on its rotation rows (``r_b`` from the base origin), ``(e x z_k) . (x - p_k)``
+    on joint ``k``'s row for the points on links it moves."""
     n, L, P, _ = pts.shape
-    links = np.repeat(np.arange(L), P)
-    Jv = points_jacobian(model, st, links, pts.reshape(n, L * P, 3))  # (n, L*P, 3, 6+J)
-    cols = np.matmul(gens, Jv)  # (n, L*P, G, 6+J)
-    out: FloatArray = np.ascontiguousarray(np.moveaxis(cols, 3, 1)).reshape(n, model.n_dof, L * P * len(gens))
-    return out
+    G, J = len(gens), model.n_joints
+    x = pts.reshape(n, L * P, 3)
+    p, z = st.p_world_link, st.z_world_joint
+    out = np.empty((n, model.n_dof, L * P, G))
+    out[:, 0:3] = gens.T[None, :, None, :]
+    out[:, 3:6] = np.moveaxis(np.cross((x - p[:, None, 0])[:, :, None, :], gens), 3, 1)
+    ez = np.cross(gens[None, None], z[:, 1:, None, :])  # (n, J, G, 3)
+    at_joint = np.matmul(ez, np.swapaxes(x, 1, 2)[:, None]) - np.matmul(ez, p[:, 1:, :, None])  # (n, J, G, L*P)
+    moved = np.repeat(np.arange(L), P)[None, :] >= np.arange(1, J + 1)[:, None]  # (J, L*P)
+    out[:, 6:] = np.swapaxes(at_joint * moved[None, :, None, :], 2, 3)
+    design: FloatArray = out.reshape(n, model.n_dof, L * P * G)
+    return design
 
 
 def _blocks(n: int, reverse: bool) -> list[slice]:
