@@ -13,6 +13,7 @@ import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -368,32 +369,41 @@ def dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray = G_WOR
     return Dynamics(**{f.name: np.concatenate([getattr(d, f.name) for d in parts]) for f in fields(Dynamics)})
 
 
-def _link_jacobians(model: ChainModel, st: ChainState) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Jacobians of every link's centre of mass and their time derivatives, all links at once
-    (``point_jacobian(..., with_dot=True)`` of each link's ``com_world``, stacked).
+class _LinkMotion(NamedTuple):
+    """Kinematic terms of every link's centre of mass, all links at once.
 
-    Returns
-    -------
-    Jv, Jw, Jv_dot, Jw_dot : (N, L, 3, 6+J).
+    Attributes
+    ----------
+    Jv : (N, L, 3, 6+J) linear Jacobians of the centres of mass.
+    xdot : (N, L, 3) their velocities.
+    zdot : (N, J, 3) time derivatives of the joint axes.
+    dv_joint : (N, L, 3, J) the joint columns of ``d/dt Jv``: ``zdot_k x (x_l - p_k) + z_k x
+        (xdot_l - v_k)`` for the links ``l`` joint ``k`` moves, 0 elsewhere (the base's
+        rotation columns of ``d/dt Jv`` are ``-skew(xdot_l - v_0)``, its translation ones 0).
+    moved : (1, L, 1, J) 1 where joint k moves link l.
     """
+
+    Jv: FloatArray
+    xdot: FloatArray
+    zdot: FloatArray
+    dv_joint: FloatArray
+    moved: FloatArray
+
+
+def _link_motion(model: ChainModel, st: ChainState) -> _LinkMotion:
+    """:class:`_LinkMotion` of a chain state (``point_jacobian(..., with_dot=True)`` of each
+    link's ``com_world``, without forming the angular Jacobians and the derivatives' zeros)."""
     L = model.n_links
     x, p, z, w, v = st.com_world, st.p_world_link, st.z_world_joint, st.w_world_link, st.v_world_link
     Jv = points_jacobian(model, st, np.arange(L), x)
-    Jw, Jv_d, Jw_d = np.zeros_like(Jv), np.zeros_like(Jv), np.zeros_like(Jv)
-    Jw[..., 3:6] = np.eye(3)
     xdot = v + np.cross(w, x - p)  # velocity of each link's centre of mass
-    Jv_d[..., 3:6] = -_skew(xdot - v[:, None, 0])
-    # joint k (from 1) moves links l >= k: column 5 + k of link l's rows, masked by moved[l, k - 1]
     moved = (np.arange(L)[:, None] >= np.arange(1, L)[None, :])[None, :, None, :].astype(float)
     zk, zdot = z[:, 1:], np.cross(w, z)[:, 1:]  # (N, J, 3)
-    np.multiply(zk.transpose(0, 2, 1)[:, None], moved, out=Jw[..., 6:])
-    np.multiply(zdot.transpose(0, 2, 1)[:, None], moved, out=Jw_d[..., 6:])
     # zdot_k x (x_l - p_k) + z_k x (xdot_l - v_k), for every k and l in one product per instant
     rot = np.concatenate([_skew(zdot), _skew(zk)], axis=3)  # (N, J, 3, 6)
     at = np.concatenate([x, xdot], axis=2).transpose(0, 2, 1)[:, None]  # (N, 1, 6, L)
     dv = np.matmul(rot, at) - (np.cross(zdot, p[:, 1:]) + np.cross(zk, v[:, 1:]))[..., None]  # (N, J, 3, L)
-    np.multiply(dv.transpose(0, 3, 2, 1), moved, out=Jv_d[..., 6:])
-    return Jv, Jw, Jv_d, Jw_d
+    return _LinkMotion(Jv, xdot, zdot, dv.transpose(0, 3, 2, 1) * moved, moved)
 
 
 def _inertia_sqrt(model: ChainModel) -> FloatArray:
@@ -404,32 +414,56 @@ def _inertia_sqrt(model: ChainModel) -> FloatArray:
 
 
 def _transpose_sum(J: FloatArray, f: FloatArray) -> FloatArray:
-    """``sum_l J_l' f_l`` (N, 6+J) of per-link Jacobians ``J`` (N, L, 3, 6+J) and vectors
-    ``f`` (N, L, 3) (or broadcastable to it), as one product per instant."""
+    """``sum_l J_l' f_l`` (N, C) of per-link matrices ``J`` (N, L, 3, C) and vectors ``f``
+    (N, L, 3) (or broadcastable to it), as one product per instant."""
     n, L, _, nd = J.shape
     f = np.broadcast_to(f, (n, L, 3)).reshape(n, 1, 3 * L)
     out: FloatArray = np.matmul(f, J.reshape(n, 3 * L, nd))[:, 0]
     return out
 
 
+def _angular_transpose_sum(z: FloatArray, f: FloatArray) -> FloatArray:
+    """``sum_l Jw_l' f_l`` (N, 6+J) for vectors ``f`` (N, L, 3), with ``Jw_l = [0, I, z_1 .. z_l,
+    0 ..]``: the sum of ``f`` on the base's rotation rows, ``z_k . sum_{l >= k} f_l`` on joint
+    ``k``'s. With ``z`` the axes' derivatives (and the rotation rows 0) it is ``Jw_dot``'s."""
+    n, L, _ = f.shape
+    tail = np.cumsum(f[:, ::-1], axis=1)[:, ::-1]  # sum over the links from l on
+    out = np.zeros((n, 6 + L - 1))
+    out[:, 3:6] = tail[:, 0]
+    out[:, 6:] = np.einsum("nki,nki->nk", z, tail[:, 1:])
+    return out
+
+
 def _dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray) -> Dynamics:
     """:func:`dynamics` of one block of instants, all links at once: the mass matrix as
     ``B'B`` with ``B`` the links' ``sqrt(m) Jv`` and ``sqrt(I) R' Jw`` stacked (one product of
-    (N, 6 L, 6+J) blocks)."""
+    (N, 6 L, 6+J) blocks); the angular Jacobians and the Jacobians' derivatives enter through
+    their structure (``Jw u = w``, ``Jw_dot u = sum_{k <= l} zdot_k dq_k``, suffix sums for the
+    transposed products), never as (N, L, 3, 6+J) arrays."""
     n, nd = st.u.shape
-    u, w, R = st.u, st.w_world_link, st.R_world_link
+    u, w, R, z = st.u, st.w_world_link, st.R_world_link, st.z_world_joint[:, 1:]
+    v0, w0, dq = u[:, 0:3], u[:, 3:6], u[:, 6:]
     m = model.mass_kg[None, :, None]
-    Jv, Jw, Jv_d, Jw_d = _link_jacobians(model, st)
+    lm = _link_motion(model, st)
     Rt = np.swapaxes(R, 2, 3)
-    B = np.concatenate([np.sqrt(m)[..., None] * Jv, _inertia_sqrt(model)[None] @ Rt @ Jw], axis=2).reshape(n, -1, nd)
+    SRt = _inertia_sqrt(model)[None] @ Rt  # sqrt(I) R', (n, L, 3, 3)
+    Bw = np.zeros_like(lm.Jv)
+    Bw[..., 3:6] = SRt
+    Bw[..., 6:] = np.matmul(SRt, np.swapaxes(z, 1, 2)[:, None]) * lm.moved  # sqrt(I) R' z_k
+    B = np.concatenate([np.sqrt(m)[..., None] * lm.Jv, Bw], axis=2).reshape(n, -1, nd)
     M = np.matmul(B.transpose(0, 2, 1), B)
     I_w = R @ model.inertia_com_link_kgm2[None] @ Rt
-    u4 = u[:, None, :, None]
-    v_c, a_bias, al_bias = (np.matmul(J, u4)[..., 0] for J in (Jv, Jv_d, Jw_d))  # (n, L, 3)
+    rel = lm.xdot - v0[:, None]  # centre-of-mass velocity relative to the base origin's
+    a_bias = np.cross(w0[:, None], rel) + np.matmul(lm.dv_joint, dq[:, None, :, None])[..., 0]  # Jv_dot u
+    al_bias = np.zeros_like(w)
+    al_bias[:, 1:] = np.cumsum(lm.zdot * dq[..., None], axis=1)  # Jw_dot u
     Iw = np.matmul(I_w, w[..., None])[..., 0]
     torque = np.matmul(I_w, al_bias[..., None])[..., 0] + np.cross(w, Iw)
-    g = -_transpose_sum(Jv, m * gravity_mps2)
-    h = _transpose_sum(Jv, m * a_bias) + _transpose_sum(Jw, torque) + g
-    ctu = _transpose_sum(Jv_d, m * v_c) + _transpose_sum(Jw_d, Iw)
+    g = -_transpose_sum(lm.Jv, m * gravity_mps2)
+    h = _transpose_sum(lm.Jv, m * a_bias) + _angular_transpose_sum(z, torque) + g
+    f = m * lm.xdot  # momentum of each link's centre of mass (Jv u = xdot)
+    ctu = _angular_transpose_sum(lm.zdot, Iw)
+    ctu[:, 3:6] = np.cross(rel, f).sum(axis=1)  # Jv_dot's rotation rows: skew(rel)' = -skew(rel)
+    ctu[:, 6:] += _transpose_sum(lm.dv_joint, f)
     p = np.matmul(M, u[:, :, None])[:, :, 0]
     return Dynamics(M=M, h=h, g=g, p=p, coriolis_T_u=ctu)
