@@ -308,31 +308,6 @@ def point_jacobian(
     return Jv, Jw, Jv_d, Jw_d
 
 
-def points_jacobian(model: ChainModel, st: ChainState, links: NDArray[np.intp], x_world: FloatArray) -> FloatArray:
-    """Linear Jacobians of many points at once, each fixed to its link (``point_jacobian``'s
-    ``Jv`` for every point, column for column the same numbers).
-
-    Parameters
-    ----------
-    links : (Q,) link of each point.
-    x_world : (N, Q, 3) world positions of the points.
-
-    Returns
-    -------
-    Jv : (N, Q, 3, 6+J) with ``v_point = Jv u``.
-    """
-    n, q, _ = x_world.shape
-    Jv = np.zeros((n, q, 3, model.n_dof))
-    Jv[..., 0:3] = np.eye(3)
-    Jv[..., 3:6] = -_skew(x_world - st.p_world_link[:, None, 0])
-    for k in range(1, model.n_links):
-        on = np.flatnonzero(links >= k)  # points on links after joint k move with it
-        if len(on):
-            col = Jv[..., 5 + k]  # (N, Q, 3) view
-            col[:, on] = np.cross(st.z_world_joint[:, None, k], x_world[:, on] - st.p_world_link[:, None, k])
-    return Jv
-
-
 @dataclass(frozen=True)
 class Dynamics:
     """Rigid-body terms at N instants, ``M u_dot + h = S^T tau + sum J_c^T f``.
@@ -393,16 +368,23 @@ class _LinkMotion(NamedTuple):
 def _link_motion(model: ChainModel, st: ChainState) -> _LinkMotion:
     """:class:`_LinkMotion` of a chain state (``point_jacobian(..., with_dot=True)`` of each
     link's ``com_world``, without forming the angular Jacobians and the derivatives' zeros)."""
-    L = model.n_links
+    n, L = st.com_world.shape[:2]
     x, p, z, w, v = st.com_world, st.p_world_link, st.z_world_joint, st.w_world_link, st.v_world_link
-    Jv = points_jacobian(model, st, np.arange(L), x)
     xdot = v + np.cross(w, x - p)  # velocity of each link's centre of mass
     moved = (np.arange(L)[:, None] >= np.arange(1, L)[None, :])[None, :, None, :].astype(float)
     zk, zdot = z[:, 1:], np.cross(w, z)[:, 1:]  # (N, J, 3)
-    # zdot_k x (x_l - p_k) + z_k x (xdot_l - v_k), for every k and l in one product per instant
-    rot = np.concatenate([_skew(zdot), _skew(zk)], axis=3)  # (N, J, 3, 6)
-    at = np.concatenate([x, xdot], axis=2).transpose(0, 2, 1)[:, None]  # (N, 1, 6, L)
-    dv = np.matmul(rot, at) - (np.cross(zdot, p[:, 1:]) + np.cross(zk, v[:, 1:]))[..., None]  # (N, J, 3, L)
+    # Jv's joint columns z_k x (x_l - p_k), and d/dt Jv's zdot_k x (x_l - p_k) + z_k x (xdot_l - v_k),
+    # for every k and l as one (3 J, 3 or 6) x (3 or 6, L) product per instant
+    J = L - 1
+    jv = np.matmul(_skew(zk).reshape(n, 3 * J, 3), np.swapaxes(x, 1, 2)).reshape(n, J, 3, L)
+    jv -= np.cross(zk, p[:, 1:])[..., None]
+    rot = np.concatenate([_skew(zdot), _skew(zk)], axis=3).reshape(n, 3 * J, 6)
+    at = np.concatenate([x, xdot], axis=2).transpose(0, 2, 1)  # (N, 6, L)
+    dv = np.matmul(rot, at).reshape(n, J, 3, L) - (np.cross(zdot, p[:, 1:]) + np.cross(zk, v[:, 1:]))[..., None]
+    Jv = np.empty((n, L, 3, 6 + J))
+    Jv[..., 0:3] = np.eye(3)
+    Jv[..., 3:6] = -_skew(x - p[:, None, 0])
+    np.multiply(jv.transpose(0, 3, 2, 1), moved, out=Jv[..., 6:])
     return _LinkMotion(Jv, xdot, zdot, dv.transpose(0, 3, 2, 1) * moved, moved)
 
 
@@ -446,11 +428,15 @@ def _dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray) -> Dy
     m = model.mass_kg[None, :, None]
     lm = _link_motion(model, st)
     Rt = np.swapaxes(R, 2, 3)
+    L = R.shape[1]
     SRt = _inertia_sqrt(model)[None] @ Rt  # sqrt(I) R', (n, L, 3, 3)
-    Bw = np.zeros_like(lm.Jv)
-    Bw[..., 3:6] = SRt
-    Bw[..., 6:] = np.matmul(SRt, np.swapaxes(z, 1, 2)[:, None]) * lm.moved  # sqrt(I) R' z_k
-    B = np.concatenate([np.sqrt(m)[..., None] * lm.Jv, Bw], axis=2).reshape(n, -1, nd)
+    rows = np.empty((n, L, 6, nd))  # each link's sqrt(m) Jv over sqrt(I) R' Jw
+    np.multiply(np.sqrt(m)[..., None], lm.Jv, out=rows[:, :, :3])
+    rows[:, :, 3:, 0:3] = 0.0
+    rows[:, :, 3:, 3:6] = SRt
+    srz = np.matmul(SRt.reshape(n, 3 * L, 3), np.swapaxes(z, 1, 2)).reshape(n, L, 3, nd - 6)  # sqrt(I) R' z_k
+    np.multiply(srz, lm.moved, out=rows[:, :, 3:, 6:])
+    B = rows.reshape(n, 6 * L, nd)
     M = np.matmul(B.transpose(0, 2, 1), B)
     I_w = R @ model.inertia_com_link_kgm2[None] @ Rt
     rel = lm.xdot - v0[:, None]  # centre-of-mass velocity relative to the base origin's
