@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from cobra_twin.estimation.contacts.detect import make_detector
+from cobra_twin.estimation.contacts.dual_nnls import DualSolution
 from cobra_twin.estimation.contacts.dynamics import ChainModel, point_jacobian
 from cobra_twin.estimation.contacts.isolate import (
     IsolationConfig,
@@ -155,3 +156,32 @@ def test_blocks_do_not_change_the_fit(model: ChainModel, monkeypatch: pytest.Mon
     np.testing.assert_array_equal(blocked.fit_rms, whole.fit_rms)
     np.testing.assert_array_equal(blocked.gap_m, whole.gap_m)
     assert whole.fn_n.sum(axis=1).mean() > 10.0  # the load is there to be fitted
+
+
+def test_samples_the_dual_leaves_unsettled_are_solved_alone(model: ChainModel, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where the batched dual's Newton iteration does not settle (here: cut to one step), the
+    sample falls back to the per-sample active-set solve and gets the same forces."""
+    import cobra_twin.estimation.contacts.isolate as iso
+
+    rng = np.random.default_rng(3)
+    n = 24
+    q = 0.3 * np.sin(np.linspace(0, 3, n)[:, None] + rng.uniform(0, 6, 11)[None, :])
+    z = np.zeros((n, 3))
+    motion = MotionInput(np.arange(n) * 0.01, q, np.zeros((n, 11)), np.zeros((n, 11)),
+                         np.tile(np.eye(3), (n, 1, 1)), z, z)
+    prep = prepare(model, motion)
+    res = Residual(motion.t_s, rng.normal(0.0, 1.0, (n, 17)) + np.r_[0, 0, 40.0, np.zeros(14)], "synthetic")
+    whole = isolate(model, prep, res)
+    batched = iso.scaled_dual_nnls
+    unsettled = []
+
+    def one_step(*args: object, **kw: object) -> DualSolution:
+        sol = batched(*args, **kw, max_iter=1)  # type: ignore[arg-type]
+        unsettled.append(int((~sol.converged).sum()))
+        return sol
+
+    monkeypatch.setattr(iso, "scaled_dual_nnls", one_step)
+    alone = isolate(model, prep, res)
+    assert sum(unsettled) > n // 2  # most samples took the fallback
+    np.testing.assert_allclose(alone.fn_n, whole.fn_n, atol=1e-6)
+    assert whole.fn_n.sum(axis=1).mean() > 10.0
