@@ -13,6 +13,7 @@ import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -325,9 +326,10 @@ class Dynamics:
     coriolis_T_u: FloatArray
 
 
-#: Instants the rigid-body terms are computed over at a time: each link's (N, D, D) products
-#: are temporaries a block long, not the trial's length (every instant's terms are the same).
-DYNAMICS_BLOCK = 2048
+#: Instants the rigid-body terms are computed over at a time: the links' stacked Jacobians
+#: (N, L, 3, D) and the (N, 6 L, D) factor of the mass matrix are temporaries a block long, not
+#: the trial's length (every instant's terms are the same); a block this size stays in cache.
+DYNAMICS_BLOCK = 512
 
 
 def dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray = G_WORLD_MPS2) -> Dynamics:
@@ -342,30 +344,112 @@ def dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray = G_WOR
     return Dynamics(**{f.name: np.concatenate([getattr(d, f.name) for d in parts]) for f in fields(Dynamics)})
 
 
+class _LinkMotion(NamedTuple):
+    """Kinematic terms of every link's centre of mass, all links at once.
+
+    Attributes
+    ----------
+    Jv : (N, L, 3, 6+J) linear Jacobians of the centres of mass.
+    xdot : (N, L, 3) their velocities.
+    zdot : (N, J, 3) time derivatives of the joint axes.
+    dv_joint : (N, L, 3, J) the joint columns of ``d/dt Jv``: ``zdot_k x (x_l - p_k) + z_k x
+        (xdot_l - v_k)`` for the links ``l`` joint ``k`` moves, 0 elsewhere (the base's
+        rotation columns of ``d/dt Jv`` are ``-skew(xdot_l - v_0)``, its translation ones 0).
+    moved : (1, L, 1, J) 1 where joint k moves link l.
+    """
+
+    Jv: FloatArray
+    xdot: FloatArray
+    zdot: FloatArray
+    dv_joint: FloatArray
+    moved: FloatArray
+
+
+def _link_motion(model: ChainModel, st: ChainState) -> _LinkMotion:
+    """:class:`_LinkMotion` of a chain state (``point_jacobian(..., with_dot=True)`` of each
+    link's ``com_world``, without forming the angular Jacobians and the derivatives' zeros)."""
+    n, L = st.com_world.shape[:2]
+    x, p, z, w, v = st.com_world, st.p_world_link, st.z_world_joint, st.w_world_link, st.v_world_link
+    xdot = v + np.cross(w, x - p)  # velocity of each link's centre of mass
+    moved = (np.arange(L)[:, None] >= np.arange(1, L)[None, :])[None, :, None, :].astype(float)
+    zk, zdot = z[:, 1:], np.cross(w, z)[:, 1:]  # (N, J, 3)
+    # Jv's joint columns z_k x (x_l - p_k), and d/dt Jv's zdot_k x (x_l - p_k) + z_k x (xdot_l - v_k),
+    # for every k and l as one (3 J, 3 or 6) x (3 or 6, L) product per instant
+    J = L - 1
+    jv = np.matmul(_skew(zk).reshape(n, 3 * J, 3), np.swapaxes(x, 1, 2)).reshape(n, J, 3, L)
+    jv -= np.cross(zk, p[:, 1:])[..., None]
+    rot = np.concatenate([_skew(zdot), _skew(zk)], axis=3).reshape(n, 3 * J, 6)
+    at = np.concatenate([x, xdot], axis=2).transpose(0, 2, 1)  # (N, 6, L)
+    dv = np.matmul(rot, at).reshape(n, J, 3, L) - (np.cross(zdot, p[:, 1:]) + np.cross(zk, v[:, 1:]))[..., None]
+    Jv = np.empty((n, L, 3, 6 + J))
+    Jv[..., 0:3] = np.eye(3)
+    Jv[..., 3:6] = -_skew(x - p[:, None, 0])
+    np.multiply(jv.transpose(0, 3, 2, 1), moved, out=Jv[..., 6:])
+    return _LinkMotion(Jv, xdot, zdot, dv.transpose(0, 3, 2, 1) * moved, moved)
+
+
+def _inertia_sqrt(model: ChainModel) -> FloatArray:
+    """Symmetric square roots (L, 3, 3) of the links' inertias about their centres of mass."""
+    lam, V = np.linalg.eigh(model.inertia_com_link_kgm2)
+    root: FloatArray = np.einsum("lij,lj,lkj->lik", V, np.sqrt(np.maximum(lam, 0.0)), V)
+    return root
+
+
+def _transpose_sum(J: FloatArray, f: FloatArray) -> FloatArray:
+    """``sum_l J_l' f_l`` (N, C) of per-link matrices ``J`` (N, L, 3, C) and vectors ``f``
+    (N, L, 3) (or broadcastable to it), as one product per instant."""
+    n, L, _, nd = J.shape
+    f = np.broadcast_to(f, (n, L, 3)).reshape(n, 1, 3 * L)
+    out: FloatArray = np.matmul(f, J.reshape(n, 3 * L, nd))[:, 0]
+    return out
+
+
+def _angular_transpose_sum(z: FloatArray, f: FloatArray) -> FloatArray:
+    """``sum_l Jw_l' f_l`` (N, 6+J) for vectors ``f`` (N, L, 3), with ``Jw_l = [0, I, z_1 .. z_l,
+    0 ..]``: the sum of ``f`` on the base's rotation rows, ``z_k . sum_{l >= k} f_l`` on joint
+    ``k``'s. With ``z`` the axes' derivatives (and the rotation rows 0) it is ``Jw_dot``'s."""
+    n, L, _ = f.shape
+    tail = np.cumsum(f[:, ::-1], axis=1)[:, ::-1]  # sum over the links from l on
+    out = np.zeros((n, 6 + L - 1))
+    out[:, 3:6] = tail[:, 0]
+    out[:, 6:] = np.einsum("nki,nki->nk", z, tail[:, 1:])
+    return out
+
+
 def _dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray) -> Dynamics:
+    """:func:`dynamics` of one block of instants, all links at once: the mass matrix as
+    ``B'B`` with ``B`` the links' ``sqrt(m) Jv`` and ``sqrt(I) R' Jw`` stacked (one product of
+    (N, 6 L, 6+J) blocks); the angular Jacobians and the Jacobians' derivatives enter through
+    their structure (``Jw u = w``, ``Jw_dot u = sum_{k <= l} zdot_k dq_k``, suffix sums for the
+    transposed products), never as (N, L, 3, 6+J) arrays."""
     n, nd = st.u.shape
-    M = np.zeros((n, nd, nd))
-    h = np.zeros((n, nd))
-    g = np.zeros((n, nd))
-    ctu = np.zeros((n, nd))
-    u = st.u
-    for k in range(model.n_links):
-        m = model.mass_kg[k]
-        I_w = st.R_world_link[:, k] @ model.inertia_com_link_kgm2[k] @ np.swapaxes(st.R_world_link[:, k], 1, 2)
-        Jv, Jw, Jv_d, Jw_d = point_jacobian(model, st, k, st.com_world[:, k], with_dot=True)
-        if Jv_d is None or Jw_d is None:  # pragma: no cover - with_dot=True always fills them
-            raise ContactError("point_jacobian returned no derivatives with with_dot=True")
-        JvT, JwT = np.swapaxes(Jv, 1, 2), np.swapaxes(Jw, 1, 2)
-        M += m * JvT @ Jv + JwT @ I_w @ Jw
-        v_c = np.einsum("nij,nj->ni", Jv, u)
-        w = st.w_world_link[:, k]
-        a_bias = np.einsum("nij,nj->ni", Jv_d, u)
-        al_bias = np.einsum("nij,nj->ni", Jw_d, u)
-        Iw = np.einsum("nij,nj->ni", I_w, w)
-        torque = np.einsum("nij,nj->ni", I_w, al_bias) + np.cross(w, Iw)
-        g_k = -m * np.einsum("nji,j->ni", Jv, gravity_mps2)
-        h += m * np.einsum("nji,nj->ni", Jv, a_bias) + np.einsum("nji,nj->ni", Jw, torque) + g_k
-        g += g_k
-        ctu += m * np.einsum("nji,nj->ni", Jv_d, v_c) + np.einsum("nji,nj->ni", Jw_d, Iw)
-    p = np.einsum("nij,nj->ni", M, u)
+    u, w, R, z = st.u, st.w_world_link, st.R_world_link, st.z_world_joint[:, 1:]
+    v0, w0, dq = u[:, 0:3], u[:, 3:6], u[:, 6:]
+    m = model.mass_kg[None, :, None]
+    lm = _link_motion(model, st)
+    Rt = np.swapaxes(R, 2, 3)
+    L = R.shape[1]
+    SRt = _inertia_sqrt(model)[None] @ Rt  # sqrt(I) R', (n, L, 3, 3)
+    rows = np.empty((n, L, 6, nd))  # each link's sqrt(m) Jv over sqrt(I) R' Jw
+    np.multiply(np.sqrt(m)[..., None], lm.Jv, out=rows[:, :, :3])
+    rows[:, :, 3:, 0:3] = 0.0
+    rows[:, :, 3:, 3:6] = SRt
+    srz = np.matmul(SRt.reshape(n, 3 * L, 3), np.swapaxes(z, 1, 2)).reshape(n, L, 3, nd - 6)  # sqrt(I) R' z_k
+    np.multiply(srz, lm.moved, out=rows[:, :, 3:, 6:])
+    B = rows.reshape(n, 6 * L, nd)
+    M = np.matmul(B.transpose(0, 2, 1), B)
+    I_w = R @ model.inertia_com_link_kgm2[None] @ Rt
+    rel = lm.xdot - v0[:, None]  # centre-of-mass velocity relative to the base origin's
+    a_bias = np.cross(w0[:, None], rel) + np.matmul(lm.dv_joint, dq[:, None, :, None])[..., 0]  # Jv_dot u
+    al_bias = np.zeros_like(w)
+    al_bias[:, 1:] = np.cumsum(lm.zdot * dq[..., None], axis=1)  # Jw_dot u
+    Iw = np.matmul(I_w, w[..., None])[..., 0]
+    torque = np.matmul(I_w, al_bias[..., None])[..., 0] + np.cross(w, Iw)
+    g = -_transpose_sum(lm.Jv, m * gravity_mps2)
+    h = _transpose_sum(lm.Jv, m * a_bias) + _angular_transpose_sum(z, torque) + g
+    f = m * lm.xdot  # momentum of each link's centre of mass (Jv u = xdot)
+    ctu = _angular_transpose_sum(lm.zdot, Iw)
+    ctu[:, 3:6] = np.cross(rel, f).sum(axis=1)  # Jv_dot's rotation rows: skew(rel)' = -skew(rel)
+    ctu[:, 6:] += _transpose_sum(lm.dv_joint, f)
+    p = np.matmul(M, u[:, :, None])[:, :, 0]
     return Dynamics(M=M, h=h, g=g, p=p, coriolis_T_u=ctu)

@@ -4,8 +4,10 @@ At every sample the 17-dof residual ``r`` (head rows from the IMU-driven floatin
 rows from the torques) is explained by forces at candidate points under each link (the
 lowest points of its shell at ``points_per_link`` stations along the body), each force a
 non-negative combination of the edges of a linearised friction cone (a 4-sided pyramid with
-the ground normal, world z). The per-sample problem is a small non-negative least squares
-(``scipy.optimize.nnls``), rows weighted by the residual's measured noise floor, with a
+the ground normal, world z). The per-sample problem is a small non-negative least squares,
+solved for a whole block of samples at once through its 17-dimensional dual
+(:mod:`~cobra_twin.estimation.contacts.dual_nnls`; with the smoothing prior, sample by
+sample by warm-started active sets), rows weighted by the residual's measured noise floor, with a
 ridge that grows with the link's kinematic gap: the height of its lowest point above the
 lowest point of the whole body, from joint angles and head attitude alone. That is the
 complementarity of the paper's contact-implicit formulation (``g_i f_N,i = 0``,
@@ -22,7 +24,8 @@ from numpy.typing import NDArray
 from scipy.optimize import nnls
 
 from cobra_twin.errors import ContactError
-from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState, point_jacobian
+from cobra_twin.estimation.contacts.dual_nnls import scaled_dual_nnls
+from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState
 from cobra_twin.estimation.contacts.residual import Prepared, Residual
 
 FloatArray = NDArray[np.float64]
@@ -116,7 +119,7 @@ def candidate_points(model: ChainModel, prep: Prepared, config: IsolationConfig)
 
 def _shell_points(model: ChainModel, st: ChainState, config: IsolationConfig) -> FloatArray:
     """:func:`candidate_points` of the samples of one chain state (n, L, P, 3)."""
-    axis = np.einsum("nlij,j->nli", st.R_world_link, np.asarray(model.body_axis_link))
+    axis = np.matmul(st.R_world_link, np.asarray(model.body_axis_link, float))  # (n, L, 3)
     p = config.points_per_link
     stations = np.zeros(1) if p == 1 else np.linspace(-config.point_spread, config.point_spread, p)
     s = stations * model.module_length_m
@@ -124,14 +127,13 @@ def _shell_points(model: ChainModel, st: ChainState, config: IsolationConfig) ->
     if model.shell_profile_yz is not None:
         prof = np.asarray(model.shell_profile_yz, float)  # (K, 2): link y, z
         # world offset of each profile vertex: y along the link's y axis, z along its z axis
-        off = np.einsum("nli,k->nlki", st.R_world_link[..., :, 1], prof[:, 0]) \
-            + np.einsum("nli,k->nlki", st.R_world_link[..., :, 2], prof[:, 1])  # (N, L, K, 3)
+        off = np.matmul(st.R_world_link[..., :, 1:3], prof.T)  # (N, L, 3, K)
         # a soft minimum over the vertices: on the flat (both chord ends lowest) the point is
         # the centre of the flat, as the centre of pressure of a face resting on the ground;
         # a degree or two of roll moves it onto the lower edge
-        dz = off[..., 2] - off[..., 2].min(axis=2, keepdims=True)
+        dz = off[..., 2, :] - off[..., 2, :].min(axis=2, keepdims=True)
         w = np.exp(-dz / FLAT_SUPPORT_SOFTNESS_M)
-        low = np.einsum("nlk,nlki->nli", w / w.sum(axis=2, keepdims=True), off)
+        low = np.matmul(off, (w / w.sum(axis=2, keepdims=True))[..., None])[..., 0]  # (N, L, 3)
         flat: FloatArray = centres + low[:, :, None, :]
         return flat
     down = np.array([0.0, 0.0, -1.0])
@@ -167,8 +169,9 @@ def kinematic_gap(lowest_world: FloatArray, select_m: float = 0.02, tilt_prior_r
         gap = gap - gap.min(axis=1, keepdims=True)
         w = (gap < select_m).astype(float) / select_m**2  # a point's weight: 1 / (select_m)^2
         A = np.stack([x, y, np.ones_like(x)], axis=-1)  # (N, L, 3)
-        N_ = np.einsum("nl,nli,nlj->nij", w, A, A) + np.diag([prior, prior, 1e-9])
-        rhs = np.einsum("nl,nli,nl->ni", w, A, z)
+        wA = w[..., None] * A
+        N_ = np.matmul(wA.transpose(0, 2, 1), A) + np.diag([prior, prior, 1e-9])
+        rhs = np.matmul(z[:, None, :], wA)[:, 0]
         sol = np.linalg.solve(N_, rhs[..., None])[..., 0]
         a, b, c = sol[:, 0], sol[:, 1], sol[:, 2]
     gap = z - (a[:, None] * x + b[:, None] * y + c[:, None])
@@ -249,6 +252,10 @@ def nnls_warm(G: FloatArray, c: FloatArray, passive: NDArray[np.bool_], max_iter
     return None
 
 
+#: the unsmoothed fit solves every GUESS_STRIDE-th sample from scratch, and the others phase by
+#: phase from the loaded edges of the sample before them (most of them right at once)
+GUESS_STRIDE = 4
+
 #: samples per block of the force fit: the fit's design matrices (17 x 96 per sample) are
 #: built for one block at a time, so memory stays flat in the trial's length
 CHUNK_SAMPLES = 512
@@ -261,6 +268,7 @@ class _Warm:
 
     passive: NDArray[np.bool_]
     prev: FloatArray | None = None
+    count: int = 0  # samples solved before this block
 
 
 def _solve_sample(Ad: FloatArray, r: FloatArray, diag2: FloatArray, c: FloatArray, warm: NDArray[np.bool_],
@@ -291,7 +299,11 @@ def _solve_pass(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArr
     """NNLS at each sample in ``order`` of ``[A_w; diag(ridge)] lam = [r_w; 0]`` over the
     columns ``keep`` (one block of samples: arrays (n, ...)); with ``smooth``, extra rows
     ``smooth (lam - lam_prev)`` pull each sample toward the one solved before it. ``warm`` is
-    updated in place so that the next block continues where this one ends."""
+    updated in place so that the next block continues where this one ends. Without
+    ``smooth`` the samples are independent and the block is solved at once
+    (:func:`_solve_block`)."""
+    if smooth is None:
+        return _solve_block(A_w, r_w, ridge, keep, t_s, warm)
     n, d, k = A_w.shape
     lam = np.zeros((n, k))
     for i in order:
@@ -316,6 +328,44 @@ def _solve_pass(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArr
     return lam
 
 
+def _solve_block(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArray[np.bool_],
+                 t_s: FloatArray, warm: _Warm) -> FloatArray:
+    """The unsmoothed fit of one block of independent samples (arrays (n, ...) as in
+    :func:`_solve_pass`), through the dual (:func:`~.dual_nnls.scaled_dual_nnls`) in
+    :data:`GUESS_STRIDE` batches: every ``GUESS_STRIDE``-th sample of the trial from scratch,
+    then each following phase at once with the loaded edges of the sample before it as the
+    guess (``warm.passive`` for the block's first). A sample whose Newton iteration does not
+    settle is solved alone (:func:`_solve_sample`). Each sample's result depends on the trial,
+    not on where the blocks fall."""
+    n, k = ridge.shape
+    lam = np.zeros((n, k))
+    phase = (warm.count + np.arange(n)) % GUESS_STRIDE
+    order = np.argsort(phase, kind="stable")  # phase by phase, each phase contiguous
+    scaled = A_w[order]
+    scaled /= ridge[order][:, None, :]  # the ridge scaled out (see scaled_dual_nnls)
+    starts = np.searchsorted(phase[order], np.arange(GUESS_STRIDE + 1))
+    work = np.empty((int(np.diff(starts).max()),) + A_w.shape[1:])
+    for ph in range(GUESS_STRIDE):
+        idx = order[starts[ph]:starts[ph + 1]]
+        if len(idx) == 0:
+            continue
+        guess = None
+        if ph > 0:
+            before = lam[np.maximum(idx - 1, 0)] > 0
+            guess = np.where((idx == 0)[:, None], warm.passive[None, :], before)
+        sol = scaled_dual_nnls(scaled[starts[ph]:starts[ph + 1]], r_w[idx], None, keep[idx], guess, work=work)
+        lam[idx] = sol.x / ridge[idx]
+        for i in idx[~sol.converged]:
+            cols = np.flatnonzero(keep[i])
+            if len(cols):
+                Ad = A_w[i][:, cols]
+                lam[i, cols], _ = _solve_sample(Ad, r_w[i], ridge[i, cols] ** 2, Ad.T @ r_w[i],
+                                                np.zeros(len(cols), bool), None, float(t_s[i]))
+    warm.passive = lam[-1] > 0
+    warm.count += n
+    return lam
+
+
 def state_rows(st: ChainState, sl: slice) -> ChainState:
     """The samples ``sl`` of a chain state."""
     return ChainState(*(getattr(st, f.name)[sl] for f in fields(ChainState)))
@@ -323,14 +373,23 @@ def state_rows(st: ChainState, sl: slice) -> ChainState:
 
 def _design(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray) -> FloatArray:
     """Design matrix (n, 6+J, L*P*G): generalised force of each friction-cone edge at each
-    candidate point ``pts`` (n, L, P, 3) of the samples of ``st``."""
+    candidate point ``pts`` (n, L, P, 3) of the samples of ``st``, ``e' Jv`` of each edge ``e``
+    and point Jacobian ``Jv`` without forming ``Jv``: ``e`` on the base's translation rows,
+    ``r_b x e`` on its rotation rows (``r_b`` from the base origin), ``(e x z_k) . (x - p_k)``
+    on joint ``k``'s row for the points on links it moves."""
     n, L, P, _ = pts.shape
-    cols = np.empty((n, model.n_dof, L, P, len(gens)))
-    for k in range(L):
-        for j in range(P):
-            Jv, _, _, _ = point_jacobian(model, st, k, pts[:, k, j])
-            cols[:, :, k, j, :] = np.einsum("nid,gi->ndg", Jv, gens)
-    return cols.reshape(n, model.n_dof, L * P * len(gens))
+    G, J = len(gens), model.n_joints
+    x = pts.reshape(n, L * P, 3)
+    p, z = st.p_world_link, st.z_world_joint
+    out = np.empty((n, model.n_dof, L * P, G))
+    out[:, 0:3] = gens.T[None, :, None, :]
+    out[:, 3:6] = np.moveaxis(np.cross((x - p[:, None, 0])[:, :, None, :], gens), 3, 1)
+    ez = np.cross(gens[None, None], z[:, 1:, None, :])  # (n, J, G, 3)
+    at_joint = np.matmul(ez, np.swapaxes(x, 1, 2)[:, None]) - np.matmul(ez, p[:, 1:, :, None])  # (n, J, G, L*P)
+    moved = np.repeat(np.arange(L), P)[None, :] >= np.arange(1, J + 1)[:, None]  # (J, L*P)
+    out[:, 6:] = np.swapaxes(at_joint * moved[None, :, None, :], 2, 3)
+    design: FloatArray = out.reshape(n, model.n_dof, L * P * G)
+    return design
 
 
 def _blocks(n: int, reverse: bool) -> list[slice]:
@@ -360,7 +419,7 @@ def _fit(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray, r
 
 def _block_misfit(A: FloatArray, lam: FloatArray, r: FloatArray, w: FloatArray) -> FloatArray:
     """Weighted RMS misfit (n,) of edge weights ``lam`` (n, K) under design ``A`` (n, D, K)."""
-    out: FloatArray = np.sqrt(np.mean((np.einsum("ndk,nk->nd", A, lam) - r) ** 2 * w**2, axis=1))
+    out: FloatArray = np.sqrt(np.mean((np.matmul(A, lam[:, :, None])[:, :, 0] - r) ** 2 * w**2, axis=1))
     return out
 
 
