@@ -19,7 +19,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from cobra_twin.errors import EstimationError
-from cobra_twin.estimation import so3
+from cobra_twin.estimation import vo_pose
 
 F64 = NDArray[np.float64]
 
@@ -127,6 +127,11 @@ class VoConfig:
     stereo_klt_refine: bool = True  # refine BM disparities with KLT (costs one more KLT per frame)
     stereo_klt_window_px: int = 11
     stereo_klt_levels: int = 1  # 0: full resolution only (the start is within a px or two of the match)
+    # A tracked point's stereo KLT starts at its previous disparity, within a pixel of the
+    # match (the depth changes by about 1 % between frames): full resolution only is enough
+    # for it, and a third of the cost of two levels (issue 16)
+    stereo_klt_levels_tracked: int = 1
+    stereo_prior_from_pose: bool = False  # a track's disparity prior from its 3-D point moved by the step
     stereo_half_res: bool = True  # block matching on the half-resolution pair (then KLT at full)
     # A point tracked from the previous frame starts its stereo KLT at its previous disparity
     # (the depth changes by about 1 % between frames at 15 Hz) instead of at a block match:
@@ -137,6 +142,7 @@ class VoConfig:
     max_depth_m: float = 20.0
     ransac_px: float = 1.0
     ransac_iterations: int = 100
+    ransac_solver: str = "epnp"  # minimal solver of RANSAC's hypotheses: epnp (5 points), ap3p or p3p (4)
     # After RANSAC, re-gate the inliers at these multiples of ransac_px, then at ransac_px, with
     # an LM refinement at each (LO-RANSAC's iterated least squares). Minimal samples are mostly
     # far points, which fit a wrong translation within 1 px: the few near points (the only ones
@@ -144,6 +150,7 @@ class VoConfig:
     # translation was unobserved (sigma 40 mm; 20 mm errors on still frames). One wide gate
     # (3 px) does it with one LM round less than (5, 2) and held APE/RPE on the benchmark set.
     refine_gates: tuple[float, ...] = (3.0,)
+    refine_lm_first: bool = True  # an LM on RANSAC's inliers before the first gate (else gate at RANSAC's pose)
     min_inliers: int = 12  # fewer: tracking lost, reported as a gap
     # The covariance's reprojection noise: pixel_sigma_px, or (True) the step's own a-posteriori
     # sigma (its inliers' residuals over 2N - 6 degrees of freedom). On the EuRoC V1_02 renders
@@ -157,6 +164,9 @@ class VoConfig:
     cov_inflation: float = 4.0  # variance factor for what the reprojection Hessian ignores (3-D point error)
     redetect_below: int = 200
     seed: int = 0  # OpenCV's RANSAC draws from its global RNG: reseeded per sequence, for repeatable runs
+
+
+_PNP_SOLVERS = {"epnp": cv2.SOLVEPNP_EPNP, "ap3p": cv2.SOLVEPNP_AP3P, "p3p": cv2.SOLVEPNP_P3P}
 
 
 class RelativePoseEstimate(NamedTuple):
@@ -193,36 +203,15 @@ class VoResult:
 def _pose_cov(X: F64, rvec: F64, tvec: F64, K: F64, cfg: VoConfig, sigma_px: float | None = None) -> F64:
     """Covariance (6, 6) of T_prev_cur = inv(T_cur_prev) over [dp, dtheta] from the PnP Hessian,
     for a reprojection noise of ``sigma_px`` (default ``cfg.pixel_sigma_px``)."""
-    _, J = cv2.projectPoints(X, rvec, tvec, K, None)
-    J6 = J[:, :6]  # d(u,v)/d(rvec, tvec)
-    info = J6.T @ J6 / (cfg.pixel_sigma_px if sigma_px is None else sigma_px) ** 2
-    try:
-        cov_rt = np.linalg.inv(info + 1e-9 * np.eye(6)) * cfg.cov_inflation
-    except np.linalg.LinAlgError:
-        return np.eye(6)
-    # map (rvec, tvec) of T_cur_prev to the local [dp, dtheta] of T_prev_cur: p = -R^T t, so
-    # d/dtvec is -R^T on dp and nothing on dtheta; the rvec columns numerically
-    rvec, tvec = np.ravel(rvec).astype(np.float64), np.ravel(tvec).astype(np.float64)
-    base = _inv_pose(rvec, tvec)
-    G = np.zeros((6, 6))
-    G[0:3, 3:6] = -base[:3, :3]  # base's rotation is R^T
-    eps = 1e-6
-    for j in range(3):
-        d = np.zeros(3)
-        d[j] = eps
-        Tj = _inv_pose(rvec + d, tvec)
-        G[0:3, j] = (Tj[:3, 3] - base[:3, 3]) / eps
-        G[3:6, j] = so3.log(base[:3, :3].T @ Tj[:3, :3]) / eps
-    cov = G @ cov_rt @ G.T
-    return 0.5 * (cov + cov.T)
+    return vo_pose.pose_cov(X, rvec, tvec, K, cfg.pixel_sigma_px if sigma_px is None else sigma_px,
+                            cfg.cov_inflation)
 
 
-def _inv_pose(rvec: F64, tvec: F64) -> F64:
-    R, _ = cv2.Rodrigues(rvec)
-    T = np.eye(4)
-    T[:3, :3] = R.T
-    T[:3, 3] = -R.T @ np.ravel(tvec)
-    return T
+_inv_pose = vo_pose.inv_pose
+
+
+_NB_DV, _NB_DU = np.divmod(np.arange(9), 3)
+_NB_DV, _NB_DU = _NB_DV - 1, _NB_DU - 1  # (9,) row and column offsets of a 3x3 neighbourhood, row-major
 
 
 def _nan_median_rows(a: NDArray[np.float32]) -> NDArray[np.float32]:
@@ -258,8 +247,9 @@ class StereoVO:
         if n_new <= 0:
             return keep
         mask = np.full(img.shape, 255, np.uint8)
-        for u, v in keep.astype(int):
-            cv2.circle(mask, (int(u), int(v)), cfg.min_distance_px, 0, -1)
+        circle, r = cv2.circle, cfg.min_distance_px
+        for uv in keep.astype(int).tolist():  # plain ints: half the loop's cost of numpy rows
+            circle(mask, uv, r, 0, -1)
         pts = cv2.goodFeaturesToTrack(img, n_new, cfg.quality_level, cfg.min_distance_px, mask=mask)
         if pts is None:
             return keep
@@ -280,17 +270,8 @@ class StereoVO:
         d0, found = self._initial_disparity(left, right, pts, prior)
         r = self.rig
         if self.cfg.stereo_klt_refine:
-            guess = pts.copy()
-            guess[:, 0] -= d0
-            p0 = pts.astype(np.float32).reshape(-1, 1, 2)
-            p1, st, _ = cv2.calcOpticalFlowPyrLK(left, right, p0, guess.astype(np.float32).reshape(-1, 1, 2),
-                                                 winSize=(self.cfg.stereo_klt_window_px,) * 2,
-                                                 maxLevel=self.cfg.stereo_klt_levels, criteria=self._lk["criteria"],
-                                                 flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
-            p1 = p1.reshape(-1, 2)
-            d = pts[:, 0] - p1[:, 0]
-            ok = (st.ravel() == 1) & found & (np.abs(d - d0) < (3.0 if self.cfg.stereo_half_res else 1.5))
-            ok &= (np.abs(pts[:, 1] - p1[:, 1]) < self.cfg.row_tol_px) & (d > self.cfg.min_disparity_px)
+            d, ok = self._stereo_klt(left, right, pts, d0, prior)
+            ok &= found & (np.abs(d - d0) < (3.0 if self.cfg.stereo_half_res else 1.5)) & (d > self.cfg.min_disparity_px)
         else:  # StereoBM's own 1/16 px interpolation
             d = d0
             ok = found & (d > self.cfg.min_disparity_px)
@@ -299,6 +280,36 @@ class StereoVO:
         Z = Z[ok]
         X = np.column_stack([(pts[ok, 0] - r.cx) * Z / r.fx, (pts[ok, 1] - r.cy) * Z / r.fy, Z])
         return pts[ok], X, np.asarray(d[ok], np.float64)
+
+    def _stereo_klt(self, left: NDArray[np.uint8], right: NDArray[np.uint8], pts: F64, d0: F64,
+                    prior: F64 | None) -> tuple[F64, NDArray[np.bool_]]:
+        """KLT of the left points (N, 2) into the right image from the disparities ``d0`` (N,):
+        the refined disparities (px) and whether each converged on (nearly) the same row.
+
+        Points with a finite ``prior`` (tracked: within a pixel of their match) run at
+        ``stereo_klt_levels_tracked`` pyramid levels, the others (a half-resolution block
+        match) at ``stereo_klt_levels``; one KLT call per group.
+        """
+        cfg = self.cfg
+        d = np.zeros(len(pts))
+        ok = np.zeros(len(pts), bool)
+        tracked = np.isfinite(prior) if prior is not None else np.zeros(len(pts), bool)
+        levels = {cfg.stereo_klt_levels_tracked: tracked, cfg.stereo_klt_levels: ~tracked}
+        if cfg.stereo_klt_levels_tracked == cfg.stereo_klt_levels:
+            levels = {cfg.stereo_klt_levels: np.ones(len(pts), bool)}
+        for n_levels, sel in levels.items():
+            if not sel.any():
+                continue
+            guess = pts[sel]  # a copy (boolean index)
+            guess[:, 0] -= d0[sel]
+            p0 = pts[sel].astype(np.float32).reshape(-1, 1, 2)
+            p1, st, _ = cv2.calcOpticalFlowPyrLK(left, right, p0, guess.astype(np.float32).reshape(-1, 1, 2), winSize=(cfg.stereo_klt_window_px,) * 2,
+                                                 maxLevel=n_levels, criteria=self._lk["criteria"],
+                                                 flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+            p1 = p1.reshape(-1, 2)
+            d[sel] = pts[sel, 0] - p1[:, 0]
+            ok[sel] = (st.ravel() == 1) & (np.abs(pts[sel, 1] - p1[:, 1]) < cfg.row_tol_px)
+        return d, ok
 
     def _initial_disparity(self, left: NDArray[np.uint8], right: NDArray[np.uint8], pts: F64,
                            prior: F64 | None) -> tuple[F64, NDArray[np.bool_]]:
@@ -329,13 +340,15 @@ class StereoVO:
             self._bm.setDisp12MaxDiff(1)
         if scale == 2:
             left, right = np.asarray(cv2.pyrDown(left), np.uint8), np.asarray(cv2.pyrDown(right), np.uint8)
-        disp = self._bm.compute(left, right).astype(np.float32) * (scale / 16.0)
-        disp[disp <= 0] = np.nan
+        raw = self._bm.compute(left, right)  # int16, 16 x disparity
         h, w = left.shape
         uv = np.round(pts / scale).astype(int)
         u = np.clip(uv[:, 0], 1, w - 2)
         v = np.clip(uv[:, 1], 1, h - 2)
-        nb = np.stack([disp[v + dv, u + du] for dv in (-1, 0, 1) for du in (-1, 0, 1)], axis=1)
+        # the 3x3 neighbourhood of each point (rows -1, 0, 1, each columns -1, 0, 1), gathered
+        # before the conversion to px: only these 9 N values are converted, not the image
+        nb = raw.ravel()[(v * w + u)[:, None] + (_NB_DV * w + _NB_DU)].astype(np.float32) * np.float32(scale / 16.0)
+        nb[nb <= 0] = np.nan
         d = _nan_median_rows(nb)
         found = ~np.isnan(nb).all(axis=1) & (d > 0)
         return np.nan_to_num(d), found
@@ -371,12 +384,23 @@ class StereoVO:
         prior = None
         if self.cfg.stereo_from_track:
             prior = np.full(len(pts), np.nan)
-            prior[: len(kept)] = self._prev_disp[kept]  # _detect appends after the kept points
+            prior[: len(kept)] = self._track_disparity(out, kept)  # _detect appends after the kept points
         pts, X, self._prev_disp = self._stereo(left, right, pts, prior)
         stats.update(n_features=len(pts), n_stereo=len(X), ok=isinstance(out, RelativePoseEstimate))
         self.last_stats = stats
         self._prev = (t_s, left, pts, X)
         return out
+
+    def _track_disparity(self, step: RelativePoseEstimate | VoGap | None, kept: NDArray[np.intp]) -> F64:
+        """Disparity (px) to start the stereo KLT of each kept track from: its previous one, or
+        (``stereo_prior_from_pose``) that of its previous 3-D point moved by the step's pose."""
+        d_prev = self._prev_disp[kept]
+        if not self.cfg.stereo_prior_from_pose or not isinstance(step, RelativePoseEstimate) or self._prev is None:
+            return d_prev
+        T_cp = np.linalg.inv(step.T_prev_cur)
+        Z = self._prev[3][kept] @ T_cp[2, :3] + T_cp[2, 3]
+        r = self.rig
+        return np.where(Z > 1e-3, r.fx * r.baseline_m / np.maximum(Z, 1e-3), d_prev)
 
     def _step(self, t0: float, img0: NDArray[np.uint8], pts0: F64, X0: F64, t_s: float, img1: NDArray[np.uint8],
               stats: dict[str, float]) -> tuple[RelativePoseEstimate | VoGap, F64, NDArray[np.intp]]:
@@ -394,7 +418,7 @@ class StereoVO:
         X, uv = X0[ok], p1[ok]
         found, rvec, tvec, inl = cv2.solvePnPRansac(
             X, uv, self.rig.K, None, iterationsCount=cfg.ransac_iterations,
-            reprojectionError=cfg.ransac_px, confidence=0.999, flags=cv2.SOLVEPNP_EPNP)
+            reprojectionError=cfg.ransac_px, confidence=0.999, flags=_PNP_SOLVERS[cfg.ransac_solver])
         n_in = 0 if inl is None else len(inl)
         stats["n_inliers"] = n_in
         if not found or n_in < cfg.min_inliers:
@@ -411,11 +435,13 @@ class StereoVO:
         """LM refinement of RANSAC's pose (``T_cur_prev`` as rvec, tvec) with re-gated inliers.
 
         The gate widens to ``refine_gates`` x ``ransac_px`` and narrows back to ``ransac_px``,
-        refining at each; the result replaces RANSAC's unless it has fewer inliers.
+        refining at each; the result replaces RANSAC's (LM-refined on its inliers) unless it has
+        fewer inliers. With ``refine_lm_first`` False the first gate is set at RANSAC's own pose
+        and RANSAC's LM runs only when its result is the one returned.
         """
         cfg = self.cfg
-        r0, t0 = self._lm(X[inl], uv[inl], rvec, tvec)
-        r, t = r0, t0
+        first = self._lm(X[inl], uv[inl], rvec, tvec) if cfg.refine_lm_first else None
+        r, t = first if first is not None else (rvec, tvec)
         for gate in (*cfg.refine_gates, 1.0):
             m = self._reprojection_px(X, uv, r, t) < gate * cfg.ransac_px
             if m.sum() < cfg.min_inliers:
@@ -424,6 +450,7 @@ class StereoVO:
         again = np.flatnonzero(self._reprojection_px(X, uv, r, t) < cfg.ransac_px)
         if len(again) >= len(inl):
             return r, t, again
+        r0, t0 = first if first is not None else self._lm(X[inl], uv[inl], rvec, tvec)
         return r0, t0, inl
 
     def _lm(self, X: F64, uv: F64, rvec: F64, tvec: F64) -> tuple[F64, F64]:

@@ -26,22 +26,24 @@ _DTYPES = {
 }
 
 
-class _Buf:
-    """CDR / ROS 1 field reader (CDR aligns to the field size, from byte 4)."""
+_U32 = {True: struct.Struct("<I").unpack_from, False: struct.Struct(">I").unpack_from}
 
-    def __init__(self, raw: bytes, cdr: bool) -> None:
-        self.raw, self.cdr = raw, cdr
-        self.le = not cdr or raw[1] == 1
+
+class _Buf:
+    """CDR / ROS 1 field reader (CDR aligns to the field size, from byte 4). Blobs are views of
+    the message (no copy): the pixels of a decoded frame are read from the message itself."""
+
+    def __init__(self, raw: bytes | memoryview, cdr: bool) -> None:
+        self.raw, self.cdr = memoryview(raw), cdr
+        self._u32 = _U32[not cdr or raw[1] == 1]
         self.pos = 4 if cdr else 0
 
-    def _align(self, n: int) -> None:
-        if self.cdr:
-            self.pos += (-(self.pos - 4)) % n
-
     def u32(self) -> int:
-        self._align(4)
-        (v,) = struct.unpack_from("<I" if self.le else ">I", self.raw, self.pos)
-        self.pos += 4
+        pos = self.pos
+        if self.cdr:
+            pos += (4 - pos) % 4  # (-(pos - 4)) % 4: aligned from byte 4
+        (v,) = self._u32(self.raw, pos)
+        self.pos = pos + 4
         return int(v)
 
     def u8(self) -> int:
@@ -51,11 +53,11 @@ class _Buf:
 
     def string(self) -> str:
         n = self.u32()
-        s = self.raw[self.pos : self.pos + n]
+        s = bytes(self.raw[self.pos : self.pos + n])
         self.pos += n
         return s.rstrip(b"\x00").decode("utf-8", "replace")
 
-    def blob(self) -> bytes:
+    def blob(self) -> memoryview:
         n = self.u32()
         if self.pos + n > len(self.raw):
             raise IngestError(f"image data length {n} runs past the message ({len(self.raw)} bytes)")
@@ -72,7 +74,7 @@ def header_stamp_ns(raw: bytes | memoryview, cdr: bool) -> int:
     return int(sec) * 1_000_000_000 + int(nsec)
 
 
-def decode_image(raw: bytes, msgtype: str, encoding: str) -> npt.NDArray[Any]:
+def decode_image(raw: bytes | memoryview, msgtype: str, encoding: str) -> npt.NDArray[Any]:
     """Pixels of a stored Image / CompressedImage message (``encoding`` 'cdr' | 'ros1' | 'file').
 
     Returns (H, W) for mono images, (H, W, C) otherwise; compressed PNG/JPEG through OpenCV.
@@ -102,7 +104,7 @@ def decode_image(raw: bytes, msgtype: str, encoding: str) -> npt.NDArray[Any]:
     return np.ascontiguousarray(img)
 
 
-def _imdecode(blob: bytes, fmt: str) -> npt.NDArray[Any]:
+def _imdecode(blob: bytes | memoryview, fmt: str) -> npt.NDArray[Any]:
     img = cv2.imdecode(np.frombuffer(blob, np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise IngestError(f"compressed image ({fmt or 'unknown format'}) could not be decoded")
