@@ -127,11 +127,6 @@ class VoConfig:
     stereo_klt_refine: bool = True  # refine BM disparities with KLT (costs one more KLT per frame)
     stereo_klt_window_px: int = 11
     stereo_klt_levels: int = 1  # 0: full resolution only (the start is within a px or two of the match)
-    # A tracked point's stereo KLT starts at its previous disparity, within a pixel of the
-    # match (the depth changes by about 1 % between frames): full resolution only is enough
-    # for it, and a third of the cost of two levels (issue 16)
-    stereo_klt_levels_tracked: int = 1
-    stereo_prior_from_pose: bool = False  # a track's disparity prior from its 3-D point moved by the step
     stereo_half_res: bool = True  # block matching on the half-resolution pair (then KLT at full)
     # A point tracked from the previous frame starts its stereo KLT at its previous disparity
     # (the depth changes by about 1 % between frames at 15 Hz) instead of at a block match:
@@ -142,7 +137,6 @@ class VoConfig:
     max_depth_m: float = 20.0
     ransac_px: float = 1.0
     ransac_iterations: int = 100
-    ransac_solver: str = "epnp"  # minimal solver of RANSAC's hypotheses: epnp (5 points), ap3p or p3p (4)
     # After RANSAC, re-gate the inliers at these multiples of ransac_px, then at ransac_px, with
     # an LM refinement at each (LO-RANSAC's iterated least squares). Minimal samples are mostly
     # far points, which fit a wrong translation within 1 px: the few near points (the only ones
@@ -150,7 +144,6 @@ class VoConfig:
     # translation was unobserved (sigma 40 mm; 20 mm errors on still frames). One wide gate
     # (3 px) does it with one LM round less than (5, 2) and held APE/RPE on the benchmark set.
     refine_gates: tuple[float, ...] = (3.0,)
-    refine_lm_first: bool = True  # an LM on RANSAC's inliers before the first gate (else gate at RANSAC's pose)
     min_inliers: int = 12  # fewer: tracking lost, reported as a gap
     # The covariance's reprojection noise: pixel_sigma_px, or (True) the step's own a-posteriori
     # sigma (its inliers' residuals over 2N - 6 degrees of freedom). On the EuRoC V1_02 renders
@@ -164,9 +157,6 @@ class VoConfig:
     cov_inflation: float = 4.0  # variance factor for what the reprojection Hessian ignores (3-D point error)
     redetect_below: int = 200
     seed: int = 0  # OpenCV's RANSAC draws from its global RNG: reseeded per sequence, for repeatable runs
-
-
-_PNP_SOLVERS = {"epnp": cv2.SOLVEPNP_EPNP, "ap3p": cv2.SOLVEPNP_AP3P, "p3p": cv2.SOLVEPNP_P3P}
 
 
 class RelativePoseEstimate(NamedTuple):
@@ -270,8 +260,17 @@ class StereoVO:
         d0, found = self._initial_disparity(left, right, pts, prior)
         r = self.rig
         if self.cfg.stereo_klt_refine:
-            d, ok = self._stereo_klt(left, right, pts, d0, prior)
-            ok &= found & (np.abs(d - d0) < (3.0 if self.cfg.stereo_half_res else 1.5)) & (d > self.cfg.min_disparity_px)
+            guess = pts.copy()
+            guess[:, 0] -= d0
+            p0 = pts.astype(np.float32).reshape(-1, 1, 2)
+            p1, st, _ = cv2.calcOpticalFlowPyrLK(left, right, p0, guess.astype(np.float32).reshape(-1, 1, 2),
+                                                 winSize=(self.cfg.stereo_klt_window_px,) * 2,
+                                                 maxLevel=self.cfg.stereo_klt_levels, criteria=self._lk["criteria"],
+                                                 flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+            p1 = p1.reshape(-1, 2)
+            d = pts[:, 0] - p1[:, 0]
+            ok = (st.ravel() == 1) & found & (np.abs(d - d0) < (3.0 if self.cfg.stereo_half_res else 1.5))
+            ok &= (np.abs(pts[:, 1] - p1[:, 1]) < self.cfg.row_tol_px) & (d > self.cfg.min_disparity_px)
         else:  # StereoBM's own 1/16 px interpolation
             d = d0
             ok = found & (d > self.cfg.min_disparity_px)
@@ -281,44 +280,14 @@ class StereoVO:
         X = np.column_stack([(pts[ok, 0] - r.cx) * Z / r.fx, (pts[ok, 1] - r.cy) * Z / r.fy, Z])
         return pts[ok], X, np.asarray(d[ok], np.float64)
 
-    def _stereo_klt(self, left: NDArray[np.uint8], right: NDArray[np.uint8], pts: F64, d0: F64,
-                    prior: F64 | None) -> tuple[F64, NDArray[np.bool_]]:
-        """KLT of the left points (N, 2) into the right image from the disparities ``d0`` (N,):
-        the refined disparities (px) and whether each converged on (nearly) the same row.
-
-        Points with a finite ``prior`` (tracked: within a pixel of their match) run at
-        ``stereo_klt_levels_tracked`` pyramid levels, the others (a half-resolution block
-        match) at ``stereo_klt_levels``; one KLT call per group.
-        """
-        cfg = self.cfg
-        d = np.zeros(len(pts))
-        ok = np.zeros(len(pts), bool)
-        tracked = np.isfinite(prior) if prior is not None else np.zeros(len(pts), bool)
-        levels = {cfg.stereo_klt_levels_tracked: tracked, cfg.stereo_klt_levels: ~tracked}
-        if cfg.stereo_klt_levels_tracked == cfg.stereo_klt_levels:
-            levels = {cfg.stereo_klt_levels: np.ones(len(pts), bool)}
-        for n_levels, sel in levels.items():
-            if not sel.any():
-                continue
-            guess = pts[sel]  # a copy (boolean index)
-            guess[:, 0] -= d0[sel]
-            p0 = pts[sel].astype(np.float32).reshape(-1, 1, 2)
-            p1, st, _ = cv2.calcOpticalFlowPyrLK(left, right, p0, guess.astype(np.float32).reshape(-1, 1, 2), winSize=(cfg.stereo_klt_window_px,) * 2,
-                                                 maxLevel=n_levels, criteria=self._lk["criteria"],
-                                                 flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
-            p1 = p1.reshape(-1, 2)
-            d[sel] = pts[sel, 0] - p1[:, 0]
-            ok[sel] = (st.ravel() == 1) & (np.abs(pts[sel, 1] - p1[:, 1]) < cfg.row_tol_px)
-        return d, ok
-
     def _initial_disparity(self, left: NDArray[np.uint8], right: NDArray[np.uint8], pts: F64,
                            prior: F64 | None) -> tuple[F64, NDArray[np.bool_]]:
         """Disparity (N,) to start the stereo KLT from and whether there is one: the prior where
         finite, block matching for the rest (not run when every point has a prior)."""
         if prior is None:
             return self._row_search(left, right, pts)
-        d0 = np.nan_to_num(prior)
-        found = np.isfinite(prior)
+        found = ~np.isnan(prior)
+        d0 = np.where(found, prior, 0.0)
         new = ~found
         if new.any():
             d0[new], found[new] = self._row_search(left, right, pts[new])
@@ -349,9 +318,9 @@ class StereoVO:
         # before the conversion to px: only these 9 N values are converted, not the image
         nb = raw.ravel()[(v * w + u)[:, None] + (_NB_DV * w + _NB_DU)].astype(np.float32) * np.float32(scale / 16.0)
         nb[nb <= 0] = np.nan
-        d = _nan_median_rows(nb)
+        d = _nan_median_rows(nb)  # 0 where a neighbourhood has no valid disparity: never NaN
         found = ~np.isnan(nb).all(axis=1) & (d > 0)
-        return np.nan_to_num(d), found
+        return d.astype(np.float64), found
 
     def _track(self, img0: NDArray[np.uint8], img1: NDArray[np.uint8], pts: F64) -> tuple[F64, NDArray[np.bool_]]:
         p0 = pts.astype(np.float32).reshape(-1, 1, 2)
@@ -384,23 +353,12 @@ class StereoVO:
         prior = None
         if self.cfg.stereo_from_track:
             prior = np.full(len(pts), np.nan)
-            prior[: len(kept)] = self._track_disparity(out, kept)  # _detect appends after the kept points
+            prior[: len(kept)] = self._prev_disp[kept]  # _detect appends after the kept points
         pts, X, self._prev_disp = self._stereo(left, right, pts, prior)
         stats.update(n_features=len(pts), n_stereo=len(X), ok=isinstance(out, RelativePoseEstimate))
         self.last_stats = stats
         self._prev = (t_s, left, pts, X)
         return out
-
-    def _track_disparity(self, step: RelativePoseEstimate | VoGap | None, kept: NDArray[np.intp]) -> F64:
-        """Disparity (px) to start the stereo KLT of each kept track from: its previous one, or
-        (``stereo_prior_from_pose``) that of its previous 3-D point moved by the step's pose."""
-        d_prev = self._prev_disp[kept]
-        if not self.cfg.stereo_prior_from_pose or not isinstance(step, RelativePoseEstimate) or self._prev is None:
-            return d_prev
-        T_cp = np.linalg.inv(step.T_prev_cur)
-        Z = self._prev[3][kept] @ T_cp[2, :3] + T_cp[2, 3]
-        r = self.rig
-        return np.where(Z > 1e-3, r.fx * r.baseline_m / np.maximum(Z, 1e-3), d_prev)
 
     def _step(self, t0: float, img0: NDArray[np.uint8], pts0: F64, X0: F64, t_s: float, img1: NDArray[np.uint8],
               stats: dict[str, float]) -> tuple[RelativePoseEstimate | VoGap, F64, NDArray[np.intp]]:
@@ -418,7 +376,7 @@ class StereoVO:
         X, uv = X0[ok], p1[ok]
         found, rvec, tvec, inl = cv2.solvePnPRansac(
             X, uv, self.rig.K, None, iterationsCount=cfg.ransac_iterations,
-            reprojectionError=cfg.ransac_px, confidence=0.999, flags=_PNP_SOLVERS[cfg.ransac_solver])
+            reprojectionError=cfg.ransac_px, confidence=0.999, flags=cv2.SOLVEPNP_EPNP)
         n_in = 0 if inl is None else len(inl)
         stats["n_inliers"] = n_in
         if not found or n_in < cfg.min_inliers:
@@ -435,13 +393,11 @@ class StereoVO:
         """LM refinement of RANSAC's pose (``T_cur_prev`` as rvec, tvec) with re-gated inliers.
 
         The gate widens to ``refine_gates`` x ``ransac_px`` and narrows back to ``ransac_px``,
-        refining at each; the result replaces RANSAC's (LM-refined on its inliers) unless it has
-        fewer inliers. With ``refine_lm_first`` False the first gate is set at RANSAC's own pose
-        and RANSAC's LM runs only when its result is the one returned.
+        refining at each; the result replaces RANSAC's unless it has fewer inliers.
         """
         cfg = self.cfg
-        first = self._lm(X[inl], uv[inl], rvec, tvec) if cfg.refine_lm_first else None
-        r, t = first if first is not None else (rvec, tvec)
+        r0, t0 = self._lm(X[inl], uv[inl], rvec, tvec)
+        r, t = r0, t0
         for gate in (*cfg.refine_gates, 1.0):
             m = self._reprojection_px(X, uv, r, t) < gate * cfg.ransac_px
             if m.sum() < cfg.min_inliers:
@@ -450,7 +406,6 @@ class StereoVO:
         again = np.flatnonzero(self._reprojection_px(X, uv, r, t) < cfg.ransac_px)
         if len(again) >= len(inl):
             return r, t, again
-        r0, t0 = first if first is not None else self._lm(X[inl], uv[inl], rvec, tvec)
         return r0, t0, inl
 
     def _lm(self, X: F64, uv: F64, rvec: F64, tvec: F64) -> tuple[F64, F64]:
