@@ -57,6 +57,14 @@ def test_raw_decoder_handles_row_padding_and_alignment() -> None:
         decode_image(_cdr_image((1, 0), "yuv422", 1, 1, 2, b"\0\0"), "sensor_msgs/msg/Image", "cdr")
 
 
+def test_unpadded_mono8_pixels_are_read_from_the_message_without_a_copy() -> None:
+    img = np.arange(4 * 6, dtype=np.uint8).reshape(4, 6)
+    raw = _cdr_image((3, 0), "mono8", 4, 6, 6, img.tobytes())
+    got = decode_image(raw, "sensor_msgs/msg/Image", "cdr")
+    np.testing.assert_array_equal(got, img)
+    assert np.shares_memory(got, np.frombuffer(raw, np.uint8))  # a view of the message's bytes
+
+
 def test_jpeg_and_broken_compressed_images() -> None:
     img = np.full((8, 8), 128, np.uint8)
     ok, jpg = cv2.imencode(".jpg", img)
