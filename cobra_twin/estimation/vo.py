@@ -19,7 +19,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from cobra_twin.errors import EstimationError
-from cobra_twin.estimation import so3
+from cobra_twin.estimation import vo_pose
 
 F64 = NDArray[np.float64]
 
@@ -193,36 +193,15 @@ class VoResult:
 def _pose_cov(X: F64, rvec: F64, tvec: F64, K: F64, cfg: VoConfig, sigma_px: float | None = None) -> F64:
     """Covariance (6, 6) of T_prev_cur = inv(T_cur_prev) over [dp, dtheta] from the PnP Hessian,
     for a reprojection noise of ``sigma_px`` (default ``cfg.pixel_sigma_px``)."""
-    _, J = cv2.projectPoints(X, rvec, tvec, K, None)
-    J6 = J[:, :6]  # d(u,v)/d(rvec, tvec)
-    info = J6.T @ J6 / (cfg.pixel_sigma_px if sigma_px is None else sigma_px) ** 2
-    try:
-        cov_rt = np.linalg.inv(info + 1e-9 * np.eye(6)) * cfg.cov_inflation
-    except np.linalg.LinAlgError:
-        return np.eye(6)
-    # map (rvec, tvec) of T_cur_prev to the local [dp, dtheta] of T_prev_cur: p = -R^T t, so
-    # d/dtvec is -R^T on dp and nothing on dtheta; the rvec columns numerically
-    rvec, tvec = np.ravel(rvec).astype(np.float64), np.ravel(tvec).astype(np.float64)
-    base = _inv_pose(rvec, tvec)
-    G = np.zeros((6, 6))
-    G[0:3, 3:6] = -base[:3, :3]  # base's rotation is R^T
-    eps = 1e-6
-    for j in range(3):
-        d = np.zeros(3)
-        d[j] = eps
-        Tj = _inv_pose(rvec + d, tvec)
-        G[0:3, j] = (Tj[:3, 3] - base[:3, 3]) / eps
-        G[3:6, j] = so3.log(base[:3, :3].T @ Tj[:3, :3]) / eps
-    cov = G @ cov_rt @ G.T
-    return 0.5 * (cov + cov.T)
+    return vo_pose.pose_cov(X, rvec, tvec, K, cfg.pixel_sigma_px if sigma_px is None else sigma_px,
+                            cfg.cov_inflation)
 
 
-def _inv_pose(rvec: F64, tvec: F64) -> F64:
-    R, _ = cv2.Rodrigues(rvec)
-    T = np.eye(4)
-    T[:3, :3] = R.T
-    T[:3, 3] = -R.T @ np.ravel(tvec)
-    return T
+_inv_pose = vo_pose.inv_pose
+
+
+_NB_DV, _NB_DU = np.divmod(np.arange(9), 3)
+_NB_DV, _NB_DU = _NB_DV - 1, _NB_DU - 1  # (9,) row and column offsets of a 3x3 neighbourhood, row-major
 
 
 def _nan_median_rows(a: NDArray[np.float32]) -> NDArray[np.float32]:
@@ -258,8 +237,9 @@ class StereoVO:
         if n_new <= 0:
             return keep
         mask = np.full(img.shape, 255, np.uint8)
-        for u, v in keep.astype(int):
-            cv2.circle(mask, (int(u), int(v)), cfg.min_distance_px, 0, -1)
+        circle, r = cv2.circle, cfg.min_distance_px
+        for uv in keep.astype(int).tolist():  # plain ints: half the loop's cost of numpy rows
+            circle(mask, uv, r, 0, -1)
         pts = cv2.goodFeaturesToTrack(img, n_new, cfg.quality_level, cfg.min_distance_px, mask=mask)
         if pts is None:
             return keep
@@ -306,8 +286,8 @@ class StereoVO:
         finite, block matching for the rest (not run when every point has a prior)."""
         if prior is None:
             return self._row_search(left, right, pts)
-        d0 = np.nan_to_num(prior)
-        found = np.isfinite(prior)
+        found = ~np.isnan(prior)
+        d0 = np.where(found, prior, 0.0)
         new = ~found
         if new.any():
             d0[new], found[new] = self._row_search(left, right, pts[new])
@@ -329,16 +309,18 @@ class StereoVO:
             self._bm.setDisp12MaxDiff(1)
         if scale == 2:
             left, right = np.asarray(cv2.pyrDown(left), np.uint8), np.asarray(cv2.pyrDown(right), np.uint8)
-        disp = self._bm.compute(left, right).astype(np.float32) * (scale / 16.0)
-        disp[disp <= 0] = np.nan
+        raw = self._bm.compute(left, right)  # int16, 16 x disparity
         h, w = left.shape
         uv = np.round(pts / scale).astype(int)
         u = np.clip(uv[:, 0], 1, w - 2)
         v = np.clip(uv[:, 1], 1, h - 2)
-        nb = np.stack([disp[v + dv, u + du] for dv in (-1, 0, 1) for du in (-1, 0, 1)], axis=1)
-        d = _nan_median_rows(nb)
+        # the 3x3 neighbourhood of each point (rows -1, 0, 1, each columns -1, 0, 1), gathered
+        # before the conversion to px: only these 9 N values are converted, not the image
+        nb = raw.ravel()[(v * w + u)[:, None] + (_NB_DV * w + _NB_DU)].astype(np.float32) * np.float32(scale / 16.0)
+        nb[nb <= 0] = np.nan
+        d = _nan_median_rows(nb)  # 0 where a neighbourhood has no valid disparity: never NaN
         found = ~np.isnan(nb).all(axis=1) & (d > 0)
-        return np.nan_to_num(d), found
+        return d.astype(np.float64), found
 
     def _track(self, img0: NDArray[np.uint8], img1: NDArray[np.uint8], pts: F64) -> tuple[F64, NDArray[np.bool_]]:
         p0 = pts.astype(np.float32).reshape(-1, 1, 2)
