@@ -12,6 +12,7 @@ joint encoders), ``mocap`` (absolute poses, for ablations), ``odom`` (wheel odom
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -33,6 +34,7 @@ from cobra_twin.estimation.measurements import (
 )
 from cobra_twin.estimation.trajectory import Trajectory
 from cobra_twin.estimation.vo import VoConfig, VoResult
+from cobra_twin.estimation.vo_cache import vo_from_trial_cached
 from cobra_twin.ingest.calibration import HEAD_FRAME, RigCalibration
 
 __all__ = ["SENSORS", "EstimateConfig", "EstimateResult", "cam_imu_offset", "contact_measurements",
@@ -229,11 +231,14 @@ def _camera_offset(cfg: EstimateConfig, rig: Rig, vo: VoResult, imu: ImuArrays,
 
 
 def estimate_trial(trial: Any, config: EstimateConfig | None = None, *, stance: pd.DataFrame | None = None,
-                   vo: VoResult | None = None, progress: Any = None) -> EstimateResult:
+                   vo: VoResult | None = None, progress: Any = None,
+                   cache_dir: str | os.PathLike[str] | None = None) -> EstimateResult:
     """Estimate the body trajectory of one Trial with the configured sensors.
 
     ``vo``: a :class:`VoResult` of this trial from :func:`vo_from_trial` (same ``t0_ns``, the
-    first IMU stamp) to reuse across sensor sets; computed here when None.
+    first IMU stamp) to reuse across sensor sets; computed here when None, or read from
+    ``cache_dir`` where an earlier analysis of the same log and tracker stored it
+    (:mod:`~cobra_twin.estimation.vo_cache`).
 
     Raises
     ------
@@ -252,7 +257,7 @@ def estimate_trial(trial: Any, config: EstimateConfig | None = None, *, stance: 
     if "vo" not in sensors:
         vo = None
     else:
-        vo = vo if vo is not None else vo_from_trial(trial, cfg.vo, t0_ns, progress, rig)
+        vo = vo if vo is not None else vo_from_trial_cached(trial, cfg.vo, t0_ns, progress, rig, cache_dir)
         if sensors == ("vo",):
             head = _body_track(vo.t_s, vo.T_world_cam, np.asarray(rig.T_body_cam), t0_ns, "vo")
             return EstimateResult(head, None, vo, sensors, None, False, tuple(notes), None, rig.body_frame,
