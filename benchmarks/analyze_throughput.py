@@ -27,7 +27,11 @@ top-20 text beside it. With ``--cache`` a second run reads the Parquet cache a f
 into ``--work`` like the others); the summary then holds ``peak_rss_mb_by_length`` and
 ``rss_slope_mb_per_log_s`` (least squares over the lengths, per terrain): is the peak flat?
 
-Usage: ``python benchmarks/analyze_throughput.py [--work DIR] [--logs LOG ... | --lengths S ...] [--profile]``.
+``--together`` also analyses all the trials in one ``analyze`` (one process, as the verb given
+several logs) and prints its peak (``peak_rss_mb_together``) and how far it is above the largest
+single trial's (``together_over_max_single_mb``): what the set keeps of each trial.
+
+Usage: ``python benchmarks/analyze_throughput.py [--work DIR] [--logs LOG ... | --lengths S ...] [--profile] [--together]``.
 The last line printed is one JSON object.
 """
 
@@ -158,6 +162,27 @@ def ref_klt_pairs_per_cpu_s(log: Path, max_frames: int = 300) -> float:
     return (len(frames) - 1) / (time.process_time() - t)
 
 
+def keep_figures() -> list[dict[str, Any]]:
+    """The figures the benchmark prints, taken from each trial's whole analysis as ``analyze``
+    summarises it (``analyze_logs`` keeps only the summary): one dict per trial, filled as they run."""
+    import cobra_twin.pipeline.job as job
+
+    figures: list[dict[str, Any]] = []
+    summarize = job.summarize
+
+    def keep(a: Any) -> Any:
+        head, vo = a.estimate.head, a.estimate.vo
+        figures.append({"terrain": a.terrain, "log_s": float(head.t_s[-1] - head.t_s[0]),
+                        "vo_pairs": 0 if vo is None else len(vo.frames),
+                        "advance_per_cycle_m": a.displacement_per_cycle_m,
+                        "ape_rmse_m": None if a.evaluation is None else a.evaluation.ape_rmse_m,
+                        "contact_state_f1": None if a.contact_score is None else a.contact_score.state_f1})
+        return summarize(a)
+
+    job.summarize = keep
+    return figures
+
+
 def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) -> dict[str, Any]:
     """One trial's analysis in this (fresh) process; the figures as a dict."""
     os.sched_setaffinity(0, {0})
@@ -178,6 +203,7 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
     rss_imports = _hwm_mb()
     clock = StageClock()
     clock.install()
+    figures = keep_figures()
     prof = None
     if profile is not None:
         import cProfile
@@ -198,21 +224,18 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
     rss = _hwm_mb()
     if failures:
         raise SystemExit(f"{log}: {failures[0].error}")
-    a = analyses[0]
-    dur = float(a.estimate.head.t_s[-1] - a.estimate.head.t_s[0])
+    fig = figures[0]
+    dur, n_pairs = fig["log_s"], fig["vo_pairs"]
     stages = dict(clock.cpu_s)
     stages["other"] = max(cpu_s - sum(v for k, v in stages.items() if k != "other"), 0.0)
-    vo = a.estimate.vo
-    n_pairs = 0 if vo is None else len(vo.frames)
     res: dict[str, Any] = {
-        "trial": log.stem, "terrain": a.terrain, "log_s": round(dur, 2), "cpu_s": round(cpu_s, 3),
+        "trial": log.stem, "terrain": fig["terrain"], "log_s": round(dur, 2), "cpu_s": round(cpu_s, 3),
         "log_s_per_cpu_s": round(dur / cpu_s, 2), "import_cpu_s": round(import_cpu_s, 3),
         "log_s_per_cpu_s_without_contacts": round(dur / max(cpu_s - stages["contacts"], 1e-9), 2),
         "stages_cpu_s": {k: round(v, 3) for k, v in stages.items()},
         "vo_pairs": n_pairs, "peak_rss_mb": round(rss, 1), "rss_after_imports_mb": round(rss_imports, 1),
-        "advance_per_cycle_m": a.displacement_per_cycle_m,
-        "ape_rmse_m": None if a.evaluation is None else a.evaluation.ape_rmse_m,
-        "contact_state_f1": None if a.contact_score is None else a.contact_score.state_f1,
+        "advance_per_cycle_m": fig["advance_per_cycle_m"], "ape_rmse_m": fig["ape_rmse_m"],
+        "contact_state_f1": fig["contact_state_f1"],
     }
     if prof is not None and profile is not None:
         import pstats
@@ -237,6 +260,31 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
     return res
 
 
+def child_set(logs: list[Path], out: Path) -> dict[str, Any]:
+    """Every log in one ``analyze`` (one ``analyze_logs`` call, as the verb given several logs):
+    the peak RSS of the set, to hold against the largest single trial's."""
+    os.sched_setaffinity(0, {0})
+    import cv2
+
+    cv2.setNumThreads(1)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import contextlib
+    import io
+
+    import cobra_twin.cli._analysis as cli_analysis
+    from cobra_twin.pipeline import AnalysisConfig
+
+    figures = keep_figures()
+    with contextlib.redirect_stdout(io.StringIO()):
+        analyses, failures = cli_analysis.analyze_logs([(log.stem, log) for log in logs], out, AnalysisConfig(), None)
+        cli_analysis.finish(analyses, failures, out, False, "throughput", False)
+    if failures:
+        raise SystemExit(f"{failures[0].path}: {failures[0].error}")
+    return {"trials": [log.stem for log in logs], "peak_rss_mb": round(_hwm_mb(), 1), "figures": figures}
+
+
 def run_child(log: Path, cache_dir: Path | None, profile: Path | None) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="thr-out-") as out:
         cmd = [sys.executable, __file__, "--child", str(log), "--out", out]
@@ -244,6 +292,14 @@ def run_child(log: Path, cache_dir: Path | None, profile: Path | None) -> dict[s
             cmd += ["--cache-dir", str(cache_dir)]
         if profile is not None:
             cmd += ["--profile-to", str(profile)]
+        done = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    return result
+
+
+def run_set(logs: list[Path]) -> dict[str, Any]:
+    with tempfile.TemporaryDirectory(prefix="thr-set-") as out:
+        cmd = [sys.executable, __file__, "--child-set", *map(str, logs), "--out", out]
         done = subprocess.run(cmd, check=True, capture_output=True, text=True)
     result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
     return result
@@ -295,6 +351,15 @@ def rss_by_length(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return {"peak_rss_mb_by_length": by, "rss_slope_mb_per_log_s": slope}
 
 
+def together(logs: list[Path], rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The set's peak RSS (all ``logs`` in one analyze) beside the largest single trial's."""
+    res = run_set(logs)
+    print(json.dumps(res), file=sys.stderr)
+    single = max(r["peak_rss_mb"] for r in rows)
+    return {"peak_rss_mb_together": res["peak_rss_mb"], "together_trials": res["trials"],
+            "together_over_max_single_mb": round(res["peak_rss_mb"] - single, 1)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "cobra-twin-throughput",
@@ -308,13 +373,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", action="store_true",
                     help="also write benchmarks/profiles/<trial>.prof and .txt (top 20) per trial")
     ap.add_argument("--cache", action="store_true", help="also a second run from the Parquet cache")
+    ap.add_argument("--together", action="store_true",
+                    help="also analyse all the trials in one analyze (one process): its peak RSS against the "
+                         "largest single trial's (together_over_max_single_mb)")
     ap.add_argument("--child", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--child-set", type=Path, nargs="+", help=argparse.SUPPRESS)
     ap.add_argument("--out", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--cache-dir", type=Path, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--profile-to", type=Path, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child is not None:
         print(json.dumps(child(args.child, args.out, args.cache_dir, args.profile_to)))
+        return 0
+    if args.child_set is not None:
+        print(json.dumps(child_set(args.child_set, args.out)))
         return 0
     trials = tuple((t, float(d)) for t in args.terrains for d in args.lengths) if args.lengths else TRIALS
     logs = args.logs or make_trials(args.work, trials)
@@ -343,6 +415,7 @@ def main(argv: list[str] | None = None) -> int:
         "peak_rss_mb_60s": rss_long, "peak_rss_mb_20s": rss_short, "peak_rss_mb_target": RSS_TARGET_MB,
         "rss_60s_over_20s": round(rss_long / rss_short, 3) if rss_long and rss_short else None,
         **rss_by_length(rows),
+        **(together(logs, rows) if args.together else {}),
         "load_average_1min": os.getloadavg()[0],
     }
     summary["pass"] = bool(worst_long is not None and worst_long >= RTF_TARGET and rss_long is not None

@@ -19,7 +19,8 @@ from cobra_twin.errors import CobraTwinError, ConfigError, DegradedResultError
 
 if TYPE_CHECKING:
     from cobra_twin.locomotion import TerrainComparison
-    from cobra_twin.pipeline import AnalysisConfig, TrialAnalysis
+    from cobra_twin.pipeline import AnalysisConfig
+    from cobra_twin.pipeline.kept import TrialSummary
 
 _SENSORS_HELP = "sensors the head estimate fuses: imu, vo, contacts, mocap, odom, ahrs (default imu,vo)"
 
@@ -98,13 +99,14 @@ class Failure:
 
 def analyze_logs(logs: Sequence[tuple[str, Path]], out: Path, cfg: AnalysisConfig, cache_dir: Path | None,
                  topic_map: Path | None = None, *, report: bool = True,
-                 recording: bool = True) -> tuple[list[TrialAnalysis], list[Failure]]:
-    """Analyse each ``(result name, log)`` into ``out/<name>/`` (:func:`cobra_twin.pipeline.job.analyze_into`:
-    results, report, recording); a failing trial is recorded, not fatal."""
+                 recording: bool = True) -> tuple[list[TrialSummary], list[Failure]]:
+    """Analyse each ``(result name, log)`` into ``out/<name>/`` (:func:`cobra_twin.pipeline.job.analyze_summary_into`:
+    results, report, recording); a failing trial is recorded, not fatal. Of each trial only its
+    summary is kept (the set's table, summary.json and figure), not the whole analysis."""
     from tqdm import tqdm
 
     from cobra_twin.cli._progress import StageBar
-    from cobra_twin.pipeline.job import analyze_into
+    from cobra_twin.pipeline.job import analyze_summary_into
     from cobra_twin.pipeline.progress import planned_stages
 
     results, failures = [], []
@@ -113,9 +115,9 @@ def analyze_logs(logs: Sequence[tuple[str, Path]], out: Path, cfg: AnalysisConfi
         for name, log in logs:
             with StageBar(log.name, planned_stages(report, recording), disable=quiet) as bar:
                 try:
-                    job = analyze_into(log, out / name, cfg, topic_map=topic_map, cache_dir=cache_dir, progress=bar,
-                                       report=report, recording=recording)
-                    results.append(job.analysis)
+                    job = analyze_summary_into(log, out / name, cfg, topic_map=topic_map, cache_dir=cache_dir,
+                                               progress=bar, report=report, recording=recording)
+                    results.append(job.summary)
                     for note in job.notes:
                         print(f"cobra-twin: {name}: {note}", file=sys.stderr)
                 except CobraTwinError as err:
@@ -129,12 +131,10 @@ def _ci(ci: tuple[float, float] | None, scale: float = 1.0) -> list[float] | Non
     return None if ci is None else [ci[0] * scale, ci[1] * scale]
 
 
-def summary(analyses: Sequence[TrialAnalysis], comparisons: Sequence[TerrainComparison],
+def summary(analyses: Sequence[TrialSummary], comparisons: Sequence[TerrainComparison],
             failures: Sequence[Failure]) -> dict[str, Any]:
-    from cobra_twin.pipeline import analysis_metrics
-
     return {"schema": "cobra-twin/summary/1",
-            "trials": [{"trial_id": a.trial_id, "source": a.source, **analysis_metrics(a)} for a in analyses],
+            "trials": [{"trial_id": a.trial_id, "source": a.source, **a.metrics} for a in analyses],
             "terrain_comparison": [c.to_dict() for c in comparisons],
             "failed": [f.to_dict() for f in failures]}
 
@@ -143,26 +143,25 @@ def _fmt(v: float | None, spec: str) -> str:
     return "-" if v is None or not math.isfinite(v) else format(v, spec)
 
 
-def _row(a: TrialAnalysis, name: str) -> str:
+def _row(a: TrialSummary, name: str) -> str:
     """One trial's line of the table (``-`` where a figure is missing)."""
-    s = a.locomotion.summary if a.locomotion is not None else None
-    ev, sc = a.evaluation, a.contact_score
+    s = a.locomotion
 
     def fig(attr: str, spec: str) -> str:
         return _fmt(getattr(s, attr) if s is not None else None, spec)
 
-    ape = f"{ev.ape_rmse_percent_of_distance:.1f}%" if ev is not None else "-"
-    res = a.replay.result if a.replay is not None else None
-    twin = f"{100 * res.gap.advance_gap:+.1f}%" if res is not None and math.isfinite(res.gap.advance_gap) else "-"
+    ape = f"{a.ape_percent:.1f}%" if a.ape_percent is not None else "-"
+    gap = a.twin_advance_gap
+    twin = f"{100 * gap:+.1f}%" if gap is not None and math.isfinite(gap) else "-"
     return (f"{name:<28} {a.terrain:<7} {fig('advance_per_cycle_m', '.3f'):>11} m "
             f"{s.n_cycles if s else 0:>2} {a.pose_source:<8} {fig('speed_mps', '.3f'):>5}/s "
             f"{fig('mean_elec_power_w', '.0f'):>5} W {fig('cot_elec_j_per_kg_m', '.0f'):>8} "
             f"{fig('cot_mech_j_per_kg_m', '.1f'):>8} {ape:>6} "
-            f"{_fmt(sc.state_f1 if sc is not None else None, '.2f'):>10} {twin:>6}  "
+            f"{_fmt(a.contact_f1, '.2f'):>10} {twin:>6}  "
             f"{'DEGRADED' if a.verdict.degraded else 'ok'}")
 
 
-def print_table(analyses: Sequence[TrialAnalysis], comparisons: Sequence[TerrainComparison],
+def print_table(analyses: Sequence[TrialSummary], comparisons: Sequence[TerrainComparison],
                 failures: Sequence[Failure], out: Path) -> None:
     head = (f"{'trial':<28} {'terrain':<7} {'advance/cycle':>13} {'n':>2} {'from':<8} {'speed':>7} "
             f"{'P_elec':>7} {'CoT_elec':>8} {'CoT_mech':>8} {'APE':>6} {'contact F1':>10} {'twin':>6}  verdict")
@@ -196,16 +195,15 @@ def print_table(analyses: Sequence[TrialAnalysis], comparisons: Sequence[Terrain
     print(f"results: {out}")
 
 
-def finish(analyses: list[TrialAnalysis], failures: list[Failure], out: Path, as_json: bool, title: str,
+def finish(analyses: list[TrialSummary], failures: list[Failure], out: Path, as_json: bool, title: str,
            strict: bool, *, report: bool = True) -> int:
     """Write ``summary.json``, ``summary.png`` and the reports, print, and return the exit code."""
     from cobra_twin.jsonio import to_jsonable
-    from cobra_twin.pipeline import terrain_comparisons
-    from cobra_twin.pipeline.output import plot_data
+    from cobra_twin.pipeline.kept import summary_comparisons
     from cobra_twin.reports.html import write_set_report
     from cobra_twin.reports.summary import summary_figure
 
-    comparisons = terrain_comparisons(analyses)
+    comparisons = summary_comparisons(analyses)
     data = summary(analyses, comparisons, failures)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -213,7 +211,7 @@ def finish(analyses: list[TrialAnalysis], failures: list[Failure], out: Path, as
     except OSError as err:
         raise ConfigError(f"cannot write the summary into {out}: {err}") from err
     if analyses:
-        summary_figure([plot_data(a) for a in analyses], out / "summary.png", title)
+        summary_figure([a.plot for a in analyses], out / "summary.png", title)
     page = write_set_report(out) if report else None
     if as_json:
         print(json.dumps(data, default=to_jsonable))

@@ -240,6 +240,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     if ref is not None:
         evaluation = evaluate(est.head, ref, max_diff_s=0.01, align="se3", clock_offset_s="auto",
                               gait_cycle_s=1.0 / hint if hint else None)
+    release_freed()  # VO's frames and the filter's and the smoother's per-step temporaries
     # the contact detector is fed the estimator's attitude and rates: one head filter per analysis
     progress.stage("contacts")
     contacts = infer_contacts(trial, ContactConfig(cfg.contact_method), spec, 1.0 / hint if hint else None, est)
@@ -255,6 +256,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     score = score_trial(trial, contacts, t_from_s=cfg.contact_skip_s)
     verdicts = {src: assess(trial, est, src, locs.get(src), cfg.max_unaided_s, cfg.sensors, failures.get(src, ""))
                 for src in heads}
+    release_freed()  # the kinematics' and the cycle measures' temporaries
     head_run, head_loc = runs.get(pose_source), locs.get(pose_source)
     progress.stage("replay")
     replay = replay_stage(trial, head_run, head_loc.segmentation if head_loc is not None else None,

@@ -10,12 +10,14 @@ failing leaves the results in place and says why in the job's notes.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import NamedTuple, TypeVar
 
 from cobra_twin.errors import CobraTwinError
 from cobra_twin.ingest import ImageIndex
 from cobra_twin.pipeline.analysis import AnalysisConfig, TrialAnalysis, analyze, open_for_analysis
+from cobra_twin.pipeline.kept import TrialSummary, summarize
 from cobra_twin.pipeline.memory import release_freed
 from cobra_twin.pipeline.output import write_analysis
 from cobra_twin.pipeline.progress import StageProgress, reporting_to
@@ -35,6 +37,20 @@ class TrialJob(NamedTuple):
     notes: tuple[str, ...]
 
 
+class SummaryJob(NamedTuple):
+    """What :func:`analyze_summary_into` left: :class:`TrialJob` with the analysis's summary
+    in place of the analysis."""
+
+    summary: TrialSummary
+    folder: Path
+    report: Path | None
+    recording: str | None
+    notes: tuple[str, ...]
+
+
+Kept = TypeVar("Kept")
+
+
 def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], config: AnalysisConfig, *,
                  topic_map: str | os.PathLike[str] | None = None, cache_dir: str | os.PathLike[str] | None = None,
                  progress: StageProgress | None = None, report: bool = True, recording: bool = True) -> TrialJob:
@@ -49,6 +65,37 @@ def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], co
         From the analysis or the result writer (nothing is left in ``folder`` then); the
         report and the recording never raise, they leave a note.
     """
+    return TrialJob(*_analyze_into(log, folder, config, _whole, topic_map=topic_map, cache_dir=cache_dir,
+                                   progress=progress, report=report, recording=recording))
+
+
+def analyze_summary_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], config: AnalysisConfig, *,
+                         topic_map: str | os.PathLike[str] | None = None,
+                         cache_dir: str | os.PathLike[str] | None = None, progress: StageProgress | None = None,
+                         report: bool = True, recording: bool = True) -> SummaryJob:
+    """:func:`analyze_into`, keeping only the analysis's :class:`~cobra_twin.pipeline.kept.TrialSummary`:
+    the analysis is let go once its results are written, before the recording and the report
+    are drawn from the folder (what ``analyze`` over many logs keeps of each; same folder).
+
+    Raises
+    ------
+    CobraTwinError
+        As :func:`analyze_into`.
+    """
+    return SummaryJob(*_analyze_into(log, folder, config, summarize, topic_map=topic_map, cache_dir=cache_dir,
+                                     progress=progress, report=report, recording=recording))
+
+
+def _whole(a: TrialAnalysis) -> TrialAnalysis:
+    return a
+
+
+def _analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], config: AnalysisConfig,
+                  keep: Callable[[TrialAnalysis], Kept], *, topic_map: str | os.PathLike[str] | None,
+                  cache_dir: str | os.PathLike[str] | None, progress: StageProgress | None, report: bool,
+                  recording: bool) -> tuple[Kept, Path, Path | None, str | None, tuple[str, ...]]:
+    """The analysis, its results, ``keep`` of it (what outlives the results), then the extras."""
+    progress = reporting_to(progress)
     trial = open_for_analysis(log, config, topic_map=topic_map, cache_dir=cache_dir, progress=progress)
     images = trial.images
     try:
@@ -59,8 +106,12 @@ def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], co
         # log already open (one read of the log per trial).
         del trial
         release_freed()
-        return write_trial_folder(a, folder, log=log, topic_map=topic_map, report=report, recording=recording,
-                                  images=images, progress=progress)
+        out = _write_results(a, folder, progress)
+        kept = keep(a)
+        del a  # what ``keep`` did not keep is freed before the recording and the report
+        release_freed()
+        return (kept, out, *_write_extras(out, log, topic_map=topic_map, report=report, recording=recording,
+                                           images=images, progress=progress))
     finally:
         if images is not None:
             images.close()
@@ -73,9 +124,22 @@ def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log:
     """An analysis's result folder, then its report and its recording (images from ``images``,
     else read from ``log``, default the analysis's source), as :func:`analyze_into` leaves them."""
     progress = reporting_to(progress)
+    out = _write_results(a, folder, progress)
+    return TrialJob(a, out, *_write_extras(out, log if log is not None else a.source, topic_map=topic_map,
+                                           report=report, recording=recording, images=images, progress=progress))
+
+
+def _write_results(a: TrialAnalysis, folder: str | os.PathLike[str], progress: StageProgress) -> Path:
     progress.stage("write")
     out = write_analysis(a, folder)
     release_freed()  # the tables' Parquet buffers (see pipeline.memory)
+    return out
+
+
+def _write_extras(out: Path, log: str | os.PathLike[str], *, topic_map: str | os.PathLike[str] | None,
+                  report: bool, recording: bool, images: ImageIndex | None,
+                  progress: StageProgress) -> tuple[Path | None, str | None, tuple[str, ...]]:
+    """The recording and the report of the result folder ``out``: (report, recording line, notes)."""
     notes: list[str] = []
     rec_line = None
     if recording:
@@ -85,8 +149,7 @@ def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log:
         try:
             # what the recording left out (no twin, images a damaged log no longer yields) is in
             # its summary line's counts, not a warning: the results already carry the verdict
-            rec_line = describe(write_recording(out, log if log is not None else a.source, topic_map=topic_map,
-                                                image_index=images))
+            rec_line = describe(write_recording(out, log, topic_map=topic_map, image_index=images))
         except CobraTwinError as err:
             notes.append(f"no recording: {err}")
         release_freed()
@@ -100,4 +163,4 @@ def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log:
         except CobraTwinError as err:
             notes.append(f"no report: {err}")
         release_freed()
-    return TrialJob(a, out, page, rec_line, tuple(notes))
+    return page, rec_line, tuple(notes)

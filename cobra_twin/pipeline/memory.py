@@ -9,6 +9,11 @@ its resident size grows with the trial's length although what it holds does not.
 on a 60 s trial: 56 MB given back by one trim after the analysis.
 :func:`release_freed` (``malloc_trim(0)``: every free page of every arena back to the
 kernel) is called where a stage's temporaries have just died; it costs a few milliseconds.
+
+Parquet is read and written through pyarrow, whose default pool (mimalloc) keeps freed blocks
+for reuse in the same way: after a 120 s trial's report 35 MB, after its recording 39 MB of
+Parquet buffers already freed were still resident. :func:`release_freed` hands those back too
+(``MemoryPool.release_unused``), where pyarrow is loaded.
 """
 
 from __future__ import annotations
@@ -35,9 +40,12 @@ def _libc() -> Any:
 def release_freed() -> bool:
     """Give the C heap's free pages back to the kernel; True where the C library can (glibc).
 
-    Nothing alive is touched: only memory already freed is returned. A no-op (False) where
-    the C library has no ``malloc_trim``.
+    Nothing alive is touched: only memory already freed is returned (pyarrow's pool's too,
+    where pyarrow is loaded). False where the C library has no ``malloc_trim``.
     """
+    arrow = sys.modules.get("pyarrow")
+    if arrow is not None:  # loaded by whoever read or wrote Parquet; never imported for this
+        arrow.default_memory_pool().release_unused()
     trim = _libc()
     if trim is None:
         return False

@@ -8,7 +8,7 @@ saved results alone. A table the folder lacks is ``None``; the report says it is
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -44,10 +44,14 @@ class TrialResults:
     Each table is read once and shared by every section that draws it (the page draws the runs
     in four sections: reading them each time held several copies of the same whole-trial
     tables at once); the frames handed out are the cached ones, not to be changed in place.
+    A section that draws a few columns of a wide table asks for those alone (``columns``): the
+    runs are a hundred columns wide, and the page held all of them for the whole trial while
+    it drew four of them (124 MB on a 120 s trial where the columns drawn take 2 MB).
     """
 
     path: Path
-    _tables: dict[str, pd.DataFrame | None] = field(default_factory=dict, compare=False, repr=False)
+    _tables: dict[tuple[str, tuple[str, ...] | None], pd.DataFrame | None] = field(
+        default_factory=dict, compare=False, repr=False)
 
     @classmethod
     def open(cls, path: str | Path) -> TrialResults:
@@ -73,19 +77,34 @@ class TrialResults:
         """Whether the folder holds ``<name>.parquet`` (without reading it)."""
         return (self.path / f"{name}.parquet").is_file()
 
-    def table(self, name: str) -> pd.DataFrame | None:
-        """``<name>.parquet`` of the folder (read on first use, then shared: do not modify it),
-        or None when it was not written."""
-        if name not in self._tables:
-            self._tables[name] = self._read(name)
-        return self._tables[name]
+    def columns(self, name: str) -> list[str]:
+        """The column names of ``<name>.parquet`` from its schema alone (empty when not written)."""
+        import pyarrow.parquet as pq  # type: ignore[import-untyped]  # pyarrow ships no type stubs
 
-    def _read(self, name: str) -> pd.DataFrame | None:
+        p = self.path / f"{name}.parquet"
+        if not p.is_file():
+            return []
+        try:
+            return [str(c) for c in pq.read_schema(p).names if not str(c).startswith("__index_level_")]
+        except (OSError, ValueError) as err:
+            raise ReportError(f"cannot read the schema of {p}: {err}; rerun analyze") from err
+
+    def table(self, name: str, columns: Sequence[str] | None = None) -> pd.DataFrame | None:
+        """``<name>.parquet`` of the folder (read on first use, then shared: do not modify it),
+        or None when it was not written. ``columns``: only those of the table's columns (the
+        ones it has, in the order given); None reads every column."""
+        key = (name, None if columns is None else tuple(columns))
+        if key not in self._tables:
+            self._tables[key] = self._read(name, None if columns is None else
+                                           [c for c in columns if c in set(self.columns(name))])
+        return self._tables[key]
+
+    def _read(self, name: str, columns: list[str] | None) -> pd.DataFrame | None:
         p = self.path / f"{name}.parquet"
         if not p.is_file():
             return None
         try:
-            return pd.read_parquet(p)
+            return pd.read_parquet(p, columns=columns)
         except (OSError, ValueError) as err:
             raise ReportError(f"cannot read {p}: {err}; rerun analyze") from err
 
@@ -111,6 +130,6 @@ class TrialResults:
         s = by.get(loc.get("pose_source")) if isinstance(by, dict) else None
         return s if isinstance(s, dict) else {}
 
-    def runs(self) -> dict[str, pd.DataFrame]:
-        """The runs written (``run_<source>.parquet``), by source."""
-        return {s: t for s in RUN_SOURCES if (t := self.table(f"run_{s}")) is not None}
+    def runs(self, columns: Sequence[str] | None = None) -> dict[str, pd.DataFrame]:
+        """The runs written (``run_<source>.parquet``), by source (``columns`` as :meth:`table`)."""
+        return {s: t for s in RUN_SOURCES if (t := self.table(f"run_{s}", columns)) is not None}

@@ -6,7 +6,7 @@ folder cannot give it (a table not written, no twin run, no truth in the log).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from dataclasses import dataclass
 
@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from cobra_twin.reports import interactive, static
-from cobra_twin.reports.folder import TrialResults
+from cobra_twin.reports.folder import RUN_SOURCES, TrialResults
 
 #: Points drawn per trace at most in an interactive plot (longer series are decimated evenly).
 MAX_PLOT_POINTS = 4000
@@ -37,6 +37,19 @@ def decimate(df: pd.DataFrame) -> pd.DataFrame:
     return df.iloc[::step]
 
 
+#: the columns of a run the head paths are drawn from
+_HEAD_XY = ("head_x_m", "head_y_m")
+
+
+def _joint_cols(res: TrialResults, table: str, fmt: str = "tau_{:02d}_nm") -> list[str]:
+    """The columns ``fmt`` names for joints 1, 2, ... that ``table`` has (from its schema)."""
+    have = set(res.columns(table))
+    out: list[str] = []
+    while (col := fmt.format(len(out) + 1)) in have:
+        out.append(col)
+    return out
+
+
 def _xy(df: pd.DataFrame, prefix: str) -> static.F64:
     xy: static.F64 = df[[f"{prefix}_x_m", f"{prefix}_y_m"]].to_numpy(np.float64)
     return xy
@@ -44,7 +57,7 @@ def _xy(df: pd.DataFrame, prefix: str) -> static.F64:
 
 def head_path_section(res: TrialResults) -> Section:
     title = "Head path from above"
-    runs = res.runs()
+    runs = res.runs(_HEAD_XY)
     err = res.table("estimate_error")
     paths: list[static.PathXY] = []
     frames: list[str] = []
@@ -105,16 +118,22 @@ def power_section(res: TrialResults) -> Section:
                    plot=interactive.power_plot(decimate(power)))
 
 
-def _headline_run(res: TrialResults) -> pd.DataFrame | None:
-    runs = res.runs()
+def _headline_source(res: TrialResults) -> str | None:
+    """The run the page draws for the hardware: the headline source's, else the first hardware one."""
+    have = [src for src in RUN_SOURCES if res.has_table(f"run_{src}")]
     src = str(res.section("locomotion").get("pose_source", ""))
-    run = runs.get(src)
-    return run if run is not None else next((r for s, r in runs.items() if s != "twin"), None)
+    return src if src in have else next((s for s in have if s != "twin"), None)
+
+
+def _headline_run(res: TrialResults, columns: Sequence[str]) -> pd.DataFrame | None:
+    src = _headline_source(res)
+    return None if src is None else res.table(f"run_{src}", columns)
 
 
 def torque_section(res: TrialResults) -> Section:
     title = "Joint torque over time"
-    run = _headline_run(res)
+    src = _headline_source(res)
+    run = _headline_run(res, ["t_s", *_joint_cols(res, f"run_{src}")]) if src is not None else None
     spec = interactive.torque_plot(decimate(run)) if run is not None else None
     if spec is None:
         return Section(title, "", missing="the run has no joint torques")
@@ -123,12 +142,13 @@ def torque_section(res: TrialResults) -> Section:
 
 def residual_section(res: TrialResults) -> Section:
     title = "Torque residuals"
-    runs = res.runs()
-    hw = _headline_run(res)
-    if "twin" not in runs or hw is None:
+    src = _headline_source(res)
+    if not res.has_table("run_twin") or src is None:
         return Section(title, "", missing="replay not run: the torque residual against the twin needs "
                                           "run_twin.parquet (the contact stage's own residual is not kept)")
-    spec = interactive.residual_plot(decimate(hw), runs["twin"])
+    hw = _headline_run(res, ["t_ns", "t_s", *_joint_cols(res, f"run_{src}")])
+    twin = res.table("run_twin", ["t_ns", *_joint_cols(res, "run_twin")])
+    spec = interactive.residual_plot(decimate(hw), twin) if hw is not None and twin is not None else None
     if spec is None:
         return Section(title, "", missing="the twin run and the hardware share no torque columns or no time span")
     return Section(title, "Hardware joint torque minus the twin's at the same instants. Sources: run_*.parquet, "

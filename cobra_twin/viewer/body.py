@@ -69,17 +69,20 @@ def check_drawable(run: Run, spec: CobraSpec) -> None:
                           f"draw it with the spec it was recorded with")
 
 
-def capsule_poses(run: Run, spec: CobraSpec = COBRA) -> CapsulePoses:
-    """Every link of ``run`` as a capsule, at every sample (see the module docstring).
+def capsule_poses(run: Run, spec: CobraSpec = COBRA, rows: slice = slice(None)) -> CapsulePoses:
+    """Every link of ``run`` as a capsule, at the samples ``rows`` (default every sample; see the
+    module docstring). The link frames take 128 B per link and sample: a recording poses a long
+    run a window of rows at a time.
 
     Parameters
     ----------
     run : joint angles (N, J) and head pose (N, 3) + (N, 4) in the world frame.
     spec : module length and radius; its chain must be the run's.
+    rows : the samples posed (the arrays returned have ``len(range(N)[rows])`` rows).
     """
     check_drawable(run, spec)
     sp = spec
-    T = link_poses(sp, run.q_rad, pose_matrix(run.head_p_m, run.head_quat_xyzw))  # (N, L, 4, 4)
+    T = link_poses(sp, run.q_rad[rows], pose_matrix(run.head_p_m[rows], run.head_quat_xyzw[rows]))  # (n, L, 4, 4)
     R = T[..., :3, :3]
     axis = R[..., :, 0]  # body axis in the world
     off = np.array([centre_offset_m(sp, i) for i in range(sp.n_modules)])

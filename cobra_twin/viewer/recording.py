@@ -26,7 +26,7 @@ import os
 import socket
 import sys
 import uuid
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -52,6 +52,11 @@ RECORDING_NAME = "trial.rrd"
 COLOURS = {HW: (70, 130, 220), SIM: (235, 140, 40)}
 CONTACT_ON, CONTACT_OFF = (40, 200, 80), (150, 150, 150)
 PATH_COLOURS = {"mocap": (230, 230, 230), "estimate": (200, 60, 160), "twin": COLOURS[SIM]}
+#: Rows per ``send_columns`` call. rerun's allocator keeps what its largest chunks took: a whole
+#: trial sent in one call left about 2 kB per capsule row resident after the file was written
+#: (76 MB for 12 000 rows of 12 capsules, 103 MB for 24 000), in windows of this many rows 49 MB
+#: whatever the length (its own fixed share). About 10 s of joint samples per window.
+SEND_ROWS = 1000
 
 
 @dataclass(frozen=True)
@@ -94,29 +99,50 @@ def _time(t_ns: NDArray[np.int64]) -> rr.TimeColumn:
     return rr.TimeColumn(TIMELINE, timestamp=np.asarray(t_ns, np.int64).astype("datetime64[ns]"))
 
 
+def _send(rec: rr.RecordingStream, path: str, t_ns: NDArray[np.int64],
+          columns: Callable[[slice], Iterable[Any]]) -> None:
+    """``send_columns`` of ``path`` in windows of :data:`SEND_ROWS` rows; ``columns(rows)`` gives
+    the component columns of the rows ``rows`` (a slice of ``t_ns``)."""
+    for start in range(0, len(t_ns), SEND_ROWS):
+        rows = slice(start, start + SEND_ROWS)
+        rec.send_columns(path, indexes=[_time(t_ns[rows])], columns=columns(rows))
+
+
 def _series(rec: rr.RecordingStream, path: str, t_ns: NDArray[np.int64], values: NDArray[np.float64],
             label: str, rows: dict[str, int]) -> None:
     rec.log(path, rr.SeriesLines(names=label), static=True)
-    rec.send_columns(path, indexes=[_time(t_ns)], columns=rr.Scalars.columns(scalars=values))
+    _send(rec, path, t_ns, lambda r: rr.Scalars.columns(scalars=values[r]))
     rows[path] = len(t_ns)
 
 
 def _log_robot(rec: rr.RecordingStream, side: str, run: Run, spec: CobraSpec, rows: dict[str, int]) -> NDArray[np.float64]:
-    """Links as capsules and the head frame; returns the link centres (N, L, 3)."""
-    poses = capsule_poses(run, spec)
-    n, n_links = poses.start_m.shape[:2]
+    """Links as capsules and the head frame; returns the link centres (N, L, 3).
+
+    The capsules are posed a window of rows at a time (:data:`SEND_ROWS`), as they are sent:
+    the link frames of a whole run would take 128 B per link and sample at once.
+    """
+    n, n_links = len(run.t_ns), spec.n_modules
+    first = capsule_poses(run, spec, slice(0, 1))
     path = f"{side}/robot/links"
-    rec.log(path, rr.Capsules3D(lengths=np.full(n_links, poses.segment_m), radii=np.full(n_links, poses.radius_m),
+    rec.log(path, rr.Capsules3D(lengths=np.full(n_links, first.segment_m), radii=np.full(n_links, first.radius_m),
                                 colors=[COLOURS[side]] * n_links, labels=list(spec.link_names), show_labels=False),
             static=True)
-    cols = rr.Capsules3D.columns(translations=poses.start_m.reshape(-1, 3), quaternions=poses.quat_xyzw.reshape(-1, 4))
-    rec.send_columns(path, indexes=[_time(run.t_ns)], columns=cols.partition(np.full(n, n_links)))
+    centres = np.empty((n, n_links, 3))
+
+    def capsules(r: slice) -> Any:
+        poses = capsule_poses(run, spec, r)
+        centres[r] = poses.centre_m
+        cols = rr.Capsules3D.columns(translations=poses.start_m.reshape(-1, 3),
+                                     quaternions=poses.quat_xyzw.reshape(-1, 4))
+        return cols.partition(np.full(len(poses.start_m), n_links))
+
+    _send(rec, path, run.t_ns, capsules)
     rows[path] = n
     rec.log(f"{side}/head", rr.TransformAxes3D(axis_length=0.1), static=True)
-    rec.send_columns(f"{side}/head", indexes=[_time(run.t_ns)],
-                     columns=rr.Transform3D.columns(translation=run.head_p_m, quaternion=run.head_quat_xyzw))
+    _send(rec, f"{side}/head", run.t_ns,
+          lambda r: rr.Transform3D.columns(translation=run.head_p_m[r], quaternion=run.head_quat_xyzw[r]))
     rows[f"{side}/head"] = n
-    return poses.centre_m
+    return centres
 
 
 def _log_joints(rec: rr.RecordingStream, side: str, run: Run, spec: CobraSpec, rows: dict[str, int]) -> None:
@@ -147,8 +173,13 @@ def _log_contacts(rec: rr.RecordingStream, side: str, run: Run, centres: NDArray
     colours = np.where(state[..., None], np.array(CONTACT_ON), np.array(CONTACT_OFF)).astype(np.uint8)
     path = f"{side}/contact_points"
     rec.log(path, rr.Points3D.from_fields(radii=0.02), static=True)  # static parts: never positions (static wins)
-    pts = rr.Points3D.columns(positions=under.reshape(-1, 3), colors=colours.reshape(-1, 3))
-    rec.send_columns(path, indexes=[_time(t)], columns=pts.partition(np.full(len(t), len(ids))))
+
+    def points(r: slice) -> Any:
+        pos, col = under[r], colours[r]
+        return rr.Points3D.columns(positions=pos.reshape(-1, 3), colors=col.reshape(-1, 3)).partition(
+            np.full(len(pos), len(ids)))
+
+    _send(rec, path, t, points)
     rows[path] = len(t)
     label = side.strip("/")
     for j, link in enumerate(spec.link_names):
@@ -216,8 +247,7 @@ def _log_images(rec: rr.RecordingStream, images: ImageIndex, hw: Run, opts: Reco
     if not blobs:
         return 0
     rec.log(IMAGE, rr.EncodedImage.from_fields(media_type="image/jpeg"), static=True)
-    rec.send_columns(IMAGE, indexes=[_time(images.t_ns[np.asarray(kept)])],
-                     columns=rr.EncodedImage.columns(blob=blobs))
+    _send(rec, IMAGE, images.t_ns[np.asarray(kept)], lambda r: rr.EncodedImage.columns(blob=blobs[r]))
     rows[IMAGE] = len(blobs)
     return len(blobs)
 

@@ -23,10 +23,11 @@ def _analyze_into(analyses: list, out: Path) -> Path:  # type: ignore[type-arg]
     """The result folders, summary and reports exactly as ``analyze`` writes them (cli finish)."""
     from cobra_twin.cli._analysis import finish
     from cobra_twin.pipeline.job import write_trial_folder
+    from cobra_twin.pipeline.kept import summarize
 
     for a in analyses:  # as analyze names them (the file stem); no recording: not what these tests read
         write_trial_folder(a, out / Path(a.source).stem, recording=False)
-    finish(analyses, [], out, False, "report tests", False)
+    finish([summarize(a) for a in analyses], [], out, False, "report tests", False)
     return out
 
 
