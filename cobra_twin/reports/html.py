@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import base64
 import hashlib
+import re
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,7 @@ def _plotly_js() -> str:
     from plotly.offline import get_plotlyjs  # type: ignore[import-untyped]
 
     js: str = get_plotlyjs()
-    if "</script" in js.lower():
+    if re.search("</script", js, re.IGNORECASE):  # not js.lower(): a second 5 MB copy
         raise ReportError("the installed plotly.js bundle contains '</script' and cannot be inlined; "
                           "reinstall plotly")
     return js
@@ -60,20 +61,19 @@ def _environment() -> Any:
                        undefined=StrictUndefined, trim_blocks=True, lstrip_blocks=True)
 
 
-def render(template: str, *, has_plots: bool, **context: Any) -> str:
-    """The page ``template`` with ``context`` (escaped), plotly.js and the init script when
-    ``has_plots``, under the content policy for exactly those scripts."""
+def write_page(path: Path, template: str, *, has_plots: bool, **context: Any) -> Path:
+    """Write the page ``template`` with ``context`` (escaped), plotly.js and the init script when
+    ``has_plots``, under the content policy for exactly those scripts, to ``path`` through a
+    temporary sibling (never a half-written report).
+
+    The page goes to the file as the template engine yields it, never held whole: with
+    plotly.js inlined it is over 5 MB, and its text and its UTF-8 bytes were two copies at once.
+    """
     scripts = [_plotly_js(), _INIT_JS] if has_plots else []
     tpl = _environment().get_template(template)
-    html: str = tpl.render(scripts=scripts, csp=content_policy(scripts), **context)
-    return html
-
-
-def write_page(path: Path, html: str) -> Path:
-    """Write ``html`` to ``path`` through a temporary sibling (never a half-written report)."""
     tmp = path.with_name(f".{path.name}.part")
     try:
-        tmp.write_text(html, encoding="utf-8")
+        tpl.stream(scripts=scripts, csp=content_policy(scripts), **context).dump(str(tmp), encoding="utf-8")
         tmp.replace(path)
     except OSError as err:
         raise ReportError(f"cannot write the report {path}: {err}") from err
@@ -93,8 +93,8 @@ def write_trial_report(folder: str | Path) -> Path:
 
     res = TrialResults.open(folder)
     page = build_trial_page(res)
-    html = render("trial.html.j2", has_plots=any(s.plot is not None for s in page.sections), page=page)
-    return write_page(res.path / REPORT_NAME, html)
+    return write_page(res.path / REPORT_NAME, "trial.html.j2", has_plots=any(s.plot is not None for s in page.sections),
+                      page=page)
 
 
 def write_set_report(out_dir: str | Path) -> Path:
@@ -110,8 +110,7 @@ def write_set_report(out_dir: str | Path) -> Path:
 
     out = Path(out_dir)
     page = build_set_page(out)
-    html = render("set.html.j2", has_plots=False, page=page)
-    return write_page(out / REPORT_NAME, html)
+    return write_page(out / REPORT_NAME, "set.html.j2", has_plots=False, page=page)
 
 
 def write_reports(out_dir: str | Path) -> list[Path]:
