@@ -13,7 +13,9 @@ summary.png) and reports:
   contacts, truth scoring, locomotion, verdict, writing, the viewer recording and the log's
   second read inside it, summary, other), by timers wrapped
   around the stage functions from outside (nothing in the package is changed for it);
-- ``peak_rss_mb``: the child's VmHWM (peak resident memory), to show it is flat in length;
+- ``peak_rss_mb``: the child's peak resident memory (VmHWM), to show it is flat in length, and
+  ``rss_by_stage_mb``: per stage of the analysis (read through its progress hook), the RSS at
+  its end and its peak (printed as a second table);
 - same-run reference workloads on the same file and core: a plain ``mcap`` + ``mcap_ros2``
   decode of every message (``ref_decode_cpu_s``, and ``read_over_ref_decode``), and bare
   OpenCV KLT (GFTT 400 corners, forward pyramidal LK, same window and levels as VO) on the
@@ -80,6 +82,8 @@ STAGE_HOOKS = (
     ("cobra_twin.viewer.inputs", "open_trial", "recording read"),  # the log opened again for its images
     ("cobra_twin.cli._analysis", "finish", "summary"),
 )
+#: modules whose hooks wait until the job writes the recording and the report (their imports)
+DEFERRED = ("cobra_twin.reports.html", "cobra_twin.viewer", "cobra_twin.viewer.inputs")
 STAGES = ("read+decode", "image decode", "VO", "filter", "contacts", "truth scoring", "locomotion",
           "verdict", "replay", "writing", "report", "recording", "recording read", "summary", "other")
 
@@ -90,6 +94,7 @@ class StageClock:
     def __init__(self) -> None:
         self.cpu_s = dict.fromkeys(STAGES, 0.0)
         self._stack: list[tuple[str, float]] = []
+        self.late_import_cpu_s = 0.0  # the deferred hooks' imports (see install)
 
     def wrap(self, fn: Callable[..., Any], stage: str) -> Callable[..., Any]:
         clock = self
@@ -111,12 +116,92 @@ class StageClock:
         return timed
 
     def install(self) -> None:
+        """Wrap the stage functions; those of the viewer and the report once the job reaches them
+        (``pipeline.job._write_extras``), as ``analyze`` imports them: the viewer's imports (rerun,
+        30 MB resident) would otherwise sit under every earlier stage's peak."""
+        import cobra_twin.pipeline.job as job
+
+        now = [h for h in STAGE_HOOKS if h[0] not in DEFERRED]
+        later = [h for h in STAGE_HOOKS if h[0] in DEFERRED]
+        self._hook(now)
+        extras = job._write_extras
+
+        def write_extras(*args: Any, **kwargs: Any) -> Any:
+            if later:  # import time is left out of the analysis's CPU time, as for the other imports
+                t = time.process_time()
+                self._hook(later)
+                later.clear()
+                self.late_import_cpu_s += time.process_time() - t
+            return extras(*args, **kwargs)
+
+        job._write_extras = write_extras
+
+    def _hook(self, hooks: list[tuple[str, str, str]]) -> None:
         import importlib
 
-        for target, attr, stage in STAGE_HOOKS:
+        for target, attr, stage in hooks:
             mod_name, _, cls = target.rpartition(".") if target.endswith("ImageIndex") else (target, "", "")
             owner: Any = getattr(importlib.import_module(mod_name), cls) if cls else importlib.import_module(target)
             setattr(owner, attr, self.wrap(getattr(owner, attr), stage))
+
+
+class StageMemory:
+    """Resident memory per stage of the analysis, read through its progress hook: at each stage's
+    start the RSS, and the peak since the previous stage started (``VmHWM``, reset at every
+    stage through ``/proc/self/clear_refs``; without that, the peaks are the run's so far).
+
+    Stands in for the CLI's stage bar (``cobra_twin.cli._progress.StageBar``), which draws
+    nothing in a child without a terminal anyway.
+    """
+
+    def __init__(self) -> None:
+        self.rows: list[dict[str, Any]] = []
+        self._current = "imports"
+
+    def install(self) -> None:
+        import cobra_twin.cli._progress as progress
+
+        memory = self
+
+        class Bar:
+            def __init__(self, label: str, stages: Any, disable: Any = None) -> None:
+                self.label = label
+
+            def stage(self, name: str, units: int | None = None) -> None:
+                memory.mark(f"{self.label}: {name}")
+
+            def update(self, n: int = 1) -> None:
+                pass
+
+            def __enter__(self) -> Any:
+                return self
+
+            def __exit__(self, *exc: Any) -> None:
+                memory.mark(f"{self.label}: done")
+
+        progress.StageBar = Bar  # type: ignore[misc, assignment]
+
+    def mark(self, next_stage: str) -> None:
+        """The stage under way ends (its row: RSS at its end, its peak), ``next_stage`` starts."""
+        self.rows.append({"stage": self._current, "rss_end_mb": round(_status_mb("VmRSS"), 1),
+                          "peak_mb": round(_status_mb("VmHWM"), 1)})
+        try:
+            with open("/proc/self/clear_refs", "w") as f:
+                f.write("5")
+        except OSError:
+            pass
+        self._current = next_stage
+
+    def peak_mb(self) -> float:
+        return max((r["peak_mb"] for r in self.rows), default=float("nan"))
+
+
+def _status_mb(field: str) -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(field + ":"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
 
 
 def _hwm_mb() -> float:
@@ -204,6 +289,9 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
     clock = StageClock()
     clock.install()
     figures = keep_figures()
+    memory = StageMemory()
+    memory.install()
+    memory.mark("start")
     prof = None
     if profile is not None:
         import cProfile
@@ -218,10 +306,13 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
     with contextlib.redirect_stdout(io.StringIO()):
         analyses, failures = cli_analysis.analyze_logs([(log.stem, log)], out, AnalysisConfig(), cache_dir)
         cli_analysis.finish(analyses, failures, out, False, "throughput", False)
+        memory.mark("summary")
+    memory.mark("end")
     if prof is not None:
         prof.disable()
-    cpu_s = time.process_time() - t0
-    rss = _hwm_mb()
+    cpu_s = time.process_time() - t0 - clock.late_import_cpu_s
+    import_cpu_s += clock.late_import_cpu_s
+    rss = memory.peak_mb()
     if failures:
         raise SystemExit(f"{log}: {failures[0].error}")
     fig = figures[0]
@@ -234,6 +325,7 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
         "log_s_per_cpu_s_without_contacts": round(dur / max(cpu_s - stages["contacts"], 1e-9), 2),
         "stages_cpu_s": {k: round(v, 3) for k, v in stages.items()},
         "vo_pairs": n_pairs, "peak_rss_mb": round(rss, 1), "rss_after_imports_mb": round(rss_imports, 1),
+        "rss_by_stage_mb": memory.rows,
         "advance_per_cycle_m": fig["advance_per_cycle_m"], "ape_rmse_m": fig["ape_rmse_m"],
         "contact_state_f1": fig["contact_state_f1"],
     }
@@ -277,12 +369,18 @@ def child_set(logs: list[Path], out: Path) -> dict[str, Any]:
     from cobra_twin.pipeline import AnalysisConfig
 
     figures = keep_figures()
+    memory = StageMemory()
+    memory.install()
+    memory.mark("start")
     with contextlib.redirect_stdout(io.StringIO()):
         analyses, failures = cli_analysis.analyze_logs([(log.stem, log) for log in logs], out, AnalysisConfig(), None)
+        memory.mark("summary")
         cli_analysis.finish(analyses, failures, out, False, "throughput", False)
+    memory.mark("end")
     if failures:
         raise SystemExit(f"{failures[0].path}: {failures[0].error}")
-    return {"trials": [log.stem for log in logs], "peak_rss_mb": round(_hwm_mb(), 1), "figures": figures}
+    return {"trials": [log.stem for log in logs], "peak_rss_mb": round(memory.peak_mb(), 1),
+            "rss_by_stage_mb": memory.rows, "figures": figures}
 
 
 def run_child(log: Path, cache_dir: Path | None, profile: Path | None) -> dict[str, Any]:
@@ -333,6 +431,20 @@ def table(rows: list[dict[str, Any]]) -> str:
     lines.append(f"{'log s / CPU s':<16}" + "".join(f"{r['log_s_per_cpu_s']:>16.2f}" for r in rows))
     lines.append(f"{'  w/o contacts':<16}" + "".join(f"{r['log_s_per_cpu_s_without_contacts']:>16.2f}" for r in rows))
     lines.append(f"{'peak RSS MB':<16}" + "".join(f"{r['peak_rss_mb']:>16.1f}" for r in rows))
+    return "\n".join(lines)
+
+
+def memory_table(rows: list[dict[str, Any]]) -> str:
+    """RSS at each stage's end and its peak (MB), one column pair per trial."""
+    head = f"{'stage (MB)':<16}" + "".join(f"{r['trial'][-14:] + ' end/peak':>24}" for r in rows)
+    lines = [head, "-" * len(head)]
+    stages = [s["stage"].split(": ")[-1] for s in rows[0]["rss_by_stage_mb"]]
+    for k, name in enumerate(stages):
+        cells = []
+        for r in rows:
+            st = r["rss_by_stage_mb"]
+            cells.append(f"{st[k]['rss_end_mb']:>14.0f} / {st[k]['peak_mb']:<7.0f}" if k < len(st) else " " * 24)
+        lines.append(f"{name:<16}" + "".join(cells))
     return "\n".join(lines)
 
 
@@ -402,6 +514,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(row)
         print(json.dumps(row), file=sys.stderr)
     print(table(rows))
+    print(memory_table(rows))
     # the targets are held on the 60 s trials (the 20 s ones beside them; longer ones show the slope)
     long = [r for r in rows if 50 <= r["log_s"] < 70]
     short = [r for r in rows if r["log_s"] < 50]
