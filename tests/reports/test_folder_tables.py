@@ -37,3 +37,16 @@ def test_gait_diagram_of_a_long_trial_draws_a_bounded_image() -> None:
     state[::7] = True
     uri = static.gait_diagram(np.arange(n) * 0.01, state, state.copy(), [f"link {k}" for k in range(12)])
     assert uri.startswith("data:image/png;base64,")
+
+
+def test_a_column_subset_is_read_alone_and_shared(rigid_results: Path) -> None:
+    res = _res(rigid_results)
+    names = res.columns("run_mocap")
+    assert "t_s" in names and "head_x_m" in names and len(names) > 50  # from the schema, no read
+    part = res.table("run_mocap", ["head_x_m", "no_such_column", "t_s"])
+    assert part is not None and list(part.columns) == ["head_x_m", "t_s"]
+    assert res.table("run_mocap", ["head_x_m", "no_such_column", "t_s"]) is part
+    whole = res.table("run_mocap")
+    assert whole is not None and len(whole.columns) == len(names)
+    np.testing.assert_array_equal(part["head_x_m"].to_numpy(), whole["head_x_m"].to_numpy())
+    assert res.columns("no_such_table") == [] and res.table("no_such_table", ["t_s"]) is None

@@ -207,3 +207,28 @@ def test_the_recording_carries_the_verdict(result_folder: Path, tmp_path: Path) 
     metrics["verdict"] = {"degraded": True, "reasons": ["imu: 2 gaps"]}
     (copy / "metrics.json").write_text(json.dumps(metrics))
     assert inputs_from_folder(copy, images=False).verdict == "DEGRADED: imu: 2 gaps"
+
+
+def test_rows_sent_in_windows_read_back_as_sent_whole(result_folder: Path, tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    # the recording sends every entity SEND_ROWS rows at a time (bounded memory): a window size
+    # that divides nothing must give the same entities, rows and values as one send per entity
+    import cobra_twin.viewer.recording as recording
+    from cobra_twin.viewer import inputs_from_folder, save_recording
+
+    inputs = inputs_from_folder(result_folder, images=False)
+    n = len(inputs.hw.t_ns)
+    monkeypatch.setattr(recording, "SEND_ROWS", n + 1)
+    whole = _read(save_recording(inputs, tmp_path / "whole.rrd").path)
+    monkeypatch.setattr(recording, "SEND_ROWS", 97)
+    windowed = _read(save_recording(inputs, tmp_path / "windowed.rrd").path)
+    assert n > 3 * 97
+    assert sorted(windowed) == sorted(whole)
+    for entity, columns in whole.items():
+        if entity == "/__properties":
+            continue  # the recording's own start time
+        assert set(windowed[entity]) == set(columns), entity
+        for name, values in columns.items():
+            if "RowId" in name:
+                continue  # row ids are unique per row written, not data
+            assert windowed[entity][name] == values, (entity, name)
