@@ -100,31 +100,39 @@ class Failure:
 def analyze_logs(logs: Sequence[tuple[str, Path]], out: Path, cfg: AnalysisConfig, cache_dir: Path | None,
                  topic_map: Path | None = None, *, report: bool = True,
                  recording: bool = True) -> tuple[list[TrialSummary], list[Failure]]:
-    """Analyse each ``(result name, log)`` into ``out/<name>/`` (:func:`cobra_twin.pipeline.job.analyze_summary_into`:
-    results, report, recording); a failing trial is recorded, not fatal. Of each trial only its
-    summary is kept (the set's table, summary.json and figure), not the whole analysis."""
+    """Analyse each ``(result name, log)`` into ``out/<name>/``, then draw each trial's recording
+    and report from its folder (:mod:`cobra_twin.pipeline.job`); a failing trial is recorded, not
+    fatal. Of each trial only its summary is kept (the set's table, summary.json and figure).
+
+    Every trial is analysed before any recording or report is drawn: the viewer's and the
+    report's imports and buffers then never sit under a later trial's analysis (a two-trial
+    ``analyze`` peaked 93 MB above its larger trial alone when each trial was finished in turn).
+    """
     from tqdm import tqdm
 
     from cobra_twin.cli._progress import StageBar
-    from cobra_twin.pipeline.job import analyze_summary_into
-    from cobra_twin.pipeline.progress import planned_stages
+    from cobra_twin.pipeline.job import analyze_results_into, write_trial_extras
+    from cobra_twin.pipeline.progress import ANALYSIS_STAGES, planned_stages
 
-    results, failures = [], []
+    analysed, failures = [], []
     quiet = not sys.stderr.isatty()
     with tqdm(total=len(logs), desc="trials", unit="trial", file=sys.stderr, disable=quiet or len(logs) < 2) as top:
         for name, log in logs:
-            with StageBar(log.name, planned_stages(report, recording), disable=quiet) as bar:
+            with StageBar(log.name, ANALYSIS_STAGES, disable=quiet) as bar:
                 try:
-                    job = analyze_summary_into(log, out / name, cfg, topic_map=topic_map, cache_dir=cache_dir,
-                                               progress=bar, report=report, recording=recording)
-                    results.append(job.summary)
-                    for note in job.notes:
-                        print(f"cobra-twin: {name}: {note}", file=sys.stderr)
+                    analysed.append(analyze_results_into(log, out / name, cfg, topic_map=topic_map,
+                                                         cache_dir=cache_dir, progress=bar))
                 except CobraTwinError as err:
                     failures.append(Failure(log, err))
                     print(f"cobra-twin: {log}: {err}", file=sys.stderr)
             top.update(1)
-    return results, failures
+    extras = planned_stages(report, recording)[len(ANALYSIS_STAGES):]
+    for t in analysed if extras else ():
+        with StageBar(Path(t.log).name, extras, disable=quiet) as bar:
+            notes = write_trial_extras(t, topic_map=topic_map, report=report, recording=recording, progress=bar)[2]
+        for note in notes:
+            print(f"cobra-twin: {t.folder.name}: {note}", file=sys.stderr)
+    return [t.summary for t in analysed], failures
 
 
 def _ci(ci: tuple[float, float] | None, scale: float = 1.0) -> list[float] | None:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -176,9 +176,28 @@ def open_for_analysis(path: str | os.PathLike[str], cfg: AnalysisConfig, *,
                       progress: StageProgress | None = None) -> Trial:
     """The trial opened with the roles ``cfg``'s sensors need (the caller closes its images)."""
     require = ["imu", "joint_states"] + (["left_image", "right_image"] if "vo" in cfg.sensors else [])
-    trial = open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir, progress=progress)
+    trial = _without(open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir, progress=progress),
+                     UNREAD_ROLES)
     release_freed()  # the decoder's blocks: freed, but held by the allocator (see pipeline.memory)
     return trial
+
+
+#: roles no stage of the analysis reads: the simulator's 1 kHz servo truth and centre of mass
+#: (scored by :mod:`cobra_twin.pipeline.truth_scoring` on a trial opened for it), 19 MB per
+#: minute of log that sat under every stage's peak
+UNREAD_ROLES = ("groundtruth_joint_states", "groundtruth_com")
+
+
+def _without(trial: Trial, roles: tuple[str, ...]) -> Trial:
+    """``trial`` without the tables of ``roles`` (its roles, topics and report unchanged).
+
+    Ingest reads every topic of a log and offers no way to let a table go; until it does (a
+    ``Trial.without(roles)``), the trial is copied with its table mapping minus those topics.
+    """
+    drop = {trial.roles[r] for r in roles if r in trial.roles}
+    if not drop:
+        return trial
+    return replace(trial, _tables={t: df for t, df in trial._tables.items() if t not in drop})
 
 
 def _freq_hint(metadata: Mapping[str, str]) -> float | None:

@@ -37,15 +37,15 @@ class TrialJob(NamedTuple):
     notes: tuple[str, ...]
 
 
-class SummaryJob(NamedTuple):
-    """What :func:`analyze_summary_into` left: :class:`TrialJob` with the analysis's summary
-    in place of the analysis."""
+class AnalysedTrial(NamedTuple):
+    """A trial whose results are written and whose recording and report are still to be drawn
+    (:func:`write_trial_extras`): its summary, its folder, its log and the log's image index
+    (closed: it reopens the log on first use, so a set of trials holds no file open)."""
 
     summary: TrialSummary
     folder: Path
-    report: Path | None
-    recording: str | None
-    notes: tuple[str, ...]
+    log: str | os.PathLike[str]
+    images: ImageIndex | None
 
 
 Kept = TypeVar("Kept")
@@ -65,37 +65,52 @@ def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], co
         From the analysis or the result writer (nothing is left in ``folder`` then); the
         report and the recording never raise, they leave a note.
     """
-    return TrialJob(*_analyze_into(log, folder, config, _whole, topic_map=topic_map, cache_dir=cache_dir,
-                                   progress=progress, report=report, recording=recording))
+    progress = reporting_to(progress)
+    a, out, images = _analysed(log, folder, config, _whole, topic_map=topic_map, cache_dir=cache_dir,
+                               progress=progress)
+    try:
+        return TrialJob(a, out, *_write_extras(out, log, topic_map=topic_map, report=report, recording=recording,
+                                               images=images, progress=progress))
+    finally:
+        if images is not None:
+            images.close()
 
 
-def analyze_summary_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], config: AnalysisConfig, *,
+def analyze_results_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], config: AnalysisConfig, *,
                          topic_map: str | os.PathLike[str] | None = None,
-                         cache_dir: str | os.PathLike[str] | None = None, progress: StageProgress | None = None,
-                         report: bool = True, recording: bool = True) -> SummaryJob:
-    """:func:`analyze_into`, keeping only the analysis's :class:`~cobra_twin.pipeline.kept.TrialSummary`:
-    the analysis is let go once its results are written, before the recording and the report
-    are drawn from the folder (what ``analyze`` over many logs keeps of each; same folder).
+                         cache_dir: str | os.PathLike[str] | None = None,
+                         progress: StageProgress | None = None) -> AnalysedTrial:
+    """The first half of :func:`analyze_into`: the analysis and its results, of which only the
+    :class:`~cobra_twin.pipeline.kept.TrialSummary` is kept; :func:`write_trial_extras` draws
+    the recording and the report from the folder later.
+
+    ``analyze`` over several logs analyses them all first, then draws their recordings and
+    reports: the viewer's and the report's imports and buffers (about 120 MB, whatever the
+    trial) then never sit under a later trial's analysis. ``progress`` is told of the stages
+    :data:`~cobra_twin.pipeline.progress.ANALYSIS_STAGES`.
 
     Raises
     ------
     CobraTwinError
         As :func:`analyze_into`.
     """
-    return SummaryJob(*_analyze_into(log, folder, config, summarize, topic_map=topic_map, cache_dir=cache_dir,
-                                     progress=progress, report=report, recording=recording))
+    kept, out, images = _analysed(log, folder, config, summarize, topic_map=topic_map, cache_dir=cache_dir,
+                                  progress=reporting_to(progress))
+    if images is not None:
+        images.close()  # reopened by the recording, on its first frame
+    return AnalysedTrial(kept, out, log, images)
 
 
 def _whole(a: TrialAnalysis) -> TrialAnalysis:
     return a
 
 
-def _analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], config: AnalysisConfig,
-                  keep: Callable[[TrialAnalysis], Kept], *, topic_map: str | os.PathLike[str] | None,
-                  cache_dir: str | os.PathLike[str] | None, progress: StageProgress | None, report: bool,
-                  recording: bool) -> tuple[Kept, Path, Path | None, str | None, tuple[str, ...]]:
-    """The analysis, its results, ``keep`` of it (what outlives the results), then the extras."""
-    progress = reporting_to(progress)
+def _analysed(log: str | os.PathLike[str], folder: str | os.PathLike[str], config: AnalysisConfig,
+              keep: Callable[[TrialAnalysis], Kept], *, topic_map: str | os.PathLike[str] | None,
+              cache_dir: str | os.PathLike[str] | None,
+              progress: StageProgress) -> tuple[Kept, Path, ImageIndex | None]:
+    """The analysis and its results; ``keep`` of it (what outlives the results) and the log's
+    image index (still open: the caller closes it)."""
     trial = open_for_analysis(log, config, topic_map=topic_map, cache_dir=cache_dir, progress=progress)
     images = trial.images
     try:
@@ -110,11 +125,25 @@ def _analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], c
         kept = keep(a)
         del a  # what ``keep`` did not keep is freed before the recording and the report
         release_freed()
-        return (kept, out, *_write_extras(out, log, topic_map=topic_map, report=report, recording=recording,
-                                           images=images, progress=progress))
-    finally:
+    except BaseException:
         if images is not None:
             images.close()
+        raise
+    return kept, out, images
+
+
+def write_trial_extras(t: AnalysedTrial, *, topic_map: str | os.PathLike[str] | None = None, report: bool = True,
+                       recording: bool = True,
+                       progress: StageProgress | None = None) -> tuple[Path | None, str | None, tuple[str, ...]]:
+    """The recording and the report of an analysed trial's folder (images from ``t.images``):
+    ``(report.html or None, the recording's line or None, notes)``; never raises for either
+    (a note says why one is missing). Closes ``t.images``."""
+    try:
+        return _write_extras(t.folder, t.log, topic_map=topic_map, report=report, recording=recording,
+                             images=t.images, progress=reporting_to(progress))
+    finally:
+        if t.images is not None:
+            t.images.close()
 
 
 def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log: str | os.PathLike[str] | None = None,
