@@ -13,7 +13,9 @@ summary.png) and reports:
   contacts, truth scoring, locomotion, verdict, writing, the viewer recording and the log's
   second read inside it, summary, other), by timers wrapped
   around the stage functions from outside (nothing in the package is changed for it);
-- ``peak_rss_mb``: the child's VmHWM (peak resident memory), to show it is flat in length;
+- ``peak_rss_mb``: the child's peak resident memory (VmHWM), to show it is flat in length, and
+  ``rss_by_stage_mb``: per stage of the analysis (read through its progress hook), the RSS at
+  its end and its peak (printed as a second table);
 - same-run reference workloads on the same file and core: a plain ``mcap`` + ``mcap_ros2``
   decode of every message (``ref_decode_cpu_s``, and ``read_over_ref_decode``), and bare
   OpenCV KLT (GFTT 400 corners, forward pyramidal LK, same window and levels as VO) on the
@@ -27,7 +29,11 @@ top-20 text beside it. With ``--cache`` a second run reads the Parquet cache a f
 into ``--work`` like the others); the summary then holds ``peak_rss_mb_by_length`` and
 ``rss_slope_mb_per_log_s`` (least squares over the lengths, per terrain): is the peak flat?
 
-Usage: ``python benchmarks/analyze_throughput.py [--work DIR] [--logs LOG ... | --lengths S ...] [--profile]``.
+``--together`` also analyses all the trials in one ``analyze`` (one process, as the verb given
+several logs) and prints its peak (``peak_rss_mb_together``) and how far it is above the largest
+single trial's (``together_over_max_single_mb``): what the set keeps of each trial.
+
+Usage: ``python benchmarks/analyze_throughput.py [--work DIR] [--logs LOG ... | --lengths S ...] [--profile] [--together]``.
 The last line printed is one JSON object.
 """
 
@@ -76,6 +82,8 @@ STAGE_HOOKS = (
     ("cobra_twin.viewer.inputs", "open_trial", "recording read"),  # the log opened again for its images
     ("cobra_twin.cli._analysis", "finish", "summary"),
 )
+#: modules whose hooks wait until the job writes the recording and the report (their imports)
+DEFERRED = ("cobra_twin.reports.html", "cobra_twin.viewer", "cobra_twin.viewer.inputs")
 STAGES = ("read+decode", "image decode", "VO", "filter", "contacts", "truth scoring", "locomotion",
           "verdict", "replay", "writing", "report", "recording", "recording read", "summary", "other")
 
@@ -86,6 +94,7 @@ class StageClock:
     def __init__(self) -> None:
         self.cpu_s = dict.fromkeys(STAGES, 0.0)
         self._stack: list[tuple[str, float]] = []
+        self.late_import_cpu_s = 0.0  # the deferred hooks' imports (see install)
 
     def wrap(self, fn: Callable[..., Any], stage: str) -> Callable[..., Any]:
         clock = self
@@ -107,12 +116,92 @@ class StageClock:
         return timed
 
     def install(self) -> None:
+        """Wrap the stage functions; those of the viewer and the report once the job reaches them
+        (``pipeline.job._write_extras``), as ``analyze`` imports them: the viewer's imports (rerun,
+        30 MB resident) would otherwise sit under every earlier stage's peak."""
+        import cobra_twin.pipeline.job as job
+
+        now = [h for h in STAGE_HOOKS if h[0] not in DEFERRED]
+        later = [h for h in STAGE_HOOKS if h[0] in DEFERRED]
+        self._hook(now)
+        extras = job._write_extras
+
+        def write_extras(*args: Any, **kwargs: Any) -> Any:
+            if later:  # import time is left out of the analysis's CPU time, as for the other imports
+                t = time.process_time()
+                self._hook(later)
+                later.clear()
+                self.late_import_cpu_s += time.process_time() - t
+            return extras(*args, **kwargs)
+
+        job._write_extras = write_extras
+
+    def _hook(self, hooks: list[tuple[str, str, str]]) -> None:
         import importlib
 
-        for target, attr, stage in STAGE_HOOKS:
+        for target, attr, stage in hooks:
             mod_name, _, cls = target.rpartition(".") if target.endswith("ImageIndex") else (target, "", "")
             owner: Any = getattr(importlib.import_module(mod_name), cls) if cls else importlib.import_module(target)
             setattr(owner, attr, self.wrap(getattr(owner, attr), stage))
+
+
+class StageMemory:
+    """Resident memory per stage of the analysis, read through its progress hook: at each stage's
+    start the RSS, and the peak since the previous stage started (``VmHWM``, reset at every
+    stage through ``/proc/self/clear_refs``; without that, the peaks are the run's so far).
+
+    Stands in for the CLI's stage bar (``cobra_twin.cli._progress.StageBar``), which draws
+    nothing in a child without a terminal anyway.
+    """
+
+    def __init__(self) -> None:
+        self.rows: list[dict[str, Any]] = []
+        self._current = "imports"
+
+    def install(self) -> None:
+        import cobra_twin.cli._progress as progress
+
+        memory = self
+
+        class Bar:
+            def __init__(self, label: str, stages: Any, disable: Any = None) -> None:
+                self.label = label
+
+            def stage(self, name: str, units: int | None = None) -> None:
+                memory.mark(f"{self.label}: {name}")
+
+            def update(self, n: int = 1) -> None:
+                pass
+
+            def __enter__(self) -> Any:
+                return self
+
+            def __exit__(self, *exc: Any) -> None:
+                memory.mark(f"{self.label}: done")
+
+        progress.StageBar = Bar  # type: ignore[misc, assignment]
+
+    def mark(self, next_stage: str) -> None:
+        """The stage under way ends (its row: RSS at its end, its peak), ``next_stage`` starts."""
+        self.rows.append({"stage": self._current, "rss_end_mb": round(_status_mb("VmRSS"), 1),
+                          "peak_mb": round(_status_mb("VmHWM"), 1)})
+        try:
+            with open("/proc/self/clear_refs", "w") as f:
+                f.write("5")
+        except OSError:
+            pass
+        self._current = next_stage
+
+    def peak_mb(self) -> float:
+        return max((r["peak_mb"] for r in self.rows), default=float("nan"))
+
+
+def _status_mb(field: str) -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(field + ":"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
 
 
 def _hwm_mb() -> float:
@@ -158,6 +247,27 @@ def ref_klt_pairs_per_cpu_s(log: Path, max_frames: int = 300) -> float:
     return (len(frames) - 1) / (time.process_time() - t)
 
 
+def keep_figures() -> list[dict[str, Any]]:
+    """The figures the benchmark prints, taken from each trial's whole analysis as ``analyze``
+    summarises it (``analyze_logs`` keeps only the summary): one dict per trial, filled as they run."""
+    import cobra_twin.pipeline.job as job
+
+    figures: list[dict[str, Any]] = []
+    summarize = job.summarize
+
+    def keep(a: Any) -> Any:
+        head, vo = a.estimate.head, a.estimate.vo
+        figures.append({"terrain": a.terrain, "log_s": float(head.t_s[-1] - head.t_s[0]),
+                        "vo_pairs": 0 if vo is None else len(vo.frames),
+                        "advance_per_cycle_m": a.displacement_per_cycle_m,
+                        "ape_rmse_m": None if a.evaluation is None else a.evaluation.ape_rmse_m,
+                        "contact_state_f1": None if a.contact_score is None else a.contact_score.state_f1})
+        return summarize(a)
+
+    job.summarize = keep
+    return figures
+
+
 def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) -> dict[str, Any]:
     """One trial's analysis in this (fresh) process; the figures as a dict."""
     os.sched_setaffinity(0, {0})
@@ -178,6 +288,10 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
     rss_imports = _hwm_mb()
     clock = StageClock()
     clock.install()
+    figures = keep_figures()
+    memory = StageMemory()
+    memory.install()
+    memory.mark("start")
     prof = None
     if profile is not None:
         import cProfile
@@ -192,27 +306,28 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
     with contextlib.redirect_stdout(io.StringIO()):
         analyses, failures = cli_analysis.analyze_logs([(log.stem, log)], out, AnalysisConfig(), cache_dir)
         cli_analysis.finish(analyses, failures, out, False, "throughput", False)
+        memory.mark("summary")
+    memory.mark("end")
     if prof is not None:
         prof.disable()
-    cpu_s = time.process_time() - t0
-    rss = _hwm_mb()
+    cpu_s = time.process_time() - t0 - clock.late_import_cpu_s
+    import_cpu_s += clock.late_import_cpu_s
+    rss = memory.peak_mb()
     if failures:
         raise SystemExit(f"{log}: {failures[0].error}")
-    a = analyses[0]
-    dur = float(a.estimate.head.t_s[-1] - a.estimate.head.t_s[0])
+    fig = figures[0]
+    dur, n_pairs = fig["log_s"], fig["vo_pairs"]
     stages = dict(clock.cpu_s)
     stages["other"] = max(cpu_s - sum(v for k, v in stages.items() if k != "other"), 0.0)
-    vo = a.estimate.vo
-    n_pairs = 0 if vo is None else len(vo.frames)
     res: dict[str, Any] = {
-        "trial": log.stem, "terrain": a.terrain, "log_s": round(dur, 2), "cpu_s": round(cpu_s, 3),
+        "trial": log.stem, "terrain": fig["terrain"], "log_s": round(dur, 2), "cpu_s": round(cpu_s, 3),
         "log_s_per_cpu_s": round(dur / cpu_s, 2), "import_cpu_s": round(import_cpu_s, 3),
         "log_s_per_cpu_s_without_contacts": round(dur / max(cpu_s - stages["contacts"], 1e-9), 2),
         "stages_cpu_s": {k: round(v, 3) for k, v in stages.items()},
         "vo_pairs": n_pairs, "peak_rss_mb": round(rss, 1), "rss_after_imports_mb": round(rss_imports, 1),
-        "advance_per_cycle_m": a.displacement_per_cycle_m,
-        "ape_rmse_m": None if a.evaluation is None else a.evaluation.ape_rmse_m,
-        "contact_state_f1": None if a.contact_score is None else a.contact_score.state_f1,
+        "rss_by_stage_mb": memory.rows,
+        "advance_per_cycle_m": fig["advance_per_cycle_m"], "ape_rmse_m": fig["ape_rmse_m"],
+        "contact_state_f1": fig["contact_state_f1"],
     }
     if prof is not None and profile is not None:
         import pstats
@@ -237,6 +352,37 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
     return res
 
 
+def child_set(logs: list[Path], out: Path) -> dict[str, Any]:
+    """Every log in one ``analyze`` (one ``analyze_logs`` call, as the verb given several logs):
+    the peak RSS of the set, to hold against the largest single trial's."""
+    os.sched_setaffinity(0, {0})
+    import cv2
+
+    cv2.setNumThreads(1)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import contextlib
+    import io
+
+    import cobra_twin.cli._analysis as cli_analysis
+    from cobra_twin.pipeline import AnalysisConfig
+
+    figures = keep_figures()
+    memory = StageMemory()
+    memory.install()
+    memory.mark("start")
+    with contextlib.redirect_stdout(io.StringIO()):
+        analyses, failures = cli_analysis.analyze_logs([(log.stem, log) for log in logs], out, AnalysisConfig(), None)
+        memory.mark("summary")
+        cli_analysis.finish(analyses, failures, out, False, "throughput", False)
+    memory.mark("end")
+    if failures:
+        raise SystemExit(f"{failures[0].path}: {failures[0].error}")
+    return {"trials": [log.stem for log in logs], "peak_rss_mb": round(memory.peak_mb(), 1),
+            "rss_by_stage_mb": memory.rows, "figures": figures}
+
+
 def run_child(log: Path, cache_dir: Path | None, profile: Path | None) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="thr-out-") as out:
         cmd = [sys.executable, __file__, "--child", str(log), "--out", out]
@@ -244,6 +390,14 @@ def run_child(log: Path, cache_dir: Path | None, profile: Path | None) -> dict[s
             cmd += ["--cache-dir", str(cache_dir)]
         if profile is not None:
             cmd += ["--profile-to", str(profile)]
+        done = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    return result
+
+
+def run_set(logs: list[Path]) -> dict[str, Any]:
+    with tempfile.TemporaryDirectory(prefix="thr-set-") as out:
+        cmd = [sys.executable, __file__, "--child-set", *map(str, logs), "--out", out]
         done = subprocess.run(cmd, check=True, capture_output=True, text=True)
     result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
     return result
@@ -280,6 +434,20 @@ def table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def memory_table(rows: list[dict[str, Any]]) -> str:
+    """RSS at each stage's end and its peak (MB), one column pair per trial."""
+    head = f"{'stage (MB)':<16}" + "".join(f"{r['trial'][-14:] + ' end/peak':>24}" for r in rows)
+    lines = [head, "-" * len(head)]
+    stages = [s["stage"].split(": ")[-1] for s in rows[0]["rss_by_stage_mb"]]
+    for k, name in enumerate(stages):
+        cells = []
+        for r in rows:
+            st = r["rss_by_stage_mb"]
+            cells.append(f"{st[k]['rss_end_mb']:>14.0f} / {st[k]['peak_mb']:<7.0f}" if k < len(st) else " " * 24)
+        lines.append(f"{name:<16}" + "".join(cells))
+    return "\n".join(lines)
+
+
 def rss_by_length(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Peak RSS per trial length and its least-squares slope (MB per log second), per terrain."""
     import numpy as np
@@ -295,6 +463,15 @@ def rss_by_length(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return {"peak_rss_mb_by_length": by, "rss_slope_mb_per_log_s": slope}
 
 
+def together(logs: list[Path], rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The set's peak RSS (all ``logs`` in one analyze) beside the largest single trial's."""
+    res = run_set(logs)
+    print(json.dumps(res), file=sys.stderr)
+    single = max(r["peak_rss_mb"] for r in rows)
+    return {"peak_rss_mb_together": res["peak_rss_mb"], "together_trials": res["trials"],
+            "together_over_max_single_mb": round(res["peak_rss_mb"] - single, 1)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "cobra-twin-throughput",
@@ -308,13 +485,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", action="store_true",
                     help="also write benchmarks/profiles/<trial>.prof and .txt (top 20) per trial")
     ap.add_argument("--cache", action="store_true", help="also a second run from the Parquet cache")
+    ap.add_argument("--together", action="store_true",
+                    help="also analyse all the trials in one analyze (one process): its peak RSS against the "
+                         "largest single trial's (together_over_max_single_mb)")
     ap.add_argument("--child", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--child-set", type=Path, nargs="+", help=argparse.SUPPRESS)
     ap.add_argument("--out", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--cache-dir", type=Path, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--profile-to", type=Path, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child is not None:
         print(json.dumps(child(args.child, args.out, args.cache_dir, args.profile_to)))
+        return 0
+    if args.child_set is not None:
+        print(json.dumps(child_set(args.child_set, args.out)))
         return 0
     trials = tuple((t, float(d)) for t in args.terrains for d in args.lengths) if args.lengths else TRIALS
     logs = args.logs or make_trials(args.work, trials)
@@ -330,6 +514,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(row)
         print(json.dumps(row), file=sys.stderr)
     print(table(rows))
+    print(memory_table(rows))
     # the targets are held on the 60 s trials (the 20 s ones beside them; longer ones show the slope)
     long = [r for r in rows if 50 <= r["log_s"] < 70]
     short = [r for r in rows if r["log_s"] < 50]
@@ -343,6 +528,7 @@ def main(argv: list[str] | None = None) -> int:
         "peak_rss_mb_60s": rss_long, "peak_rss_mb_20s": rss_short, "peak_rss_mb_target": RSS_TARGET_MB,
         "rss_60s_over_20s": round(rss_long / rss_short, 3) if rss_long and rss_short else None,
         **rss_by_length(rows),
+        **(together(logs, rows) if args.together else {}),
         "load_average_1min": os.getloadavg()[0],
     }
     summary["pass"] = bool(worst_long is not None and worst_long >= RTF_TARGET and rss_long is not None

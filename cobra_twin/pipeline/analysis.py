@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -176,9 +176,28 @@ def open_for_analysis(path: str | os.PathLike[str], cfg: AnalysisConfig, *,
                       progress: StageProgress | None = None) -> Trial:
     """The trial opened with the roles ``cfg``'s sensors need (the caller closes its images)."""
     require = ["imu", "joint_states"] + (["left_image", "right_image"] if "vo" in cfg.sensors else [])
-    trial = open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir, progress=progress)
+    trial = _without(open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir, progress=progress),
+                     UNREAD_ROLES)
     release_freed()  # the decoder's blocks: freed, but held by the allocator (see pipeline.memory)
     return trial
+
+
+#: roles no stage of the analysis reads: the simulator's 1 kHz servo truth and centre of mass
+#: (scored by :mod:`cobra_twin.pipeline.truth_scoring` on a trial opened for it), 19 MB per
+#: minute of log that sat under every stage's peak
+UNREAD_ROLES = ("groundtruth_joint_states", "groundtruth_com")
+
+
+def _without(trial: Trial, roles: tuple[str, ...]) -> Trial:
+    """``trial`` without the tables of ``roles`` (its roles, topics and report unchanged).
+
+    Ingest reads every topic of a log and offers no way to let a table go; until it does (a
+    ``Trial.without(roles)``), the trial is copied with its table mapping minus those topics.
+    """
+    drop = {trial.roles[r] for r in roles if r in trial.roles}
+    if not drop:
+        return trial
+    return replace(trial, _tables={t: df for t, df in trial._tables.items() if t not in drop})
 
 
 def _freq_hint(metadata: Mapping[str, str]) -> float | None:
@@ -240,6 +259,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     if ref is not None:
         evaluation = evaluate(est.head, ref, max_diff_s=0.01, align="se3", clock_offset_s="auto",
                               gait_cycle_s=1.0 / hint if hint else None)
+    release_freed()  # VO's frames and the filter's and the smoother's per-step temporaries
     # the contact detector is fed the estimator's attitude and rates: one head filter per analysis
     progress.stage("contacts")
     contacts = infer_contacts(trial, ContactConfig(cfg.contact_method), spec, 1.0 / hint if hint else None, est)
@@ -255,6 +275,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     score = score_trial(trial, contacts, t_from_s=cfg.contact_skip_s)
     verdicts = {src: assess(trial, est, src, locs.get(src), cfg.max_unaided_s, cfg.sensors, failures.get(src, ""))
                 for src in heads}
+    release_freed()  # the kinematics' and the cycle measures' temporaries
     head_run, head_loc = runs.get(pose_source), locs.get(pose_source)
     progress.stage("replay")
     replay = replay_stage(trial, head_run, head_loc.segmentation if head_loc is not None else None,

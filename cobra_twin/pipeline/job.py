@@ -10,12 +10,14 @@ failing leaves the results in place and says why in the job's notes.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import NamedTuple, TypeVar
 
 from cobra_twin.errors import CobraTwinError
 from cobra_twin.ingest import ImageIndex
 from cobra_twin.pipeline.analysis import AnalysisConfig, TrialAnalysis, analyze, open_for_analysis
+from cobra_twin.pipeline.kept import TrialSummary, summarize
 from cobra_twin.pipeline.memory import release_freed
 from cobra_twin.pipeline.output import write_analysis
 from cobra_twin.pipeline.progress import StageProgress, reporting_to
@@ -35,6 +37,20 @@ class TrialJob(NamedTuple):
     notes: tuple[str, ...]
 
 
+class AnalysedTrial(NamedTuple):
+    """A trial whose results are written and whose recording and report are still to be drawn
+    (:func:`write_trial_extras`): its summary, its folder, its log and the log's image index
+    (closed: it reopens the log on first use, so a set of trials holds no file open)."""
+
+    summary: TrialSummary
+    folder: Path
+    log: str | os.PathLike[str]
+    images: ImageIndex | None
+
+
+Kept = TypeVar("Kept")
+
+
 def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], config: AnalysisConfig, *,
                  topic_map: str | os.PathLike[str] | None = None, cache_dir: str | os.PathLike[str] | None = None,
                  progress: StageProgress | None = None, report: bool = True, recording: bool = True) -> TrialJob:
@@ -49,6 +65,52 @@ def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], co
         From the analysis or the result writer (nothing is left in ``folder`` then); the
         report and the recording never raise, they leave a note.
     """
+    progress = reporting_to(progress)
+    a, out, images = _analysed(log, folder, config, _whole, topic_map=topic_map, cache_dir=cache_dir,
+                               progress=progress)
+    try:
+        return TrialJob(a, out, *_write_extras(out, log, topic_map=topic_map, report=report, recording=recording,
+                                               images=images, progress=progress))
+    finally:
+        if images is not None:
+            images.close()
+
+
+def analyze_results_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], config: AnalysisConfig, *,
+                         topic_map: str | os.PathLike[str] | None = None,
+                         cache_dir: str | os.PathLike[str] | None = None,
+                         progress: StageProgress | None = None) -> AnalysedTrial:
+    """The first half of :func:`analyze_into`: the analysis and its results, of which only the
+    :class:`~cobra_twin.pipeline.kept.TrialSummary` is kept; :func:`write_trial_extras` draws
+    the recording and the report from the folder later.
+
+    ``analyze`` over several logs analyses them all first, then draws their recordings and
+    reports: the viewer's and the report's imports and buffers (about 120 MB, whatever the
+    trial) then never sit under a later trial's analysis. ``progress`` is told of the stages
+    :data:`~cobra_twin.pipeline.progress.ANALYSIS_STAGES`.
+
+    Raises
+    ------
+    CobraTwinError
+        As :func:`analyze_into`.
+    """
+    kept, out, images = _analysed(log, folder, config, summarize, topic_map=topic_map, cache_dir=cache_dir,
+                                  progress=reporting_to(progress))
+    if images is not None:
+        images.close()  # reopened by the recording, on its first frame
+    return AnalysedTrial(kept, out, log, images)
+
+
+def _whole(a: TrialAnalysis) -> TrialAnalysis:
+    return a
+
+
+def _analysed(log: str | os.PathLike[str], folder: str | os.PathLike[str], config: AnalysisConfig,
+              keep: Callable[[TrialAnalysis], Kept], *, topic_map: str | os.PathLike[str] | None,
+              cache_dir: str | os.PathLike[str] | None,
+              progress: StageProgress) -> tuple[Kept, Path, ImageIndex | None]:
+    """The analysis and its results; ``keep`` of it (what outlives the results) and the log's
+    image index (still open: the caller closes it)."""
     trial = open_for_analysis(log, config, topic_map=topic_map, cache_dir=cache_dir, progress=progress)
     images = trial.images
     try:
@@ -59,11 +121,29 @@ def analyze_into(log: str | os.PathLike[str], folder: str | os.PathLike[str], co
         # log already open (one read of the log per trial).
         del trial
         release_freed()
-        return write_trial_folder(a, folder, log=log, topic_map=topic_map, report=report, recording=recording,
-                                  images=images, progress=progress)
-    finally:
+        out = _write_results(a, folder, progress)
+        kept = keep(a)
+        del a  # what ``keep`` did not keep is freed before the recording and the report
+        release_freed()
+    except BaseException:
         if images is not None:
             images.close()
+        raise
+    return kept, out, images
+
+
+def write_trial_extras(t: AnalysedTrial, *, topic_map: str | os.PathLike[str] | None = None, report: bool = True,
+                       recording: bool = True,
+                       progress: StageProgress | None = None) -> tuple[Path | None, str | None, tuple[str, ...]]:
+    """The recording and the report of an analysed trial's folder (images from ``t.images``):
+    ``(report.html or None, the recording's line or None, notes)``; never raises for either
+    (a note says why one is missing). Closes ``t.images``."""
+    try:
+        return _write_extras(t.folder, t.log, topic_map=topic_map, report=report, recording=recording,
+                             images=t.images, progress=reporting_to(progress))
+    finally:
+        if t.images is not None:
+            t.images.close()
 
 
 def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log: str | os.PathLike[str] | None = None,
@@ -73,9 +153,22 @@ def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log:
     """An analysis's result folder, then its report and its recording (images from ``images``,
     else read from ``log``, default the analysis's source), as :func:`analyze_into` leaves them."""
     progress = reporting_to(progress)
+    out = _write_results(a, folder, progress)
+    return TrialJob(a, out, *_write_extras(out, log if log is not None else a.source, topic_map=topic_map,
+                                           report=report, recording=recording, images=images, progress=progress))
+
+
+def _write_results(a: TrialAnalysis, folder: str | os.PathLike[str], progress: StageProgress) -> Path:
     progress.stage("write")
     out = write_analysis(a, folder)
     release_freed()  # the tables' Parquet buffers (see pipeline.memory)
+    return out
+
+
+def _write_extras(out: Path, log: str | os.PathLike[str], *, topic_map: str | os.PathLike[str] | None,
+                  report: bool, recording: bool, images: ImageIndex | None,
+                  progress: StageProgress) -> tuple[Path | None, str | None, tuple[str, ...]]:
+    """The recording and the report of the result folder ``out``: (report, recording line, notes)."""
     notes: list[str] = []
     rec_line = None
     if recording:
@@ -85,8 +178,7 @@ def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log:
         try:
             # what the recording left out (no twin, images a damaged log no longer yields) is in
             # its summary line's counts, not a warning: the results already carry the verdict
-            rec_line = describe(write_recording(out, log if log is not None else a.source, topic_map=topic_map,
-                                                image_index=images))
+            rec_line = describe(write_recording(out, log, topic_map=topic_map, image_index=images))
         except CobraTwinError as err:
             notes.append(f"no recording: {err}")
         release_freed()
@@ -100,4 +192,4 @@ def write_trial_folder(a: TrialAnalysis, folder: str | os.PathLike[str], *, log:
         except CobraTwinError as err:
             notes.append(f"no report: {err}")
         release_freed()
-    return TrialJob(a, out, page, rec_line, tuple(notes))
+    return page, rec_line, tuple(notes)
