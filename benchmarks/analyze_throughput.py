@@ -22,7 +22,7 @@ summary.png) and reports:
   same left frames (``ref_klt_pairs_per_cpu_s``, and ``vo_over_ref_klt``).
 
 ``--profile`` also writes ``benchmarks/profiles/<trial>.prof`` (cProfile, CPU clock) and a
-top-20 text beside it. With ``--cache`` a second run reads the Parquet cache a first one filled
+top-20 text beside it. With ``--cache`` a second run reads the Parquet and VO caches a first one filled
 (``cached``: the figures of that second run).
 
 ``--lengths 20 60 120`` analyses generated rigid trials of those lengths instead (generated once
@@ -66,7 +66,7 @@ STAGE_HOOKS = (
     ("cobra_twin.pipeline.analysis", "open_trial", "read+decode"),
     ("cobra_twin.ingest.images.ImageIndex", "left", "image decode"),
     ("cobra_twin.ingest.images.ImageIndex", "right", "image decode"),
-    ("cobra_twin.estimation.pipeline", "vo_from_trial", "VO"),
+    ("cobra_twin.estimation.pipeline", "vo_from_trial_cached", "VO"),  # computed, or read from the cache
     ("cobra_twin.pipeline.analysis", "estimate_trial", "filter"),
     ("cobra_twin.pipeline.analysis", "infer_contacts", "contacts"),
     ("cobra_twin.pipeline.analysis", "resolve_reference", "truth scoring"),
@@ -484,7 +484,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="terrains of the --lengths trials (default rigid)")
     ap.add_argument("--profile", action="store_true",
                     help="also write benchmarks/profiles/<trial>.prof and .txt (top 20) per trial")
-    ap.add_argument("--cache", action="store_true", help="also a second run from the Parquet cache")
+    ap.add_argument("--cache", action="store_true", help="also a second run from the Parquet and VO caches a first run filled")
     ap.add_argument("--together", action="store_true",
                     help="also analyse all the trials in one analyze (one process): its peak RSS against the "
                          "largest single trial's (together_over_max_single_mb)")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -114,6 +114,15 @@ class Trial:
                 self._derived[role] = self._torque(df, self._battery_voltage(df))
             return self._derived[role].copy()
         return df
+
+    def without(self, roles: tuple[str, ...]) -> Trial:
+        """This trial without the tables of ``roles``, to let a reader's memory go for data no
+        later stage reads; its roles, topics and validation report are unchanged (what the
+        log holds), but :meth:`table` of a dropped role raises :class:`MissingRoleError`."""
+        drop = {self.roles[r] for r in roles if r in self.roles}
+        if not drop & set(self._tables):
+            return self
+        return replace(self, _tables={t: df for t, df in self._tables.items() if t not in drop})
 
     def samples(self, role: str) -> pd.DataFrame:
         """:meth:`table` in time order, duplicate stamps dropped (the first kept): what a stage

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -164,7 +164,7 @@ def analyze_trial(path: str | os.PathLike[str], config: AnalysisConfig | None = 
     cfg = config or AnalysisConfig()
     trial = open_for_analysis(path, cfg, topic_map=topic_map, cache_dir=cache_dir, progress=progress)
     try:
-        return analyze(trial, cfg, progress=progress, spec=spec)
+        return analyze(trial, cfg, progress=progress, spec=spec, cache_dir=cache_dir)
     finally:
         if trial.images is not None:
             trial.images.close()
@@ -176,8 +176,8 @@ def open_for_analysis(path: str | os.PathLike[str], cfg: AnalysisConfig, *,
                       progress: StageProgress | None = None) -> Trial:
     """The trial opened with the roles ``cfg``'s sensors need (the caller closes its images)."""
     require = ["imu", "joint_states"] + (["left_image", "right_image"] if "vo" in cfg.sensors else [])
-    trial = _without(open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir, progress=progress),
-                     UNREAD_ROLES)
+    trial = open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir,
+                       progress=progress).without(UNREAD_ROLES)
     release_freed()  # the decoder's blocks: freed, but held by the allocator (see pipeline.memory)
     return trial
 
@@ -186,18 +186,6 @@ def open_for_analysis(path: str | os.PathLike[str], cfg: AnalysisConfig, *,
 #: (scored by :mod:`cobra_twin.pipeline.truth_scoring` on a trial opened for it), 19 MB per
 #: minute of log that sat under every stage's peak
 UNREAD_ROLES = ("groundtruth_joint_states", "groundtruth_com")
-
-
-def _without(trial: Trial, roles: tuple[str, ...]) -> Trial:
-    """``trial`` without the tables of ``roles`` (its roles, topics and report unchanged).
-
-    Ingest reads every topic of a log and offers no way to let a table go; until it does (a
-    ``Trial.without(roles)``), the trial is copied with its table mapping minus those topics.
-    """
-    drop = {trial.roles[r] for r in roles if r in trial.roles}
-    if not drop:
-        return trial
-    return replace(trial, _tables={t: df for t, df in trial._tables.items() if t not in drop})
 
 
 def _freq_hint(metadata: Mapping[str, str]) -> float | None:
@@ -245,14 +233,16 @@ def _locomotion(trial: Trial, heads: Mapping[str, Trajectory], contacts: Contact
 
 
 def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None = None,
-            spec: CobraSpec = COBRA) -> TrialAnalysis:
+            spec: CobraSpec = COBRA, cache_dir: str | os.PathLike[str] | None = None) -> TrialAnalysis:
     """The stages on an opened trial (see the module docstring); ``progress`` is told of each
-    stage from "estimate" to "replay" (:data:`cobra_twin.pipeline.progress.ANALYSIS_STAGES`)."""
+    stage from "estimate" to "replay" (:data:`cobra_twin.pipeline.progress.ANALYSIS_STAGES`).
+    ``cache_dir``: the ingest cache's folder, where the trial's VO is also kept across analyses."""
     notes: list[str] = []
     metadata = dict(trial.metadata)
     progress = reporting_to(progress)
     progress.stage("estimate", len(trial.images) if "vo" in cfg.sensors and trial.images is not None else None)
-    est = estimate_trial(trial, EstimateConfig(sensors=cfg.sensors, calibration=cfg.calibration), progress=progress)
+    est = estimate_trial(trial, EstimateConfig(sensors=cfg.sensors, calibration=cfg.calibration), progress=progress,
+                         cache_dir=cache_dir)
     hint = cfg.segment.freq_hz or _freq_hint(metadata)
     ref = resolve_reference(trial, cfg.reference)
     evaluation = None

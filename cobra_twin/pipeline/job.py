@@ -114,7 +114,7 @@ def _analysed(log: str | os.PathLike[str], folder: str | os.PathLike[str], confi
     trial = open_for_analysis(log, config, topic_map=topic_map, cache_dir=cache_dir, progress=progress)
     images = trial.images
     try:
-        a = analyze(trial, config, progress=progress)
+        a = analyze(trial, config, progress=progress, cache_dir=cache_dir)
         # the trial's tables (every topic of the log, 1 kHz truth included) are not needed past the
         # analysis: released here, before the folder, the recording and the report are written, so
         # they do not sit under those stages' own peaks. The recording takes its images from the

@@ -129,3 +129,15 @@ def test_trial_pickles_and_the_copy_still_decodes(trials: dict) -> None:
     copy = pickle.loads(pickle.dumps(tr))
     np.testing.assert_array_equal(copy.images.left(4), tr.images.left(4))
     pd.testing.assert_frame_equal(copy.table("joint_states"), tr.table("joint_states"))
+
+
+def test_a_trial_without_roles_lets_their_tables_go_and_keeps_the_rest(trials: dict) -> None:
+    tr = trials["mcap_raw"]
+    slim = tr.without(("groundtruth_contacts", "mocap", "no_such_role"))
+    for role in ("groundtruth_contacts", "mocap"):
+        with pytest.raises(MissingRoleError, match=role):
+            slim.table(role)
+        assert tr.table(role) is not None, "the original trial lost its table"
+    pd.testing.assert_frame_equal(slim.table("joint_states"), tr.table("joint_states"), check_exact=True)
+    assert (slim.roles, slim.topics, slim.report) == (tr.roles, tr.topics, tr.report)
+    assert tr.without(("no_such_role",)) is tr
