@@ -42,7 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="log files, bag folders, folders of trials, or a campaign.yaml (every trial found is analysed)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (created)")
     p.add_argument("--cache-dir", type=Path, default=None, metavar="DIR",
-                   help="Parquet cache of ingested tables (default: none)")
+                   help="cache of ingested tables (Parquet) and of each log's VO result, reused by later analyses "
+                        "of the same logs (default: none)")
     add_analysis_options(p)
     add_output_options(p)
     p.set_defaults(func=run)

@@ -45,7 +45,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="worker processes of the local cluster (default: one per core, at most one per trial)")
     p.add_argument("--force", action="store_true", help="analyse every trial again, even those current in the catalog")
     p.add_argument("--cache-dir", type=Path, default=None, metavar="DIR",
-                   help="Parquet cache of ingested tables, seen by every worker (default: none)")
+                   help="cache of ingested tables (Parquet) and of each log's VO result, seen by every worker "
+                        "(default: none)")
     add_analysis_options(p)
     p.set_defaults(func=run)
 
