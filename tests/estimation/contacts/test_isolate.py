@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -133,6 +135,17 @@ def test_warm_started_nnls_matches_scipy() -> None:
         np.testing.assert_allclose(out[0], x_ref, atol=1e-7)
 
 
+def _loaded_chain(model: ChainModel, n: int, seed: int) -> tuple[Any, Residual]:
+    """A time-varying still chain of ``n`` samples and a random residual with 40 N of load."""
+    rng = np.random.default_rng(seed)
+    q = 0.3 * np.sin(np.linspace(0, 3, n)[:, None] + rng.uniform(0, 6, 11)[None, :])
+    z = np.zeros((n, 3))
+    motion = MotionInput(np.arange(n) * 0.01, q, np.zeros((n, 11)), np.zeros((n, 11)),
+                         np.tile(np.eye(3), (n, 1, 1)), z, z)
+    res = Residual(motion.t_s, rng.normal(0.0, 1.0, (n, 17)) + np.r_[0, 0, 40.0, np.zeros(14)], "synthetic")
+    return prepare(model, motion), res
+
+
 @pytest.mark.parametrize("smooth", [None, 20.0])
 def test_blocks_do_not_change_the_fit(model: ChainModel, monkeypatch: pytest.MonkeyPatch, smooth: float | None) -> None:
     """The fit runs in blocks of CHUNK_SAMPLES (memory flat in trial length), carrying the
@@ -140,14 +153,7 @@ def test_blocks_do_not_change_the_fit(model: ChainModel, monkeypatch: pytest.Mon
     forces and misfits of one block over the whole (time-varying) motion, bit for bit."""
     import cobra_twin.estimation.contacts.isolate as iso
 
-    rng = np.random.default_rng(2)
-    n = 40
-    q = 0.3 * np.sin(np.linspace(0, 3, n)[:, None] + rng.uniform(0, 6, 11)[None, :])
-    z = np.zeros((n, 3))
-    motion = MotionInput(np.arange(n) * 0.01, q, np.zeros((n, 11)), np.zeros((n, 11)),
-                         np.tile(np.eye(3), (n, 1, 1)), z, z)
-    prep = prepare(model, motion)
-    res = Residual(motion.t_s, rng.normal(0.0, 1.0, (n, 17)) + np.r_[0, 0, 40.0, np.zeros(14)], "synthetic")
+    prep, res = _loaded_chain(model, 40, seed=2)
     cfg = IsolationConfig(smooth_force_n=smooth)
     whole = isolate(model, prep, res, cfg)
     monkeypatch.setattr(iso, "CHUNK_SAMPLES", 7)
@@ -163,14 +169,7 @@ def test_samples_the_dual_leaves_unsettled_are_solved_alone(model: ChainModel, m
     sample falls back to the per-sample active-set solve and gets the same forces."""
     import cobra_twin.estimation.contacts.isolate as iso
 
-    rng = np.random.default_rng(3)
-    n = 24
-    q = 0.3 * np.sin(np.linspace(0, 3, n)[:, None] + rng.uniform(0, 6, 11)[None, :])
-    z = np.zeros((n, 3))
-    motion = MotionInput(np.arange(n) * 0.01, q, np.zeros((n, 11)), np.zeros((n, 11)),
-                         np.tile(np.eye(3), (n, 1, 1)), z, z)
-    prep = prepare(model, motion)
-    res = Residual(motion.t_s, rng.normal(0.0, 1.0, (n, 17)) + np.r_[0, 0, 40.0, np.zeros(14)], "synthetic")
+    prep, res = _loaded_chain(model, 24, seed=3)
     whole = isolate(model, prep, res)
     batched = iso.scaled_dual_nnls
     unsettled = []
@@ -182,6 +181,6 @@ def test_samples_the_dual_leaves_unsettled_are_solved_alone(model: ChainModel, m
 
     monkeypatch.setattr(iso, "scaled_dual_nnls", one_step)
     alone = isolate(model, prep, res)
-    assert sum(unsettled) > n // 2  # most samples took the fallback
+    assert sum(unsettled) > len(res.t_s) // 2  # most samples took the fallback
     np.testing.assert_allclose(alone.fn_n, whole.fn_n, atol=1e-6)
     assert whole.fn_n.sum(axis=1).mean() > 10.0
