@@ -23,7 +23,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -33,77 +33,21 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
-from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.errors import EstimationError
 from cobra_twin.estimation import so3
+from cobra_twin.estimation.eskf_config import EskfConfig, ImuArrays, ImuNoise
+from cobra_twin.estimation.imu_propagation import FilterState, PropagatedBlock, Propagator
 from cobra_twin.estimation.measurements import (
-    BA_, BG_, N_ERR, P_, TH_, V_, BodyVelocity, Linearized, Measurement,
+    BA_, BG_, N_ERR, P_, TH_, V_, Linearized, Measurement,
 )
 from cobra_twin.estimation.smoother import SmootherTape, apply_corrections
+from cobra_twin.estimation.still_start import level_attitude, still_start, still_updates
 from cobra_twin.estimation.trajectory import Trajectory
 
 F64 = NDArray[np.float64]
 
-
-class ImuArrays(NamedTuple):
-    """IMU samples in the filter body frame: t_s (N,), accel_mps2 (N,3) specific force, gyro_radps (N,3)."""
-
-    t_s: F64
-    accel_mps2: F64
-    gyro_radps: F64
-
-
-@dataclass(frozen=True)
-class ImuNoise:
-    """Continuous-time IMU noise densities (per sqrt(Hz)) and bias random walks."""
-
-    accel_noise: float = 0.05  # m/s^2/sqrt(Hz)
-    gyro_noise: float = 5e-3  # rad/s/sqrt(Hz)
-    accel_bias_walk: float = 1e-3  # m/s^3/sqrt(Hz)
-    gyro_bias_walk: float = 1e-4  # rad/s^2/sqrt(Hz)
-
-
-@dataclass(frozen=True)
-class EskfConfig:
-    """Filter settings. Sigmas are 1-sigma; the initial attitude sigma is per axis (roll, pitch, yaw)."""
-
-    noise: ImuNoise = field(default_factory=ImuNoise)
-    gravity_mps2: float = GRAVITY_MPS2
-    # still start: the longest of the first static_init_s, its half, quarter, ... (down to
-    # min_static_s) over which the IMU's *spread* stays below these is averaged for gravity
-    # alignment and the gyro bias. The spread, not the mean: a real gyro bias (0.08 rad/s on
-    # EuRoC V1) has a non-zero mean while the body is still
-    static_init_s: float = 1.0
-    min_static_s: float = 0.25
-    # over a still start the body is known to stand: zero-velocity updates at this rate and
-    # sigma, so that the velocity error the start leaves is not carried to the first aiding
-    # measurement (0 Hz: none)
-    still_zupt_rate_hz: float = 20.0
-    still_zupt_sigma_mps: float = 0.01
-    static_accel_std_mps2: float = 0.3  # of the specific-force norm
-    static_gyro_radps: float = 0.02  # per-axis standard deviation of the rate
-    init_sigma_p_m: float = 1e-3
-    init_sigma_v_mps: float = 0.05
-    init_sigma_att_rad: tuple[float, float, float] = (0.02, 0.02, 1e-3)
-    init_sigma_ba_mps2: float = 0.1
-    init_sigma_bg_radps: float = 0.01
-    max_imu_dt_s: float = 0.05  # a longer IMU interval is a gap: bridged with the last sample, reported
-    # while bridging a gap the held sample is only a guess: its error is modelled as a
-    # constant of this size over the gap (variance grows with the gap length squared)
-    gap_accel_sigma_mps2: float = 2.0
-    gap_gyro_sigma_radps: float = 0.5
-    gate_max_rejections: int = 10  # after this many gated-out updates in a row, accept (re-lock)
-    gate_probability: float = 0.9999  # chi-square gate on the NIS; 1.0 disables gating
-    # not gated: wheel odometry (as robot_localization, whose gate is off unless asked for).
-    # Its outliers are slip that lasts: rejecting it leaves the filter on dead reckoning,
-    # which is worse than the slip
-    ungated_kinds: tuple[str, ...] = ("body_velocity",)
-    record_every: int = 1  # keep every k-th propagated state in the result
-    # the output poses and velocities are RTS-smoothed (each uses the measurements after it
-    # too: :mod:`cobra_twin.estimation.smoother`); False: the forward filter's, e.g. for NEES
-    # against the recorded covariance
-    smooth: bool = True
-    record_covariance: bool = False  # keep the full 15x15 P at each record (NEES studies)
+__all__ = ["EskfConfig", "EskfResult", "ForwardPass", "ImuArrays", "ImuNoise", "forward_pass", "level_attitude",
+           "run_eskf", "still_start"]
 
 
 @dataclass(frozen=True)
@@ -146,114 +90,6 @@ class EskfResult:
         return out
 
 
-class _State:
-    """Mutable nominal state + covariance inside one run (never leaves :func:`run_eskf`)."""
-
-    def __init__(self, p: F64, v: F64, R: F64, ba: F64, bg: F64, P: F64) -> None:
-        self.p, self.v, self.R, self.ba, self.bg, self.P = p, v, R, ba, bg, P
-        self.clone_t_s: float | None = None
-        self.clone_p = np.zeros(3)
-        self.clone_R = np.eye(3)
-
-    @property
-    def n(self) -> int:
-        result: int = self.P.shape[0]
-        return result
-
-
-class StillStart(NamedTuple):
-    """The still span at the start of an IMU stream (see :func:`still_start`).
-
-    ``t_end_s``: end of the span averaged; ``f_mean_mps2`` (3,) mean specific force and
-    ``gyro_mean_radps`` (3,) mean rate over it (IMU frame); the spreads that decided ``static``.
-    """
-
-    static: bool
-    t_end_s: float
-    n_samples: int
-    f_mean_mps2: F64
-    gyro_mean_radps: F64
-    gyro_std_radps: float
-    accel_norm_std_mps2: float
-
-    def info(self) -> dict[str, object]:
-        """JSON-ready summary for the filter's ``init`` diagnostics."""
-        return {"static": self.static, "still_until_s": self.t_end_s, "n_samples": self.n_samples,
-                "gravity_norm_mps2": float(np.linalg.norm(self.f_mean_mps2)),
-                "gyro_spread_radps": self.gyro_std_radps, "accel_spread_mps2": self.accel_norm_std_mps2,
-                "gyro_bias_radps": (self.gyro_mean_radps if self.static else np.zeros(3)).tolist()}
-
-
-def still_start(imu: ImuArrays, cfg: EskfConfig, until_s: float | None = None) -> StillStart:
-    """The longest still span among the first ``static_init_s``, its half, its quarter, ...
-
-    Still means a small *spread* (per-axis rate std below ``static_gyro_radps``, std of the
-    specific-force norm below ``static_accel_std_mps2``) over at least ``min_static_s``;
-    ``until_s`` (e.g. the first commanded joint motion) ends every candidate span.
-    """
-    t = np.asarray(imu.t_s)
-    a, w = np.asarray(imu.accel_mps2), np.asarray(imu.gyro_radps)
-    longest = cfg.static_init_s if until_s is None else min(cfg.static_init_s, until_s - t[0])
-    before = np.ones(len(t), dtype=bool) if until_s is None else t < until_s  # the motion's sample is not still
-    span = longest
-    while span >= cfg.min_static_s and span > 0:
-        sel = (t <= t[0] + span) & before
-        g_std = float(w[sel].std(axis=0).max())
-        a_std = float(np.linalg.norm(a[sel], axis=1).std())
-        if (g_std < cfg.static_gyro_radps and a_std < cfg.static_accel_std_mps2
-                and not _tilting(t[sel], a[sel], w[sel].mean(axis=0))):
-            return StillStart(True, float(t[sel][-1]), int(sel.sum()), a[sel].mean(axis=0), w[sel].mean(axis=0),
-                              g_std, a_std)
-        span /= 2.0
-    # not still (or no span long enough to tell): gravity from the longest span, no gyro bias
-    sel = (t <= t[0] + max(longest, 0.0)) & before
-    if sel.sum() < 2:
-        sel = np.arange(len(t)) < min(2, len(t))
-    return StillStart(False, float(t[sel][-1]), int(sel.sum()), a[sel].mean(axis=0), np.zeros(3),
-                      float(w[sel].std(axis=0).max()), float(np.linalg.norm(a[sel], axis=1).std()))
-
-
-def _tilting(t: F64, a: F64, w_mean: F64) -> bool:
-    """True when gravity turns in the IMU frame as the mean rate says it would: a slow, smooth
-    rotation (small spread, non-zero mean), not a bias. A bias leaves gravity where it is.
-
-    Rotation about gravity itself turns nothing and cannot be told from a bias here.
-    """
-    n = max(5, len(t) // 10)
-    if len(t) < 3 * n:
-        return False
-    g0, g1 = a[:n].mean(axis=0), a[-n:].mean(axis=0)
-    u = g0 / np.linalg.norm(g0)
-    dt = float(t[-n:].mean() - t[:n].mean())
-    predicted = float(np.linalg.norm(np.cross(w_mean, u))) * dt  # rad of tilt if the rate were motion
-    observed = math.atan2(float(np.linalg.norm(np.cross(g0, g1))), float(g0 @ g1))
-    return predicted > math.radians(0.2) and observed > 0.5 * predicted
-
-
-def _still_updates(still: StillStart, t: F64, cfg: EskfConfig) -> list[Measurement]:
-    """Zero-velocity updates (kind ``zero_velocity``) over a still start."""
-    if not still.static or cfg.still_zupt_rate_hz <= 0:
-        return []
-    cov = np.eye(3) * cfg.still_zupt_sigma_mps**2
-    stamps = np.arange(t[0] + 1.0 / cfg.still_zupt_rate_hz, still.t_end_s + 1e-9, 1.0 / cfg.still_zupt_rate_hz)
-    return [BodyVelocity(float(ts), np.zeros(3), cov, kind="zero_velocity") for ts in stamps]
-
-
-def level_attitude(f_body_mps2: F64, R_body_imu: F64 | None = None) -> F64:
-    """IMU attitude (IMU -> world) of a body at rest with gravity along world -z, yaw 0 for the body.
-
-    ``f_body_mps2`` (3,) is the mean specific force in the IMU frame; with ``R_body_imu`` the
-    heading is that of the body's x axis (world x along it), else of the IMU's.
-    """
-    R_bi = np.eye(3) if R_body_imu is None else np.asarray(R_body_imu, dtype=np.float64)
-    R_wb = so3.gravity_aligned(R_bi @ f_body_mps2)
-    x_w = R_wb[:, 0]
-    if math.hypot(x_w[0], x_w[1]) > 0.1:  # a body x nearly vertical has no heading: keep the smallest rotation
-        R_wb = so3.exp(np.array([0.0, 0.0, -math.atan2(x_w[1], x_w[0])])) @ R_wb
-    result: F64 = R_wb @ R_bi
-    return result
-
-
 def _initial_P(cfg: EskfConfig, R0: F64) -> F64:
     """Initial covariance; the attitude sigmas are about the world axes (roll, pitch, yaw), so a
     tight yaw prior stays on yaw whatever way the IMU is mounted."""
@@ -267,104 +103,7 @@ def _initial_P(cfg: EskfConfig, R0: F64) -> F64:
     return P
 
 
-class _Propagator:
-    """IMU propagation of nominal state and covariance (local attitude error)."""
-
-    def __init__(self, cfg: EskfConfig) -> None:
-        n = cfg.noise
-        self.g = np.array([0.0, 0.0, -cfg.gravity_mps2])
-        self.q_rate = np.concatenate([np.zeros(3), np.full(3, n.accel_noise**2), np.full(3, n.gyro_noise**2),
-                                      np.full(3, n.accel_bias_walk**2), np.full(3, n.gyro_bias_walk**2)])
-        self.F = np.eye(N_ERR)
-        self.F21 = np.eye(N_ERR + 6)
-        self.n_steps = 0
-        # diagonal entries of the dp/dv and dth/dbg blocks of F: [dt, dt, dt, -dt, -dt, -dt]
-        self._dt_idx = (np.array([0, 1, 2, 6, 7, 8]), np.array([3, 4, 5, 12, 13, 14]))
-        self._dt_sign = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
-        self._diag = np.diag_indices(N_ERR)
-        self.tape: SmootherTape | None = None
-
-    def step(self, x: _State, a_m: F64, w_m: F64, dt: float, q_extra: F64 | None = None) -> None:
-        a = a_m - x.ba
-        R = x.R
-        acc_w = R @ a + self.g
-        x.p = x.p + dt * (x.v + (0.5 * dt) * acc_w)
-        x.v = x.v + dt * acc_w
-        dR = so3.exp((w_m - x.bg) * dt)
-        x.R = R @ dR
-        self.n_steps += 1
-        if self.n_steps % 200 == 0:  # keep R orthonormal against round-off
-            u, _, vt = np.linalg.svd(x.R)
-            x.R = u @ vt
-        # one F of the full size (identity over the clone block): two small matmuls beat
-        # assembling the blocks in Python
-        F = self.F if x.n == N_ERR else self.F21
-        F[self._dt_idx] = self._dt_sign * dt
-        F[3:6, 6:9] = (R @ so3.skew(a)) * -dt
-        F[3:6, 9:12] = R * -dt
-        F[6:9, 6:9] = dR.T
-        Pn = F @ x.P @ F.T
-        Pn[self._diag] += self.q_rate * dt if q_extra is None else self.q_rate * dt + q_extra
-        x.P = Pn
-        if self.tape is not None:
-            self.tape.step(dt, F[3:6, 6:9], F[3:6, 9:12], F[6:9, 6:9])
-
-
-    def run(self, x: _State, a_m: F64, w_m: F64, dt: F64) -> _Block:
-        """:meth:`step` over ``n`` whole IMU intervals with no measurement or gap inside:
-        ``a_m``, ``w_m`` (n, 3), ``dt`` (n,). The biases are constant over them, so the
-        nominal state is computed for the whole block at once (the same formulas; the sums
-        of p and v in the same order); only the covariance is stepped per sample."""
-        n = len(dt)
-        a = a_m - x.ba
-        dR = so3.exp_many((w_m - x.bg) * dt[:, None])
-        R = np.empty((n + 1, 3, 3))
-        R[0] = x.R
-        for k in range(n):
-            Rk = R[k] @ dR[k]
-            self.n_steps += 1
-            if self.n_steps % 200 == 0:  # keep R orthonormal against round-off
-                u, _, vt = np.linalg.svd(Rk)
-                Rk = u @ vt
-            R[k + 1] = Rk
-        acc_w = np.einsum("nij,nj->ni", R[:-1], a) + self.g
-        dt1 = dt[:, None]
-        v = np.cumsum(np.vstack([x.v[None], dt1 * acc_w]), axis=0)  # (v0 + d0) + d1 ...: step order
-        p = np.cumsum(np.vstack([x.p[None], dt1 * (v[:-1] + (0.5 * dt1) * acc_w)]), axis=0)
-        FA = np.matmul(R[:-1], so3.skew_many(a)) * -dt[:, None, None]
-        FR = R[:-1] * -dt[:, None, None]
-        dRT = dR.transpose(0, 2, 1)
-        qd = self.q_rate[None, :] * dt1
-        F = self.F if x.n == N_ERR else self.F21
-        P = x.P
-        P_all = np.empty((n, x.n, x.n))
-        for k in range(n):
-            F[self._dt_idx] = self._dt_sign * dt[k]
-            F[3:6, 6:9] = FA[k]
-            F[3:6, 9:12] = FR[k]
-            F[6:9, 6:9] = dRT[k]
-            P = F @ P @ F.T
-            P[self._diag] += qd[k]
-            P_all[k] = P
-        x.p, x.v, x.R, x.P = p[-1].copy(), v[-1].copy(), R[-1].copy(), P
-        return _Block(p[1:], v[1:], R[1:], P_all, dt, FA, FR, dRT)
-
-
-class _Block(NamedTuple):
-    """States after each step of :meth:`_Propagator.run`: p, v (n, 3), R (n, 3, 3), P (n, m, m);
-    and the steps' dt (n,) and F blocks FA = F[v, th], FR = F[v, ba], dRT = F[th, th] (n, 3, 3)."""
-
-    p: F64
-    v: F64
-    R: F64
-    P: F64
-    dt: F64
-    FA: F64
-    FR: F64
-    dRT: F64
-
-
-def _inject(x: _State, dx: F64) -> None:
+def _inject(x: FilterState, dx: F64) -> None:
     """Add the error estimate to the nominal state and reset the covariance (Sola eq. 287)."""
     x.p = x.p + dx[P_]
     x.v = x.v + dx[V_]
@@ -381,7 +120,7 @@ def _inject(x: _State, dx: F64) -> None:
     x.P = 0.5 * (P + P.T)
 
 
-def _make_clone(x: _State, t_s: float) -> None:
+def _make_clone(x: FilterState, t_s: float) -> None:
     """Replace any clone by a copy of the current pose (p, theta) at ``t_s``."""
     Pc = x.P[:N_ERR, :N_ERR]
     J = np.zeros((21, N_ERR))
@@ -392,7 +131,7 @@ def _make_clone(x: _State, t_s: float) -> None:
     x.clone_t_s, x.clone_p, x.clone_R = t_s, x.p.copy(), x.R.copy()
 
 
-def _update(x: _State, m: Measurement, cfg: EskfConfig, n_rejected: int = 0,
+def _update(x: FilterState, m: Measurement, cfg: EskfConfig, n_rejected: int = 0,
             tape: SmootherTape | None = None) -> tuple[float, int, bool, str]:
     """One measurement: linearize, gate on the NIS, Joseph-form update via filterpy, inject
     (and, with a ``tape``, what the smoother needs of it)."""
@@ -520,12 +259,12 @@ def forward_pass(
     info = still.info()
     R_start = R_init if R0 is None else np.asarray(R0, float)
     # the body at the origin: p_imu = R_wi R_ib t_bi
-    x = _State(R_start @ T_bi[:3, :3].T @ T_bi[:3, 3] if p0 is None else np.asarray(p0, float),
+    x = FilterState(R_start @ T_bi[:3, :3].T @ T_bi[:3, 3] if p0 is None else np.asarray(p0, float),
                np.zeros(3) if v0 is None else np.asarray(v0, float),
                R_start, np.zeros(3), bg0, _initial_P(cfg, R_start))
-    events = _schedule([*measurements, *_still_updates(still, t, cfg)], t[0], t[-1])
+    events = _schedule([*measurements, *still_updates(still, t, cfg)], t[0], t[-1])
     rows: list[tuple[float, str, float, int, bool, str]] = list(events.dropped)
-    prop = _Propagator(cfg)
+    prop = Propagator(cfg)
     rec = _Recorder(len(t), cfg)
     gaps: list[tuple[float, float]] = []
     nominal_dt = float(np.median(np.diff(t)))
@@ -570,7 +309,7 @@ def forward_pass(
                        gaps, info)
 
 
-def _advance(prop: _Propagator, x: _State, a: F64, w: F64, dt: float, nominal_dt: float,
+def _advance(prop: Propagator, x: FilterState, a: F64, w: F64, dt: float, nominal_dt: float,
              cfg: EskfConfig, interval_s: float) -> None:
     """Propagate by ``dt`` with the IMU sample held; across a gap (IMU ``interval_s`` longer than
     ``max_imu_dt_s``) in sub-steps of ``nominal_dt`` with the held-input error added to Q."""
@@ -589,7 +328,7 @@ def _advance(prop: _Propagator, x: _State, a: F64, w: F64, dt: float, nominal_dt
 
 
 class _PlainSteps:
-    """Which IMU intervals hold no event and no gap (:meth:`_Propagator.run` takes them whole)."""
+    """Which IMU intervals hold no event and no gap (:meth:`Propagator.run` takes them whole)."""
 
     def __init__(self, t: F64, event_t: list[float], max_dt_s: float) -> None:
         self.t = t
@@ -642,7 +381,7 @@ class _Recorder:
         self.i = 0
         self.record_every = cfg.record_every
 
-    def add(self, t: float, x: _State, tape: SmootherTape | None = None) -> None:
+    def add(self, t: float, x: FilterState, tape: SmootherTape | None = None) -> None:
         i = self.i
         if tape is not None:
             tape.record(i, x.P)
@@ -654,7 +393,7 @@ class _Recorder:
             self.P[i] = x.P[:N_ERR, :N_ERR]
         self.i += 1
 
-    def add_block(self, t: F64, k0: int, b: _Block, x: _State, tape: SmootherTape | None = None) -> None:
+    def add_block(self, t: F64, k0: int, b: PropagatedBlock, x: FilterState, tape: SmootherTape | None = None) -> None:
         """The states of a block that started at IMU sample ``k0`` (every ``record_every``-th)."""
         k = np.arange(k0 + 1, k0 + 1 + len(b.p))
         keep = np.flatnonzero(k % self.record_every == 0)
