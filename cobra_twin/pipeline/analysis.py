@@ -49,7 +49,7 @@ from cobra_twin.pipeline.hardware import hardware_run
 from cobra_twin.pipeline.memory import release_freed
 from cobra_twin.pipeline.progress import StageProgress, reporting_to
 from cobra_twin.pipeline.replay_stage import ReplayOutcome, replay_stage
-from cobra_twin.pipeline.truth_series import contact_truth_table
+from cobra_twin.pipeline.truth_series import TRUTH_THE_ANALYSIS_SKIPS, contact_truth_table
 from cobra_twin.pipeline.verdict import Verdict, assess
 
 BoolArray = NDArray[np.bool_]
@@ -177,15 +177,9 @@ def open_for_analysis(path: str | os.PathLike[str], cfg: AnalysisConfig, *,
     """The trial opened with the roles ``cfg``'s sensors need (the caller closes its images)."""
     require = ["imu", "joint_states"] + (["left_image", "right_image"] if "vo" in cfg.sensors else [])
     trial = open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir,
-                       progress=progress).without(UNREAD_ROLES)
+                       progress=progress).without(TRUTH_THE_ANALYSIS_SKIPS)
     release_freed()  # the decoder's blocks: freed, but held by the allocator (see pipeline.memory)
     return trial
-
-
-#: roles no stage of the analysis reads: the simulator's 1 kHz servo truth and centre of mass
-#: (scored by :mod:`cobra_twin.pipeline.truth_scoring` on a trial opened for it), 19 MB per
-#: minute of log that sat under every stage's peak
-UNREAD_ROLES = ("groundtruth_joint_states", "groundtruth_com")
 
 
 def _freq_hint(metadata: Mapping[str, str]) -> float | None:

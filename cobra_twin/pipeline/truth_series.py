@@ -15,6 +15,12 @@ from cobra_twin.estimation.contacts.score import resample_truth, truth_from_tria
 from cobra_twin.ingest import Trial
 
 
+#: truth roles no stage of the analysis reads, let go when it opens a log: the simulator's 1 kHz
+#: servo truth and centre of mass (scored by :mod:`cobra_twin.pipeline.truth_scoring` on a trial
+#: opened for it), 19 MB per minute of log that sat under every stage's peak
+TRUTH_THE_ANALYSIS_SKIPS = ("groundtruth_joint_states", "groundtruth_com")
+
+
 def contact_truth_table(contacts: ContactEstimate, trial: Trial) -> pd.DataFrame | None:
     """The log's contact truth resampled onto the detector's stamps: ``t_s`` and ``contact_NN``
     (bool) per link; None when the log has no contact truth."""
