@@ -27,7 +27,9 @@ top-20 text beside it. With ``--cache`` a second run reads the Parquet and VO ca
 
 ``--lengths 20 60 120`` analyses generated rigid trials of those lengths instead (generated once
 into ``--work`` like the others); the summary then holds ``peak_rss_mb_by_length`` and
-``rss_slope_mb_per_log_s`` (least squares over the lengths, per terrain): is the peak flat?
+``rss_slope_mb_per_log_s`` (least squares over the lengths, per terrain: is the peak flat, at most
+``RSS_SLOPE_TARGET_MB_PER_S``?) and ``stage_rise_slope_mb_per_log_s`` (the same slope of each
+stage's peak above the RSS the stage before it ended at: which stage still grows).
 
 ``--together`` also analyses all the trials in one ``analyze`` (one process, as the verb given
 several logs) and prints its peak (``peak_rss_mb_together``) and how far it is above the largest
@@ -59,6 +61,8 @@ HERE = Path(__file__).resolve().parent
 TRIALS = (("rigid", 20.0), ("sand", 20.0), ("rigid", 60.0), ("sand", 60.0))
 RTF_TARGET = 10.0
 RSS_TARGET_MB = 500.0
+#: "flat in the trial's length": the peak may rise at most this much per log second (12 MB over 2 min)
+RSS_SLOPE_TARGET_MB_PER_S = 0.1
 
 # (module, attribute, stage): CPU time inside the attribute is charged to the stage, minus the
 # time of any other stage entered from inside it (exclusive times: they add up to the total)
@@ -460,7 +464,36 @@ def rss_by_length(rows: list[dict[str, Any]]) -> dict[str, Any]:
         x = np.array([r["log_s"] for r in part], float)
         y = np.array([r["peak_rss_mb"] for r in part], float)
         slope[terrain] = round(float(np.polyfit(x, y, 1)[0]), 3) if np.unique(x).size >= 2 else None
-    return {"peak_rss_mb_by_length": by, "rss_slope_mb_per_log_s": slope}
+    return {"peak_rss_mb_by_length": by, "rss_slope_mb_per_log_s": slope,
+            "rss_slope_target_mb_per_log_s": RSS_SLOPE_TARGET_MB_PER_S,
+            "stage_rise_slope_mb_per_log_s": stage_rise_slopes(rows)}
+
+
+def stage_rises_mb(row: dict[str, Any]) -> dict[str, float]:
+    """Per stage of one trial: its peak above the RSS the stage before it ended at (MB)."""
+    st = row["rss_by_stage_mb"]
+    out: dict[str, float] = {}
+    for prev, cur in zip(st, st[1:]):
+        name = cur["stage"].split(": ")[-1]
+        out[name] = max(out.get(name, 0.0), round(cur["peak_mb"] - prev["rss_end_mb"], 1))
+    return out
+
+
+def stage_rise_slopes(rows: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """Per terrain and stage, the least-squares slope over the trials' lengths of the stage's
+    rise (:func:`stage_rises_mb`), MB per log second: which stage's peak still grows."""
+    import numpy as np
+
+    out: dict[str, dict[str, float]] = {}
+    for terrain in sorted({r["terrain"] for r in rows}):
+        part = [r for r in rows if r["terrain"] == terrain]
+        x = np.array([r["log_s"] for r in part], float)
+        if np.unique(x).size < 2:
+            continue
+        rises = [stage_rises_mb(r) for r in part]
+        names = [n for n in rises[0] if all(n in r for r in rises)]
+        out[terrain] = {n: round(float(np.polyfit(x, [r[n] for r in rises], 1)[0]), 3) for n in names}
+    return out
 
 
 def together(logs: list[Path], rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -531,8 +564,12 @@ def main(argv: list[str] | None = None) -> int:
         **(together(logs, rows) if args.together else {}),
         "load_average_1min": os.getloadavg()[0],
     }
+    slopes = [v for v in summary["rss_slope_mb_per_log_s"].values() if v is not None]
+    for terrain, by_stage in summary["stage_rise_slope_mb_per_log_s"].items():
+        print(f"stage peak rise, MB per log s ({terrain}): "
+              + ", ".join(f"{name} {v:+.2f}" for name, v in by_stage.items()))
     summary["pass"] = bool(worst_long is not None and worst_long >= RTF_TARGET and rss_long is not None
-                           and rss_long < RSS_TARGET_MB)
+                           and rss_long < RSS_TARGET_MB and all(v <= RSS_SLOPE_TARGET_MB_PER_S for v in slopes))
     print(json.dumps(summary))
     return 0
 
