@@ -112,8 +112,13 @@ def interp_columns(t: NDArray[np.floating], t_from: NDArray[np.floating], values
     return out
 
 
-def com_from_kinematics(spec: CobraSpec, q_rad: F64, head_p_m: F64,
-                        head_quat_xyzw: F64) -> tuple[F64, F64]:
+#: samples the kinematics of :func:`com_from_kinematics` are computed for at a time: the
+#: (n, L, 4, 4) link poses then stay a block long (1.5 MB) instead of the run's length
+KINEMATICS_BLOCK = 1024
+
+
+def com_from_kinematics(spec: CobraSpec, q_rad: F64, head_p_m: F64, head_quat_xyzw: F64,
+                        block: int = KINEMATICS_BLOCK) -> tuple[F64, F64]:
     """Whole-body centre of mass and link centres from the head pose and the joint angles.
 
     Parameters
@@ -121,14 +126,23 @@ def com_from_kinematics(spec: CobraSpec, q_rad: F64, head_p_m: F64,
     spec : the robot (module masses and lengths).
     q_rad : (N, J) joint angles, rad.
     head_p_m, head_quat_xyzw : (N, 3), (N, 4) head pose in the world.
+    block : samples computed at a time (every sample's result is the same at any block size).
 
     Returns
     -------
     com_m : (N, 3) mass-weighted mean of the link centres, world frame, m.
     link_p_m : (N, L, 3) link centres, world frame, m.
     """
-    T = link_poses(spec, q_rad, pose_matrix(head_p_m, head_quat_xyzw))
-    centres = link_centres(spec, T)
+    if block < 1:
+        raise LocomotionError(f"kinematics block is {block} samples; it must be >= 1")
+    n = len(q_rad)
     m = np.asarray(spec.module_masses_kg, dtype=np.float64)
-    com: F64 = np.einsum("nlk,l->nk", centres, m / m.sum())
+    weights = m / m.sum()
+    com = np.empty((n, 3))
+    centres = np.empty((n, spec.n_modules, 3))
+    for a in range(0, n, block):
+        b = min(a + block, n)
+        T = link_poses(spec, q_rad[a:b], pose_matrix(head_p_m[a:b], head_quat_xyzw[a:b]))
+        centres[a:b] = link_centres(spec, T)
+        com[a:b] = np.einsum("nlk,l->nk", centres[a:b], weights)
     return com, centres

@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from cobra_twin.errors import LocomotionError
 from cobra_twin.locomotion import Run, com_from_kinematics, measure
 from cobra_twin.locomotion.energy import electrical_power_w, energy_between_j
 from cobra_twin.model.servo import ServoModel
@@ -120,3 +121,19 @@ def test_mechanical_power_is_taken_in_the_gait_band() -> None:
     expected = COBRA.n_joints * 0.5 * 0.3 * 2 * math.pi * FREQ * (2 / math.pi) / FREQ  # |cos| averages 2/pi
     np.testing.assert_allclose(e_clean, expected, rtol=0.01)
     np.testing.assert_allclose(e_noisy, e_clean, rtol=0.01)
+
+
+def test_com_blockwise_is_the_whole_array_result_bit_for_bit() -> None:
+    """The kinematics run a block of samples at a time: any block size gives the same numbers."""
+    rng = np.random.default_rng(3)
+    n = 50
+    q = rng.uniform(-1.0, 1.0, (n, COBRA.n_joints))
+    head = rng.normal(0.0, 1.0, (n, 3))
+    quat = rng.normal(0.0, 1.0, (n, 4))
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    whole = com_from_kinematics(COBRA, q, head, quat, block=n)
+    for block in (1, 7, 49):
+        parts = com_from_kinematics(COBRA, q, head, quat, block=block)
+        assert np.array_equal(parts[0], whole[0]) and np.array_equal(parts[1], whole[1])
+    with pytest.raises(LocomotionError):
+        com_from_kinematics(COBRA, q, head, quat, block=0)

@@ -42,18 +42,19 @@ class ContactTruth:
     fn_n: FloatArray
 
 
-def truth_from_table(contacts: pd.DataFrame, n_links: int = 12) -> ContactTruth:
+def truth_from_table(contacts: pd.DataFrame, n_links: int = 12, t0_ns: int | None = None) -> ContactTruth:
     """Truth from a table with contact_XX / fn_XX_n columns (SimRun.contacts or the log's
-    ``groundtruth_contacts`` role) and t_s or t_ns."""
+    ``groundtruth_contacts`` role): its stamps are t_ns seconds from ``t0_ns`` when given, else
+    its t_s, else t_ns from its first stamp."""
     ids = [f"{k:02d}" for k in range(n_links)]
     miss = [c for c in [f"contact_{i}" for i in ids] + [f"fn_{i}_n" for i in ids] if c not in contacts.columns]
     if miss:
         raise ContactError(f"contact truth lacks columns {miss[:3]}...; expected contact_XX and fn_XX_n")
-    if "t_s" in contacts.columns:
+    if t0_ns is None and "t_s" in contacts.columns:
         t = contacts["t_s"].to_numpy(float)
     else:
         t_ns = contacts["t_ns"].to_numpy(np.int64)
-        t = (t_ns - t_ns[0]) * 1e-9
+        t = (t_ns - (t_ns[0] if t0_ns is None else t0_ns)) * 1e-9
     return ContactTruth(t, contacts[[f"contact_{i}" for i in ids]].to_numpy(bool),
                         contacts[[f"fn_{i}_n" for i in ids]].to_numpy(float))
 
@@ -107,9 +108,28 @@ def resample_truth(truth: ContactTruth, t_s: FloatArray) -> tuple[BoolArray, Flo
     hi = np.maximum(np.searchsorted(truth.t_s, t_s + half), lo + 1)
     hi = np.minimum(hi, len(truth.t_s))
     lo = np.minimum(lo, hi - 1)
-    c = np.vstack([np.zeros((1, truth.fn_n.shape[1])), np.cumsum(truth.fn_n, axis=0)])
-    fn = (c[hi] - c[lo]) / (hi - lo)[:, None]
-    return state, fn
+    return state, interval_means(truth.fn_n, lo, hi)
+
+
+def interval_means(x: FloatArray, lo: NDArray[np.intp], hi: NDArray[np.intp]) -> FloatArray:
+    """Means of the rows ``x[lo[k]:hi[k]]`` (``x`` (M, L); ``0 <= lo < hi <= M``, (N,) each) -> (N, L).
+
+    Summed directly (``np.add.reduceat`` over the interleaved bounds), with no running sum of
+    the whole of ``x``: the truth arrives at up to 1 kHz, and its (M, L) cumulative sum was the
+    largest array of the scoring. Intervals that end at ``M`` (reduceat takes no bound ``M``)
+    are summed from their start to the end.
+    """
+    m = len(x)
+    out = np.zeros((len(lo), x.shape[1]))
+    inner = hi < m
+    if inner.any():
+        bounds = np.empty(2 * int(inner.sum()), np.intp)
+        bounds[0::2], bounds[1::2] = lo[inner], hi[inner]
+        out[inner] = np.add.reduceat(x, bounds, axis=0)[0::2]
+    for k in np.flatnonzero(~inner):
+        out[k] = x[lo[k]:].sum(axis=0)
+    result: FloatArray = out / (hi - lo)[:, None]
+    return result
 
 
 def match_onsets(t_true: FloatArray, t_est: FloatArray, tol_s: float) -> list[tuple[float, float]]:
@@ -186,9 +206,8 @@ def short_episode_fraction(state: BoolArray, t_s: FloatArray, short_s: float = S
 def truth_from_trial(trial: Any, n_links: int = 12) -> ContactTruth:
     """Truth from a log's ``groundtruth_contacts`` role, on the clock of its joint_states
     (seconds since the first joint message, as the detector's stamps)."""
-    table = trial.table("groundtruth_contacts")
     t0 = int(trial.table("joint_states")["t_ns"].iloc[0])
-    return truth_from_table(table.assign(t_s=(table["t_ns"].to_numpy(np.int64) - t0) * 1e-9), n_links)
+    return truth_from_table(trial.table("groundtruth_contacts"), n_links, t0)
 
 
 def score_trial(trial: Any, est: ContactEstimate, **kw: Any) -> ContactScore | None:

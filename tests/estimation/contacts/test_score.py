@@ -94,3 +94,15 @@ def test_a_truth_of_one_sample_is_refused_in_one_line_and_not_scored() -> None:
                             table=lambda role: table if role == "groundtruth_contacts"
                             else pd.DataFrame({"t_ns": [t0, t0 + 10**7]}))
     assert score_trial(trial, _estimate(0.0)) is None  # a cut truth: no score rather than a crash
+
+
+def test_interval_means_are_the_rows_means() -> None:
+    """Overlapping, adjacent and end-touching intervals: each the plain mean of its rows."""
+    from cobra_twin.estimation.contacts.score import interval_means
+
+    x = np.random.default_rng(0).normal(size=(20, 3))
+    lo = np.array([0, 2, 3, 3, 10, 18, 19])
+    hi = np.array([1, 5, 4, 9, 20, 20, 20])
+    got = interval_means(x, lo, hi)
+    want = np.array([x[a:b].mean(axis=0) for a, b in zip(lo, hi, strict=True)])
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
