@@ -87,8 +87,10 @@ def check_cache_dir(cache: Path | None, flag: str = "--cache-dir") -> None:
 
 
 def with_clock(df: pd.DataFrame, t0_ns: int) -> pd.DataFrame:
-    """A table stamped ``t_s`` (seconds since ``t0_ns``) with ``t_ns`` added in front."""
-    out = df.copy()
+    """A table stamped ``t_s`` (seconds since ``t0_ns``) with ``t_ns`` added in front.
+
+    The new frame shares ``df``'s columns (pandas' copy-on-write keeps ``df`` as it was)."""
+    out = df.copy(deep=False)
     if "t_ns" not in out.columns and "t_s" in out.columns:
         out.insert(0, "t_ns", t0_ns + np.rint(out["t_s"].to_numpy(np.float64) * 1e9).astype(np.int64))
     return out
