@@ -134,13 +134,14 @@ def save(cache_dir: Path, key: str, ing: Ingested) -> Path:
     return final
 
 
-def load(cache_dir: Path, key: str) -> Ingested | None:
-    """The cached entry for ``key``, or None when absent or unreadable."""
+def load(cache_dir: Path, key: str, skip: frozenset[str] = frozenset()) -> Ingested | None:
+    """The cached entry for ``key``, or None when absent or unreadable; the tables of the
+    topics in ``skip`` are not read (the entry has none for them)."""
     root = cache_dir / key
     try:
         index = json.loads((root / "index.json").read_text())
         tables = {t: pd.read_parquet(root / "tables" / f"{n}.parquet")
-                  for t, n in index["tables"].items()}
+                  for t, n in index["tables"].items() if t not in skip}
         images = {t: ImageStream(m, e, pd.read_parquet(root / "images" / f"{n}.parquet"))
                   for t, (n, m, e) in index["images"].items()}
         stats = {}

@@ -13,15 +13,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from cobra_twin.ingest import batch
 from cobra_twin.ingest.calibration import Calibration
+from cobra_twin.ingest.column_store import ColumnStore
 from cobra_twin.ingest.decode import IMAGE_TYPES, normalize_type, row_function, stamp_ns
 from cobra_twin.ingest.images import header_stamp_ns
 from cobra_twin.ingest.readers import Channel, LogSource, Loss, RawBlock, RawMessage
 from cobra_twin.ingest.typestores import RosbagsDecoder
-from cobra_twin.ingest.validate import StreamStats, stream_stats
+from cobra_twin.ingest.validate import StreamStats, non_finite_rows, stream_stats
 
 _FRONT = ("t_ns", "log_t_ns")
 
@@ -61,9 +63,10 @@ class _Acc:
     """
 
     __slots__ = ("msgtype", "rows", "t", "log_t", "refs", "fail", "fail_t", "error", "fn",
-                 "image", "cdr", "encoding", "layout", "first", "pending", "pending_log_t", "parts")
+                 "image", "cdr", "encoding", "layout", "first", "pending", "pending_log_t", "parts",
+                 "counted", "non_finite", "spoiled", "store", "expected")
 
-    def __init__(self, ch: Channel) -> None:
+    def __init__(self, ch: Channel, count_only: bool = False) -> None:
         self.msgtype = normalize_type(ch.msgtype)
         self.encoding = ch.encoding
         self.rows: list[dict[str, Any]] = []
@@ -83,7 +86,17 @@ class _Acc:
         self.first = b""
         self.pending = bytearray()
         self.pending_log_t: list[int] = []
-        self.parts: list[pd.DataFrame | dict[str, Any]] = []  # tables, or column blocks
+        # the column blocks in one array per column while they agree (then ``parts``: tables, or
+        # column blocks, after it in message order)
+        self.store: ColumnStore | None = None
+        self.expected = ch.declared_count
+        self.parts: list[pd.DataFrame | dict[str, Any]] = []
+        # a topic the caller lets go (``skip``): its column blocks are reduced to their stamps and
+        # their count of non-finite rows (``non_finite``) as they are decoded, and dropped;
+        # ``counted`` is the blocks' columns and dtypes while they all agree, else ``spoiled``
+        self.counted: tuple[tuple[str, str], ...] | None = () if count_only else None
+        self.non_finite = 0
+        self.spoiled = False
 
 
 BLOCK = 4096  # messages decoded column-wise at a time (bounds the raw bytes held)
@@ -91,6 +104,12 @@ BLOCK = 4096  # messages decoded column-wise at a time (bounds the raw bytes hel
 
 #: messages between two calls of ``ingest_source``'s progress callback
 PROGRESS_EVERY = 2000
+
+
+class SkipNotExact(Exception):
+    """A skipped topic's blocks did not all share one set of columns and dtypes, or some of its
+    messages were decoded one by one after reduced blocks: its statistics could not be the full
+    read's, so the caller reads the log again without skipping (internal to ingest)."""
 
 
 def declared_total(src: LogSource) -> int | None:
@@ -101,11 +120,21 @@ def declared_total(src: LogSource) -> int | None:
     return sum(c for c in counts if c is not None)
 
 
-def ingest_source(src: LogSource, progress: Callable[[int], object] | None = None) -> Ingested:
+def ingest_source(src: LogSource, progress: Callable[[int], object] | None = None,
+                  skip: frozenset[str] = frozenset()) -> Ingested:
     """Read every message of ``src`` once.
 
     ``progress``, when given, is called with the number of messages read since its last
-    call, every :data:`PROGRESS_EVERY` messages and once at the end.
+    call, every :data:`PROGRESS_EVERY` messages and once at the end. ``skip``: topics whose
+    table the caller will not read: their messages are decoded a block at a time for the
+    validation report (stamps, non-finite rows: the same statistics as a full read) and their
+    columns dropped there, so the result has no table for them.
+
+    Raises
+    ------
+    SkipNotExact
+        A skipped topic could not be reduced exactly (see :class:`SkipNotExact`): read again
+        without ``skip``.
     """
     accs: dict[str, _Acc] = {}
     by_id: dict[int, tuple[Channel, _Acc]] = {}
@@ -116,7 +145,7 @@ def ingest_source(src: LogSource, progress: Callable[[int], object] | None = Non
             return None
         acc = accs.get(ch.topic)
         if acc is None:
-            acc = accs[ch.topic] = _Acc(ch)
+            acc = accs[ch.topic] = _Acc(ch, ch.topic in skip)
         by_id[cid] = (ch, acc)
         return by_id[cid]
 
@@ -238,11 +267,57 @@ def _flush(ch: Channel, acc: _Acc) -> None:
             acc.parts.append(_frame(acc.rows))
             acc.rows = []
         cols["log_t_ns"] = np.asarray(log_t, dtype=np.int64)
-        acc.parts.append(cols)
-        acc.t.frombytes(np.ascontiguousarray(cols["t_ns"], dtype=np.int64).tobytes())
-        acc.log_t.extend(log_t)
+        if _counted(acc, cols):
+            _stored(acc, {"t_ns": cols["t_ns"], "log_t_ns": cols["log_t_ns"]})
+        elif not _stored(acc, cols):
+            acc.parts.append(cols)
+            acc.t.frombytes(np.ascontiguousarray(cols["t_ns"], dtype=np.int64).tobytes())
+            acc.log_t.extend(log_t)
     acc.pending = bytearray()
     acc.pending_log_t = []
+
+
+def _counted(acc: _Acc, cols: dict[str, Any]) -> bool:
+    """For a skipped topic, a decoded block reduced to its count of non-finite rows (True: the
+    caller keeps only its stamps). Exact while every block of the topic has the same columns and
+    dtypes and none was decoded message by message: the table they would make is then their
+    concatenation, whose non-finite rows are the blocks'."""
+    if acc.counted is None:
+        return False
+    kinds = tuple((k, np.asarray(v).dtype.str) for k, v in cols.items())
+    if acc.parts or acc.rows or (acc.counted and kinds != acc.counted):
+        acc.spoiled = acc.spoiled or bool(acc.counted)
+        return False
+    acc.counted = kinds
+    acc.non_finite += non_finite_rows(cols, acc.msgtype)
+    return True
+
+
+def _stored(acc: _Acc, cols: dict[str, Any]) -> bool:
+    """A decoded block into the topic's column store (True), while nothing came before it that
+    is not in the store and it has the store's columns. The store holds the topic's first
+    messages (its stamps are not in ``acc.t``, which has those of the messages after it); a
+    skipped topic's holds only the stamps of its reduced blocks."""
+    if acc.parts or acc.rows:
+        acc.spoiled = acc.spoiled or bool(acc.counted)
+        return False
+    if acc.store is None:
+        acc.store = ColumnStore(cols, acc.expected)
+        return True
+    kept = acc.store.append(cols)
+    acc.spoiled = acc.spoiled or (bool(acc.counted) and not kept)
+    return kept
+
+
+def _stamps(acc: _Acc) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """The topic's header stamps and log times (ns) in message order: its store's, then the rest."""
+    t, log_t = np.asarray(acc.t, np.int64), np.asarray(acc.log_t, np.int64)
+    if acc.store is None:
+        return t, log_t
+    head = acc.store.columns()
+    if not len(t):
+        return head["t_ns"], head["log_t_ns"]
+    return np.concatenate([head["t_ns"], t]), np.concatenate([head["log_t_ns"], log_t])
 
 
 def _take(ch: Channel, acc: _Acc, log_t: int, data: Any, ref: tuple[int, int, int]) -> None:
@@ -296,23 +371,31 @@ def _frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
     return df
 
 
+def _front_first(names: list[str]) -> list[str]:
+    """Column order of a table: the stamps first, then the rest in decoding order."""
+    return [c for c in _FRONT if c in names] + [c for c in names if c not in _FRONT]
+
+
 def _frame_columns(cols: dict[str, Any]) -> pd.DataFrame:
-    df = pd.DataFrame(cols)
-    return df[[c for c in _FRONT if c in df] + [c for c in df.columns if c not in _FRONT]]
+    return pd.DataFrame({c: cols[c] for c in _front_first(list(cols))})
 
 
 def _table(acc: _Acc) -> pd.DataFrame | None:
-    """The topic's table from its parts in message order (column blocks joined column-wise)."""
-    parts = acc.parts + ([_frame(acc.rows)] if acc.rows else [])
-    acc.parts, acc.rows = [], []
+    """The topic's table from its parts in message order (column blocks joined column-wise:
+    each column's blocks are let go as it is joined, so a topic is held about twice at most)."""
+    parts = ([acc.store.columns()] if acc.store is not None else []) + acc.parts + (
+        [_frame(acc.rows)] if acc.rows else [])
+    acc.store, acc.parts, acc.rows = None, [], []
     if not parts:
         return None
     blocks = [p for p in parts if isinstance(p, dict)]
     if len(blocks) == len(parts) and all(list(b) == list(blocks[0]) for b in blocks):
-        cols = {str(k): np.concatenate([b[k] for b in blocks]) for k in blocks[0]}
         parts.clear()
+        names = _front_first(list(blocks[0]))
+        cols = {str(k): blocks[0][k] if len(blocks) == 1 else np.concatenate([b.pop(k) for b in blocks])
+                for k in names}
         blocks.clear()
-        return _frame_columns(cols)
+        return pd.DataFrame(cols)
     frames = [_frame_columns(p) if isinstance(p, dict) else p for p in parts]
     return frames[0] if len(frames) == 1 else pd.concat(frames, ignore_index=True)
 
@@ -325,8 +408,14 @@ def _finish(src: LogSource, accs: Mapping[str, _Acc]) -> Ingested:
     losses = list(reader_losses)
     notes = list(getattr(src, "notes", lambda: [])())
     types: dict[str, str] = {}
+    spoiled = [t for t, acc in accs.items() if acc.spoiled or (acc.counted and (acc.parts or acc.rows))]
+    if spoiled:
+        raise SkipNotExact(f"skipped topics {spoiled} not reducible block by block")
     for topic, acc in accs.items():
         types[topic] = acc.msgtype
+        t, log_t = _stamps(acc)
+        if acc.counted:
+            acc.store = None
         table = _table(acc)
         if table is not None:
             tables[topic] = table
@@ -340,11 +429,12 @@ def _finish(src: LogSource, accs: Mapping[str, _Acc]) -> Ingested:
         if acc.fail:
             losses.append(Loss(topic, acc.fail, min(acc.fail_t), max(acc.fail_t),
                                acc.error or "decode failed"))
-        if not acc.t and not acc.fail:
+        if not len(t) and not acc.fail:
             notes.append(f"{topic}: empty topic (no messages)")
-        stats[topic] = stream_stats(topic, acc.msgtype, np.asarray(acc.t, np.int64),
-                                    np.asarray(acc.log_t, np.int64),
-                                    tables.get(topic) if topic not in images else None, acc.fail)
+        stats[topic] = stream_stats(topic, acc.msgtype, t, log_t,
+                                    tables.get(topic) if topic not in images else None, acc.fail,
+                                    acc.non_finite if acc.counted else None)
+        del t, log_t
     for topic, (msgtype, df) in src.direct_tables().items():
         types[topic] = msgtype
         if "ref0" in df:

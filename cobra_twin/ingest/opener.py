@@ -18,7 +18,7 @@ from cobra_twin.ingest import cache
 from cobra_twin.ingest.calibration import calibration_from
 from cobra_twin.ingest.discover import MANIFEST_NAME, trials_in
 from cobra_twin.ingest.images import ImageIndex
-from cobra_twin.ingest.ingest import Ingested, declared_total, ingest_source
+from cobra_twin.ingest.ingest import Ingested, SkipNotExact, declared_total, ingest_source
 from cobra_twin.ingest.progress import StageProgress, reporting_to
 from cobra_twin.ingest.readers import detect_format, open_fetcher, open_source
 from cobra_twin.ingest.topic_map import DEFAULT_TOPICS, ROLE_TYPES, ROLES, TopicMap
@@ -37,6 +37,7 @@ def open_trial(
     require: Iterable[str] = (),
     cache_dir: str | os.PathLike[str] | None = None,
     progress: StageProgress | None = None,
+    skip: Iterable[str] = (),
 ) -> Trial:
     """Read one trial log (MCAP, ROS 2 bag folder or lone .db3, ROS 1 bag, EuRoC folder).
 
@@ -50,6 +51,11 @@ def open_trial(
     progress : told of the stage "read", with the number of messages the log's index declares
         where it declares one, then advanced by the messages read (a read from the cache is
         one stage of no units).
+    skip : roles whose tables the caller will not read: the trial is that of
+        :meth:`Trial.without` ``(skip)`` (roles, topics and validation report those of the whole
+        log), but the topics the topic map names for them are never made into tables (read
+        from the log, their messages are decoded a block at a time for the report's statistics
+        and dropped; from the cache, not loaded). A Parquet cache being filled gets every table.
 
     Raises
     ------
@@ -70,16 +76,35 @@ def open_trial(
     if bad:
         raise IngestError(f"unknown required role(s) {bad}; known roles: {', '.join(ROLES)}")
     hints = _type_hints(tmap)
+    dropped = tuple(skip)
+    skipped = skipped_topics(tmap, dropped)
+    trial = _open(path, hints, tmap, required, skipped, cache_dir, progress)
+    if any(t in skipped for r, t in trial.roles.items() if r not in dropped):
+        trial = _open(path, hints, tmap, required, frozenset(), cache_dir, progress)  # a kept role reads one
+    return trial.without(dropped)
+
+
+def skipped_topics(tmap: TopicMap, roles: tuple[str, ...]) -> frozenset[str]:
+    """The topics ``tmap`` names for ``roles`` and for no other role."""
+    kept = {t for r, t in tmap.topics.items() if r not in roles}
+    return frozenset(t for r, t in tmap.topics.items() if r in roles and t not in kept)
+
+
+def _open(path: Path, hints: dict[str, str], tmap: TopicMap, required: tuple[str, ...],
+          skipped: frozenset[str], cache_dir: str | os.PathLike[str] | None,
+          progress: StageProgress) -> Trial:
+    """The trial from the cache, else from the log (into the cache, whole); ``skipped`` topics
+    get no table where the cache is not being filled."""
     _fmt, target = detect_format(path)
     ing = None
     key = None
     if cache_dir is not None:  # keyed by what is read: a bag folder, not the one file named
         key = cache.cache_key(target, hints, Path(cache_dir))
-        ing = cache.load(Path(cache_dir), key)
+        ing = cache.load(Path(cache_dir), key, skipped)
         if ing is not None:
             progress.stage("read", None)
     if ing is None:
-        ing = _read(path, hints, progress)
+        ing = _read(path, hints, progress, skipped if cache_dir is None else frozenset())
         if cache_dir is not None and key is not None:
             cache.save(Path(cache_dir), key, ing)
     return assemble(ing, tmap, required)
@@ -127,12 +152,15 @@ def _type_hints(tmap: TopicMap) -> dict[str, str]:
     return hints
 
 
-def _read(path: Path, hints: dict[str, str], progress: StageProgress | None = None) -> Ingested:
+def _read(path: Path, hints: dict[str, str], progress: StageProgress | None = None,
+          skip: frozenset[str] = frozenset()) -> Ingested:
     progress = reporting_to(progress)
     src = open_source(path, hints)
     try:
         progress.stage("read", declared_total(src))
-        ing = ingest_source(src, progress.update)
+        ing = ingest_source(src, progress.update, skip)
+    except SkipNotExact:  # a skipped topic's statistics need its whole table: read it all
+        return _read(path, hints, progress)
     finally:
         src.close()
     if not ing.metadata:

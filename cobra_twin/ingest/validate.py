@@ -87,8 +87,11 @@ def stream_stats(
     log_t_ns: npt.NDArray[np.int64],
     table: pd.DataFrame | None,
     decode_failures: int,
+    non_finite: int | None = None,
 ) -> StreamStats:
-    """Statistics of one stream from its per-message stamps (log order) and table."""
+    """Statistics of one stream from its per-message stamps (log order) and table;
+    ``non_finite``: its rows with a NaN or inf, counted already (the table is then not read
+    for them: a topic ingest reduced block by block has none)."""
     n = int(len(t_ns))
     gaps: tuple[tuple[int, int], ...]
     rate, dur, gaps, n_gaps, ooo, dup, jumps = 0.0, 0.0, (), 0, 0, 0, 0
@@ -109,17 +112,30 @@ def stream_stats(
         off = (t_ns - log_t_ns).astype(np.float64)
         jump_lim = max(1e9, 10 * period)
         jumps = int(np.count_nonzero(np.abs(np.diff(off)) > jump_lim))
-    nonfin = 0
-    if table is not None and len(table):
+    nonfin = 0 if non_finite is None else non_finite
+    if non_finite is None and table is not None and len(table):
         num = table.select_dtypes(include=[np.floating])
-        num = num.drop(columns=[c for c in NAN_MEANS_UNKNOWN.get(msgtype, ()) if c in num.columns])
-        if num.shape[1]:
-            nonfin = int((~np.isfinite(num.to_numpy())).any(axis=1).sum())
+        nonfin = non_finite_rows({str(c): num[c].to_numpy() for c in num.columns}, msgtype)
     t0 = int(log_t_ns.min()) if n else None
     t1 = int(log_t_ns.max()) if n else None
     mean_rate = (n - 1) / dur if dur > 0 else 0.0
     return StreamStats(topic, msgtype, n, rate, dur, n_gaps, gaps, ooo, dup, nonfin, jumps,
                        decode_failures, t0, t1, mean_rate)
+
+
+def non_finite_rows(columns: Mapping[str, Any], msgtype: str) -> int:
+    """Rows with a NaN or inf in any floating column of ``columns`` (name -> (n,) array, all of
+    one length), the columns whose message definition lets NaN mean "not measured" left out
+    (:data:`~cobra_twin.ingest.decode.NAN_MEANS_UNKNOWN`)."""
+    unknown = NAN_MEANS_UNKNOWN.get(msgtype, frozenset())
+    bad: npt.NDArray[np.bool_] | None = None
+    for name, col in columns.items():
+        values = np.asarray(col)
+        if values.dtype.kind != "f" or name in unknown:
+            continue
+        flags = ~np.isfinite(values)
+        bad = flags if bad is None else bad | flags
+    return 0 if bad is None else int(np.count_nonzero(bad))
 
 
 def build_report(

@@ -174,10 +174,11 @@ def open_for_analysis(path: str | os.PathLike[str], cfg: AnalysisConfig, *,
                       topic_map: str | os.PathLike[str] | None = None,
                       cache_dir: str | os.PathLike[str] | None = None,
                       progress: StageProgress | None = None) -> Trial:
-    """The trial opened with the roles ``cfg``'s sensors need (the caller closes its images)."""
+    """The trial opened with the roles ``cfg``'s sensors need (the caller closes its images),
+    without the tables no stage reads (never decoded into tables: see ``open_trial``'s ``skip``)."""
     require = ["imu", "joint_states"] + (["left_image", "right_image"] if "vo" in cfg.sensors else [])
     trial = open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir,
-                       progress=progress).without(TRUTH_THE_ANALYSIS_SKIPS)
+                       progress=progress, skip=TRUTH_THE_ANALYSIS_SKIPS)
     release_freed()  # the decoder's blocks: freed, but held by the allocator (see pipeline.memory)
     return trial
 
