@@ -1,0 +1,105 @@
+"""A read that skips roles, and the column store the read fills, give the whole read's trial.
+
+``open_trial(skip=...)`` never makes tables of the skipped roles' topics, but the trial must be
+the whole read's ``without`` them: same roles, same validation report, same other tables. The
+column store (:mod:`cobra_twin.ingest.column_store`) grown from a few rows must give the tables
+the per-message decoding gives.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cobra_twin.ingest import batch, column_store, ingest, open_trial
+from cobra_twin.ingest.column_store import ColumnStore
+from cobra_twin.ingest.opener import _read, _type_hints
+from cobra_twin.ingest.readers import open_source
+from cobra_twin.ingest.topic_map import TopicMap
+from cobra_twin.ingest.trial import Trial
+
+SKIP = ("groundtruth_joint_states", "groundtruth_com")
+
+
+def _same_trial(a: Trial, b: Trial) -> None:
+    assert a.roles == b.roles
+    assert a.topics == b.topics
+    assert a.report.to_dict() == b.report.to_dict()
+    assert list(a._tables) == list(b._tables)
+    for topic, table in b._tables.items():
+        pd.testing.assert_frame_equal(a._tables[topic], table, check_exact=True, obj=topic)
+
+
+def test_a_skipped_role_gives_the_whole_reads_trial_without_it(rigid_trial: Path,
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(ingest, "BLOCK", 1000)  # several reduced blocks per skipped topic
+    skipped = open_trial(rigid_trial, skip=SKIP)
+    whole = open_trial(rigid_trial)
+    assert {whole.roles[r] for r in SKIP} <= set(whole._tables)
+    _same_trial(skipped, whole.without(SKIP))
+    with pytest.raises(Exception, match="groundtruth_com"):
+        skipped.table("groundtruth_com")
+
+
+def test_a_skipped_topic_off_its_blocks_is_read_whole(rigid_trial: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A skipped topic whose later block is decoded message by message cannot be reduced
+    exactly: ingest says so (SkipNotExact) and the opener reads the log whole instead."""
+    monkeypatch.setattr(ingest, "BLOCK", 1000)
+    decode = batch.decode_block
+    calls: dict[str, int] = {}
+
+    def off_layout_second_block(msgtype: str, *args: Any) -> Any:
+        calls[msgtype] = calls.get(msgtype, 0) + 1  # 1: the layout check, 2: the first block
+        return None if msgtype == "geometry_msgs/msg/PointStamped" and calls[msgtype] == 3 else decode(msgtype, *args)
+
+    monkeypatch.setattr(batch, "decode_block", off_layout_second_block)
+    src = open_source(rigid_trial, _type_hints(TopicMap.default()))
+    try:
+        with pytest.raises(ingest.SkipNotExact):
+            ingest.ingest_source(src, None, frozenset({"/groundtruth/com"}))
+    finally:
+        src.close()
+    calls.clear()
+    skipped = open_trial(rigid_trial, skip=SKIP)
+    calls.clear()
+    whole = open_trial(rigid_trial)
+    _same_trial(skipped, whole.without(SKIP))
+
+
+def test_a_store_grown_from_a_few_rows_gives_the_per_message_tables(rigid_trial: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    hints = _type_hints(TopicMap.default())
+    monkeypatch.setattr(ingest, "BLOCK", 700)
+    monkeypatch.setattr(column_store, "FIRST_ROWS", 5)
+
+    class Undeclared(ColumnStore):  # as if the log declared no counts: the store doubles
+        def __init__(self, first: Any, expected_rows: int | None) -> None:
+            super().__init__(first, None)
+
+    monkeypatch.setattr(ingest, "ColumnStore", Undeclared)
+    new = _read(rigid_trial, hints)
+    monkeypatch.setattr(batch, "batchable", lambda msgtype: False)
+    old = _read(rigid_trial, hints)
+    assert list(old.tables) == list(new.tables)
+    for topic, table in old.tables.items():
+        pd.testing.assert_frame_equal(new.tables[topic], table, check_exact=True, obj=topic)
+    assert {k: v.to_dict() for k, v in new.stats.items()} == {k: v.to_dict() for k, v in old.stats.items()}
+
+
+def test_a_store_takes_only_blocks_of_its_columns() -> None:
+    rng = np.random.default_rng(0)
+    blocks = [{"t_ns": np.arange(k, k + n, dtype=np.int64), "x": rng.normal(size=n),
+               "ok": rng.normal(size=n) > 0, "name": np.full(n, "a", dtype=object)}
+              for k, n in ((0, 3), (3, 4), (7, 9))]
+    store = ColumnStore(blocks[0], None)
+    assert all(store.append(b) for b in blocks[1:])
+    assert not store.append({**blocks[0], "x": blocks[0]["x"].astype(np.float32)})
+    assert not store.append({"t_ns": blocks[0]["t_ns"]})
+    assert store.rows == 16
+    for k, col in store.columns().items():
+        np.testing.assert_array_equal(col, np.concatenate([b[k] for b in blocks]))
+        assert col.dtype == blocks[0][k].dtype
