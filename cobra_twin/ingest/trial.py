@@ -15,6 +15,9 @@ from cobra_twin.ingest.calibration import Calibration
 from cobra_twin.ingest.images import ImageIndex
 from cobra_twin.ingest.validate import ValidationReport
 
+#: the name every ground-truth role starts with (:data:`cobra_twin.ingest.topic_map.ROLES`)
+TRUTH_ROLE_PREFIX = "groundtruth_"
+
 _Q = re.compile(r"^q_(\d\d)_rad$")
 _I = re.compile(r"^i_(\d\d)_a$")
 
@@ -61,7 +64,7 @@ class Trial:
     calibration: Calibration | None
     report: ValidationReport
     images: ImageIndex | None
-    _tables: Mapping[str, pd.DataFrame] = field(repr=False, default_factory=dict)
+    _tables: dict[str, pd.DataFrame] = field(repr=False, default_factory=dict)
     _torque: Any = field(repr=False, default=None)
     # joint torques through the servo model, computed once per Trial (every stage asks for them)
     _derived: dict[str, pd.DataFrame] = field(repr=False, default_factory=dict, compare=False)
@@ -110,9 +113,11 @@ class Trial:
             # the servo truth carries torque (N m) in JointState.effort, where a bus log has current
             return df.rename(columns={c: f"tau_{m.group(1)}_nm" for c in df.columns if (m := _I.match(c))})
         if role == "joint_states" and self._torque is not None:
-            if role not in self._derived:
-                self._derived[role] = self._torque(df, self._battery_voltage(df))
-            return self._derived[role].copy()
+            if role not in self._derived:  # only the torque columns: the rest is the table's
+                full = self._torque(df, self._battery_voltage(df))
+                self._derived[role] = full[[c for c in full.columns if c not in df.columns]]
+                del full
+            return pd.concat([df, self._derived[role]], axis=1).copy()
         return df
 
     def without(self, roles: tuple[str, ...]) -> Trial:
@@ -123,6 +128,22 @@ class Trial:
         if not drop & set(self._tables):
             return self
         return replace(self, _tables={t: df for t, df in self._tables.items() if t not in drop})
+
+    @property
+    def truth_roles(self) -> tuple[str, ...]:
+        """The roles of this trial that carry ground truth (``groundtruth_*``: evaluation only)."""
+        return tuple(r for r in self.roles if r.startswith(TRUTH_ROLE_PREFIX))
+
+    def let_go(self, roles: tuple[str, ...]) -> None:
+        """Drop the tables of ``roles`` from this trial itself, for its one owner (the analysis)
+        once no later reader of it wants them: unlike :meth:`without`, every holder of this
+        trial loses them (:meth:`table` of them then raises :class:`MissingRoleError`), and
+        their memory goes as soon as the owner's own references to them do."""
+        for role in roles:
+            topic = self.roles.get(role)
+            if topic is not None:
+                self._tables.pop(topic, None)
+                self._derived.pop(role, None)
 
     def samples(self, role: str) -> pd.DataFrame:
         """:meth:`table` in time order, duplicate stamps dropped (the first kept): what a stage

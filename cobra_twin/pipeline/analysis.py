@@ -231,7 +231,10 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
             spec: CobraSpec = COBRA, cache_dir: str | os.PathLike[str] | None = None) -> TrialAnalysis:
     """The stages on an opened trial (see the module docstring); ``progress`` is told of each
     stage from "estimate" to "replay" (:data:`cobra_twin.pipeline.progress.ANALYSIS_STAGES`).
-    ``cache_dir``: the ingest cache's folder, where the trial's VO is also kept across analyses."""
+    ``cache_dir``: the ingest cache's folder, where the trial's VO is also kept across analyses.
+
+    The trial is the analysis's: once its truth is scored (after the contacts), its truth
+    tables are let go (:meth:`Trial.let_go`), and the caller's trial has them no more."""
     notes: list[str] = []
     metadata = dict(trial.metadata)
     progress = reporting_to(progress)
@@ -248,7 +251,13 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     # the contact detector is fed the estimator's attitude and rates: one head filter per analysis
     progress.stage("contacts")
     contacts = infer_contacts(trial, ContactConfig(cfg.contact_method), spec, 1.0 / hint if hint else None, est)
-    release_freed()  # the contact fit's per-sample temporaries
+    score = score_trial(trial, contacts, t_from_s=cfg.contact_skip_s)
+    contact_truth = _contact_truth(trial, contacts) if score is not None else None
+    # the truth is scored (the reference above, the contacts here): no later stage reads it, so
+    # its tables (the 1 kHz contact and pose truth) leave the trial before the locomotion and the
+    # replay, not after
+    trial.let_go(trial.truth_roles)
+    release_freed()  # the contact fit's per-sample temporaries, and the truth
     progress.stage("locomotion")
     heads = head_sources(trial, est)
     failures: dict[str, str] = {}
@@ -257,7 +266,6 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     pose_source = "mocap" if "mocap" in heads else "estimate"
     if "battery" not in trial.roles:
         notes.append("no battery_state: standby power at the nominal pack voltage")
-    score = score_trial(trial, contacts, t_from_s=cfg.contact_skip_s)
     verdicts = {src: assess(trial, est, src, locs.get(src), cfg.max_unaided_s, cfg.sensors, failures.get(src, ""))
                 for src in heads}
     release_freed()  # the kinematics' and the cycle measures' temporaries
@@ -271,8 +279,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
                          contacts=contacts, contact_score=score, pose_source=pose_source, runs=runs,
                          by_source=locs, verdicts=verdicts, validation=trial.report.to_dict(),
                          notes=tuple(notes) + tuple(est.notes), replay=replay,
-                         reference=ref if evaluation is not None else None,
-                         contact_truth=_contact_truth(trial, contacts) if score is not None else None)
+                         reference=ref if evaluation is not None else None, contact_truth=contact_truth)
 
 
 def _contact_truth(trial: Trial, contacts: ContactEstimate) -> pd.DataFrame | None:
