@@ -16,8 +16,8 @@ readers of ``/groundtruth/*``.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -211,6 +211,30 @@ def _contacts_on(run: Run, contacts: ContactEstimate) -> BoolArray:
     return state
 
 
+#: the fields of a :class:`Run` that come from the joint states alone, not from its head track
+_JOINT_FIELDS = ("t_ns", "q_rad", "dq_radps", "qcmd_rad", "tau_nm", "i_a", "v_pack_v")
+
+
+def _sharing_joints(run: Run, others: Iterable[Run]) -> Run:
+    """``run`` holding views of the joint arrays of an earlier run where it has a stretch of that
+    run's joint samples and the values are equal (the head sources' runs differ in their head
+    and in how far their head tracks reach, not in their joints: one copy is kept, made
+    read-only, so that no stage can change one run's through the other's)."""
+    n = len(run.t_ns)
+    for other in others:
+        k = int(np.searchsorted(other.t_ns, run.t_ns[0]))
+        if not np.array_equal(run.t_ns, other.t_ns[k : k + n]):
+            continue
+        same = {}
+        for name in _JOINT_FIELDS:
+            mine, theirs = getattr(run, name), getattr(other, name)
+            if mine is not None and theirs is not None and np.array_equal(mine, theirs[k : k + n]):
+                theirs.setflags(write=False)
+                same[name] = theirs[k : k + n]
+        return replace(run, **same)
+    return run
+
+
 def _locomotion(trial: Trial, heads: Mapping[str, Trajectory], contacts: ContactEstimate, cfg: AnalysisConfig,
                 spec: CobraSpec, failures: dict[str, str]) -> tuple[dict[str, Run], dict[str, Locomotion]]:
     """Runs and locomotion figures per head source; ``failures`` gets why a source has none."""
@@ -219,7 +243,7 @@ def _locomotion(trial: Trial, heads: Mapping[str, Trajectory], contacts: Contact
     servo = ServoModel()
     for source, head in heads.items():
         try:
-            run = hardware_run(trial, head, source, spec)
+            run = _sharing_joints(hardware_run(trial, head, source, spec), runs.values())
             runs[source] = run
             locs[source] = measure(run, cfg.segment, servo, _contacts_on(run, contacts))
         except LocomotionError as err:
