@@ -59,7 +59,9 @@ class _Acc:
 
     Topics of a type :mod:`cobra_twin.ingest.batch` decodes column-wise keep their CDR bytes
     in ``pending`` (one block of up to ``BLOCK`` messages of the first message's layout) and
-    decode them a block at a time; ``parts`` holds the decoded tables in message order.
+    decode them a block at a time into ``store`` (one array per column, see
+    :mod:`cobra_twin.ingest.column_store`); ``parts`` holds, in message order, what comes after
+    a block the store cannot take (tables of messages decoded one by one, or column blocks).
     """
 
     __slots__ = ("msgtype", "rows", "t", "log_t", "refs", "fail", "fail_t", "error", "fn",
