@@ -16,8 +16,8 @@ readers of ``/groundtruth/*``.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -174,10 +174,11 @@ def open_for_analysis(path: str | os.PathLike[str], cfg: AnalysisConfig, *,
                       topic_map: str | os.PathLike[str] | None = None,
                       cache_dir: str | os.PathLike[str] | None = None,
                       progress: StageProgress | None = None) -> Trial:
-    """The trial opened with the roles ``cfg``'s sensors need (the caller closes its images)."""
+    """The trial opened with the roles ``cfg``'s sensors need (the caller closes its images),
+    without the tables no stage reads (never decoded into tables: see ``open_trial``'s ``skip``)."""
     require = ["imu", "joint_states"] + (["left_image", "right_image"] if "vo" in cfg.sensors else [])
     trial = open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir,
-                       progress=progress).without(TRUTH_THE_ANALYSIS_SKIPS)
+                       progress=progress, skip=TRUTH_THE_ANALYSIS_SKIPS)
     release_freed()  # the decoder's blocks: freed, but held by the allocator (see pipeline.memory)
     return trial
 
@@ -210,6 +211,30 @@ def _contacts_on(run: Run, contacts: ContactEstimate) -> BoolArray:
     return state
 
 
+#: the fields of a :class:`Run` that come from the joint states alone, not from its head track
+_JOINT_FIELDS = ("t_ns", "q_rad", "dq_radps", "qcmd_rad", "tau_nm", "i_a", "v_pack_v")
+
+
+def _sharing_joints(run: Run, others: Iterable[Run]) -> Run:
+    """``run`` holding views of the joint arrays of an earlier run where it has a stretch of that
+    run's joint samples and the values are equal (the head sources' runs differ in their head
+    and in how far their head tracks reach, not in their joints: one copy is kept, made
+    read-only, so that no stage can change one run's through the other's)."""
+    n = len(run.t_ns)
+    for other in others:
+        k = int(np.searchsorted(other.t_ns, run.t_ns[0]))
+        if not np.array_equal(run.t_ns, other.t_ns[k : k + n]):
+            continue
+        same = {}
+        for name in _JOINT_FIELDS:
+            mine, theirs = getattr(run, name), getattr(other, name)
+            if mine is not None and theirs is not None and np.array_equal(mine, theirs[k : k + n]):
+                theirs.setflags(write=False)
+                same[name] = theirs[k : k + n]
+        return replace(run, **same)
+    return run
+
+
 def _locomotion(trial: Trial, heads: Mapping[str, Trajectory], contacts: ContactEstimate, cfg: AnalysisConfig,
                 spec: CobraSpec, failures: dict[str, str]) -> tuple[dict[str, Run], dict[str, Locomotion]]:
     """Runs and locomotion figures per head source; ``failures`` gets why a source has none."""
@@ -218,7 +243,7 @@ def _locomotion(trial: Trial, heads: Mapping[str, Trajectory], contacts: Contact
     servo = ServoModel()
     for source, head in heads.items():
         try:
-            run = hardware_run(trial, head, source, spec)
+            run = _sharing_joints(hardware_run(trial, head, source, spec), runs.values())
             runs[source] = run
             locs[source] = measure(run, cfg.segment, servo, _contacts_on(run, contacts))
         except LocomotionError as err:
@@ -230,7 +255,10 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
             spec: CobraSpec = COBRA, cache_dir: str | os.PathLike[str] | None = None) -> TrialAnalysis:
     """The stages on an opened trial (see the module docstring); ``progress`` is told of each
     stage from "estimate" to "replay" (:data:`cobra_twin.pipeline.progress.ANALYSIS_STAGES`).
-    ``cache_dir``: the ingest cache's folder, where the trial's VO is also kept across analyses."""
+    ``cache_dir``: the ingest cache's folder, where the trial's VO is also kept across analyses.
+
+    The trial is the analysis's: once its truth is scored (after the contacts), its truth
+    tables are let go (:meth:`Trial.let_go`), and the caller's trial has them no more."""
     notes: list[str] = []
     metadata = dict(trial.metadata)
     progress = reporting_to(progress)
@@ -247,7 +275,13 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     # the contact detector is fed the estimator's attitude and rates: one head filter per analysis
     progress.stage("contacts")
     contacts = infer_contacts(trial, ContactConfig(cfg.contact_method), spec, 1.0 / hint if hint else None, est)
-    release_freed()  # the contact fit's per-sample temporaries
+    score = score_trial(trial, contacts, t_from_s=cfg.contact_skip_s)
+    contact_truth = _contact_truth(trial, contacts) if score is not None else None
+    # the truth is scored (the reference above, the contacts here): no later stage reads it, so
+    # its tables (the 1 kHz contact and pose truth) leave the trial before the locomotion and the
+    # replay, not after
+    trial.let_go(trial.truth_roles)
+    release_freed()  # the contact fit's per-sample temporaries, and the truth
     progress.stage("locomotion")
     heads = head_sources(trial, est)
     failures: dict[str, str] = {}
@@ -256,7 +290,6 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     pose_source = "mocap" if "mocap" in heads else "estimate"
     if "battery" not in trial.roles:
         notes.append("no battery_state: standby power at the nominal pack voltage")
-    score = score_trial(trial, contacts, t_from_s=cfg.contact_skip_s)
     verdicts = {src: assess(trial, est, src, locs.get(src), cfg.max_unaided_s, cfg.sensors, failures.get(src, ""))
                 for src in heads}
     release_freed()  # the kinematics' and the cycle measures' temporaries
@@ -270,8 +303,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
                          contacts=contacts, contact_score=score, pose_source=pose_source, runs=runs,
                          by_source=locs, verdicts=verdicts, validation=trial.report.to_dict(),
                          notes=tuple(notes) + tuple(est.notes), replay=replay,
-                         reference=ref if evaluation is not None else None,
-                         contact_truth=_contact_truth(trial, contacts) if score is not None else None)
+                         reference=ref if evaluation is not None else None, contact_truth=contact_truth)
 
 
 def _contact_truth(trial: Trial, contacts: ContactEstimate) -> pd.DataFrame | None:
