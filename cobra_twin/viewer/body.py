@@ -62,9 +62,13 @@ def check_drawable(run: Run, spec: CobraSpec) -> None:
     ReportError
         The run's link or joint count differs from the robot description's.
     """
-    n_links = int(run.link_p_m.shape[1])
-    if n_links != spec.n_modules or run.n_joints != spec.n_joints:
-        raise ReportError(f"run {run.name}: {n_links} links and {run.n_joints} joints, but the robot "
+    check_chain(run.name, int(run.link_p_m.shape[1]), run.n_joints, spec)
+
+
+def check_chain(name: str, n_links: int, n_joints: int, spec: CobraSpec) -> None:
+    """:func:`check_drawable` of a run known by its name and counts alone."""
+    if n_links != spec.n_modules or n_joints != spec.n_joints:
+        raise ReportError(f"run {name}: {n_links} links and {n_joints} joints, but the robot "
                           f"description has {spec.n_modules} modules and {spec.n_joints} joints; "
                           f"draw it with the spec it was recorded with")
 
@@ -81,8 +85,14 @@ def capsule_poses(run: Run, spec: CobraSpec = COBRA, rows: slice = slice(None)) 
     rows : the samples posed (the arrays returned have ``len(range(N)[rows])`` rows).
     """
     check_drawable(run, spec)
+    return capsules_at(run.q_rad[rows], run.head_p_m[rows], run.head_quat_xyzw[rows], spec)
+
+
+def capsules_at(q_rad: F64, head_p_m: F64, head_quat_xyzw: F64, spec: CobraSpec = COBRA) -> CapsulePoses:
+    """The capsules of :func:`capsule_poses` from joint angles (n, J) and the head pose (n, 3),
+    (n, 4) xyzw in the world, the chain being ``spec``'s (checked by the caller)."""
     sp = spec
-    T = link_poses(sp, run.q_rad[rows], pose_matrix(run.head_p_m[rows], run.head_quat_xyzw[rows]))  # (n, L, 4, 4)
+    T = link_poses(sp, q_rad, pose_matrix(head_p_m, head_quat_xyzw))  # (n, L, 4, 4)
     R = T[..., :3, :3]
     axis = R[..., :, 0]  # body axis in the world
     off = np.array([centre_offset_m(sp, i) for i in range(sp.n_modules)])

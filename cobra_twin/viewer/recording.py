@@ -43,8 +43,9 @@ from cobra_twin.ingest import ImageIndex
 from cobra_twin.locomotion.run import Run, interp_columns
 from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.viewer.blueprint import HW, IMAGE, SIM, VERDICT, signal_path, trial_blueprint
-from cobra_twin.viewer.body import aligned_at_start, capsule_poses, nearest_rows, points_under
-from cobra_twin.viewer.inputs import RecordingInputs, inputs_from_folder
+from cobra_twin.viewer.body import aligned_at_start, capsules_at, check_chain, nearest_rows, points_under
+from cobra_twin.viewer.inputs import HEAD_POSE, RecordingInputs, RunColumns, duration_s, inputs_from_folder, \
+    joint_columns
 
 TIMELINE = "log_clock"
 APPLICATION_ID = "cobra-twin"
@@ -57,6 +58,9 @@ PATH_COLOURS = {"mocap": (230, 230, 230), "estimate": (200, 60, 160), "twin": CO
 #: (76 MB for 12 000 rows of 12 capsules, 103 MB for 24 000), in windows of this many rows 49 MB
 #: whatever the length (its own fixed share). About 10 s of joint samples per window.
 SEND_ROWS = 1000
+#: Left images per ``send_columns`` call (10 s at the default 2 Hz, about 0.3 MB of JPEG): the
+#: frames are encoded and sent a batch at a time, so a long trial's images are never all held.
+SEND_IMAGES = 20
 
 
 @dataclass(frozen=True)
@@ -115,99 +119,136 @@ def _series(rec: rr.RecordingStream, path: str, t_ns: NDArray[np.int64], values:
     rows[path] = len(t_ns)
 
 
-def _log_robot(rec: rr.RecordingStream, side: str, run: Run, spec: CobraSpec, rows: dict[str, int]) -> NDArray[np.float64]:
-    """Links as capsules and the head frame; returns the link centres (N, L, 3).
+class _ContactRows(NamedTuple):
+    """A side's contact samples drawn under its links: stamps (M,), per-link state (M, L) and
+    the joint-sample row (M,) nearest each (non-decreasing), whose link centres place them."""
 
-    The capsules are posed a window of rows at a time (:data:`SEND_ROWS`), as they are sent:
-    the link frames of a whole run would take 128 B per link and sample at once.
-    """
-    n, n_links = len(run.t_ns), spec.n_modules
-    first = capsule_poses(run, spec, slice(0, 1))
-    path = f"{side}/robot/links"
-    rec.log(path, rr.Capsules3D(lengths=np.full(n_links, first.segment_m), radii=np.full(n_links, first.radius_m),
-                                colors=[COLOURS[side]] * n_links, labels=list(spec.link_names), show_labels=False),
-            static=True)
-    centres = np.empty((n, n_links, 3))
-
-    def capsules(r: slice) -> Any:
-        poses = capsule_poses(run, spec, r)
-        centres[r] = poses.centre_m
-        cols = rr.Capsules3D.columns(translations=poses.start_m.reshape(-1, 3),
-                                     quaternions=poses.quat_xyzw.reshape(-1, 4))
-        return cols.partition(np.full(len(poses.start_m), n_links))
-
-    _send(rec, path, run.t_ns, capsules)
-    rows[path] = n
-    rec.log(f"{side}/head", rr.TransformAxes3D(axis_length=0.1), static=True)
-    _send(rec, f"{side}/head", run.t_ns,
-          lambda r: rr.Transform3D.columns(translation=run.head_p_m[r], quaternion=run.head_quat_xyzw[r]))
-    rows[f"{side}/head"] = n
-    return centres
+    t_ns: NDArray[np.int64]
+    state: NDArray[np.bool_]
+    joint_row: NDArray[np.intp]
 
 
-def _log_joints(rec: rr.RecordingStream, side: str, run: Run, spec: CobraSpec, rows: dict[str, int]) -> None:
-    label = side.strip("/")
-    for k, joint in enumerate(spec.joint_names):
-        _series(rec, signal_path(side, "q_deg", joint), run.t_ns, np.degrees(run.q_rad[:, k]), f"{label} {joint}", rows)
-        if run.tau_nm is not None:
-            _series(rec, signal_path(side, "tau_nm", joint), run.t_ns, run.tau_nm[:, k], f"{label} {joint}", rows)
-
-
-def _log_contacts(rec: rr.RecordingStream, side: str, run: Run, centres: NDArray[np.float64], table: pd.DataFrame,
-                  spec: CobraSpec, rows: dict[str, int]) -> None:
-    """Contact state per link: coloured points under the links, and one 0/1 series per link."""
-    ids = [name.split("_")[-1] for name in spec.link_names]
-    cols = [f"contact_{i}" for i in ids]
+def _contact_rows(side: str, t_run: NDArray[np.int64], table: pd.DataFrame | None,
+                  spec: CobraSpec) -> _ContactRows | None:
+    """The contact samples inside the run (at most one per joint sample: a denser table is read
+    at the rows nearest the joint stamps), or None when there are none."""
+    if table is None:
+        return None
+    cols = [f"contact_{name.split('_')[-1]}" for name in spec.link_names]
     missing = [c for c in cols if c not in table.columns]
     if missing:
         raise ReportError(f"{side} contact table lacks {missing[:3]}; expected contact_NN for every link")
     t = table["t_ns"].to_numpy(np.int64)
-    inside = (t >= run.t_ns[0]) & (t <= run.t_ns[-1])
+    inside = (t >= t_run[0]) & (t <= t_run[-1])
     t, state = t[inside], table.loc[inside, cols].to_numpy(bool)
     if len(t) == 0:
-        return
-    if len(t) > len(run.t_ns):  # denser than the joints (the twin's 200 Hz truth): the rows nearest them
-        keep = np.unique(nearest_rows(t, run.t_ns))
+        return None
+    if len(t) > len(t_run):  # denser than the joints (the twin's 200 Hz truth): the rows nearest them
+        keep = np.unique(nearest_rows(t, t_run))
         t, state = t[keep], state[keep]
-    under = points_under(centres[nearest_rows(run.t_ns, t)], spec.radius_m)
-    colours = np.where(state[..., None], np.array(CONTACT_ON), np.array(CONTACT_OFF)).astype(np.uint8)
-    path = f"{side}/contact_points"
-    rec.log(path, rr.Points3D.from_fields(radii=0.02), static=True)  # static parts: never positions (static wins)
+    return _ContactRows(t, state, nearest_rows(t_run, t))
 
-    def points(r: slice) -> Any:
-        pos, col = under[r], colours[r]
-        return rr.Points3D.columns(positions=pos.reshape(-1, 3), colors=col.reshape(-1, 3)).partition(
-            np.full(len(pos), len(ids)))
 
-    _send(rec, path, t, points)
-    rows[path] = len(t)
+def _log_robot(rec: rr.RecordingStream, side: str, run: RunColumns, spec: CobraSpec, rows: dict[str, int],
+               contacts: _ContactRows | None) -> None:
+    """Links as capsules, the head frame, the joint angles, and the contact points under the links.
+
+    The run's joint angles and head pose are read as one block (19 columns); the capsules are
+    posed a window of :data:`SEND_ROWS` rows at a time as they are sent (the link frames of a
+    whole run would take 128 B per link and sample at once), and each window's contact samples
+    are placed under its link centres before the next window is posed.
+    """
+    check_chain(run.name, run.n_links, run.n_joints, spec)
+    n, n_links, t_ns = len(run.t_ns), spec.n_modules, run.t_ns
+    q = run.block(joint_columns("q", run.n_joints))
+    head = run.block(HEAD_POSE)
+    first = capsules_at(q[:1], head[:1, :3], head[:1, 3:], spec)
+    path, points = f"{side}/robot/links", f"{side}/contact_points"
+    rec.log(path, rr.Capsules3D(lengths=np.full(n_links, first.segment_m), radii=np.full(n_links, first.radius_m),
+                                colors=[COLOURS[side]] * n_links, labels=list(spec.link_names), show_labels=False),
+            static=True)
+    rec.log(f"{side}/head", rr.TransformAxes3D(axis_length=0.1), static=True)
+    if contacts is not None:
+        rec.log(points, rr.Points3D.from_fields(radii=0.02), static=True)  # static parts: never positions (static wins)
+        colours = np.where(contacts.state[..., None], np.array(CONTACT_ON, np.uint8), np.array(CONTACT_OFF, np.uint8))
+    for start in range(0, n, SEND_ROWS):
+        r = slice(start, start + SEND_ROWS)
+        poses = capsules_at(q[r], head[r, :3], head[r, 3:], spec)
+        cols = rr.Capsules3D.columns(translations=poses.start_m.reshape(-1, 3),
+                                     quaternions=poses.quat_xyzw.reshape(-1, 4))
+        rec.send_columns(path, indexes=[_time(t_ns[r])], columns=cols.partition(np.full(len(poses.start_m), n_links)))
+        rec.send_columns(f"{side}/head", indexes=[_time(t_ns[r])],
+                         columns=rr.Transform3D.columns(translation=head[r, :3], quaternion=head[r, 3:]))
+        if contacts is not None:
+            lo, hi = np.searchsorted(contacts.joint_row, [start, start + len(poses.start_m)])
+            if hi > lo:
+                under = points_under(poses.centre_m[contacts.joint_row[lo:hi] - start], spec.radius_m)
+                rec.send_columns(points, indexes=[_time(contacts.t_ns[lo:hi])], columns=rr.Points3D.columns(
+                    positions=under.reshape(-1, 3), colors=colours[lo:hi].reshape(-1, 3)).partition(
+                    np.full(hi - lo, n_links)))
+    rows[path] = rows[f"{side}/head"] = n
+    if contacts is not None:
+        rows[points] = len(contacts.t_ns)
+    label = side.strip("/")
+    for k, joint in enumerate(spec.joint_names):
+        _series(rec, signal_path(side, "q_deg", joint), t_ns, np.degrees(q[:, k]), f"{label} {joint}", rows)
+
+
+def _log_torques(rec: rr.RecordingStream, side: str, run: RunColumns, spec: CobraSpec, rows: dict[str, int]) -> None:
+    """Joint torque per joint (N m), where the run has them (read as one block of J columns)."""
+    names = joint_columns("tau", run.n_joints)
+    if not run.has(names):
+        return
+    tau, label = run.block(names), side.strip("/")
+    for k, joint in enumerate(spec.joint_names):
+        _series(rec, signal_path(side, "tau_nm", joint), run.t_ns, tau[:, k], f"{label} {joint}", rows)
+
+
+def _log_contact_series(rec: rr.RecordingStream, side: str, contacts: _ContactRows, spec: CobraSpec,
+                        rows: dict[str, int]) -> None:
+    """Contact state (1 = touching) per link, on the contact samples' stamps."""
     label = side.strip("/")
     for j, link in enumerate(spec.link_names):
-        _series(rec, signal_path(side, "contact", link), t, state[:, j].astype(np.float64), f"{label} {link}", rows)
+        _series(rec, signal_path(side, "contact", link), contacts.t_ns, contacts.state[:, j].astype(np.float64),
+                f"{label} {link}", rows)
 
 
-def _log_paths(rec: rr.RecordingStream, side: str, runs: Mapping[str, Run], headline: str) -> None:
+def _log_side(rec: rr.RecordingStream, side: str, run: RunColumns, contacts: pd.DataFrame | None, spec: CobraSpec,
+              rows: dict[str, int]) -> None:
+    """One side's robot, joint signals and contacts (what ``_log_robot`` reads is freed on return)."""
+    plan = _contact_rows(side, run.t_ns, contacts, spec)
+    _log_robot(rec, side, run, spec, rows, plan)
+    _log_torques(rec, side, run, spec, rows)
+    if plan is not None:
+        _log_contact_series(rec, side, plan, spec, rows)
+
+
+def _log_paths(rec: rr.RecordingStream, side: str, runs: Mapping[str, RunColumns], headline: str) -> None:
     """Each source's head path; those other than the headline aligned to its start (no shared frame)."""
-    ref = runs[headline]
+    ref = runs[headline].block(HEAD_POSE)
     for source, run in runs.items():
-        path, label = run.head_p_m, f"head path ({source})"
+        pose = ref if source == headline else run.block(HEAD_POSE)
+        path, label = pose[:, :3], f"head path ({source})"
         if source != headline:
-            path = aligned_at_start(run.head_p_m, run.head_quat_xyzw, ref.head_p_m, ref.head_quat_xyzw)
+            path = aligned_at_start(pose[:, :3], pose[:, 3:], ref[:, :3], ref[:, 3:])
             label = f"head path ({source}, aligned to {headline} at the start)"
         rec.log(f"{side}/head_path/{source}",
                 rr.LineStrips3D([path], colors=[PATH_COLOURS.get(source, COLOURS[side])], radii=0.004,
                                 labels=[label]), static=True)
 
 
-def _log_residual(rec: rr.RecordingStream, hw: Run, twin: Run, spec: CobraSpec, rows: dict[str, int]) -> bool:
+def _log_residual(rec: rr.RecordingStream, hw: RunColumns, twin: RunColumns, spec: CobraSpec,
+                  rows: dict[str, int]) -> bool:
     """Measured torque minus the twin's, at the hardware stamps the twin covers; False if none."""
-    if hw.tau_nm is None or twin.tau_nm is None:
+    names = joint_columns("tau", hw.n_joints)
+    if not (hw.has(names) and twin.has(names)):
         return False
     inside = (hw.t_ns >= twin.t_ns[0]) & (hw.t_ns <= twin.t_ns[-1])
     if inside.sum() < 2:
         return False
     t = hw.t_ns[inside]
-    gap = hw.tau_nm[inside] - interp_columns(t.astype(np.float64), twin.t_ns.astype(np.float64), twin.tau_nm)
+    gap = hw.block(names)[inside]
+    gap -= interp_columns(t.astype(np.float64), twin.t_ns.astype(np.float64), twin.block(names))
     for k, joint in enumerate(spec.joint_names):
         _series(rec, signal_path(HW, "tau_residual_nm", joint), t, gap[:, k], f"hw - twin {joint}", rows)
     return True
@@ -224,12 +265,14 @@ def image_frames(t_ns: NDArray[np.int64], rate_hz: float, t_from_ns: int, t_to_n
     return kept
 
 
-def _log_images(rec: rr.RecordingStream, images: ImageIndex, hw: Run, opts: RecordingOptions,
+def _log_images(rec: rr.RecordingStream, images: ImageIndex, hw: RunColumns, opts: RecordingOptions,
                 rows: dict[str, int], notes: list[str]) -> int:
     """The left images at ``opts.image_hz``; a frame the log no longer yields (a damaged log) is
     left out and counted in ``notes``, the others recorded."""
     idx = image_frames(images.t_ns, opts.image_hz, int(hw.t_ns[0]), int(hw.t_ns[-1]))
-    blobs, kept, lost, first_err = [], [], 0, ""
+    blobs: list[bytes] = []
+    kept: list[int] = []
+    sent, lost, first_err = 0, 0, ""
     for i in idx:
         try:
             frame = images.left(int(i))
@@ -242,17 +285,27 @@ def _log_images(rec: rr.RecordingStream, images: ImageIndex, hw: Run, opts: Reco
             raise ReportError(f"left stereo frame {i} could not be encoded as JPEG")
         blobs.append(buf.tobytes())
         kept.append(int(i))
+        if len(blobs) == SEND_IMAGES:
+            sent += _send_images(rec, images.t_ns[np.asarray(kept)], blobs, first=sent == 0)
+            blobs, kept = [], []
+    if blobs:
+        sent += _send_images(rec, images.t_ns[np.asarray(kept)], blobs, first=sent == 0)
     if lost:
         notes.append(f"{lost} of {idx.size} left images left out: the log no longer yields them ({first_err})")
-    if not blobs:
-        return 0
-    rec.log(IMAGE, rr.EncodedImage.from_fields(media_type="image/jpeg"), static=True)
-    _send(rec, IMAGE, images.t_ns[np.asarray(kept)], lambda r: rr.EncodedImage.columns(blob=blobs[r]))
-    rows[IMAGE] = len(blobs)
+    if sent:
+        rows[IMAGE] = sent
+    return sent
+
+
+def _send_images(rec: rr.RecordingStream, t_ns: NDArray[np.int64], blobs: list[bytes], first: bool) -> int:
+    """One batch of JPEG frames (the media type logged once, static, before the first)."""
+    if first:
+        rec.log(IMAGE, rr.EncodedImage.from_fields(media_type="image/jpeg"), static=True)
+    rec.send_columns(IMAGE, indexes=[_time(t_ns)], columns=rr.EncodedImage.columns(blob=blobs))
     return len(blobs)
 
 
-def _check_clock(hw: Run, twin: Run) -> None:
+def _check_clock(hw: RunColumns, twin: RunColumns) -> None:
     if twin.t_ns[-1] < hw.t_ns[0] or twin.t_ns[0] > hw.t_ns[-1]:
         raise ReportError(f"twin run {twin.name} ({twin.t_ns[0]}..{twin.t_ns[-1]} ns) does not overlap the log "
                           f"({hw.t_ns[0]}..{hw.t_ns[-1]} ns); put the twin on the log's clock (a replay is)")
@@ -266,26 +319,21 @@ def log_trial(rec: rr.RecordingStream, inputs: RecordingInputs, options: Recordi
     rows: dict[str, int] = {}
     for side in (HW, SIM):
         rec.log(side, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    centres = _log_robot(rec, HW, hw, spec, rows)
-    _log_paths(rec, HW, inputs.hw_runs, inputs.headline)
-    _log_joints(rec, HW, hw, spec, rows)
-    if inputs.hw_contacts is not None:
-        _log_contacts(rec, HW, hw, centres, inputs.hw_contacts, spec, rows)
-    has_residual = False
     if twin is not None:
         _check_clock(hw, twin)
-        twin_centres = _log_robot(rec, SIM, twin, spec, rows)
+    _log_side(rec, HW, hw, inputs.hw_contacts, spec, rows)
+    _log_paths(rec, HW, inputs.hw_runs, inputs.headline)
+    has_residual = False
+    if twin is not None:
+        _log_side(rec, SIM, twin, inputs.twin_contacts, spec, rows)
         _log_paths(rec, SIM, {"twin": twin}, "twin")
-        _log_joints(rec, SIM, twin, spec, rows)
-        if inputs.twin_contacts is not None:
-            _log_contacts(rec, SIM, twin, twin_centres, inputs.twin_contacts, spec, rows)
         has_residual = _log_residual(rec, hw, twin, spec, rows)
     # the analysis's verdict travels with the figures: a degraded trial says so in the viewer too
     rec.log(VERDICT, rr.TextDocument(inputs.verdict or "verdict unknown"), static=True)
     notes = list(inputs.notes)
     n_images = _log_images(rec, inputs.images, hw, opts, rows, notes) if inputs.images is not None else 0
     rec.send_blueprint(trial_blueprint(has_twin=twin is not None, has_image=n_images > 0, has_residual=has_residual))
-    return RecordingSummary(rows=rows, n_images=n_images, duration_s=hw.duration_s, notes=tuple(notes))
+    return RecordingSummary(rows=rows, n_images=n_images, duration_s=duration_s(hw), notes=tuple(notes))
 
 
 def open_stream(trial_id: str) -> rr.RecordingStream:

@@ -90,15 +90,26 @@ def _read(path: Path) -> dict[str, dict[str, list[Any]]]:
     return out
 
 
+def _hw_run(folder: Path) -> Any:
+    """The headline hardware run of a result folder, read whole (what the recording draws by columns)."""
+    import json
+
+    from cobra_twin.locomotion.run_table import run_from_table
+
+    doc = json.loads((folder / "metrics.json").read_text())
+    source = doc["locomotion"]["pose_source"]
+    return run_from_table(pd.read_parquet(folder / f"run_{source}.parquet"), doc["runs"][source])
+
+
 def _stamps(col: list[Any]) -> np.ndarray:
     return np.asarray(col, dtype=np.int64)
 
 
 def test_entities_rows_and_values_against_the_log(recording: Any, data: Any, result_folder: Path, trial: Any,
                                                   twin: tuple[Any, pd.DataFrame]) -> None:
-    from cobra_twin.viewer import TIMELINE, inputs_from_folder
+    from cobra_twin.viewer import TIMELINE
 
-    hw = inputs_from_folder(result_folder, images=False).hw
+    hw = _hw_run(result_folder)
     joints = trial.samples("joint_states")["t_ns"].to_numpy(np.int64)
     in_run = joints[(joints >= hw.t_ns[0]) & (joints <= hw.t_ns[-1])]
     run, _ = twin
@@ -143,9 +154,7 @@ def test_entities_rows_and_values_against_the_log(recording: Any, data: Any, res
 
 def test_capsules_sit_on_the_run_link_centres(data: Any, result_folder: Path) -> None:
     """The capsules' midpoints (start + half the segment along their +z) are the run's link centres."""
-    from cobra_twin.viewer import inputs_from_folder
-
-    hw = inputs_from_folder(result_folder, images=False).hw
+    hw = _hw_run(result_folder)
     links = data["/hw/robot/links"]
     start = np.array(links["Capsules3D:translations"], dtype=np.float64)  # (N, L, 3)
     quat = np.array(links["Capsules3D:quaternions"], dtype=np.float64)
@@ -232,3 +241,32 @@ def test_rows_sent_in_windows_read_back_as_sent_whole(result_folder: Path, tmp_p
             if "RowId" in name:
                 continue  # row ids are unique per row written, not data
             assert windowed[entity][name] == values, (entity, name)
+
+
+def test_runs_read_by_columns_record_as_the_runs_read_whole(result_folder: Path, tmp_path: Path) -> None:
+    # the recording reads the folder's runs a block of columns at a time (StoredRun); the same
+    # runs read whole into memory (HeldRun of run_from_table) must give the same file contents
+    from dataclasses import replace
+
+    from cobra_twin.viewer import inputs_from_folder, save_recording
+    from cobra_twin.viewer.inputs import HeldRun, StoredRun
+
+    stored = inputs_from_folder(result_folder, images=False)
+    assert all(isinstance(r, StoredRun) for r in stored.hw_runs.values()) and isinstance(stored.twin, StoredRun)
+
+    def whole(run: Any) -> HeldRun:
+        from cobra_twin.locomotion.run_table import run_from_table
+
+        return HeldRun(run_from_table(pd.read_parquet(run.path), run.header))
+
+    assert stored.twin is not None
+    held = replace(stored, hw_runs={s: whole(r) for s, r in stored.hw_runs.items()}, twin=whole(stored.twin))
+    by_columns = _read(save_recording(stored, tmp_path / "columns.rrd").path)
+    read_whole = _read(save_recording(held, tmp_path / "whole.rrd").path)
+    assert sorted(by_columns) == sorted(read_whole) and "/sim/robot/links" in by_columns
+    for entity, columns in read_whole.items():
+        if entity == "/__properties":
+            continue
+        for name, values in columns.items():
+            if "RowId" not in name:
+                assert by_columns[entity][name] == values, (entity, name)
