@@ -47,6 +47,10 @@ class TrialResults:
     A section that draws a few columns of a wide table asks for those alone (``columns``): the
     runs are a hundred columns wide, and the page held all of them for the whole trial while
     it drew four of them (124 MB on a 120 s trial where the columns drawn take 2 MB).
+
+    A figure's series are read with :meth:`read` instead: afresh, those columns alone, and not
+    kept, so each figure's whole-trial columns are freed (the figure keeps a bounded envelope
+    of them) before the next figure reads its own.
     """
 
     path: Path
@@ -99,14 +103,45 @@ class TrialResults:
                                            [c for c in columns if c in set(self.columns(name))])
         return self._tables[key]
 
+    def read(self, name: str, columns: Sequence[str]) -> pd.DataFrame | None:
+        """The ``columns`` of ``<name>.parquet`` it has (in the order given), read afresh and not
+        kept (a figure's series; :meth:`table` shares what several sections draw), or None when
+        the table was not written."""
+        have = set(self.columns(name))
+        return self._read(name, [c for c in columns if c in have])
+
+    def first(self, name: str, column: str) -> Any:
+        """The first value of ``column`` of ``<name>.parquet`` (None: no such table, column or row),
+        without making a Python object of every row (e.g. a text column repeated on each row)."""
+        import pyarrow.parquet as pq
+
+        if column not in self.columns(name):
+            return None
+        try:
+            with pq.ParquetFile(self.path / f"{name}.parquet") as f:
+                col = f.read(columns=[column], use_threads=False).column(column)
+        except (OSError, ValueError) as err:
+            raise ReportError(f"cannot read {name}.parquet in {self.path}: {err}; rerun analyze") from err
+        return col[0].as_py() if len(col) else None
+
     def _read(self, name: str, columns: list[str] | None) -> pd.DataFrame | None:
+        """Read on this thread alone, and Arrow's freed pages handed back at once: its default pool
+        (mimalloc) kept several times the columns' size resident per read."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
         p = self.path / f"{name}.parquet"
         if not p.is_file():
             return None
         try:
-            return pd.read_parquet(p, columns=columns)
+            with pq.ParquetFile(p) as f:
+                table = f.read(columns=columns, use_threads=False, use_pandas_metadata=True)
+            frame: pd.DataFrame = table.to_pandas()
         except (OSError, ValueError) as err:
             raise ReportError(f"cannot read {p}: {err}; rerun analyze") from err
+        del table
+        pa.default_memory_pool().release_unused()
+        return frame
 
     @property
     def trial_id(self) -> str:

@@ -4,6 +4,11 @@ The page embeds plotly.js inline and draws each spec with ``Plotly.newPlot``; th
 into the page through the template engine's JSON filter (``<``, ``>``, ``&`` escaped), so
 no string in it can close its script block. Trace names and titles are the report's own
 words; nothing from a log is put in a spec.
+
+Each plot is given its series whole and draws each trace as its min/max envelope
+(:mod:`cobra_twin.reports.envelope`) when it is longer than
+:data:`~cobra_twin.reports.envelope.MAX_TRACE_POINTS`; the figure then says so, and from how
+many samples, in a note under its title.
 """
 
 from __future__ import annotations
@@ -15,37 +20,47 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from cobra_twin.reports.envelope import Envelope, envelope_for, envelope_rows
+
 Spec = dict[str, Any]
 
 #: Joints drawn by default in the torque panels (the rest are one click away in the legend).
 SHOWN_JOINTS = (1, 4, 6, 8, 11)
 
 
-def _spec(traces: Sequence[Any], title: str, y_title: str, x_title: str = "time since t0 [s]") -> Spec:
+def _spec(traces: Sequence[Any], title: str, y_title: str, env: Envelope,
+          x_title: str = "time since t0 [s]") -> Spec:
     import plotly.graph_objects as go  # type: ignore[import-untyped]
     import plotly.io as pio  # type: ignore[import-untyped]
 
     fig = go.Figure(list(traces))
     fig.update_layout(title={"text": title, "font": {"size": 14}}, xaxis_title=x_title, yaxis_title=y_title,
-                      margin={"l": 60, "r": 20, "t": 40, "b": 45}, height=340, template="plotly_white",
-                      legend={"font": {"size": 10}})
+                      margin={"l": 60, "r": 20, "t": 40 + 14 * env.decimated, "b": 45}, height=340,
+                      template="plotly_white", legend={"font": {"size": 10}})
+    if env.decimated:
+        fig.add_annotation(text=env.note(), xref="paper", yref="paper", x=0.0, y=1.02, xanchor="left",
+                           yanchor="bottom", showarrow=False, font={"size": 10, "color": "#666"})
     spec: Spec = json.loads(pio.to_json(fig, validate=False))
     return spec
 
 
-def _line(x: Any, y: Any, name: str, visible: bool | str = True, dash: str | None = None) -> Any:
+def _line(x: Any, y: Any, name: str, env: Envelope, visible: bool | str = True, dash: str | None = None) -> Any:
+    """One trace, drawn whole or as its envelope ``env`` (extremes kept)."""
     import plotly.graph_objects as go
 
-    return go.Scatter(x=np.asarray(x, np.float64), y=np.asarray(y, np.float64), mode="lines", name=name,
-                      visible=visible, line={"width": 1.2, "dash": dash})
+    xs, ys = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    rows = envelope_rows(ys, env)
+    return go.Scatter(x=xs[rows], y=ys[rows], mode="lines", name=name, visible=visible,
+                      line={"width": 1.2, "dash": dash})
 
 
 def power_plot(power: pd.DataFrame) -> Spec:
     """Mechanical (gait band) and electrical power over time, W."""
-    traces = [_line(power["t_s"], power["p_mech_w"], "mechanical |tau dq| (gait band)")]
+    env = envelope_for(len(power))
+    traces = [_line(power["t_s"], power["p_mech_w"], "mechanical |tau dq| (gait band)", env)]
     if "p_elec_w" in power.columns:
-        traces.append(_line(power["t_s"], power["p_elec_w"], "electrical (servo model, logged currents)"))
-    return _spec(traces, "power of all joints", "power [W]")
+        traces.append(_line(power["t_s"], power["p_elec_w"], "electrical (servo model, logged currents)", env))
+    return _spec(traces, "power of all joints", "power [W]", env)
 
 
 def joint_columns(run: pd.DataFrame, fmt: str) -> list[tuple[int, str]]:
@@ -63,9 +78,10 @@ def torque_plot(run: pd.DataFrame) -> Spec | None:
     cols = joint_columns(run, "tau_{:02d}_nm")
     if not cols:
         return None
-    traces = [_line(run["t_s"], run[c], f"joint {k:02d}", True if k in SHOWN_JOINTS else "legendonly")
+    env = envelope_for(len(run))
+    traces = [_line(run["t_s"], run[c], f"joint {k:02d}", env, True if k in SHOWN_JOINTS else "legendonly")
               for k, c in cols]
-    return _spec(traces, "joint torque (click the legend for more joints)", "torque [N m]")
+    return _spec(traces, "joint torque (click the legend for more joints)", "torque [N m]", env)
 
 
 def residual_plot(hw: pd.DataFrame, twin: pd.DataFrame) -> Spec | None:
@@ -79,17 +95,20 @@ def residual_plot(hw: pd.DataFrame, twin: pd.DataFrame) -> Spec | None:
     inside = (t_hw >= t_tw[0]) & (t_hw <= t_tw[-1])
     if inside.sum() < 2:
         return None
-    traces = [_line(hw["t_s"][inside],
-                    hw[c].to_numpy(np.float64)[inside] - np.interp(t_hw[inside], t_tw, twin[c].to_numpy(np.float64)),
-                    f"joint {k:02d}", True if k in SHOWN_JOINTS else "legendonly") for k, c in cols]
-    return _spec(traces, "torque residual: hardware minus twin", "residual torque [N m]")
+    env = envelope_for(int(inside.sum()))
+    t_s = hw["t_s"].to_numpy(np.float64)[inside]
+    traces = [_line(t_s, hw[c].to_numpy(np.float64)[inside] - np.interp(t_hw[inside], t_tw,
+                                                                          twin[c].to_numpy(np.float64)),
+                    f"joint {k:02d}", env, True if k in SHOWN_JOINTS else "legendonly") for k, c in cols]
+    return _spec(traces, "torque residual: hardware minus twin", "residual torque [N m]", env)
 
 
 def estimate_error_plot(err: pd.DataFrame) -> Spec:
     """The aligned estimate's position error against its reference, per axis and its norm, m."""
-    traces = [_line(err["t_s"], err["err_m"], "|error|")]
-    traces += [_line(err["t_s"], err[f"err_{a}_m"], f"{a} error", dash="dot") for a in ("x", "y", "z")]
-    return _spec(traces, "head position error of the estimate against its reference", "error [m]")
+    env = envelope_for(len(err))
+    traces = [_line(err["t_s"], err["err_m"], "|error|", env)]
+    traces += [_line(err["t_s"], err[f"err_{a}_m"], f"{a} error", env, dash="dot") for a in ("x", "y", "z")]
+    return _spec(traces, "head position error of the estimate against its reference", "error [m]", env)
 
 
 def contact_force_plot(timeline: pd.DataFrame) -> Spec | None:
@@ -99,6 +118,7 @@ def contact_force_plot(timeline: pd.DataFrame) -> Spec | None:
     cols, unit = (force, "estimated normal force [N]") if force else (score, "detector score")
     if not cols:
         return None
-    traces = [_line(timeline["t_s"], timeline[c], f"link {c.split('_')[1]}",
+    env = envelope_for(len(timeline))
+    traces = [_line(timeline["t_s"], timeline[c], f"link {c.split('_')[1]}", env,
                     True if k in (0, 5, 11) else "legendonly") for k, c in enumerate(cols)]
-    return _spec(traces, "contact detector signal per link", unit)
+    return _spec(traces, "contact detector signal per link", unit, env)

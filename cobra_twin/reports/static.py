@@ -18,6 +18,8 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from cobra_twin.reports.envelope import any_per_bin
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
@@ -142,8 +144,9 @@ def fig_d(curves: pd.DataFrame) -> str:
 
 
 #: Time columns the gait diagram's images keep at most (over twice the plot's width in pixels):
-#: a longer trial is drawn from every k-th sample, as the nearest-pixel resampling would draw
-#: it anyway, so the images' size (and the memory the renderer takes) does not grow with it.
+#: a longer trial is drawn with each column the OR of its bin of samples (``envelope.any_per_bin``:
+#: a contact shorter than a bin still shows), so the images' size (and the memory the renderer
+#: takes) does not grow with it.
 MAX_DIAGRAM_COLUMNS = 2000
 
 
@@ -156,9 +159,8 @@ def gait_diagram(t_s: F64, state: NDArray[np.bool_], truth: NDArray[np.bool_] | 
     fig = new_figure(9.0, 0.28 * state.shape[1] + 1.4)
     ax = fig.add_subplot(1, 1, 1)
     extent = (float(t_s[0]), float(t_s[-1]), state.shape[1] - 0.5, -0.5)
-    step = max(1, -(-state.shape[0] // MAX_DIAGRAM_COLUMNS))
-    state = state[::step]
-    truth = truth[::step] if truth is not None else None
+    state = any_per_bin(state, MAX_DIAGRAM_COLUMNS)
+    truth = any_per_bin(truth, MAX_DIAGRAM_COLUMNS) if truth is not None else None
     handles = [Patch(color="tab:blue", label="inferred (torque residuals)")]
     if truth is not None:
         ax.imshow(truth.T, aspect="auto", extent=extent, cmap="Greys", vmin=0, vmax=2.5, interpolation="nearest")

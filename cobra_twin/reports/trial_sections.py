@@ -2,6 +2,10 @@
 
 Each builder returns a :class:`Section`: a picture, an interactive plot, or the reason the
 folder cannot give it (a table not written, no twin run, no truth in the log).
+
+Each figure reads the columns it draws, and no others, for itself (``TrialResults.read``):
+they are freed when its section is built, the plots keeping a bounded envelope of each series
+(``interactive``, ``envelope``), so the page's memory does not grow with the trial's length.
 """
 
 from __future__ import annotations
@@ -16,9 +20,6 @@ import pandas as pd
 from cobra_twin.reports import interactive, static
 from cobra_twin.reports.folder import RUN_SOURCES, TrialResults
 
-#: Points drawn per trace at most in an interactive plot (longer series are decimated evenly).
-MAX_PLOT_POINTS = 4000
-
 
 @dataclass(frozen=True)
 class Section:
@@ -31,14 +32,10 @@ class Section:
     missing: str | None = None
 
 
-def decimate(df: pd.DataFrame) -> pd.DataFrame:
-    """Every k-th row so that at most :data:`MAX_PLOT_POINTS` remain."""
-    step = max(1, -(-len(df) // MAX_PLOT_POINTS))  # ceil: a floor kept up to twice as many
-    return df.iloc[::step]
-
-
-#: the columns of a run the head paths are drawn from
+#: the columns of a run the head paths are drawn from, and of the estimate's error table
 _HEAD_XY = ("head_x_m", "head_y_m")
+_ERROR_XY = ("est_x_m", "est_y_m", "ref_x_m", "ref_y_m")
+_ERROR_PLOT = ("t_s", "err_m", "err_x_m", "err_y_m", "err_z_m")
 
 
 def _joint_cols(res: TrialResults, table: str, fmt: str = "tau_{:02d}_nm") -> list[str]:
@@ -55,17 +52,23 @@ def _xy(df: pd.DataFrame, prefix: str) -> static.F64:
     return xy
 
 
+def _reference(res: TrialResults) -> str:
+    """What the estimate's error is taken against (the table's ``reference``, the same every row)."""
+    ref = res.first("estimate_error", "reference")
+    return "reference" if ref is None else str(ref)
+
+
 def head_path_section(res: TrialResults) -> Section:
     title = "Head path from above"
-    runs = res.runs(_HEAD_XY)
-    err = res.table("estimate_error")
+    runs = {s: t for s in RUN_SOURCES if (t := res.read(f"run_{s}", _HEAD_XY)) is not None}
+    err = res.read("estimate_error", _ERROR_XY)
     paths: list[static.PathXY] = []
     frames: list[str] = []
     if "mocap" in runs:
         paths.append(static.PathXY("motion capture (lab world frame)", _xy(runs["mocap"], "head"), "black"))
         frames.append("world frame of the motion capture")
     if err is not None and len(err):
-        ref = str(err["reference"].iloc[0]) if "reference" in err.columns else "reference"
+        ref = _reference(res)
         if "mocap" not in runs:
             paths.append(static.PathXY(f"reference ({'simulated truth' if ref == 'groundtruth' else 'reference'})",
                                        _xy(err, "ref"), "0.45"))
@@ -109,13 +112,13 @@ def fig_d_section(res: TrialResults) -> Section:
 
 def power_section(res: TrialResults) -> Section:
     title = "Power over time"
-    power = res.table("power")
+    power = res.read("power", ["t_s", "p_mech_w", "p_elec_w"])
     if power is None or not len(power):
         return Section(title, "", missing="power.parquet not in the result folder (the run has no torques, or "
                                           "written by an older version)")
     return Section(title, "Sum over joints; mechanical in the gait band (locomotion.energy), electrical from the "
                           "logged currents through the servo model. Source: power.parquet.",
-                   plot=interactive.power_plot(decimate(power)))
+                   plot=interactive.power_plot(power))
 
 
 def _headline_source(res: TrialResults) -> str | None:
@@ -127,14 +130,14 @@ def _headline_source(res: TrialResults) -> str | None:
 
 def _headline_run(res: TrialResults, columns: Sequence[str]) -> pd.DataFrame | None:
     src = _headline_source(res)
-    return None if src is None else res.table(f"run_{src}", columns)
+    return None if src is None else res.read(f"run_{src}", columns)
 
 
 def torque_section(res: TrialResults) -> Section:
     title = "Joint torque over time"
     src = _headline_source(res)
     run = _headline_run(res, ["t_s", *_joint_cols(res, f"run_{src}")]) if src is not None else None
-    spec = interactive.torque_plot(decimate(run)) if run is not None else None
+    spec = interactive.torque_plot(run) if run is not None else None
     if spec is None:
         return Section(title, "", missing="the run has no joint torques")
     return Section(title, "From the logged servo currents through the servo model. Source: run_*.parquet.", plot=spec)
@@ -147,8 +150,8 @@ def residual_section(res: TrialResults) -> Section:
         return Section(title, "", missing="replay not run: the torque residual against the twin needs "
                                           "run_twin.parquet (the contact stage's own residual is not kept)")
     hw = _headline_run(res, ["t_ns", "t_s", *_joint_cols(res, f"run_{src}")])
-    twin = res.table("run_twin", ["t_ns", *_joint_cols(res, "run_twin")])
-    spec = interactive.residual_plot(decimate(hw), twin) if hw is not None and twin is not None else None
+    twin = res.read("run_twin", ["t_ns", *_joint_cols(res, "run_twin")])
+    spec = interactive.residual_plot(hw, twin) if hw is not None and twin is not None else None
     if spec is None:
         return Section(title, "", missing="the twin run and the hardware share no torque columns or no time span")
     return Section(title, "Hardware joint torque minus the twin's at the same instants. Sources: run_*.parquet, "
@@ -157,26 +160,31 @@ def residual_section(res: TrialResults) -> Section:
 
 def contact_signal_section(res: TrialResults) -> Section:
     title = "Contact detector signal"
-    tl = res.table("contact_timeline")
-    spec = interactive.contact_force_plot(decimate(tl)) if tl is not None and len(tl) else None
+    tl = res.read("contact_timeline", [c for c in res.columns("contact_timeline")
+                                       if c == "t_s" or c.startswith(("fn_", "score_"))])
+    spec = interactive.contact_force_plot(tl) if tl is not None and len(tl) else None
     if spec is None:
         return Section(title, "", missing="contact_timeline.parquet not in the result folder")
     return Section(title, "Per-link normal force explaining the joint-torque residual (the detector's input to its "
                           "hysteresis). Source: contact_timeline.parquet.", plot=spec)
 
 
+def _is_state(column: str) -> bool:
+    return column.startswith("contact_")
+
+
 def _state(df: pd.DataFrame) -> tuple[list[str], np.ndarray]:
-    cols = sorted(c for c in df.columns if c.startswith("contact_"))
+    cols = sorted(c for c in df.columns if _is_state(c))
     return cols, df[cols].to_numpy(bool)
 
 
 def gait_section(res: TrialResults) -> Section:
     title = "Gait diagram"
-    tl = res.table("contact_timeline")
+    tl = res.read("contact_timeline", [c for c in res.columns("contact_timeline") if c == "t_s" or _is_state(c)])
     if tl is None or not len(tl):
         return Section(title, "", missing="contact_timeline.parquet not in the result folder")
     cols, state = _state(tl)
-    truth = res.table("contact_truth")
+    truth = res.read("contact_truth", [c for c in res.columns("contact_truth") if _is_state(c)])
     truth_state = None
     if truth is not None and len(truth) == len(tl):
         tcols, truth_state = _state(truth)
@@ -193,7 +201,7 @@ def gait_section(res: TrialResults) -> Section:
 
 def estimate_error_section(res: TrialResults) -> Section:
     title = "Estimator error against its reference"
-    err = res.table("estimate_error")
+    err = res.read("estimate_error", _ERROR_PLOT)
     if err is None or not len(err):
         if "estimate" not in res.metrics:
             why = f"the '{res.metrics.get('verb')}' verb runs no head estimate"
@@ -202,10 +210,10 @@ def estimate_error_section(res: TrialResults) -> Section:
         else:
             why = "estimate_error.parquet not in the result folder (written by an older version: rerun analyze)"
         return Section(title, "", missing=why)
-    ref = str(err["reference"].iloc[0]) if "reference" in err.columns else "reference"
+    ref = _reference(res)
     return Section(title, f"IMU + VO estimate, SE(3)-aligned onto the reference ({ref}), minus the reference at its "
                           f"stamps, world frame of the reference. Source: estimate_error.parquet.",
-                   plot=interactive.estimate_error_plot(decimate(err)))
+                   plot=interactive.estimate_error_plot(err))
 
 
 SECTIONS: tuple[Callable[[TrialResults], Section], ...] = (
