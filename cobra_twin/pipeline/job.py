@@ -10,7 +10,8 @@ failing leaves the results in place and says why in the job's notes.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import NamedTuple, TypeVar
 
@@ -165,11 +166,56 @@ def _write_results(a: TrialAnalysis, folder: str | os.PathLike[str], progress: S
     return out
 
 
+@contextmanager
+def _arrow_through_malloc() -> Iterator[None]:
+    """Arrow's default memory pool set to the C heap's (``system_memory_pool``) inside, restored
+    after.
+
+    The recording and the report read their Parquet columns, and rerun builds its Arrow arrays,
+    through Arrow's default pool; mimalloc's pages stay apart from the heap numpy and Python
+    allocate from, so they added to the stage's peak instead of being reused by it. Measured on
+    a 120 s trial's folder (recording then report, as here): peak 415 MB with mimalloc, 374 MB
+    through malloc (387 / 361 MB on the 20 s one).
+    """
+    import pyarrow as pa  # type: ignore[import-untyped]  # pyarrow ships no type stubs
+
+    before = pa.default_memory_pool()
+    pa.set_memory_pool(pa.system_memory_pool())
+    try:
+        yield
+    finally:
+        pa.set_memory_pool(before)
+
+
 def _write_extras(out: Path, log: str | os.PathLike[str], *, topic_map: str | os.PathLike[str] | None,
                   report: bool, recording: bool, images: ImageIndex | None,
                   progress: StageProgress) -> tuple[Path | None, str | None, tuple[str, ...]]:
-    """The recording and the report of the result folder ``out``: (report, recording line, notes)."""
+    """The report and the recording of the result folder ``out``: (report, recording line, notes),
+    their Arrow buffers from the C heap (:func:`_arrow_through_malloc`).
+
+    The report is drawn first: drawn after the recording it built its page over what rerun's
+    threads had left in the heap, and the two stages' peak was 387 / 403 MB on a 20 s / 120 s
+    trial's folder; report first, 366 / 375 MB (the recording's own peak then on top, flat).
+    """
+    with _arrow_through_malloc():
+        return _extras(out, log, topic_map=topic_map, report=report, recording=recording, images=images,
+                       progress=progress)
+
+
+def _extras(out: Path, log: str | os.PathLike[str], *, topic_map: str | os.PathLike[str] | None,
+            report: bool, recording: bool, images: ImageIndex | None,
+            progress: StageProgress) -> tuple[Path | None, str | None, tuple[str, ...]]:
     notes: list[str] = []
+    page = None
+    if report:
+        progress.stage("report")
+        from cobra_twin.reports.html import write_trial_report
+
+        try:
+            page = write_trial_report(out)
+        except CobraTwinError as err:
+            notes.append(f"no report: {err}")
+        release_freed()
     rec_line = None
     if recording:
         progress.stage("recording")
@@ -181,15 +227,5 @@ def _write_extras(out: Path, log: str | os.PathLike[str], *, topic_map: str | os
             rec_line = describe(write_recording(out, log, topic_map=topic_map, image_index=images))
         except CobraTwinError as err:
             notes.append(f"no recording: {err}")
-        release_freed()
-    page = None
-    if report:
-        progress.stage("report")
-        from cobra_twin.reports.html import write_trial_report
-
-        try:
-            page = write_trial_report(out)
-        except CobraTwinError as err:
-            notes.append(f"no report: {err}")
         release_freed()
     return page, rec_line, tuple(notes)

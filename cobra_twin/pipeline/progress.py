@@ -17,5 +17,6 @@ ANALYSIS_STAGES = ("read", "estimate", "contacts", "locomotion", "replay", "writ
 
 
 def planned_stages(report: bool, recording: bool) -> tuple[str, ...]:
-    """The stages :func:`~cobra_twin.pipeline.job.analyze_into` enters, in order."""
-    return ANALYSIS_STAGES + (("recording",) if recording else ()) + (("report",) if report else ())
+    """The stages :func:`~cobra_twin.pipeline.job.analyze_into` enters, in order (the report
+    before the recording: see ``pipeline.job._write_extras``)."""
+    return ANALYSIS_STAGES + (("report",) if report else ()) + (("recording",) if recording else ())

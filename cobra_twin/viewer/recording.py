@@ -18,6 +18,12 @@ stamped with the trial's clock). Per side (``/hw``, ``/sim``):
   2 Hz), decoded from the log frame by frame, to keep the file small.
 
 The default blueprint (``blueprint.trial_blueprint``) is stored in the file.
+
+What the recording holds at once does not grow with the trial: a run's columns are read a
+group at a time (``inputs.RunColumns``: joint angles with the head pose, then the torques),
+the capsules posed and sent :data:`SEND_ROWS` rows at a time with each window's contact
+points, the images encoded and sent :data:`SEND_IMAGES` at a time. Whole-trial columns of a
+few signals (the stamps, one block of joint signals) are the most it holds, never a run whole.
 """
 
 from __future__ import annotations
