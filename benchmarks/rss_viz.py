@@ -11,8 +11,9 @@ For each log (default: the throughput benchmark's rigid trials of 20, 60 and 120
   ``viewer.write_recording(folder, log, image_index=...)`` or ``reports.html.write_trial_report``;
 - reports the stage's peak above its start (``peak_above_start_mb``), what it leaves resident
   (``end_above_start_mb``) and its CPU time, beside a same-process reference: reading every
-  Parquet table of the folder whole with ``pandas.read_parquet`` (``ref_read_all_cpu_s``,
-  ``ref_read_all_peak_mb``: what reading the tables whole costs).
+  Parquet table of the folder whole with ``pandas.read_parquet`` after the stage, its imports
+  paid first (``ref_read_all_cpu_s``, ``ref_read_all_peak_mb``: what reading the tables whole
+  costs), and the stage's CPU over it (``cpu_over_ref``).
 
 The summary holds, per stage, the least-squares slope of the peak over the log's length
 (MB per log second) beside the target (0.1 MB/s: flat), and the growth from the shortest to
@@ -58,11 +59,14 @@ def _ref_read_all(folder: Path) -> tuple[float, float]:
 
     from cobra_twin.pipeline.memory import release_freed
 
+    tables = sorted(folder.glob("*.parquet"))
+    for p in tables[:1]:
+        pd.read_parquet(p)  # its imports paid before the clock starts
     release_freed()
     start = _status_mb("VmRSS")
     _reset_peak()
     t0 = time.process_time()
-    for p in sorted(folder.glob("*.parquet")):
+    for p in tables:
         pd.read_parquet(p)
     cpu = time.process_time() - t0
     peak = _status_mb("VmHWM") - start

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from cobra_twin.reports import static
-from cobra_twin.reports.folder import TrialResults
+from cobra_twin.reports.folder import RUN_SOURCES, TrialResults
 from cobra_twin.reports.trial_sections import Section, trial_sections
 
 
@@ -105,7 +105,7 @@ def _facts(res: TrialResults) -> tuple[Fact, ...]:
     h = res.headline
     src = str(res.section("locomotion").get("pose_source", "-"))
     cycles = res.table("cycles")
-    run = next(iter(res.runs(["t_s"]).values()), None)
+    run = next((t for s in RUN_SOURCES if (t := res.table(f"run_{s}", ["t_s"])) is not None), None)
     duration = float(run["t_s"].iloc[-1] - run["t_s"].iloc[0]) if run is not None and len(run) else None
     head = cycles[cycles["pose_source"] == src] if cycles is not None and len(cycles) else None
     distance = float(head["com_advance_m"].sum()) if head is not None else None

@@ -60,33 +60,34 @@ def _reference(res: TrialResults) -> str:
 
 def head_path_section(res: TrialResults) -> Section:
     title = "Head path from above"
-    runs = {s: t for s in RUN_SOURCES if (t := res.read(f"run_{s}", _HEAD_XY)) is not None}
+    mocap = res.read("run_mocap", _HEAD_XY)
     err = res.read("estimate_error", _ERROR_XY)
     paths: list[static.PathXY] = []
     frames: list[str] = []
-    if "mocap" in runs:
-        paths.append(static.PathXY("motion capture (lab world frame)", _xy(runs["mocap"], "head"), "black"))
+    if mocap is not None:
+        paths.append(static.PathXY("motion capture (lab world frame)", _xy(mocap, "head"), "black"))
         frames.append("world frame of the motion capture")
     if err is not None and len(err):
         ref = _reference(res)
-        if "mocap" not in runs:
+        if mocap is None:
             paths.append(static.PathXY(f"reference ({'simulated truth' if ref == 'groundtruth' else 'reference'})",
                                        _xy(err, "ref"), "0.45"))
             frames.append("world frame of the reference")
         paths.append(static.PathXY("hardware estimate, IMU + VO (aligned onto the reference)", _xy(err, "est"),
                                    "tab:red"))
-    elif "estimate" in runs:
-        paths.append(static.PathXY("hardware estimate, IMU + VO (its own world frame)", _xy(runs["estimate"], "head"),
+    elif (estimate := res.read("run_estimate", _HEAD_XY)) is not None:  # read only when no aligned one
+        paths.append(static.PathXY("hardware estimate, IMU + VO (its own world frame)", _xy(estimate, "head"),
                                    "tab:red"))
         frames.append("the estimate's own world frame")
-    if "twin" in runs:
-        paths.append(static.PathXY("twin replay (the twin's world frame)", _xy(runs["twin"], "head"), "tab:blue"))
+    twin = res.read("run_twin", _HEAD_XY)
+    if twin is not None:
+        paths.append(static.PathXY("twin replay (the twin's world frame)", _xy(twin, "head"), "tab:blue"))
     if not paths:
         return Section(title, "", missing="no run and no head estimate in the result folder")
     frame = frames[0] if frames else "twin world frame"
     caption = (f"Head position from above in the {frame}; the estimate is moved onto the reference by the "
                f"evaluation's SE(3) alignment where there is one. Sources: run_*.parquet, estimate_error.parquet."
-               + ("" if "twin" in runs else " Twin: replay not run."))
+               + ("" if twin is not None else " Twin: replay not run."))
     return Section(title, caption, image=static.head_paths(paths, frame))
 
 
