@@ -31,8 +31,12 @@ from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import CobraSpec
 
 CONTACT_FORCE_THRESHOLD_N = 0.01
-#: Steps the record-interval power means are computed over at a time (rounded to whole intervals).
-POWER_BLOCK_STEPS = 8192
+#: Steps of full-rate state a run holds at a time, rounded down to whole record intervals: the
+#: twin's loop fills a block of joint states and torques (and its commands are generated a block
+#: at a time), the recorder reduces it to the record-rate rows and the record-interval power
+#: means, and the next block reuses the buffers. 8192 steps (8 s at 1 ms) keep the buffers
+#: under 1 MB; any size gives the same tables, bit for bit (tests/sim/test_recording_blocks.py).
+BLOCK_STEPS = 8192
 
 
 @dataclass(frozen=True)
@@ -70,105 +74,125 @@ class SimRun:
 
 
 class Recorder:
-    """Preallocated buffers filled by the twin's loop (one per run, not shared)."""
+    """What the twin's loop fills, a block of steps at a time (one recorder per run, not shared).
 
-    def __init__(self, spec: CobraSpec, n_steps: int, every: int, dt_s: float) -> None:
-        self.spec = spec
-        self.every = every
-        self.dt_s = dt_s
+    The loop writes each step's joint state and torque into the block buffers ``q``, ``dq``,
+    ``tau`` (``block`` rows, (block, n_joints)) and, every ``every`` steps, a record sample
+    (:meth:`sample`); at the end of each block (:meth:`end_block`) the record-rate joint rows
+    and the record-interval power means are taken from the block and the buffers are reused.
+    The record-rate tables are kept in the layout of the frames :meth:`finish` builds over
+    them (one (n_columns, n_records) array per table, no copy): the run holds its tables and
+    one block of full-rate state, not the run's every step.
+
+    Parameters
+    ----------
+    spec : the robot.
+    n_steps : steps of the run.
+    every : steps per record interval.
+    dt_s : physics step, s.
+    servo_model, v_bus_v : the servo model and pack voltage (V) of the electrical power.
+    block_steps : steps per block (:data:`BLOCK_STEPS` when None), rounded to whole record intervals.
+    """
+
+    def __init__(self, spec: CobraSpec, n_steps: int, every: int, dt_s: float, servo_model: ServoModel,
+                 v_bus_v: float = NOMINAL_PACK_VOLTAGE_V, block_steps: int | None = None) -> None:
+        self.spec, self.every, self.dt_s = spec, every, dt_s
+        self.servo_model, self.v_bus_v = servo_model, float(v_bus_v)
         nj, nl = spec.n_joints, spec.n_modules
-        n_rec = (n_steps + every - 1) // every
-        self.q = np.full((n_steps, nj), np.nan)
-        self.dq = np.full((n_steps, nj), np.nan)
-        self.tau = np.full((n_steps, nj), np.nan)
-        self.head = np.zeros((n_rec, 13))
-        self.link_pos = np.zeros((n_rec, nl, 3))
-        self.link_quat = np.zeros((n_rec, nl, 4))
-        self._link_pos_rows = self.link_pos.reshape(n_rec, nl * 3)  # views: a sample writes one row
-        self._link_quat_rows = self.link_quat.reshape(n_rec, nl * 4)
-        self.fn = np.zeros((n_rec, nl))
-
-    def joint_step(self, i: int, q: NDArray[np.float64], dq: NDArray[np.float64],
-                   tau: NDArray[np.float64]) -> None:
-        self.q[i] = q
-        self.dq[i] = dq
-        self.tau[i] = tau
+        size = BLOCK_STEPS if block_steps is None else int(block_steps)
+        self.block = min(max(size // every, 1), (n_steps + every - 1) // every) * every
+        self.q = np.full((self.block, nj), np.nan)
+        self.dq = np.full((self.block, nj), np.nan)
+        self.tau = np.full((self.block, nj), np.nan)
+        rows = self.block // every
+        self._head_rows = np.zeros((rows, 13))  # one record sample a row, as PyBullet gives it
+        self._pos_rows = np.zeros((rows, nl * 3))  # link-major: x y z of link 00, of link 01, ...
+        self._quat_rows = np.zeros((rows, nl * 4))
+        self._fn_rows = np.zeros((rows, nl))
+        self._k0 = 0  # the record row of the block's first sample
+        self.t_s = np.arange(0, n_steps, every).astype(np.float64) * dt_s
+        n_rec = self.t_s.size
+        self._head = np.empty((14, n_rec))  # t_s, x y z, qx qy qz qw, v, w
+        self._links = np.empty((1 + 7 * nl, n_rec))  # t_s, x_NN.., y_NN.., z_NN.., qx_NN.. qw_NN..
+        self._joints = np.empty((1 + 4 * nj, n_rec))  # t_s, q_JJ.., dq_JJ.., tau_JJ.., qcmd_JJ..
+        self._fn = np.empty((nl, n_rec))
+        self._power = np.empty((4, n_rec))  # t_s, p_mech, p_mech_abs, p_elec
+        for table in (self._head, self._links, self._joints, self._power):
+            table[0] = self.t_s
 
     def sample(self, i: int, cid: int, robot: int, ground: int, links: list[int]) -> None:
         # Every rec.every steps: the rows are filled from flat tuples (one conversion per
-        # table row, no nested list per link), into (n_rec, 3 L) / (n_rec, 4 L) views.
-        k = i // self.every
+        # table row, no nested list per link), into the block's (rows, 3 L) / (rows, 4 L) buffers.
+        k = i // self.every - self._k0
         pos, orn = p.getBasePositionAndOrientation(robot, physicsClientId=cid)
         v, w = p.getBaseVelocity(robot, physicsClientId=cid)
-        self.head[k] = pos + orn + v + w
+        self._head_rows[k] = pos + orn + v + w
         ls = p.getLinkStates(robot, links, physicsClientId=cid)
-        self._link_pos_rows[k] = pos + tuple(chain.from_iterable([s[0] for s in ls]))
-        self._link_quat_rows[k] = orn + tuple(chain.from_iterable([s[1] for s in ls]))
-        fn = self.fn[k]
+        self._pos_rows[k] = pos + tuple(chain.from_iterable([s[0] for s in ls]))
+        self._quat_rows[k] = orn + tuple(chain.from_iterable([s[1] for s in ls]))
+        fn = self._fn_rows[k]
         for c in p.getContactPoints(bodyA=robot, bodyB=ground, physicsClientId=cid):
             fn[c[3] + 1] += c[9]
 
-    def finish(self, *, gait: Any, terrain: Any, config: Any, spec: CobraSpec,
-               servo_model: ServoModel, info: dict[str, Any],
-               qcmd: NDArray[np.float64]) -> SimRun:
-        every, n_steps = self.every, self.q.shape[0]
-        idx = np.arange(0, n_steps, every)
-        t = idx.astype(np.float64) * self.dt_s
+    def end_block(self, a: int, qcmd: NDArray[np.float64]) -> bool:
+        """Reduce the block that starts at step ``a`` (its goals ``qcmd`` (m, n_joints)) to the
+        tables; False if its joint state is not finite (the twin diverged)."""
+        every, nj, nl = self.every, self.spec.n_joints, self.spec.n_modules
+        m = qcmd.shape[0]
+        n = (m + every - 1) // every
+        r = slice(self._k0, self._k0 + n)
+        q, dq, tau = self.q[:m], self.dq[:m], self.tau[:m]
+        finite = bool(np.all(np.isfinite(q)))
+        self._head[1:, r] = self._head_rows[:n].T
+        self._links[1:1 + 3 * nl, r] = self._pos_rows[:n].reshape(n, nl, 3).transpose(2, 1, 0).reshape(3 * nl, n)
+        self._links[1 + 3 * nl:, r] = self._quat_rows[:n].reshape(n, nl, 4).transpose(2, 1, 0).reshape(4 * nl, n)
+        self._fn[:, r] = self._fn_rows[:n].T
+        for c, x in enumerate((q, dq, tau, qcmd)):
+            self._joints[1 + c * nj:1 + (c + 1) * nj, r] = x[::every].T
+        self._power[1:, r] = self._power_block(tau, dq).T
+        self._fn_rows[:] = 0.0
+        self._k0 += n
+        return finite
+
+    def finish(self, *, gait: Any, terrain: Any, config: Any, spec: CobraSpec, info: dict[str, Any]) -> SimRun:
+        """The run: frames over the record-rate tables (see the module doc for the columns)."""
+        t = self.t_s
         jn = [name.split("_")[1] for name in spec.joint_names]
         ln = [name.split("_")[1] for name in spec.link_names]
-        head = pd.DataFrame(self.head, columns=["x_m", "y_m", "z_m", "qx", "qy", "qz", "qw",
-                                                "vx_mps", "vy_mps", "vz_mps",
-                                                "wx_radps", "wy_radps", "wz_radps"])
-        head.insert(0, "t_s", t)
-        cols: dict[str, NDArray[np.float64]] = {"t_s": t}
-        for a, axis in enumerate("xyz"):
-            for j, n in enumerate(ln):
-                cols[f"{axis}_{n}_m"] = self.link_pos[:, j, a]
-        for a, comp in enumerate(("qx", "qy", "qz", "qw")):
-            for j, n in enumerate(ln):
-                cols[f"{comp}_{n}"] = self.link_quat[:, j, a]
-        links = pd.DataFrame(cols)
-        jc: dict[str, NDArray[np.float64]] = {"t_s": t}
-        for name, arr, unit in (("q", self.q, "rad"), ("dq", self.dq, "radps"),
-                                ("tau", self.tau, "nm"), ("qcmd", qcmd, "rad")):
-            for j, n in enumerate(jn):
-                jc[f"{name}_{n}_{unit}"] = arr[idx, j]
-        joints = pd.DataFrame(jc)
+        head = _frame(self._head, ["x_m", "y_m", "z_m", "qx", "qy", "qz", "qw", "vx_mps", "vy_mps", "vz_mps",
+                                   "wx_radps", "wy_radps", "wz_radps"])
+        links = _frame(self._links, [f"{axis}_{n}_m" for axis in "xyz" for n in ln]
+                       + [f"{comp}_{n}" for comp in ("qx", "qy", "qz", "qw") for n in ln])
+        joints = _frame(self._joints, [f"{name}_{n}_{unit}" for name, unit in
+                                       (("q", "rad"), ("dq", "radps"), ("tau", "nm"), ("qcmd", "rad")) for n in jn])
         cc: dict[str, Any] = {"t_s": t}
         for j, n in enumerate(ln):
-            cc[f"fn_{n}_n"] = self.fn[:, j]
+            cc[f"fn_{n}_n"] = self._fn[j]
         for j, n in enumerate(ln):
-            cc[f"contact_{n}"] = self.fn[:, j] > CONTACT_FORCE_THRESHOLD_N
+            cc[f"contact_{n}"] = self._fn[j] > CONTACT_FORCE_THRESHOLD_N
         contacts = pd.DataFrame(cc)
-        power = self._power(t, servo_model, getattr(config, "v_bus_v", NOMINAL_PACK_VOLTAGE_V))
+        power = _frame(self._power, ["p_mech_w", "p_mech_abs_w", "p_elec_w"])
         return SimRun(t_s=t, head=head, links=links, joints=joints, contacts=contacts,
                       power=power, gait=gait, terrain=terrain.info(), seed=int(info.get("seed", 0)),
                       spec=spec, config=config, info=info)
 
-    def _power(self, t: NDArray[np.float64], servo_model: ServoModel, v_bus_v: float) -> pd.DataFrame:
-        """Per record interval, the mean of the per-step powers (see the module doc).
-
-        Computed a block of whole record intervals at a time (:data:`POWER_BLOCK_STEPS`
-        steps): the per-step, per-joint temporaries of the servo model stay a block long
-        instead of the run's length; every value is the same as over the whole run at once.
-        """
-        every, n = self.every, self.q.shape[0]
-        block = max(POWER_BLOCK_STEPS // every, 1) * every
-        parts = [self._power_block(a, min(a + block, n), servo_model, v_bus_v) for a in range(0, n, block)]
-        cols = np.concatenate(parts, axis=0) if parts else np.zeros((0, 3))
-        return pd.DataFrame({"t_s": t, "p_mech_w": cols[:, 0], "p_mech_abs_w": cols[:, 1], "p_elec_w": cols[:, 2]})
-
-    def _power_block(self, a: int, b: int, servo_model: ServoModel, v_bus_v: float) -> NDArray[np.float64]:
-        """(K, 3) interval means of p_mech, p_mech_abs, p_elec over steps [a, b) (``a`` starts an interval)."""
+    def _power_block(self, tau: NDArray[np.float64], dq: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(K, 3) record-interval means of p_mech, p_mech_abs, p_elec over a block's steps (its
+        first step starts an interval; a last, partial interval is the mean of the steps it has)."""
         every = self.every
-        tau, dq = self.tau[a:b], self.dq[a:b]
         pj = tau * dq
-        pad = (-(b - a)) % every
+        pad = (-tau.shape[0]) % every
 
         def interval_mean(x: NDArray[np.float64]) -> NDArray[np.float64]:
             xp = np.concatenate([x, np.full(pad, np.nan)])
             result: NDArray[np.float64] = np.nanmean(xp.reshape(-1, every), axis=1)
             return result
 
+        p_elec = self.servo_model.electrical_power_w(tau, dq, self.v_bus_v)
         return np.stack([interval_mean(pj.sum(axis=1)), interval_mean(np.abs(pj).sum(axis=1)),
-                         interval_mean(servo_model.electrical_power_w(tau, dq, v_bus_v).sum(axis=1))], axis=1)
+                         interval_mean(p_elec.sum(axis=1))], axis=1)
+
+
+def _frame(table: NDArray[np.float64], columns: list[str]) -> pd.DataFrame:
+    """A frame over ``table`` (1 + K, N): its row 0 as ``t_s``, the others as ``columns``, not copied."""
+    return pd.DataFrame(table.T, columns=["t_s", *columns], copy=False)

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from itertools import chain
 from pathlib import Path
@@ -77,6 +77,7 @@ SPEED_PROFILES: dict[str, dict[str, Any]] = {
 }
 PLANT_EVERY = 20  # steps between refreshes of the servo emulator's plant inertia (20 ms)
 _F64 = NDArray[np.float64]  # for cast() in the loop: subscripting NDArray there costs ~3.4 us a call
+Block = tuple[int, NDArray[np.float64], NDArray[np.float64]]  # first step, qcmd and dqcmd (m, n_joints)
 
 
 @dataclass(frozen=True)
@@ -213,25 +214,51 @@ class Twin:
         """(qcmd, dqcmd), each (N, n_joints): goal positions (rad) at every step and their rates.
 
         A latched gait's commands start from its formed posture: the ring is folded and
-        latched before release, so the gait is sampled from ``gait.ramp_s`` on.
+        latched before release, so the gait is sampled from ``gait.ramp_s`` on. The run
+        itself takes them a block at a time (:meth:`command_block`): the same values.
+        """
+        n = self._n_steps(duration_s)
+        return self.command_block(gait, n, 0, n)
+
+    def _n_steps(self, duration_s: float) -> int:
+        n = int(round(duration_s / self.config.dt_s))
+        if n < 2:
+            raise ConfigError(f"duration_s {duration_s} is shorter than two steps of {self.config.dt_s} s")
+        return n
+
+    def command_block(self, gait: Any, n: int, a: int, b: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(qcmd, dqcmd), each (b - a, n_joints): the goals (rad) and their rates (rad/s) on steps
+        [a, b) of an ``n``-step run, the same values as the whole run's (:meth:`commands`).
+
+        The rates are the whole run's ``np.gradient`` (central differences inside, one-sided at
+        the run's ends): the goals are sampled one step beyond the block on each side the run has.
+
+        Raises
+        ------
+        ConfigError if the gait's targets are not finite or not (steps, n_joints).
         """
         cfg, spec = self.config, self.spec
-        n = int(round(duration_s / cfg.dt_s))
-        if n < 2:
-            raise ConfigError(f"duration_s {duration_s} is shorter than two steps of {cfg.dt_s} s")
-        t = np.arange(n) * cfg.dt_s
+        lo, hi = max(a - 1, 0), min(b + 1, n)
+        t = np.arange(lo, hi) * cfg.dt_s
         t0 = float(getattr(gait, "ramp_s", 0.0)) if getattr(gait, "latched", False) else 0.0
         q = np.asarray(gait.targets(t + t0), dtype=np.float64)
-        if q.shape != (n, spec.n_joints) or not np.all(np.isfinite(q)):
+        if q.shape != (hi - lo, spec.n_joints) or not np.all(np.isfinite(q)):
             raise ConfigError(
-                f"gait {getattr(gait, 'name', gait)!r} returned targets of shape {q.shape} "
-                f"(finite: {bool(np.all(np.isfinite(q)))}); expected ({n}, {spec.n_joints}) finite"
+                f"gait {getattr(gait, 'name', gait)!r} returned targets of shape {q.shape} for steps {lo}..{hi - 1} "
+                f"(finite: {bool(np.all(np.isfinite(q)))}); expected ({hi - lo}, {spec.n_joints}) finite"
             )
         off = np.broadcast_to(np.asarray(cfg.command_offset_rad, dtype=np.float64), (spec.n_joints,))
         lim = spec.joint_limit_rad
         q = np.clip(q + off, -lim, lim)
         dq = np.gradient(q, cfg.dt_s, axis=0)
-        return q, dq
+        return q[a - lo:b - lo], dq[a - lo:b - lo]
+
+    def _command_blocks(self, gait: Any, n: int, block: int,
+                        first: tuple[NDArray[np.float64], NDArray[np.float64]]) -> Iterator[Block]:
+        """The run's commands block by block: (first step, qcmd, dqcmd); ``first`` is block 0's."""
+        yield 0, first[0], first[1]
+        for a in range(block, n, block):
+            yield (a, *self.command_block(gait, n, a, min(a + block, n)))
 
     # ------------------------------------------------------------------ set-up
     def _link_mu(self, rng: np.random.Generator) -> NDArray[np.float64]:
@@ -303,7 +330,9 @@ class Twin:
         cfg, spec = self.config, self.spec
         seed = cfg.seed if seed is None else int(seed)
         rng = np.random.default_rng(seed)
-        qcmd, dqcmd = self.commands(gait, duration_s)
+        n = self._n_steps(duration_s)
+        rec = Recorder(spec, n, cfg.record_every, cfg.dt_s, self.servo_model, cfg.v_bus_v)
+        first = self.command_block(gait, n, 0, min(rec.block, n))
         latched = bool(getattr(gait, "latched", False))
         servo = self.servo if self.servo is not None else PidServo(spec.pid, spec.tau_peak_nm)
         servo.reset(spec.n_joints, cfg.dt_s, rng)
@@ -313,17 +342,15 @@ class Twin:
         try:
             with tempfile.TemporaryDirectory(prefix="cobra_twin_") as tmp:
                 urdf = write_urdf(spec, Path(tmp) / "cobra.urdf", collision=cfg.collision)
-                q0 = qcmd[0] if cfg.initial_q_rad is None else self._initial_q(cfg.initial_q_rad)
+                q0 = first[0][0] if cfg.initial_q_rad is None else self._initial_q(cfg.initial_q_rad)
                 robot, ground, latch, info = self._setup(cid, urdf, q0, latched, rng)
-            rec = Recorder(spec, qcmd.shape[0], cfg.record_every, cfg.dt_s)
-            self._loop(cid, robot, ground, servo, qcmd, dqcmd, rec)
+            self._loop(cid, robot, ground, servo, self._command_blocks(gait, n, rec.block, first), rec)
         except p.error as err:
             raise SimulationError(f"PyBullet failed during the run: {err}") from err
         finally:
             p.disconnect(physicsClientId=cid)
         info.update({"seed": seed, "latched": latched, "latch": latch is not None})
-        return rec.finish(gait=gait, terrain=self.terrain, config=cfg, spec=spec,
-                          servo_model=self.servo_model, info=info, qcmd=qcmd)
+        return rec.finish(gait=gait, terrain=self.terrain, config=cfg, spec=spec, info=info)
 
     def _initial_q(self, q0: tuple[float, ...]) -> NDArray[np.float64]:
         q = np.asarray(q0, dtype=np.float64)
@@ -331,13 +358,14 @@ class Twin:
             raise ConfigError(f"initial_q_rad needs {self.spec.n_joints} finite angles, got shape {q.shape}")
         return np.clip(q, -self.spec.joint_limit_rad, self.spec.joint_limit_rad)
 
-    def _loop(self, cid: int, robot: int, ground: int, servo: ServoEmulator,
-              qcmd: NDArray[np.float64], dqcmd: NDArray[np.float64], rec: Recorder) -> None:
+    def _loop(self, cid: int, robot: int, ground: int, servo: ServoEmulator, blocks: Iterator[Block],
+              rec: Recorder) -> None:
         # The hot loop: one getJointStates, one setJointMotorControlArray, one step per
         # millisecond, everything else amortised (plant every PLANT_EVERY steps, tables every
-        # rec.every steps). Keep it lean: it sets the real-time factor. The joint state goes
-        # straight from PyBullet's tuples into the recorder's rows (zip(*), no per-step array
-        # built from a list comprehension), and the servo reads those rows: each is written once.
+        # rec.every steps, commands and the recorder's reduction every block). Keep it lean: it
+        # sets the real-time factor. The joint state goes straight from PyBullet's tuples into
+        # the recorder's block rows (zip(*), no per-step array built from a list comprehension),
+        # and the servo reads those rows: each is written once.
         nj = self.spec.n_joints
         joints = list(range(nj))
         drag = self.terrain.has_drag
@@ -349,26 +377,29 @@ class Twin:
         drag_every = self.config.drag_every
         held = None
         q_all, dq_all, tau_all = rec.q, rec.dq, rec.tau
-        for i in range(qcmd.shape[0]):
-            pos, vel, _, _ = zip(*get_js(robot, joints, physicsClientId=cid))
-            q_all[i] = pos
-            dq_all[i] = vel
-            q, dq = q_all[i], dq_all[i]
-            if set_plant is not None and i % PLANT_EVERY == 0:
-                set_plant(self._joint_mobility(cid, robot, pos))
-            tau = servo_torque(qcmd[i], dqcmd[i], q, dq)
-            set_js(robot, joints, torque, forces=tau.tolist(), physicsClientId=cid)
-            tau_all[i] = tau
-            if i % every == 0:
-                rec.sample(i, cid, robot, ground, joints)
-            if drag:
-                if i % drag_every == 0:
-                    held = self._drag(cid, robot, joints)
-                if held:
-                    apply_held_forces(cid, robot, held)
-            step(physicsClientId=cid)
-        if not np.all(np.isfinite(q_all)):
-            raise SimulationError("the twin diverged (non-finite joint state); reduce dt_s")
+        for a, qcmd, dqcmd in blocks:
+            for k in range(qcmd.shape[0]):
+                i = a + k
+                pos, vel, _, _ = zip(*get_js(robot, joints, physicsClientId=cid))
+                q_all[k] = pos
+                dq_all[k] = vel
+                q, dq = q_all[k], dq_all[k]
+                if set_plant is not None and i % PLANT_EVERY == 0:
+                    set_plant(self._joint_mobility(cid, robot, pos))
+                tau = servo_torque(qcmd[k], dqcmd[k], q, dq)
+                set_js(robot, joints, torque, forces=tau.tolist(), physicsClientId=cid)
+                tau_all[k] = tau
+                if i % every == 0:
+                    rec.sample(i, cid, robot, ground, joints)
+                if drag:
+                    if i % drag_every == 0:
+                        held = self._drag(cid, robot, joints)
+                    if held:
+                        apply_held_forces(cid, robot, held)
+                step(physicsClientId=cid)
+            if not rec.end_block(a, qcmd):
+                t_s = (a + qcmd.shape[0]) * self.config.dt_s
+                raise SimulationError(f"the twin diverged (non-finite joint state) by t = {t_s:.3f} s; reduce dt_s")
 
     def _joint_mobility(self, cid: int, robot: int, q: Sequence[float]) -> NDArray[np.float64]:
         """Joint block (n_joints, n_joints) of the free robot's inverse inertia, 1/(kg m^2).
