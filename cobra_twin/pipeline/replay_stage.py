@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -85,10 +85,10 @@ def replay_stage(trial: Trial, run: Run | None, segmentation: Segmentation | Non
 
         case = ReplayCase(str(trial.metadata.get("trial_id", trial.source)), _terrain(trial.metadata), run,
                           CommandTrack.from_trial(trial, spec.n_joints), segmentation, hw_contacts)
-        result = replay_case(case, load_profile(profile), spec)
-        # the analysis keeps the twin's run view and the gap; the raw twin run would only sit in
-        # memory under the stages that follow (the folder, the report, the recording)
-        return ReplayOutcome("done", "", replace(result, twin=result.twin.view_only()), run.pose_source)
+        # the analysis keeps the twin's run view and the gap: the twin records only those (the
+        # raw twin run's tables would sit in memory under the gap and the stages that follow)
+        result = replay_case(case, load_profile(profile), spec, keep_sim=False)
+        return ReplayOutcome("done", "", result, run.pose_source)
     except CobraTwinError as err:
         return ReplayOutcome("failed", str(err), None, run.pose_source)
 
@@ -155,7 +155,7 @@ def replay_log(path: str | os.PathLike[str], profile: TwinProfile, *, terrain: s
     from cobra_twin.replay.session import replay_case
 
     case, source, notes = open_case(path, terrain=terrain, topic_map=topic_map, spec=spec)
-    return ReplayOutcome("done", "", replay_case(case, profile, spec), source), notes
+    return ReplayOutcome("done", "", replay_case(case, profile, spec, keep_sim=False), source), notes
 
 
 def write_replay_tables(writer: ResultWriter, outcome: ReplayOutcome) -> None:

@@ -119,7 +119,7 @@ class CalibrationConfig:
 def residuals(case: ReplayCase, profile: TwinProfile) -> F64:
     """The scaled residuals of one replay (see the module docstring); a failed replay gives large ones."""
     try:
-        res = replay_case(case, profile)
+        res = replay_case(case, profile, keep_sim=False)
     except CobraTwinError:
         return np.full(4, math.sqrt(FAILED_COST))
     g, c = res.gap, res.cycles
@@ -133,7 +133,7 @@ def residuals(case: ReplayCase, profile: TwinProfile) -> F64:
 
 def _replay_summary(case: ReplayCase, profile: TwinProfile) -> dict[str, Any]:
     try:
-        g = replay_case(case, profile).gap
+        g = replay_case(case, profile, keep_sim=False).gap
     except CobraTwinError as err:
         return {"trial_id": case.trial_id, "failed": str(err)}
     return {"trial_id": case.trial_id, "terrain": case.terrain, "advance_gap": g.advance_gap, "slip": g.slip,

@@ -34,7 +34,7 @@ from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.replay.profile import NOMINAL, TwinProfile
 from cobra_twin.sim.recording import SimRun
-from cobra_twin.sim.run_view import run_of
+from cobra_twin.sim.run_view import record_view, run_of
 from cobra_twin.sim.twin import SimConfig, Twin
 
 F64 = NDArray[np.float64]
@@ -108,26 +108,27 @@ class ReplayStart(NamedTuple):
 
 
 class TwinReplay(NamedTuple):
-    """A replay's twin side: the raw twin run (None once let go: :meth:`view_only`) and its
-    run-model view (``run``), which is what every measure of the gap reads."""
+    """A replay's twin side: the raw twin run (None when not kept: ``drive(keep_sim=False)``,
+    :meth:`view_only`), its run-model view (``run``), which is what every measure of the gap
+    reads, and the twin's (N, L) contact states on the view's samples (None: taken from ``sim``)."""
 
     sim: SimRun | None
     run: Run
+    contacts: NDArray[np.bool_] | None = None
 
     def view_only(self) -> TwinReplay:
         """The same replay without the raw twin run (its 200 Hz link, joint and contact tables:
         some 0.26 MB per simulated second), for results kept past the gap's measurement."""
-        return TwinReplay(None, self.run)
+        return TwinReplay(None, self.run, twin_contacts(self) if self.sim is not None else self.contacts)
 
 
-def _encoder_view(run: Run, sim: SimRun, servo: object, servo_model: ServoModel) -> Run:
+def _encoder_view(run: Run, dt_s: float, servo: object, servo_model: ServoModel) -> Run:
     """With a geared servo: the shaft angle and the motor's torque, where the bus reads them."""
     log_fn = getattr(servo, "log", None)
     if log_fn is None:
         return run
     log = log_fn()
-    dt = float(sim.config.dt_s)
-    k = np.clip(np.rint((run.t_ns - run.t_ns[0]).astype(np.float64) * 1e-9 / dt).astype(int), 0,
+    k = np.clip(np.rint((run.t_ns - run.t_ns[0]).astype(np.float64) * 1e-9 / dt_s).astype(int), 0,
                 log.shaft_rad.shape[0] - 1)
     dq = np.asarray(log.shaft_radps[k], np.float64)
     tau = np.asarray(log.motor_torque_nm[k], np.float64) - servo_model.friction_nm(dq)
@@ -138,7 +139,7 @@ def _encoder_view(run: Run, sim: SimRun, servo: object, servo_model: ServoModel)
 
 def drive(track: CommandTrack, start: ReplayStart, duration_s: float, terrain: str, *,
           profile: TwinProfile = NOMINAL, spec: CobraSpec = COBRA, t0_ns: int | None = None,
-          rate_hz: float = 100.0, name: str = "twin") -> TwinReplay:
+          rate_hz: float = 100.0, name: str = "twin", keep_sim: bool = True) -> TwinReplay:
     """Drive the twin with ``track`` from ``start`` for ``duration_s`` on ``terrain``.
 
     Parameters
@@ -151,6 +152,9 @@ def drive(track: CommandTrack, start: ReplayStart, duration_s: float, terrain: s
     t0_ns : the origin of the twin run's ``t_s`` (the hardware run's ``t0_ns``); ``start.t0_ns``
         when None.
     rate_hz : sample rate of the twin's run view (the log's joint rate).
+    keep_sim : keep the twin's tables (``TwinReplay.sim``); False records the run view and the
+        contact states only, as the twin runs (``sim.run_view.record_view``: the same values,
+        without the tables' 0.26 MB per simulated second).
 
     Raises
     ------
@@ -167,12 +171,18 @@ def drive(track: CommandTrack, start: ReplayStart, duration_s: float, terrain: s
     servo = profile.servo_emulator(spec)
     servo_model = ServoModel()
     twin = Twin(spec, profile.terrain(terrain), cfg, servo=servo, servo_model=servo_model)
-    sim = twin.run(CommandGait(track, start.t0_ns), duration_s)
-    run = run_of(sim, rate_hz=rate_hz, t0_ns=start.t0_ns, servo=servo_model, name=name)
-    run = _encoder_view(run, sim, servo, servo_model)
+    gait = CommandGait(track, start.t0_ns)
+    sim, contacts = None, None
+    if keep_sim:
+        sim = twin.run(gait, duration_s)
+        run = run_of(sim, rate_hz=rate_hz, t0_ns=start.t0_ns, servo=servo_model, name=name)
+    else:
+        run, contacts = record_view(twin, gait, duration_s, rate_hz=rate_hz, t0_ns=start.t0_ns, servo=servo_model,
+                                    name=name)
+    run = _encoder_view(run, cfg.dt_s, servo, servo_model)
     if t0_ns is not None:
         run = replace(run, t0_ns=int(t0_ns))
-    return TwinReplay(sim, run)
+    return TwinReplay(sim, run, contacts)
 
 
 def twin_contacts(replay: TwinReplay) -> NDArray[np.bool_]:
@@ -181,9 +191,11 @@ def twin_contacts(replay: TwinReplay) -> NDArray[np.bool_]:
     Raises
     ------
     ReplayError
-        The replay kept its run view only (:meth:`TwinReplay.view_only`).
+        The replay holds neither its contact states nor its raw run.
     """
     sim, run = replay.sim, replay.run
+    if replay.contacts is not None:
+        return replay.contacts
     if sim is None:
         raise ReplayError("the twin's contacts need its raw run, which this replay no longer holds")
     cols = [c for c in sim.contacts.columns if c.startswith("contact_")]

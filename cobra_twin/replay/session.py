@@ -88,8 +88,11 @@ class ReplayResult:
 
 
 def replay_case(case: ReplayCase, profile: TwinProfile = NOMINAL, spec: CobraSpec = COBRA,
-                servo: ServoModel | None = None) -> ReplayResult:
+                servo: ServoModel | None = None, *, keep_sim: bool = True) -> ReplayResult:
     """Replay ``case`` in the twin set up by ``profile`` and measure the gap.
+
+    ``keep_sim``: keep the twin's tables in the result (``result.twin.sim``); False records only
+    the twin's run view and contact states (``drive``): the same gap, in less memory.
 
     Raises
     ------
@@ -97,7 +100,7 @@ def replay_case(case: ReplayCase, profile: TwinProfile = NOMINAL, spec: CobraSpe
         The commands do not cover the run, the twin failed, or a cycle cannot be measured.
     """
     twin = drive(case.track, ReplayStart.of_run(case.hw), case.hw.duration_s + _TAIL_S, case.terrain,
-                 profile=profile, spec=spec, t0_ns=case.hw.t0_ns, name=f"twin:{case.trial_id}")
+                 profile=profile, spec=spec, t0_ns=case.hw.t0_ns, name=f"twin:{case.trial_id}", keep_sim=keep_sim)
     return measure_gap(case, twin, profile, spec, servo)
 
 

@@ -73,43 +73,83 @@ class SimRun:
         return float(self.t_s[-1] - self.t_s[0]) if self.t_s.size else 0.0
 
 
-class Recorder:
-    """What the twin's loop fills, a block of steps at a time (one recorder per run, not shared).
+class BlockRecorder:
+    """The block buffers the twin's loop fills and the hooks it calls (one recorder per run).
 
     The loop writes each step's joint state and torque into the block buffers ``q``, ``dq``,
-    ``tau`` (``block`` rows, (block, n_joints)) and, every ``every`` steps, a record sample
-    (:meth:`sample`); at the end of each block (:meth:`end_block`) the record-rate joint rows
-    and the record-interval power means are taken from the block and the buffers are reused.
-    The record-rate tables are kept in the layout of the frames :meth:`finish` builds over
-    them (one (n_columns, n_records) array per table, no copy): the run holds its tables and
-    one block of full-rate state, not the run's every step.
+    ``tau`` ((block, n_joints): rad, rad/s, N m), calls :meth:`sample` every ``every`` steps
+    (from step 0) and :meth:`end_block` at the end of each block of ``block`` steps (the last
+    one may be shorter), after which the buffers are reused. Subclasses keep what they need
+    of each block: :class:`Recorder` the twin's tables, ``sim.run_view.ViewRecorder`` a run view.
 
     Parameters
     ----------
     spec : the robot.
     n_steps : steps of the run.
-    every : steps per record interval.
+    every : steps between samples.
+    block_steps : steps per block (:data:`BLOCK_STEPS` when None), rounded down to whole
+        sample intervals (one at least) and up to no more than the run needs.
+    """
+
+    def __init__(self, spec: CobraSpec, n_steps: int, every: int, block_steps: int | None = None) -> None:
+        self.spec, self.every, self.n_steps = spec, every, n_steps
+        size = BLOCK_STEPS if block_steps is None else int(block_steps)
+        self.block = min(max(size // every, 1), (n_steps + every - 1) // every) * every
+        nj = spec.n_joints
+        self.q = np.full((self.block, nj), np.nan)
+        self.dq = np.full((self.block, nj), np.nan)
+        self.tau = np.full((self.block, nj), np.nan)
+        self._k0 = 0  # the sample index of the block's first sample
+
+    def sample(self, i: int, cid: int, robot: int, ground: int, links: list[int]) -> None:
+        """Step ``i`` (a multiple of ``every``): read what the recorder keeps from PyBullet."""
+        raise NotImplementedError
+
+    def end_block(self, a: int, qcmd: NDArray[np.float64]) -> bool:
+        """Keep what the recorder needs of the block that starts at step ``a`` (its goals ``qcmd``
+        (m, n_joints), rad); False if its joint state is not finite (the twin diverged)."""
+        m = qcmd.shape[0]
+        n = (m + self.every - 1) // self.every
+        self._reduce(slice(self._k0, self._k0 + n), self.q[:m], self.dq[:m], self.tau[:m], qcmd)
+        self._k0 += n
+        return bool(np.all(np.isfinite(self.q[:m])))
+
+    def _reduce(self, rows: slice, q: NDArray[np.float64], dq: NDArray[np.float64], tau: NDArray[np.float64],
+                qcmd: NDArray[np.float64]) -> None:
+        """A block's steps (m, n_joints) each, whose samples are ``rows`` of the run's."""
+        raise NotImplementedError
+
+
+def read_contact_forces(cid: int, robot: int, ground: int, fn: NDArray[np.float64]) -> None:
+    """Add the ground's normal force on each link (N, summed over its contact points) to ``fn`` (L,)."""
+    for c in p.getContactPoints(bodyA=robot, bodyB=ground, physicsClientId=cid):
+        fn[c[3] + 1] += c[9]
+
+
+class Recorder(BlockRecorder):
+    """The twin's tables (:class:`SimRun`), filled a block of steps at a time.
+
+    The record-rate tables are kept in the layout of the frames :meth:`finish` builds over
+    them (one (n_columns, n_records) array per table, no copy): the run holds its tables and
+    one block of full-rate state, not every step of the run.
+
+    Parameters
+    ----------
+    spec, n_steps, every, block_steps : as :class:`BlockRecorder` (``every``: steps per record interval).
     dt_s : physics step, s.
     servo_model, v_bus_v : the servo model and pack voltage (V) of the electrical power.
-    block_steps : steps per block (:data:`BLOCK_STEPS` when None), rounded to whole record intervals.
     """
 
     def __init__(self, spec: CobraSpec, n_steps: int, every: int, dt_s: float, servo_model: ServoModel,
                  v_bus_v: float = NOMINAL_PACK_VOLTAGE_V, block_steps: int | None = None) -> None:
-        self.spec, self.every, self.dt_s = spec, every, dt_s
-        self.servo_model, self.v_bus_v = servo_model, float(v_bus_v)
+        super().__init__(spec, n_steps, every, block_steps)
+        self.dt_s, self.servo_model, self.v_bus_v = dt_s, servo_model, float(v_bus_v)
         nj, nl = spec.n_joints, spec.n_modules
-        size = BLOCK_STEPS if block_steps is None else int(block_steps)
-        self.block = min(max(size // every, 1), (n_steps + every - 1) // every) * every
-        self.q = np.full((self.block, nj), np.nan)
-        self.dq = np.full((self.block, nj), np.nan)
-        self.tau = np.full((self.block, nj), np.nan)
         rows = self.block // every
         self._head_rows = np.zeros((rows, 13))  # one record sample a row, as PyBullet gives it
         self._pos_rows = np.zeros((rows, nl * 3))  # link-major: x y z of link 00, of link 01, ...
         self._quat_rows = np.zeros((rows, nl * 4))
         self._fn_rows = np.zeros((rows, nl))
-        self._k0 = 0  # the record row of the block's first sample
         self.t_s = np.arange(0, n_steps, every).astype(np.float64) * dt_s
         n_rec = self.t_s.size
         self._head = np.empty((14, n_rec))  # t_s, x y z, qx qy qz qw, v, w
@@ -130,29 +170,20 @@ class Recorder:
         ls = p.getLinkStates(robot, links, physicsClientId=cid)
         self._pos_rows[k] = pos + tuple(chain.from_iterable([s[0] for s in ls]))
         self._quat_rows[k] = orn + tuple(chain.from_iterable([s[1] for s in ls]))
-        fn = self._fn_rows[k]
-        for c in p.getContactPoints(bodyA=robot, bodyB=ground, physicsClientId=cid):
-            fn[c[3] + 1] += c[9]
+        read_contact_forces(cid, robot, ground, self._fn_rows[k])
 
-    def end_block(self, a: int, qcmd: NDArray[np.float64]) -> bool:
-        """Reduce the block that starts at step ``a`` (its goals ``qcmd`` (m, n_joints)) to the
-        tables; False if its joint state is not finite (the twin diverged)."""
+    def _reduce(self, rows: slice, q: NDArray[np.float64], dq: NDArray[np.float64], tau: NDArray[np.float64],
+                qcmd: NDArray[np.float64]) -> None:
         every, nj, nl = self.every, self.spec.n_joints, self.spec.n_modules
-        m = qcmd.shape[0]
-        n = (m + every - 1) // every
-        r = slice(self._k0, self._k0 + n)
-        q, dq, tau = self.q[:m], self.dq[:m], self.tau[:m]
-        finite = bool(np.all(np.isfinite(q)))
-        self._head[1:, r] = self._head_rows[:n].T
-        self._links[1:1 + 3 * nl, r] = self._pos_rows[:n].reshape(n, nl, 3).transpose(2, 1, 0).reshape(3 * nl, n)
-        self._links[1 + 3 * nl:, r] = self._quat_rows[:n].reshape(n, nl, 4).transpose(2, 1, 0).reshape(4 * nl, n)
-        self._fn[:, r] = self._fn_rows[:n].T
+        n = rows.stop - rows.start
+        self._head[1:, rows] = self._head_rows[:n].T
+        self._links[1:1 + 3 * nl, rows] = self._pos_rows[:n].reshape(n, nl, 3).transpose(2, 1, 0).reshape(3 * nl, n)
+        self._links[1 + 3 * nl:, rows] = self._quat_rows[:n].reshape(n, nl, 4).transpose(2, 1, 0).reshape(4 * nl, n)
+        self._fn[:, rows] = self._fn_rows[:n].T
         for c, x in enumerate((q, dq, tau, qcmd)):
-            self._joints[1 + c * nj:1 + (c + 1) * nj, r] = x[::every].T
-        self._power[1:, r] = self._power_block(tau, dq).T
+            self._joints[1 + c * nj:1 + (c + 1) * nj, rows] = x[::every].T
+        self._power[1:, rows] = self._power_block(tau, dq).T
         self._fn_rows[:] = 0.0
-        self._k0 += n
-        return finite
 
     def finish(self, *, gait: Any, terrain: Any, config: Any, spec: CobraSpec, info: dict[str, Any]) -> SimRun:
         """The run: frames over the record-rate tables (see the module doc for the columns)."""

@@ -37,11 +37,11 @@ from __future__ import annotations
 
 import math
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from itertools import chain
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, TypeVar, cast
 
 import numpy as np
 import pybullet as p
@@ -54,7 +54,7 @@ from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.model.urdf import shell_profile_yz, write_urdf
 from cobra_twin.sim.placement import ring_start, snake_start
-from cobra_twin.sim.recording import Recorder, SimRun
+from cobra_twin.sim.recording import BlockRecorder, Recorder, SimRun
 from cobra_twin.sim.sand import HeldForces, apply_held_forces, hold_link_forces
 from cobra_twin.sim.servo_emulation import PidServo, ServoEmulator
 from cobra_twin.sim.terrain import RigidTerrain, ShellGeometry, Terrain
@@ -78,6 +78,7 @@ SPEED_PROFILES: dict[str, dict[str, Any]] = {
 PLANT_EVERY = 20  # steps between refreshes of the servo emulator's plant inertia (20 ms)
 _F64 = NDArray[np.float64]  # for cast() in the loop: subscripting NDArray there costs ~3.4 us a call
 Block = tuple[int, NDArray[np.float64], NDArray[np.float64]]  # first step, qcmd and dqcmd (m, n_joints)
+R = TypeVar("R", bound=BlockRecorder)
 
 
 @dataclass(frozen=True)
@@ -328,10 +329,25 @@ class Twin:
         the state diverges (non-finite).
         """
         cfg, spec = self.config, self.spec
+        rec, info = self.record(gait, duration_s, lambda n: Recorder(spec, n, cfg.record_every, cfg.dt_s,
+                                                                     self.servo_model, cfg.v_bus_v), seed=seed)
+        return rec.finish(gait=gait, terrain=self.terrain, config=cfg, spec=spec, info=info)
+
+    def record(self, gait: Any, duration_s: float, make_recorder: Callable[[int], R], *,
+               seed: int | None = None) -> tuple[R, dict[str, Any]]:
+        """Simulate ``gait`` for ``duration_s`` s into the recorder ``make_recorder(n_steps)``
+        gives (:meth:`run` with the tables' :class:`~cobra_twin.sim.recording.Recorder`);
+        returns it filled, and the run's ``info`` (friction draw, seed, latch).
+
+        Raises
+        ------
+        ConfigError, SimulationError as :meth:`run`.
+        """
+        cfg, spec = self.config, self.spec
         seed = cfg.seed if seed is None else int(seed)
         rng = np.random.default_rng(seed)
         n = self._n_steps(duration_s)
-        rec = Recorder(spec, n, cfg.record_every, cfg.dt_s, self.servo_model, cfg.v_bus_v)
+        rec = make_recorder(n)
         first = self.command_block(gait, n, 0, min(rec.block, n))
         latched = bool(getattr(gait, "latched", False))
         servo = self.servo if self.servo is not None else PidServo(spec.pid, spec.tau_peak_nm)
@@ -350,7 +366,7 @@ class Twin:
         finally:
             p.disconnect(physicsClientId=cid)
         info.update({"seed": seed, "latched": latched, "latch": latch is not None})
-        return rec.finish(gait=gait, terrain=self.terrain, config=cfg, spec=spec, info=info)
+        return rec, info
 
     def _initial_q(self, q0: tuple[float, ...]) -> NDArray[np.float64]:
         q = np.asarray(q0, dtype=np.float64)
@@ -359,7 +375,7 @@ class Twin:
         return np.clip(q, -self.spec.joint_limit_rad, self.spec.joint_limit_rad)
 
     def _loop(self, cid: int, robot: int, ground: int, servo: ServoEmulator, blocks: Iterator[Block],
-              rec: Recorder) -> None:
+              rec: BlockRecorder) -> None:
         # The hot loop: one getJointStates, one setJointMotorControlArray, one step per
         # millisecond, everything else amortised (plant every PLANT_EVERY steps, tables every
         # rec.every steps, commands and the recorder's reduction every block). Keep it lean: it

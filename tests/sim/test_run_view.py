@@ -1,0 +1,38 @@
+"""The run view recorded as the twin runs (``record_view``) is the view of the run's tables
+(``run_of``, and the contact states of the tables' samples it keeps), bit for bit, in blocks of any size."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+import cobra_twin.sim.recording as recording  # noqa: E402
+from cobra_twin.model.servo import ServoModel  # noqa: E402
+from cobra_twin.sim.gaits import make_gait  # noqa: E402
+from cobra_twin.sim.run_view import record_view, run_of, view_stride  # noqa: E402
+from cobra_twin.sim.twin import SimConfig, Twin  # noqa: E402
+
+
+@pytest.mark.parametrize("profile, rate_hz, block", [("paper", 100.0, 47), ("fast", None, 10**9)])
+def test_recorded_view_equals_the_view_of_the_tables(monkeypatch: pytest.MonkeyPatch, profile: str,
+                                                     rate_hz: float | None, block: int) -> None:
+    twin = Twin(config=SimConfig.profile(profile, start_xy_m=(0.3, -0.2), start_heading_rad=0.7))
+    gait, servo = make_gait("gait1", freq_hz=0.5), ServoModel()
+    sim = twin.run(gait, 0.75)
+    view = run_of(sim, rate_hz=rate_hz, t0_ns=123_000_000_000, servo=servo, name="v")
+    contacts = sim.contacts.filter(like="contact_").to_numpy(bool)[::view_stride(sim.t_s, rate_hz)]
+    monkeypatch.setattr(recording, "BLOCK_STEPS", block)
+    run, recorded = record_view(twin, gait, 0.75, rate_hz=rate_hz, t0_ns=123_000_000_000, servo=servo, name="v")
+    assert contacts.any() and recorded.dtype == bool
+    np.testing.assert_array_equal(recorded, contacts)
+    for f in dataclasses.fields(view):
+        a, b = getattr(run, f.name), getattr(view, f.name)
+        if isinstance(b, np.ndarray):
+            assert a.shape == b.shape and a.dtype == b.dtype and a.flags.c_contiguous == b.flags.c_contiguous, f.name
+            np.testing.assert_array_equal(a, b, err_msg=f.name)
+        else:
+            assert a == b, f.name
