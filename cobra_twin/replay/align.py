@@ -102,15 +102,12 @@ def _head_track(run: Run, mask: NDArray[np.bool_], name: str) -> Trajectory:
 
 
 def _ape_rmse_m(ref_sync: Any, est_sync: Any, *, se3: bool) -> float:
-    """evo's APE (translation part) RMSE, m, optionally after its SE(3) Umeyama alignment.
-
-    ``evo.main_ape.ape`` aligns the estimate in place, so it gets a copy when aligning.
-    """
+    """evo's APE (translation part) RMSE, m, optionally after its SE(3) Umeyama alignment
+    (``evo.main_ape.ape`` aligns ``est_sync`` in place: give it a copy to keep)."""
     from evo import main_ape
     from evo.core import metrics
 
-    est = copy.deepcopy(est_sync) if se3 else est_sync
-    res = main_ape.ape(ref_sync, est, metrics.PoseRelation.translation_part, align=se3, correct_scale=False)
+    res = main_ape.ape(ref_sync, est_sync, metrics.PoseRelation.translation_part, align=se3, correct_scale=False)
     return float(res.stats["rmse"])
 
 
@@ -134,8 +131,12 @@ def path_comparison(hw: Run, twin: Run, seg: Segmentation) -> PathComparison:
     if ref_sync.num_poses < 3:
         raise ReplayError(f"run {twin.name}: only {ref_sync.num_poses} head poses pair up within "
                           f"{_PATH_MAX_DIFF_S} s of the hardware's; the runs do not overlap")
+    # the aligned APE's copy is taken before the first APE fills the pose cache (a 4x4 array per
+    # pose) of the twin's path, which is let go once measured: one such cache less at a time
+    est_to_align = copy.deepcopy(est_sync)
     raw = _ape_rmse_m(ref_sync, est_sync, se3=False)
-    se3 = _ape_rmse_m(ref_sync, est_sync, se3=True)
+    del est_sync
+    se3 = _ape_rmse_m(ref_sync, est_to_align, se3=True)
     t0, t1 = float(ref_sync.timestamps[0]), float(ref_sync.timestamps[-1])
     span = ref.p_xyz_m[(ref.t_s >= t0) & (ref.t_s <= t1)]
     length = path_length_m(span, path_step_m(span))

@@ -25,6 +25,7 @@ from cobra_twin.contract import NOMINAL_PACK_VOLTAGE_V
 from cobra_twin.locomotion.run import Run
 from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import CobraSpec
+from cobra_twin.sim import recording
 from cobra_twin.sim.recording import CONTACT_FORCE_THRESHOLD_N, BlockRecorder, SimRun, read_contact_forces
 
 if TYPE_CHECKING:  # the twin imports the recorders; the view only needs it to run one
@@ -86,15 +87,21 @@ def _view(spec: CobraSpec, t_s: F64, q: F64, dq: F64, tau: F64, qcmd: F64, head_
     sm = servo if servo is not None else ServoModel()
     v = np.full(t_s.size, v_bus_v)
     t_ns = t0_ns + np.rint(t_s * 1e9).astype(np.int64)
+    i_a = np.empty_like(tau)  # elementwise: a block of samples at a time keeps its temporaries small
+    block = recording.BLOCK_STEPS
+    for a in range(0, t_s.size, block):
+        b = a + block
+        i_a[a:b] = sm.current_from_torque(tau[a:b], dq[a:b], v[a:b, None])
     return Run(name=name, t_ns=t_ns, t0_ns=t0_ns, q_rad=q, dq_radps=dq, qcmd_rad=qcmd, tau_nm=tau,
-               i_a=sm.current_from_torque(tau, dq, v[:, None]), v_pack_v=v, head_p_m=head_p,
+               i_a=i_a, v_pack_v=v, head_p_m=head_p,
                head_quat_xyzw=head_quat, com_m=com, link_p_m=links, pose_source="twin", com_source="exact",
                mass_kg=float(m.sum()), spec_source="twin spec")
 
 
 class ViewRecorder(BlockRecorder):
     """Records a twin run's view directly: every ``every`` steps the joint state, torque and
-    goal, the head pose, the link centres and the contact states, into the view's own arrays.
+    goal, the head pose, the link centres and the contact states (``in_contact`` (N, L): normal
+    force above the tables' threshold), into the view's own arrays.
 
     Parameters
     ----------
@@ -114,7 +121,8 @@ class ViewRecorder(BlockRecorder):
         self.head_quat = np.empty((n, 4))
         self.links = np.empty((n, nl, 3))
         self._link_rows = self.links.reshape(n, nl * 3)  # a view: a sample writes one row
-        self.fn = np.zeros((n, nl))
+        self._fn = np.zeros(nl)  # a sample's normal forces, N
+        self.in_contact = np.zeros((n, nl), dtype=bool)
 
     def sample(self, i: int, cid: int, robot: int, ground: int, links: list[int]) -> None:
         k = i // self.every
@@ -123,16 +131,14 @@ class ViewRecorder(BlockRecorder):
         self.head_quat[k] = orn
         ls = p.getLinkStates(robot, links, physicsClientId=cid)
         self._link_rows[k] = pos + tuple(chain.from_iterable([s[0] for s in ls]))
-        read_contact_forces(cid, robot, ground, self.fn[k])
+        fn = self._fn
+        fn[:] = 0.0
+        read_contact_forces(cid, robot, ground, fn)
+        np.greater(fn, CONTACT_FORCE_THRESHOLD_N, out=self.in_contact[k])
 
     def _reduce(self, rows: slice, q: F64, dq: F64, tau: F64, qcmd: F64) -> None:
         for out, x in ((self.q_v, q), (self.dq_v, dq), (self.tau_v, tau), (self.qcmd_v, qcmd)):
             out[rows] = x[::self.every]
-
-    def contacts(self) -> NDArray[np.bool_]:
-        """(N, L) contact state of each link on the view's samples (normal force > threshold)."""
-        out: NDArray[np.bool_] = self.fn > CONTACT_FORCE_THRESHOLD_N
-        return out
 
 
 def record_view(twin: Twin, gait: Any, duration_s: float, *, rate_hz: float | None = 100.0,
@@ -155,4 +161,4 @@ def record_view(twin: Twin, gait: Any, duration_s: float, *, rate_hz: float | No
     run = _view(spec, rec.t_s, rec.q_v, rec.dq_v, rec.tau_v, rec.qcmd_v, rec.head_p, rec.head_quat, rec.links,
                 t0_ns=t0_ns, servo=servo, v_bus_v=v_bus_v,
                 name=name or f"twin:{getattr(gait, 'name', type(gait).__name__)}@{terrain}")
-    return run, rec.contacts()
+    return run, rec.in_contact
