@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -85,10 +85,10 @@ def replay_stage(trial: Trial, run: Run | None, segmentation: Segmentation | Non
 
         case = ReplayCase(str(trial.metadata.get("trial_id", trial.source)), _terrain(trial.metadata), run,
                           CommandTrack.from_trial(trial, spec.n_joints), segmentation, hw_contacts)
-        # the analysis keeps the twin's run view and the gap: the twin records only those (the
-        # raw twin run's tables would sit in memory under the gap and the stages that follow)
+        # the analysis keeps the twin's run view and the gap: the twin records only its view and
+        # contact states (its tables would sit in memory under the gap), and the view is what is kept
         result = replay_case(case, load_profile(profile), spec, keep_sim=False)
-        return ReplayOutcome("done", "", result, run.pose_source)
+        return ReplayOutcome("done", "", replace(result, twin=result.twin.view_only()), run.pose_source)
     except CobraTwinError as err:
         return ReplayOutcome("failed", str(err), None, run.pose_source)
 

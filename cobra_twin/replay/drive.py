@@ -117,9 +117,10 @@ class TwinReplay(NamedTuple):
     contacts: NDArray[np.bool_] | None = None
 
     def view_only(self) -> TwinReplay:
-        """The same replay without the raw twin run (its 200 Hz link, joint and contact tables:
-        some 0.26 MB per simulated second), for results kept past the gap's measurement."""
-        return TwinReplay(None, self.run, twin_contacts(self) if self.sim is not None else self.contacts)
+        """The run view alone, without the raw twin run (its 200 Hz link, joint and contact tables:
+        some 0.26 MB per simulated second) or the contact states, for results kept past the gap's
+        measurement."""
+        return TwinReplay(None, self.run)
 
 
 def _encoder_view(run: Run, dt_s: float, servo: object, servo_model: ServoModel) -> Run:

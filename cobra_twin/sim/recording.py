@@ -13,6 +13,11 @@ Tables (pandas, one row per record sample, ``t_s`` seconds since the start):
 - ``power``: p_mech_w (sum_j tau_j dq_j, signed), p_mech_abs_w (sum_j |tau_j dq_j|),
   p_elec_w (servo model's electrical input, no regeneration), each the mean over the
   record interval that starts at t_s.
+
+The twin's loop fills a recorder a block of steps at a time (:data:`BLOCK_STEPS`): the full-rate
+joint state lives one block long, and what is kept of it (the record-rate rows, the interval
+power means; for ``sim.run_view.ViewRecorder`` a run view) is taken at each block's end, so a
+run's memory is its tables and one block, whatever its length.
 """
 
 from __future__ import annotations

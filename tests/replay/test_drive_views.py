@@ -24,7 +24,7 @@ def test_the_recorded_view_is_the_tables_view() -> None:
     lean = drive(track, start, 1.0, "rigid", keep_sim=False, t0_ns=made.t0_ns + 5)
     assert kept.sim is not None and lean.sim is None and lean.contacts is not None
     np.testing.assert_array_equal(twin_contacts(lean), twin_contacts(kept))
-    np.testing.assert_array_equal(kept.view_only().contacts, lean.contacts)
+    assert lean.view_only().contacts is None and lean.view_only().run is lean.run
     for f in dataclasses.fields(kept.run):
         a, b = getattr(lean.run, f.name), getattr(kept.run, f.name)
         if isinstance(b, np.ndarray):
