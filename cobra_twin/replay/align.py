@@ -131,15 +131,17 @@ def path_comparison(hw: Run, twin: Run, seg: Segmentation) -> PathComparison:
     if ref_sync.num_poses < 3:
         raise ReplayError(f"run {twin.name}: only {ref_sync.num_poses} head poses pair up within "
                           f"{_PATH_MAX_DIFF_S} s of the hardware's; the runs do not overlap")
-    # the aligned APE's copy is taken before the first APE fills the pose cache (a 4x4 array per
-    # pose) of the twin's path, which is let go once measured: one such cache less at a time
+    t0, t1 = float(ref_sync.timestamps[0]), float(ref_sync.timestamps[-1])
+    span = ref.p_xyz_m[(ref.t_s >= t0) & (ref.t_s <= t1)]
+    length = path_length_m(span, path_step_m(span))
+    # Each path is let go once nothing reads it: the two tracks before the APEs; the aligned APE's
+    # copy is taken before the first APE fills the twin path's pose cache (a 4x4 array per pose),
+    # and the twin's unaligned path goes after it.
+    del ref, est, span
     est_to_align = copy.deepcopy(est_sync)
     raw = _ape_rmse_m(ref_sync, est_sync, se3=False)
     del est_sync
     se3 = _ape_rmse_m(ref_sync, est_to_align, se3=True)
-    t0, t1 = float(ref_sync.timestamps[0]), float(ref_sync.timestamps[-1])
-    span = ref.p_xyz_m[(ref.t_s >= t0) & (ref.t_s <= t1)]
-    length = path_length_m(span, path_step_m(span))
     t_end = np.array([hw.t_ns[steady_mask(hw, seg)][-1]])
     d = on_samples(t_end, twin, twin.head_p_m)[0, :2] - on_samples(t_end, hw, hw.head_p_m)[0, :2]
     return PathComparison(raw, se3, float(np.hypot(d[0], d[1])), length)
