@@ -29,6 +29,7 @@ from cobra_twin.locomotion import Run, Segmentation
 from cobra_twin.locomotion.run_table import run_header, run_table
 from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.pipeline.hardware import hardware_run
+from cobra_twin.pipeline.memory import release_freed
 from cobra_twin.pipeline.results import ResultWriter
 
 if TYPE_CHECKING:  # the replay package imports PyBullet: loaded when a replay runs
@@ -81,13 +82,16 @@ def replay_stage(trial: Trial, run: Run | None, segmentation: Segmentation | Non
     try:
         from cobra_twin.replay.drive import CommandTrack
         from cobra_twin.replay.profile import load_profile
-        from cobra_twin.replay.session import ReplayCase, replay_case
+        from cobra_twin.replay.session import ReplayCase, drive_case, measure_gap
 
         case = ReplayCase(str(trial.metadata.get("trial_id", trial.source)), _terrain(trial.metadata), run,
                           CommandTrack.from_trial(trial, spec.n_joints), segmentation, hw_contacts)
+        twin_profile = load_profile(profile)
         # the analysis keeps the twin's run view and the gap: the twin records only its view and
         # contact states (its tables would sit in memory under the gap), and the view is what is kept
-        result = replay_case(case, load_profile(profile), spec, keep_sim=False)
+        twin = drive_case(case, twin_profile, spec, keep_sim=False)
+        release_freed()  # the physics client's heap, freed at its disconnect, before the gap's temporaries
+        result = measure_gap(case, twin, twin_profile, spec)
         return ReplayOutcome("done", "", replace(result, twin=result.twin.view_only()), run.pose_source)
     except CobraTwinError as err:
         return ReplayOutcome("failed", str(err), None, run.pose_source)

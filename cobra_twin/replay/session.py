@@ -2,7 +2,8 @@
 
 :class:`ReplayCase` is everything a replay needs from a trial, gathered once (and small
 enough to send to a worker process, as calibration does); :func:`replay_case` drives the
-twin (``drive``), then :func:`measure_gap` aligns it (``align``) and measures the gap (``gap``).
+twin (:func:`drive_case`, ``drive``), then :func:`measure_gap` aligns it (``align``) and measures
+the gap (``gap``).
 """
 
 from __future__ import annotations
@@ -89,7 +90,8 @@ class ReplayResult:
 
 def replay_case(case: ReplayCase, profile: TwinProfile = NOMINAL, spec: CobraSpec = COBRA,
                 servo: ServoModel | None = None, *, keep_sim: bool = True) -> ReplayResult:
-    """Replay ``case`` in the twin set up by ``profile`` and measure the gap.
+    """Replay ``case`` in the twin set up by ``profile`` and measure the gap
+    (:func:`drive_case`, then :func:`measure_gap`).
 
     ``keep_sim``: keep the twin's tables in the result (``result.twin.sim``); False records only
     the twin's run view and contact states (``drive``): the same gap, in less memory.
@@ -99,9 +101,21 @@ def replay_case(case: ReplayCase, profile: TwinProfile = NOMINAL, spec: CobraSpe
     ReplayError, SimulationError, LocomotionError
         The commands do not cover the run, the twin failed, or a cycle cannot be measured.
     """
-    twin = drive(case.track, ReplayStart.of_run(case.hw), case.hw.duration_s + _TAIL_S, case.terrain,
+    return measure_gap(case, drive_case(case, profile, spec, keep_sim=keep_sim), profile, spec, servo)
+
+
+def drive_case(case: ReplayCase, profile: TwinProfile = NOMINAL, spec: CobraSpec = COBRA, *,
+               keep_sim: bool = True) -> TwinReplay:
+    """The twin driven by ``case``'s commands from its hardware run's start, over its span
+    (and :data:`_TAIL_S`), on its terrain (``keep_sim`` as :func:`replay_case`).
+
+    Raises
+    ------
+    ReplayError, SimulationError
+        The commands do not cover the run, or the twin failed.
+    """
+    return drive(case.track, ReplayStart.of_run(case.hw), case.hw.duration_s + _TAIL_S, case.terrain,
                  profile=profile, spec=spec, t0_ns=case.hw.t0_ns, name=f"twin:{case.trial_id}", keep_sim=keep_sim)
-    return measure_gap(case, twin, profile, spec, servo)
 
 
 def measure_gap(case: ReplayCase, twin: TwinReplay, profile: TwinProfile = NOMINAL, spec: CobraSpec = COBRA,
