@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel
-from cobra_twin.estimation.contacts.isolate import IsolationConfig, isolate, state_rows
+from cobra_twin.estimation.contacts.isolate import IsolationConfig, isolate
 from cobra_twin.estimation.contacts.residual import Prepared, Residual
 
 FloatArray = NDArray[np.float64]
@@ -84,8 +84,7 @@ def stance_depth(model: ChainModel, prep: Prepared, residual: Residual, config: 
         samples before it (every link down) say nothing about the depth.
     """
     every = slice(None, None, STRIDE)
-    sub = Prepared(prep.motion, state_rows(prep.state, every), prep.dyn)  # the fit reads only the state
-    free = isolate(model, sub, Residual(residual.t_s[every], residual.r[every], residual.method),
+    free = isolate(model, prep.take(every), Residual(residual.t_s[every], residual.r[every], residual.method),
                    replace(config, gap_scale_m=None))
     weight = model.total_mass_kg * abs(float(G_WORLD_MPS2[2]))
     use = residual.t_s[every] >= from_s

@@ -17,13 +17,16 @@ evidence to carry force.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import nnls
 
 from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.active_set import nnls_warm as nnls_warm  # re-exported
+from cobra_twin.estimation.contacts.active_set import solve_sample
 from cobra_twin.estimation.contacts.dual_nnls import scaled_dual_nnls
 from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState
 from cobra_twin.estimation.contacts.residual import Prepared, Residual
@@ -110,10 +113,9 @@ def candidate_points(model: ChainModel, prep: Prepared, config: IsolationConfig)
     With the model's shell profile the lowest vertex of the cross-section at each station
     (the flat underside rocks onto an edge as the link rolls, 1 cm of height the round
     shell would miss); without it, the lowest point of a round shell of ``radius_m``.
-    Computed block by block (:data:`CHUNK_SAMPLES`), the per-vertex offsets of one block at a time.
+    Computed block by block (:meth:`Prepared.blocks`), the per-vertex offsets of one block at a time.
     """
-    n = prep.state.R_world_link.shape[0]
-    return np.concatenate([_shell_points(model, state_rows(prep.state, sl), config) for sl in _blocks(n, False)]
+    return np.concatenate([_shell_points(model, prep.state_rows(rows), config) for rows in prep.blocks()]
                           or [np.zeros((0, model.n_links, config.points_per_link, 3))])
 
 
@@ -205,53 +207,6 @@ def noise_floor(r: FloatArray, floor_fraction: float) -> FloatArray:
     return floor
 
 
-def nnls_warm(G: FloatArray, c: FloatArray, passive: NDArray[np.bool_], max_iter: int = 30,
-              tol: float = 1e-9) -> tuple[FloatArray, NDArray[np.bool_]] | None:
-    """Non-negative least squares in normal-equation form, ``min x'Gx/2 - c'x, x >= 0``,
-    started from a guessed passive (positive) set.
-
-    Lawson-Hanson active-set steps from ``passive`` (the last sample's set: consecutive
-    samples share most of it, so a few steps usually suffice). ``G`` must be positive
-    definite (the ridge makes it so), and then the solution is unique. Returns the
-    solution (K,) and its passive set, or None if ``max_iter`` steps did not converge.
-    """
-    k = len(c)
-    scale = max(1.0, float(np.abs(c).max()))
-    P = passive.copy()
-    x = np.zeros(k)
-    feasible = False
-    for _ in range(max_iter):
-        z = np.zeros(k)
-        if P.any():
-            idx = np.flatnonzero(P)
-            try:
-                z[idx] = np.linalg.solve(G[idx[:, None], idx], c[idx])
-            except np.linalg.LinAlgError:
-                return None
-        neg = P & (z <= 0)
-        if neg.any() and not feasible:
-            P &= ~neg  # the guessed set: shrink it until its solution is positive
-            continue
-        if neg.any():
-            # step from x toward z until the first passive variable hits zero, drop it
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ratio = np.where(neg, x / (x - z), np.inf)
-            alpha = float(np.clip(ratio.min(), 0.0, 1.0))
-            x = x + alpha * (z - x)
-            P &= x > tol * scale
-            x[~P] = 0.0
-            continue
-        x = z
-        feasible = True
-        grad = c - G @ x
-        grad[P] = -np.inf
-        j = int(np.argmax(grad))
-        if grad[j] <= tol * scale:
-            return x, P
-        P[j] = True
-    return None
-
-
 #: the unsmoothed fit solves every GUESS_STRIDE-th sample from scratch, and the others phase by
 #: phase from the loaded edges of the sample before them (most of them right at once)
 GUESS_STRIDE = 4
@@ -269,29 +224,6 @@ class _Warm:
     passive: NDArray[np.bool_]
     prev: FloatArray | None = None
     count: int = 0  # samples solved before this block
-
-
-def _solve_sample(Ad: FloatArray, r: FloatArray, diag2: FloatArray, c: FloatArray, warm: NDArray[np.bool_],
-                  prior: FloatArray | None, t_s: float) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """One sample's NNLS in normal-equation form (``Ad`` (D, m) weighted design, ``r`` (D,)
-    weighted residual, ``diag2`` (m,) squared ridge, ``c`` (m,) right-hand side), warm-started
-    from ``warm``; from scratch in least-squares form if that cycles. ``prior``: the smoothing
-    term's target (already scaled into ``c``), or None."""
-    m = Ad.shape[1]
-    G = Ad.T @ Ad
-    G[np.arange(m), np.arange(m)] += diag2
-    out = nnls_warm(G, c, warm)
-    if out is not None:
-        return out
-    lhs = np.vstack([Ad, np.diag(np.sqrt(diag2))])
-    rhs = np.concatenate([r, c * 0.0])
-    if prior is not None:
-        rhs[len(r):] = prior / np.sqrt(diag2)
-    try:
-        sol, _ = nnls(lhs, rhs, maxiter=50 * m)
-    except RuntimeError as err:
-        raise ContactError(f"force fit did not converge at t = {t_s:.3f} s: {err}") from err
-    return sol, sol > 0
 
 
 def _solve_pass(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArray[np.bool_],
@@ -320,7 +252,7 @@ def _solve_pass(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDArr
             if warm.prev is not None:
                 prior = smooth**2 * warm.prev[cols]
                 c = c + prior
-        sol, pas = _solve_sample(Ad, r_w[i], diag2, c, warm.passive[cols], prior, float(t_s[i]))
+        sol, pas = solve_sample(Ad, r_w[i], diag2, c, warm.passive[cols], prior, float(t_s[i]))
         lam[i, cols] = sol
         warm.passive[:] = False
         warm.passive[cols] = pas
@@ -359,16 +291,11 @@ def _solve_block(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDAr
             cols = np.flatnonzero(keep[i])
             if len(cols):
                 Ad = A_w[i][:, cols]
-                lam[i, cols], _ = _solve_sample(Ad, r_w[i], ridge[i, cols] ** 2, Ad.T @ r_w[i],
+                lam[i, cols], _ = solve_sample(Ad, r_w[i], ridge[i, cols] ** 2, Ad.T @ r_w[i],
                                                 np.zeros(len(cols), bool), None, float(t_s[i]))
     warm.passive = lam[-1] > 0
     warm.count += n
     return lam
-
-
-def state_rows(st: ChainState, sl: slice) -> ChainState:
-    """The samples ``sl`` of a chain state."""
-    return ChainState(*(getattr(st, f.name)[sl] for f in fields(ChainState)))
 
 
 def _design(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray) -> FloatArray:
@@ -398,23 +325,97 @@ def _blocks(n: int, reverse: bool) -> list[slice]:
     return out[::-1] if reverse else out
 
 
-def _fit(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray, r: FloatArray, w: FloatArray,
-         ridge_cols: FloatArray, keep: NDArray[np.bool_], t_s: FloatArray, smooth: float | None,
-         reverse: bool) -> tuple[FloatArray, FloatArray]:
-    """One solve pass over the whole trial, block by block (forward, or backward if ``reverse``):
-    the edge weights (N, L*P*G) and, per sample, the weighted RMS misfit (N,)."""
-    n = len(t_s)
-    k = ridge_cols.shape[1]
+class _Problem(NamedTuple):
+    """What every block of one trial's fit shares: the chain along the motion, the friction
+    pyramid's edges (G, 3), the residual (N, 6+J), its row weights (6+J,) and times (N,) s, the fit's settings
+    and the ridge's force scale ``f0`` (N)."""
+
+    model: ChainModel
+    prep: Prepared
+    gens: FloatArray
+    r: FloatArray
+    w: FloatArray
+    t_s: FloatArray
+    config: IsolationConfig
+    f0: float
+
+
+class _BlockDesign(NamedTuple):
+    """One block's share of the fit: its samples ``rows``, design (n, 6+J, K), gaps (n, L),
+    ridge (n, K) and the edges the fit may load (n, K)."""
+
+    rows: slice
+    A: FloatArray
+    gap: FloatArray
+    ridge: FloatArray
+    keep: NDArray[np.bool_]
+
+
+def _block_design(prob: _Problem, rows: slice) -> _BlockDesign:
+    """The candidate points, gaps, ridge and design of the samples ``rows``."""
+    cfg = prob.config
+    st = prob.prep.state_rows(rows)
+    pts = _shell_points(prob.model, st, cfg)
+    PG = pts.shape[2] * len(prob.gens)
+    gap = link_gaps(pts, cfg.fit_ground_plane)
+    if cfg.gap_scale_m is None:
+        ridge = np.full(gap.shape, 1.0 / prob.f0)
+    else:
+        ridge = (1.0 + (gap / cfg.gap_scale_m) ** 2 * 9.0) / prob.f0  # tenfold at gap_scale_m
+    if cfg.gap_scale_m is None or cfg.drop_gap_factor is None:
+        keep = np.ones((len(gap), gap.shape[1] * PG), bool)
+    else:  # links far above the ground would take no load anyway: leave them out
+        keep = np.repeat(gap <= cfg.drop_gap_factor * cfg.gap_scale_m, PG, axis=1)
+    return _BlockDesign(rows, _design(prob.model, st, pts, prob.gens), gap, np.repeat(ridge, PG, axis=1), keep)
+
+
+def _blocks_of(prob: _Problem, reverse: bool) -> Iterator[_BlockDesign]:
+    """The blocks of :data:`CHUNK_SAMPLES` samples of the fit, each designed when reached."""
+    for rows in _blocks(len(prob.r), reverse):
+        yield _block_design(prob, rows)
+
+
+class _Forces(NamedTuple):
+    """The fit's per-sample outputs: normal force (N, L), force (N, L, 3) per link, gap (N, L),
+    weighted RMS misfit (N,)."""
+
+    fn: FloatArray
+    f_world: FloatArray
+    gap: FloatArray
+    misfit: FloatArray
+
+    @classmethod
+    def empty(cls, n: int, L: int) -> _Forces:
+        return cls(np.zeros((n, L)), np.zeros((n, L, 3)), np.zeros((n, L)), np.zeros(n))
+
+    def put(self, prob: _Problem, blk: _BlockDesign, lam: FloatArray) -> None:
+        """Store the outputs of block ``blk`` from its edge weights ``lam`` (n, K)."""
+        n, L = blk.gap.shape
+        lam5 = lam.reshape(n, L, -1, len(prob.gens))
+        self.fn[blk.rows] = lam5.sum(axis=(2, 3))
+        self.f_world[blk.rows] = np.einsum("nlpg,gi->nli", lam5, prob.gens)
+        self.gap[blk.rows] = blk.gap
+        self.misfit[blk.rows] = _block_misfit(blk.A, lam, prob.r[blk.rows], prob.w)
+
+
+def _solve_all(prob: _Problem, blk: _BlockDesign, smooth: float | None, reverse: bool, warm: _Warm) -> FloatArray:
+    """The edge weights (n, K) of one block, continuing the pass's warm start ``warm``."""
+    rows, w = blk.rows, prob.w
+    m = rows.stop - rows.start
+    order = range(m - 1, -1, -1) if reverse else range(m)
+    return _solve_pass(blk.A * w[None, :, None], prob.r[rows] * w, blk.ridge, blk.keep, smooth, prob.t_s[rows],
+                       order, warm)
+
+
+def _smoothed_pass(prob: _Problem, smooth: float, reverse: bool) -> FloatArray:
+    """One pass of the smoothed fit over the whole trial, block by block (forward, or backward
+    if ``reverse``): the edge weights (N, K)."""
+    n, k = len(prob.r), len(prob.gens) * prob.config.points_per_link * prob.model.n_links
     lam = np.zeros((n, k))
-    misfit = np.zeros(n)
     warm = _Warm(np.zeros(k, bool))
-    for sl in _blocks(n, reverse):
-        A = _design(model, state_rows(st, sl), pts[sl], gens)
-        m = sl.stop - sl.start
-        order = range(m - 1, -1, -1) if reverse else range(m)
-        lam[sl] = _solve_pass(A * w[None, :, None], r[sl] * w, ridge_cols[sl], keep[sl], smooth, t_s[sl], order, warm)
-        misfit[sl] = _block_misfit(A, lam[sl], r[sl], w)
-    return lam, misfit
+    for blk in _blocks_of(prob, reverse):
+        lam[blk.rows] = _solve_all(prob, blk, smooth, reverse, warm)
+    return lam
 
 
 def _block_misfit(A: FloatArray, lam: FloatArray, r: FloatArray, w: FloatArray) -> FloatArray:
@@ -425,47 +426,24 @@ def _block_misfit(A: FloatArray, lam: FloatArray, r: FloatArray, w: FloatArray) 
 
 def isolate(model: ChainModel, prep: Prepared, residual: Residual,
             config: IsolationConfig | None = None) -> ForceEstimate:
-    """Fit non-negative friction-cone forces at the candidate points, sample by sample
-    (block by block of :data:`CHUNK_SAMPLES`: memory flat in the trial's length)."""
+    """Fit non-negative friction-cone forces at the candidate points, sample by sample, block by
+    block of :data:`CHUNK_SAMPLES` (each block's chain state, candidate points, gaps and design
+    made when it is reached and dropped after it: memory flat in the trial's length; only the
+    per-sample forces, gaps and misfits are kept)."""
     cfg = config or IsolationConfig()
-    pts = candidate_points(model, prep, cfg)
-    n, L, P, _ = pts.shape
-    gens = _generators(cfg.mu)
-    G = len(gens)
-    gap = link_gaps(pts, cfg.fit_ground_plane)
     sigma = noise_floor(residual.r, cfg.noise_floor_fraction)
-    w = 1.0 / sigma
     f0 = cfg.prior_force_fraction * model.total_mass_kg * abs(G_WORLD_MPS2[2])
-    if cfg.gap_scale_m is None:
-        ridge = np.full((n, L), 1.0 / f0)
-    else:
-        ridge = (1.0 + (gap / cfg.gap_scale_m) ** 2 * 9.0) / f0  # tenfold at gap_scale_m
-    ridge_cols = np.repeat(ridge, P * G, axis=1)  # (N, L*P*G)
-    if cfg.gap_scale_m is None or cfg.drop_gap_factor is None:
-        keep = np.ones_like(ridge_cols, bool)
-    else:  # links far above the ground would take no load anyway: leave them out
-        keep = np.repeat(gap <= cfg.drop_gap_factor * cfg.gap_scale_m, P * G, axis=1)
-    args = (model, prep.state, pts, gens, residual.r, w, ridge_cols, keep, residual.t_s)
+    prob = _Problem(model, prep, _generators(cfg.mu), residual.r, 1.0 / sigma, residual.t_s, cfg, f0)
+    out = _Forces.empty(len(residual.r), model.n_links)
     if cfg.smooth_force_n is None:
-        lam, misfit = _fit(*args, None, False)
+        warm = _Warm(np.zeros(len(prob.gens) * cfg.points_per_link * model.n_links, bool))
+        for blk in _blocks_of(prob, False):
+            out.put(prob, blk, _solve_all(prob, blk, None, False, warm))
     else:
         # forward and backward passes, each pulled toward its previous solution; their mean
         # is a zero-lag smoother that keeps a load on the link that carried it
         pull = 1.0 / cfg.smooth_force_n
-        fwd, _ = _fit(*args, pull, False)
-        bwd, _ = _fit(*args, pull, True)
-        lam = 0.5 * (fwd + bwd)
-        misfit = _misfit(model, prep.state, pts, gens, residual.r, w, lam)
-    lam5 = lam.reshape(n, L, P, G)
-    fn = lam5.sum(axis=(2, 3))
-    f_world = np.einsum("nlpg,gi->nli", lam5, gens)
-    return ForceEstimate(residual.t_s, fn, f_world, gap, sigma, misfit, residual.method)
-
-
-def _misfit(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray, r: FloatArray, w: FloatArray,
-            lam: FloatArray) -> FloatArray:
-    """Weighted RMS misfit (N,) of edge weights ``lam`` (N, K), block by block."""
-    out = np.zeros(len(r))
-    for sl in _blocks(len(r), False):
-        out[sl] = _block_misfit(_design(model, state_rows(st, sl), pts[sl], gens), lam[sl], r[sl], w)
-    return out
+        lam = 0.5 * (_smoothed_pass(prob, pull, False) + _smoothed_pass(prob, pull, True))
+        for blk in _blocks_of(prob, False):
+            out.put(prob, blk, lam[blk.rows])
+    return ForceEstimate(residual.t_s, out.fn, out.f_world, out.gap, sigma, out.misfit, residual.method)

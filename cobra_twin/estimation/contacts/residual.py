@@ -13,6 +13,7 @@ motion, with no contact in the model (``M u_dot + h = S^T tau + tau_ext``):
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,12 @@ from cobra_twin.estimation.contacts.dynamics import ChainModel, ChainState, Dyna
 FloatArray = NDArray[np.float64]
 
 DEFAULT_OBSERVER_GAIN_PER_S = 60.0
+
+#: samples whose chain state and rigid-body terms (the (n, 6+J, 6+J) mass matrices, the links'
+#: (n, L, 3, 3) attitudes ...) exist at a time: the residuals and the force fit compute them
+#: block by block and keep only per-sample vectors, so memory stays flat in the trial's length
+#: (every sample's terms are its own: the block size changes no bit of any result)
+TERMS_BLOCK = 512
 
 
 @dataclass(frozen=True)
@@ -91,26 +98,83 @@ class Residual:
 
 @dataclass(frozen=True)
 class Prepared:
-    """Kinematics and dynamics of a motion, computed once and shared by residual and isolation."""
+    """A motion and the chain it drives, whose kinematics and rigid-body terms are computed on
+    demand, :data:`TERMS_BLOCK` samples at a time (:meth:`blocks`, :meth:`state_rows`,
+    :meth:`dynamics_rows`): no whole-trial (N, L, 3, 3) or (N, 6+J, 6+J) stack is kept. The
+    head origin is put at zero: the dynamics do not depend on where the robot is."""
 
     motion: MotionInput
-    state: ChainState
-    dyn: Dynamics
+    model: ChainModel
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.motion.t_s)
+
+    def blocks(self, reverse: bool = False) -> Iterator[slice]:
+        """Consecutive slices of :data:`TERMS_BLOCK` samples covering the motion (last first if
+        ``reverse``)."""
+        n = self.n_samples
+        starts = range(0, n, TERMS_BLOCK)
+        for a in reversed(starts) if reverse else starts:
+            yield slice(a, min(a + TERMS_BLOCK, n))
+
+    def state_rows(self, rows: slice) -> ChainState:
+        """Forward kinematics and velocities (:class:`ChainState`) of the samples ``rows``."""
+        m = self.motion
+        u = np.hstack([m.v_world_mps[rows], m.w_world_radps[rows], m.dq_radps[rows]])
+        return chain_state(self.model, m.R_world_head[rows], np.zeros((len(u), 3)), m.q_rad[rows], u)
+
+    def dynamics_rows(self, rows: slice) -> Dynamics:
+        """Rigid-body terms (:class:`Dynamics`, mass matrices included) of the samples ``rows``."""
+        return dynamics(self.model, self.state_rows(rows))
+
+    @property
+    def state(self) -> ChainState:
+        """The chain state of every sample at once (for short motions: tests, plots)."""
+        return self.state_rows(slice(None))
+
+    def take(self, rows: slice) -> Prepared:
+        """The same chain along the samples ``rows`` of the motion (e.g. every other one)."""
+        return Prepared(motion_rows(self.motion, rows), self.model)
+
+
+def motion_rows(motion: MotionInput, rows: slice) -> MotionInput:
+    """The samples ``rows`` of a motion."""
+    m = motion
+    return MotionInput(m.t_s[rows], m.q_rad[rows], m.dq_radps[rows], m.tau_nm[rows], m.R_world_head[rows],
+                       m.w_world_radps[rows], m.v_world_mps[rows],
+                       None if m.a_world_mps2 is None else m.a_world_mps2[rows])
 
 
 def prepare(model: ChainModel, motion: MotionInput) -> Prepared:
-    """Forward kinematics and rigid-body terms along ``motion`` (head origin at zero: the
-    dynamics do not depend on where the robot is)."""
+    """The chain ``model`` along ``motion``, its terms computed block by block when read.
+
+    Raises
+    ------
+    ContactError
+        The motion has another number of joints than the model.
+    """
     if motion.q_rad.shape[1] != model.n_joints:
         raise ContactError(f"motion has {motion.q_rad.shape[1]} joints, the model {model.n_joints}")
-    p0 = np.zeros((len(motion.t_s), 3))
-    st = chain_state(model, motion.R_world_head, p0, motion.q_rad, motion.u)
-    return Prepared(motion, st, dynamics(model, st))
+    return Prepared(motion, model)
 
 
 def _actuation(motion: MotionInput) -> FloatArray:
     n = len(motion.t_s)
     return np.hstack([np.zeros((n, 6)), motion.tau_nm])
+
+
+def _momentum_and_drive(prep: Prepared) -> tuple[FloatArray, FloatArray]:
+    """Generalised momentum ``p = M u`` and ``beta = S^T tau + C^T u - g`` (N, 6+J) of every
+    sample, block by block (the mass matrices of one block at a time)."""
+    act = _actuation(prep.motion)
+    p = np.empty_like(act)
+    beta = np.empty_like(act)
+    for rows in prep.blocks():
+        d = prep.dynamics_rows(rows)
+        p[rows] = d.p
+        beta[rows] = act[rows] + d.coriolis_T_u - d.g
+    return p, beta
 
 
 def momentum_observer(prep: Prepared, gain_per_s: float = DEFAULT_OBSERVER_GAIN_PER_S) -> Residual:
@@ -124,11 +188,12 @@ def momentum_observer(prep: Prepared, gain_per_s: float = DEFAULT_OBSERVER_GAIN_
     if gain_per_s <= 0:
         raise ContactError(f"observer gain {gain_per_s} /s must be positive")
     m = prep.motion
-    beta = _actuation(m) + prep.dyn.coriolis_T_u - prep.dyn.g
+    p, beta = _momentum_and_drive(prep)
     dt = np.diff(m.t_s)
-    drive = np.diff(prep.dyn.p, axis=0) / dt[:, None] - 0.5 * (beta[1:] + beta[:-1])
+    drive = np.diff(p, axis=0) / dt[:, None] - 0.5 * (beta[1:] + beta[:-1])
+    del p, beta
     a = np.exp(-gain_per_s * dt)
-    r = np.zeros_like(beta)
+    r = np.zeros((len(m.t_s), drive.shape[1]))
     for k in range(1, len(m.t_s)):
         r[k] = a[k - 1] * r[k - 1] + (1.0 - a[k - 1]) * drive[k - 1]
     return Residual(m.t_s, r, "observer")
@@ -140,15 +205,23 @@ def _central_diff(x: FloatArray, t_s: FloatArray) -> FloatArray:
 
 def inverse_dynamics_residual(prep: Prepared) -> Residual:
     """``M u_dot + h - S^T tau`` with ``u_dot`` by central differences (head acceleration from
-    the motion's ``a_world_mps2`` when given)."""
+    the motion's ``a_world_mps2`` when given), block by block."""
     m = prep.motion
     u_dot = _central_diff(m.u, m.t_s)
     if m.a_world_mps2 is not None:
         u_dot[:, 0:3] = m.a_world_mps2
-    r = np.einsum("nij,nj->ni", prep.dyn.M, u_dot) + prep.dyn.h - _actuation(m)
+    act = _actuation(m)
+    r = np.empty_like(act)
+    for rows in prep.blocks():
+        d = prep.dynamics_rows(rows)
+        r[rows] = np.einsum("nij,nj->ni", d.M, u_dot[rows]) + d.h - act[rows]
     return Residual(m.t_s, r, "inverse-dynamics")
 
 
 def quasi_static_residual(prep: Prepared) -> Residual:
     """``g(q) - S^T tau``: gravity and torques only, every inertial term dropped."""
-    return Residual(prep.motion.t_s, prep.dyn.g - _actuation(prep.motion), "quasi-static")
+    act = _actuation(prep.motion)
+    r = np.empty_like(act)
+    for rows in prep.blocks():
+        r[rows] = prep.dynamics_rows(rows).g - act[rows]
+    return Residual(prep.motion.t_s, r, "quasi-static")

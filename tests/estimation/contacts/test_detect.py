@@ -88,3 +88,43 @@ def test_deciding_from_one_force_fit_equals_detecting_again() -> None:
         direct, decided = det.detect(motion), det.decide(fit)
         assert np.array_equal(direct.state, decided.state)
         assert direct.thresholds == decided.thresholds
+
+
+@pytest.mark.parametrize("ground", ["rigid", "deformable"])
+def test_blocks_over_time_change_no_bit_of_the_detection(monkeypatch: pytest.MonkeyPatch, ground: str) -> None:
+    """The chain state, the rigid-body terms and the force fit are computed block by block
+    (residual.TERMS_BLOCK, isolate.CHUNK_SAMPLES): blocks of a few samples, misaligned with
+    each other, give the residuals, forces, gaps, misfits and states of one block over the
+    whole (moving, loaded) motion, bit for bit; on sand the stance depth's strided fit too."""
+    import cobra_twin.estimation.contacts.isolate as iso
+    import cobra_twin.estimation.contacts.residual as resid
+    from cobra_twin.estimation.contacts.detect import ResidualDetector
+
+    n = 260
+    t = np.arange(n) * 0.01
+    rng = np.random.default_rng(4)
+    q = 0.4 * np.sin(2.0 * t[:, None] + rng.uniform(0, 6, 11)[None, :])
+    tau = 0.3 * np.cos(3.0 * t[:, None] + rng.uniform(0, 6, 11)[None, :]) + rng.normal(0, 0.05, (n, 11))
+    w = np.column_stack([0.1 * np.sin(t), 0.05 * np.cos(2 * t), 0.2 * np.sin(0.5 * t)])
+    v = np.column_stack([0.05 * np.cos(t), 0.02 * np.sin(t), 0.01 * np.sin(3 * t)])
+    R = np.tile(np.eye(3), (n, 1, 1))
+    motion = MotionInput(t, q, np.gradient(q, t, axis=0), tau, R, w, v)
+    model = ChainModel.from_spec(COBRA)
+
+    def run() -> tuple[np.ndarray, ...]:
+        fits = {name: ResidualDetector(model, name, ground=ground).fit(motion)
+                for name in ("observer", "inverse-dynamics", "quasi-static")}
+        est = ResidualDetector(model, "observer", ground=ground).decide(fits["observer"])
+        assert est.forces is not None
+        return (*(f.residual.r for f in fits.values()), est.state, est.forces.fn_n, est.forces.f_world_n,
+                est.forces.gap_m, est.forces.fit_rms, np.array(est.thresholds["stance_depth_m"], float))
+
+    monkeypatch.setattr(resid, "TERMS_BLOCK", 10**6)
+    monkeypatch.setattr(iso, "CHUNK_SAMPLES", 10**6)
+    whole = run()
+    monkeypatch.setattr(resid, "TERMS_BLOCK", 7)
+    monkeypatch.setattr(iso, "CHUNK_SAMPLES", 11)
+    blocked = run()
+    for k, (a, b) in enumerate(zip(whole, blocked)):
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), k
+    assert whole[3].any() and not whole[3].all()  # some link-samples in contact, some not
