@@ -36,6 +36,20 @@ def _skew(v: FloatArray) -> FloatArray:
     return out
 
 
+def cross3(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a x b`` over the last axis (length 3, the others broadcast): the products and
+    differences ``np.cross`` takes, in its order (so the same bits), without its axis handling,
+    which costs more than the arithmetic on the small per-block arrays of this package."""
+    shape = np.broadcast_shapes(a.shape, b.shape)
+    out = np.empty(shape)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    np.subtract(a1 * b2, a2 * b1, out=out[..., 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
+    return out
+
+
 def _rpy_matrix(rpy: FloatArray) -> FloatArray:
     """URDF fixed-axis roll-pitch-yaw -> rotation matrix (3, 3): R = Rz(y) Ry(p) Rx(r)."""
     r, p, y = rpy
@@ -258,7 +272,7 @@ def chain_state(
         z[:, k] = R_joint @ model.axis_link[k]
         R[:, k] = R_joint @ _axis_angle(model.axis_link[k], q[:, k - 1])
         dq = u[:, 5 + k]
-        v[:, k] = v[:, k - 1] + np.cross(w[:, k - 1], p[:, k] - p[:, k - 1])
+        v[:, k] = v[:, k - 1] + cross3(w[:, k - 1], p[:, k] - p[:, k - 1])
         w[:, k] = w[:, k - 1] + z[:, k] * dq[:, None]
     com = p + np.einsum("nlij,lj->nli", R, model.com_link_m)
     return ChainState(R, p, z, com, w, v, u)
@@ -370,17 +384,17 @@ def _link_motion(model: ChainModel, st: ChainState) -> _LinkMotion:
     link's ``com_world``, without forming the angular Jacobians and the derivatives' zeros)."""
     n, L = st.com_world.shape[:2]
     x, p, z, w, v = st.com_world, st.p_world_link, st.z_world_joint, st.w_world_link, st.v_world_link
-    xdot = v + np.cross(w, x - p)  # velocity of each link's centre of mass
+    xdot = v + cross3(w, x - p)  # velocity of each link's centre of mass
     moved = (np.arange(L)[:, None] >= np.arange(1, L)[None, :])[None, :, None, :].astype(float)
-    zk, zdot = z[:, 1:], np.cross(w, z)[:, 1:]  # (N, J, 3)
+    zk, zdot = z[:, 1:], cross3(w, z)[:, 1:]  # (N, J, 3)
     # Jv's joint columns z_k x (x_l - p_k), and d/dt Jv's zdot_k x (x_l - p_k) + z_k x (xdot_l - v_k),
     # for every k and l as one (3 J, 3 or 6) x (3 or 6, L) product per instant
     J = L - 1
     jv = np.matmul(_skew(zk).reshape(n, 3 * J, 3), np.swapaxes(x, 1, 2)).reshape(n, J, 3, L)
-    jv -= np.cross(zk, p[:, 1:])[..., None]
+    jv -= cross3(zk, p[:, 1:])[..., None]
     rot = np.concatenate([_skew(zdot), _skew(zk)], axis=3).reshape(n, 3 * J, 6)
     at = np.concatenate([x, xdot], axis=2).transpose(0, 2, 1)  # (N, 6, L)
-    dv = np.matmul(rot, at).reshape(n, J, 3, L) - (np.cross(zdot, p[:, 1:]) + np.cross(zk, v[:, 1:]))[..., None]
+    dv = np.matmul(rot, at).reshape(n, J, 3, L) - (cross3(zdot, p[:, 1:]) + cross3(zk, v[:, 1:]))[..., None]
     Jv = np.empty((n, L, 3, 6 + J))
     Jv[..., 0:3] = np.eye(3)
     Jv[..., 3:6] = -_skew(x - p[:, None, 0])
@@ -440,16 +454,16 @@ def _dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray) -> Dy
     M = np.matmul(B.transpose(0, 2, 1), B)
     I_w = R @ model.inertia_com_link_kgm2[None] @ Rt
     rel = lm.xdot - v0[:, None]  # centre-of-mass velocity relative to the base origin's
-    a_bias = np.cross(w0[:, None], rel) + np.matmul(lm.dv_joint, dq[:, None, :, None])[..., 0]  # Jv_dot u
+    a_bias = cross3(w0[:, None], rel) + np.matmul(lm.dv_joint, dq[:, None, :, None])[..., 0]  # Jv_dot u
     al_bias = np.zeros_like(w)
     al_bias[:, 1:] = np.cumsum(lm.zdot * dq[..., None], axis=1)  # Jw_dot u
     Iw = np.matmul(I_w, w[..., None])[..., 0]
-    torque = np.matmul(I_w, al_bias[..., None])[..., 0] + np.cross(w, Iw)
+    torque = np.matmul(I_w, al_bias[..., None])[..., 0] + cross3(w, Iw)
     g = -_transpose_sum(lm.Jv, m * gravity_mps2)
     h = _transpose_sum(lm.Jv, m * a_bias) + _angular_transpose_sum(z, torque) + g
     f = m * lm.xdot  # momentum of each link's centre of mass (Jv u = xdot)
     ctu = _angular_transpose_sum(lm.zdot, Iw)
-    ctu[:, 3:6] = np.cross(rel, f).sum(axis=1)  # Jv_dot's rotation rows: skew(rel)' = -skew(rel)
+    ctu[:, 3:6] = cross3(rel, f).sum(axis=1)  # Jv_dot's rotation rows: skew(rel)' = -skew(rel)
     ctu[:, 6:] += _transpose_sum(lm.dv_joint, f)
     p = np.matmul(M, u[:, :, None])[:, :, 0]
     return Dynamics(M=M, h=h, g=g, p=p, coriolis_T_u=ctu)

@@ -34,11 +34,17 @@ def _cols(df: pd.DataFrame, names: list[str], what: str) -> FloatArray:
 
 
 def joint_arrays(joints: pd.DataFrame, n_joints: int) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """(q, dq, tau) arrays (N, J) from a joint table with COBRA's column names."""
+    """(q, dq, tau) arrays (N, J) from a joint table with COBRA's column names, each its own
+    copy (in the table's memory order): a view would hold the whole table's block of floats
+    (currents, commands ...) for as long as the motion lives."""
     ids = [f"{k:02d}" for k in range(1, n_joints + 1)]
-    return (_cols(joints, [f"q_{i}_rad" for i in ids], "joint"),
-            _cols(joints, [f"dq_{i}_radps" for i in ids], "joint"),
-            _cols(joints, [f"tau_{i}_nm" for i in ids], "joint"))
+
+    def own(names: list[str]) -> FloatArray:
+        out: FloatArray = np.array(_cols(joints, names, "joint"), order="K", copy=True)
+        return out
+
+    return (own([f"q_{i}_rad" for i in ids]), own([f"dq_{i}_radps" for i in ids]),
+            own([f"tau_{i}_nm" for i in ids]))
 
 
 def _time_s(df: pd.DataFrame) -> FloatArray:

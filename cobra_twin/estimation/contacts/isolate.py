@@ -28,7 +28,7 @@ from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.active_set import nnls_warm as nnls_warm  # re-exported
 from cobra_twin.estimation.contacts.active_set import solve_sample
 from cobra_twin.estimation.contacts.dual_nnls import scaled_dual_nnls
-from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState
+from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState, cross3
 from cobra_twin.estimation.contacts.residual import Prepared, Residual
 
 FloatArray = NDArray[np.float64]
@@ -310,8 +310,8 @@ def _design(model: ChainModel, st: ChainState, pts: FloatArray, gens: FloatArray
     p, z = st.p_world_link, st.z_world_joint
     out = np.empty((n, model.n_dof, L * P, G))
     out[:, 0:3] = gens.T[None, :, None, :]
-    out[:, 3:6] = np.moveaxis(np.cross((x - p[:, None, 0])[:, :, None, :], gens), 3, 1)
-    ez = np.cross(gens[None, None], z[:, 1:, None, :])  # (n, J, G, 3)
+    out[:, 3:6] = np.moveaxis(cross3((x - p[:, None, 0])[:, :, None, :], gens), 3, 1)
+    ez = cross3(gens[None, None], z[:, 1:, None, :])  # (n, J, G, 3)
     at_joint = np.matmul(ez, np.swapaxes(x, 1, 2)[:, None]) - np.matmul(ez, p[:, 1:, :, None])  # (n, J, G, L*P)
     moved = np.repeat(np.arange(L), P)[None, :] >= np.arange(1, J + 1)[:, None]  # (J, L*P)
     out[:, 6:] = np.swapaxes(at_joint * moved[None, :, None, :], 2, 3)

@@ -20,7 +20,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cobra_twin.errors import ContactError
-from cobra_twin.estimation.contacts.dynamics import ChainModel, ChainState, Dynamics, chain_state, dynamics
+from cobra_twin.estimation.contacts.dynamics import (
+    DYNAMICS_BLOCK,
+    ChainModel,
+    ChainState,
+    Dynamics,
+    chain_state,
+    dynamics,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -29,8 +36,9 @@ DEFAULT_OBSERVER_GAIN_PER_S = 60.0
 #: samples whose chain state and rigid-body terms (the (n, 6+J, 6+J) mass matrices, the links'
 #: (n, L, 3, 3) attitudes ...) exist at a time: the residuals and the force fit compute them
 #: block by block and keep only per-sample vectors, so memory stays flat in the trial's length
-#: (every sample's terms are its own: the block size changes no bit of any result)
-TERMS_BLOCK = 512
+#: (every sample's terms are its own: the block size changes no bit of any result). The rigid-body
+#: terms' own block, so that :func:`dynamics` takes each block whole.
+TERMS_BLOCK = DYNAMICS_BLOCK
 
 
 @dataclass(frozen=True)

@@ -185,3 +185,14 @@ def test_dynamics_in_blocks_equals_all_at_once(tmp_path: Path, monkeypatch: pyte
     blocks = dynamics(model, st)
     for f in fields(dyn.Dynamics):
         assert np.array_equal(getattr(blocks, f.name), getattr(whole, f.name)), f.name
+
+
+def test_cross3_is_numpys_cross_bit_for_bit() -> None:
+    """The package's cross product gives np.cross's bits, broadcasting as it does."""
+    from cobra_twin.estimation.contacts.dynamics import cross3
+
+    rng = np.random.default_rng(9)
+    for sa, sb in (((40, 3), (40, 3)), ((7, 5, 1, 3), (4, 3)), ((1, 1, 3), (6, 2, 4, 3))):
+        a, b = rng.normal(size=sa), rng.normal(size=sb)
+        assert np.array_equal(cross3(a, b), np.cross(a, b))
+        assert np.array_equal(cross3(a[..., ::-1], b), np.cross(a[..., ::-1], b))  # strided input
