@@ -13,6 +13,7 @@ has every link down). :mod:`stage` runs it on a Trial, with the body model from 
 robot description. The chain state, the rigid-body terms and the force fit are computed in
 fixed-size blocks of samples over time (``residual.TERMS_BLOCK``, ``isolate.CHUNK_SAMPLES``),
 keeping only per-sample vectors: memory flat in the trial's length. Only the ``score*``
-modules read contact truth: :mod:`score` (raw per-sample figures), :mod:`score_stance` (stance phases as gait analysis counts them, the
-still start's lift-off), :mod:`score_family` (the leave-out study on the stand-in family).
+modules read contact truth: :mod:`score` (raw per-sample figures), :mod:`score_stance`
+(stance phases as gait analysis counts them, the still start's lift-off), :mod:`score_family`
+(the leave-out study on the stand-in family).
 """

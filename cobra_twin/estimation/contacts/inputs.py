@@ -33,18 +33,33 @@ def _cols(df: pd.DataFrame, names: list[str], what: str) -> FloatArray:
     return df[names].to_numpy(dtype=float)
 
 
+#: the IMU columns the estimator-fed motion reads (:func:`motion_from_estimate`)
+IMU_RATE_COLUMNS = ("t_ns", "wx_radps", "wy_radps", "wz_radps")
+
+
+def joint_columns(n_joints: int) -> tuple[list[str], list[str], list[str]]:
+    """Names of the joint angle, rate and torque columns of COBRA's joint table."""
+    ids = [f"{k:02d}" for k in range(1, n_joints + 1)]
+    return [f"q_{i}_rad" for i in ids], [f"dq_{i}_radps" for i in ids], [f"tau_{i}_nm" for i in ids]
+
+
+def only_columns(df: pd.DataFrame, names: list[str] | tuple[str, ...]) -> pd.DataFrame:
+    """A copy of the columns ``names`` that ``df`` has (a missing one is reported by the reader
+    that needs it): the rest of the table, and ``df`` itself, can then be let go."""
+    return df[[c for c in names if c in df.columns]].copy()
+
+
 def joint_arrays(joints: pd.DataFrame, n_joints: int) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(q, dq, tau) arrays (N, J) from a joint table with COBRA's column names, each its own
     copy (in the table's memory order): a view would hold the whole table's block of floats
     (currents, commands ...) for as long as the motion lives."""
-    ids = [f"{k:02d}" for k in range(1, n_joints + 1)]
 
     def own(names: list[str]) -> FloatArray:
         out: FloatArray = np.array(_cols(joints, names, "joint"), order="K", copy=True)
         return out
 
-    return (own([f"q_{i}_rad" for i in ids]), own([f"dq_{i}_radps" for i in ids]),
-            own([f"tau_{i}_nm" for i in ids]))
+    q, dq, tau = joint_columns(n_joints)
+    return own(q), own(dq), own(tau)
 
 
 def _time_s(df: pd.DataFrame) -> FloatArray:
@@ -259,6 +274,26 @@ def backlash_corrected(motion: MotionInput, backlash_rad: float | None,
     return replace(motion, q_rad=q)
 
 
+#: joint stamps whose head attitude is interpolated at a time, from the estimator's states
+#: around them only: the rotations and their interval rotation vectors of one block exist at once
+SLERP_BLOCK = 4096
+
+
+def slerp_matrices(t_s: FloatArray, R: FloatArray, t_query_s: FloatArray) -> FloatArray:
+    """Rotations ``R`` (M, 3, 3) at times ``t_s`` (M,) interpolated (Slerp) at the sorted times
+    ``t_query_s`` (N,) within them: (N, 3, 3), :data:`SLERP_BLOCK` queries at a time, each block
+    from the states that bracket it (the same intervals, so the same bits, as one Slerp over all)."""
+    out = np.empty((len(t_query_s), 3, 3))
+    for a in range(0, len(t_query_s), SLERP_BLOCK):
+        tq = t_query_s[a:a + SLERP_BLOCK]
+        # the last state before the block's first time (the interval Slerp takes for it) ...
+        lo = max(int(np.searchsorted(t_s, tq[0])) - 1, 0)
+        # ... to the first state at or after its last time
+        hi = max(min(int(np.searchsorted(t_s, tq[-1])), len(t_s) - 1), lo + 1)
+        out[a:a + len(tq)] = Slerp(t_s[lo:hi + 1], Rotation.from_matrix(R[lo:hi + 1]))(tq).as_matrix()
+    return out
+
+
 def motion_from_estimate(joints: pd.DataFrame, imu: pd.DataFrame, t_state_s: FloatArray, R_world_imu: FloatArray,
                          v_world_imu_mps: FloatArray, gyro_bias_radps: FloatArray, t0_imu_ns: int,
                          T_head_imu: FloatArray, n_joints: int = 11) -> MotionInput:
@@ -294,7 +329,7 @@ def motion_from_estimate(joints: pd.DataFrame, imu: pd.DataFrame, t_state_s: Flo
 
     R_hi = np.asarray(T_head_imu, float)[:3, :3]
     r_ih = -R_hi.T @ np.asarray(T_head_imu, float)[:3, 3]  # head origin in the IMU frame
-    R_wi = Slerp(ts, Rotation.from_matrix(R_world_imu))(tq).as_matrix()
+    R_wi = slerp_matrices(ts, R_world_imu, tq)
     w_imu = interp(ti, _cols(imu, ["wx_radps", "wy_radps", "wz_radps"], "imu")) - interp(ts, gyro_bias_radps)
     w_w = np.einsum("nij,nj->ni", R_wi, w_imu)
     v_w = interp(ts, v_world_imu_mps) + np.cross(w_w, np.einsum("nij,j->ni", R_wi, r_ih))

@@ -200,7 +200,10 @@ def _generators(mu: float) -> FloatArray:
 def noise_floor(r: FloatArray, floor_fraction: float) -> FloatArray:
     """Per-row white-noise level (6 + J,) of a residual: MAD of first differences / sqrt 2,
     bounded below by ``floor_fraction`` of the row's RMS and by 0.01 (N or N m)."""
-    mad = 1.4826 * np.median(np.abs(np.diff(r, axis=0)), axis=0) / np.sqrt(2.0)
+    step = np.diff(r, axis=0)
+    np.abs(step, out=step)
+    mad = 1.4826 * np.median(step, axis=0, overwrite_input=True) / np.sqrt(2.0)  # no copy of it
+    del step
     rms = np.sqrt(np.mean(r**2, axis=0))
     # and never below 0.01 N / N m: a row that is exactly zero must not take infinite weight
     floor: FloatArray = np.maximum(mad, np.maximum(floor_fraction * rms, 0.01))
@@ -211,9 +214,10 @@ def noise_floor(r: FloatArray, floor_fraction: float) -> FloatArray:
 #: phase from the loaded edges of the sample before them (most of them right at once)
 GUESS_STRIDE = 4
 
-#: samples per block of the force fit: the fit's design matrices (17 x 96 per sample) are
-#: built for one block at a time, so memory stays flat in the trial's length
-CHUNK_SAMPLES = 512
+#: samples per block of the force fit: the fit's chain state, candidate points, gaps and design
+#: matrices (17 x 96 per sample) exist for one block at a time, so memory stays flat in the
+#: trial's length (a 256-sample block's temporaries are about 12 MB; see ``DYNAMICS_BLOCK``)
+CHUNK_SAMPLES = 256
 
 
 @dataclass
@@ -292,7 +296,7 @@ def _solve_block(A_w: FloatArray, r_w: FloatArray, ridge: FloatArray, keep: NDAr
             if len(cols):
                 Ad = A_w[i][:, cols]
                 lam[i, cols], _ = solve_sample(Ad, r_w[i], ridge[i, cols] ** 2, Ad.T @ r_w[i],
-                                                np.zeros(len(cols), bool), None, float(t_s[i]))
+                                               np.zeros(len(cols), bool), None, float(t_s[i]))
     warm.passive = lam[-1] > 0
     warm.count += n
     return lam
@@ -327,8 +331,8 @@ def _blocks(n: int, reverse: bool) -> list[slice]:
 
 class _Problem(NamedTuple):
     """What every block of one trial's fit shares: the chain along the motion, the friction
-    pyramid's edges (G, 3), the residual (N, 6+J), its row weights (6+J,) and times (N,) s, the fit's settings
-    and the ridge's force scale ``f0`` (N)."""
+    pyramid's edges (G, 3), the residual (N, 6+J), its row weights (6+J,) and times (N,) s,
+    the fit's settings and the ridge's force scale ``f0`` (N)."""
 
     model: ChainModel
     prep: Prepared

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -172,17 +173,38 @@ def _actuation(motion: MotionInput) -> FloatArray:
     return np.hstack([np.zeros((n, 6)), motion.tau_nm])
 
 
-def _momentum_and_drive(prep: Prepared) -> tuple[FloatArray, FloatArray]:
-    """Generalised momentum ``p = M u`` and ``beta = S^T tau + C^T u - g`` (N, 6+J) of every
-    sample, block by block (the mass matrices of one block at a time)."""
-    act = _actuation(prep.motion)
-    p = np.empty_like(act)
-    beta = np.empty_like(act)
-    for rows in prep.blocks():
-        d = prep.dynamics_rows(rows)
-        p[rows] = d.p
-        beta[rows] = act[rows] + d.coriolis_T_u - d.g
-    return p, beta
+class _Carry(NamedTuple):
+    """The observer's state at the last sample of a block: its time (s), momentum and ``beta``
+    (6+J,), and residual (6+J,)."""
+
+    t_s: float
+    p: FloatArray
+    beta: FloatArray
+    r: FloatArray
+
+
+def _observer_block(prep: Prepared, rows: slice, gain_per_s: float, carry: _Carry | None,
+                    out: FloatArray) -> _Carry:
+    """The observer's residual at the samples ``rows`` into ``out[rows]``, continuing from the
+    sample before them (``carry``; None at the first sample, whose residual is 0)."""
+    m = prep.motion
+    d = prep.dynamics_rows(rows)
+    p = d.p
+    beta = np.hstack([np.zeros((len(p), 6)), m.tau_nm[rows]]) + d.coriolis_T_u - d.g
+    t = m.t_s[rows]
+    if carry is not None:  # the step into this block's first sample
+        p, beta, t = np.vstack([carry.p, p]), np.vstack([carry.beta, beta]), np.r_[carry.t_s, t]
+    dt = np.diff(t)
+    drive = np.diff(p, axis=0) / dt[:, None] - 0.5 * (beta[1:] + beta[:-1])
+    a = np.exp(-gain_per_s * dt)
+    r = out[rows]
+    prev = np.zeros(beta.shape[1]) if carry is None else carry.r
+    k0 = 1 if carry is None else 0  # the trial's first sample keeps r = 0
+    for k in range(k0, len(r)):
+        i = k - k0  # the step ending at sample k
+        r[k] = a[i] * prev + (1.0 - a[i]) * drive[i]
+        prev = r[k]
+    return _Carry(float(t[-1]), p[-1], beta[-1], r[-1])
 
 
 def momentum_observer(prep: Prepared, gain_per_s: float = DEFAULT_OBSERVER_GAIN_PER_S) -> Residual:
@@ -191,19 +213,16 @@ def momentum_observer(prep: Prepared, gain_per_s: float = DEFAULT_OBSERVER_GAIN_
     ``r_k = a r_(k-1) + (1 - a) [ (p_k - p_(k-1)) / dt - beta_mid ]`` with ``a = exp(-K dt)``,
     ``beta = S^T tau + C^T u - g``: the residual is ``tau_ext`` seen through a first-order
     low-pass of bandwidth ``K`` (time constant ``1/K``), and no velocity is differentiated
-    (only the momentum, once, inside the integral).
+    (only the momentum, once, inside the integral). Run block by block, the last sample's
+    momentum, ``beta`` and residual carried into the next block.
     """
     if gain_per_s <= 0:
         raise ContactError(f"observer gain {gain_per_s} /s must be positive")
     m = prep.motion
-    p, beta = _momentum_and_drive(prep)
-    dt = np.diff(m.t_s)
-    drive = np.diff(p, axis=0) / dt[:, None] - 0.5 * (beta[1:] + beta[:-1])
-    del p, beta
-    a = np.exp(-gain_per_s * dt)
-    r = np.zeros((len(m.t_s), drive.shape[1]))
-    for k in range(1, len(m.t_s)):
-        r[k] = a[k - 1] * r[k - 1] + (1.0 - a[k - 1]) * drive[k - 1]
+    r = np.zeros((len(m.t_s), prep.model.n_dof))
+    carry = None
+    for rows in prep.blocks():
+        carry = _observer_block(prep, rows, gain_per_s, carry, r)
     return Residual(m.t_s, r, "observer")
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from itertools import chain
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -11,7 +12,13 @@ import numpy as np
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.detect import DETECTORS, ContactEstimate, ground_kind, make_detector
 from cobra_twin.estimation.contacts.dynamics import ChainModel, quat_xyzw_to_matrix
-from cobra_twin.estimation.contacts.inputs import motion_from_estimate, motion_from_trial
+from cobra_twin.estimation.contacts.inputs import (
+    IMU_RATE_COLUMNS,
+    joint_columns,
+    motion_from_estimate,
+    motion_from_trial,
+    only_columns,
+)
 from cobra_twin.estimation.contacts.residual import MotionInput
 from cobra_twin.estimation.pipeline import EstimateResult
 from cobra_twin.ingest import Trial
@@ -63,10 +70,11 @@ def motion_of(trial: Trial, spec: CobraSpec, estimate: EstimateResult | None) ->
     eskf = estimate.eskf if estimate is not None else None
     if eskf is None or calib is None or calib.T_head_imu is None or "joint_states" not in trial.roles:
         return motion_from_trial(trial, spec.n_joints)
-    imu = trial.samples("imu")
+    # one table at a time, only the columns read: each whole table's copies die at once
+    imu = only_columns(trial.samples("imu"), IMU_RATE_COLUMNS)
+    joints = only_columns(trial.samples("joint_states"), ["t_ns", *chain(*joint_columns(spec.n_joints))])
     R = quat_xyzw_to_matrix(np.asarray(eskf.quat_xyzw, float))  # all samples at once
     t0_imu_ns = int(imu["t_ns"].iloc[0])
-    joints = trial.samples("joint_states")
     return motion_from_estimate(joints, imu, eskf.t_s, R, eskf.v_mps, eskf.bg_radps, t0_imu_ns,
                                 np.asarray(calib.T_head_imu, float), spec.n_joints)
 

@@ -88,3 +88,21 @@ def test_centred_mean_and_conditioning() -> None:
     dq_true = (np.pi * np.cos(np.pi * t))[:, None]
     assert np.sqrt(np.mean((c.dq_radps[50:-50] - dq_true[50:-50]) ** 2)) < 0.1
     assert condition_motion(m, None) is m
+
+
+def test_attitude_slerp_in_blocks_is_one_slerp_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The head attitude is interpolated a block of joint stamps at a time, each from the states
+    around it: the same matrices as one Slerp over all the states, with stamps that fall on a
+    state, before the second state and at the last one, and blocks that start on a state."""
+    from scipy.spatial.transform import Slerp
+
+    import cobra_twin.estimation.contacts.inputs as inputs
+
+    rng = np.random.default_rng(3)
+    ts = np.cumsum(rng.uniform(0.004, 0.006, 200))
+    R = Rotation.from_rotvec(np.cumsum(rng.normal(0, 0.05, (200, 3)), axis=0)).as_matrix()
+    tq = np.sort(np.r_[rng.uniform(ts[0], ts[-1], 300), ts[[0, 1, 17, 50, 51, 199]], ts[0] + 1e-4])
+    whole = Slerp(ts, Rotation.from_matrix(R))(tq).as_matrix()
+    for block in (1, 2, 7, 10**6):
+        monkeypatch.setattr(inputs, "SLERP_BLOCK", block)
+        assert np.array_equal(inputs.slerp_matrices(ts, R, tq), whole), block
