@@ -343,9 +343,9 @@ class Dynamics:
 #: Instants the rigid-body terms are computed over at a time: the links' stacked Jacobians
 #: (N, L, 3, D) and the (N, 6 L, D) factor of the mass matrix are temporaries a block long, not
 #: the trial's length (every instant's terms are the same); a block this size stays in cache.
-#: 256 rather than 512: the stage's peak 12-19 MB lower on the 20-120 s throughput trials (with
-#: ``isolate.CHUNK_SAMPLES`` alike), its CPU time the same within the noise.
-DYNAMICS_BLOCK = 256
+#: (256, with ``isolate.CHUNK_SAMPLES`` alike, puts the contacts stage's peak 12-19 MB lower on
+#: the 20-120 s throughput trials but costs it about 10 % more CPU: more numpy calls per sample.)
+DYNAMICS_BLOCK = 512
 
 
 def dynamics(model: ChainModel, st: ChainState, gravity_mps2: FloatArray = G_WORLD_MPS2) -> Dynamics:

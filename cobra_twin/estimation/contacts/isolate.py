@@ -216,8 +216,8 @@ GUESS_STRIDE = 4
 
 #: samples per block of the force fit: the fit's chain state, candidate points, gaps and design
 #: matrices (17 x 96 per sample) exist for one block at a time, so memory stays flat in the
-#: trial's length (a 256-sample block's temporaries are about 12 MB; see ``DYNAMICS_BLOCK``)
-CHUNK_SAMPLES = 256
+#: trial's length (a 512-sample block's temporaries are about 25 MB; see ``DYNAMICS_BLOCK``)
+CHUNK_SAMPLES = 512
 
 
 @dataclass
