@@ -19,7 +19,11 @@ reports:
 
 The summary holds the slope of ``peak_above_start_mb`` over the log's length (least squares,
 MB per log second) beside :data:`SLOPE_TARGET_MB_PER_S`, and its growth from the shortest to
-the longest trial. Speeds and memory measured on a shared machine are noisy.
+the longest trial. Speeds and memory measured on a shared machine are noisy. The resident peak
+also depends on what the allocator kept of the stages before (glibc keeps freed pages until a
+trim): with VO read from the cache the estimator leaves a different heap than when it computes
+VO, as ``analyze`` does, so ``analyze_throughput.py``'s per-stage table is the reference and
+this script the quick, stage-only probe (the first run fills the cache and is the closer one).
 
 Usage: ``python benchmarks/rss_contacts.py [--work DIR] [--lengths 20 60 120] [--logs LOG ...]
 [--cache DIR] [--trace]``. The last line printed is one JSON object.
