@@ -72,7 +72,8 @@ class Trial:
     _text: dict[str, str | None] = field(repr=False, default_factory=dict, compare=False)
 
     def topic_table(self, topic: str) -> pd.DataFrame:
-        """Table of any topic of a supported type (a copy: the caller may change it).
+        """Table of any topic of a supported type (a copy: the caller may change it; pandas'
+        copy-on-write copies a column only when someone writes to it).
 
         Raises
         ------
@@ -86,7 +87,7 @@ class Trial:
                     f"supported or no message decoded"
                 )
             raise IngestError(f"topic {topic} is not in {self.source}")
-        return self._tables[topic].copy()
+        return self._tables[topic].copy(deep=False)
 
     def table(self, role: str) -> pd.DataFrame:
         """Table of a role (see COMMON.md for columns).
@@ -104,7 +105,7 @@ class Trial:
         if topic is None or topic not in self._tables:
             why = "no topic serves it" if topic is None else f"topic {topic} has no readable data"
             raise MissingRoleError(f"role {role}: {why} in {self.source}")
-        df = self._tables[topic].copy()
+        df = self._tables[topic].copy(deep=False)  # copy-on-write: the trial's table stays as read
         if role == "joint_commands":
             df = df.rename(columns={c: f"qcmd_{m.group(1)}_rad"
                                     for c in df.columns if (m := _Q.match(c))})
@@ -117,7 +118,7 @@ class Trial:
                 full = self._torque(df, self._battery_voltage(df))
                 self._derived[role] = full[[c for c in full.columns if c not in df.columns]]
                 del full
-            return pd.concat([df, self._derived[role]], axis=1).copy()
+            return pd.concat([df, self._derived[role]], axis=1)
         return df
 
     def without(self, roles: tuple[str, ...]) -> Trial:
@@ -154,7 +155,11 @@ class Trial:
         MissingRoleError
             No readable topic serves ``role``.
         """
-        return self.table(role).sort_values("t_ns", kind="stable").drop_duplicates("t_ns")
+        df = self.table(role)
+        t = df["t_ns"].to_numpy()
+        if len(t) < 2 or bool(np.all(t[1:] > t[:-1])):  # already in order, no stamp twice
+            return df
+        return df.sort_values("t_ns", kind="stable").drop_duplicates("t_ns")
 
     def robot_description(self) -> str | None:
         """The URDF on the ``robot_description`` role's topic (read once, on first call), or
