@@ -57,6 +57,8 @@ from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
+from procmem import reset_peak, status_mb  # noqa: E402
+
 HERE = Path(__file__).resolve().parent
 TRIALS = (("rigid", 20.0), ("sand", 20.0), ("rigid", 60.0), ("sand", 60.0))
 RTF_TARGET = 10.0
@@ -187,33 +189,17 @@ class StageMemory:
 
     def mark(self, next_stage: str) -> None:
         """The stage under way ends (its row: RSS at its end, its peak), ``next_stage`` starts."""
-        self.rows.append({"stage": self._current, "rss_end_mb": round(_status_mb("VmRSS"), 1),
-                          "peak_mb": round(_status_mb("VmHWM"), 1)})
-        try:
-            with open("/proc/self/clear_refs", "w") as f:
-                f.write("5")
-        except OSError:
-            pass
+        self.rows.append({"stage": self._current, "rss_end_mb": round(status_mb("VmRSS"), 1),
+                          "peak_mb": round(status_mb("VmHWM"), 1)})
+        reset_peak()
         self._current = next_stage
 
     def peak_mb(self) -> float:
         return max((r["peak_mb"] for r in self.rows), default=float("nan"))
 
 
-def _status_mb(field: str) -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith(field + ":"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
 
 
-def _hwm_mb() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
 
 
 def ref_decode_cpu_s(log: Path) -> tuple[float, int]:
@@ -289,7 +275,7 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
     from cobra_twin.pipeline import AnalysisConfig
 
     import_cpu_s = time.process_time() - t_imp
-    rss_imports = _hwm_mb()
+    rss_imports = status_mb("VmHWM")
     clock = StageClock()
     clock.install()
     figures = keep_figures()

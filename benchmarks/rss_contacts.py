@@ -43,23 +43,16 @@ from typing import Any
 
 import numpy as np
 
+from procmem import reset_peak, status_mb
+
 #: the stage's peak above its start may grow at most this much per log second (MB/s)
 SLOPE_TARGET_MB_PER_S = 0.1
 #: allocations listed with --trace
 TRACE_TOP = 10
 
 
-def _status_mb(field: str) -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith(field + ":"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
 
 
-def _reset_peak() -> None:
-    with open("/proc/self/clear_refs", "w") as f:
-        f.write("5")
 
 
 def _trace_peak(run: Any) -> tuple[Any, list[str]]:
@@ -108,14 +101,14 @@ def child(log: Path, cache: Path, trace: bool) -> dict[str, Any]:
         return infer_contacts(trial, ContactConfig(cfg.contact_method), COBRA, 1.0 / hint if hint else None, est)
 
     release_freed()
-    start = _status_mb("VmRSS")
-    _reset_peak()
+    start = status_mb("VmRSS")
+    reset_peak()
     c0 = time.process_time()
     contacts = run()
     cpu_s = time.process_time() - c0
-    peak = _status_mb("VmHWM")
+    peak = status_mb("VmHWM")
     release_freed()
-    end = _status_mb("VmRSS")
+    end = status_mb("VmRSS")
     log_s = float(contacts.t_s[-1] - contacts.t_s[0])
     out = {"trial": log.stem, "log_s": round(log_s, 1), "samples": int(len(contacts.t_s)),
            "start_mb": round(start, 1), "peak_above_start_mb": round(peak - start, 1),

@@ -37,16 +37,12 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
+from procmem import reset_peak, status_mb  # noqa: E402
+
 LENGTHS_S = (20, 60, 120)
 SLOPE_TARGET_MB_PER_S = 0.1
 
 
-def _status_mb(field: str) -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith(field + ":"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
 
 
 def ref_chunks_cpu_s(log: Path) -> float:
@@ -72,13 +68,12 @@ def child(log: Path) -> dict[str, Any]:
     from cobra_twin.pipeline import AnalysisConfig
     from cobra_twin.pipeline.analysis import open_for_analysis
 
-    start = _status_mb("VmRSS")
-    with open("/proc/self/clear_refs", "w") as f:
-        f.write("5")
+    start = status_mb("VmRSS")
+    reset_peak()
     t = time.process_time()
     trial = open_for_analysis(log, AnalysisConfig())
     cpu = time.process_time() - t
-    peak, held = _status_mb("VmHWM"), _status_mb("VmRSS")
+    peak, held = status_mb("VmHWM"), status_mb("VmRSS")
     log_s = max((ti.t_last_ns or 0) - (ti.t_first_ns or 0) for ti in trial.topics.values()) * 1e-9
     if trial.images is not None:
         trial.images.close()

@@ -42,6 +42,8 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from procmem import reset_peak, status_mb  # noqa: E402
+
 HERE = Path(__file__).resolve().parent
 SLOPE_TARGET_MB_PER_S = 0.1
 
@@ -50,12 +52,6 @@ class _StageDone(Exception):
     """Raised from the wrapped stage to end the analysis once the replay stage has been measured."""
 
 
-def _status_mb(field: str) -> float:
-    with open("/proc/self/status", encoding="ascii") as f:
-        for line in f:
-            if line.startswith(field + ":"):
-                return int(line.split()[1]) / 1024.0
-    raise RuntimeError(f"no {field} in /proc/self/status")
 
 
 def child(log: Path) -> dict[str, Any]:
@@ -73,15 +69,14 @@ def child(log: Path) -> dict[str, Any]:
 
     def measured(*args: Any, **kwargs: Any) -> Any:
         release_freed()
-        with open("/proc/self/clear_refs", "w", encoding="ascii") as f:
-            f.write("5")  # resets VmHWM to the current RSS
-        start = _status_mb("VmRSS")
+        reset_peak()  # VmHWM from the current RSS
+        start = status_mb("VmRSS")
         c0 = time.process_time()
         outcome = stage(*args, **kwargs)
         cpu = time.process_time() - c0
-        peak = _status_mb("VmHWM")
+        peak = status_mb("VmHWM")
         release_freed()
-        end = _status_mb("VmRSS")
+        end = status_mb("VmRSS")
         result = outcome.result
         if result is None:
             raise SystemExit(f"{log}: the replay {outcome.status}: {outcome.reason}")

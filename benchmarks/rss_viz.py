@@ -34,23 +34,16 @@ import time
 from pathlib import Path
 from typing import Any
 
+from procmem import reset_peak, status_mb
+
 STAGES = ("recording", "report")
 SLOPE_TARGET_MB_PER_S = 0.1
 GROWTH_TARGET_MB = 10.0
 DEFAULT_LENGTHS_S = (20, 60, 120)
 
 
-def _status_mb(field: str) -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith(field + ":"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
 
 
-def _reset_peak() -> None:
-    with open("/proc/self/clear_refs", "w") as f:
-        f.write("5")
 
 
 def _ref_read_all(folder: Path) -> tuple[float, float]:
@@ -63,13 +56,13 @@ def _ref_read_all(folder: Path) -> tuple[float, float]:
     for p in tables[:1]:
         pd.read_parquet(p)  # its imports paid before the clock starts
     release_freed()
-    start = _status_mb("VmRSS")
-    _reset_peak()
+    start = status_mb("VmRSS")
+    reset_peak()
     t0 = time.process_time()
     for p in tables:
         pd.read_parquet(p)
     cpu = time.process_time() - t0
-    peak = _status_mb("VmHWM") - start
+    peak = status_mb("VmHWM") - start
     release_freed()
     return cpu, peak
 
@@ -95,8 +88,8 @@ def child(stage: str, folder: Path, log: Path) -> dict[str, Any]:
             images.close()  # reopened on the first frame, as analyze leaves it
     gc.collect()
     release_freed()
-    start = _status_mb("VmRSS")
-    _reset_peak()
+    start = status_mb("VmRSS")
+    reset_peak()
     t0 = time.process_time()
     with tempfile.TemporaryDirectory(prefix="rss-viz-") as tmp:
         if stage == "recording":
@@ -113,10 +106,10 @@ def child(stage: str, folder: Path, log: Path) -> dict[str, Any]:
             copy = Path(shutil.copytree(folder, Path(tmp) / folder.name))
             out = {"html_bytes": write_trial_report(copy).stat().st_size}
     cpu = time.process_time() - t0
-    peak = _status_mb("VmHWM") - start
+    peak = status_mb("VmHWM") - start
     release_freed()
     out.update(stage=stage, trial=folder.name, start_mb=round(start, 1), peak_above_start_mb=round(peak, 1),
-               end_above_start_mb=round(_status_mb("VmRSS") - start, 1), cpu_s=round(cpu, 3))
+               end_above_start_mb=round(status_mb("VmRSS") - start, 1), cpu_s=round(cpu, 3))
     ref_cpu, ref_peak = _ref_read_all(folder)
     out.update(ref_read_all_cpu_s=round(ref_cpu, 3), ref_read_all_peak_mb=round(ref_peak, 1),
                cpu_over_ref=round(cpu / ref_cpu, 2) if ref_cpu > 0 else None)

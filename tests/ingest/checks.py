@@ -223,3 +223,14 @@ def open_semantic(damaged: corpus.Damaged) -> Any:
     trial = trial_of(open_bytes(damaged.data), damaged.kind)
     check_account(trial, damaged.account, intended(seed_account("zstd"), damaged.account), exact=True)
     return trial
+
+
+def assert_same_read(new: Any, old: Any, *, losses: bool = False) -> None:
+    """Two reads of one log (``ingest.opener._read`` results) give the same tables, exactly, and
+    the same stream statistics (and, with ``losses``, the same account of what was lost)."""
+    assert list(old.tables) == list(new.tables)
+    for topic, table in old.tables.items():
+        pd.testing.assert_frame_equal(new.tables[topic], table, check_exact=True, obj=topic)
+    assert {k: v.to_dict() for k, v in new.stats.items()} == {k: v.to_dict() for k, v in old.stats.items()}
+    if losses:
+        assert new.losses == old.losses

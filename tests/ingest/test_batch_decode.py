@@ -5,12 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from cobra_twin.ingest import batch, ingest
 from cobra_twin.ingest.opener import _read, _type_hints
 from cobra_twin.ingest.topic_map import TopicMap
+
+from .checks import assert_same_read
 
 
 def test_column_wise_tables_equal_the_per_message_ones(rigid_trial: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -19,11 +20,7 @@ def test_column_wise_tables_equal_the_per_message_ones(rigid_trial: Path, monkey
     new = _read(rigid_trial, hints)
     monkeypatch.setattr(batch, "batchable", lambda msgtype: False)
     old = _read(rigid_trial, hints)
-    assert list(old.tables) == list(new.tables)
-    for topic, table in old.tables.items():
-        pd.testing.assert_frame_equal(new.tables[topic], table, check_exact=True, obj=topic)
-    assert {k: v.to_dict() for k, v in new.stats.items()} == {k: v.to_dict() for k, v in old.stats.items()}
-    assert new.losses == old.losses
+    assert_same_read(new, old, losses=True)
 
 
 def test_a_message_off_the_layout_is_decoded_on_its_own() -> None:

@@ -22,6 +22,8 @@ from cobra_twin.ingest.readers import open_source
 from cobra_twin.ingest.topic_map import TopicMap
 from cobra_twin.ingest.trial import Trial
 
+from .checks import assert_same_read
+
 SKIP = ("groundtruth_joint_states", "groundtruth_com")
 
 
@@ -84,10 +86,7 @@ def test_a_store_grown_from_a_few_rows_gives_the_per_message_tables(rigid_trial:
     new = _read(rigid_trial, hints)
     monkeypatch.setattr(batch, "batchable", lambda msgtype: False)
     old = _read(rigid_trial, hints)
-    assert list(old.tables) == list(new.tables)
-    for topic, table in old.tables.items():
-        pd.testing.assert_frame_equal(new.tables[topic], table, check_exact=True, obj=topic)
-    assert {k: v.to_dict() for k, v in new.stats.items()} == {k: v.to_dict() for k, v in old.stats.items()}
+    assert_same_read(new, old)
 
 
 def test_a_store_takes_only_blocks_of_its_columns() -> None:
