@@ -126,12 +126,16 @@ def analyze_logs(logs: Sequence[tuple[str, Path]], out: Path, cfg: AnalysisConfi
                     failures.append(Failure(log, err))
                     print(f"cobra-twin: {log}: {err}", file=sys.stderr)
             top.update(1)
-    extras = planned_stages(report, recording)[len(ANALYSIS_STAGES):]
-    for t in analysed if extras else ():
-        with StageBar(Path(t.log).name, extras, disable=quiet) as bar:
-            notes = write_trial_extras(t, topic_map=topic_map, report=report, recording=recording, progress=bar)[2]
-        for note in notes:
-            print(f"cobra-twin: {t.folder.name}: {note}", file=sys.stderr)
+    # every report, then every recording: a report drawn over an earlier trial's recording
+    # (rerun's buffers) peaked 38 MB above the larger trial alone
+    for draw_report, draw_recording in ((report, False), (False, recording)):
+        extras = planned_stages(draw_report, draw_recording)[len(ANALYSIS_STAGES):]
+        for t in analysed if extras else ():
+            with StageBar(Path(t.log).name, extras, disable=quiet) as bar:
+                notes = write_trial_extras(t, topic_map=topic_map, report=draw_report, recording=draw_recording,
+                                           progress=bar, close=not draw_report or not recording)[2]
+            for note in notes:
+                print(f"cobra-twin: {t.folder.name}: {note}", file=sys.stderr)
     return [t.summary for t in analysed], failures
 
 

@@ -134,16 +134,17 @@ def _analysed(log: str | os.PathLike[str], folder: str | os.PathLike[str], confi
 
 
 def write_trial_extras(t: AnalysedTrial, *, topic_map: str | os.PathLike[str] | None = None, report: bool = True,
-                       recording: bool = True,
-                       progress: StageProgress | None = None) -> tuple[Path | None, str | None, tuple[str, ...]]:
+                       recording: bool = True, progress: StageProgress | None = None,
+                       close: bool = True) -> tuple[Path | None, str | None, tuple[str, ...]]:
     """The recording and the report of an analysed trial's folder (images from ``t.images``):
     ``(report.html or None, the recording's line or None, notes)``; never raises for either
-    (a note says why one is missing). Closes ``t.images``."""
+    (a note says why one is missing). Closes ``t.images`` unless ``close`` is False (a later
+    call draws the recording)."""
     try:
         return _write_extras(t.folder, t.log, topic_map=topic_map, report=report, recording=recording,
                              images=t.images, progress=reporting_to(progress))
     finally:
-        if t.images is not None:
+        if close and t.images is not None:
             t.images.close()
 
 
