@@ -132,8 +132,9 @@ def analyze_logs(logs: Sequence[tuple[str, Path]], out: Path, cfg: AnalysisConfi
         extras = planned_stages(draw_report, draw_recording)[len(ANALYSIS_STAGES):]
         for t in analysed if extras else ():
             with StageBar(Path(t.log).name, extras, disable=quiet) as bar:
+                # the image index stays open after a report when a recording pass follows
                 notes = write_trial_extras(t, topic_map=topic_map, report=draw_report, recording=draw_recording,
-                                           progress=bar, close=not draw_report or not recording)[2]
+                                           progress=bar, close=not (draw_report and recording))[2]
             for note in notes:
                 print(f"cobra-twin: {t.folder.name}: {note}", file=sys.stderr)
     return [t.summary for t in analysed], failures
