@@ -26,12 +26,20 @@ term's mid-point as a share of the robot's weight or from the noise alone, a cap
 evidence, per kind of ground; on sand also the mid-point as a fraction of the trial's own
 stance depth, see ``estimation/contacts/depth.py``), then the still start's hold (the share of
 the gear play a shaft turns before the links move, see ``estimation/contacts/still.py``) are
-chosen on the training members (``standin_family.TRAIN``) by a grid search, and
+chosen by a grid search on the training members of a fold, and
 every figure is measured on the other members only: stance as gait analysis counts it
 (force above 1/2/5 % of the weight, gaps < 30 ms merged, episodes < 100 ms dropped), onset
 and lift-off F1 within 50 / 100 ms and 5 % of the gait period, duty error, the raw
 per-sample figures beside them, the lift-off at the end of the still start, and the same for
-the |torque| threshold baseline. The choice (grid, constants, training scores) is in the output.
+the |torque| threshold baseline. ``--protocol leave-one-out`` (the default; cross-validation):
+one fold per member, scored with constants chosen on every OTHER member of its kind of ground
+(rigid incl. the ripples, or sand), so all 11 members get a held-out score and every choice
+rests on 4-5 members, not one (see ``estimation/contacts/score_family.py`` for why this is the
+protocol the issue's figures are read from); ``--protocol single-train``: every constant chosen
+on one training member per kind (``standin_family.TRAIN``), the other 9 scored. The choice of
+every fold (constants, training objectives) is in the output, with how many folds chose the
+same constants (``stability``), the choice on all members (``choice_on_all``) and the study's
+CPU time (``cpu_s``).
 Beside each held-out member's figures: where its onsets are missed (``onset_diagnosis``: matched
 within 5 % of the period, timing errors within twice that, split and spurious estimated
 episodes, true episodes merged or missed, the truth's short swings) and the truth's own
@@ -202,10 +210,11 @@ def family_logs(cache: Path) -> list[Any]:
     return out
 
 
-def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth: bool = False) -> dict[str, Any]:
+def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth: bool = False,
+                    protocol: str = "leave-one-out") -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_family import leave_out_study as study
 
-    return study(logs, rows, motion, joint_truth)
+    return study(logs, rows, motion, joint_truth, protocol)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -228,9 +237,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="--leave-out, an oracle: the true link angles (/groundtruth/joint_states) in place of the "
                          "measured shaft angles, no backlash correction, constants chosen again on them: how much "
                          "of each miss the joint-angle error behind the gear play makes")
+    ap.add_argument("--protocol", choices=("leave-one-out", "single-train"), default="leave-one-out",
+                    help="--leave-out: each member scored with constants chosen on every other member of its kind "
+                         "of ground (cross-validation, the default), or all on the one training member per kind "
+                         "(standin_family.TRAIN), the others scored")
     args = ap.parse_args(argv)
     if args.leave_out:
-        summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth)
+        summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth, args.protocol)
         print(json.dumps(summary, default=float))
         return 0
     with tempfile.TemporaryDirectory(prefix="cobra_contacts_bench_") as tmp:

@@ -1,0 +1,166 @@
+"""Folds of the contact leave-out study: which members each choice of constants rests on, the
+choice made on them, and how stable the choices are across folds (issue 12).
+
+A fold names the members it scores (held out) and, per kind of ground, the members its
+constants are chosen on; the two never share a member. Two protocols:
+
+- :func:`leave_one_out_folds` (cross-validation, the study's default): one fold per member,
+  scored with constants chosen on every OTHER member of its kind of ground, so every member
+  gets a held-out score and every choice rests on all but one member of its kind;
+- :func:`single_train_fold`: one fold, constants chosen on the members marked for training
+  (one per kind of ground in ``standin_family.TRAIN``), every other member scored.
+
+The choice (:func:`choose_kind`) reads only a lookup of each (member, fusion, still-start
+hold) candidate's objectives (:data:`RowOf`), which the study computes once per member and
+candidate and shares between folds; so this module is pure, and its tests use fake rows.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import asdict
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.events import GapFusion
+
+#: a candidate's objective on one member: ``(member name, fusion, still-start play fraction)``
+#: -> the fusion's objective where the play fraction is None (the detector's default hold), else
+#: the hold's objective (which also weighs the still start's first lift-off)
+RowOf = Callable[[str, GapFusion, "float | None"], float]
+PROTOCOLS = ("leave-one-out", "single-train")
+
+
+class Fold(NamedTuple):
+    """One fold: the members scored with its choice, and per kind of ground the members
+    (in the family's order) the constants of that kind are chosen on."""
+
+    held_out: tuple[str, ...]
+    train: dict[str, tuple[str, ...]]
+
+
+class Grid(NamedTuple):
+    """The candidates: fusions with a fixed gap mid-point (in the order ties go by), on
+    ``depth_kinds`` also fusions from the trial's own stance depth given the best fixed
+    mid-point as fallback (``depth``), then the still start's play fractions (``holds``;
+    ``default_hold`` wins a tie)."""
+
+    fixed: Sequence[GapFusion]
+    depth: Callable[[float], Sequence[GapFusion]]
+    depth_kinds: tuple[str, ...]
+    holds: Sequence[float]
+    default_hold: float
+
+
+class KindChoice(NamedTuple):
+    """The constants chosen for one kind of ground: the members they rest on, the fusion,
+    the still-start play fraction, and the JSON row (the fusion's fields, ``objective``,
+    ``still_play_fraction``, ``hold_objective``: mean objectives over ``members``)."""
+
+    members: tuple[str, ...]
+    fusion: GapFusion
+    play_fraction: float
+    chosen: dict[str, Any]
+
+
+def leave_one_out_folds(members: Sequence[tuple[str, str]]) -> list[Fold]:
+    """One fold per ``(name, kind)`` member: it alone held out, the constants of its kind
+    chosen on every other member of that kind (none, where it is its kind's only member:
+    the detector's built-in constants then score it)."""
+    names = [n for n, _ in members]
+    if len(set(names)) != len(names):
+        raise ContactError(f"member names repeat in {names}; each fold holds out one member by name")
+    folds = []
+    for name, kind in members:
+        others = tuple(n for n, k in members if k == kind and n != name)
+        folds.append(Fold((name,), {kind: others} if others else {}))
+    return folds
+
+
+def single_train_fold(members: Sequence[tuple[str, str, bool]]) -> list[Fold]:
+    """The one fold of ``(name, kind, train)`` members: chosen on those marked for training
+    (per kind), every other member scored."""
+    train = all_members_fold([(n, k) for n, k, t in members if t]).train
+    return [Fold(tuple(n for n, _, t in members if not t), train)]
+
+
+def folds_for(protocol: str, members: Sequence[tuple[str, str, bool]]) -> list[Fold]:
+    """The folds of ``protocol`` (one of :data:`PROTOCOLS`) over ``(name, kind, train)`` members."""
+    if protocol == "leave-one-out":
+        return leave_one_out_folds([(n, k) for n, k, _ in members])
+    if protocol == "single-train":
+        return single_train_fold(members)
+    raise ContactError(f"leave-out protocol {protocol!r}; choose one of {', '.join(PROTOCOLS)}")
+
+
+def fusion_fields(fusion: GapFusion) -> dict[str, Any]:
+    """A fusion's constants by name (JSON-able)."""
+    return asdict(fusion)
+
+
+def _best(table: list[tuple[GapFusion, float]]) -> tuple[GapFusion, float]:
+    # max() keeps the first of equal objectives: ties go to the grid's order
+    return max(table, key=lambda t: t[1])
+
+
+def _table(names: Sequence[str], fusions: Sequence[GapFusion], row_of: RowOf) -> list[tuple[GapFusion, float]]:
+    return [(f, float(np.mean([row_of(n, f, None) for n in names]))) for f in fusions]
+
+
+def choose_kind(kind: str, names: Sequence[str], grid: Grid, row_of: RowOf) -> KindChoice:
+    """The candidate with the best mean objective over ``names`` (members of one kind of
+    ground): first the fixed fusions, on ``grid.depth_kinds`` then also the depth fusions
+    with the best fixed mid-point as fallback; then, with the chosen fusion, the still
+    start's hold by its mean objective (a tie to ``grid.default_hold``, else to the
+    first, objective). Reads ``row_of`` for ``names`` only."""
+    if not names:
+        raise ContactError(f"no member to choose the {kind} constants on; a fold needs at least one")
+    table = _table(names, grid.fixed, row_of)
+    if kind in grid.depth_kinds:
+        table += _table(names, grid.depth(_best(table)[0].gap_mid_m), row_of)
+    fusion, obj = _best(table)
+    holds = [(f, float(np.mean([row_of(n, fusion, f) for n in names]))) for f in grid.holds]
+    top = max(v for _, v in holds)
+    tied = [f for f, v in holds if v == top]
+    play = grid.default_hold if grid.default_hold in tied else tied[0]
+    chosen = {**fusion_fields(fusion), "objective": obj, "still_play_fraction": play, "hold_objective": top}
+    return KindChoice(tuple(names), fusion, play, chosen)
+
+
+def choose_fold(fold: Fold, grid: Grid, row_of: RowOf) -> dict[str, KindChoice]:
+    """Every kind of ground's choice of one fold (kinds in sorted order), on its training
+    members only."""
+    overlap = set(fold.held_out) & {n for names in fold.train.values() for n in names}
+    if overlap:
+        raise ContactError(f"fold chooses on its held-out members {sorted(overlap)}; a fold must not see them")
+    return {kind: choose_kind(kind, fold.train[kind], grid, row_of) for kind in sorted(fold.train)}
+
+
+def stability(choices: Sequence[tuple[str, KindChoice]]) -> dict[str, dict[str, Any]]:
+    """How alike the folds' choices are, per kind of ground, from ``(kind, choice)`` pairs:
+    the number of folds, of distinct choices, the most common choice (fusion and hold) and
+    how many folds made it (the first made on a tie), and per constant how many folds chose
+    each value."""
+    out: dict[str, dict[str, Any]] = {}
+    for kind in sorted({k for k, _ in choices}):
+        mine = [c for k, c in choices if k == kind]
+        keys = [(c.fusion, c.play_fraction) for c in mine]
+        common, n_common = Counter(keys).most_common(1)[0]
+        rows = [{**fusion_fields(c.fusion), "still_play_fraction": c.play_fraction} for c in mine]
+        per_constant = {name: dict(Counter(str(r[name]) for r in rows)) for name in rows[0]}
+        out[kind] = {"folds": len(mine), "distinct": len(set(keys)), "same_as_most_common": n_common,
+                     "most_common": {**fusion_fields(common[0]), "still_play_fraction": common[1]},
+                     "per_constant": per_constant}
+    return out
+
+
+def all_members_fold(members: Sequence[tuple[str, str]]) -> Fold:
+    """The fold that chooses on every ``(name, kind)`` member of each kind and scores none
+    (the constants the whole family would give; no held-out score rests on them)."""
+    train: dict[str, tuple[str, ...]] = {}
+    for name, kind in members:
+        train[kind] = (*train.get(kind, ()), name)
+    return Fold((), train)

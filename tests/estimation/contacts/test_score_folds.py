@@ -1,0 +1,120 @@
+"""The leave-out study's folds and the choice made in each, from fake candidate rows."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import pytest
+
+from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.events import GapFusion
+from cobra_twin.estimation.contacts.score_folds import (
+    Fold,
+    Grid,
+    KindChoice,
+    all_members_fold,
+    choose_fold,
+    choose_kind,
+    folds_for,
+    leave_one_out_folds,
+    single_train_fold,
+    stability,
+)
+
+F1, F2, F3 = (GapFusion(gap_mid_m=m, gap_scale_m=0.6 * m) for m in (0.01, 0.02, 0.03))
+MEMBERS = [("a", "rigid"), ("b", "rigid"), ("c", "rigid"), ("d", "sand"), ("e", "sand")]
+
+
+def _depth(mid: float) -> list[GapFusion]:
+    return [GapFusion(gap_mid_m=mid, gap_scale_m=0.6 * mid, depth_fraction=0.8)]
+
+
+GRID = Grid([F1, F2, F3], _depth, ("sand",), (0.0, 1.0, 1.5), 1.0)
+
+
+class FakeRows:
+    """Objectives per (member, fusion) and hold objectives per (member, play fraction);
+    records which members were read."""
+
+    def __init__(self, obj: Mapping[tuple[str, GapFusion], float], hold: Mapping[tuple[str, float], float]) -> None:
+        self.obj, self.hold = obj, hold
+        self.read: set[str] = set()
+
+    def __call__(self, name: str, fusion: GapFusion, play: float | None) -> float:
+        self.read.add(name)
+        return self.obj.get((name, fusion), 0.0) if play is None else self.hold.get((name, play), 0.0)
+
+
+def test_leave_one_out_holds_each_member_out_once_and_trains_on_the_rest_of_its_kind() -> None:
+    folds = leave_one_out_folds(MEMBERS)
+    assert [f.held_out for f in folds] == [("a",), ("b",), ("c",), ("d",), ("e",)]
+    assert folds[1].train == {"rigid": ("a", "c")}  # the others of its kind, in the family's order
+    assert folds[3].train == {"sand": ("e",)}
+    for fold in folds:
+        assert not set(fold.held_out) & {n for names in fold.train.values() for n in names}
+
+
+def test_a_member_alone_of_its_kind_is_scored_on_no_choice_and_names_must_differ() -> None:
+    assert leave_one_out_folds([("a", "rigid"), ("z", "slope")])[1] == Fold(("z",), {})
+    with pytest.raises(ContactError, match="repeat"):
+        leave_one_out_folds([("a", "rigid"), ("a", "sand")])
+
+
+def test_single_train_fold_and_protocol_names() -> None:
+    marked = [(n, k, n in ("a", "d")) for n, k in MEMBERS]
+    assert single_train_fold(marked) == [Fold(("b", "c", "e"), {"rigid": ("a",), "sand": ("d",)})]
+    assert folds_for("single-train", marked) == single_train_fold(marked)
+    assert len(folds_for("leave-one-out", marked)) == 5
+    assert all_members_fold(MEMBERS) == Fold((), {"rigid": ("a", "b", "c"), "sand": ("d", "e")})
+    with pytest.raises(ContactError, match="protocol"):
+        folds_for("k-fold", marked)
+
+
+def test_each_fold_chooses_the_best_mean_and_never_reads_its_held_out_member() -> None:
+    # a alone would pick F1; b and c favour F2 a little; so a's fold (b, c) picks F2, and
+    # b's fold (a, c) picks F1 (mean 0.55 against 0.5)
+    obj = {("a", F1): 1.0, ("a", F2): 0.3, ("b", F2): 0.6, ("b", F1): 0.2, ("c", F2): 0.7, ("c", F1): 0.1}
+    picks = {}
+    for fold in leave_one_out_folds(MEMBERS[:3]):
+        rows = FakeRows(obj, {})
+        (kind, choice), = choose_fold(fold, GRID, rows).items()
+        assert kind == "rigid" and rows.read == set(fold.train["rigid"])
+        picks[fold.held_out[0]] = choice.fusion
+        assert choice.chosen["objective"] == pytest.approx(
+            sum(obj.get((n, choice.fusion), 0.0) for n in choice.members) / 2)
+    assert picks == {"a": F2, "b": F1, "c": F1}
+    with pytest.raises(ContactError, match="held-out"):
+        choose_fold(Fold(("a",), {"rigid": ("a", "b")}), GRID, FakeRows(obj, {}))
+
+
+def test_ties_go_to_the_grid_order_and_the_hold_tie_to_the_default() -> None:
+    tie = FakeRows({("a", F2): 0.5, ("a", F3): 0.5}, {("a", 0.0): 0.4, ("a", 1.0): 0.4})
+    c = choose_kind("rigid", ["a"], GRID, tie)
+    assert c.fusion == F2 and c.play_fraction == 1.0
+    assert c.chosen["still_play_fraction"] == 1.0 and c.chosen["hold_objective"] == 0.4
+    no_default = FakeRows({}, {("a", 0.0): 0.4, ("a", 1.5): 0.4})
+    c = choose_kind("rigid", ["a"], GRID, no_default)
+    assert c.fusion == F1 and c.play_fraction == 0.0  # all fusions tie: the first; holds: the first top
+
+
+def test_depth_candidates_take_the_best_fixed_mid_point_on_their_kinds_only() -> None:
+    deep = _depth(0.03)[0]
+    rows = FakeRows({("d", F3): 0.5, ("d", deep): 0.9, ("a", deep): 0.9}, {})
+    assert choose_kind("sand", ["d"], GRID, rows).fusion == deep
+    assert choose_kind("rigid", ["a"], GRID, rows).fusion == F1  # no depth candidates on rigid ground
+    with pytest.raises(ContactError, match="no member"):
+        choose_kind("sand", [], GRID, rows)
+
+
+def test_stability_counts_the_folds_that_agree() -> None:
+    def pick(fusion: GapFusion, play: float) -> KindChoice:
+        return choose_kind("rigid", ["a"], Grid([fusion], _depth, (), (play,), play), FakeRows({}, {}))
+
+    choices = [("rigid", pick(F1, 1.0)), ("rigid", pick(F2, 1.0)), ("rigid", pick(F1, 1.0)),
+               ("sand", pick(F3, 0.5))]
+    st = stability(choices)
+    assert st["rigid"]["folds"] == 3 and st["rigid"]["distinct"] == 2 and st["rigid"]["same_as_most_common"] == 2
+    assert st["rigid"]["most_common"]["gap_mid_m"] == 0.01
+    assert st["rigid"]["per_constant"]["gap_mid_m"] == {"0.01": 2, "0.02": 1}
+    assert st["rigid"]["per_constant"]["still_play_fraction"] == {"1.0": 3}
+    assert st["sand"] == {**st["sand"], "folds": 1, "distinct": 1, "same_as_most_common": 1}
