@@ -34,7 +34,7 @@ per-sample figures beside them, the lift-off at the end of the still start, and 
 the |torque| threshold baseline. ``--protocol leave-one-out`` (the default; cross-validation):
 one fold per member, scored with constants chosen on every OTHER member of its kind of ground
 (rigid incl. the ripples, or sand), so all 11 members get a held-out score and every choice
-rests on 4-5 members, not one (see ``estimation/contacts/score_family.py`` for why this is the
+rests on 4-5 members, not one (see ``estimation/contacts/score_study.py`` for why this is the
 protocol the issue's figures are read from); ``--protocol single-train``: every constant chosen
 on one training member per kind (``standin_family.TRAIN``), the other 9 scored. The choice of
 every fold (constants, training objectives) is in the output, with how many folds chose the
@@ -212,7 +212,7 @@ def family_logs(cache: Path) -> list[Any]:
 
 def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth: bool = False,
                     protocol: str = "leave-one-out") -> dict[str, Any]:
-    from cobra_twin.estimation.contacts.score_family import leave_out_study as study
+    from cobra_twin.estimation.contacts.score_study import leave_out_study as study
 
     return study(logs, rows, motion, joint_truth, protocol)
 

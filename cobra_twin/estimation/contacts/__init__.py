@@ -15,6 +15,6 @@ fixed-size blocks of samples over time (``residual.TERMS_BLOCK``, ``isolate.CHUN
 keeping only per-sample vectors: memory flat in the trial's length. Only the ``score*``
 modules read contact truth: :mod:`score` (raw per-sample figures), :mod:`score_stance`
 (stance phases as gait analysis counts them, the still start's lift-off), :mod:`score_family`
-(the leave-out study on the stand-in family; its folds, leave-one-out or
-on one training member per kind of ground, in :mod:`score_folds`).
+(a member of the leave-out study on the stand-in family), :mod:`score_study` (the study: its
+folds, leave-one-out or on one training member per kind of ground, are :mod:`score_folds`).
 """

@@ -1,9 +1,8 @@
-"""The leave-out study: its joint-truth oracle reads the true link angles onto the detector's
-clock; its candidate rows are computed once per member and shared by the folds."""
+"""A member of the leave-out study: the joint-truth oracle reads the true link angles onto the
+detector's clock; a chosen row reads back as its fusion."""
 
 from __future__ import annotations
 
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -39,56 +38,6 @@ def test_true_link_angles_on_the_detector_clock() -> None:
 def test_true_link_angles_need_the_truth_role() -> None:
     with pytest.raises(ContactError, match="groundtruth/joint_states"):
         true_link_angles(_trial(False), np.arange(0.0, 0.1, 0.01), 2)
-
-
-def test_grid_rows_fit_each_member_once_and_decide_each_candidate_once(monkeypatch: pytest.MonkeyPatch) -> None:
-    fits: list[str] = []
-    decided: list[tuple[str, float, float | None]] = []
-    depth = {"a": SimpleNamespace(depth_m=0.05), "b": None}  # a's stance depth is found, b's is not
-
-    def fake_fit(run: SimpleNamespace) -> SimpleNamespace:
-        fits.append(run.member.name)
-        return SimpleNamespace(name=run.member.name, depth=depth[run.member.name])
-
-    def fake_detect(run: SimpleNamespace, method: str, fusion: GapFusion, play: float | None,
-                    fit: SimpleNamespace) -> tuple[SimpleNamespace, float]:
-        assert method == sf.MAIN and fit.name == run.member.name  # decided from the member's own fit
-        decided.append((run.member.name, fusion.gap_mid_m, play))
-        return SimpleNamespace(t_s=np.zeros(3), mid=fusion.gap_mid_m), 0.0
-
-    def fake_scores(run: SimpleNamespace, est: SimpleNamespace, cpu_s: float) -> dict[str, float]:
-        return {"state_f1_2pct": est.mid, "onset_f1_5pct_2pct": 0.5, "liftoff_f1_5pct_2pct": 0.25,
-                "duty_error_2pct": 0.1, "first_liftoff_error_s": float("nan")}
-
-    monkeypatch.setattr(sf, "force_fit", fake_fit)
-    monkeypatch.setattr(sf, "detect", fake_detect)
-    monkeypatch.setattr(sf, "scores", fake_scores)
-    monkeypatch.setattr(sf, "true_stance", lambda *a: "true stance")
-    monkeypatch.setattr(sf, "fusion_objective", lambda run, est, true: sf.objective(fake_scores(run, est, 0.0)))
-    runs = [SimpleNamespace(member=SimpleNamespace(name=n), truth=None, mass_kg=1.0) for n in ("a", "b")]
-    rows = sf.GridRows(runs)  # type: ignore[arg-type]
-    f1, f2 = GapFusion(gap_mid_m=0.01, gap_scale_m=0.006), GapFusion(gap_mid_m=0.02, gap_scale_m=0.012)
-    d1, d2 = (GapFusion(gap_mid_m=m, gap_scale_m=0.6 * m, depth_fraction=0.8) for m in (0.01, 0.02))
-    asked = [("a", f1, None), ("b", f1, None), ("a", f2, None), ("a", f1, None), ("a", f1, 1.0), ("b", f1, None),
-             ("a", d1, None), ("a", d2, None), ("b", d1, None), ("b", d2, None)]
-    got = [rows(name, fusion, play) for name, fusion, play in asked]
-    assert fits == ["a", "b"] and rows.counts == {"fits": 2, "rows": 7}
-    # a's two depth fusions decide alike at its depth (one row); b's fall back to their own mid-points
-    assert decided == [("a", 0.01, None), ("b", 0.01, None), ("a", 0.02, None), ("a", 0.01, 1.0),
-                       ("a", 0.01, None), ("b", 0.01, None), ("b", 0.02, None)]
-    # objective: 0.01 + 0.5 + 0.25 - 2 * 0.1; the hold's: a missed lift-off costs 1 s
-    assert got[0] == pytest.approx(0.56) and got[4] == pytest.approx(-0.44) and got[7] == got[6]
-
-
-def test_fusion_objective_is_the_objective_of_every_figure(rigid_trial: Path) -> None:
-    member = sf.FamilyLog("fixture", "rigid", 0.4, 1.0, True, rigid_trial, {})
-    run = sf.read_member(member)
-    fit = sf.force_fit(run)
-    rows = sf.GridRows([run])
-    for fusion in sf.fixed_candidates()[::40]:
-        est, _ = sf.detect(run, sf.MAIN, fusion, None, fit)
-        assert rows("fixture", fusion, None) == sf.objective(sf.scores(run, est, 1.0))
-    assert rows.counts == {"fits": 1, "rows": 5}
 
 
 def test_fusion_of_reads_back_a_chosen_row() -> None:
