@@ -227,7 +227,8 @@ def main(argv: list[str] | None = None) -> int:
                          "without play such as --robot nominal)")
     ap.add_argument("--rows", type=Path, default=None, help="also write every row here (JSON)")
     ap.add_argument("--leave-out", action="store_true",
-                    help="the robustness study on the stand-in family (constants chosen on its training members)")
+                    help="the robustness study on the stand-in family (constants chosen on the training members of each "
+                         "fold, every figure on its held-out members; see --protocol)")
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "cobra-twin" / "contact_family",
                     help="folder of the family's logs (generated on first use)")
     ap.add_argument("--motion", choices=("imu", "estimate"), default="imu",
