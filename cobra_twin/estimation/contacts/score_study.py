@@ -81,6 +81,7 @@ from cobra_twin.estimation.contacts.score_stance import (
     definition_ceiling,
     diagnose_onsets,
     score_phases,
+    still_start_liftoff,
     true_stance,
 )
 
@@ -91,15 +92,20 @@ BoolArray = NDArray[np.bool_]
 OBJECTIVE_RULE, OBJECTIVE_TOL = StanceRule(weight_fraction=0.02), "5pct"
 
 
-def fusion_objective(run: MemberRun, est: ContactEstimate, true_state: BoolArray) -> float:
-    """:func:`objective` of one estimate from the figures it reads alone, ``true_state``
-    (N, L) the member's true stance by :data:`OBJECTIVE_RULE` at ``est.t_s`` (computed once
-    per member): what :func:`scores` gives, at a third of its cost (the grid's bulk)."""
+def objective_figures(run: MemberRun, est: ContactEstimate, true_state: BoolArray, hold: bool) -> dict[str, float]:
+    """The figures :func:`objective` reads (and with ``hold``, :func:`hold_objective`: the
+    still start's first lift-off) of one estimate, as :func:`scores` gives them, at a third of
+    its cost (the grid's bulk); ``true_state`` (N, L): the member's true stance by
+    :data:`OBJECTIVE_RULE` at ``est.t_s``, computed once per member."""
     sel = est.t_s >= SKIP_S
     s = score_phases(clean_phases(est.state, est.t_s, OBJECTIVE_RULE)[sel], true_state[sel], est.t_s[sel],
                      run.period_s, OBJECTIVE_RULE.weight_fraction)
-    return objective({"state_f1_2pct": s.state_f1, "onset_f1_5pct_2pct": s.onset_f1[OBJECTIVE_TOL],
-                      "liftoff_f1_5pct_2pct": s.liftoff_f1[OBJECTIVE_TOL], "duty_error_2pct": s.duty_error})
+    out = {"state_f1_2pct": s.state_f1, "onset_f1_5pct_2pct": s.onset_f1[OBJECTIVE_TOL],
+           "liftoff_f1_5pct_2pct": s.liftoff_f1[OBJECTIVE_TOL], "duty_error_2pct": s.duty_error}
+    if hold:
+        lift = still_start_liftoff(est.state, est.t_s, run.truth, run.mass_kg, run.member.still_s)
+        out["first_liftoff_error_s"] = lift.first_error_s
+    return out
 
 
 def _decided_as(fusion: GapFusion, fit: ForceFit) -> GapFusion:
@@ -113,8 +119,8 @@ def _decided_as(fusion: GapFusion, fit: ForceFit) -> GapFusion:
 class GridRows:
     """Each member's force fit (:func:`force_fit`) and true stance by :data:`OBJECTIVE_RULE`,
     once, and each (member, fusion, hold) candidate's objective once, shared by every fold (a
-    :data:`score_folds.RowOf`: :func:`fusion_objective` where the hold is None, else
-    :func:`hold_objective`). ``cpu_s``: the CPU time spent in them (s)."""
+    :data:`score_folds.RowOf`: :func:`objective` where the hold is None, else
+    :func:`hold_objective`, of :func:`objective_figures`). ``cpu_s``: the CPU time spent in them (s)."""
 
     def __init__(self, runs: Sequence[MemberRun]) -> None:
         self._runs = {r.member.name: r for r in runs}
@@ -130,12 +136,10 @@ class GridRows:
         key = (name, _decided_as(fusion, self._fits[name]), play_fraction)
         if key not in self._rows:
             est, _ = detect(run, MAIN, fusion, play_fraction, self._fits[name])
-            if play_fraction is not None:
-                self._rows[key] = hold_objective(scores(run, est, 0.0))
-            else:
-                if name not in self._true:
-                    self._true[name] = true_stance(run.truth, est.t_s, run.mass_kg * GRAVITY_MPS2, OBJECTIVE_RULE)
-                self._rows[key] = fusion_objective(run, est, self._true[name])
+            if name not in self._true:
+                self._true[name] = true_stance(run.truth, est.t_s, run.mass_kg * GRAVITY_MPS2, OBJECTIVE_RULE)
+            figures = objective_figures(run, est, self._true[name], play_fraction is not None)
+            self._rows[key] = objective(figures) if play_fraction is None else hold_objective(figures)
         self.cpu_s += time.process_time() - c0
         return self._rows[key]
 

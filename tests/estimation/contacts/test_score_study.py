@@ -29,15 +29,14 @@ def test_grid_rows_fit_each_member_once_and_decide_each_candidate_once(monkeypat
         decided.append((run.member.name, fusion.gap_mid_m, play))
         return SimpleNamespace(t_s=np.zeros(3), mid=fusion.gap_mid_m), 0.0
 
-    def fake_scores(run: SimpleNamespace, est: SimpleNamespace, cpu_s: float) -> dict[str, float]:
+    def fake_figures(est: SimpleNamespace) -> dict[str, float]:
         return {"state_f1_2pct": est.mid, "onset_f1_5pct_2pct": 0.5, "liftoff_f1_5pct_2pct": 0.25,
                 "duty_error_2pct": 0.1, "first_liftoff_error_s": float("nan")}
 
     monkeypatch.setattr(ss, "force_fit", fake_fit)
     monkeypatch.setattr(ss, "detect", fake_detect)
-    monkeypatch.setattr(ss, "scores", fake_scores)
     monkeypatch.setattr(ss, "true_stance", lambda *a: "true stance")
-    monkeypatch.setattr(ss, "fusion_objective", lambda run, est, true: sf.objective(fake_scores(run, est, 0.0)))
+    monkeypatch.setattr(ss, "objective_figures", lambda run, est, true, hold: fake_figures(est))
     runs = [SimpleNamespace(member=SimpleNamespace(name=n), truth=None, mass_kg=1.0) for n in ("a", "b")]
     rows = ss.GridRows(runs)  # type: ignore[arg-type]
     f1, f2 = GapFusion(gap_mid_m=0.01, gap_scale_m=0.006), GapFusion(gap_mid_m=0.02, gap_scale_m=0.012)
@@ -53,7 +52,7 @@ def test_grid_rows_fit_each_member_once_and_decide_each_candidate_once(monkeypat
     assert got[0] == pytest.approx(0.56) and got[4] == pytest.approx(-0.44) and got[7] == got[6]
 
 
-def test_fusion_objective_is_the_objective_of_every_figure(rigid_trial: Path) -> None:
+def test_a_row_is_the_objective_of_every_figure(rigid_trial: Path) -> None:
     member = sf.FamilyLog("fixture", "rigid", 0.4, 1.0, True, rigid_trial, {})
     run = sf.read_member(member)
     fit = sf.force_fit(run)
@@ -61,4 +60,7 @@ def test_fusion_objective_is_the_objective_of_every_figure(rigid_trial: Path) ->
     for fusion in sf.fixed_candidates()[::40]:
         est, _ = sf.detect(run, sf.MAIN, fusion, None, fit)
         assert rows("fixture", fusion, None) == sf.objective(sf.scores(run, est, 1.0))
-    assert rows.counts == {"fits": 1, "rows": 5}
+    for play in (0.0, 1.5):
+        est, _ = sf.detect(run, sf.MAIN, fusion, play, fit)
+        assert rows("fixture", fusion, play) == sf.hold_objective(sf.scores(run, est, 1.0))
+    assert rows.counts == {"fits": 1, "rows": 7}
