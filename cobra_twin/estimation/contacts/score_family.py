@@ -1,4 +1,6 @@
-"""The leave-out robustness study of the contact stage on the family of stand-ins (issue 12).
+"""One member of the contact leave-out study on the family of stand-ins (issue 12): its log read
+as the stage reads it, one detection, every figure of it, the grid of constants and the
+objective they are chosen by; :mod:`score_study` runs the study over :mod:`score_folds`.
 
 Reads contact truth (scoring only). Every member (:class:`FamilyLog`: a log of the family
 of :mod:`cobra_twin.datasets.standin_family`, which the benchmark generates; estimation does
@@ -7,25 +9,21 @@ from the log's robot description, the kind of ground from its metadata, the head
 rate and velocity from the detector's own filter on the IMU (``motion_source="imu"``), or from
 the head estimator as ``analyze`` feeds it (``"estimate"``; on the family's logs, whose images
 are black, that is its error-state filter on the IMU alone: dead reckoning, no VO). The residual
-detector's gap-fusion constants (per kind of ground) are chosen on the training members by a
-grid search (:data:`GRID`, objective :func:`objective`), then, with them, the still start's
-hold (:func:`hold_objective`); each candidate is decided from one force fit per member
-(``ResidualDetector.fit`` / ``decide``). Every figure is then measured on the other members only, for the
-observer and for the |torque| threshold baseline, at 1, 2 and 5 % of the weight; the raw
-per-sample figures (the simulator's own contact flags) are printed beside them, and where the
-observer's onsets are missed (``score_stance.onset_misses``: timing, split, spurious, merged,
-missed) beside how far the truth's own stance definition moves them (``definition_ceiling``). The speed
-(``rtf``: trial length over detection CPU time) is the least of :data:`TIMING_REPEATS` runs.
+detector's gap-fusion constants (per kind of ground) are chosen by a grid search (:data:`GRID`,
+:func:`grid`, objective :func:`objective`), then, with them, the still start's hold
+(:func:`hold_objective`); each candidate is decided from one force fit per member
+(:func:`force_fit`, ``ResidualDetector.decide``). A held-out member's figures (:func:`scores`)
+are those of the observer and of the |torque| threshold baseline, at 1, 2 and 5 % of the
+weight, the raw per-sample figures (the simulator's own contact flags) beside them, checked
+against issue 12's targets (:func:`checks`). The speed (``rtf``: trial length over detection
+CPU time) is the least of :data:`TIMING_REPEATS` runs.
 """
 
 from __future__ import annotations
 
 import itertools
-import json
-import sys
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -38,14 +36,8 @@ from cobra_twin.estimation.contacts.events import GAP_FUSION, GapFusion
 from cobra_twin.estimation.contacts.inputs import joint_arrays, motion_from_trial
 from cobra_twin.estimation.contacts.residual import MotionInput
 from cobra_twin.estimation.contacts.score import ContactTruth, score_estimate, truth_from_trial
-from cobra_twin.estimation.contacts.score_stance import (
-    WEIGHT_FRACTIONS,
-    OnsetMisses,
-    definition_ceiling,
-    diagnose_onsets,
-    score_stance,
-    still_start_liftoff,
-)
+from cobra_twin.estimation.contacts.score_folds import Grid
+from cobra_twin.estimation.contacts.score_stance import WEIGHT_FRACTIONS, OnsetMisses, score_stance, still_start_liftoff
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.still import PLAY_FRACTION
 from cobra_twin.estimation.contacts.stage import ContactConfig, body_model, detector_params, motion_of
@@ -215,27 +207,6 @@ def hold_objective(row: dict[str, Any]) -> float:
     return objective(row) - min(miss, 1.0)
 
 
-def choose(train: list[MemberRun]) -> dict[str, Any]:
-    """Per kind of ground of the training members: the grid point with the best mean objective."""
-    out: dict[str, Any] = {}
-    for kind in sorted({r.params.get("ground") or "none" for r in train}):
-        runs = [(r, force_fit(r)) for r in train if (r.params.get("ground") or "none") == kind]
-        table = _evaluate(runs, fixed_candidates())
-        if kind in DEPTH_GROUNDS:  # then the stance-depth fractions, the best fixed mid-point as fallback
-            fixed = max(table, key=lambda t: t["objective"])
-            table += _evaluate(runs, depth_candidates(fixed["gap_mid_m"]))
-        best = max(table, key=lambda t: t["objective"])
-        # then the still start's hold, with the chosen fusion (on a tie, the detector's default)
-        holds = _evaluate_holds(runs, fusion_of(best))
-        top = max(t["hold_objective"] for t in holds)
-        hold = next((t for t in holds if t["hold_objective"] == top and t["still_play_fraction"] == PLAY_FRACTION),
-                    next(t for t in holds if t["hold_objective"] == top))
-        best = {**best, "still_play_fraction": hold["still_play_fraction"], "hold_objective": top}
-        out[kind] = {"members": [r.member.name for r, _ in runs], "chosen": best, "grid": table + holds}
-        print(f"chosen on {out[kind]['members']} ({kind}): {best}", file=sys.stderr)
-    return out
-
-
 def _force_terms() -> list[tuple[float | None, float | None]]:
     return list(itertools.product(GRID["force_weight_fraction"], GRID["gap_clip_on"]))
 
@@ -261,29 +232,14 @@ def depth_candidates(fallback_mid_m: float) -> list[GapFusion]:
                                                                 _grid("switch_cost"), _force_terms())]
 
 
-def _evaluate_holds(runs: list[tuple[MemberRun, ForceFit]], fusion: GapFusion) -> list[dict[str, Any]]:
-    """The grid's still-start play fractions (see ``still``) with one fusion: objective of each."""
-    return [{"still_play_fraction": f, "hold_objective": float(np.mean(
-        [hold_objective(scores(r, *detect(r, MAIN, fusion, f, fit))) for r, fit in runs]))}
-            for f in _grid("still_play_fraction")]
-
-
 def fusion_of(c: dict[str, Any]) -> GapFusion:
-    """The fusion of a row of the grid's table."""
-    return GapFusion(gap_mid_m=c["gap_mid_m"], gap_scale_m=c["gap_scale_m"], switch_cost=c["switch_cost"],
-                     depth_fraction=c.get("depth_fraction"), force_weight_fraction=c.get("force_weight_fraction"),
-                     gap_clip_on=c.get("gap_clip_on"))
+    """The fusion of a row of the grid's table (its fields by name; others ignored)."""
+    return GapFusion(**{f.name: c[f.name] for f in fields(GapFusion) if f.name in c})
 
 
-def _evaluate(runs: list[tuple[MemberRun, ForceFit]], fusions: list[GapFusion]) -> list[dict[str, Any]]:
-    table: list[dict[str, Any]] = []
-    for fusion in fusions:
-        obj = [objective(scores(r, *detect(r, MAIN, fusion, fit=fit))) for r, fit in runs]
-        table.append({"gap_mid_m": fusion.gap_mid_m, "gap_scale_m": fusion.gap_scale_m,
-                      "switch_cost": fusion.switch_cost, "depth_fraction": fusion.depth_fraction,
-                      "force_weight_fraction": fusion.force_weight_fraction, "gap_clip_on": fusion.gap_clip_on,
-                      "objective": float(np.mean(obj))})
-    return table
+def grid() -> Grid:
+    """The study's candidates (:data:`GRID`) for :func:`score_folds.choose_kind`."""
+    return Grid(fixed_candidates(), depth_candidates, DEPTH_GROUNDS, _grid("still_play_fraction"), PLAY_FRACTION)
 
 
 def fusion_for(choice: dict[str, Any], run: MemberRun) -> GapFusion | None:
@@ -321,7 +277,7 @@ def checks(main: dict[str, Any], base: dict[str, Any]) -> dict[str, bool]:
     return out
 
 
-def _line(row: dict[str, Any]) -> str:
+def member_line(row: dict[str, Any]) -> str:
     return (f"{row['member']:20s} {row['method']:9s} stance F1 {row['state_f1_1pct']:.3f}/{row['state_f1_2pct']:.3f}/"
             f"{row['state_f1_5pct']:.3f} onset F1 50ms {row['onset_f1_50ms_2pct']:.2f} 5% {row['onset_f1_5pct_2pct']:.2f}"
             f" liftoff 5% {row['liftoff_f1_5pct_2pct']:.2f} duty err {row['duty_error_2pct']:.3f} | raw F1 "
@@ -330,70 +286,10 @@ def _line(row: dict[str, Any]) -> str:
             f"{row['liftoff_links_within_100ms']:.2f} | rtf {row['rtf_cpu']:.0f}")
 
 
-def _misses_line(m: OnsetMisses, ceiling: dict[str, float]) -> str:
+def misses_line(m: OnsetMisses, ceiling: dict[str, float]) -> str:
     return (f"{'':20s} onsets (2 %, 5 % of the period) true {m.n_true} est {m.n_est} matched {m.matched} | "
             f"timing {m.timing} | split {m.split} spurious stance {m.spurious_stance} other {m.other_est} | "
             f"merged {m.merged} missed {m.missed} (lengths {', '.join(f'{d:.2f}' for d in m.missed_durations_s)} s)"
             f" other {m.other_true} | true swings < {m.short_swing_s:.2f} s: {m.true_short_swings} | truth at 1 % "
             f"vs 2 % / 5 %: {ceiling['2pct_5pct']:.2f} / {ceiling['5pct_5pct']:.2f}, with the short swings filled "
             f"{ceiling.get('short_swings_filled_5pct', float('nan')):.2f}")
-
-
-def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None,
-                    motion_source: str = "imu", joint_truth: bool = False) -> dict[str, Any]:
-    """The whole study (see module doc): one JSON-able summary; ``joint_truth``: the oracle of
-    :func:`read_member` (constants chosen and members scored on the true link angles)."""
-    runs = []
-    for m in logs:
-        t0 = time.perf_counter()
-        runs.append(read_member(m, motion_source, joint_truth))
-        print(f"{m.name}: {m.path.name} read in {time.perf_counter() - t0:.1f} s, body model: {runs[-1].body_source}",
-              file=sys.stderr)
-    choice = choose([r for r in runs if r.member.train])
-    rows, per_member = [], {}
-    for r in runs:
-        if r.member.train:
-            continue
-        est, cpu = timed(r, MAIN, fusion_for(choice, r), play_fraction_for(choice, r))
-        main = scores(r, est, cpu)
-        base = scores(r, *detect(r, BASELINE))
-        rows += [main, base]
-        misses = diagnose_onsets(est.state, est.t_s, r.truth, r.mass_kg, r.period_s, t_from_s=SKIP_S)
-        ceiling = definition_ceiling(r.truth, est.t_s, r.mass_kg, r.period_s, t_from_s=SKIP_S)
-        print(_line(main) + "\n" + _line(base) + "\n" + _misses_line(misses, ceiling), file=sys.stderr)
-        per_member[r.member.name] = {"ground": r.member.ground, "checks": checks(main, base),
-                                     "observer": main, "baseline": base, "onset_misses": misses.to_dict(),
-                                     "definition_ceiling": ceiling}
-    if rows_path is not None:
-        rows_path.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
-    summary = summarize_study(logs, choice, per_member)
-    summary["motion_source"] = motion_source
-    summary["joint_angles"] = "truth (oracle: /groundtruth/joint_states, no backlash correction)" if joint_truth \
-        else "measured (shaft angles, backlash-corrected)"
-    return summary
-
-
-def summarize_study(logs: Sequence[FamilyLog], choice: dict[str, Any], per_member: dict[str, Any]) -> dict[str, Any]:
-    """The benchmark's JSON: the choice, per held-out member its figures and checks, the misses."""
-    failed = {n: [k for k, v in d["checks"].items() if not v] for n, d in per_member.items()}
-    mains = [d["observer"] for d in per_member.values()]
-    summary: dict[str, Any] = {
-        "study": "leave-out", "train": [m.name for m in logs if m.train], "held_out": list(per_member),
-        "members": {m.name: m.description for m in logs},
-        "choice": {k: {"members": v["members"], "chosen": v["chosen"]} for k, v in choice.items()},
-        "grid": GRID, "targets": TARGETS,
-        "rtf": float(min(r["rtf_cpu"] for r in mains)) if mains else float("nan"),
-        "held_out_min": {k: float(min(r[k] for r in mains)) for k in
-                         ("state_f1_1pct", "state_f1_2pct", "state_f1_5pct", "onset_f1_5pct_2pct",
-                          "raw_state_f1")} if mains else {},
-        "held_out_max": {k: float(max(abs(r[k]) for r in mains)) for k in
-                         ("duty_error_2pct", "first_liftoff_error_s")} if mains else {},
-        "per_member": per_member, "misses": {n: f for n, f in failed.items() if f},
-        # where each held-out member's onsets are missed (2 %, 5 % of the period; see score_stance.OnsetMisses)
-        "onset_diagnosis": {n: {k: v for k, v in d["onset_misses"].items() if k != "missed_durations_s"}
-                            for n, d in per_member.items() if "onset_misses" in d},
-        "definition_ceiling": {n: d["definition_ceiling"] for n, d in per_member.items() if "definition_ceiling" in d},
-    }
-    summary["rtf_pass"] = summary["rtf"] >= TARGETS["rtf"]
-    summary["pass"] = bool(per_member) and not summary["misses"] and summary["rtf_pass"]
-    return summary

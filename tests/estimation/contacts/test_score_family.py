@@ -1,4 +1,5 @@
-"""The leave-out study's joint-truth oracle reads the true link angles onto the detector's clock."""
+"""A member of the leave-out study: the joint-truth oracle reads the true link angles onto the
+detector's clock; a chosen row reads back as its fusion."""
 
 from __future__ import annotations
 
@@ -9,7 +10,10 @@ import pandas as pd
 import pytest
 
 from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts import score_family as sf
+from cobra_twin.estimation.contacts.events import GapFusion
 from cobra_twin.estimation.contacts.score_family import true_link_angles
+from cobra_twin.estimation.contacts.score_folds import fusion_fields
 
 
 def _trial(with_truth: bool) -> SimpleNamespace:
@@ -34,3 +38,9 @@ def test_true_link_angles_on_the_detector_clock() -> None:
 def test_true_link_angles_need_the_truth_role() -> None:
     with pytest.raises(ContactError, match="groundtruth/joint_states"):
         true_link_angles(_trial(False), np.arange(0.0, 0.1, 0.01), 2)
+
+
+def test_fusion_of_reads_back_a_chosen_row() -> None:
+    fusion = GapFusion(gap_mid_m=0.04, gap_scale_m=0.024, switch_cost=20.0, depth_fraction=0.9,
+                       force_weight_fraction=0.02)
+    assert sf.fusion_of({**fusion_fields(fusion), "objective": 2.3, "still_play_fraction": 1.0}) == fusion
