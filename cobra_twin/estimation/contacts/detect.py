@@ -25,6 +25,13 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.compliance import (
+    JointCompliance,
+    calibrate_compliance,
+    compliance_corrected,
+    gap_level,
+    loaded_links,
+)
 from cobra_twin.estimation.contacts.depth import StanceDepth, stance_depth
 from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel
 from cobra_twin.estimation.contacts.events import (
@@ -127,13 +134,16 @@ def _finish(name: str, model_links: tuple[str, ...], motion: MotionInput, signal
 class ForceFit:
     """What the residual detector computes before deciding contact: the motion it ran on, the
     prepared chain and residual, the force fit (normal force low-passed and clipped at 0), and
-    the trial's stance depth (None where the detector's fusion does not read one)."""
+    the trial's stance depth (None where the detector's fusion does not read one), and the
+    joint compliance read from the trial (None where the detector does not read one; see
+    ``compliance``)."""
 
     motion: MotionInput
     prep: Prepared
     residual: Residual
     forces: ForceEstimate
     depth: StanceDepth | None
+    compliance: JointCompliance | None = None
 
 
 @dataclass(frozen=True)
@@ -157,6 +167,9 @@ class ResidualDetector:
     # after it until a shaft has turned through this share of the gear play
     still_start: bool = True
     still_play_fraction: float = PLAY_FRACTION
+    # on rigid ground, read the joints' compliance from the trial (loaded links lie on the
+    # plane, see ``compliance``) and fit again with the springs' deflection taken out
+    joint_compliance: bool = True
 
     def __post_init__(self) -> None:
         if self.ground is not None and self.ground not in GAP_FUSION:
@@ -175,8 +188,29 @@ class ResidualDetector:
 
     def fit(self, motion: MotionInput) -> ForceFit:
         """Residual and force fit of one trial (the costly part), and its stance depth where
-        this detector's fusion reads one; :meth:`decide` turns it into contact states."""
-        conditioned = condition_motion(backlash_corrected(motion, self.backlash_rad), self.motion_cutoff_hz)
+        this detector's fusion reads one; :meth:`decide` turns it into contact states. On
+        rigid ground (with ``joint_compliance``) the fit runs twice: once on the play-corrected
+        angles, whose loaded links give the joints' compliance (:func:`calibrate_compliance`),
+        then with the springs' deflection taken out too, where one was found."""
+        corrected = backlash_corrected(motion, self.backlash_rad)
+        conditioned = condition_motion(corrected, self.motion_cutoff_hz)
+        prep, res, forces = self._fit_conditioned(conditioned)
+        compliance = None
+        if self.joint_compliance and self.ground == "rigid":
+            weight = self.model.total_mass_kg * abs(float(G_WORLD_MPS2[2]))
+            compliance = calibrate_compliance(self.model, conditioned, loaded_links(forces.fn_n, weight),
+                                              self._still(motion).end_s, self.isolation, self.motion_cutoff_hz)
+            if compliance.c_rad_per_nm > 0:
+                conditioned = condition_motion(compliance_corrected(corrected, compliance.c_rad_per_nm),
+                                               self.motion_cutoff_hz)
+                prep, res, forces = self._fit_conditioned(conditioned)
+        out = ForceFit(motion, prep, res, forces, None, compliance)
+        fusion = self.effective_fusion()
+        return out if fusion is None or fusion.depth_fraction is None else replace(out, depth=self._depth(out))
+
+    def _fit_conditioned(self, conditioned: MotionInput) -> tuple[Prepared, Residual, ForceEstimate]:
+        """The residual and the force fit (normal force low-passed, clipped at 0) on a motion
+        already corrected and conditioned."""
         prep = prepare(self.model, conditioned)
         if self.residual == "observer":
             res = momentum_observer(prep, self.observer_gain_per_s)
@@ -190,13 +224,12 @@ class ResidualDetector:
         forces = isolate(self.model, prep, res, self.isolation)
         # the per-sample fit hands load between neighbours from one sample to the next;
         # a zero-phase low-pass (offline, no lag) keeps the contact episodes whole
-        fn = np.maximum(lowpass(forces.fn_n, motion.t_s, self.force_cutoff_hz), 0.0)
-        forces = replace(forces, fn_n=fn)
-        out = ForceFit(motion, prep, res, forces, None)
-        fusion = self.effective_fusion()
-        return out if fusion is None or fusion.depth_fraction is None else replace(out, depth=self._depth(out))
+        fn = np.maximum(lowpass(forces.fn_n, conditioned.t_s, self.force_cutoff_hz), 0.0)
+        return prep, res, replace(forces, fn_n=fn)
 
     def _depth(self, fit: ForceFit) -> StanceDepth:
+        if self.ground == "rigid":  # the loaded links' gap level (see ``compliance``)
+            return gap_level(fit.compliance)
         still = self._still(fit.motion)
         return stance_depth(self.model, fit.prep, fit.residual, self.isolation, fit.forces.gap_m, still.end_s)
 
@@ -227,6 +260,8 @@ class ResidualDetector:
         thr = {"sigma_n": sigma, "on_n": on, "off_n": off, "ground": self.ground,
                "still_start_end_s": still.end_s, "still_start_straight": still.straight,
                "still_hold_s": still.hold_s,
+               # the joints' compliance read from the trial (rad/N m; None: not read)
+               "joint_compliance_rad_per_nm": None if fit.compliance is None else fit.compliance.c_rad_per_nm,
                # the trial's stance depth (m) where the fusion reads it; None: not read or not found
                "stance_depth_m": depth.depth_m if depth is not None and np.isfinite(depth.depth_m) else None,
                "gap_fusion": None if fusion is None else {"gap_mid_m": fusion.gap_mid_m,
