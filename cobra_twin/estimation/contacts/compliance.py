@@ -17,11 +17,13 @@ the less sharp, not biased: a link the fit loads wrongly is as likely to be rais
 by a spring. ``c = 0`` is a candidate, so a trial whose shafts already give the best
 kinematics keeps them (on ``rigid_nominal``, whose play dominates, it is chosen).
 
-The least mean gap is itself a figure of the trial: how far above the plane its kinematics
-put a link that carries load (:func:`gap_level`; 3.3 mm on ``rigid_stiff_round`` once the
-springs are out, 9.6 mm on ``rigid_nominal`` behind its play). The gap fusion can put its
-mid-point at a multiple of it (``GapFusion.depth_fraction`` on rigid ground), so that a trial
-with sharper kinematics gets a sharper gap term.
+The least mean gap is itself a figure of the trial, its gap level (:func:`gap_level`): how
+far above the plane its kinematics put a link that carries load (3.1 mm on
+``rigid_stiff_round`` once the springs are out, 9.6 mm on ``rigid_nominal`` behind its play).
+The detector's second force fit lets its gap prior grow tenfold at that level (in place of a
+fixed 1 cm), and the leave-out study states the rigid gap fusion it chooses in units of the
+training members' level (``score_family.in_level_units``: ``GapFusion.depth_fraction`` on
+rigid ground), so that a trial with sharper kinematics gets a sharper gap term.
 """
 
 from __future__ import annotations
@@ -35,7 +37,12 @@ from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.depth import StanceDepth
 from cobra_twin.estimation.contacts.dynamics import ChainModel
 from cobra_twin.estimation.contacts.events import lowpass
-from cobra_twin.estimation.contacts.isolate import IsolationConfig, candidate_points, link_gaps
+from cobra_twin.estimation.contacts.isolate import (
+    FLAT_SUPPORT_SOFTNESS_M,
+    IsolationConfig,
+    candidate_points,
+    link_gaps,
+)
 from cobra_twin.estimation.contacts.residual import MotionInput, motion_rows, prepare
 
 FloatArray = NDArray[np.float64]
@@ -51,6 +58,9 @@ STRIDE = 4
 #: (mid-point 2 % of the weight, clip 3) is at its clip; a third of what one of the 3-5 links
 #: in stance carries on average
 LOADED_WEIGHT_FRACTION = 0.08
+#: the least gap level (m): the candidate points resolve a shell's flat no finer than their
+#: soft minimum (``isolate.FLAT_SUPPORT_SOFTNESS_M``), so a level under it is that resolution
+MIN_GAP_LEVEL_M = FLAT_SUPPORT_SOFTNESS_M
 
 
 @dataclass(frozen=True)
@@ -67,8 +77,11 @@ class JointCompliance:
     @property
     def gap_level_m(self) -> float:
         """Mean gap (m) of the loaded link-samples at the chosen compliance: how far above the
-        plane the trial's kinematics put a link that carries load (NaN: none loaded)."""
-        return float(self.objective_m[self.candidates.index(self.c_rad_per_nm)]) if self.n_loaded else float("nan")
+        plane the trial's kinematics put a link that carries load, at least
+        :data:`MIN_GAP_LEVEL_M` (NaN: none loaded)."""
+        if not self.n_loaded:
+            return float("nan")
+        return max(float(self.objective_m[self.candidates.index(self.c_rad_per_nm)]), MIN_GAP_LEVEL_M)
 
 
 def compliance_corrected(motion: MotionInput, c_rad_per_nm: float) -> MotionInput:

@@ -167,9 +167,10 @@ class ResidualDetector:
     # after it until a shaft has turned through this share of the gear play
     still_start: bool = True
     still_play_fraction: float = PLAY_FRACTION
-    # on rigid ground, read the joints' compliance from the trial (loaded links lie on the
-    # plane, see ``compliance``) and fit again with the springs' deflection taken out
-    joint_compliance: bool = True
+    # on rigid ground, read the joints' compliance and the loaded links' gap level from the
+    # trial (loaded links lie on the plane, see ``compliance``) and fit again with the springs'
+    # deflection taken out and the gap prior's scale at that level
+    rigid_calibration: bool = True
 
     def __post_init__(self) -> None:
         if self.ground is not None and self.ground not in GAP_FUSION:
@@ -189,26 +190,33 @@ class ResidualDetector:
     def fit(self, motion: MotionInput) -> ForceFit:
         """Residual and force fit of one trial (the costly part), and its stance depth where
         this detector's fusion reads one; :meth:`decide` turns it into contact states. On
-        rigid ground (with ``joint_compliance``) the fit runs twice: once on the play-corrected
-        angles, whose loaded links give the joints' compliance (:func:`calibrate_compliance`),
-        then with the springs' deflection taken out too, where one was found."""
+        rigid ground (with ``rigid_calibration``) the fit runs twice: once on the
+        play-corrected angles, whose loaded links give the joints' compliance and the trial's
+        gap level (:func:`calibrate_compliance`), then with the springs' deflection taken out
+        and the force fit's gap prior growing tenfold at that level (``IsolationConfig.gap_scale_m``:
+        a link as far above the plane as a loaded link typically shows needs ten times the
+        evidence to carry load; 1 cm by default, the trial's own figure here)."""
         corrected = backlash_corrected(motion, self.backlash_rad)
         conditioned = condition_motion(corrected, self.motion_cutoff_hz)
-        prep, res, forces = self._fit_conditioned(conditioned)
+        prep, res, forces = self._fit_conditioned(conditioned, self.isolation)
         compliance = None
-        if self.joint_compliance and self.ground == "rigid":
+        if self.rigid_calibration and self.ground == "rigid":
             weight = self.model.total_mass_kg * abs(float(G_WORLD_MPS2[2]))
             compliance = calibrate_compliance(self.model, conditioned, loaded_links(forces.fn_n, weight),
                                               self._still(motion).end_s, self.isolation, self.motion_cutoff_hz)
-            if compliance.c_rad_per_nm > 0:
+            level = compliance.gap_level_m
+            if compliance.n_loaded and level > 0:
                 conditioned = condition_motion(compliance_corrected(corrected, compliance.c_rad_per_nm),
                                                self.motion_cutoff_hz)
-                prep, res, forces = self._fit_conditioned(conditioned)
+                isolation = self.isolation if self.isolation.gap_scale_m is None \
+                    else replace(self.isolation, gap_scale_m=level)
+                prep, res, forces = self._fit_conditioned(conditioned, isolation)
         out = ForceFit(motion, prep, res, forces, None, compliance)
         fusion = self.effective_fusion()
         return out if fusion is None or fusion.depth_fraction is None else replace(out, depth=self._depth(out))
 
-    def _fit_conditioned(self, conditioned: MotionInput) -> tuple[Prepared, Residual, ForceEstimate]:
+    def _fit_conditioned(self, conditioned: MotionInput,
+                         isolation: IsolationConfig) -> tuple[Prepared, Residual, ForceEstimate]:
         """The residual and the force fit (normal force low-passed, clipped at 0) on a motion
         already corrected and conditioned."""
         prep = prepare(self.model, conditioned)
@@ -221,7 +229,7 @@ class ResidualDetector:
         else:
             raise ContactError(f"unknown residual {self.residual!r}; use observer, inverse-dynamics "
                                "or quasi-static")
-        forces = isolate(self.model, prep, res, self.isolation)
+        forces = isolate(self.model, prep, res, isolation)
         # the per-sample fit hands load between neighbours from one sample to the next;
         # a zero-phase low-pass (offline, no lag) keeps the contact episodes whole
         fn = np.maximum(lowpass(forces.fn_n, conditioned.t_s, self.force_cutoff_hz), 0.0)
@@ -262,6 +270,9 @@ class ResidualDetector:
                "still_hold_s": still.hold_s,
                # the joints' compliance read from the trial (rad/N m; None: not read)
                "joint_compliance_rad_per_nm": None if fit.compliance is None else fit.compliance.c_rad_per_nm,
+               # the loaded links' mean gap at it (m; the force fit's gap prior scale; None: not read)
+               "gap_level_m": None if fit.compliance is None or not fit.compliance.n_loaded
+               else fit.compliance.gap_level_m,
                # the trial's stance depth (m) where the fusion reads it; None: not read or not found
                "stance_depth_m": depth.depth_m if depth is not None and np.isfinite(depth.depth_m) else None,
                "gap_fusion": None if fusion is None else {"gap_mid_m": fusion.gap_mid_m,

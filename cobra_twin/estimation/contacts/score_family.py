@@ -60,9 +60,6 @@ FloatArray = NDArray[np.float64]
 GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.006, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06),
                                       "gap_scale": (0.3, 0.6), "switch_cost": (5.0, 10.0, 20.0),
                                       "depth_fraction": (0.6, 0.7, 0.8, 0.9, 1.0),
-                                      # rigid: the mid-point as a multiple of the trial's gap level
-                                      # (the loaded links' mean gap, see ``compliance``)
-                                      "gap_level_fraction": (0.5, 0.75, 1.0, 1.5, 2.0, 3.0),
                                       "still_play_fraction": (0.0, 0.5, 1.0, 1.5),
                                       # the force term's mid-point at least this share of the weight
                                       # (None: noise-based alone), the gap's evidence for contact capped
@@ -70,9 +67,10 @@ GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.006, 0.01, 0.015, 0
 #: kinds of ground whose gap mid-point may also be a fraction of the trial's own stance depth
 #: (see ``depth``): the grid then offers ``depth_fraction`` in place of a fixed mid-point
 DEPTH_GROUNDS = ("deformable",)
-#: kinds of ground whose gap mid-point may also be a multiple of the trial's gap level (the
-#: loaded links' mean gap, ``compliance.gap_level``): the grid's ``gap_level_fraction``, read by
-#: the fusion as its ``depth_fraction``
+#: kinds of ground whose fusion is chosen in units of the training members' gap level (the
+#: loaded links' mean gap, ``compliance.gap_level``): the best fixed mid-point's ratio to their
+#: mean level becomes the fusion's ``depth_fraction``, so that every trial's mid-point and scale
+#: stand in that ratio to its own level (see :func:`in_level_units`)
 LEVEL_GROUNDS = ("rigid",)
 TARGETS = {"state_f1": 0.85, "onset_f1_5pct": 0.8, "duty_error": 0.05, "first_liftoff_s": 0.1, "rtf": 10.0}
 MAIN, BASELINE = "observer", "threshold"
@@ -228,11 +226,13 @@ def choose(train: list[MemberRun]) -> dict[str, Any]:
     for kind in sorted({r.params.get("ground") or "none" for r in train}):
         runs = [(r, force_fit(r)) for r in train if (r.params.get("ground") or "none") == kind]
         table = _evaluate(runs, fixed_candidates())
-        if kind in DEPTH_GROUNDS or kind in LEVEL_GROUNDS:  # then the fractions of the trial's own
-            fixed = max(table, key=lambda t: t["objective"])  # depth / level, the best fixed mid as fallback
-            key = "depth_fraction" if kind in DEPTH_GROUNDS else "gap_level_fraction"
-            table += _evaluate(runs, depth_candidates(fixed["gap_mid_m"], key))
+        if kind in DEPTH_GROUNDS:  # then the stance-depth fractions, the best fixed mid-point as fallback
+            fixed = max(table, key=lambda t: t["objective"])
+            table += _evaluate(runs, depth_candidates(fixed["gap_mid_m"]))
         best = max(table, key=lambda t: t["objective"])
+        if kind in LEVEL_GROUNDS:
+            best = in_level_units(runs, best)
+            table.append(best)
         # then the still start's hold, with the chosen fusion (on a tie, the detector's default)
         holds = _evaluate_holds(runs, fusion_of(best))
         top = max(t["hold_objective"] for t in holds)
@@ -260,13 +260,27 @@ def fixed_candidates() -> list[GapFusion]:
                                                                   _grid("switch_cost"), _force_terms())]
 
 
-def depth_candidates(fallback_mid_m: float, key: str = "depth_fraction") -> list[GapFusion]:
-    """The grid's fusions whose mid-point is a fraction (the grid's ``key``) of the trial's
-    stance depth (see ``depth``; on rigid ground its gap level, ``compliance.gap_level``),
-    ``fallback_mid_m`` where a trial's depth is not found."""
+def in_level_units(runs: list[tuple[MemberRun, ForceFit]], best: dict[str, Any]) -> dict[str, Any]:
+    """The chosen fixed fusion ``best`` (a row of the grid's table) restated in units of the
+    training members' mean gap level (``compliance.gap_level``): its ``depth_fraction`` is the
+    mid-point over that level, its fixed mid-point kept as the fallback for a trial without a
+    level; the row's objective is that of the restated fusion on the training members. ``best``
+    unchanged where no training member has a level."""
+    levels = [fit.compliance.gap_level_m for _, fit in runs if fit.compliance is not None]
+    levels = [v for v in levels if np.isfinite(v) and v > 0]
+    if not levels or best.get("depth_fraction") is not None:
+        return best
+    level = float(np.mean(levels))
+    fusion = replace(fusion_of(best), depth_fraction=best["gap_mid_m"] / level)
+    return {**_evaluate(runs, [fusion])[0], "training_gap_level_m": level}
+
+
+def depth_candidates(fallback_mid_m: float) -> list[GapFusion]:
+    """The grid's fusions whose mid-point is a fraction of the trial's stance depth (see
+    ``depth``), ``fallback_mid_m`` where a trial's depth is not found."""
     return [GapFusion(gap_mid_m=fallback_mid_m, gap_scale_m=scale * fallback_mid_m, switch_cost=cost,
                       depth_fraction=f, force_weight_fraction=fw, gap_clip_on=cap)
-            for f, scale, cost, (fw, cap) in itertools.product(_grid(key), _grid("gap_scale"),
+            for f, scale, cost, (fw, cap) in itertools.product(_grid("depth_fraction"), _grid("gap_scale"),
                                                                 _grid("switch_cost"), _force_terms())]
 
 

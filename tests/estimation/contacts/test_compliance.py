@@ -10,7 +10,10 @@ import pytest
 from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.compliance import (
+    MIN_GAP_LEVEL_M,
+    JointCompliance,
     calibrate_compliance,
+    gap_level,
     compliance_corrected,
     loaded_links,
 )
@@ -78,11 +81,45 @@ def test_on_rigid_ground_the_detector_takes_the_springs_out() -> None:
     rigid = ResidualDetector(model, ground="rigid", backlash_rad=None)
     est = rigid.detect(motion)
     assert est.thresholds["joint_compliance_rad_per_nm"] == pytest.approx(0.006, abs=1e-9)
+    assert est.thresholds["gap_level_m"] == MIN_GAP_LEVEL_M  # every link flat: the gaps' resolution
     assert est.state[100:].all()
     assert est.forces is not None
     total = est.forces.fn_n[100:].sum(axis=1)
     assert total == pytest.approx(model.total_mass_kg * GRAVITY_MPS2, rel=0.02)
     assert rigid.fit(motion).compliance is not None
-    for det in (replace(rigid, joint_compliance=False), replace(rigid, ground="deformable")):
+    for det in (replace(rigid, rigid_calibration=False), replace(rigid, ground="deformable")):
         assert det.fit(motion).compliance is None
         assert det.detect(motion).thresholds["joint_compliance_rad_per_nm"] is None
+
+
+def test_the_gap_level_and_the_fusion_in_its_units(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The leave-out study restates the chosen rigid fusion in units of the training members'
+    mean gap level: a trial with half that level gets half the mid-point and half the scale."""
+    from types import SimpleNamespace
+
+    from cobra_twin.estimation.contacts import score_family as sf
+
+    grid = (0.0, 0.004, 0.008)
+    level = JointCompliance(0.004, grid, (0.009, 0.003, 0.005), 10)
+    assert level.gap_level_m == 0.003 and gap_level(level).depth_m == 0.003
+    assert JointCompliance(0.0, grid, (1e-5, 0.1, 0.1), 10).gap_level_m == MIN_GAP_LEVEL_M
+    assert np.isnan(gap_level(None).depth_m)
+    assert np.isnan(gap_level(JointCompliance(0.0, grid, (np.nan,) * 3, 0)).depth_m)
+
+    def row(runs: object, fusions: list[sf.GapFusion]) -> list[dict[str, object]]:
+        f = fusions[0]
+        return [{"gap_mid_m": f.gap_mid_m, "gap_scale_m": f.gap_scale_m, "switch_cost": f.switch_cost,
+                 "depth_fraction": f.depth_fraction, "force_weight_fraction": f.force_weight_fraction,
+                 "gap_clip_on": f.gap_clip_on, "objective": 1.0}]
+
+    monkeypatch.setattr(sf, "_evaluate", row)
+    best = {"gap_mid_m": 0.01, "gap_scale_m": 0.006, "switch_cost": 20.0, "depth_fraction": None,
+            "force_weight_fraction": 0.02, "gap_clip_on": 1.0, "objective": 2.0}
+    fits = [SimpleNamespace(compliance=JointCompliance(0.0, grid, (v, 1.0, 1.0), 5)) for v in (0.004, 0.006)]
+    runs = [(None, fit) for fit in fits]
+    chosen = sf.in_level_units(runs, best)  # type: ignore[arg-type]
+    assert chosen["training_gap_level_m"] == pytest.approx(0.005)
+    assert chosen["depth_fraction"] == pytest.approx(2.0) and chosen["gap_mid_m"] == 0.01
+    at = sf.fusion_of(chosen).at_depth(0.0025)  # a trial at half the training members' level
+    assert (at.gap_mid_m, at.gap_scale_m) == pytest.approx((0.005, 0.003))
+    assert sf.in_level_units([(None, SimpleNamespace(compliance=None))], best) is best  # type: ignore[list-item]
