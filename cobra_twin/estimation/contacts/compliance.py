@@ -102,16 +102,18 @@ def calibrate_compliance(model: ChainModel, conditioned: MotionInput, loaded: Bo
     Parameters
     ----------
     conditioned : the motion the force fit ran on (play taken out, low-passed at ``cutoff_hz``).
-    loaded : (N, L) link-samples the force fit found loaded.
+    loaded : (M, L) link-samples found loaded at every :data:`STRIDE`-th sample of
+        ``conditioned`` (M of them; see :func:`calibration_rows`).
     from_s : the gait's start (the still start's end, s): before it the torques hold still
         and say nothing about the spring.
     cutoff_hz : the conditioning's low-pass, applied to the torques too, so that the
         deflection taken out is that of the gait band the angles keep.
     """
-    if loaded.shape != (len(conditioned.t_s), model.n_links):
-        raise ContactError(f"loaded mask {loaded.shape}; expected {(len(conditioned.t_s), model.n_links)}")
-    rows = slice(None, None, STRIDE)
-    use = loaded[rows] & (conditioned.t_s[rows] >= from_s)[:, None]
+    rows = calibration_rows()
+    t = conditioned.t_s[rows]
+    if loaded.shape != (len(t), model.n_links):
+        raise ContactError(f"loaded mask {loaded.shape}; expected {(len(t), model.n_links)} (every {STRIDE}th sample)")
+    use = loaded & (t >= from_s)[:, None]
     n_loaded = int(use.sum())
     if n_loaded == 0:
         return JointCompliance(0.0, candidates, tuple(float("nan") for _ in candidates), 0)
@@ -125,6 +127,11 @@ def calibrate_compliance(model: ChainModel, conditioned: MotionInput, loaded: Bo
     best = int(np.argmin(objective))
     return JointCompliance(float(candidates[best]), candidates, tuple(objective), n_loaded)
 
+
+
+def calibration_rows() -> slice:
+    """The samples the calibration reads: every :data:`STRIDE`-th."""
+    return slice(None, None, STRIDE)
 
 
 def gap_level(compliance: JointCompliance | None) -> StanceDepth:

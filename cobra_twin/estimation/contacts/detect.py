@@ -28,6 +28,7 @@ from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.compliance import (
     JointCompliance,
     calibrate_compliance,
+    calibration_rows,
     compliance_corrected,
     gap_level,
     loaded_links,
@@ -130,6 +131,10 @@ def _finish(name: str, model_links: tuple[str, ...], motion: MotionInput, signal
     )
 
 
+#: a force fit's prepared chain, residual and forces
+ForceFitParts = tuple[Prepared, Residual, ForceEstimate]
+
+
 @dataclass(frozen=True)
 class ForceFit:
     """What the residual detector computes before deciding contact: the motion it ran on, the
@@ -169,8 +174,9 @@ class ResidualDetector:
     still_play_fraction: float = PLAY_FRACTION
     # on rigid ground, read the joints' compliance and the loaded links' gap level from the
     # trial (loaded links lie on the plane, see ``compliance``) and fit again with the springs'
-    # deflection taken out and the gap prior's scale at that level
-    rigid_calibration: bool = True
+    # deflection taken out and the gap prior's scale at that level: True always, False never,
+    # None where the fusion reads the level (a rigid fusion with a ``depth_fraction``)
+    rigid_calibration: bool | None = None
 
     def __post_init__(self) -> None:
         if self.ground is not None and self.ground not in GAP_FUSION:
@@ -190,7 +196,7 @@ class ResidualDetector:
     def fit(self, motion: MotionInput) -> ForceFit:
         """Residual and force fit of one trial (the costly part), and its stance depth where
         this detector's fusion reads one; :meth:`decide` turns it into contact states. On
-        rigid ground (with ``rigid_calibration``) the fit runs twice: once on the
+        rigid ground (see ``rigid_calibration``) the fit runs twice: once on the
         play-corrected angles, whose loaded links give the joints' compliance and the trial's
         gap level (:func:`calibrate_compliance`), then with the springs' deflection taken out
         and the force fit's gap prior growing tenfold at that level (``IsolationConfig.gap_scale_m``:
@@ -198,37 +204,51 @@ class ResidualDetector:
         evidence to carry load; 1 cm by default, the trial's own figure here)."""
         corrected = backlash_corrected(motion, self.backlash_rad)
         conditioned = condition_motion(corrected, self.motion_cutoff_hz)
-        prep, res, forces = self._fit_conditioned(conditioned, self.isolation)
         compliance = None
-        if self.rigid_calibration and self.ground == "rigid":
-            weight = self.model.total_mass_kg * abs(float(G_WORLD_MPS2[2]))
-            compliance = calibrate_compliance(self.model, conditioned, loaded_links(forces.fn_n, weight),
-                                              self._still(motion).end_s, self.isolation, self.motion_cutoff_hz)
-            level = compliance.gap_level_m
-            if compliance.n_loaded and level > 0:
+        if not self._calibrates():
+            prep, res, forces = self._fit_conditioned(conditioned, self.isolation)
+        else:
+            compliance, (prep, res, forces) = self._calibration(conditioned, motion)
+            if compliance.n_loaded:
                 conditioned = condition_motion(compliance_corrected(corrected, compliance.c_rad_per_nm),
                                                self.motion_cutoff_hz)
                 isolation = self.isolation if self.isolation.gap_scale_m is None \
-                    else replace(self.isolation, gap_scale_m=level)
+                    else replace(self.isolation, gap_scale_m=compliance.gap_level_m)
                 prep, res, forces = self._fit_conditioned(conditioned, isolation)
         out = ForceFit(motion, prep, res, forces, None, compliance)
         fusion = self.effective_fusion()
         return out if fusion is None or fusion.depth_fraction is None else replace(out, depth=self._depth(out))
 
-    def _fit_conditioned(self, conditioned: MotionInput,
-                         isolation: IsolationConfig) -> tuple[Prepared, Residual, ForceEstimate]:
+    def _calibration(self, conditioned: MotionInput, motion: MotionInput) -> tuple[JointCompliance, ForceFitParts]:
+        """The joints' compliance and gap level from a first force fit of the play-corrected,
+        conditioned motion, and that fit."""
+        parts = self._fit_conditioned(conditioned, self.isolation)
+        weight = self.model.total_mass_kg * abs(float(G_WORLD_MPS2[2]))
+        loaded = loaded_links(parts[2].fn_n[calibration_rows()], weight)
+        return calibrate_compliance(self.model, conditioned, loaded, self._still(motion).end_s, self.isolation,
+                                    self.motion_cutoff_hz), parts
+
+    def _residual(self, prep: Prepared) -> Residual:
+        if self.residual == "observer":
+            return momentum_observer(prep, self.observer_gain_per_s)
+        if self.residual == "inverse-dynamics":
+            return inverse_dynamics_residual(prep)
+        if self.residual == "quasi-static":
+            return quasi_static_residual(prep)
+        raise ContactError(f"unknown residual {self.residual!r}; use observer, inverse-dynamics or quasi-static")
+
+    def _calibrates(self) -> bool:
+        """Whether :meth:`fit` reads the joints' compliance and the gap level (see ``rigid_calibration``)."""
+        if self.ground != "rigid" or self.rigid_calibration is False:
+            return False
+        fusion = self.effective_fusion()
+        return bool(self.rigid_calibration) or (fusion is not None and fusion.depth_fraction is not None)
+
+    def _fit_conditioned(self, conditioned: MotionInput, isolation: IsolationConfig) -> ForceFitParts:
         """The residual and the force fit (normal force low-passed, clipped at 0) on a motion
         already corrected and conditioned."""
         prep = prepare(self.model, conditioned)
-        if self.residual == "observer":
-            res = momentum_observer(prep, self.observer_gain_per_s)
-        elif self.residual == "inverse-dynamics":
-            res = inverse_dynamics_residual(prep)
-        elif self.residual == "quasi-static":
-            res = quasi_static_residual(prep)
-        else:
-            raise ContactError(f"unknown residual {self.residual!r}; use observer, inverse-dynamics "
-                               "or quasi-static")
+        res = self._residual(prep)
         forces = isolate(self.model, prep, res, isolation)
         # the per-sample fit hands load between neighbours from one sample to the next;
         # a zero-phase low-pass (offline, no lag) keeps the contact episodes whole

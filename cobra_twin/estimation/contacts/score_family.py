@@ -126,6 +126,8 @@ def read_member(member: FamilyLog, motion_source: str = "imu", joint_truth: bool
     else:
         motion = motion_from_trial(trial, body.spec.n_joints)
     params = detector_params(config, trial, body)
+    if params.get("ground") in LEVEL_GROUNDS:  # every fit of the study reads the gap level there
+        params["rigid_calibration"] = True
     if joint_truth:
         motion = replace(motion, q_rad=true_link_angles(trial, motion.t_s, body.spec.n_joints))
         params = {**params, "backlash_rad": None}

@@ -13,12 +13,14 @@ from cobra_twin.estimation.contacts.compliance import (
     MIN_GAP_LEVEL_M,
     JointCompliance,
     calibrate_compliance,
-    gap_level,
+    calibration_rows,
     compliance_corrected,
+    gap_level,
     loaded_links,
 )
 from cobra_twin.estimation.contacts.detect import ResidualDetector
 from cobra_twin.estimation.contacts.dynamics import ChainModel
+from cobra_twin.estimation.contacts.events import GapFusion
 from cobra_twin.estimation.contacts.isolate import IsolationConfig
 from cobra_twin.estimation.contacts.residual import MotionInput
 from cobra_twin.model.spec import COBRA
@@ -41,20 +43,21 @@ def test_the_spring_that_lays_the_loaded_links_flat_is_found(c_true: float, cuto
     without the conditioning's low-pass (it is linear: the angles and torques pass it alike)."""
     model = ChainModel.from_spec(COBRA)
     motion = _lying_straight(c_true)
-    loaded = np.ones((len(motion.t_s), model.n_links), bool)
+    loaded = np.ones((len(motion.t_s[calibration_rows()]), model.n_links), bool)
     found = calibrate_compliance(model, motion, loaded, 0.0, IsolationConfig(), cutoff_hz)
     assert found.c_rad_per_nm == pytest.approx(c_true, abs=1e-9)
     best = found.candidates.index(found.c_rad_per_nm)
     assert found.objective_m[best] == pytest.approx(0.0, abs=1e-6)
     assert min(o for k, o in enumerate(found.objective_m) if k != best) > 1e-4  # the others lift links
-    assert found.n_loaded == loaded[::4].sum()
+    assert found.n_loaded == loaded.sum() == 100 * 12  # every 4th of 400 samples
 
 
 def test_no_loaded_link_after_the_still_start_leaves_the_joints_stiff() -> None:
     model = ChainModel.from_spec(COBRA)
     motion = _lying_straight(0.004)
-    loaded = np.zeros((len(motion.t_s), model.n_links), bool)
-    loaded[:100] = True  # loaded only before the gait starts (at 2 s): nothing to read
+    t = motion.t_s[calibration_rows()]
+    loaded = np.zeros((len(t), model.n_links), bool)
+    loaded[t < 1.0] = True  # loaded only before the gait starts (at 2 s): nothing to read
     found = calibrate_compliance(model, motion, loaded, 2.0, IsolationConfig(), None)
     assert found.c_rad_per_nm == 0.0 and found.n_loaded == 0 and np.isnan(found.objective_m).all()
     with pytest.raises(ContactError, match="loaded mask"):
@@ -78,7 +81,7 @@ def test_on_rigid_ground_the_detector_takes_the_springs_out() -> None:
     and with it the body lies flat again: every link down, the weight on the ground."""
     model = ChainModel.from_spec(COBRA)
     motion = _lying_straight(0.006)
-    rigid = ResidualDetector(model, ground="rigid", backlash_rad=None)
+    rigid = ResidualDetector(model, ground="rigid", backlash_rad=None, rigid_calibration=True)
     est = rigid.detect(motion)
     assert est.thresholds["joint_compliance_rad_per_nm"] == pytest.approx(0.006, abs=1e-9)
     assert est.thresholds["gap_level_m"] == MIN_GAP_LEVEL_M  # every link flat: the gaps' resolution
@@ -87,7 +90,12 @@ def test_on_rigid_ground_the_detector_takes_the_springs_out() -> None:
     total = est.forces.fn_n[100:].sum(axis=1)
     assert total == pytest.approx(model.total_mass_kg * GRAVITY_MPS2, rel=0.02)
     assert rigid.fit(motion).compliance is not None
-    for det in (replace(rigid, rigid_calibration=False), replace(rigid, ground="deformable")):
+    level_units = GapFusion(gap_mid_m=0.01, gap_scale_m=0.006, depth_fraction=1.0)
+    assert replace(rigid, rigid_calibration=None, fusion=level_units).fit(motion).compliance is not None
+    # by default only a fusion that reads the level has the fit read it: the built-in rigid
+    # fusion (a fixed mid-point) fits once, as before
+    for det in (replace(rigid, rigid_calibration=False), replace(rigid, ground="deformable"),
+                replace(rigid, rigid_calibration=None)):
         assert det.fit(motion).compliance is None
         assert det.detect(motion).thresholds["joint_compliance_rad_per_nm"] is None
 
