@@ -90,8 +90,15 @@ def test_on_rigid_ground_the_detector_takes_the_springs_out() -> None:
     total = est.forces.fn_n[100:].sum(axis=1)
     assert total == pytest.approx(model.total_mass_kg * GRAVITY_MPS2, rel=0.02)
     assert rigid.fit(motion).compliance is not None
-    level_units = GapFusion(gap_mid_m=0.01, gap_scale_m=0.006, depth_fraction=1.0)
-    assert replace(rigid, rigid_calibration=None, fusion=level_units).fit(motion).compliance is not None
+    level_units = replace(rigid, rigid_calibration=None,
+                          fusion=GapFusion(gap_mid_m=0.01, gap_scale_m=0.006, depth_fraction=2.0))
+    fit = level_units.fit(motion)
+    assert fit.compliance is not None
+    decided, direct = level_units.decide(fit), level_units.detect(motion)
+    assert np.array_equal(decided.state, direct.state) and decided.thresholds == direct.thresholds
+    # the fusion's mid-point and scale at twice the trial's level (the gaps' 1 mm resolution)
+    assert decided.thresholds["gap_fusion"]["gap_mid_m"] == pytest.approx(2.0 * MIN_GAP_LEVEL_M)
+    assert decided.thresholds["gap_fusion"]["gap_scale_m"] == pytest.approx(1.2 * MIN_GAP_LEVEL_M)
     # by default only a fusion that reads the level has the fit read it: the built-in rigid
     # fusion (a fixed mid-point) fits once, as before
     for det in (replace(rigid, rigid_calibration=False), replace(rigid, ground="deformable"),
