@@ -8,8 +8,10 @@ rate and velocity from the detector's own filter on the IMU (``motion_source="im
 the head estimator as ``analyze`` feeds it (``"estimate"``; on the family's logs, whose images
 are black, that is its error-state filter on the IMU alone: dead reckoning, no VO). The residual
 detector's gap-fusion constants (per kind of ground) are chosen on the training members by a
-grid search (:data:`GRID`, objective :func:`objective`), then, with them, the still start's
-hold (:func:`hold_objective`); each candidate is decided from one force fit per member
+grid search (:data:`GRID`, objective :func:`objective`), on rigid ground then restated in
+units of the training members' gap level (:func:`in_level_units`; every rigid member's fit
+reads its joints' compliance and gap level, see ``compliance``); then, with them, the still
+start's hold (:func:`hold_objective`); each candidate is decided from one force fit per member
 (``ResidualDetector.fit`` / ``decide``). Every figure is then measured on the other members only, for the
 observer and for the |torque| threshold baseline, at 1, 2 and 5 % of the weight; the raw
 per-sample figures (the simulator's own contact flags) are printed beside them, and where the
