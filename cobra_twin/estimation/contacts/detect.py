@@ -25,6 +25,14 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.compliance import (
+    JointCompliance,
+    calibrate_compliance,
+    calibration_rows,
+    compliance_corrected,
+    gap_level,
+    loaded_links,
+)
 from cobra_twin.estimation.contacts.depth import StanceDepth, stance_depth
 from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel
 from cobra_twin.estimation.contacts.events import (
@@ -123,17 +131,24 @@ def _finish(name: str, model_links: tuple[str, ...], motion: MotionInput, signal
     )
 
 
+#: a force fit's prepared chain, residual and forces
+ForceFitParts = tuple[Prepared, Residual, ForceEstimate]
+
+
 @dataclass(frozen=True)
 class ForceFit:
     """What the residual detector computes before deciding contact: the motion it ran on, the
     prepared chain and residual, the force fit (normal force low-passed and clipped at 0), and
-    the trial's stance depth (None where the detector's fusion does not read one)."""
+    the trial's stance depth (None where the detector's fusion does not read one), and the
+    joint compliance read from the trial (None where the detector does not read one; see
+    ``compliance``)."""
 
     motion: MotionInput
     prep: Prepared
     residual: Residual
     forces: ForceEstimate
     depth: StanceDepth | None
+    compliance: JointCompliance | None = None
 
 
 @dataclass(frozen=True)
@@ -157,6 +172,11 @@ class ResidualDetector:
     # after it until a shaft has turned through this share of the gear play
     still_start: bool = True
     still_play_fraction: float = PLAY_FRACTION
+    # on rigid ground, read the joints' compliance and the loaded links' gap level from the
+    # trial (loaded links lie on the plane, see ``compliance``) and fit again with the springs'
+    # deflection taken out and the gap prior's scale at that level: True always, False never,
+    # None where the fusion reads the level (a rigid fusion with a ``depth_fraction``)
+    rigid_calibration: bool | None = None
 
     def __post_init__(self) -> None:
         if self.ground is not None and self.ground not in GAP_FUSION:
@@ -175,28 +195,69 @@ class ResidualDetector:
 
     def fit(self, motion: MotionInput) -> ForceFit:
         """Residual and force fit of one trial (the costly part), and its stance depth where
-        this detector's fusion reads one; :meth:`decide` turns it into contact states."""
-        conditioned = condition_motion(backlash_corrected(motion, self.backlash_rad), self.motion_cutoff_hz)
-        prep = prepare(self.model, conditioned)
-        if self.residual == "observer":
-            res = momentum_observer(prep, self.observer_gain_per_s)
-        elif self.residual == "inverse-dynamics":
-            res = inverse_dynamics_residual(prep)
-        elif self.residual == "quasi-static":
-            res = quasi_static_residual(prep)
+        this detector's fusion reads one; :meth:`decide` turns it into contact states. On
+        rigid ground (see ``rigid_calibration``) the fit runs twice: once on the
+        play-corrected angles, whose loaded links give the joints' compliance and the trial's
+        gap level (:func:`calibrate_compliance`), then with the springs' deflection taken out
+        and the force fit's gap prior growing tenfold at that level (``IsolationConfig.gap_scale_m``:
+        a link as far above the plane as a loaded link typically shows needs ten times the
+        evidence to carry load; 1 cm by default, the trial's own figure here)."""
+        corrected = backlash_corrected(motion, self.backlash_rad)
+        conditioned = condition_motion(corrected, self.motion_cutoff_hz)
+        compliance = None
+        if not self._calibrates():
+            prep, res, forces = self._fit_conditioned(conditioned, self.isolation)
         else:
-            raise ContactError(f"unknown residual {self.residual!r}; use observer, inverse-dynamics "
-                               "or quasi-static")
-        forces = isolate(self.model, prep, res, self.isolation)
-        # the per-sample fit hands load between neighbours from one sample to the next;
-        # a zero-phase low-pass (offline, no lag) keeps the contact episodes whole
-        fn = np.maximum(lowpass(forces.fn_n, motion.t_s, self.force_cutoff_hz), 0.0)
-        forces = replace(forces, fn_n=fn)
-        out = ForceFit(motion, prep, res, forces, None)
+            compliance, (prep, res, forces) = self._calibration(conditioned, motion)
+            if compliance.n_loaded:
+                conditioned = condition_motion(compliance_corrected(corrected, compliance.c_rad_per_nm),
+                                               self.motion_cutoff_hz)
+                isolation = self.isolation if self.isolation.gap_scale_m is None \
+                    else replace(self.isolation, gap_scale_m=compliance.gap_level_m)
+                prep, res, forces = self._fit_conditioned(conditioned, isolation)
+        out = ForceFit(motion, prep, res, forces, None, compliance)
         fusion = self.effective_fusion()
         return out if fusion is None or fusion.depth_fraction is None else replace(out, depth=self._depth(out))
 
+    def _calibration(self, conditioned: MotionInput, motion: MotionInput) -> tuple[JointCompliance, ForceFitParts]:
+        """The joints' compliance and gap level from a first force fit of the play-corrected,
+        conditioned motion, and that fit."""
+        parts = self._fit_conditioned(conditioned, self.isolation)
+        weight = self.model.total_mass_kg * abs(float(G_WORLD_MPS2[2]))
+        loaded = loaded_links(parts[2].fn_n[calibration_rows()], weight)
+        return calibrate_compliance(self.model, conditioned, loaded, self._still(motion).end_s, self.isolation,
+                                    self.motion_cutoff_hz), parts
+
+    def _residual(self, prep: Prepared) -> Residual:
+        if self.residual == "observer":
+            return momentum_observer(prep, self.observer_gain_per_s)
+        if self.residual == "inverse-dynamics":
+            return inverse_dynamics_residual(prep)
+        if self.residual == "quasi-static":
+            return quasi_static_residual(prep)
+        raise ContactError(f"unknown residual {self.residual!r}; use observer, inverse-dynamics or quasi-static")
+
+    def _calibrates(self) -> bool:
+        """Whether :meth:`fit` reads the joints' compliance and the gap level (see ``rigid_calibration``)."""
+        if self.ground != "rigid" or self.rigid_calibration is False:
+            return False
+        fusion = self.effective_fusion()
+        return bool(self.rigid_calibration) or (fusion is not None and fusion.depth_fraction is not None)
+
+    def _fit_conditioned(self, conditioned: MotionInput, isolation: IsolationConfig) -> ForceFitParts:
+        """The residual and the force fit (normal force low-passed, clipped at 0) on a motion
+        already corrected and conditioned."""
+        prep = prepare(self.model, conditioned)
+        res = self._residual(prep)
+        forces = isolate(self.model, prep, res, isolation)
+        # the per-sample fit hands load between neighbours from one sample to the next;
+        # a zero-phase low-pass (offline, no lag) keeps the contact episodes whole
+        fn = np.maximum(lowpass(forces.fn_n, conditioned.t_s, self.force_cutoff_hz), 0.0)
+        return prep, res, replace(forces, fn_n=fn)
+
     def _depth(self, fit: ForceFit) -> StanceDepth:
+        if self.ground == "rigid":  # the loaded links' gap level (see ``compliance``)
+            return gap_level(fit.compliance)
         still = self._still(fit.motion)
         return stance_depth(self.model, fit.prep, fit.residual, self.isolation, fit.forces.gap_m, still.end_s)
 
@@ -227,6 +288,11 @@ class ResidualDetector:
         thr = {"sigma_n": sigma, "on_n": on, "off_n": off, "ground": self.ground,
                "still_start_end_s": still.end_s, "still_start_straight": still.straight,
                "still_hold_s": still.hold_s,
+               # the joints' compliance read from the trial (rad/N m; None: not read)
+               "joint_compliance_rad_per_nm": None if fit.compliance is None else fit.compliance.c_rad_per_nm,
+               # the loaded links' mean gap at it (m; the force fit's gap prior scale; None: not read)
+               "gap_level_m": None if fit.compliance is None or not fit.compliance.n_loaded
+               else fit.compliance.gap_level_m,
                # the trial's stance depth (m) where the fusion reads it; None: not read or not found
                "stance_depth_m": depth.depth_m if depth is not None and np.isfinite(depth.depth_m) else None,
                "gap_fusion": None if fusion is None else {"gap_mid_m": fusion.gap_mid_m,

@@ -10,7 +10,9 @@ rate and velocity from the detector's own filter on the IMU (``motion_source="im
 the head estimator as ``analyze`` feeds it (``"estimate"``; on the family's logs, whose images
 are black, that is its error-state filter on the IMU alone: dead reckoning, no VO). The residual
 detector's gap-fusion constants (per kind of ground) are chosen by a grid search (:data:`GRID`,
-:func:`grid`, objective :func:`objective`), then, with them, the still start's hold
+:func:`grid`, objective :func:`objective`): fixed gap mid-points, and mid-points as a fraction of
+the trial's own length (the stance depth on sand, the loaded links' gap level on rigid ground,
+where every member's fit reads its joints' compliance and that level, see ``compliance``); then, with them, the still start's hold
 (:func:`hold_objective`); each candidate is decided from one force fit per member
 (:func:`force_fit`, ``ResidualDetector.decide``). A held-out member's figures (:func:`scores`)
 are those of the observer and of the |torque| threshold baseline, at 1, 2 and 5 % of the
@@ -49,9 +51,12 @@ FloatArray = NDArray[np.float64]
 
 #: the grid the fusion constants are chosen from: gap mid-point (m), scale (fraction of the
 #: mid-point), switch cost
-GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.006, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06),
+GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.004, 0.006, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06),
                                       "gap_scale": (0.3, 0.6), "switch_cost": (5.0, 10.0, 20.0),
+                                      # the mid-point as a fraction of the trial's stance depth (sand)
                                       "depth_fraction": (0.6, 0.7, 0.8, 0.9, 1.0),
+                                      # ... and of its gap level (rigid ground; see ``compliance``)
+                                      "level_fraction": (0.5, 0.75, 1.0, 1.5, 2.0),
                                       "still_play_fraction": (0.0, 0.5, 1.0, 1.5),
                                       # the force term's mid-point at least this share of the weight
                                       # (None: noise-based alone), the gap's evidence for contact capped
@@ -59,6 +64,10 @@ GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.006, 0.01, 0.015, 0
 #: kinds of ground whose gap mid-point may also be a fraction of the trial's own stance depth
 #: (see ``depth``): the grid then offers ``depth_fraction`` in place of a fixed mid-point
 DEPTH_GROUNDS = ("deformable",)
+#: kinds of ground whose gap mid-point may also be a fraction of the trial's own gap level (the
+#: loaded links' mean gap, ``compliance.gap_level``; ``GapFusion.depth_fraction`` there): every
+#: member's fit on them reads its joints' compliance and that level
+LEVEL_GROUNDS = ("rigid",)
 TARGETS = {"state_f1": 0.85, "onset_f1_5pct": 0.8, "duty_error": 0.05, "first_liftoff_s": 0.1, "rtf": 10.0}
 MAIN, BASELINE = "observer", "threshold"
 SKIP_S = 0.5  # the drop onto the ground at the very start is not scored
@@ -113,6 +122,8 @@ def read_member(member: FamilyLog, motion_source: str = "imu", joint_truth: bool
     else:
         motion = motion_from_trial(trial, body.spec.n_joints)
     params = detector_params(config, trial, body)
+    if params.get("ground") in LEVEL_GROUNDS:  # every fit of the study reads the gap level there
+        params["rigid_calibration"] = True
     if joint_truth:
         motion = replace(motion, q_rad=true_link_angles(trial, motion.t_s, body.spec.n_joints))
         params = {**params, "backlash_rad": None}
@@ -223,12 +234,15 @@ def fixed_candidates() -> list[GapFusion]:
                                                                   _grid("switch_cost"), _force_terms())]
 
 
-def depth_candidates(fallback_mid_m: float) -> list[GapFusion]:
-    """The grid's fusions whose mid-point is a fraction of the trial's stance depth (see
-    ``depth``), ``fallback_mid_m`` where a trial's depth is not found."""
+def depth_candidates(kind: str, fallback_mid_m: float) -> list[GapFusion]:
+    """The grid's fusions whose mid-point is a fraction of the trial's own length: its stance
+    depth on deformable ground (see ``depth``; ``depth_fraction``), the loaded links' gap level
+    on rigid ground (see ``compliance``; ``level_fraction``); ``fallback_mid_m`` where a trial's
+    length is not found."""
+    key = "level_fraction" if kind in LEVEL_GROUNDS else "depth_fraction"
     return [GapFusion(gap_mid_m=fallback_mid_m, gap_scale_m=scale * fallback_mid_m, switch_cost=cost,
                       depth_fraction=f, force_weight_fraction=fw, gap_clip_on=cap)
-            for f, scale, cost, (fw, cap) in itertools.product(_grid("depth_fraction"), _grid("gap_scale"),
+            for f, scale, cost, (fw, cap) in itertools.product(_grid(key), _grid("gap_scale"),
                                                                 _grid("switch_cost"), _force_terms())]
 
 
@@ -239,7 +253,8 @@ def fusion_of(c: dict[str, Any]) -> GapFusion:
 
 def grid() -> Grid:
     """The study's candidates (:data:`GRID`) for :func:`score_folds.choose_kind`."""
-    return Grid(fixed_candidates(), depth_candidates, DEPTH_GROUNDS, _grid("still_play_fraction"), PLAY_FRACTION)
+    return Grid(fixed_candidates(), depth_candidates, DEPTH_GROUNDS + LEVEL_GROUNDS, _grid("still_play_fraction"),
+                PLAY_FRACTION)
 
 
 def fusion_for(choice: dict[str, Any], run: MemberRun) -> GapFusion | None:

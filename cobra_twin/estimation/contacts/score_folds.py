@@ -44,12 +44,12 @@ class Fold(NamedTuple):
 
 class Grid(NamedTuple):
     """The candidates: fusions with a fixed gap mid-point (in the order ties go by), on
-    ``depth_kinds`` also fusions from the trial's own stance depth given the best fixed
-    mid-point as fallback (``depth``), then the still start's play fractions (``holds``;
+    ``depth_kinds`` also fusions from the trial's own length (stance depth, gap level) given
+    the kind and the best fixed mid-point as fallback (``depth``), then the still start's play fractions (``holds``;
     ``default_hold`` wins a tie)."""
 
     fixed: Sequence[GapFusion]
-    depth: Callable[[float], Sequence[GapFusion]]
+    depth: Callable[[str, float], Sequence[GapFusion]]
     depth_kinds: tuple[str, ...]
     holds: Sequence[float]
     default_hold: float
@@ -120,7 +120,7 @@ def choose_kind(kind: str, names: Sequence[str], grid: Grid, row_of: RowOf) -> K
         raise ContactError(f"no member to choose the {kind} constants on; a fold needs at least one")
     table = _table(names, grid.fixed, row_of)
     if kind in grid.depth_kinds:
-        table += _table(names, grid.depth(_best(table)[0].gap_mid_m), row_of)
+        table += _table(names, grid.depth(kind, _best(table)[0].gap_mid_m), row_of)
     fusion, obj = _best(table)
     holds = [(f, float(np.mean([row_of(n, fusion, f) for n in names]))) for f in grid.holds]
     top = max(v for _, v in holds)

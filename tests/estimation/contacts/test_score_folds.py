@@ -25,7 +25,7 @@ F1, F2, F3 = (GapFusion(gap_mid_m=m, gap_scale_m=0.6 * m) for m in (0.01, 0.02, 
 MEMBERS = [("a", "rigid"), ("b", "rigid"), ("c", "rigid"), ("d", "sand"), ("e", "sand")]
 
 
-def _depth(mid: float) -> list[GapFusion]:
+def _depth(kind: str, mid: float) -> list[GapFusion]:
     return [GapFusion(gap_mid_m=mid, gap_scale_m=0.6 * mid, depth_fraction=0.8)]
 
 
@@ -98,7 +98,7 @@ def test_ties_go_to_the_grid_order_and_the_hold_tie_to_the_default() -> None:
 
 
 def test_depth_candidates_take_the_best_fixed_mid_point_on_their_kinds_only() -> None:
-    deep = _depth(0.03)[0]
+    deep = _depth("sand", 0.03)[0]
     rows = FakeRows({("d", F3): 0.5, ("d", deep): 0.9, ("a", deep): 0.9}, {})
     assert choose_kind("sand", ["d"], GRID, rows).fusion == deep
     assert choose_kind("rigid", ["a"], GRID, rows).fusion == F1  # no depth candidates on rigid ground
