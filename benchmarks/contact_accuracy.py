@@ -211,10 +211,10 @@ def family_logs(cache: Path) -> list[Any]:
 
 
 def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth: bool = False,
-                    protocol: str = "leave-one-out") -> dict[str, Any]:
+                    protocol: str = "leave-one-out", rigid_calibration: bool = False) -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_study import leave_out_study as study
 
-    return study(logs, rows, motion, joint_truth, protocol)
+    return study(logs, rows, motion, joint_truth, protocol, rigid_calibration)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -242,9 +242,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="--leave-out: each member scored with constants chosen on every other member of its kind "
                          "of ground (cross-validation, the default), or all on the one training member per kind "
                          "(standin_family.TRAIN), the others scored")
+    ap.add_argument("--rigid-calibration", action="store_true",
+                    help="--leave-out: every rigid member's force fit reads its joints' compliance and gap level from "
+                         "the trial and fits again (estimation/contacts/compliance.py), and the grid offers gap "
+                         "mid-points in units of that level; off by default (it scored below the plain fit held out)")
     args = ap.parse_args(argv)
     if args.leave_out:
-        summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth, args.protocol)
+        summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth, args.protocol,
+                                  args.rigid_calibration)
         print(json.dumps(summary, default=float))
         return 0
     with tempfile.TemporaryDirectory(prefix="cobra_contacts_bench_") as tmp:

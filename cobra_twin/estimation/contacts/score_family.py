@@ -10,9 +10,10 @@ rate and velocity from the detector's own filter on the IMU (``motion_source="im
 the head estimator as ``analyze`` feeds it (``"estimate"``; on the family's logs, whose images
 are black, that is its error-state filter on the IMU alone: dead reckoning, no VO). The residual
 detector's gap-fusion constants (per kind of ground) are chosen by a grid search (:data:`GRID`,
-:func:`grid`, objective :func:`objective`): fixed gap mid-points, and mid-points as a fraction of
-the trial's own length (the stance depth on sand, the loaded links' gap level on rigid ground,
-where every member's fit reads its joints' compliance and that level, see ``compliance``); then, with them, the still start's hold
+:func:`grid`, objective :func:`objective`): fixed gap mid-points, and on sand mid-points as a
+fraction of the trial's own stance depth (with ``rigid_calibration``, on rigid ground also as a
+fraction of the loaded links' gap level, every member's fit then reading its joints' compliance
+and that level, see ``compliance``); then, with them, the still start's hold
 (:func:`hold_objective`); each candidate is decided from one force fit per member
 (:func:`force_fit`, ``ResidualDetector.decide``). A held-out member's figures (:func:`scores`)
 are those of the observer and of the |torque| threshold baseline, at 1, 2 and 5 % of the
@@ -64,9 +65,9 @@ GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.004, 0.006, 0.01, 0
 #: kinds of ground whose gap mid-point may also be a fraction of the trial's own stance depth
 #: (see ``depth``): the grid then offers ``depth_fraction`` in place of a fixed mid-point
 DEPTH_GROUNDS = ("deformable",)
-#: kinds of ground whose gap mid-point may also be a fraction of the trial's own gap level (the
-#: loaded links' mean gap, ``compliance.gap_level``; ``GapFusion.depth_fraction`` there): every
-#: member's fit on them reads its joints' compliance and that level
+#: kinds of ground where the study can read every member's joint compliance and gap level
+#: (``read_member(rigid_calibration=True)``, see ``compliance``) and then offers gap mid-points
+#: as a fraction of that level (``GapFusion.depth_fraction`` there) beside the fixed ones
 LEVEL_GROUNDS = ("rigid",)
 TARGETS = {"state_f1": 0.85, "onset_f1_5pct": 0.8, "duty_error": 0.05, "first_liftoff_s": 0.1, "rtf": 10.0}
 MAIN, BASELINE = "observer", "threshold"
@@ -106,11 +107,14 @@ class MemberRun:
 MOTIONS = ("estimate", "imu")
 
 
-def read_member(member: FamilyLog, motion_source: str = "imu", joint_truth: bool = False) -> MemberRun:
+def read_member(member: FamilyLog, motion_source: str = "imu", joint_truth: bool = False,
+                rigid_calibration: bool = False) -> MemberRun:
     """Open a member's log and prepare the detector's input: the head motion from the head
     estimator (``estimate``) or from the IMU alone (``imu``). ``joint_truth`` (an oracle, for
     the study only): the true link angles in place of the measured shaft angles, and no
-    backlash correction (see :func:`true_link_angles`)."""
+    backlash correction (see :func:`true_link_angles`). ``rigid_calibration``: on
+    :data:`LEVEL_GROUNDS` every force fit also reads the joints' compliance and the gap level
+    (``ResidualDetector.rigid_calibration``, see ``compliance``)."""
     if motion_source not in MOTIONS:
         raise ContactError(f"motion source {motion_source!r}; choose one of {', '.join(MOTIONS)}")
     trial = open_trial(member.path)
@@ -122,7 +126,7 @@ def read_member(member: FamilyLog, motion_source: str = "imu", joint_truth: bool
     else:
         motion = motion_from_trial(trial, body.spec.n_joints)
     params = detector_params(config, trial, body)
-    if params.get("ground") in LEVEL_GROUNDS:  # every fit of the study reads the gap level there
+    if rigid_calibration and params.get("ground") in LEVEL_GROUNDS:  # every fit then reads the gap level
         params["rigid_calibration"] = True
     if joint_truth:
         motion = replace(motion, q_rad=true_link_angles(trial, motion.t_s, body.spec.n_joints))
@@ -251,10 +255,12 @@ def fusion_of(c: dict[str, Any]) -> GapFusion:
     return GapFusion(**{f.name: c[f.name] for f in fields(GapFusion) if f.name in c})
 
 
-def grid() -> Grid:
-    """The study's candidates (:data:`GRID`) for :func:`score_folds.choose_kind`."""
-    return Grid(fixed_candidates(), depth_candidates, DEPTH_GROUNDS + LEVEL_GROUNDS, _grid("still_play_fraction"),
-                PLAY_FRACTION)
+def grid(levels: bool = False) -> Grid:
+    """The study's candidates (:data:`GRID`) for :func:`score_folds.choose_kind`; ``levels``:
+    also mid-points as fractions of the gap level on :data:`LEVEL_GROUNDS` (whose fits then
+    read it)."""
+    return Grid(fixed_candidates(), depth_candidates, DEPTH_GROUNDS + (LEVEL_GROUNDS if levels else ()),
+                _grid("still_play_fraction"), PLAY_FRACTION)
 
 
 def fusion_for(choice: dict[str, Any], run: MemberRun) -> GapFusion | None:

@@ -43,8 +43,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cobra_twin.contract import GRAVITY_MPS2
-from cobra_twin.estimation.contacts.detect import ContactEstimate, ForceFit
-from cobra_twin.estimation.contacts.events import GapFusion
+from cobra_twin.estimation.contacts.detect import ContactEstimate, ForceFit, make_detector
+from cobra_twin.estimation.contacts.events import GAP_FUSION, GapFusion
 from cobra_twin.estimation.contacts.score_family import (
     BASELINE,
     GRID,
@@ -73,8 +73,10 @@ from cobra_twin.estimation.contacts.score_folds import (
     all_members_fold,
     choose_fold,
     folds_for,
+    fusion_fields,
     stability,
 )
+from cobra_twin.estimation.contacts.still import PLAY_FRACTION
 from cobra_twin.estimation.contacts.score_stance import (
     StanceRule,
     clean_phases,
@@ -150,11 +152,12 @@ class GridRows:
 
 
 
-def _read_all(logs: Sequence[FamilyLog], motion_source: str, joint_truth: bool) -> list[MemberRun]:
+def _read_all(logs: Sequence[FamilyLog], motion_source: str, joint_truth: bool,
+              rigid_calibration: bool) -> list[MemberRun]:
     runs = []
     for m in logs:
         t0 = time.perf_counter()
-        runs.append(read_member(m, motion_source, joint_truth))
+        runs.append(read_member(m, motion_source, joint_truth, rigid_calibration))
         print(f"{m.name}: {m.path.name} read in {time.perf_counter() - t0:.1f} s, body model: {runs[-1].body_source}",
               file=sys.stderr)
     return runs
@@ -189,15 +192,19 @@ def score_member(run: MemberRun, choice: dict[str, Any]) -> tuple[dict[str, Any]
 
 
 def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, motion_source: str = "imu",
-                    joint_truth: bool = False, protocol: str = "leave-one-out") -> dict[str, Any]:
+                    joint_truth: bool = False, protocol: str = "leave-one-out",
+                    rigid_calibration: bool = False) -> dict[str, Any]:
     """The whole study (see module doc) under ``protocol`` (one of ``score_folds.PROTOCOLS``):
     one JSON-able summary; ``joint_truth``: the oracle of :func:`read_member` (constants
-    chosen and members scored on the true link angles)."""
+    chosen and members scored on the true link angles); ``rigid_calibration``: every rigid
+    member's fit reads its joints' compliance and gap level, and the grid offers mid-points in
+    units of that level (see ``compliance``; off by default: under leave-one-out it scored
+    below the plain fit, see the README)."""
     c0 = time.process_time()
-    runs = _read_all(logs, motion_source, joint_truth)
+    runs = _read_all(logs, motion_source, joint_truth, rigid_calibration)
     by_name = {r.member.name: r for r in runs}
     folds = folds_for(protocol, [(r.member.name, kind_of(r), r.member.train) for r in runs])
-    c_read, rows_of, the_grid = time.process_time(), GridRows(runs), grid()
+    c_read, rows_of, the_grid = time.process_time(), GridRows(runs), grid(rigid_calibration)
     rows, per_member, fold_choices = [], {}, []
     for fold in folds:
         choice = choose_fold(fold, the_grid, rows_of)
@@ -216,6 +223,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     if rows_path is not None:
         rows_path.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     summary = summarize_study(logs, protocol, list(zip(folds, fold_choices)), per_member, on_all)
+    summary["shipped"] = score_shipped(runs, per_member)
     for ground, o in summary["hold_objective"].items():
         print(f"{ground}: hold objective chosen by {o['train_mean']:.3f} on the training members, "
               f"{o['held_out_mean']:.3f} held out (mean over {o['members']} held-out members)", file=sys.stderr)
@@ -223,10 +231,37 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
         print(f"{kind}: {st['same_as_most_common']} of {st['folds']} folds chose {st['most_common']} "
               f"({st['distinct']} distinct choices); on all members: {summary['choice_on_all'][kind]['chosen']}",
               file=sys.stderr)
-    summary.update({"motion_source": motion_source, "cpu_s": cpu,
+    summary.update({"motion_source": motion_source, "cpu_s": cpu, "rigid_calibration": rigid_calibration,
                     "joint_angles": "truth (oracle: /groundtruth/joint_states, no backlash correction)" if joint_truth
                     else "measured (shaft angles, backlash-corrected)"})
     return summary
+
+
+#: the figures of the shipped detector the JSON keeps per member (:func:`score_shipped`)
+SHIPPED_FIGURES = ("state_f1_1pct", "state_f1_2pct", "state_f1_5pct", "onset_f1_5pct_2pct", "liftoff_f1_5pct_2pct",
+                   "duty_error_2pct", "first_liftoff_error_s", "raw_state_f1", "rtf_cpu")
+
+
+def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any]) -> dict[str, Any]:
+    """Every member scored with the detector as ``analyze`` runs it: the built-in fusion
+    constants (``events.GAP_FUSION``), the default still-start hold, none of the study's
+    options. Held out wherever those constants were not chosen on the member (the rigid ones
+    on the twin's paper campaigns, the sand ones on ``sand_nominal``: see ``GAP_FUSION``).
+    ``per_member``: the study's entries, whose baseline rows are reused where present."""
+    out: dict[str, Any] = {}
+    for run in runs:
+        params = {k: v for k, v in run.params.items() if k != "rigid_calibration"}
+        c0 = time.process_time()
+        est = make_detector(MAIN, run.model, **params).detect(run.motion, run.period_s)
+        row = scores(run, est, time.process_time() - c0)
+        name = run.member.name
+        base = per_member[name]["baseline"] if name in per_member else scores(run, *detect(run, BASELINE))
+        out[name] = {"checks": checks(row, base), **{k: row[k] for k in SHIPPED_FIGURES}}
+        print("shipped   " + member_line(row), file=sys.stderr)
+    return {"constants": {kind: fusion_fields(f) for kind, f in GAP_FUSION.items()},
+            "still_play_fraction": PLAY_FRACTION, "per_member": out,
+            "misses": {n: [k for k, ok in d["checks"].items() if not ok] for n, d in out.items()
+                       if not all(d["checks"].values())}}
 
 
 def _choice_summary(logs: Sequence[FamilyLog], protocol: str, folds: Sequence[tuple[Fold, dict[str, KindChoice]]],

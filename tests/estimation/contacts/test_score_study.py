@@ -64,3 +64,19 @@ def test_a_row_is_the_objective_of_every_figure(rigid_trial: Path) -> None:
         est, _ = sf.detect(run, sf.MAIN, fusion, play, fit)
         assert rows("fixture", fusion, play) == sf.hold_objective(sf.scores(run, est, 1.0))
     assert rows.counts == {"fits": 1, "rows": 7}
+
+
+def test_the_shipped_row_is_the_detector_analyze_runs(rigid_trial: Path) -> None:
+    """The study's options (here its rigid calibration) stay out of the shipped constants' row:
+    it is the built-in detector's, as a plain read of the member runs it."""
+    member = sf.FamilyLog("fixture", "rigid", 0.4, 1.0, True, rigid_trial, {})
+    plain, calibrated = sf.read_member(member), sf.read_member(member, rigid_calibration=True)
+    assert calibrated.params["rigid_calibration"] is True and "rigid_calibration" not in plain.params
+    shipped = ss.score_shipped([calibrated], {})
+    est, _ = sf.detect(plain, sf.MAIN)
+    want = sf.scores(plain, est, 1.0)
+    got = shipped["per_member"]["fixture"]
+    assert {k: got[k] for k in ss.SHIPPED_FIGURES if k != "rtf_cpu"} == \
+        {k: want[k] for k in ss.SHIPPED_FIGURES if k != "rtf_cpu"}
+    assert set(got["checks"]) >= {"state_f1_2pct", "duty_error", "beats_baseline"}
+    assert shipped["constants"]["rigid"]["gap_mid_m"] == sf.GAP_FUSION["rigid"].gap_mid_m
