@@ -52,7 +52,7 @@ FloatArray = NDArray[np.float64]
 
 #: the grid the fusion constants are chosen from: gap mid-point (m), scale (fraction of the
 #: mid-point), switch cost
-GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.004, 0.006, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06),
+GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.002, 0.003, 0.004, 0.006, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06),
                                       "gap_scale": (0.3, 0.6), "switch_cost": (5.0, 10.0, 20.0),
                                       # the mid-point as a fraction of the trial's stance depth (sand)
                                       "depth_fraction": (0.6, 0.7, 0.8, 0.9, 1.0),
