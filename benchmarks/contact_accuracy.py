@@ -83,8 +83,11 @@ def _logs(campaign: Path) -> list[Path]:
     return found
 
 
-def evaluate_log(path: Path, skip_s: float, backlash_deg: float = 5.0) -> list[dict[str, Any]]:
-    """Every detector on one log; one row per detector (or one error row)."""
+def evaluate_log(path: Path, skip_s: float, backlash_deg: float = 5.0,
+                 fusions: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+    """Every detector on one log; one row per detector (or one error row). ``fusions``: per
+    kind of ground the residual detectors' gap fusion (``events.GapFusion``) in place of the
+    built-in one (``--constants-from``)."""
     from cobra_twin.errors import CobraTwinError
     from cobra_twin.estimation.contacts.detect import ground_kind, make_detector
     from cobra_twin.estimation.contacts.dynamics import ChainModel
@@ -112,6 +115,9 @@ def evaluate_log(path: Path, skip_s: float, backlash_deg: float = 5.0) -> list[d
             "backlash_rad": math.radians(backlash_deg) if backlash_deg > 0 else None,
             # the terrain from the log's metadata, as an analyst knows it (never from truth)
             "ground": ground_kind(trial.metadata)}
+        ground = ground_kind(trial.metadata)
+        if method != BASELINE and fusions and ground in fusions:
+            params["fusion"] = fusions[ground]
         est = make_detector(method, model, **params).detect(motion, period)
         detect_s, detect_cpu_s = time.perf_counter() - t1, time.process_time() - c1
         sc = score_trial(trial, est, t_from_s=skip_s)
@@ -210,6 +216,19 @@ def family_logs(cache: Path) -> list[Any]:
     return out
 
 
+def constants_from(path: Path) -> dict[str, Any]:
+    """The gap fusions per kind of ground that a ``--leave-out`` run's JSON (its last line)
+    chose on all members (``choice_on_all``; leave-one-out only)."""
+    from cobra_twin.estimation.contacts.score_family import fusion_of
+
+    lines = path.read_text(encoding="utf-8").strip().splitlines()
+    choice = json.loads(lines[-1]).get("choice_on_all") if lines else None
+    if not choice:
+        raise SystemExit(f"{path}: no choice_on_all in its last line; give the JSON of a --leave-out run "
+                         "(leave-one-out protocol)")
+    return {kind: fusion_of(c["chosen"]) for kind, c in choice.items()}
+
+
 def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth: bool = False,
                     protocol: str = "leave-one-out", rigid_calibration: bool = False) -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_study import leave_out_study as study
@@ -246,6 +265,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="--leave-out: every rigid member's force fit reads its joints' compliance and gap level from "
                          "the trial and fits again (estimation/contacts/compliance.py), and the grid offers gap "
                          "mid-points in units of that level; off by default (it scored below the plain fit held out)")
+    ap.add_argument("--constants-from", type=Path, default=None,
+                    help="campaign mode: the residual detectors decide with the gap-fusion constants a --leave-out "
+                         "run chose on all the family's members (its JSON output), in place of the built-in ones: "
+                         "how constants chosen on the stand-ins carry to this campaign")
     args = ap.parse_args(argv)
     if args.leave_out:
         summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth, args.protocol,
@@ -258,11 +281,13 @@ def main(argv: list[str] | None = None) -> int:
         if not logs:
             print(json.dumps({"error": f"no logs under {campaign}", "pass": False}))
             return 1
-        rows = [row for log in logs for row in evaluate_log(log, args.skip, args.backlash_deg)]
+        fusions = constants_from(args.constants_from) if args.constants_from is not None else None
+        rows = [row for log in logs for row in evaluate_log(log, args.skip, args.backlash_deg, fusions)]
     if args.rows is not None:
         args.rows.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     summary = summarize(rows)
     summary["detector_backlash_deg"] = args.backlash_deg
+    summary["gap_fusion"] = {k: vars(v) for k, v in fusions.items()} if fusions else "built-in (events.GAP_FUSION)"
     summary["campaign"] = str(args.campaign) if args.campaign else f"generated paper campaign, {args.duration:.0f} s"
     print(json.dumps(summary, default=float))
     return 0

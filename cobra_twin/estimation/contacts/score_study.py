@@ -256,10 +256,15 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any]) -> dict
         row = scores(run, est, time.process_time() - c0)
         name = run.member.name
         base = per_member[name]["baseline"] if name in per_member else scores(run, *detect(run, BASELINE))
-        out[name] = {"checks": checks(row, base), **{k: row[k] for k in SHIPPED_FIGURES}}
+        out[name] = {"ground": run.member.ground, "checks": checks(row, base), "hold_objective": hold_objective(row),
+                     **{k: row[k] for k in SHIPPED_FIGURES}}
         print("shipped   " + member_line(row), file=sys.stderr)
+    means = {g: float(np.mean([d["hold_objective"] for d in out.values() if d["ground"] == g]))
+             for g in sorted({d["ground"] for d in out.values()})}
     return {"constants": {kind: fusion_fields(f) for kind, f in GAP_FUSION.items()},
             "still_play_fraction": PLAY_FRACTION, "per_member": out,
+            # per member's ground, beside the study's own held-out mean (``hold_objective``)
+            "hold_objective_mean": means,
             "misses": {n: [k for k, ok in d["checks"].items() if not ok] for n, d in out.items()
                        if not all(d["checks"].values())}}
 
