@@ -63,7 +63,7 @@ def test_a_row_is_the_objective_of_every_figure(rigid_trial: Path) -> None:
     for play in (0.0, 1.5):
         est, _ = sf.detect(run, sf.MAIN, fusion, play, fit)
         assert rows("fixture", fusion, play) == sf.hold_objective(sf.scores(run, est, 1.0))
-    assert rows.counts == {"fits": 1, "rows": 7}
+    assert rows.counts == {"fits": 1, "rows": len(sf.fixed_candidates()[::40]) + 2}
 
 
 def test_the_shipped_row_is_the_detector_analyze_runs(rigid_trial: Path) -> None:
