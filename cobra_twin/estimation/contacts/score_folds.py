@@ -150,7 +150,9 @@ def stability(choices: Sequence[tuple[str, KindChoice]]) -> dict[str, dict[str, 
         keys = [(c.fusion, c.play_fraction) for c in mine]
         common, n_common = Counter(keys).most_common(1)[0]
         rows = [{**fusion_fields(c.fusion), "still_play_fraction": c.play_fraction} for c in mine]
-        per_constant = {name: dict(Counter(str(r[name]) for r in rows)) for name in rows[0]}
+        # every constant any fold's fusion has (a fusion type of the study may add some; None where absent)
+        names = dict.fromkeys(name for r in rows for name in r)
+        per_constant = {name: dict(Counter(str(r.get(name)) for r in rows)) for name in names}
         out[kind] = {"folds": len(mine), "distinct": len(set(keys)), "same_as_most_common": n_common,
                      "most_common": {**fusion_fields(common[0]), "still_play_fraction": common[1]},
                      "per_constant": per_constant}

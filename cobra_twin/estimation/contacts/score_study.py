@@ -35,7 +35,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -122,10 +122,13 @@ class GridRows:
     """Each member's force fit (:func:`force_fit`) and true stance by :data:`OBJECTIVE_RULE`,
     once, and each (member, fusion, hold) candidate's objective once, shared by every fold (a
     :data:`score_folds.RowOf`: :func:`objective` where the hold is None, else
-    :func:`hold_objective`, of :func:`objective_figures`). ``cpu_s``: the CPU time spent in them (s)."""
+    :func:`hold_objective`, of :func:`objective_figures`). ``cpu_s``: the CPU time spent in them (s).
+    ``fit_of``: how a member's fit is computed (:func:`force_fit` where None; another study's
+    fit, e.g. its gaps in units of a per-trial length, see ``score_surface``)."""
 
-    def __init__(self, runs: Sequence[MemberRun]) -> None:
+    def __init__(self, runs: Sequence[MemberRun], fit_of: Callable[[MemberRun], ForceFit] | None = None) -> None:
         self._runs = {r.member.name: r for r in runs}
+        self._fit_of = fit_of
         self._fits: dict[str, ForceFit] = {}
         self._true: dict[str, BoolArray] = {}
         self._rows: dict[tuple[str, GapFusion, float | None], float] = {}
@@ -134,7 +137,7 @@ class GridRows:
     def __call__(self, name: str, fusion: GapFusion, play_fraction: float | None) -> float:
         c0, run = time.process_time(), self._runs[name]
         if name not in self._fits:
-            self._fits[name] = force_fit(run)
+            self._fits[name] = force_fit(run) if self._fit_of is None else self._fit_of(run)
         key = (name, _decided_as(fusion, self._fits[name]), play_fraction)
         if key not in self._rows:
             est, _ = detect(run, MAIN, fusion, play_fraction, self._fits[name])

@@ -57,13 +57,14 @@ def test_a_row_is_the_objective_of_every_figure(rigid_trial: Path) -> None:
     run = sf.read_member(member)
     fit = sf.force_fit(run)
     rows = ss.GridRows([run])
-    for fusion in sf.fixed_candidates()[::40]:
+    sample = sf.fixed_candidates()[::40]
+    for fusion in sample:
         est, _ = sf.detect(run, sf.MAIN, fusion, None, fit)
         assert rows("fixture", fusion, None) == sf.objective(sf.scores(run, est, 1.0))
     for play in (0.0, 1.5):
         est, _ = sf.detect(run, sf.MAIN, fusion, play, fit)
         assert rows("fixture", fusion, play) == sf.hold_objective(sf.scores(run, est, 1.0))
-    assert rows.counts == {"fits": 1, "rows": 7}
+    assert rows.counts == {"fits": 1, "rows": len(sample) + 2}  # each fusion once, the last's two holds
 
 
 def test_the_shipped_row_is_the_detector_analyze_runs(rigid_trial: Path) -> None:
