@@ -10,7 +10,8 @@ by the leave-out study's own fold machinery (``score_folds.choose_fold``, its ob
 the still start's hold): under ``--protocol leave-one-out`` (the default) each sand member is
 scored with constants chosen on the other four; ``single-train`` chooses on ``sand_nominal``
 alone (the protocol of the first version of this study). Beside them, per member, the
-``oracle``: the fixed mid-point best on that member's OWN truth (a ceiling, not held out).
+``oracle``: the fixed mid-point best on that member's OWN truth (a ceiling, not held out), and
+per family its ``ceiling``: the family's candidate best on the member's own truth.
 
 Per member and family: its fold's choice and which length it follows (``mid_point``), the
 held-out figures (stance F1, onset and lift-off F1 within 5 % of the period, duty error at 2 %
@@ -54,7 +55,10 @@ def study(runs: list[sf.MemberRun], protocol: str) -> dict[str, Any]:
         families[family] = su.family_study(family, runs, rows, protocol)
         for name, m in families[family]["members"].items():
             print(_line(name, family, m) + f" | chosen on {len(m['chosen_on'])}: {m['chosen']}", file=sys.stderr)
-        print(f"{family}: mean held-out objective {families[family]['held_out_mean_objective']:.3f}, hold "
+        for name, m in families[family]["ceiling"].items():
+            print(_line(name, "ceiling", m) + f" | {family} best on its own truth: {m['chosen']}", file=sys.stderr)
+        print(f"{family}: mean held-out objective {families[family]['held_out_mean_objective']:.3f} (ceiling "
+              f"{families[family]['ceiling_mean_objective']:.3f}), hold "
               f"objective {families[family]['held_out_mean_hold_objective']:.3f}; mid-points chosen "
               f"{families[family]['mid_points_chosen']}", file=sys.stderr)
     c_oracle = time.process_time()

@@ -20,7 +20,9 @@ with its gaps in units of that length (:func:`in_units`), its mid-point and scal
 it. Every candidate's objective is computed once per member (:class:`FamilyRows`, over
 ``score_study.GridRows``) and shared by the families and folds. Beside them, per member, the
 ``oracle``: the fixed mid-point best on the member's OWN truth (:func:`oracle`; a ceiling of
-any one-number-per-trial mid-point, not a detector).
+any one-number-per-trial mid-point, not a detector), and per family its ``ceiling``: the
+family's candidate best on the member's own truth (:func:`family_ceiling`): whether a family
+lacks the reach or only fails to carry from the members it is chosen on.
 """
 
 from __future__ import annotations
@@ -40,7 +42,14 @@ from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts import score_family as sf
 from cobra_twin.estimation.contacts.detect import ForceFit, ResidualDetector, make_detector
 from cobra_twin.estimation.contacts.events import GapFusion
-from cobra_twin.estimation.contacts.score_folds import Grid, KindChoice, choose_fold, folds_for, stability
+from cobra_twin.estimation.contacts.score_folds import (
+    Grid,
+    KindChoice,
+    choose_fold,
+    choose_kind,
+    folds_for,
+    stability,
+)
 from cobra_twin.estimation.contacts.score_study import GridRows, kind_of
 from cobra_twin.estimation.contacts.still import PLAY_FRACTION, find_still_start
 from cobra_twin.estimation.contacts.surface import event_gap, fit_compliance
@@ -51,7 +60,7 @@ FloatArray = NDArray[np.float64]
 UNITS = ("surface", "events")
 FAMILIES = ("depth", "surface", "events", "all")
 #: the mid-point as a fraction of each length (the scale, switch cost and force terms: ``score_family.GRID``)
-UNIT_FRACTIONS = {"surface": (0.6, 0.8, 1.0, 1.25, 1.5, 2.0), "events": (1.5, 2.0, 2.5, 3.0, 3.5, 4.0)}
+UNIT_FRACTIONS = {"surface": (0.6, 0.8, 1.0, 1.25, 1.5, 2.0), "events": (1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)}
 #: the oracle's fixed mid-points (m), scales (fraction of the mid-point), switch costs (force term at 2 %)
 ORACLE_GRID = {"gap_mid_m": (0.015, 0.02, 0.025, 0.03, 0.035, 0.04, 0.05, 0.06, 0.07),
                "gap_scale": (0.15, 0.3, 0.6), "switch_cost": (5.0, 10.0, 20.0)}
@@ -271,6 +280,14 @@ def oracle(rows: FamilyRows, run: sf.MemberRun) -> dict[str, Any]:
             "switch_cost": best.switch_cost}
 
 
+def family_ceiling(family: str, run: sf.MemberRun, rows: FamilyRows) -> dict[str, Any]:
+    """The family's candidate (and hold) best on the member's OWN truth, chosen as a fold
+    chooses (``score_folds.choose_kind`` on the member alone), and its figures: how far the
+    family's lengths could take this member at best (a ceiling, not held out)."""
+    c = choose_kind(kind_of(run), (run.member.name,), family_grid(family), rows)
+    return {**score_choice(rows, run, c), "chosen": {**c.chosen, "mid_point": label(c.fusion)}}
+
+
 def family_study(family: str, runs: Sequence[sf.MemberRun], rows: FamilyRows,
                  protocol: str = "leave-one-out") -> dict[str, Any]:
     """One family's folds over ``runs`` (one kind of ground): per held-out member its fold's
@@ -288,8 +305,10 @@ def family_study(family: str, runs: Sequence[sf.MemberRun], rows: FamilyRows,
             for name in fold.held_out:
                 members[name] = {**score_choice(rows, by_name[name], c), "chosen_on": list(c.members),
                                  "chosen": {**c.chosen, "mid_point": label(c.fusion)}}
+    ceilings = {r.member.name: family_ceiling(family, r, rows) for r in runs}
     held = list(members.values())
-    return {"members": members, "stability": stability(choices),
+    return {"members": members, "ceiling": ceilings,
+            "ceiling_mean_objective": float(np.mean([c["objective"] for c in ceilings.values()])), "stability": stability(choices),
             "mid_points_chosen": {lab: sum(m["mid_point"] == lab for m in held) for lab in sorted({m["mid_point"]
                                                                                                      for m in held})},
             "held_out_mean_objective": float(np.mean([m["objective"] for m in held])),

@@ -29,11 +29,16 @@ a lower ``k``, a larger ``W / k`` and a higher surface.
 How the level serves contact: with the gaps in units of ``S(t)`` (``gap_m / level_m``), the
 gap fusion's fixed mid-point becomes a fraction of the surface level at each sample. On the
 stand-in family this does NOT hold up as the detector's default (issue 12, measured by
-``benchmarks/sand_surface_study.py``): the fitted ``k`` does not follow the sand's stiffness
-where the sinkages are small against the kinematic gap's error behind the gear play
-(firm sand: the least-squares ``k`` is pulled soft, errors-in-variables attenuation), and
-the fusion, whose mid-point fraction is chosen on one training trial, then counts too much or
-too little stance on the others. The detector keeps its per-trial stance depth (``depth``).
+``benchmarks/sand_surface_study.py``, ``score_surface``): the fitted ``k`` does not follow the
+sand's stiffness where the sinkages are small against the kinematic gap's error behind the
+gear play (firm sand: the least-squares ``k`` is pulled soft, errors-in-variables
+attenuation), and the fusion, whose mid-point fraction is chosen on other trials, then counts
+too much or too little stance. Under leave-one-out over the five sand members (constants
+chosen per fold on the other four) the mean held-out objective is 1.63 with the surface level,
+1.69 with the event gap, 1.79 with the three lengths offered together, against 2.01 with the
+stance depth; each length's best candidate on a member's own truth reaches 2.44-2.45, as a
+fixed mid-point does (2.42): a per-trial length adds no reach, and none carries across members.
+The detector keeps its per-trial stance depth (``depth``).
 """
 
 from __future__ import annotations

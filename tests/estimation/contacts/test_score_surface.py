@@ -125,3 +125,22 @@ def test_stability_counts_a_unit_constant_on_every_fold() -> None:
     assert st["distinct"] == 2 and st["same_as_most_common"] == 2
     assert st["per_constant"]["unit"] == {"events": 1, "None": 2}
     assert st["per_constant"]["gap_mid_m"] == {"0.03": 3}
+
+
+def test_a_family_ceiling_is_its_best_candidate_on_the_member_alone(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The ceiling reads only the member's own rows, and may pick a length the folds did not."""
+    # every fixed fusion ties, so the lengths' fallback is the first fixed mid-point
+    best = su.unit_candidates("events", sf.fixed_candidates()[0].gap_mid_m)[5]
+    asked: set[str] = set()
+
+    def rows(name: str, fusion: GapFusion, play: float | None) -> float:
+        asked.add(name)
+        return (1.0 if fusion == best else 0.0) + (0.0 if play is None else -abs(play - 1.5))
+
+    monkeypatch.setattr(su, "score_choice", lambda r, run, c: {"objective": rows(run.member.name, c.fusion, None),
+                                                               "play": c.play_fraction})
+    run = SimpleNamespace(member=SimpleNamespace(name="a"), params={"ground": "deformable"})
+    got = su.family_ceiling("all", run, rows)  # type: ignore[arg-type]
+    assert asked == {"a"} and got["objective"] == 1.0 and got["play"] == 1.5
+    assert got["chosen"]["mid_point"] == "events" and got["chosen"]["unit_fraction"] == best.unit_fraction
+    assert su.family_ceiling("depth", run, rows)["objective"] == 0.0  # type: ignore[arg-type]
