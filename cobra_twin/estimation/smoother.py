@@ -23,11 +23,22 @@ need no more) and the three 3 x 3 blocks of ``F`` per IMU step are kept (about 1
 with a clone), and the sweep is a few 3-vector products per step (on a 20 s COBRA trial at
 200 Hz: +0.08 s of CPU on 1.0 s of estimate). Only position, velocity and attitude are smoothed; the biases and
 the reported sigmas stay the forward filter's (the sigmas are then upper bounds).
+
+The tape grows with the log (0.24 MB per second of a 200 Hz COBRA log: 72 MB for 5 minutes),
+so it is held in memory only up to :data:`TAPE_WINDOW_BYTES`: each full window goes to an
+anonymous temporary file (pickled, exact to the bit, every array in its own memory layout), and
+the backward sweep, which visits the tape newest first, reads the windows back one at a time
+(newest first). The estimate's memory is then flat in the trial's length, for a few milliseconds
+of writing and reading per minute of log; where no temporary file can be made the tape stays in
+memory whole.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import pickle
+import tempfile
+from collections.abc import Iterator
+from typing import IO, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,16 +49,20 @@ from cobra_twin.estimation.measurements import BA_, BG_, CP_, CTH_, N_ERR, P_, T
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 N_SMOOTHED = 9  # p, v, theta: the rows of P kept per recorded state
+#: bytes of tape arrays held in memory before a window of them goes to the temporary file
+#: (4 MB: about 17 s of a 200 Hz log with VO at 15 Hz)
+TAPE_WINDOW_BYTES = 4 * 2**20
 
 
 class _Steps(NamedTuple):
-    """IMU steps in forward order: dt (m,), the F blocks FA = F[v, th], FR = F[v, ba], dRT = F[th, th]
-    (m, 3, 3); the recorder row of the state after each step (-1: not recorded) and, for those, P[:9]."""
+    """IMU steps in forward order: dt (m,), the F blocks FA = F[v, th], FR = F[v, ba] and
+    dR = F[th, th]^T (m, 3, 3: the step's attitude increment, as the sweep applies it); the
+    recorder row of the state after each step (-1: not recorded) and, for those, P[:9]."""
 
     dt: F64
     FA: F64
     FR: F64
-    dRT: F64
+    dR: F64
     rec: I64
     P_rows: NDArray[np.float32] | None  # (r, 9, n) of the r recorded states, in order
 
@@ -70,40 +85,94 @@ class _Record(NamedTuple):
     P_rows: NDArray[np.float32]  # (9, n)
 
 
-class SmootherTape:
-    """What the forward pass did, in order; :meth:`corrections` runs the backward sweep."""
+_Op = _Steps | _Update | _Clone | _Record
 
-    def __init__(self) -> None:
-        self.ops: list[_Steps | _Update | _Clone | _Record] = []
+
+class SmootherTape:
+    """What the forward pass did, in order; :meth:`corrections` runs the backward sweep.
+
+    ``window_bytes``: arrays held in memory before the ops so far go to the temporary file as one
+    window (None: :data:`TAPE_WINDOW_BYTES` as it is when the tape is made; the results do not
+    depend on it).
+    """
+
+    def __init__(self, window_bytes: int | None = None) -> None:
+        self.ops: list[_Op] = []  # the newest window, in memory
+        self.window_bytes = TAPE_WINDOW_BYTES if window_bytes is None else window_bytes
+        self._held = 0  # bytes of the arrays in ``ops``
+        self._file: IO[bytes] | None = None
+        self._windows: list[int] = []  # offsets of the spilled windows in the file, oldest first
 
     def step(self, dt: float, FA: F64, FR: F64, dRT: F64) -> None:
         """One IMU step (or part of one, up to a measurement) not followed by a record."""
-        self.ops.append(_Steps(np.array([dt]), FA[None].copy(), FR[None].copy(), dRT[None].copy(),
-                               np.array([-1], np.int64), None))
+        self._add(_Steps(np.array([dt]), FA[None].copy(), FR[None].copy(), dRT[None].copy().transpose(0, 2, 1),
+                         np.array([-1], np.int64), None))
 
     def steps(self, dt: F64, FA: F64, FR: F64, dRT: F64, rec: I64, P: F64) -> None:
         """A block of whole IMU steps; ``P`` (m, n, n) after each, ``rec`` (m,) recorder rows or -1."""
         rows = P[rec >= 0, :N_SMOOTHED, :].astype(np.float32) if (rec >= 0).any() else None
-        self.ops.append(_Steps(dt.copy(), FA, FR, dRT, rec, rows))
+        self._add(_Steps(dt.copy(), FA, FR, dRT.transpose(0, 2, 1), rec, rows))
 
     def record(self, index: int, P: F64) -> None:
-        self.ops.append(_Record(index, P[:N_SMOOTHED].astype(np.float32)))
+        self._add(_Record(index, P[:N_SMOOTHED].astype(np.float32)))
 
     def update(self, y: F64, H: F64, S: F64, P_prior: F64, dx: F64) -> None:
         """An accepted update and the reset of its injection (``dx`` the injected error)."""
         g = np.eye(3) - so3.skew(0.5 * dx[TH_])
         gc = np.eye(3) - so3.skew(0.5 * dx[CTH_]) if len(dx) > N_ERR else None
-        self.ops.append(_Update(y, H, S, H @ P_prior, g, gc))
+        self._add(_Update(y, H, S, H @ P_prior, g, gc))
 
     def clone(self, n_before: int) -> None:
-        self.ops.append(_Clone(n_before))
+        self._add(_Clone(n_before))
+
+    def _add(self, op: _Op) -> None:
+        self.ops.append(op)
+        self._held += sum(v.nbytes for v in op if isinstance(v, np.ndarray))
+        if self._held >= self.window_bytes:
+            self._spill()
+
+    def _spill(self) -> None:
+        """The ops in memory to the temporary file as one window (kept in memory where none can be made)."""
+        if self._file is None:
+            try:
+                self._file = tempfile.TemporaryFile(prefix="cobra-twin-smoother-")
+            except OSError:
+                self.window_bytes = np.iinfo(np.int64).max  # no file: the tape stays in memory whole
+                return
+        self._file.seek(0, 2)
+        self._windows.append(self._file.tell())
+        pickle.dump(self.ops, self._file, protocol=pickle.HIGHEST_PROTOCOL)
+        self.ops, self._held = [], 0
+
+    def _newest_first(self) -> Iterator[_Op]:
+        """Every op, newest first: the window in memory, then the spilled ones read back in turn;
+        the file is closed (and gone) at the end.
+
+        Pickling keeps each array's values and, for a C- or F-ordered one, its layout (which
+        decides the summation order of a product): the F blocks are kept as such, ``dR`` as
+        the C-ordered array of a block or, for a single step, its F-ordered transpose (both
+        the strides the sweep's products have always read)."""
+        yield from reversed(self.ops)
+        self.ops, self._held = [], 0
+        if self._file is None:
+            return
+        try:
+            for offset in reversed(self._windows):
+                self._file.seek(offset)
+                window: list[_Op] = pickle.load(self._file)
+                yield from reversed(window)
+                del window
+        finally:
+            self._file.close()
+            self._file, self._windows = None, []
 
     def corrections(self, n_records: int, n_end: int) -> F64:
         """(n_records, 9) smoothed corrections [dp m, dv m/s, dtheta rad (local)] of the recorded
-        states; ``n_end`` is the error-state size at the end (the last state is its own smoothed one)."""
+        states; ``n_end`` is the error-state size at the end (the last state is its own smoothed one).
+        The tape is used up by it."""
         out = np.zeros((n_records, N_SMOOTHED))
         mu = np.zeros(n_end)
-        for op in reversed(self.ops):
+        for op in self._newest_first():
             if isinstance(op, _Record):
                 out[op.row] = op.P_rows @ mu
             elif isinstance(op, _Steps):
@@ -126,7 +195,7 @@ def _sweep_steps(op: _Steps, mu: F64, out: F64) -> F64:
         dt = op.dt[k]
         mv, mth = mu[V_].copy(), mu[TH_].copy()
         mu[V_] += dt * mu[P_]
-        mu[TH_] = op.FA[k].T @ mv + op.dRT[k].T @ mth
+        mu[TH_] = op.FA[k].T @ mv + op.dR[k] @ mth
         mu[BA_] += op.FR[k].T @ mv
         mu[BG_] -= dt * mth
     return mu

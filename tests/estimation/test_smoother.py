@@ -162,3 +162,40 @@ def test_adjoint_sweep_is_the_batch_smoother() -> None:
         eta += B.T @ np.linalg.solve(R, z)
     smoothed = np.linalg.solve(L, eta).reshape(K + 1, n0)[:, :9]
     np.testing.assert_allclose(np.asarray(filtered) + corr, smoothed, atol=1e-7, rtol=1e-5)
+
+
+def test_tape_spilled_in_small_windows_gives_the_same_bits(monkeypatch) -> None:
+    """The tape written to its temporary file a few hundred bytes at a time (many windows, each
+    read back newest first) smooths to exactly the states of the tape held in memory whole."""
+    from cobra_twin.estimation import smoother
+
+    tr = simulate(6, duration_s=4.0)
+    rng = np.random.default_rng(11)
+    idx = np.arange(0, len(tr.t_s), 13)
+    sp, sth = 0.002, 0.001
+    ms = [RelativePose(tr.t_s[i1] + 3e-6, tr.t_s[i0], tr.R[i0].T @ (tr.p[i1] - tr.p[i0]) + rng.normal(0, sp, 3),
+                       tr.R[i0].T @ tr.R[i1] @ so3.exp(rng.normal(0, sth, 3)), np.diag([sp**2] * 3 + [sth**2] * 3))
+          for i0, i1 in zip(idx[:-1], idx[1:], strict=True)]
+    ms += [AbsolutePose(tr.t_s[i], tr.p[i], so3.matrix_to_quat(tr.R[i]), np.diag([1e-4] * 3 + [1e-5] * 3))
+           for i in range(50, len(tr.t_s), 170)]
+    imu = ImuArrays(tr.t_s, tr.accel, tr.gyro)
+    cfg = EskfConfig(static_init_s=0.0, gate_probability=1.0)
+    spills: list[int] = []
+    real_spill = smoother.SmootherTape._spill
+
+    def counted(self):
+        spills.append(len(self.ops))
+        real_spill(self)
+
+    monkeypatch.setattr(smoother.SmootherTape, "_spill", counted)
+    monkeypatch.setattr(smoother, "TAPE_WINDOW_BYTES", 1 << 62)
+    whole = run_eskf(imu, ms, cfg, R0=tr.R[0], p0=tr.p[0], v0=tr.v[0])
+    assert not spills
+    monkeypatch.setattr(smoother, "TAPE_WINDOW_BYTES", 600)
+    windowed = run_eskf(imu, ms, cfg, R0=tr.R[0], p0=tr.p[0], v0=tr.v[0])
+    assert len(spills) > 50
+    for name in ("p_m", "v_mps", "quat_xyzw", "ba_mps2", "bg_radps", "sigma"):
+        np.testing.assert_array_equal(getattr(windowed, name), getattr(whole, name), err_msg=name)
+    unsmoothed = run_eskf(imu, ms, EskfConfig(static_init_s=0.0, gate_probability=1.0, smooth=False),
+                          R0=tr.R[0], p0=tr.p[0], v0=tr.v[0])
+    assert not np.array_equal(unsmoothed.p_m, whole.p_m)  # the windows carried a real sweep
