@@ -22,7 +22,7 @@ beside the table (``metrics.json`` section ``runs``).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -42,21 +42,32 @@ def _columns(fmt: str, n: int) -> list[str]:
     return [fmt.format(k + 1) for k in range(n)]
 
 
-def run_table(run: Run) -> pd.DataFrame:
-    """The run as one row per sample (see the module docstring for the columns)."""
-    cols: dict[str, Any] = {"t_ns": run.t_ns.astype(np.int64), "t_s": run.t_s}
+def run_table(run: Run, rows: slice = slice(None)) -> pd.DataFrame:
+    """The run as one row per sample (see the module docstring for the columns); ``rows``: of
+    those samples only (the table's rows ``rows``, value for value)."""
+    t_ns = run.t_ns[rows]
+    cols: dict[str, Any] = {"t_ns": t_ns.astype(np.int64), "t_s": (t_ns - run.t0_ns).astype(np.float64) * 1e-9}
     for attr, fmt in _JOINT_SIGNALS.items():
         arr = getattr(run, attr)
         if arr is not None:
-            cols.update(zip(_columns(fmt, run.n_joints), np.asarray(arr, np.float64).T, strict=True))
+            cols.update(zip(_columns(fmt, run.n_joints), np.asarray(arr[rows], np.float64).T, strict=True))
     if run.v_pack_v is not None:
-        cols["v_pack_v"] = run.v_pack_v
-    cols.update(zip((f"head_{a}_m" for a in _XYZ), run.head_p_m.T, strict=True))
-    cols.update(zip((f"head_{a}" for a in _QUAT), run.head_quat_xyzw.T, strict=True))
-    cols.update(zip((f"com_{a}_m" for a in _XYZ), run.com_m.T, strict=True))
+        cols["v_pack_v"] = run.v_pack_v[rows]
+    cols.update(zip((f"head_{a}_m" for a in _XYZ), run.head_p_m[rows].T, strict=True))
+    cols.update(zip((f"head_{a}" for a in _QUAT), run.head_quat_xyzw[rows].T, strict=True))
+    cols.update(zip((f"com_{a}_m" for a in _XYZ), run.com_m[rows].T, strict=True))
     for k in range(run.link_p_m.shape[1]):
-        cols.update(zip((f"link_{k + 1:02d}_{a}_m" for a in _XYZ), run.link_p_m[:, k, :].T, strict=True))
+        cols.update(zip((f"link_{k + 1:02d}_{a}_m" for a in _XYZ), run.link_p_m[rows, k, :].T, strict=True))
     return pd.DataFrame(cols)
+
+
+def run_table_blocks(run: Run, n_rows: int) -> Iterator[pd.DataFrame]:
+    """:func:`run_table` ``n_rows`` samples at a time, in order (their concatenation is the table):
+    for a writer that writes a long run's table a block at a time."""
+    if n_rows < 1:
+        raise LocomotionError(f"run table blocks of {n_rows} rows; give at least 1")
+    for start in range(0, len(run.t_ns), n_rows):
+        yield run_table(run, slice(start, start + n_rows))
 
 
 def run_header(run: Run) -> dict[str, Any]:

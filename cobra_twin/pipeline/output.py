@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from cobra_twin.estimation.trajectory import write_tum
-from cobra_twin.locomotion.run_table import run_header, run_table
+from cobra_twin.locomotion.run_table import run_header
 from cobra_twin.pipeline.analysis import TrialAnalysis
 from cobra_twin.pipeline.replay_stage import write_replay_tables
 from cobra_twin.pipeline.results import ResultWriter
@@ -94,7 +94,7 @@ def write_analysis(a: TrialAnalysis, out_dir: str | os.PathLike[str]) -> Path:
         w.table("contact_events", a.contacts.events)
         w.table("contact_timeline", a.contacts.timeline())
         for source, run in a.runs.items():
-            w.table(f"run_{source}", run_table(run))
+            w.run(source, run)
         for name, table in report_series(a).items():
             w.table(name, table)
         if a.replay is not None:

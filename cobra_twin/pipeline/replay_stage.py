@@ -26,7 +26,7 @@ from cobra_twin.estimation.pipeline import EstimateConfig, estimate_trial
 from cobra_twin.estimation.trajectory import Trajectory
 from cobra_twin.ingest import Trial, open_trial
 from cobra_twin.locomotion import Run, Segmentation
-from cobra_twin.locomotion.run_table import run_header, run_table
+from cobra_twin.locomotion.run_table import run_header
 from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.pipeline.hardware import hardware_run
 from cobra_twin.pipeline.memory import release_freed
@@ -166,7 +166,7 @@ def write_replay_tables(writer: ResultWriter, outcome: ReplayOutcome) -> None:
     """``run_twin.parquet`` and ``replay_cycles.parquet`` of a replay that ran (nothing otherwise)."""
     if outcome.result is None:
         return
-    writer.table("run_twin", run_table(outcome.result.twin.run))
+    writer.run("twin", outcome.result.twin.run)
     from cobra_twin.replay.gap import written_cycles
 
     writer.table("replay_cycles", written_cycles(outcome.result.cycles))
@@ -184,6 +184,6 @@ def write_replay(outcome: ReplayOutcome, out_dir: str | os.PathLike[str], *, sou
         w.json("metrics", {"replay": outcome.to_dict(),
                            "runs": {outcome.pose_source: run_header(hw), "twin": run_header(twin)},
                            "notes": notes})
-        w.table(f"run_{outcome.pose_source}", run_table(hw))
+        w.run(outcome.pose_source, hw)
         write_replay_tables(w, outcome)
     return out

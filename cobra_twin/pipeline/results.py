@@ -34,6 +34,7 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -43,12 +44,19 @@ import pandas as pd
 
 from cobra_twin.errors import ConfigError
 from cobra_twin.jsonio import to_jsonable
+from cobra_twin.locomotion.run import Run
+from cobra_twin.locomotion.run_table import run_table_blocks
 
 SCHEMA = "cobra-twin/result/1"
 COMPLETE_MARKER = ".complete"
 TABLES = ("cycles", "contact_events", "contact_timeline", "run_mocap", "run_estimate", "run_twin",
           "replay_cycles", "power", "head_advance", "estimate_error", "contact_truth")
 DOCUMENTS = ("metrics", "diagnostics")
+#: rows per Parquet row group of a result table: the writer encodes and flushes one group at a
+#: time, so its buffers are those of one group, not of the whole table (a 5-minute run table,
+#: 25 MB, rose the writer's peak 15 MB written whole, 8 MB in groups of this size; a 1-minute
+#: one 7 MB either way). Readers see the same table whatever the grouping.
+ROW_GROUP_ROWS = 4096
 
 
 def check_out_dir(out: Path) -> None:
@@ -133,13 +141,47 @@ class ResultWriter:
 
     def table(self, name: str, df: pd.DataFrame) -> Path:
         """Write ``<name>.parquet``; a ``t_s`` column gets its absolute ``t_ns`` beside it."""
+        path = self._table_path(name)
+        self._clocked(df).to_parquet(path, index=False, row_group_size=ROW_GROUP_ROWS)
+        return path
+
+    def table_blocks(self, name: str, blocks: Iterable[pd.DataFrame]) -> Path:
+        """Write ``<name>.parquet`` from consecutive row blocks of one table (same columns), one
+        row group each, so that a long table is never whole in memory: the file reads back as
+        :meth:`table` of the blocks' concatenation would have written it."""
+        import pyarrow as pa  # type: ignore[import-untyped]  # pyarrow ships no type stubs
+        import pyarrow.parquet as pq  # type: ignore[import-untyped]
+
+        path = self._table_path(name)
+        writer = None
+        try:
+            for df in blocks:
+                part = pa.Table.from_pandas(self._clocked(df), preserve_index=False,
+                                            schema=None if writer is None else writer.schema)
+                if writer is None:
+                    writer = pq.ParquetWriter(path, part.schema)
+                writer.write_table(part)
+                del part
+        finally:
+            if writer is not None:
+                writer.close()
+        if writer is None:
+            raise ConfigError(f"result table {name!r} was given no rows to write")
+        return path
+
+    def run(self, source: str, run: Run) -> Path:
+        """Write ``run_<source>.parquet``: :func:`~cobra_twin.locomotion.run_table.run_table` of
+        ``run``, :data:`ROW_GROUP_ROWS` samples at a time (a run's table is its largest)."""
+        return self.table_blocks(f"run_{source}", run_table_blocks(run, ROW_GROUP_ROWS))
+
+    def _table_path(self, name: str) -> Path:
         if name not in TABLES:
             raise ConfigError(f"result table {name!r} is not one of {TABLES}")
+        return self.path / f"{name}.parquet"
+
+    def _clocked(self, df: pd.DataFrame) -> pd.DataFrame:
         t0 = self.head["t0_ns"]
-        out = with_clock(df, int(t0)) if isinstance(t0, int) else df
-        path = self.path / f"{name}.parquet"
-        out.to_parquet(path, index=False)
-        return path
+        return with_clock(df, int(t0)) if isinstance(t0, int) else df
 
     def file(self, name: str) -> Path:
         """A path inside the folder for a file written by other code (TUM, PNG, HTML)."""

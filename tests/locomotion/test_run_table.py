@@ -43,3 +43,24 @@ def test_a_table_missing_a_required_block_is_refused(rigid_analysis):  # type: i
         run_from_table(df, run_header(run))
     with pytest.raises(LocomotionError, match="header"):
         run_from_table(run_table(run), {"name": "x"})
+
+
+def test_a_run_written_in_small_row_blocks_reads_back_as_written_whole(rigid_analysis, tmp_path: Path):  # type: ignore[no-untyped-def]
+    """``run_<source>.parquet`` written a few rows at a time (row groups of 7, the last one short)
+    is, read back, the table written whole, value for value."""
+    import pyarrow.parquet as pq
+
+    from cobra_twin.locomotion.run_table import run_table_blocks
+    from cobra_twin.pipeline.results import ResultWriter
+
+    run = rigid_analysis.runs[rigid_analysis.pose_source]
+    assert len(run.t_ns) % 7 != 0
+    blocks = list(run_table_blocks(run, 7))
+    assert len(blocks) == -(-len(run.t_ns) // 7)
+    with ResultWriter(tmp_path / "r", verb="analyze", trial_id="t", source="s", t0_ns=int(run.t0_ns)) as w:
+        whole = w.table("run_mocap", run_table(run))
+        blocked = w.table_blocks("run_estimate", iter(blocks))
+        assert pq.ParquetFile(blocked).metadata.num_row_groups == len(blocks)
+        pd.testing.assert_frame_equal(pd.read_parquet(blocked), pd.read_parquet(whole), check_exact=True)
+    with pytest.raises(LocomotionError, match="at least 1"):
+        next(run_table_blocks(run, 0))
