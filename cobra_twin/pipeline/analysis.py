@@ -53,6 +53,8 @@ from cobra_twin.pipeline.truth_series import TRUTH_THE_ANALYSIS_SKIPS, contact_t
 from cobra_twin.pipeline.verdict import Verdict, assess
 
 BoolArray = NDArray[np.bool_]
+#: the truth role the contacts are scored against (after the contacts stage)
+CONTACT_TRUTH_ROLE = "groundtruth_contacts"
 
 
 @dataclass(frozen=True)
@@ -257,16 +259,20 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     stage from "estimate" to "replay" (:data:`cobra_twin.pipeline.progress.ANALYSIS_STAGES`).
     ``cache_dir``: the ingest cache's folder, where the trial's VO is also kept across analyses.
 
-    The trial is the analysis's: once its truth is scored (after the contacts), its truth
-    tables are let go (:meth:`Trial.let_go`), and the caller's trial has them no more."""
+    The trial is the analysis's: once its truth is read (the reference before the estimate, the
+    contact truth after the contacts), its truth tables are let go (:meth:`Trial.let_go`), and
+    the caller's trial has them no more."""
     notes: list[str] = []
     metadata = dict(trial.metadata)
     progress = reporting_to(progress)
     progress.stage("estimate", len(trial.images) if "vo" in cfg.sensors and trial.images is not None else None)
+    ref = resolve_reference(trial, cfg.reference)
+    # the reference is the last reader of every truth but the contacts': those tables (the 1 kHz
+    # head-pose truth, 0.07 MB per log second) leave the trial before the estimate, not after the contacts
+    trial.let_go(tuple(r for r in trial.truth_roles if r != CONTACT_TRUTH_ROLE))
     est = estimate_trial(trial, EstimateConfig(sensors=cfg.sensors, calibration=cfg.calibration), progress=progress,
                          cache_dir=cache_dir)
     hint = cfg.segment.freq_hz or _freq_hint(metadata)
-    ref = resolve_reference(trial, cfg.reference)
     evaluation = None
     if ref is not None:
         evaluation = evaluate(est.head, ref, max_diff_s=0.01, align="se3", clock_offset_s="auto",
