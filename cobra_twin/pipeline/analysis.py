@@ -55,6 +55,8 @@ from cobra_twin.pipeline.verdict import Verdict, assess
 BoolArray = NDArray[np.bool_]
 #: the truth role the contacts are scored against (after the contacts stage)
 CONTACT_TRUTH_ROLE = "groundtruth_contacts"
+#: the roles the replay stage reads of the trial (the last stage to read its tables)
+REPLAY_ROLES = ("joint_commands",)
 
 
 @dataclass(frozen=True)
@@ -259,9 +261,10 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     stage from "estimate" to "replay" (:data:`cobra_twin.pipeline.progress.ANALYSIS_STAGES`).
     ``cache_dir``: the ingest cache's folder, where the trial's VO is also kept across analyses.
 
-    The trial is the analysis's: once its truth is read (the reference before the estimate, the
-    contact truth after the contacts), its truth tables are let go (:meth:`Trial.let_go`), and
-    the caller's trial has them no more."""
+    The trial is the analysis's: each of its tables is let go (:meth:`Trial.let_go`) once its
+    last reader is done with it (the truth but the contacts' once the reference is resolved,
+    before the estimate; the contact truth after the contacts; every table but the commands
+    before the replay), and the caller's trial has them no more."""
     notes: list[str] = []
     metadata = dict(trial.metadata)
     progress = reporting_to(progress)
@@ -298,7 +301,10 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
         notes.append("no battery_state: standby power at the nominal pack voltage")
     verdicts = {src: assess(trial, est, src, locs.get(src), cfg.max_unaided_s, cfg.sensors, failures.get(src, ""))
                 for src in heads}
-    release_freed()  # the kinematics' and the cycle measures' temporaries
+    # the replay reads only the commands: the other tables (the IMU, the joint states, motion
+    # capture, 0.07 MB per log second) leave the trial before it, not after the analysis
+    _keep_only(trial, REPLAY_ROLES)
+    release_freed()  # the kinematics' and the cycle measures' temporaries, and those tables
     head_run, head_loc = runs.get(pose_source), locs.get(pose_source)
     progress.stage("replay")
     replay = replay_stage(trial, head_run, head_loc.segmentation if head_loc is not None else None,
@@ -310,6 +316,12 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
                          by_source=locs, verdicts=verdicts, validation=trial.report.to_dict(),
                          notes=tuple(notes) + tuple(est.notes), replay=replay,
                          reference=ref if evaluation is not None else None, contact_truth=contact_truth)
+
+
+def _keep_only(trial: Trial, roles: tuple[str, ...]) -> None:
+    """Let go of the tables of every role of ``trial`` but ``roles`` (and of any topic they share)."""
+    kept = {trial.roles.get(r) for r in roles}
+    trial.let_go(tuple(r for r, topic in trial.roles.items() if topic not in kept))
 
 
 def _contact_truth(trial: Trial, contacts: ContactEstimate) -> pd.DataFrame | None:

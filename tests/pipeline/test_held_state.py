@@ -43,3 +43,19 @@ def test_let_go_drops_the_truth_for_every_holder_of_the_trial(rigid_trial: Path)
             same.table(role)
     assert set(same.roles) >= set(same.truth_roles)  # what the log holds is unchanged
     assert same.table("joint_states").equals(joints)
+
+
+def test_before_the_replay_the_trial_keeps_only_the_commands(rigid_trial: Path) -> None:
+    """What the analysis leaves the replay of its trial: the commands' table, and no other."""
+    from cobra_twin.pipeline.analysis import REPLAY_ROLES, _keep_only
+
+    trial = open_trial(rigid_trial)
+    commands = trial.table("joint_commands")
+    _keep_only(trial, REPLAY_ROLES)
+    assert trial.table("joint_commands").equals(commands)
+    for role in ("imu", "joint_states", "mocap", "groundtruth_contacts"):
+        assert role in trial.roles
+        with pytest.raises(MissingRoleError):
+            trial.table(role)
+    if trial.images is not None:
+        trial.images.close()
