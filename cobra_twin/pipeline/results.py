@@ -53,10 +53,12 @@ TABLES = ("cycles", "contact_events", "contact_timeline", "run_mocap", "run_esti
           "replay_cycles", "power", "head_advance", "estimate_error", "contact_truth")
 DOCUMENTS = ("metrics", "diagnostics")
 #: rows per Parquet row group of a result table: the writer encodes and flushes one group at a
-#: time, so its buffers are those of one group, not of the whole table (a 5-minute run table,
-#: 25 MB, rose the writer's peak 15 MB written whole, 8 MB in groups of this size; a 1-minute
-#: one 7 MB either way). Readers see the same table whatever the grouping.
-ROW_GROUP_ROWS = 4096
+#: time, so its buffers are those of one group, not of the whole table (the 5-minute rigid trial's
+#: write stage peaked at 449 MB written whole, 427 MB in groups of this size). Not smaller: the
+#: report and the viewer read the run tables back, and in groups of 4096 rows (8 per table) they
+#: peaked 15-20 MB higher on the 2-minute trial's folder; with 16384 a table of up to 164 s at
+#: 100 Hz is one group, as before. Readers see the same table whatever the grouping.
+ROW_GROUP_ROWS = 16384
 
 
 def check_out_dir(out: Path) -> None:
