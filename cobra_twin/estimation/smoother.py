@@ -28,8 +28,8 @@ The tape grows with the log (0.24 MB per second of a 200 Hz COBRA log: 72 MB for
 so it is held in memory only up to :data:`TAPE_WINDOW_BYTES`: each full window goes to an
 anonymous temporary file (pickled, exact to the bit, every array in its own memory layout), and
 the backward sweep, which visits the tape newest first, reads the windows back one at a time
-(newest first). The estimate's memory is then flat in the trial's length, for about 0.15 s of
-CPU per minute of log past the first window (a filter that runs twice spills twice); where no temporary file can be made the tape
+(newest first). The estimate's memory is then flat in the trial's length, for about 0.5 s of
+filter CPU per minute of log past the first window (measured on a filter that runs twice); where no temporary file can be made the tape
 stays in memory whole.
 """
 
@@ -50,11 +50,10 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 N_SMOOTHED = 9  # p, v, theta: the rows of P kept per recorded state
 #: bytes of tape arrays held in memory before a window of them goes to the temporary file
-#: (16 MB: about 68 s of a 200 Hz log with VO at 15 Hz). Writing and reading back costs CPU
-#: by the array, not by the window (0.05 s per 20 s of log: on the 300 s rigid trial, whose
-#: filter runs twice, 8.8 s of filter against 7.1 s in memory with 4 MB windows), so a
-#: trial of up to a minute, the issue's, never touches the file; past it the tape's memory stays
-#: at this size
+#: (16 MB: about 68 s of a 200 Hz log with VO at 15 Hz). Spilling costs CPU (on the 300 s
+#: rigid trial, whose filter runs twice, the filter took 9.1 s with these windows, 8.8 s with
+#: 4 MB ones, against 6.9-7.1 s with the tape in memory), so a trial of up to a minute, the
+#: issue's, never touches the file; past it the tape's memory stays at this size
 TAPE_WINDOW_BYTES = 16 * 2**20
 
 
