@@ -222,11 +222,13 @@ def hold_objective(row: dict[str, Any]) -> float:
     return objective(row) - min(miss, 1.0)
 
 
-def _force_terms() -> list[tuple[float | None, float | None]]:
+def force_terms() -> list[tuple[float | None, float | None]]:
+    """The grid's (force_weight_fraction, gap_clip_on) pairs."""
     return list(itertools.product(GRID["force_weight_fraction"], GRID["gap_clip_on"]))
 
 
-def _grid(key: str) -> list[float]:
+def grid_values(key: str) -> list[float]:
+    """The grid's values of ``key`` (None left out), as floats."""
     return [float(v) for v in GRID[key] if v is not None]
 
 
@@ -234,8 +236,8 @@ def fixed_candidates() -> list[GapFusion]:
     """The grid's fusions with a fixed gap mid-point."""
     return [GapFusion(gap_mid_m=mid, gap_scale_m=scale * mid, switch_cost=cost, force_weight_fraction=fw,
                       gap_clip_on=cap)
-            for mid, scale, cost, (fw, cap) in itertools.product(_grid("gap_mid_m"), _grid("gap_scale"),
-                                                                  _grid("switch_cost"), _force_terms())]
+            for mid, scale, cost, (fw, cap) in itertools.product(grid_values("gap_mid_m"), grid_values("gap_scale"),
+                                                                  grid_values("switch_cost"), force_terms())]
 
 
 def depth_candidates(kind: str, fallback_mid_m: float) -> list[GapFusion]:
@@ -246,8 +248,8 @@ def depth_candidates(kind: str, fallback_mid_m: float) -> list[GapFusion]:
     key = "level_fraction" if kind in LEVEL_GROUNDS else "depth_fraction"
     return [GapFusion(gap_mid_m=fallback_mid_m, gap_scale_m=scale * fallback_mid_m, switch_cost=cost,
                       depth_fraction=f, force_weight_fraction=fw, gap_clip_on=cap)
-            for f, scale, cost, (fw, cap) in itertools.product(_grid(key), _grid("gap_scale"),
-                                                                _grid("switch_cost"), _force_terms())]
+            for f, scale, cost, (fw, cap) in itertools.product(grid_values(key), grid_values("gap_scale"),
+                                                                grid_values("switch_cost"), force_terms())]
 
 
 def fusion_of(c: dict[str, Any]) -> GapFusion:
@@ -260,7 +262,7 @@ def grid(levels: bool = False) -> Grid:
     also mid-points as fractions of the gap level on :data:`LEVEL_GROUNDS` (whose fits then
     read it)."""
     return Grid(fixed_candidates(), depth_candidates, DEPTH_GROUNDS + (LEVEL_GROUNDS if levels else ()),
-                _grid("still_play_fraction"), PLAY_FRACTION)
+                grid_values("still_play_fraction"), PLAY_FRACTION)
 
 
 def fusion_for(choice: dict[str, Any], run: MemberRun) -> GapFusion | None:

@@ -30,7 +30,7 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from functools import partial
 from typing import Any, NamedTuple
 
@@ -86,15 +86,11 @@ class UnitFusion(GapFusion):
     def in_units(self) -> GapFusion:
         """The plain fusion deciding from gaps in units of the length."""
         f = self.unit_fraction
-        return GapFusion(gap_mid_m=f, gap_scale_m=self.gap_scale_m / self.gap_mid_m * f, clip=self.clip,
-                         switch_cost=self.switch_cost, force_weight_fraction=self.force_weight_fraction,
-                         gap_clip_on=self.gap_clip_on)
+        return replace(self.fallback(), gap_mid_m=f, gap_scale_m=self.gap_scale_m / self.gap_mid_m * f)
 
     def fallback(self) -> GapFusion:
         """The plain fusion at the fixed fallback mid-point (m)."""
-        return GapFusion(gap_mid_m=self.gap_mid_m, gap_scale_m=self.gap_scale_m, clip=self.clip,
-                         switch_cost=self.switch_cost, force_weight_fraction=self.force_weight_fraction,
-                         gap_clip_on=self.gap_clip_on)
+        return sf.fusion_of(asdict(self))
 
 
 class MemberLengths(NamedTuple):
@@ -149,16 +145,10 @@ def in_units(fit: ForceFit, unit_m: FloatArray) -> ForceFit:
 def unit_candidates(unit: str, fallback_mid_m: float) -> list[UnitFusion]:
     """The grid's fusions on the length ``unit`` (:data:`UNIT_FRACTIONS`, the scales, switch
     costs and force terms of ``score_family.GRID``), ``fallback_mid_m`` where it is not found."""
-    g = sf.GRID
-    return [UnitFusion(gap_mid_m=fallback_mid_m, gap_scale_m=float(scale) * fallback_mid_m, switch_cost=float(cost),
+    return [UnitFusion(gap_mid_m=fallback_mid_m, gap_scale_m=scale * fallback_mid_m, switch_cost=cost,
                        force_weight_fraction=fw, gap_clip_on=cap, unit=unit, unit_fraction=f)
-            for f, scale, cost, fw, cap in itertools.product(UNIT_FRACTIONS[unit], _vals("gap_scale"),
-                                                              _vals("switch_cost"), g["force_weight_fraction"],
-                                                              g["gap_clip_on"])]
-
-
-def _vals(key: str) -> list[float]:
-    return [float(v) for v in sf.GRID[key] if v is not None]
+            for f, scale, cost, (fw, cap) in itertools.product(UNIT_FRACTIONS[unit], sf.grid_values("gap_scale"),
+                                                                sf.grid_values("switch_cost"), sf.force_terms())]
 
 
 def length_candidates(family: str, kind: str, fallback_mid_m: float) -> list[GapFusion]:
