@@ -19,7 +19,13 @@ summary.png) and reports:
 - same-run reference workloads on the same file and core: a plain ``mcap`` + ``mcap_ros2``
   decode of every message (``ref_decode_cpu_s``, and ``read_over_ref_decode``), and bare
   OpenCV KLT (GFTT 400 corners, forward pyramidal LK, same window and levels as VO) on the
-  same left frames (``ref_klt_pairs_per_cpu_s``, and ``vo_over_ref_klt``).
+  same left frames (``ref_klt_pairs_per_cpu_s``, and ``vo_over_ref_klt``), and bare PyBullet
+  stepping of the trial's replay scene for the replay's span (``ref_bare_step_cpu_s``, and
+  ``replay_over_ref_bare_step``);
+- ``log_s_per_cpu_s_ceiling``: the log's length over those two floors alone (bare stepping at the
+  paper's 1 ms and bare KLT on every pair), the most any analysis that replays and tracks every
+  pair could reach on this machine, and ``cpu_s_left_for_10x_beside_floors``: what the 10x target
+  leaves for everything else (read, filter, contacts, report, ...).
 
 ``--profile`` also writes ``benchmarks/profiles/<trial>.prof`` (cProfile, CPU clock) and a
 top-20 text beside it. With ``--cache`` a second run reads the Parquet and VO caches a first one filled
@@ -237,6 +243,29 @@ def ref_klt_pairs_per_cpu_s(log: Path, max_frames: int = 300) -> float:
     return (len(frames) - 1) / (time.process_time() - t)
 
 
+def ref_bare_step_cpu_s(log: Path) -> tuple[float, int]:
+    """CPU seconds of bare PyBullet stepping of the trial's replay scene for the replay's span
+    (``replay_speed.bare_stepping``: the twin's own set-up driven by the torques the replay's
+    servos applied, held between the twin's samples; no servo, no recording), and the number of
+    1 ms steps: the replay's floor. The torques come from one untimed replay of the trial (the
+    log's own torques would drive a different motion: a fair floor steps the same one)."""
+    import numpy as np
+
+    from cobra_twin.pipeline.replay_stage import open_case
+    from cobra_twin.replay.drive import ReplayStart, drive
+    from cobra_twin.replay.profile import NOMINAL
+    from replay_speed import bare_stepping
+
+    case, _, _ = open_case(log, contacts=False)
+    span = case.hw.duration_s + 0.05
+    rep = drive(case.track, ReplayStart.of_run(case.hw), span, case.terrain, profile=NOMINAL, t0_ns=case.hw.t0_ns)
+    tau = rep.sim.joints.filter(like="tau_").to_numpy(np.float64)
+    del rep
+    t = time.process_time()
+    n = bare_stepping(case, tau, span, NOMINAL.speed)
+    return time.process_time() - t, n
+
+
 def keep_figures() -> list[dict[str, Any]]:
     """The figures the benchmark prints, taken from each trial's whole analysis as ``analyze``
     summarises it (``analyze_logs`` keeps only the summary): one dict per trial, filled as they run."""
@@ -339,6 +368,16 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
     res["vo_pairs_per_cpu_s"] = round(n_pairs / vo_s, 1) if vo_s > 0 else None
     res["ref_klt_pairs_per_cpu_s"] = round(klt, 1)
     res["vo_over_ref_klt"] = round(n_pairs / vo_s / klt, 3) if vo_s > 0 else None
+    bare_s, n_steps = ref_bare_step_cpu_s(log)
+    res["ref_bare_step_cpu_s"] = round(bare_s, 3)
+    res["ref_bare_steps"] = n_steps
+    res["replay_over_ref_bare_step"] = round(stages["replay"] / bare_s, 3) if bare_s > 0 else None
+    # the two floors no analysis of this trial avoids (the paper's 1 ms physics, KLT on every pair):
+    # with every other stage free, log s per CPU s could be at most this
+    floor_s = bare_s + max(n_pairs - 1, 0) / klt
+    res["floor_cpu_s"] = round(floor_s, 3)
+    res["log_s_per_cpu_s_ceiling"] = round(dur / floor_s, 2) if floor_s > 0 else None
+    res["cpu_s_left_for_10x_beside_floors"] = round(dur / RTF_TARGET - floor_s, 3)
     return res
 
 
@@ -420,6 +459,8 @@ def table(rows: list[dict[str, Any]]) -> str:
     lines.append(f"{'total':<16}" + "".join(f"{r['cpu_s']:>16.3f}" for r in rows))
     lines.append(f"{'log s / CPU s':<16}" + "".join(f"{r['log_s_per_cpu_s']:>16.2f}" for r in rows))
     lines.append(f"{'  w/o contacts':<16}" + "".join(f"{r['log_s_per_cpu_s_without_contacts']:>16.2f}" for r in rows))
+    lines.append(f"{'floors CPU s':<16}" + "".join(f"{r['floor_cpu_s']:>16.3f}" for r in rows))
+    lines.append(f"{'  ceiling':<16}" + "".join(f"{r['log_s_per_cpu_s_ceiling']:>16.2f}" for r in rows))
     lines.append(f"{'peak RSS MB':<16}" + "".join(f"{r['peak_rss_mb']:>16.1f}" for r in rows))
     return "\n".join(lines)
 
