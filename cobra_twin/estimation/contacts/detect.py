@@ -50,7 +50,13 @@ from cobra_twin.estimation.contacts.events import (
 )
 from cobra_twin.estimation.contacts.inputs import backlash_corrected, condition_motion
 from cobra_twin.estimation.contacts.isolate import ForceEstimate, IsolationConfig, isolate
-from cobra_twin.estimation.contacts.still import PLAY_FRACTION, StillStart, find_still_start
+from cobra_twin.estimation.contacts.still import (
+    PLAY_BLEND_PERIODS,
+    PLAY_FRACTION,
+    StillStart,
+    find_still_start,
+    play_operator_angles,
+)
 from cobra_twin.estimation.contacts.residual import (
     DEFAULT_OBSERVER_GAIN_PER_S,
     MotionInput,
@@ -172,6 +178,10 @@ class ResidualDetector:
     # after it until a shaft has turned through this share of the gear play
     still_start: bool = True
     still_play_fraction: float = PLAY_FRACTION
+    # from a straight still start, the link angles through the play taken up (the play
+    # operator, see ``still.play_operator_angles``) until the hold ends, blended into the
+    # torque-sign model over this many gait periods after it (None: the torque-sign model alone)
+    still_play_blend_periods: float | None = PLAY_BLEND_PERIODS
     # on rigid ground, read the joints' compliance and the loaded links' gap level from the
     # trial (loaded links lie on the plane, see ``compliance``) and fit again with the springs'
     # deflection taken out and the gap prior's scale at that level: True always, False never,
@@ -202,7 +212,7 @@ class ResidualDetector:
         and the force fit's gap prior growing tenfold at that level (``IsolationConfig.gap_scale_m``:
         a link as far above the plane as a loaded link typically shows needs ten times the
         evidence to carry load; 1 cm by default, the trial's own figure here)."""
-        corrected = backlash_corrected(motion, self.backlash_rad)
+        corrected = self._play_taken_up(motion, backlash_corrected(motion, self.backlash_rad))
         conditioned = condition_motion(corrected, self.motion_cutoff_hz)
         compliance = None
         if not self._calibrates():
@@ -218,6 +228,22 @@ class ResidualDetector:
         out = ForceFit(motion, prep, res, forces, None, compliance)
         fusion = self.effective_fusion()
         return out if fusion is None or fusion.depth_fraction is None else replace(out, depth=self._depth(out))
+
+    def _play_taken_up(self, motion: MotionInput, corrected: MotionInput) -> MotionInput:
+        """``corrected`` (the torque-sign model's link angles) with a straight still start's
+        play taken up from the links lying straight (:func:`play_operator_angles`), handed
+        back to ``corrected`` over ``still_play_blend_periods`` of the trial's gait period
+        (see ``still``); ``corrected`` where the detector does not hold the still start, the
+        robot does not lie straight or has no play."""
+        if self.still_play_blend_periods is None or not (self.still_start and self.backlash_rad):
+            return corrected
+        still = self._still(motion)
+        if not (still.found and still.straight):
+            return corrected
+        period = dominant_period_s(motion.q_rad, motion.t_s)
+        blend = self.still_play_blend_periods * period if period else 0.0
+        return replace(corrected, q_rad=play_operator_angles(motion.t_s, motion.q_rad, corrected.q_rad, still,
+                                                             self.backlash_rad, blend))
 
     def _calibration(self, conditioned: MotionInput, motion: MotionInput) -> tuple[JointCompliance, ForceFitParts]:
         """The joints' compliance and gap level from a first force fit of the play-corrected,

@@ -15,6 +15,15 @@ resting angle by ``play_fraction`` of the play the robot description gives (``ho
 the span's end where the play is zero). ``play_fraction`` 1 is the leave-out study's
 choice on its training members (``rigid_nominal``: first lift-off -50 ms at 0, +20 ms at
 1, +200 ms at 1.5; ``sand_nominal`` the same at 0 to 1.5).
+
+Through that take-up the links do not move, but a torque-sign model of the play (the link half
+the play behind the shaft on the side the torque pushes, ``inputs.backlash_corrected``) moves
+them with the shafts, the torques being small: on the stand-in family the kinematic gap then
+rises by 1-2 cm on links that are still down and falls again as they lift, and on sand, where
+the gap's mid-point is centimetres, the decoder held stance 0.1-0.3 s past the gait's first
+lift-offs. From a straight still start the detector's force fit reads the link angles of the
+play operator instead (:func:`play_operator_angles`: the links lie straight until their shafts
+meet them), handed back to the torque-sign model after the hold.
 """
 
 from __future__ import annotations
@@ -29,6 +38,9 @@ FloatArray = NDArray[np.float64]
 
 #: share of the gear play a shaft turns before the links move (see module doc)
 PLAY_FRACTION = 1.0
+#: periods of the gait over which the link angles of the play taken up (the play operator,
+#: :func:`play_operator_angles`) hand over to the torque-sign model after the hold (see there)
+PLAY_BLEND_PERIODS = 1.0 / 3.0
 
 
 @dataclass(frozen=True)
@@ -80,3 +92,40 @@ def play_taken_up_s(t_s: FloatArray, q_rad: FloatArray, rest_rad: FloatArray, th
     after = t_s >= end_s
     moved = np.flatnonzero(after & (np.abs(q_rad - rest_rad) > np.maximum(threshold_rad, play_rad)).any(axis=1))
     return float(t_s[moved[0]]) if moved.size else end_s
+
+
+def play_operator_angles(t_s: FloatArray, q_shaft_rad: FloatArray, q_loaded_rad: FloatArray, still: StillStart,
+                         play_rad: float, blend_s: float) -> FloatArray:
+    """Link angles (N, J) rad through a straight still start's gear play taken up.
+
+    A straight robot at rest lies with its links straight (0 rad) whatever its shafts read
+    inside the play. From there each link stays where it lies until its shaft, turning, meets
+    it from one side of the play, and then follows the shaft half the play (``play_rad`` / 2)
+    behind (the play, or backlash, operator: ``link = clip(link, shaft - b/2, shaft + b/2)``).
+    This is exact while the shaft drives the link, up to the shaft's first reversal; after
+    that the load decides on which side of the play the link sits, which ``q_loaded_rad``
+    (N, J) (the torque-sign model of ``inputs.backlash_corrected``) follows. The operator's
+    angles are used through ``still.hold_s``, then blended linearly into ``q_loaded_rad``
+    over ``blend_s`` s. ``q_loaded_rad`` unchanged without a found, straight still start or play.
+
+    Measured against the family's true link angles (``score_family.true_link_angles``; 3 s
+    from the still start's end, the members with play): in the play take-up (still end to
+    hold) the operator's RMS error is 0.6-0.8 deg against 1.7-2.7 deg for the torque-sign
+    model (1.6 against 2.0 on the ripples); over the 3 s the error is least for blends of
+    1.0-2.0 s on gait 1 (0.3 Hz), 1.0 s on gait 2, and flat where the play is 1-1.5 deg. The
+    detector blends over :data:`PLAY_BLEND_PERIODS` of the trial's own period.
+    """
+    if not (still.found and still.straight and play_rad > 0):
+        return q_loaded_rad
+    half = 0.5 * play_rad
+    stop = int(np.searchsorted(t_s, still.hold_s + max(blend_s, 0.0), side="right"))
+    link = np.zeros(q_shaft_rad.shape[1])
+    driven = np.empty((stop, q_shaft_rad.shape[1]))
+    for i in range(stop):
+        link = np.clip(link, q_shaft_rad[i] - half, q_shaft_rad[i] + half)
+        driven[i] = link
+    w = np.clip((t_s[:stop] - still.hold_s) / blend_s, 0.0, 1.0)[:, None] if blend_s > 0 \
+        else (t_s[:stop] > still.hold_s)[:, None].astype(float)
+    out = q_loaded_rad.copy()
+    out[:stop] = (1.0 - w) * driven + w * q_loaded_rad[:stop]
+    return out

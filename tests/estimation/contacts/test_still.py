@@ -7,7 +7,12 @@ import math
 import numpy as np
 
 from cobra_twin.estimation.contacts.events import GapFusion, HysteresisConfig, fused_contact_state
-from cobra_twin.estimation.contacts.still import find_still_start
+from cobra_twin.estimation.contacts.detect import ResidualDetector
+from cobra_twin.estimation.contacts.dynamics import ChainModel
+from cobra_twin.estimation.contacts.inputs import backlash_corrected
+from cobra_twin.estimation.contacts.residual import MotionInput
+from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS, find_still_start, play_operator_angles
+from cobra_twin.model.spec import COBRA
 
 T = np.round(np.arange(0.0, 8.0, 0.01), 6)
 
@@ -56,3 +61,56 @@ def test_links_held_until_a_shaft_has_turned_through_its_gear_play() -> None:
     assert abs(s.hold_s - T[moved[0]]) <= 0.02 and s.hold_s > s.end_s + 0.2  # rest: the noisy median
     half = find_still_start(T, q, play_rad=play, play_fraction=0.5)
     assert s.end_s < half.hold_s < s.hold_s
+
+
+def _ramp_through_play(play: float, rest_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """One joint of a straight robot whose shaft rests at ``rest_rad`` inside the play, still
+    for 2 s, then turning at 10 deg/s; (q (N, 1), the torque-sign model's angles (N, 1) with
+    no torque: the shaft's own)."""
+    q = (rest_rad + np.radians(10.0) * np.clip(T - 2.0, 0.0, None))[:, None]
+    return q, q.copy()
+
+
+def test_the_links_of_a_straight_still_start_stay_straight_until_the_shaft_meets_them() -> None:
+    play, rest = math.radians(6.0), math.radians(-1.0)
+    q, loaded = _ramp_through_play(play, rest)
+    s = find_still_start(T, q, play_rad=play)
+    assert s.found and s.straight
+    blend = 1.0
+    link = play_operator_angles(T, q, loaded, s, play, blend)
+    # the link lies straight (0) while the shaft crosses the play: it meets the link at +b/2
+    meets = 2.0 + (0.5 * play - rest) / np.radians(10.0)
+    before = (T < meets - 0.02)
+    assert np.allclose(link[before], 0.0) and not np.allclose(loaded[before & (T > s.end_s)], 0.0)
+    # then it follows the shaft half the play behind, up to the hold
+    driven = (T > meets + 0.02) & (T <= s.hold_s)
+    assert driven.any() and np.allclose(link[driven, 0], q[driven, 0] - 0.5 * play)
+    # handed over to the torque-sign model over ``blend`` s after the hold
+    assert np.allclose(link[T >= s.hold_s + blend + 0.01], loaded[T >= s.hold_s + blend + 0.01])
+    mid = np.argmin(np.abs(T - (s.hold_s + 0.5 * blend)))
+    assert np.isclose(link[mid, 0], loaded[mid, 0] - 0.25 * play, atol=np.radians(0.1))
+
+
+def test_the_play_operator_needs_a_straight_still_start_and_play() -> None:
+    play = math.radians(6.0)
+    q, loaded = _ramp_through_play(play, 0.0)
+    s = find_still_start(T, q, play_rad=play)
+    assert play_operator_angles(T, q, loaded, s, 0.0, 1.0) is loaded
+    bent = find_still_start(T, q + math.radians(20.0), play_rad=play)
+    assert not bent.straight and play_operator_angles(T, q, loaded, bent, play, 1.0) is loaded
+
+
+def test_the_detector_fits_a_straight_still_starts_links_through_the_play() -> None:
+    """The force fit's angles: straight through the play taken up, not the shafts' (whose
+    turning inside the play the torque-sign model, at zero torque, reads as the links')."""
+    n, play = len(T), math.radians(6.0)
+    q = np.zeros((n, 11))
+    q[:, 4] = np.radians(10.0) * np.clip(T - 2.0, 0.0, None)
+    z = np.zeros((n, 3))
+    motion = MotionInput(T, q, np.gradient(q, T, axis=0), np.zeros((n, 11)), np.tile(np.eye(3), (n, 1, 1)), z, z)
+    model = ChainModel.from_spec(COBRA)
+    for periods, straight in ((PLAY_BLEND_PERIODS, True), (None, False)):
+        det = ResidualDetector(model, backlash_rad=play, still_play_blend_periods=periods)
+        fitted = det._play_taken_up(motion, backlash_corrected(motion, play)).q_rad
+        crossing = (T > 2.05) & (T < 2.25)  # the shaft inside the play (it meets the link at 2.3 s)
+        assert np.allclose(fitted[crossing, 4], 0.0) == straight
