@@ -314,6 +314,9 @@ class ResidualDetector:
         thr = {"sigma_n": sigma, "on_n": on, "off_n": off, "ground": self.ground,
                "still_start_end_s": still.end_s, "still_start_straight": still.straight,
                "still_hold_s": still.hold_s,
+               # the gait periods over which the fit's play operator hands over (None: not used)
+               "still_play_blend_periods": self.still_play_blend_periods
+               if still.found and still.straight and self.backlash_rad else None,
                # the joints' compliance read from the trial (rad/N m; None: not read)
                "joint_compliance_rad_per_nm": None if fit.compliance is None else fit.compliance.c_rad_per_nm,
                # the loaded links' mean gap at it (m; the force fit's gap prior scale; None: not read)
