@@ -25,6 +25,7 @@ number per trial; a 0.2-0.4 Hz gait at 100 Hz keeps every stance phase at half t
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,36 +42,97 @@ FloatArray = NDArray[np.float64]
 N_DEPTHS = 80
 MIN_DEPTH_M = 0.002
 STRIDE = 2
+#: how "gap below d" is scored against "loaded" (:func:`agreement_depth`): ``f1`` (the
+#: detector's: F1 of the loaded class), and, for the study only (``score_depth``; none beats
+#: ``f1`` held out, see module doc), ``macro-f1`` (the mean of both classes' F1: counting every
+#: link down scores 0 on the unloaded class), ``balanced`` (balanced accuracy) and ``quantile``
+#: (no curve: the gap below which as many link-samples lie as are loaded)
+CRITERIA = ("f1", "macro-f1", "balanced", "quantile")
 
 
 @dataclass(frozen=True)
 class StanceDepth:
-    """A trial's stance depth (m), the agreement F1 it reached, and the loaded fraction of
-    link-samples (from the prior-free force fit)."""
+    """A trial's stance depth (m), the agreement it reached (F1 for the detector's criterion,
+    see :data:`CRITERIA`), and the loaded fraction of link-samples (from the prior-free force fit)."""
 
     depth_m: float
     agreement_f1: float
     loaded_fraction: float
 
 
+def _criterion_curve(loaded: NDArray[np.bool_], g: FloatArray, depths: FloatArray, criterion: str) -> FloatArray:
+    """The agreement (see :data:`CRITERIA`) of "gap below d" with ``loaded`` for each depth d."""
+    n = loaded.size
+    n_loaded = int(loaded.sum())
+    below = g.ravel()[None, :] < depths[:, None]  # (depths, link-samples)
+    tp = (below & loaded.ravel()).sum(axis=1).astype(float)
+    n_below = below.sum(axis=1).astype(float)
+    fp, fn = n_below - tp, n_loaded - tp
+    tn = n - n_loaded - fp
+    f1: FloatArray = 2.0 * tp / np.maximum(2.0 * tp + fp + fn, 1.0)
+    if criterion == "f1":
+        return f1
+    if criterion == "macro-f1":
+        f1_unloaded: FloatArray = 2.0 * tn / np.maximum(2.0 * tn + fp + fn, 1.0)
+        return 0.5 * (f1 + f1_unloaded)
+    balanced: FloatArray = 0.5 * (tp / max(n_loaded, 1) + tn / max(n - n_loaded, 1))
+    return balanced
+
+
 def agreement_depth(fn_free_n: FloatArray, gap_m: FloatArray, loaded_n: float, max_depth_m: float,
-                    use: NDArray[np.bool_]) -> StanceDepth:
+                    use: NDArray[np.bool_], criterion: str = "f1") -> StanceDepth:
     """The gap threshold (see module doc, step 3) from prior-free forces ``fn_free_n`` (N, L),
-    gaps ``gap_m`` (N, L), the load threshold ``loaded_n`` (N), over the samples ``use`` (N,)."""
+    gaps ``gap_m`` (N, L), the load threshold ``loaded_n`` (N), over the samples ``use`` (N,),
+    by the agreement ``criterion`` (one of :data:`CRITERIA`; ``f1`` is the detector's)."""
     if max_depth_m <= MIN_DEPTH_M:
         raise ContactError(f"stance depth search up to {max_depth_m} m; it must exceed {MIN_DEPTH_M} m")
+    if criterion not in CRITERIA:
+        raise ContactError(f"stance depth criterion {criterion!r}; choose one of {', '.join(CRITERIA)}")
     loaded = fn_free_n[use] > loaded_n
     g = gap_m[use]
     if loaded.size == 0 or not loaded.any():
         return StanceDepth(float("nan"), float("nan"), 0.0)
     depths = np.geomspace(MIN_DEPTH_M, max_depth_m, N_DEPTHS)
-    n_loaded = loaded.sum()
-    f1 = np.array([2.0 * (loaded & (g < d)).sum() / (n_loaded + (g < d).sum()) for d in depths])
-    k = int(np.argmax(f1))
+    if criterion == "quantile":  # as many link-samples counted down as are loaded
+        q = float(np.quantile(g, loaded.mean()))
+        k = min(int(np.searchsorted(depths, q)), N_DEPTHS - 1)
+        score = _criterion_curve(loaded, g, depths[k:k + 1], "f1")[0]
+        found = MIN_DEPTH_M <= q < max_depth_m and not bool((g <= q).all())
+        return StanceDepth(q if found else float("nan"), float(score), float(loaded.mean()))
+    curve = _criterion_curve(loaded, g, depths, criterion)
+    k = int(np.argmax(curve))
     # at the top of the search, or counting every link-sample down: not identified
     identified = k < N_DEPTHS - 1 and not bool((g < depths[k]).all())
     depth = float(depths[k]) if identified else float("nan")
-    return StanceDepth(depth, float(f1[k]), float(loaded.mean()))
+    return StanceDepth(depth, float(curve[k]), float(loaded.mean()))
+
+
+class FreeFit(NamedTuple):
+    """What the depth search reads: prior-free normal forces (M, L) N and gaps (M, L) m on
+    every :data:`STRIDE`-th sample, which of those samples lie in the gait (M,), the load
+    threshold (N) and the search's top (m, the shell's diameter)."""
+
+    fn_n: FloatArray
+    gap_m: FloatArray
+    use: NDArray[np.bool_]
+    loaded_n: float
+    max_depth_m: float
+
+    def depth(self, criterion: str = "f1") -> StanceDepth:
+        """The stance depth by ``criterion`` (see :func:`agreement_depth`)."""
+        return agreement_depth(self.fn_n, self.gap_m, self.loaded_n, self.max_depth_m, self.use, criterion)
+
+
+def free_fit(model: ChainModel, prep: Prepared, residual: Residual, config: IsolationConfig,
+             gap_m: FloatArray, from_s: float, weight_fraction: float = 0.02) -> FreeFit:
+    """The prior-free force fit the depth is read from (module doc, steps 1-2; parameters as
+    :func:`stance_depth`)."""
+    every = slice(None, None, STRIDE)
+    free = isolate(model, prep.take(every), Residual(residual.t_s[every], residual.r[every], residual.method),
+                   replace(config, gap_scale_m=None))
+    weight = model.total_mass_kg * abs(float(G_WORLD_MPS2[2]))
+    return FreeFit(free.fn_n, gap_m[every], residual.t_s[every] >= from_s, weight_fraction * weight,
+                   2.0 * model.radius_m)
 
 
 def stance_depth(model: ChainModel, prep: Prepared, residual: Residual, config: IsolationConfig,
@@ -83,9 +145,4 @@ def stance_depth(model: ChainModel, prep: Prepared, residual: Residual, config: 
     from_s : the gait's start (end of the still start), s on the residual's clock: the
         samples before it (every link down) say nothing about the depth.
     """
-    every = slice(None, None, STRIDE)
-    free = isolate(model, prep.take(every), Residual(residual.t_s[every], residual.r[every], residual.method),
-                   replace(config, gap_scale_m=None))
-    weight = model.total_mass_kg * abs(float(G_WORLD_MPS2[2]))
-    use = residual.t_s[every] >= from_s
-    return agreement_depth(free.fn_n, gap_m[every], weight_fraction * weight, 2.0 * model.radius_m, use)
+    return free_fit(model, prep, residual, config, gap_m, from_s, weight_fraction).depth()

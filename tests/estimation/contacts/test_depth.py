@@ -48,3 +48,45 @@ def test_agreement_that_grows_to_the_top_of_the_search_is_no_depth() -> None:
         gap = rng.uniform(0.0, top, (500, 12))
         d = agreement_depth(np.full(gap.shape, 10.0), gap, 2.0, 0.1, np.ones(500, bool))
         assert np.isnan(d.depth_m) and d.loaded_fraction == 1.0
+
+
+def _mostly_loaded(rng: np.random.Generator, depth_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Soft sand's case, closed form: 80 % of the link-samples loaded, of which 70 % sit below
+    ``depth_m`` and 30 % anywhere up to the search's top (load at gaps the gait gives links
+    over the surface); the unloaded 20 % all above ``depth_m``. F1 of "gap below d" is then
+    2 * 0.56 / (0.8 + 0.56) = 0.82 at ``depth_m`` against 2 * 0.8 / 1.8 = 0.89 with every link
+    counted down; the unloaded class's F1 is 0 there and 0.62 at ``depth_m``."""
+    n, top = (4000, 12), 0.1
+    loaded = rng.random(n) < 0.8
+    low = rng.random(n) < 0.7
+    gap = np.where(loaded & low, rng.uniform(0.0, depth_m, n), rng.uniform(depth_m, top, n))
+    gap = np.where(loaded & ~low, rng.uniform(0.0, top, n), gap)
+    return np.where(loaded, 10.0, 0.0), gap
+
+
+def test_mostly_loaded_links_defeat_f1_but_not_an_agreement_of_both_classes() -> None:
+    rng = np.random.default_rng(7)
+    fn, gap = _mostly_loaded(rng, 0.03)
+    use = np.ones(len(gap), bool)
+    assert np.isnan(agreement_depth(fn, gap, 2.0, 0.1, use).depth_m)  # the detector's F1: no depth
+    for criterion in ("macro-f1", "balanced"):
+        d = agreement_depth(fn, gap, 2.0, 0.1, use, criterion)
+        assert d.depth_m == pytest.approx(0.03, rel=0.1), criterion
+        assert d.loaded_fraction == pytest.approx(0.8, abs=0.01)
+    # the loaded fraction's gap quantile: 80 % of the link-samples lie below it
+    q = agreement_depth(fn, gap, 2.0, 0.1, use, "quantile")
+    assert float(np.mean(gap < q.depth_m)) == pytest.approx(0.8, abs=0.005)
+    with pytest.raises(ContactError, match="criterion"):
+        agreement_depth(fn, gap, 2.0, 0.1, use, "accuracy")
+
+
+@pytest.mark.parametrize("criterion", ["f1", "macro-f1", "balanced", "quantile"])
+def test_every_criterion_finds_a_clean_depth_and_none_without_load(criterion: str) -> None:
+    rng = np.random.default_rng(3)
+    gap = rng.uniform(0.0, 0.1, (2000, 12))
+    fn = np.where(gap < 0.04, 10.0, 0.0)
+    use = np.ones(2000, bool)
+    assert agreement_depth(fn, gap, 2.0, 0.1, use, criterion).depth_m == pytest.approx(0.04, rel=0.06)
+    assert np.isnan(agreement_depth(np.zeros_like(gap), gap, 2.0, 0.1, use, criterion).depth_m)
+    every = agreement_depth(np.full(gap.shape, 10.0), gap, 2.0, 0.1, use, criterion)
+    assert np.isnan(every.depth_m) and every.loaded_fraction == 1.0
