@@ -20,6 +20,19 @@ The gap fusion (``events.GapFusion.depth_fraction``) then puts its mid-point at 
 that depth, the fraction chosen on training trials, and keeps its fixed mid-point where no
 depth was found. The prior-free fit runs on every :data:`STRIDE`-th sample (the depth is one
 number per trial; a 0.2-0.4 Hz gait at 100 Hz keeps every stance phase at half the samples).
+
+Other agreements (:data:`CRITERIA`, issue 12, ``benchmarks/sand_depth_study.py``): on
+``sand_soft_round`` 64 % of the gait's link-samples are loaded in the prior-free fit and F1
+keeps rising to the search's top, where it reaches 2 p / (1 + p) for a loaded fraction p by
+counting every link down; criteria that penalise that (macro-F1 of both classes, balanced
+accuracy, F1 over the decisive forces only, the gap quantile at the loaded fraction) do find a
+depth there (1.6-4.3 cm), but none keeps the order the sands need: the best fixed mid-point on
+each member's own truth (``score_surface.oracle``) runs from 1.5 cm (``sand_firm_light``) to
+5-6 cm (``sand_soft_round``, ``sand_g2_play``), ``sand_firm_light``'s at 0.38 of
+``sand_nominal``'s; F1's depths put it at 0.64, every other criterion at 0.95 or above. Under leave-one-out over the five sand members the mean held-out objective
+is 2.01 with F1 against 1.73-1.98 for the others (the leave-out grid's depth fractions; 1.56-1.89
+with fractions up to 3), and no criterion brings ``sand_soft_round``'s duty error under 0.13
+(0.149 with F1). The detector keeps F1.
 """
 
 from __future__ import annotations
@@ -45,9 +58,14 @@ STRIDE = 2
 #: how "gap below d" is scored against "loaded" (:func:`agreement_depth`): ``f1`` (the
 #: detector's: F1 of the loaded class), and, for the study only (``score_depth``; none beats
 #: ``f1`` held out, see module doc), ``macro-f1`` (the mean of both classes' F1: counting every
-#: link down scores 0 on the unloaded class), ``balanced`` (balanced accuracy) and ``quantile``
-#: (no curve: the gap below which as many link-samples lie as are loaded)
-CRITERIA = ("f1", "macro-f1", "balanced", "quantile")
+#: link down scores 0 on the unloaded class), ``balanced`` (balanced accuracy), ``decisive`` (F1
+#: over the link-samples whose force is decisive only: loaded above 2.5 x the load threshold,
+#: unloaded below half of it, i.e. 5 % and 1 % of the weight at the detector's 2 %, the
+#: stance definitions force-plate practice reports) and ``quantile`` (no curve: the gap below
+#: which as many link-samples lie as are loaded)
+CRITERIA = ("f1", "macro-f1", "balanced", "decisive", "quantile")
+#: the ``decisive`` criterion's loaded / unloaded forces, as multiples of the load threshold
+DECISIVE_ABOVE, DECISIVE_BELOW = 2.5, 0.5
 
 
 @dataclass(frozen=True)
@@ -88,8 +106,11 @@ def agreement_depth(fn_free_n: FloatArray, gap_m: FloatArray, loaded_n: float, m
         raise ContactError(f"stance depth search up to {max_depth_m} m; it must exceed {MIN_DEPTH_M} m")
     if criterion not in CRITERIA:
         raise ContactError(f"stance depth criterion {criterion!r}; choose one of {', '.join(CRITERIA)}")
-    loaded = fn_free_n[use] > loaded_n
-    g = gap_m[use]
+    fn, g = fn_free_n[use], gap_m[use]
+    if criterion == "decisive":
+        decisive = (fn > DECISIVE_ABOVE * loaded_n) | (fn < DECISIVE_BELOW * loaded_n)
+        fn, g = fn[decisive], g[decisive]  # (link-samples,)
+    loaded = fn > loaded_n
     if loaded.size == 0 or not loaded.any():
         return StanceDepth(float("nan"), float("nan"), 0.0)
     depths = np.geomspace(MIN_DEPTH_M, max_depth_m, N_DEPTHS)
@@ -99,7 +120,7 @@ def agreement_depth(fn_free_n: FloatArray, gap_m: FloatArray, loaded_n: float, m
         score = _criterion_curve(loaded, g, depths[k:k + 1], "f1")[0]
         found = MIN_DEPTH_M <= q < max_depth_m and not bool((g <= q).all())
         return StanceDepth(q if found else float("nan"), float(score), float(loaded.mean()))
-    curve = _criterion_curve(loaded, g, depths, criterion)
+    curve = _criterion_curve(loaded, g, depths, "f1" if criterion == "decisive" else criterion)
     k = int(np.argmax(curve))
     # at the top of the search, or counting every link-sample down: not identified
     identified = k < N_DEPTHS - 1 and not bool((g < depths[k]).all())

@@ -80,7 +80,20 @@ def test_mostly_loaded_links_defeat_f1_but_not_an_agreement_of_both_classes() ->
         agreement_depth(fn, gap, 2.0, 0.1, use, "accuracy")
 
 
-@pytest.mark.parametrize("criterion", ["f1", "macro-f1", "balanced", "quantile"])
+def test_the_decisive_agreement_leaves_the_ambiguous_forces_out() -> None:
+    """Light loads (between 1 % and 5 % of the weight at a 2 % threshold) on links far over
+    the surface spoil F1 everywhere; left out, the depth under the firm loads is found."""
+    rng = np.random.default_rng(5)
+    gap = rng.uniform(0.0, 0.1, (3000, 12))
+    fn = np.where(gap < 0.03, 10.0, 0.0)
+    light = (gap >= 0.03) & (rng.random(gap.shape) < 0.6)
+    fn[light] = 3.0  # above the 2 N threshold, under 2.5 x it
+    use = np.ones(3000, bool)
+    assert np.isnan(agreement_depth(fn, gap, 2.0, 0.1, use).depth_m)
+    assert agreement_depth(fn, gap, 2.0, 0.1, use, "decisive").depth_m == pytest.approx(0.03, rel=0.06)
+
+
+@pytest.mark.parametrize("criterion", ["f1", "macro-f1", "balanced", "decisive", "quantile"])
 def test_every_criterion_finds_a_clean_depth_and_none_without_load(criterion: str) -> None:
     rng = np.random.default_rng(3)
     gap = rng.uniform(0.0, 0.1, (2000, 12))
