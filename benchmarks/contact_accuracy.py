@@ -230,10 +230,28 @@ def constants_from(path: Path) -> dict[str, Any]:
 
 
 def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth: bool = False,
-                    protocol: str = "leave-one-out", rigid_calibration: bool = False) -> dict[str, Any]:
+                    protocol: str = "leave-one-out", rigid_calibration: bool = False,
+                    shipped_blend: str | None = None) -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_study import leave_out_study as study
+    from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 
-    return study(logs, rows, motion, joint_truth, protocol, rigid_calibration)
+    blend = PLAY_BLEND_PERIODS if shipped_blend is None else hand_over(shipped_blend)
+    return study(logs, rows, motion, joint_truth, protocol, rigid_calibration, blend)
+
+
+def hand_over(text: str) -> float | None:
+    """A play operator's hand-over from the command line: gait periods (``0.5``, ``1/3``) or
+    ``none`` (no operator)."""
+    if text.strip().lower() == "none":
+        return None
+    num, _, den = text.partition("/")
+    try:
+        value = float(num) / (float(den) if den else 1.0)
+    except (ValueError, ZeroDivisionError):
+        raise SystemExit(f"--shipped-blend-periods {text!r}: give gait periods (0.5, 1/3) or none") from None
+    if value < 0:
+        raise SystemExit(f"--shipped-blend-periods {text!r}: a hand-over is at least 0 periods")
+    return value
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -269,10 +287,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="campaign mode: the residual detectors decide with the gap-fusion constants a --leave-out "
                          "run chose on all the family's members (its JSON output), in place of the built-in ones: "
                          "how constants chosen on the stand-ins carry to this campaign")
+    ap.add_argument("--shipped-blend-periods", default=None, metavar="PERIODS",
+                    help="--leave-out: score the shipped detector (the JSON's 'shipped') with this hand-over of the "
+                         "still start's play operator (gait periods, e.g. 0.5 or 1/3, or none) in place of the "
+                         "built-in still.PLAY_BLEND_PERIODS; the folds choose theirs on their training members")
     args = ap.parse_args(argv)
     if args.leave_out:
         summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth, args.protocol,
-                                  args.rigid_calibration)
+                                  args.rigid_calibration, args.shipped_blend_periods)
         print(json.dumps(summary, default=float))
         return 0
     with tempfile.TemporaryDirectory(prefix="cobra_contacts_bench_") as tmp:

@@ -14,8 +14,10 @@ detector's gap-fusion constants (per kind of ground) are chosen by a grid search
 fraction of the trial's own stance depth (with ``rigid_calibration``, on rigid ground also as a
 fraction of the loaded links' gap level, every member's fit then reading its joints' compliance
 and that level, see ``compliance``); then, with them, the still start's hold
-(:func:`hold_objective`); each candidate is decided from one force fit per member
-(:func:`force_fit`, ``ResidualDetector.decide``). A held-out member's figures (:func:`scores`)
+(:func:`hold_objective`) and with ``grid(blends=True)`` together with it the play operator's
+hand-over (``still.play_operator_angles``; its own force fit per hold and hand-over); each
+candidate is decided from one force fit per member and fit setting (:func:`force_fit`,
+``ResidualDetector.decide``). A held-out member's figures (:func:`scores`)
 are those of the observer and of the |torque| threshold baseline, at 1, 2 and 5 % of the
 weight, the raw per-sample figures (the simulator's own contact flags) beside them, checked
 against issue 12's targets (:func:`checks`). The speed (``rtf``: trial length over detection
@@ -42,7 +44,7 @@ from cobra_twin.estimation.contacts.score import ContactTruth, score_estimate, t
 from cobra_twin.estimation.contacts.score_folds import Grid
 from cobra_twin.estimation.contacts.score_stance import WEIGHT_FRACTIONS, OnsetMisses, score_stance, still_start_liftoff
 from cobra_twin.errors import ContactError
-from cobra_twin.estimation.contacts.still import PLAY_FRACTION
+from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS, PLAY_FRACTION
 from cobra_twin.estimation.contacts.stage import ContactConfig, body_model, detector_params, motion_of
 from cobra_twin.estimation.pipeline import EstimateConfig, estimate_trial
 from cobra_twin.ingest import open_trial
@@ -59,9 +61,18 @@ GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.002, 0.003, 0.004, 
                                       # ... and of its gap level (rigid ground; see ``compliance``)
                                       "level_fraction": (0.5, 0.75, 1.0, 1.5, 2.0),
                                       "still_play_fraction": (0.0, 0.5, 1.0, 1.5),
+                                      # the play operator's hand-over after the hold (gait periods;
+                                      # None: the torque-sign model alone; see ``HAND_OVERS``)
+                                      "still_play_blend_periods": (None, 0.25, 1.0 / 3.0, 0.5, 1.0),
                                       # the force term's mid-point at least this share of the weight
                                       # (None: noise-based alone), the gap's evidence for contact capped
                                       "force_weight_fraction": (None, 0.02), "gap_clip_on": (None, 1.0)}
+#: why these hand-overs: None is the detector without the play operator (the torque-sign model
+#: throughout, as before it); 1/4, 1/3 and 1/2 of a period are the values first compared on the
+#: held-out figures (1/3 shipped), kept so the folds can confirm or move that choice on training
+#: members alone; 1 period brackets them from above, towards the 1-2 s blends the family's true
+#: link angles favour (``still.play_operator_angles``: 0.3-0.6 periods of gait 1, 0.5 of gait 2)
+HAND_OVERS = GRID["still_play_blend_periods"]
 #: kinds of ground whose gap mid-point may also be a fraction of the trial's own stance depth
 #: (see ``depth``): the grid then offers ``depth_fraction`` in place of a fixed mid-point
 DEPTH_GROUNDS = ("deformable",)
@@ -151,13 +162,15 @@ def true_link_angles(trial: Any, t_s: FloatArray, n_joints: int) -> FloatArray:
 
 
 def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
-           play_fraction: float | None = None, fit: ForceFit | None = None) -> tuple[ContactEstimate, float]:
+           play_fraction: float | None = None, fit: ForceFit | None = None,
+           blend_periods: float | None = PLAY_BLEND_PERIODS) -> tuple[ContactEstimate, float]:
     """Run one detector on a member (``play_fraction``: the still start's hold, see
-    ``still``; None: the detector's default); the estimate and its CPU time (s). ``fit``: the
-    member's force fit (:func:`force_fit`) to decide from instead of fitting again (the grid's
-    candidates differ only in how they decide)."""
-    params = {} if method == BASELINE else {**run.params, **({"fusion": fusion} if fusion else {}),
-                                           **({} if play_fraction is None else {"still_play_fraction": play_fraction})}
+    ``still``; None: the detector's default; ``blend_periods``: the play operator's hand-over,
+    None: no operator); the estimate and its CPU time (s). ``fit``: the member's force fit
+    (:func:`force_fit`, of the same hold and hand-over) to decide from instead of fitting
+    again (the grid's fusions differ only in how they decide)."""
+    params = {} if method == BASELINE else {**_fit_params(run, play_fraction, blend_periods),
+                                           **({"fusion": fusion} if fusion else {})}
     c0 = time.process_time()
     detector = make_detector(method, run.model, **params)
     if fit is not None and isinstance(detector, ResidualDetector):
@@ -167,17 +180,25 @@ def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
     return est, time.process_time() - c0
 
 
-def timed(run: MemberRun, method: str, fusion: GapFusion | None = None,
-          play_fraction: float | None = None) -> tuple[ContactEstimate, float]:
+def _fit_params(run: MemberRun, play_fraction: float | None, blend_periods: float | None) -> dict[str, Any]:
+    # the member's detector parameters with the still start's hold and the play operator's hand-over
+    return {**run.params, **({} if play_fraction is None else {"still_play_fraction": play_fraction}),
+            "still_play_blend_periods": blend_periods}
+
+
+def timed(run: MemberRun, method: str, fusion: GapFusion | None = None, play_fraction: float | None = None,
+          blend_periods: float | None = PLAY_BLEND_PERIODS) -> tuple[ContactEstimate, float]:
     """:func:`detect` run :data:`TIMING_REPEATS` times: the estimate and the least CPU time (s)."""
-    runs = [detect(run, method, fusion, play_fraction) for _ in range(TIMING_REPEATS)]
+    runs = [detect(run, method, fusion, play_fraction, None, blend_periods) for _ in range(TIMING_REPEATS)]
     return runs[0][0], min(cpu for _, cpu in runs)
 
 
-def force_fit(run: MemberRun) -> ForceFit:
+def force_fit(run: MemberRun, play_fraction: float | None = None,
+              blend_periods: float | None = PLAY_BLEND_PERIODS) -> ForceFit:
     """The main detector's force fit of a member (with its stance depth where its ground's
-    fusion reads one), for the grid's candidates to decide from."""
-    detector = make_detector(MAIN, run.model, **run.params)
+    fusion reads one), for the grid's candidates to decide from; ``play_fraction`` and
+    ``blend_periods`` as in :func:`detect` (the play operator runs until the hold ends)."""
+    detector = make_detector(MAIN, run.model, **_fit_params(run, play_fraction, blend_periods))
     if not isinstance(detector, ResidualDetector):  # pragma: no cover - MAIN is a residual detector
         raise ContactError(f"{MAIN} is not a residual detector")
     return detector.fit(run.motion)
@@ -257,12 +278,14 @@ def fusion_of(c: dict[str, Any]) -> GapFusion:
     return GapFusion(**{f.name: c[f.name] for f in fields(GapFusion) if f.name in c})
 
 
-def grid(levels: bool = False) -> Grid:
+def grid(levels: bool = False, blends: bool = False) -> Grid:
     """The study's candidates (:data:`GRID`) for :func:`score_folds.choose_kind`; ``levels``:
     also mid-points as fractions of the gap level on :data:`LEVEL_GROUNDS` (whose fits then
-    read it)."""
+    read it); ``blends``: the play operator's hand-overs (:data:`HAND_OVERS`) chosen with the
+    hold (their rows need a force fit per hold and hand-over: ``score_study.GridRows``)."""
     return Grid(fixed_candidates(), depth_candidates, DEPTH_GROUNDS + (LEVEL_GROUNDS if levels else ()),
-                grid_values("still_play_fraction"), PLAY_FRACTION)
+                grid_values("still_play_fraction"), PLAY_FRACTION, HAND_OVERS if blends else (),
+                PLAY_BLEND_PERIODS)
 
 
 def fusion_for(choice: dict[str, Any], run: MemberRun) -> GapFusion | None:
@@ -282,6 +305,16 @@ def play_fraction_for(choice: dict[str, Any], run: MemberRun) -> float | None:
     c = choice.get(run.params.get("ground") or "none", {}).get("chosen") or {}
     f = c.get("still_play_fraction")
     return None if f is None else float(f)
+
+
+def blend_for(choice: dict[str, Any], run: MemberRun) -> float | None:
+    """The chosen hand-over of the play operator (gait periods; None: no operator) for a
+    member's kind of ground (the detector's default where none was chosen)."""
+    c = choice.get(run.params.get("ground") or "none", {}).get("chosen") or {}
+    if "still_play_blend_periods" not in c:
+        return PLAY_BLEND_PERIODS
+    b = c["still_play_blend_periods"]
+    return None if b is None else float(b)
 
 
 def checks(main: dict[str, Any], base: dict[str, Any]) -> dict[str, bool]:

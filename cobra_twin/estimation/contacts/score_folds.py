@@ -11,8 +11,9 @@ constants are chosen on; the two never share a member. Two protocols:
   (one per kind of ground in ``standin_family.TRAIN``), every other member scored.
 
 The choice (:func:`choose_kind`) reads only a lookup of each (member, fusion, still-start
-hold) candidate's objectives (:data:`RowOf`), which the study computes once per member and
-candidate and shares between folds; so this module is pure, and its tests use fake rows.
+hold, play operator's hand-over) candidate's objectives (:data:`RowOf`), which the study
+computes once per member and candidate and shares between folds; so this module is pure, and
+its tests use fake rows.
 """
 
 from __future__ import annotations
@@ -26,11 +27,14 @@ import numpy as np
 
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.events import GapFusion
+from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 
-#: a candidate's objective on one member: ``(member name, fusion, still-start play fraction)``
-#: -> the fusion's objective where the play fraction is None (the detector's default hold), else
-#: the hold's objective (which also weighs the still start's first lift-off)
-RowOf = Callable[[str, GapFusion, "float | None"], float]
+#: a candidate's objective on one member: ``(member name, fusion, still-start play fraction[,
+#: hand-over periods])`` -> the fusion's objective where the play fraction is None (the detector's
+#: default hold), else the hold's objective (which also weighs the still start's first lift-off);
+#: the fourth argument (the play operator's hand-over in gait periods, None: no operator; the
+#: detector's default where not given) only where the grid has ``blends``
+RowOf = Callable[..., float]
 PROTOCOLS = ("leave-one-out", "single-train")
 
 
@@ -46,24 +50,31 @@ class Grid(NamedTuple):
     """The candidates: fusions with a fixed gap mid-point (in the order ties go by), on
     ``depth_kinds`` also fusions from the trial's own length (stance depth, gap level) given
     the kind and the best fixed mid-point as fallback (``depth``), then the still start's play fractions (``holds``;
-    ``default_hold`` wins a tie)."""
+    ``default_hold`` wins a tie); with ``blends``, the play operator's hand-overs (gait periods,
+    None: no operator) chosen with the hold, the pair (``default_hold``, ``default_blend``)
+    winning a tie (see :func:`choose_kind`)."""
 
     fixed: Sequence[GapFusion]
     depth: Callable[[str, float], Sequence[GapFusion]]
     depth_kinds: tuple[str, ...]
     holds: Sequence[float]
     default_hold: float
+    blends: Sequence[float | None] = ()
+    default_blend: float | None = PLAY_BLEND_PERIODS
 
 
 class KindChoice(NamedTuple):
     """The constants chosen for one kind of ground: the members they rest on, the fusion,
-    the still-start play fraction, and the JSON row (the fusion's fields, ``objective``,
-    ``still_play_fraction``, ``hold_objective``: mean objectives over ``members``)."""
+    the still-start play fraction, the JSON row (the fusion's fields, ``objective``,
+    ``still_play_fraction``, ``hold_objective``: mean objectives over ``members``; with the
+    grid's ``blends`` also ``still_play_blend_periods``), and the play operator's hand-over
+    (gait periods; None: no operator; the detector's default where the grid has no ``blends``)."""
 
     members: tuple[str, ...]
     fusion: GapFusion
     play_fraction: float
     chosen: dict[str, Any]
+    blend_periods: float | None = PLAY_BLEND_PERIODS
 
 
 def leave_one_out_folds(members: Sequence[tuple[str, str]]) -> list[Fold]:
@@ -110,24 +121,42 @@ def _table(names: Sequence[str], fusions: Sequence[GapFusion], row_of: RowOf) ->
     return [(f, float(np.mean([row_of(n, f, None) for n in names]))) for f in fusions]
 
 
+def _pick(table: Sequence[tuple[Any, float]], default: Any) -> tuple[Any, float]:
+    """The best-scoring key of ``(key, mean objective)`` rows: ``default`` where it ties for
+    the best, else the first (in the grid's order) of the best."""
+    top = max(v for _, v in table)
+    tied = [k for k, v in table if v == top]
+    return (default if default in tied else tied[0]), top
+
+
 def choose_kind(kind: str, names: Sequence[str], grid: Grid, row_of: RowOf) -> KindChoice:
     """The candidate with the best mean objective over ``names`` (members of one kind of
     ground): first the fixed fusions, on ``grid.depth_kinds`` then also the depth fusions
     with the best fixed mid-point as fallback; then, with the chosen fusion, the still
     start's hold by its mean objective (a tie to ``grid.default_hold``, else to the
-    first, objective). Reads ``row_of`` for ``names`` only."""
+    first, objective). With ``grid.blends`` the fusion is chosen without the play operator
+    (hand-over None: the torque-sign model, whose force fit does not read the hold, and no
+    hand-over chosen before this choice), then the hold and the hand-over together, every
+    (hold, hand-over) pair by its mean hold objective (a tie to the defaults' pair, else to the
+    first). Reads ``row_of`` for ``names`` only."""
     if not names:
         raise ContactError(f"no member to choose the {kind} constants on; a fold needs at least one")
-    table = _table(names, grid.fixed, row_of)
+    search: RowOf = (lambda n, f, h: row_of(n, f, h, None)) if grid.blends else row_of
+    table = _table(names, grid.fixed, search)
     if kind in grid.depth_kinds:
-        table += _table(names, grid.depth(kind, _best(table)[0].gap_mid_m), row_of)
+        table += _table(names, grid.depth(kind, _best(table)[0].gap_mid_m), search)
     fusion, obj = _best(table)
-    holds = [(f, float(np.mean([row_of(n, fusion, f) for n in names]))) for f in grid.holds]
-    top = max(v for _, v in holds)
-    tied = [f for f, v in holds if v == top]
-    play = grid.default_hold if grid.default_hold in tied else tied[0]
-    chosen = {**fusion_fields(fusion), "objective": obj, "still_play_fraction": play, "hold_objective": top}
-    return KindChoice(tuple(names), fusion, play, chosen)
+    if not grid.blends:
+        holds = [(h, float(np.mean([row_of(n, fusion, h) for n in names]))) for h in grid.holds]
+        play, top = _pick(holds, grid.default_hold)
+        chosen = {**fusion_fields(fusion), "objective": obj, "still_play_fraction": play, "hold_objective": top}
+        return KindChoice(tuple(names), fusion, play, chosen)
+    pairs = [((h, b), float(np.mean([row_of(n, fusion, h, b) for n in names])))
+             for h in grid.holds for b in grid.blends]
+    (play, blend), top = _pick(pairs, (grid.default_hold, grid.default_blend))
+    chosen = {**fusion_fields(fusion), "objective": obj, "still_play_fraction": play,
+              "still_play_blend_periods": blend, "hold_objective": top}
+    return KindChoice(tuple(names), fusion, play, chosen, blend)
 
 
 def choose_fold(fold: Fold, grid: Grid, row_of: RowOf) -> dict[str, KindChoice]:
@@ -141,20 +170,22 @@ def choose_fold(fold: Fold, grid: Grid, row_of: RowOf) -> dict[str, KindChoice]:
 
 def stability(choices: Sequence[tuple[str, KindChoice]]) -> dict[str, dict[str, Any]]:
     """How alike the folds' choices are, per kind of ground, from ``(kind, choice)`` pairs:
-    the number of folds, of distinct choices, the most common choice (fusion and hold) and
-    how many folds made it (the first made on a tie), and per constant how many folds chose
-    each value."""
+    the number of folds, of distinct choices, the most common choice (fusion, hold and the play
+    operator's hand-over) and how many folds made it (the first made on a tie), and per
+    constant how many folds chose each value."""
     out: dict[str, dict[str, Any]] = {}
     for kind in sorted({k for k, _ in choices}):
         mine = [c for k, c in choices if k == kind]
-        keys = [(c.fusion, c.play_fraction) for c in mine]
+        keys = [(c.fusion, c.play_fraction, c.blend_periods) for c in mine]
         common, n_common = Counter(keys).most_common(1)[0]
-        rows = [{**fusion_fields(c.fusion), "still_play_fraction": c.play_fraction} for c in mine]
+        rows = [{**fusion_fields(c.fusion), "still_play_fraction": c.play_fraction,
+                 "still_play_blend_periods": c.blend_periods} for c in mine]
         # every constant any fold's fusion has (a fusion type of the study may add some; None where absent)
         names = dict.fromkeys(name for r in rows for name in r)
         per_constant = {name: dict(Counter(str(r.get(name)) for r in rows)) for name in names}
         out[kind] = {"folds": len(mine), "distinct": len(set(keys)), "same_as_most_common": n_common,
-                     "most_common": {**fusion_fields(common[0]), "still_play_fraction": common[1]},
+                     "most_common": {**fusion_fields(common[0]), "still_play_fraction": common[1],
+                                     "still_play_blend_periods": common[2]},
                      "per_constant": per_constant}
     return out
 

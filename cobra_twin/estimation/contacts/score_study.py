@@ -23,7 +23,13 @@ fold may choose differently, and the constants all members of a kind would give
 (``choice_on_all``) have no held-out score. ``single-train``: constants chosen on the members
 ``FamilyLog.train`` marks (one per kind), the others scored, kept to compare figures.
 
-Cost: each member's force fit (``ResidualDetector.fit``) is computed once and each candidate
+The play operator's hand-over (``still_play_blend_periods``, :data:`score_family.HAND_OVERS`)
+is chosen per fold as the other constants are: the fusion on the torque-sign model (no
+operator), then the still start's hold and the hand-over together (``score_folds.choose_kind``).
+The hand-over changes the force fit (and with it the hold, where the operator runs until it).
+
+Cost: each member's force fit (``ResidualDetector.fit``) is computed once per fit setting
+(the torque-sign model; with the operator, each (hold, hand-over) pair) and each candidate
 decided from it once per member (:class:`GridRows`, a fusion's objective from the figures it
 reads alone); a fold only averages those rows over its training members. So the
 cross-validated study decides every candidate on all 11 members instead of 2, and no more
@@ -43,6 +49,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cobra_twin.contract import GRAVITY_MPS2
+from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.detect import ContactEstimate, ForceFit, make_detector
 from cobra_twin.estimation.contacts.events import GAP_FUSION, GapFusion
 from cobra_twin.estimation.contacts.score_family import (
@@ -57,6 +64,7 @@ from cobra_twin.estimation.contacts.score_family import (
     detect,
     force_fit,
     fusion_for,
+    blend_for,
     grid,
     hold_objective,
     member_line,
@@ -76,7 +84,7 @@ from cobra_twin.estimation.contacts.score_folds import (
     fusion_fields,
     stability,
 )
-from cobra_twin.estimation.contacts.still import PLAY_FRACTION
+from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS, PLAY_FRACTION
 from cobra_twin.estimation.contacts.score_stance import (
     StanceRule,
     clean_phases,
@@ -119,28 +127,44 @@ def _decided_as(fusion: GapFusion, fit: ForceFit) -> GapFusion:
 
 
 class GridRows:
-    """Each member's force fit (:func:`force_fit`) and true stance by :data:`OBJECTIVE_RULE`,
-    once, and each (member, fusion, hold) candidate's objective once, shared by every fold (a
-    :data:`score_folds.RowOf`: :func:`objective` where the hold is None, else
-    :func:`hold_objective`, of :func:`objective_figures`). ``cpu_s``: the CPU time spent in them (s).
-    ``fit_of``: how a member's fit is computed (:func:`force_fit` where None; another study's
-    fit, e.g. its gaps in units of a per-trial length, see ``score_surface``)."""
+    """Each member's force fit (:func:`force_fit`) once per fit setting and true stance by
+    :data:`OBJECTIVE_RULE` once, and each (member, fusion, hold, hand-over) candidate's
+    objective once, shared by every fold (a :data:`score_folds.RowOf`: :func:`objective` where
+    the hold is None, else :func:`hold_objective`, of :func:`objective_figures`; the hand-over
+    the detector's default where not given). A fit setting is the hand-over, and with the play
+    operator also the hold (it runs until the hold ends; without it the fit does not read the
+    hold). ``cpu_s``: the CPU time spent in them (s). ``fit_of``: how a member's fit is computed
+    (:func:`force_fit` where None; another study's fit, e.g. its gaps in units of a per-trial
+    length, see ``score_surface``), one per member, for the default hand-over only."""
 
     def __init__(self, runs: Sequence[MemberRun], fit_of: Callable[[MemberRun], ForceFit] | None = None) -> None:
         self._runs = {r.member.name: r for r in runs}
         self._fit_of = fit_of
-        self._fits: dict[str, ForceFit] = {}
+        self._fits: dict[tuple[str, float | None, float | None], ForceFit] = {}
         self._true: dict[str, BoolArray] = {}
-        self._rows: dict[tuple[str, GapFusion, float | None], float] = {}
+        self._rows: dict[tuple[str, GapFusion, float | None, float | None], float] = {}
         self.cpu_s = 0.0
 
-    def __call__(self, name: str, fusion: GapFusion, play_fraction: float | None) -> float:
+    def fit(self, name: str, play_fraction: float | None, blend_periods: float | None) -> ForceFit:
+        """The member's force fit with this hold and hand-over, once per fit setting."""
+        if self._fit_of is not None and blend_periods != PLAY_BLEND_PERIODS:
+            raise ContactError(f"hand-over {blend_periods} with a study's own fit; its rows are for the detector's "
+                               f"default {PLAY_BLEND_PERIODS:.3f} only (use GridRows without fit_of)")
+        hold = None if blend_periods is None or self._fit_of is not None else \
+            PLAY_FRACTION if play_fraction is None else play_fraction
+        key = (name, hold, blend_periods)
+        if key not in self._fits:
+            run = self._runs[name]
+            self._fits[key] = self._fit_of(run) if self._fit_of is not None else force_fit(run, hold, blend_periods)
+        return self._fits[key]
+
+    def __call__(self, name: str, fusion: GapFusion, play_fraction: float | None,
+                 blend_periods: float | None = PLAY_BLEND_PERIODS) -> float:
         c0, run = time.process_time(), self._runs[name]
-        if name not in self._fits:
-            self._fits[name] = force_fit(run) if self._fit_of is None else self._fit_of(run)
-        key = (name, _decided_as(fusion, self._fits[name]), play_fraction)
+        fit = self.fit(name, play_fraction, blend_periods)
+        key = (name, _decided_as(fusion, fit), play_fraction, blend_periods)
         if key not in self._rows:
-            est, _ = detect(run, MAIN, fusion, play_fraction, self._fits[name])
+            est, _ = detect(run, MAIN, fusion, play_fraction, fit, blend_periods)
             if name not in self._true:
                 self._true[name] = true_stance(run.truth, est.t_s, run.mass_kg * GRAVITY_MPS2, OBJECTIVE_RULE)
             figures = objective_figures(run, est, self._true[name], play_fraction is not None)
@@ -179,7 +203,7 @@ def score_member(run: MemberRun, choice: dict[str, Any]) -> tuple[dict[str, Any]
     """One held-out member scored with a fold's choice (JSON-shaped: kind -> ``chosen``):
     its per-member entry (checks, observer and baseline figures, onset misses, the truth's
     ceiling) and its two rows (observer, baseline); the lines printed on stderr."""
-    est, cpu = timed(run, MAIN, fusion_for(choice, run), play_fraction_for(choice, run))
+    est, cpu = timed(run, MAIN, fusion_for(choice, run), play_fraction_for(choice, run), blend_for(choice, run))
     main = scores(run, est, cpu)
     base = scores(run, *detect(run, BASELINE))
     misses = diagnose_onsets(est.state, est.t_s, run.truth, run.mass_kg, run.period_s, t_from_s=SKIP_S)
@@ -196,18 +220,20 @@ def score_member(run: MemberRun, choice: dict[str, Any]) -> tuple[dict[str, Any]
 
 def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, motion_source: str = "imu",
                     joint_truth: bool = False, protocol: str = "leave-one-out",
-                    rigid_calibration: bool = False) -> dict[str, Any]:
+                    rigid_calibration: bool = False,
+                    shipped_blend_periods: float | None = PLAY_BLEND_PERIODS) -> dict[str, Any]:
     """The whole study (see module doc) under ``protocol`` (one of ``score_folds.PROTOCOLS``):
     one JSON-able summary; ``joint_truth``: the oracle of :func:`read_member` (constants
     chosen and members scored on the true link angles); ``rigid_calibration``: every rigid
     member's fit reads its joints' compliance and gap level, and the grid offers mid-points in
     units of that level (see ``compliance``; off by default: under leave-one-out it scored
-    below the plain fit, see the README)."""
+    below the plain fit, see the README); ``shipped_blend_periods``: the play operator's
+    hand-over the ``shipped`` part scores (:func:`score_shipped`; the detector's default)."""
     c0 = time.process_time()
     runs = _read_all(logs, motion_source, joint_truth, rigid_calibration)
     by_name = {r.member.name: r for r in runs}
     folds = folds_for(protocol, [(r.member.name, kind_of(r), r.member.train) for r in runs])
-    c_read, rows_of, the_grid = time.process_time(), GridRows(runs), grid(rigid_calibration)
+    c_read, rows_of, the_grid = time.process_time(), GridRows(runs), grid(rigid_calibration, blends=True)
     rows, per_member, fold_choices = [], {}, []
     for fold in folds:
         choice = choose_fold(fold, the_grid, rows_of)
@@ -226,7 +252,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     if rows_path is not None:
         rows_path.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     summary = summarize_study(logs, protocol, list(zip(folds, fold_choices)), per_member, on_all)
-    summary["shipped"] = score_shipped(runs, per_member)
+    summary["shipped"] = score_shipped(runs, per_member, shipped_blend_periods)
     for ground, o in summary["hold_objective"].items():
         print(f"{ground}: hold objective chosen by {o['train_mean']:.3f} on the training members, "
               f"{o['held_out_mean']:.3f} held out (mean over {o['members']} held-out members)", file=sys.stderr)
@@ -245,15 +271,19 @@ SHIPPED_FIGURES = ("state_f1_1pct", "state_f1_2pct", "state_f1_5pct", "onset_f1_
                    "duty_error_2pct", "first_liftoff_error_s", "raw_state_f1", "rtf_cpu")
 
 
-def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any]) -> dict[str, Any]:
+def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
+                  blend_periods: float | None = PLAY_BLEND_PERIODS) -> dict[str, Any]:
     """Every member scored with the detector as ``analyze`` runs it: the built-in fusion
     constants (``events.GAP_FUSION``), the default still-start hold, none of the study's
     options. Held out wherever those constants were not chosen on the member (the rigid ones
     on the twin's paper campaigns, the sand ones on ``sand_nominal``: see ``GAP_FUSION``).
-    ``per_member``: the study's entries, whose baseline rows are reused where present."""
+    ``per_member``: the study's entries, whose baseline rows are reused where present;
+    ``blend_periods``: the play operator's hand-over (the detector's default
+    ``still.PLAY_BLEND_PERIODS``; another to score the shipped detector with it)."""
     out: dict[str, Any] = {}
     for run in runs:
-        params = {k: v for k, v in run.params.items() if k != "rigid_calibration"}
+        params = {**{k: v for k, v in run.params.items() if k != "rigid_calibration"},
+                  "still_play_blend_periods": blend_periods}
         c0 = time.process_time()
         est = make_detector(MAIN, run.model, **params).detect(run.motion, run.period_s)
         row = scores(run, est, time.process_time() - c0)
@@ -261,11 +291,12 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any]) -> dict
         base = per_member[name]["baseline"] if name in per_member else scores(run, *detect(run, BASELINE))
         out[name] = {"ground": run.member.ground, "checks": checks(row, base), "hold_objective": hold_objective(row),
                      **{k: row[k] for k in SHIPPED_FIGURES}}
-        print("shipped   " + member_line(row), file=sys.stderr)
+        print(f"shipped{'' if blend_periods == PLAY_BLEND_PERIODS else f' @{blend_periods}'}   " + member_line(row),
+              file=sys.stderr)
     means = {g: float(np.mean([d["hold_objective"] for d in out.values() if d["ground"] == g]))
              for g in sorted({d["ground"] for d in out.values()})}
     return {"constants": {kind: fusion_fields(f) for kind, f in GAP_FUSION.items()},
-            "still_play_fraction": PLAY_FRACTION, "per_member": out,
+            "still_play_fraction": PLAY_FRACTION, "still_play_blend_periods": blend_periods, "per_member": out,
             # per member's ground, beside the study's own held-out mean (``hold_objective``)
             "hold_objective_mean": means,
             "misses": {n: [k for k, ok in d["checks"].items() if not ok] for n, d in out.items()

@@ -59,7 +59,7 @@ def test_each_criterion_decides_at_its_own_depth_from_one_fit_per_member(monkeyp
     decided: list[tuple[str, float]] = []
 
     def fake_detect(run: SimpleNamespace, method: str, fusion: GapFusion, play: float | None,
-                    fit: ForceFit) -> tuple[SimpleNamespace, float]:
+                    fit: ForceFit, blend: float | None = None) -> tuple[SimpleNamespace, float]:
         mid = fusion.at_depth(fit.depth.depth_m).gap_mid_m if fit.depth is not None else fusion.gap_mid_m
         decided.append((run.member.name, mid))
         return SimpleNamespace(t_s=np.zeros(3), mid=mid), 0.0

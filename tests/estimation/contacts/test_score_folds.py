@@ -118,3 +118,55 @@ def test_stability_counts_the_folds_that_agree() -> None:
     assert st["rigid"]["per_constant"]["gap_mid_m"] == {"0.01": 2, "0.02": 1}
     assert st["rigid"]["per_constant"]["still_play_fraction"] == {"1.0": 3}
     assert st["sand"] == {**st["sand"], "folds": 1, "distinct": 1, "same_as_most_common": 1}
+
+
+class BlendRows:
+    """Fake rows with the play operator's hand-over: the fusion's objective per (member,
+    fusion) where the hold is None, and per (member, hold, hand-over) the hold objective;
+    records every (member, hand-over) read."""
+
+    def __init__(self, obj: Mapping[tuple[str, GapFusion], float],
+                 hold: Mapping[tuple[str, float, float | None], float]) -> None:
+        self.obj, self.hold = obj, hold
+        self.read: set[tuple[str, float | None]] = set()
+
+    def __call__(self, name: str, fusion: GapFusion, play: float | None, blend: float | None) -> float:
+        self.read.add((name, blend))
+        return self.obj.get((name, fusion), 0.0) if play is None else self.hold.get((name, play, blend), 0.0)
+
+
+BLENDS = GRID._replace(blends=(None, 0.25, 1.0 / 3.0, 1.0), default_blend=1.0 / 3.0)
+
+
+def test_each_fold_chooses_the_hand_over_on_its_training_members_only() -> None:
+    # a alone favours a whole period, b and c no operator; so a's fold (b, c) chooses None,
+    # the folds holding out b or c a whole period (a's 0.9 against the other's 0.3 at None)
+    hold = {("a", 1.0, 1.0): 0.9, ("a", 1.0, None): 0.1, ("b", 1.0, None): 0.5, ("b", 1.0, 1.0): 0.4,
+            ("c", 1.0, None): 0.5, ("c", 1.0, 1.0): 0.4}
+    picks = {}
+    for fold in leave_one_out_folds(MEMBERS[:3]):
+        rows = BlendRows({}, hold)
+        choice = choose_fold(fold, BLENDS, rows)["rigid"]
+        assert {n for n, _ in rows.read} == set(fold.train["rigid"])  # the held-out member is never read
+        picks[fold.held_out[0]] = choice.blend_periods
+        assert choice.chosen["still_play_blend_periods"] == choice.blend_periods
+        assert choice.chosen["hold_objective"] == pytest.approx(
+            sum(hold.get((n, 1.0, choice.blend_periods), 0.0) for n in choice.members) / 2)
+    assert picks == {"a": None, "b": 1.0, "c": 1.0}
+    st = stability([("rigid", choose_fold(f, BLENDS, BlendRows({}, hold))["rigid"])
+                    for f in leave_one_out_folds(MEMBERS[:3])])["rigid"]
+    assert st["same_as_most_common"] == 2 and st["most_common"]["still_play_blend_periods"] == 1.0
+    assert st["per_constant"]["still_play_blend_periods"] == {"None": 1, "1.0": 2}
+
+
+def test_the_fusion_is_chosen_without_the_operator_and_the_hold_with_the_hand_over() -> None:
+    # the fusions are compared on the torque-sign model's rows alone (hand-over None); the hold
+    # and the hand-over together: 0.0 wins with 1/4 though 1.0 is best without the operator
+    rows = BlendRows({("a", F2): 0.7}, {("a", 1.0, None): 0.6, ("a", 0.0, 0.25): 0.8, ("a", 0.0, None): 0.2})
+    c = choose_kind("rigid", ["a"], BLENDS, rows)
+    assert c.fusion == F2 and (c.play_fraction, c.blend_periods) == (0.0, 0.25)
+    assert {b for n, b in rows.read} == set(BLENDS.blends)
+    tie = choose_kind("rigid", ["a"], BLENDS, BlendRows({}, {}))  # every pair ties: the defaults' pair
+    assert (tie.play_fraction, tie.blend_periods) == (1.0, 1.0 / 3.0)
+    plain = choose_kind("rigid", ["a"], GRID, FakeRows({}, {}))  # no blends: no hand-over chosen
+    assert "still_play_blend_periods" not in plain.chosen and plain.blend_periods == 1.0 / 3.0

@@ -11,6 +11,7 @@ import pytest
 
 from cobra_twin.estimation.contacts import score_family as sf
 from cobra_twin.estimation.contacts import score_study as ss
+from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.events import GapFusion
 
 
@@ -19,12 +20,12 @@ def test_grid_rows_fit_each_member_once_and_decide_each_candidate_once(monkeypat
     decided: list[tuple[str, float, float | None]] = []
     depth = {"a": SimpleNamespace(depth_m=0.05), "b": None}  # a's stance depth is found, b's is not
 
-    def fake_fit(run: SimpleNamespace) -> SimpleNamespace:
+    def fake_fit(run: SimpleNamespace, play: float | None, blend: float | None) -> SimpleNamespace:
         fits.append(run.member.name)
         return SimpleNamespace(name=run.member.name, depth=depth[run.member.name])
 
     def fake_detect(run: SimpleNamespace, method: str, fusion: GapFusion, play: float | None,
-                    fit: SimpleNamespace) -> tuple[SimpleNamespace, float]:
+                    fit: SimpleNamespace, blend: float | None) -> tuple[SimpleNamespace, float]:
         assert method == sf.MAIN and fit.name == run.member.name  # decided from the member's own fit
         decided.append((run.member.name, fusion.gap_mid_m, play))
         return SimpleNamespace(t_s=np.zeros(3), mid=fusion.gap_mid_m), 0.0
@@ -52,6 +53,46 @@ def test_grid_rows_fit_each_member_once_and_decide_each_candidate_once(monkeypat
     assert got[0] == pytest.approx(0.56) and got[4] == pytest.approx(-0.44) and got[7] == got[6]
 
 
+def test_grid_rows_fit_once_per_member_hold_and_hand_over(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The play operator's hand-over changes the force fit, and with the operator so does the
+    hold (it runs until the hold ends): a fit per (member, hold, hand-over), shared by every
+    fusion; without the operator (None) one fit per member for every hold."""
+    fits: list[tuple[str, float | None, float | None]] = []
+    decided: list[tuple[str, float | None, float | None, tuple[str, float | None, float | None]]] = []
+
+    def fake_fit(run: SimpleNamespace, play: float | None, blend: float | None) -> SimpleNamespace:
+        fits.append((run.member.name, play, blend))
+        return SimpleNamespace(key=fits[-1], depth=None)
+
+    def fake_detect(run: SimpleNamespace, method: str, fusion: GapFusion, play: float | None,
+                    fit: SimpleNamespace, blend: float | None) -> tuple[SimpleNamespace, float]:
+        decided.append((run.member.name, play, blend, fit.key))
+        return SimpleNamespace(t_s=np.zeros(3), mid=fusion.gap_mid_m), 0.0
+
+    monkeypatch.setattr(ss, "force_fit", fake_fit)
+    monkeypatch.setattr(ss, "detect", fake_detect)
+    monkeypatch.setattr(ss, "true_stance", lambda *a: None)
+    monkeypatch.setattr(ss, "objective_figures", lambda run, est, true, hold: {
+        "state_f1_2pct": est.mid, "onset_f1_5pct_2pct": 0.0, "liftoff_f1_5pct_2pct": 0.0, "duty_error_2pct": 0.0,
+        "first_liftoff_error_s": 0.0})
+    runs = [SimpleNamespace(member=SimpleNamespace(name=n), truth=None, mass_kg=1.0) for n in ("a", "b")]
+    rows = ss.GridRows(runs)  # type: ignore[arg-type]
+    f1, f2 = GapFusion(gap_mid_m=0.01, gap_scale_m=0.006), GapFusion(gap_mid_m=0.02, gap_scale_m=0.012)
+    for name, fusion, play, blend in [("a", f1, None, None), ("a", f2, None, None), ("a", f1, 0.0, None),
+                                      ("a", f1, 1.0, 0.5), ("a", f2, 1.0, 0.5), ("a", f1, 0.0, 0.5),
+                                      ("a", f1, 1.0, 0.25), ("b", f1, None, 0.5), ("a", f1, 1.0, 0.5)]:
+        rows(name, fusion, play, blend)
+    # None: one fit for every hold; 0.5: one per hold (the default hold None is 1.0); 0.25 its own
+    assert fits == [("a", None, None), ("a", 1.0, 0.5), ("a", 0.0, 0.5), ("a", 1.0, 0.25), ("b", 1.0, 0.5)]
+    assert rows.counts == {"fits": 5, "rows": 8}
+    assert [d[3] for d in decided] == [fits[0], fits[0], fits[0], fits[1], fits[1], fits[2], fits[3], fits[4]]
+    # another study's own fit serves the detector's default hand-over only
+    own = ss.GridRows(runs, fit_of=lambda run: SimpleNamespace(key=("own",), depth=None))  # type: ignore[arg-type]
+    own("a", f1, 0.0)
+    with pytest.raises(ContactError, match="hand-over"):
+        own("a", f1, 1.0, 0.5)
+
+
 def test_a_row_is_the_objective_of_every_figure(rigid_trial: Path) -> None:
     member = sf.FamilyLog("fixture", "rigid", 0.4, 1.0, True, rigid_trial, {})
     run = sf.read_member(member)
@@ -61,10 +102,10 @@ def test_a_row_is_the_objective_of_every_figure(rigid_trial: Path) -> None:
     for fusion in sample:
         est, _ = sf.detect(run, sf.MAIN, fusion, None, fit)
         assert rows("fixture", fusion, None) == sf.objective(sf.scores(run, est, 1.0))
-    for play in (0.0, 1.5):
-        est, _ = sf.detect(run, sf.MAIN, fusion, play, fit)
+    for play in (0.0, 1.5):  # with the play operator (the default hand-over) a hold has its own fit
+        est, _ = sf.detect(run, sf.MAIN, fusion, play, sf.force_fit(run, play))
         assert rows("fixture", fusion, play) == sf.hold_objective(sf.scores(run, est, 1.0))
-    assert rows.counts == {"fits": 1, "rows": len(sample) + 2}  # each fusion once, the last's two holds
+    assert rows.counts == {"fits": 3, "rows": len(sample) + 2}  # each fusion once, the last's two holds
 
 
 def test_the_shipped_row_is_the_detector_analyze_runs(rigid_trial: Path) -> None:

@@ -98,7 +98,7 @@ def test_rows_decide_each_candidate_from_its_own_fit(monkeypatch: pytest.MonkeyP
     decided: list[tuple[str, float, float]] = []
 
     def fake_detect(run: SimpleNamespace, method: str, fusion: GapFusion, play: float | None,
-                    fit: ForceFit) -> tuple[SimpleNamespace, float]:
+                    fit: ForceFit, blend: float | None = None) -> tuple[SimpleNamespace, float]:
         decided.append((run.member.name, fusion.gap_mid_m, float(fit.forces.gap_m[0, 0])))
         return SimpleNamespace(t_s=np.zeros(3), mid=fusion.gap_mid_m), 0.0
 
