@@ -39,7 +39,13 @@ FloatArray = NDArray[np.float64]
 #: share of the gear play a shaft turns before the links move (see module doc)
 PLAY_FRACTION = 1.0
 #: periods of the gait over which the link angles of the play taken up (the play operator,
-#: :func:`play_operator_angles`) hand over to the torque-sign model after the hold (see there)
+#: :func:`play_operator_angles`) hand over to the torque-sign model after the hold (see there).
+#: Picked among 0, 1/4, 1/3, 1/2 on every member's figures (not held out). The leave-out study
+#: chooses it per fold on the training members (``score_family.HAND_OVERS``): on all members
+#: rigid ground chose None (no operator; 4 of 6 folds), sand 1/4 with a hold of 0 play (3 of 5
+#: folds); it stays 1/3 for every ground: the kinds disagree, this is one constant, and the
+#: shipped detector with None misses the first lift-off on ``ripples`` (+130 ms; +80 at 1/3;
+#: ``benchmarks/contact_accuracy.py --leave-out --shipped-blend-periods none``)
 PLAY_BLEND_PERIODS = 1.0 / 3.0
 
 
