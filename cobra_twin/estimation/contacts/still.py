@@ -40,13 +40,14 @@ FloatArray = NDArray[np.float64]
 PLAY_FRACTION = 1.0
 #: periods of the gait over which the link angles of the play taken up (the play operator,
 #: :func:`play_operator_angles`) hand over to the torque-sign model after the hold (see there).
-#: Picked among 0, 1/4, 1/3, 1/2 on every member's figures (not held out). The leave-out study
-#: chooses it per fold on the training members (``score_family.HAND_OVERS``): on all members
-#: rigid ground chose None (no operator; 4 of 6 folds), sand 1/4 with a hold of 0 play (3 of 5
-#: folds); it stays 1/3 for every ground: the kinds disagree, this is one constant, and the
-#: shipped detector with None misses the first lift-off on ``ripples`` (+130 ms; +80 at 1/3;
-#: ``benchmarks/contact_accuracy.py --leave-out --shipped-blend-periods none``)
-PLAY_BLEND_PERIODS = 1.0 / 3.0
+#: The leave-out study chooses it per fold on the training members (``score_family.HAND_OVERS``:
+#: None, 1/4, 1/3, 1/2, 1): the rigid folds chose None (no operator) 4 times and 1/4 twice, the
+#: sand folds 1/4 three times, 1/2 and 1 once each; on all members rigid ground chose None and
+#: sand 1/4. One constant serves both grounds, so it is 1/4: the choice of 5 of the 11 folds and
+#: of all the sand members (no fold chose 1/3, first picked on every member's figures). Shipped
+#: with None the detector misses the first lift-off on ``ripples`` (+130 ms; +80 at 1/4);
+#: ``benchmarks/contact_accuracy.py --leave-out --shipped-blend-periods none`` scores that.
+PLAY_BLEND_PERIODS = 0.25
 
 
 @dataclass(frozen=True)

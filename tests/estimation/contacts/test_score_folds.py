@@ -8,6 +8,7 @@ import pytest
 
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.events import GapFusion
+from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 from cobra_twin.estimation.contacts.score_folds import (
     Fold,
     Grid,
@@ -169,4 +170,4 @@ def test_the_fusion_is_chosen_without_the_operator_and_the_hold_with_the_hand_ov
     tie = choose_kind("rigid", ["a"], BLENDS, BlendRows({}, {}))  # every pair ties: the defaults' pair
     assert (tie.play_fraction, tie.blend_periods) == (1.0, 1.0 / 3.0)
     plain = choose_kind("rigid", ["a"], GRID, FakeRows({}, {}))  # no blends: no hand-over chosen
-    assert "still_play_blend_periods" not in plain.chosen and plain.blend_periods == 1.0 / 3.0
+    assert "still_play_blend_periods" not in plain.chosen and plain.blend_periods == PLAY_BLEND_PERIODS
