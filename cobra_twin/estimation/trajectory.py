@@ -81,14 +81,55 @@ class Trajectory:
         return cls(np.asarray(t_s, np.float64), p, q, name)
 
 
+#: evo's threshold on a quaternion's squared norm below which its matrix is the identity
+_EVO_EPS = np.finfo(float).eps * 4.0
+
+
+def evo_poses_se3(quat_wxyz: NDArray[np.float64], p_xyz_m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N, 4, 4) SE(3) matrices of (N, 4) wxyz quaternions and (N, 3) positions, m: evo's own
+    ``PoseCache.poses_se3`` (``transformations.quaternion_matrix`` per pose), bit for bit, in a
+    few whole-array operations instead of some 10 us of numpy calls per pose.
+
+    Each step is evo's: the squared norm ``n`` by ``np.dot`` of each quaternion with itself, as
+    evo takes it (one call per pose, about 1 us: a plain sum of squares differs in the last bit
+    for about one quaternion in four, and a batched ``matmul`` depends on the rows' memory
+    alignment), the quaternion scaled by ``sqrt(2 / n)``, its outer product, then each entry as
+    evo forms it (``1 - a - b``, ``a - b``, ``a + b``); a quaternion with ``n`` below evo's
+    epsilon gives the identity rotation, as in evo.
+    """
+    q = np.ascontiguousarray(quat_wxyz, dtype=np.float64)
+    n = np.fromiter((np.dot(x, x) for x in q), np.float64, q.shape[0])
+    tiny = n < _EVO_EPS
+    w = q * np.sqrt(2.0 / np.where(tiny, 1.0, n))[:, None]
+    o = w[:, :, None] * w[:, None, :]
+    T = np.zeros((q.shape[0], 4, 4))
+    T[:, 0, 0] = 1.0 - o[:, 2, 2] - o[:, 3, 3]
+    T[:, 0, 1] = o[:, 1, 2] - o[:, 3, 0]
+    T[:, 0, 2] = o[:, 1, 3] + o[:, 2, 0]
+    T[:, 1, 0] = o[:, 1, 2] + o[:, 3, 0]
+    T[:, 1, 1] = 1.0 - o[:, 1, 1] - o[:, 3, 3]
+    T[:, 1, 2] = o[:, 2, 3] - o[:, 1, 0]
+    T[:, 2, 0] = o[:, 1, 3] - o[:, 2, 0]
+    T[:, 2, 1] = o[:, 2, 3] + o[:, 1, 0]
+    T[:, 2, 2] = 1.0 - o[:, 1, 1] - o[:, 2, 2]
+    T[tiny, :3, :3] = np.eye(3)
+    T[:, :3, 3] = p_xyz_m
+    T[:, 3, 3] = 1.0
+    return T
+
+
 def to_evo(traj: Trajectory) -> Any:  # evo.core.trajectory.PoseTrajectory3D (evo is untyped)
-    """Convert to evo's ``PoseTrajectory3D`` (quaternion reordered xyzw -> wxyz here)."""
+    """Convert to evo's ``PoseTrajectory3D`` (quaternion reordered xyzw -> wxyz here), its SE(3)
+    poses filled in already (:func:`evo_poses_se3`: the matrices evo would derive, pose by pose,
+    the first time an alignment or a metric asks for them)."""
     from evo.core.trajectory import PoseTrajectory3D
 
-    quat_wxyz = np.roll(traj.quat_xyzw, 1, axis=1)
+    quat_wxyz = np.array(np.roll(traj.quat_xyzw, 1, axis=1), dtype=np.float64)
+    p = np.array(traj.p_xyz_m, dtype=np.float64)
     evo_traj = PoseTrajectory3D(
-        positions_xyz=np.array(traj.p_xyz_m, dtype=np.float64),
-        orientations_quat_wxyz=np.array(quat_wxyz, dtype=np.float64),
+        positions_xyz=p,
+        orientations_quat_wxyz=quat_wxyz,
+        poses_se3=list(evo_poses_se3(quat_wxyz, p)),
         timestamps=np.array(traj.t_s, dtype=np.float64),
     )
     evo_traj.name = traj.name

@@ -162,3 +162,29 @@ def test_ape_percent_divides_by_the_noise_proof_length() -> None:
     assert ev.ape_rmse_m == pytest.approx(np.sqrt(1e-4 + 3e-6), rel=0.03)
     assert ev.ape_rmse_percent_of_distance == pytest.approx(100 * ev.ape_rmse_m / ev.path_length_ref_m)
     assert ev.ape_rmse_percent_of_distance == pytest.approx(0.44, abs=0.01)
+
+
+def test_evo_poses_are_evos_own_bit_for_bit() -> None:
+    """The SE(3) poses to_evo fills in are those evo derives pose by pose (quaternion_matrix),
+    to the last bit: unit, slightly unnormalised, large and near-zero quaternions."""
+    from evo.core import lie_algebra as lie
+    from evo.core import transformations as tr
+
+    from cobra_twin.estimation.trajectory import evo_poses_se3, to_evo
+
+    rng = np.random.default_rng(5)
+    q = rng.standard_normal((4000, 4))
+    q /= np.linalg.norm(q, axis=1)[:, None]
+    q[:1000] *= 1.0 + 1e-7 * rng.standard_normal((1000, 1))
+    q[1000:1010] *= 1e3
+    q[1010:1012] = 1e-9
+    p = rng.standard_normal((4000, 3))
+    want = np.array([lie.se3(lie.so3_from_se3(tr.quaternion_matrix(x)), y) for x, y in zip(q, p, strict=True)])
+    got = evo_poses_se3(q, p)
+    assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
+    buf = np.empty(q.size + 2)  # the same quaternions 16 bytes off their alignment
+    shifted = buf[2:].reshape(q.shape)
+    shifted[:] = q
+    assert np.array_equal(evo_poses_se3(shifted, p).view(np.uint64), want.view(np.uint64))
+    traj = Trajectory(np.arange(4000) * 0.01, p, np.roll(q, -1, axis=1), "t")
+    assert np.array_equal(np.array(to_evo(traj).poses_se3), want)
