@@ -9,12 +9,22 @@ Each plot is given its series whole and draws each trace as its min/max envelope
 (:mod:`cobra_twin.reports.envelope`) when it is longer than
 :data:`~cobra_twin.reports.envelope.MAX_TRACE_POINTS`; the figure then says so, and from how
 many samples, in a note under its title.
+
+The specs are written as plotly.js JSON directly, the spec ``plotly.io.to_json`` gives of the
+same ``plotly.graph_objects`` figure (tests/reports/test_interactive.py holds them equal): the
+few fields used here, the ``plotly_white`` template as plotly ships it (its package data, read
+once), and each array as a plotly.js typed array (``{"dtype": "f8", "bdata": base64}``, as
+plotly encodes a float64 array). Building and validating the figure objects took some 0.1 s
+per plot (each ``update_layout`` re-validates the whole template), for the same JSON.
 """
 
 from __future__ import annotations
 
+import base64
 import json
 from collections.abc import Sequence
+from functools import lru_cache
+from importlib import resources
 from typing import Any
 
 import numpy as np
@@ -23,35 +33,47 @@ import pandas as pd
 from cobra_twin.reports.envelope import Envelope, envelope_for, envelope_rows
 
 Spec = dict[str, Any]
+TEMPLATE = "plotly_white"
 
 #: Joints drawn by default in the torque panels (the rest are one click away in the legend).
 SHOWN_JOINTS = (1, 4, 6, 8, 11)
 
 
-def _spec(traces: Sequence[Any], title: str, y_title: str, env: Envelope,
+@lru_cache(maxsize=1)
+def _template() -> str:
+    """The ``plotly_white`` template's JSON as plotly ships it (what its figures carry)."""
+    return resources.files("plotly").joinpath(f"package_data/templates/{TEMPLATE}.json").read_text("utf-8")
+
+
+def _typed(x: Any) -> Any:
+    """A float64 array as plotly.js's typed-array spec, as ``plotly.io.to_json`` encodes it
+    (an empty array stays a plain list)."""
+    a = np.ascontiguousarray(x, dtype=np.float64)
+    if a.size == 0:
+        return []
+    return {"dtype": "f8", "bdata": base64.b64encode(a.tobytes()).decode("ascii")}
+
+
+def _spec(traces: Sequence[Spec], title: str, y_title: str, env: Envelope,
           x_title: str = "time since t0 [s]") -> Spec:
-    import plotly.graph_objects as go  # type: ignore[import-untyped]
-    import plotly.io as pio  # type: ignore[import-untyped]
-
-    fig = go.Figure(list(traces))
-    fig.update_layout(title={"text": title, "font": {"size": 14}}, xaxis_title=x_title, yaxis_title=y_title,
-                      margin={"l": 60, "r": 20, "t": 40 + 14 * env.decimated, "b": 45}, height=340,
-                      template="plotly_white", legend={"font": {"size": 10}})
+    layout: Spec = {"template": json.loads(_template()), "title": {"font": {"size": 14}, "text": title},
+                    "margin": {"l": 60, "r": 20, "t": 40 + 14 * env.decimated, "b": 45},
+                    "legend": {"font": {"size": 10}}, "xaxis": {"title": {"text": x_title}},
+                    "yaxis": {"title": {"text": y_title}}, "height": 340}
     if env.decimated:
-        fig.add_annotation(text=env.note(), xref="paper", yref="paper", x=0.0, y=1.02, xanchor="left",
-                           yanchor="bottom", showarrow=False, font={"size": 10, "color": "#666"})
-    spec: Spec = json.loads(pio.to_json(fig, validate=False))
-    return spec
+        layout["annotations"] = [{"font": {"color": "#666", "size": 10}, "showarrow": False, "text": env.note(),
+                                  "x": 0.0, "xanchor": "left", "xref": "paper", "y": 1.02, "yanchor": "bottom",
+                                  "yref": "paper"}]
+    return {"data": list(traces), "layout": layout}
 
 
-def _line(x: Any, y: Any, name: str, env: Envelope, visible: bool | str = True, dash: str | None = None) -> Any:
-    """One trace, drawn whole or as its envelope ``env`` (extremes kept)."""
-    import plotly.graph_objects as go
-
+def _line(x: Any, y: Any, name: str, env: Envelope, visible: bool | str = True, dash: str | None = None) -> Spec:
+    """One scatter trace (lines), drawn whole or as its envelope ``env`` (extremes kept)."""
     xs, ys = np.asarray(x, np.float64), np.asarray(y, np.float64)
     rows = envelope_rows(ys, env)
-    return go.Scatter(x=xs[rows], y=ys[rows], mode="lines", name=name, visible=visible,
-                      line={"width": 1.2, "dash": dash})
+    line: Spec = {"width": 1.2} if dash is None else {"dash": dash, "width": 1.2}
+    return {"line": line, "mode": "lines", "name": name, "visible": visible, "x": _typed(xs[rows]),
+            "y": _typed(ys[rows]), "type": "scatter"}
 
 
 def power_plot(power: pd.DataFrame) -> Spec:
