@@ -48,11 +48,15 @@ class Propagator:
         self.F = np.eye(N_ERR)
         self.F21 = np.eye(N_ERR + 6)
         self.n_steps = 0
-        # diagonal entries of the dp/dv and dth/dbg blocks of F: [dt, dt, dt, -dt, -dt, -dt]
-        self._dt_idx = (np.array([0, 1, 2, 6, 7, 8]), np.array([3, 4, 5, 12, 13, 14]))
-        self._dt_sign = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
-        self._diag = np.diag_indices(N_ERR)
         self.tape: SmootherTape | None = None
+
+    @staticmethod
+    def _dt_diagonals(F: F64) -> tuple[F64, F64]:
+        """Writable views of the diagonals of F's dp/dv block (set to dt) and dth/dbg block (-dt):
+        basic strided slices of F's flat view, written in one call each (F is C-ordered, square)."""
+        n = F.shape[0]
+        flat = F.reshape(-1)
+        return flat[3:3 * n + 6:n + 1], flat[6 * n + 12:8 * n + 15:n + 1]
 
     def step(self, x: FilterState, a_m: F64, w_m: F64, dt: float, q_extra: F64 | None = None) -> None:
         a = a_m - x.ba
@@ -69,12 +73,15 @@ class Propagator:
         # one F of the full size (identity over the clone block): two small matmuls beat
         # assembling the blocks in Python
         F = self.F if x.n == N_ERR else self.F21
-        F[self._dt_idx] = self._dt_sign * dt
+        dp_dv, dth_dbg = self._dt_diagonals(F)
+        dp_dv[:], dth_dbg[:] = dt, -dt
         F[3:6, 6:9] = (R @ so3.skew(a)) * -dt
         F[3:6, 9:12] = R * -dt
         F[6:9, 6:9] = dR.T
         Pn = F @ x.P @ F.T
-        Pn[self._diag] += self.q_rate * dt if q_extra is None else self.q_rate * dt + q_extra
+        # the diagonal's first N_ERR entries, a strided view (Pn is a fresh C-ordered product)
+        Pn.reshape(-1)[:N_ERR * (x.n + 1):x.n + 1] += self.q_rate * dt if q_extra is None \
+            else self.q_rate * dt + q_extra
         x.P = Pn
         if self.tape is not None:
             self.tape.step(dt, F[3:6, 6:9], F[3:6, 9:12], F[6:9, 6:9])
@@ -106,15 +113,21 @@ class Propagator:
         dRT = dR.transpose(0, 2, 1)
         qd = self.q_rate[None, :] * dt1
         F = self.F if x.n == N_ERR else self.F21
+        # per step, F's rows 3:6 from column 6 are [FA | FR] (one write), its dt diagonals two
+        # strided writes, and Q's diagonal one in-place add on the product's strided diagonal:
+        # the same values as whole-array fancy indexing, in fewer numpy calls per step
+        FAR = np.concatenate([FA, FR], axis=2)
+        dp_dv, dth_dbg = self._dt_diagonals(F)
+        neg_dt = -dt
+        m = x.n + 1
         P = x.P
         P_all = np.empty((n, x.n, x.n))
         for k in range(n):
-            F[self._dt_idx] = self._dt_sign * dt[k]
-            F[3:6, 6:9] = FA[k]
-            F[3:6, 9:12] = FR[k]
+            dp_dv[:], dth_dbg[:] = dt[k], neg_dt[k]
+            F[3:6, 6:12] = FAR[k]
             F[6:9, 6:9] = dRT[k]
             P = F @ P @ F.T
-            P[self._diag] += qd[k]
+            P.reshape(-1)[:N_ERR * m:m] += qd[k]
             P_all[k] = P
         x.p, x.v, x.R, x.P = p[-1].copy(), v[-1].copy(), R[-1].copy(), P
         return PropagatedBlock(p[1:], v[1:], R[1:], P_all, dt, FA, FR, dRT)

@@ -161,7 +161,7 @@ def contact_measurements(trial: Any, imu: ImuArrays, t0_ns: int, T_head_imu: F64
 def _body_track(t_s: F64, T_w_x: F64, T_body_x: F64, t0_ns: int, name: str) -> Trajectory:
     """Poses of the body from poses of a sensor frame x (``T_body_x`` its mount)."""
     T = T_w_x @ np.linalg.inv(T_body_x)
-    q = np.array([so3.matrix_to_quat(R) for R in T[:, :3, :3]]) if len(T) else np.zeros((0, 4))
+    q = so3.matrix_to_quat_many(T[:, :3, :3])
     return Trajectory(t_s + t0_ns * 1e-9, T[:, :3, 3].copy(), q, name)
 
 
@@ -285,7 +285,7 @@ def estimate_trial(trial: Any, config: EstimateConfig | None = None, *, stance: 
     notes += _still_note(res)
     T_w_i = np.zeros((len(res.t_s), 4, 4))
     T_w_i[:, 3, 3] = 1.0
-    T_w_i[:, :3, :3] = [so3.quat_to_matrix(q) for q in res.quat_xyzw]
+    T_w_i[:, :3, :3] = so3.quat_to_matrix_many(res.quat_xyzw)
     T_w_i[:, :3, 3] = res.p_m
     head = _body_track(res.t_s, T_w_i, rig.T_body_imu, t0_ns, "+".join(sensors))
     rel = {float(m.t_s): float(getattr(m, "t_from_s")) for m in ms if hasattr(m, "t_from_s")}

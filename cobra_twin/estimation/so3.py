@@ -109,6 +109,57 @@ def matrix_to_quat(R: F64) -> F64:
     return result
 
 
+def row_norms(v: F64) -> F64:
+    """(N, k) -> (N,) Euclidean norm of each row, bit for bit ``np.linalg.norm`` of the row
+    (``sqrt`` of the row's BLAS dot with itself, one call per row: a sum of squares over whole
+    columns rounds differently in the last bit)."""
+    a = np.ascontiguousarray(v, dtype=np.float64)
+    out: F64 = np.sqrt(np.fromiter((np.dot(r, r) for r in a), np.float64, a.shape[0]))
+    return out
+
+
+def quat_to_matrix_many(q_xyzw: F64) -> F64:
+    """(N, 4) quaternions ``xyzw`` -> (N, 3, 3): :func:`quat_to_matrix` of each row, same bits."""
+    q = np.asarray(q_xyzw, dtype=np.float64) / row_norms(q_xyzw)[:, None]
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    out = np.empty((len(q), 3, 3))
+    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)
+    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = 2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)
+    out[:, 2, 0], out[:, 2, 1], out[:, 2, 2] = 2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)
+    return out
+
+
+def matrix_to_quat_many(R: F64) -> F64:
+    """(N, 3, 3) rotation matrices -> (N, 4) ``xyzw``, ``w >= 0``: :func:`matrix_to_quat` of each,
+    same bits (each matrix takes the branch the scalar one takes; the four formulas are
+    evaluated on the matrices of their branch only)."""
+    R = np.asarray(R, dtype=np.float64)
+    r00, r11, r22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
+    tr = r00 + r11 + r22
+    b0 = tr > 0
+    b1 = ~b0 & (r00 > r11) & (r00 > r22)
+    b2 = ~b0 & ~b1 & (r11 > r22)
+    b3 = ~(b0 | b1 | b2)
+    q = np.empty((len(R), 4))
+    # per branch: the diagonal entries of s (None: the trace), and which of the terms below make
+    # x, y, z, w (tr > 0; R00 largest; R11 largest; R22 largest), as in matrix_to_quat
+    for mask, diag, which in ((b0, None, (0, 4, 5, 6)), (b1, (0, 1, 2), (6, 1, 2, 0)),
+                              (b2, (1, 0, 2), (1, 6, 3, 4)), (b3, (2, 0, 1), (2, 3, 6, 5))):
+        m = R[mask]
+        if diag is None:
+            s = 2.0 * np.sqrt(tr[mask] + 1.0)
+        else:
+            i, j, k = diag
+            s = 2.0 * np.sqrt(1.0 + m[:, i, i] - m[:, j, j] - m[:, k, k])
+        terms = ((m[:, 2, 1] - m[:, 1, 2]) / s, (m[:, 0, 1] + m[:, 1, 0]) / s, (m[:, 0, 2] + m[:, 2, 0]) / s,
+                 (m[:, 1, 2] + m[:, 2, 1]) / s, (m[:, 0, 2] - m[:, 2, 0]) / s, (m[:, 1, 0] - m[:, 0, 1]) / s,
+                 0.25 * s)
+        q[mask] = np.stack([terms[t] for t in which], axis=1)
+    q = q / row_norms(q)[:, None]
+    out: F64 = np.where(q[:, 3:4] < 0, -q, q)
+    return out
+
+
 def gravity_aligned(f_body_mps2: F64, yaw_rad: float = 0.0) -> F64:
     """Body -> world rotation (3, 3) whose z axis agrees with a static specific force.
 

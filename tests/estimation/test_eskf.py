@@ -154,3 +154,21 @@ def test_static_gravity_alignment() -> None:
 def test_bad_imu_is_a_clear_error() -> None:
     with pytest.raises(EstimationError, match="increase strictly"):
         run_eskf(ImuArrays(np.array([0.0, 0.0, 1.0]), np.zeros((3, 3)), np.zeros((3, 3))))
+
+
+def test_many_rotation_conversions_are_the_scalar_ones_bit_for_bit() -> None:
+    """so3's whole-array quaternion <-> matrix conversions give the per-row functions' bits, on
+    every branch of matrix_to_quat (trace > 0, and each diagonal entry the largest)."""
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.random(6000, random_state=4).as_matrix()
+    R[:20], R[20:40], R[40:60] = np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])
+    tr = np.trace(R, axis1=1, axis2=2)
+    d = np.diagonal(R, axis1=1, axis2=2)
+    assert (tr > 0).any() and all(((tr <= 0) & (d.argmax(axis=1) == i)).any() for i in range(3))
+    want = np.array([so3.matrix_to_quat(r) for r in R])
+    assert np.array_equal(so3.matrix_to_quat_many(R).view(np.uint64), want.view(np.uint64))
+    q = np.random.default_rng(3).standard_normal((6000, 4)) * 3
+    want_R = np.array([so3.quat_to_matrix(x) for x in q])
+    assert np.array_equal(so3.quat_to_matrix_many(q).view(np.uint64), want_R.view(np.uint64))
+    assert so3.matrix_to_quat_many(np.zeros((0, 3, 3))).shape == (0, 4)
