@@ -11,7 +11,6 @@ inflates that sum without bound (1 mm at 120 Hz turns a 2.3 m walk into 6.1 m).
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -24,7 +23,7 @@ from scipy.spatial.transform import Rotation
 
 from cobra_twin.errors import EstimationError
 from cobra_twin.estimation.timesync import signal_offset
-from cobra_twin.estimation.trajectory import Trajectory, to_evo, write_tum
+from cobra_twin.estimation.trajectory import Trajectory, evo_copy, to_evo, with_evo_poses, write_tum
 
 F64 = NDArray[np.float64]
 
@@ -291,14 +290,15 @@ def _ape_offset(est: Trajectory, ref: Trajectory, max_offset_s: float) -> float:
 
 
 def associate(est: Trajectory, ref: Trajectory, *, max_diff_s: float, offset_s: float) -> tuple[Any, Any]:
-    """evo nearest-time association; returns (ref_sync, est_sync) evo trajectories."""
+    """evo nearest-time association; returns (ref_sync, est_sync) evo trajectories, their SE(3)
+    poses filled in (``trajectory.with_evo_poses``: evo's own, in whole-array steps)."""
     from evo.core import sync
 
     try:
         ref_sync, est_sync = sync.associate_trajectories(
             to_evo(ref), to_evo(est), max_diff=max_diff_s, offset_2=offset_s
         )
-        return ref_sync, est_sync
+        return with_evo_poses(ref_sync), with_evo_poses(est_sync)
     except sync.SyncException as err:
         raise EstimationError(f"association failed: {err}") from err
 
@@ -310,8 +310,8 @@ def _rpe_rmse(ref_sync: Any, est_sync: Any, *, delta: float, unit: str) -> float
 
     try:
         res = main_rpe.rpe(
-            copy.deepcopy(ref_sync),
-            copy.deepcopy(est_sync),
+            evo_copy(ref_sync),
+            evo_copy(est_sync),
             metrics.PoseRelation.translation_part,
             delta=delta,
             delta_unit=Unit.meters if unit == "m" else Unit.frames,
@@ -367,8 +367,8 @@ def evaluate(
             f"{offset:.4f} s); check the clocks or raise max_diff_s"
         )
     res = main_ape.ape(
-        copy.deepcopy(ref_sync),
-        copy.deepcopy(est_sync),
+        evo_copy(ref_sync),
+        evo_copy(est_sync),
         metrics.PoseRelation.translation_part,
         align=align != "none",
         correct_scale=align == "sim3",

@@ -119,21 +119,47 @@ def evo_poses_se3(quat_wxyz: NDArray[np.float64], p_xyz_m: NDArray[np.float64]) 
 
 
 def to_evo(traj: Trajectory) -> Any:  # evo.core.trajectory.PoseTrajectory3D (evo is untyped)
-    """Convert to evo's ``PoseTrajectory3D`` (quaternion reordered xyzw -> wxyz here), its SE(3)
-    poses filled in already (:func:`evo_poses_se3`: the matrices evo would derive, pose by pose,
-    the first time an alignment or a metric asks for them)."""
+    """Convert to evo's ``PoseTrajectory3D`` (quaternion reordered xyzw -> wxyz here)."""
     from evo.core.trajectory import PoseTrajectory3D
 
-    quat_wxyz = np.array(np.roll(traj.quat_xyzw, 1, axis=1), dtype=np.float64)
-    p = np.array(traj.p_xyz_m, dtype=np.float64)
+    quat_wxyz = np.roll(traj.quat_xyzw, 1, axis=1)
     evo_traj = PoseTrajectory3D(
-        positions_xyz=p,
-        orientations_quat_wxyz=quat_wxyz,
-        poses_se3=list(evo_poses_se3(quat_wxyz, p)),
+        positions_xyz=np.array(traj.p_xyz_m, dtype=np.float64),
+        orientations_quat_wxyz=np.array(quat_wxyz, dtype=np.float64),
         timestamps=np.array(traj.t_s, dtype=np.float64),
     )
     evo_traj.name = traj.name
     return evo_traj
+
+
+def _evo_like(evo_traj: Any, positions: NDArray[np.float64], quat_wxyz: NDArray[np.float64],
+              poses: NDArray[np.float64]) -> Any:
+    """A ``PoseTrajectory3D`` with ``evo_traj``'s stamps (copied), name and metadata and the given
+    positions (N, 3), wxyz quaternions (N, 4) and SE(3) poses (N, 4, 4) (a list of views of them)."""
+    from evo.core.trajectory import PoseTrajectory3D
+
+    out = PoseTrajectory3D(positions_xyz=positions, orientations_quat_wxyz=quat_wxyz, poses_se3=list(poses),
+                           timestamps=np.array(evo_traj.timestamps, dtype=np.float64), meta=dict(evo_traj.meta))
+    out.name = evo_traj.name
+    return out
+
+
+def with_evo_poses(evo_traj: Any) -> Any:
+    """``evo_traj`` (positions and quaternions, as :func:`to_evo` and evo's association give it)
+    with its SE(3) poses filled in by :func:`evo_poses_se3`: the matrices evo derives pose by pose
+    the first time an alignment or a metric asks for them, in whole-array steps."""
+    p = np.array(evo_traj.positions_xyz, dtype=np.float64)
+    q = np.array(evo_traj.orientations_quat_wxyz, dtype=np.float64)
+    return _evo_like(evo_traj, p, q, evo_poses_se3(q, p))
+
+
+def evo_copy(evo_traj: Any) -> Any:
+    """An independent copy of an evo trajectory whose poses are filled in (:func:`with_evo_poses`),
+    for an evo call that changes its inputs (APE aligns the estimate in place): the same arrays as
+    ``copy.deepcopy``, each representation copied whole instead of pose by pose."""
+    return _evo_like(evo_traj, np.array(evo_traj.positions_xyz, dtype=np.float64),
+                     np.array(evo_traj.orientations_quat_wxyz, dtype=np.float64),
+                     np.array(evo_traj.poses_se3, dtype=np.float64))
 
 
 def from_evo(evo_traj: Any, name: str | None = None) -> Trajectory:

@@ -15,7 +15,6 @@
 
 from __future__ import annotations
 
-import copy
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -24,7 +23,7 @@ from scipy.optimize import minimize_scalar
 
 from cobra_twin.errors import EstimationError, ReplayError
 from cobra_twin.estimation.evaluate import associate, path_length_m, path_step_m
-from cobra_twin.estimation.trajectory import Trajectory
+from cobra_twin.estimation.trajectory import Trajectory, evo_copy
 from cobra_twin.locomotion import Run, Segmentation, interp_columns
 
 F64 = NDArray[np.float64]
@@ -134,11 +133,11 @@ def path_comparison(hw: Run, twin: Run, seg: Segmentation) -> PathComparison:
     t0, t1 = float(ref_sync.timestamps[0]), float(ref_sync.timestamps[-1])
     span = ref.p_xyz_m[(ref.t_s >= t0) & (ref.t_s <= t1)]
     length = path_length_m(span, path_step_m(span))
-    # Each path is let go once nothing reads it: the two tracks before the APEs; the aligned APE's
-    # copy is taken before the first APE fills the twin path's pose cache (a 4x4 array per pose),
-    # and the twin's unaligned path goes after it.
+    # Each path is let go once nothing reads it: the two tracks before the APEs, and the twin's
+    # unaligned path after the first (the association filled in both paths' poses, a 4x4 array
+    # per pose: the aligned APE's copy takes them whole).
     del ref, est, span
-    est_to_align = copy.deepcopy(est_sync)
+    est_to_align = evo_copy(est_sync)
     raw = _ape_rmse_m(ref_sync, est_sync, se3=False)
     del est_sync
     se3 = _ape_rmse_m(ref_sync, est_to_align, se3=True)

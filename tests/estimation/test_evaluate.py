@@ -165,12 +165,13 @@ def test_ape_percent_divides_by_the_noise_proof_length() -> None:
 
 
 def test_evo_poses_are_evos_own_bit_for_bit() -> None:
-    """The SE(3) poses to_evo fills in are those evo derives pose by pose (quaternion_matrix),
-    to the last bit: unit, slightly unnormalised, large and near-zero quaternions."""
+    """The SE(3) poses the association fills in are those evo derives pose by pose
+    (quaternion_matrix), to the last bit: unit, slightly unnormalised, large and near-zero
+    quaternions, whatever their memory alignment; and a copy keeps them."""
     from evo.core import lie_algebra as lie
     from evo.core import transformations as tr
 
-    from cobra_twin.estimation.trajectory import evo_poses_se3, to_evo
+    from cobra_twin.estimation.trajectory import evo_copy, evo_poses_se3, to_evo, with_evo_poses
 
     rng = np.random.default_rng(5)
     q = rng.standard_normal((4000, 4))
@@ -186,5 +187,9 @@ def test_evo_poses_are_evos_own_bit_for_bit() -> None:
     shifted = buf[2:].reshape(q.shape)
     shifted[:] = q
     assert np.array_equal(evo_poses_se3(shifted, p).view(np.uint64), want.view(np.uint64))
-    traj = Trajectory(np.arange(4000) * 0.01, p, np.roll(q, -1, axis=1), "t")
-    assert np.array_equal(np.array(to_evo(traj).poses_se3), want)
+    traj = with_evo_poses(to_evo(Trajectory(np.arange(4000) * 0.01, p, np.roll(q, -1, axis=1), "t")))
+    assert traj.name == "t" and np.array_equal(np.array(traj.poses_se3), want)
+    twin = evo_copy(traj)
+    twin.transform(np.diag([1.0, -1.0, -1.0, 1.0]))
+    assert np.array_equal(np.array(traj.poses_se3), want) and not np.array_equal(np.array(twin.poses_se3), want)
+    assert np.array_equal(twin.timestamps, traj.timestamps) and twin.timestamps is not traj.timestamps
