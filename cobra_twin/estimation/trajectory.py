@@ -81,6 +81,43 @@ class Trajectory:
         return cls(np.asarray(t_s, np.float64), p, q, name)
 
 
+#: evo's threshold on a quaternion's squared norm below which its matrix is the identity
+_EVO_EPS = np.finfo(float).eps * 4.0
+
+
+def evo_poses_se3(quat_wxyz: NDArray[np.float64], p_xyz_m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N, 4, 4) SE(3) matrices of (N, 4) wxyz quaternions and (N, 3) positions, m: evo's own
+    ``PoseCache.poses_se3`` (``transformations.quaternion_matrix`` per pose), bit for bit, in a
+    few whole-array operations instead of some 10 us of numpy calls per pose.
+
+    Each step is evo's: the squared norm ``n`` by ``np.dot`` of each quaternion with itself, as
+    evo takes it (one call per pose, about 1 us: a plain sum of squares differs in the last bit
+    for about one quaternion in four, and a batched ``matmul`` depends on the rows' memory
+    alignment), the quaternion scaled by ``sqrt(2 / n)``, its outer product, then each entry as
+    evo forms it (``1 - a - b``, ``a - b``, ``a + b``); a quaternion with ``n`` below evo's
+    epsilon gives the identity rotation, as in evo.
+    """
+    q = np.ascontiguousarray(quat_wxyz, dtype=np.float64)
+    n = np.fromiter((np.dot(x, x) for x in q), np.float64, q.shape[0])
+    tiny = n < _EVO_EPS
+    w = q * np.sqrt(2.0 / np.where(tiny, 1.0, n))[:, None]
+    o = w[:, :, None] * w[:, None, :]
+    T = np.zeros((q.shape[0], 4, 4))
+    T[:, 0, 0] = 1.0 - o[:, 2, 2] - o[:, 3, 3]
+    T[:, 0, 1] = o[:, 1, 2] - o[:, 3, 0]
+    T[:, 0, 2] = o[:, 1, 3] + o[:, 2, 0]
+    T[:, 1, 0] = o[:, 1, 2] + o[:, 3, 0]
+    T[:, 1, 1] = 1.0 - o[:, 1, 1] - o[:, 3, 3]
+    T[:, 1, 2] = o[:, 2, 3] - o[:, 1, 0]
+    T[:, 2, 0] = o[:, 1, 3] - o[:, 2, 0]
+    T[:, 2, 1] = o[:, 2, 3] + o[:, 1, 0]
+    T[:, 2, 2] = 1.0 - o[:, 1, 1] - o[:, 2, 2]
+    T[tiny, :3, :3] = np.eye(3)
+    T[:, :3, 3] = p_xyz_m
+    T[:, 3, 3] = 1.0
+    return T
+
+
 def to_evo(traj: Trajectory) -> Any:  # evo.core.trajectory.PoseTrajectory3D (evo is untyped)
     """Convert to evo's ``PoseTrajectory3D`` (quaternion reordered xyzw -> wxyz here)."""
     from evo.core.trajectory import PoseTrajectory3D
@@ -93,6 +130,36 @@ def to_evo(traj: Trajectory) -> Any:  # evo.core.trajectory.PoseTrajectory3D (ev
     )
     evo_traj.name = traj.name
     return evo_traj
+
+
+def _evo_like(evo_traj: Any, positions: NDArray[np.float64], quat_wxyz: NDArray[np.float64],
+              poses: NDArray[np.float64]) -> Any:
+    """A ``PoseTrajectory3D`` with ``evo_traj``'s stamps (copied), name and metadata and the given
+    positions (N, 3), wxyz quaternions (N, 4) and SE(3) poses (N, 4, 4) (a list of views of them)."""
+    from evo.core.trajectory import PoseTrajectory3D
+
+    out = PoseTrajectory3D(positions_xyz=positions, orientations_quat_wxyz=quat_wxyz, poses_se3=list(poses),
+                           timestamps=np.array(evo_traj.timestamps, dtype=np.float64), meta=dict(evo_traj.meta))
+    out.name = evo_traj.name
+    return out
+
+
+def with_evo_poses(evo_traj: Any) -> Any:
+    """``evo_traj`` (positions and quaternions, as :func:`to_evo` and evo's association give it)
+    with its SE(3) poses filled in by :func:`evo_poses_se3`: the matrices evo derives pose by pose
+    the first time an alignment or a metric asks for them, in whole-array steps."""
+    p = np.array(evo_traj.positions_xyz, dtype=np.float64)
+    q = np.array(evo_traj.orientations_quat_wxyz, dtype=np.float64)
+    return _evo_like(evo_traj, p, q, evo_poses_se3(q, p))
+
+
+def evo_copy(evo_traj: Any) -> Any:
+    """An independent copy of an evo trajectory whose poses are filled in (:func:`with_evo_poses`),
+    for an evo call that changes its inputs (APE aligns the estimate in place): the same arrays as
+    ``copy.deepcopy``, each representation copied whole instead of pose by pose."""
+    return _evo_like(evo_traj, np.array(evo_traj.positions_xyz, dtype=np.float64),
+                     np.array(evo_traj.orientations_quat_wxyz, dtype=np.float64),
+                     np.array(evo_traj.poses_se3, dtype=np.float64))
 
 
 def from_evo(evo_traj: Any, name: str | None = None) -> Trajectory:
