@@ -384,7 +384,12 @@ def _frame_columns(cols: dict[str, Any]) -> pd.DataFrame:
 
 def _table(acc: _Acc) -> pd.DataFrame | None:
     """The topic's table from its parts in message order (column blocks joined column-wise:
-    each column's blocks are let go as it is joined, so a topic is held about twice at most)."""
+    each column's blocks are let go as it is joined, so a topic is held about twice at most).
+
+    A topic whole in its :class:`ColumnStore` becomes a table over the store's own columns: built
+    with pandas' default (``copy=True``) it was copied into one block per dtype, the store and its
+    copy both alive at once (the 5-minute trial's tables are 84 MB, 59 MB of them the 1 kHz truth),
+    and the copy on the heap, where its pages stay resident after the table is let go."""
     parts = ([acc.store.columns()] if acc.store is not None else []) + acc.parts + (
         [_frame(acc.rows)] if acc.rows else [])
     acc.store, acc.parts, acc.rows = None, [], []
@@ -397,7 +402,9 @@ def _table(acc: _Acc) -> pd.DataFrame | None:
         cols = {str(k): blocks[0][k] if len(blocks) == 1 else np.concatenate([b.pop(k) for b in blocks])
                 for k in names}
         blocks.clear()
-        return pd.DataFrame(cols)
+        # the columns as they are (``copy=False``: one block per column, no consolidated copy):
+        # a store's columns stay in their memory maps, and the table is never held twice
+        return pd.DataFrame(cols, copy=False)
     frames = [_frame_columns(p) if isinstance(p, dict) else p for p in parts]
     return frames[0] if len(frames) == 1 else pd.concat(frames, ignore_index=True)
 
