@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from cobra_twin.errors import IngestError, MissingRoleError
+from cobra_twin.ingest.aside import AsideTable, can_set_aside
 from cobra_twin.ingest.calibration import Calibration
 from cobra_twin.ingest.images import ImageIndex
 from cobra_twin.ingest.validate import ValidationReport
@@ -70,6 +71,8 @@ class Trial:
     _derived: dict[str, pd.DataFrame] = field(repr=False, default_factory=dict, compare=False)
     # texts read from the log on demand (the robot description)
     _text: dict[str, str | None] = field(repr=False, default_factory=dict, compare=False)
+    # tables set aside in temporary files until their next reader (see set_aside), by topic
+    _aside: dict[str, AsideTable] = field(repr=False, default_factory=dict, compare=False)
 
     def topic_table(self, topic: str) -> pd.DataFrame:
         """Table of any topic of a supported type (a copy: the caller may change it; pandas'
@@ -80,6 +83,7 @@ class Trial:
         IngestError
             The topic is absent or its type has no table form.
         """
+        self._take_back(topic)
         if topic not in self._tables:
             if topic in self.topics:
                 raise IngestError(
@@ -102,6 +106,8 @@ class Trial:
             No readable topic serves ``role``.
         """
         topic = self.roles.get(role)
+        if topic is not None:
+            self._take_back(topic)
         if topic is None or topic not in self._tables:
             why = "no topic serves it" if topic is None else f"topic {topic} has no readable data"
             raise MissingRoleError(f"role {role}: {why} in {self.source}")
@@ -145,6 +151,26 @@ class Trial:
             if topic is not None:
                 self._tables.pop(topic, None)
                 self._derived.pop(role, None)
+                aside = self._aside.pop(topic, None)
+                if aside is not None:
+                    aside.close()
+
+    def set_aside(self, roles: tuple[str, ...]) -> None:
+        """Move the tables of ``roles`` out of memory into temporary files until :meth:`table`
+        next asks for them (they are then read back, the same tables bit for bit, and kept
+        again), for the trial's one owner whose next stages do not read them; a table that
+        cannot be set aside exactly (:func:`~cobra_twin.ingest.aside.can_set_aside`) stays."""
+        for role in roles:
+            topic = self.roles.get(role)
+            if topic is None or topic not in self._tables or not can_set_aside(self._tables[topic]):
+                continue
+            self._aside[topic] = AsideTable(self._tables.pop(topic))
+            self._derived.pop(role, None)
+
+    def _take_back(self, topic: str) -> None:
+        aside = self._aside.pop(topic, None)
+        if aside is not None:
+            self._tables[topic] = aside.take_back()
 
     def samples(self, role: str) -> pd.DataFrame:
         """:meth:`table` in time order, duplicate stamps dropped (the first kept): what a stage

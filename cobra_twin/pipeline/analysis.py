@@ -263,8 +263,9 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
 
     The trial is the analysis's: each of its tables is let go (:meth:`Trial.let_go`) once its
     last reader is done with it (the truth but the contacts' once the reference is resolved,
-    before the estimate; the contact truth after the contacts; every table but the commands
-    before the replay), and the caller's trial has them no more."""
+    before the estimate; the contact truth after the contacts, set aside on disk until their
+    scoring (:meth:`Trial.set_aside`); every table but the commands before the replay), and
+    the caller's trial has them no more."""
     notes: list[str] = []
     metadata = dict(trial.metadata)
     progress = reporting_to(progress)
@@ -273,6 +274,10 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     # the reference is the last reader of every truth but the contacts': those tables (the 1 kHz
     # head-pose truth, 0.07 MB per log second) leave the trial before the estimate, not after the contacts
     trial.let_go(tuple(r for r in trial.truth_roles if r != CONTACT_TRUTH_ROLE))
+    # the contact truth's one reader is the contact scoring, after the estimate and the contacts:
+    # set aside in a temporary file until then (the 1 kHz states and forces, 0.12 MB per log
+    # second, sat under both stages' peaks), read back, bit for bit, when the scoring asks for it
+    trial.set_aside((CONTACT_TRUTH_ROLE,))
     est = estimate_trial(trial, EstimateConfig(sensors=cfg.sensors, calibration=cfg.calibration), progress=progress,
                          cache_dir=cache_dir)
     hint = cfg.segment.freq_hz or _freq_hint(metadata)

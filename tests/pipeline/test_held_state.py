@@ -59,3 +59,23 @@ def test_before_the_replay_the_trial_keeps_only_the_commands(rigid_trial: Path) 
             trial.table(role)
     if trial.images is not None:
         trial.images.close()
+
+
+def test_a_table_set_aside_reads_back_bit_for_bit(rigid_trial: Path) -> None:
+    """The contact truth set aside (on disk until the scoring asks for it) is the table as read:
+    same columns, dtypes, index and values; let go while aside, it is gone as any other."""
+    trial = open_trial(rigid_trial)
+    truth = trial.table("groundtruth_contacts")
+    trial.set_aside(("groundtruth_contacts",))
+    assert "groundtruth_contacts" not in {r for r, t in trial.roles.items() if t in trial._tables}
+    back = trial.table("groundtruth_contacts")
+    assert back.equals(truth) and list(back.columns) == list(truth.columns)
+    assert (back.dtypes == truth.dtypes).all() and back.index.equals(truth.index)
+    for c in truth.columns:
+        assert np.array_equal(back[c].to_numpy(), truth[c].to_numpy()), c
+    trial.set_aside(("groundtruth_contacts",))
+    trial.let_go(("groundtruth_contacts",))
+    with pytest.raises(MissingRoleError):
+        trial.table("groundtruth_contacts")
+    if trial.images is not None:
+        trial.images.close()

@@ -1,0 +1,32 @@
+"""A table set aside in a temporary file reads back exactly; tables it could not are refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cobra_twin.ingest.aside import AsideTable, can_set_aside
+
+
+def test_numeric_and_bool_columns_read_back_bit_for_bit() -> None:
+    rng = np.random.default_rng(4)
+    df = pd.DataFrame({"t_ns": np.arange(1000, dtype=np.int64) * 1_000_000, "contact_00": rng.random(1000) > 0.5,
+                       "fn_00_n": rng.normal(size=1000), "nan": np.full(1000, np.nan), "u8": np.arange(1000) % 7 == 0})
+    df["u8"] = df["u8"].astype(np.uint8)
+    back = AsideTable(df).take_back()
+    assert back.equals(df) and (back.dtypes == df.dtypes).all() and list(back.columns) == list(df.columns)
+
+
+def test_tables_that_would_not_read_back_exactly_are_refused() -> None:
+    assert not can_set_aside(pd.DataFrame({"frame_id": ["a", "b"]}))
+    assert not can_set_aside(pd.DataFrame({"x": [1.0, 2.0]}, index=[5, 6]))
+    with pytest.raises(ValueError):
+        AsideTable(pd.DataFrame({"frame_id": ["a", "b"]}))
+
+
+def test_a_table_is_taken_back_once() -> None:
+    aside = AsideTable(pd.DataFrame({"x": [1.0, 2.0]}))
+    aside.take_back()
+    with pytest.raises(ValueError):
+        aside.take_back()
