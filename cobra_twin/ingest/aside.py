@@ -11,6 +11,7 @@ columns on a default index can be set aside (:func:`can_set_aside`).
 from __future__ import annotations
 
 import tempfile
+import weakref
 from typing import IO
 
 import numpy as np
@@ -35,6 +36,8 @@ class AsideTable:
             raise ValueError("only tables of numeric or bool columns on a default index can be set aside")
         self._names = [str(c) for c in df.columns]
         self._file: IO[bytes] | None = tempfile.TemporaryFile(prefix="cobra-twin-aside-")
+        # a table never taken back (its trial dropped, e.g. when a stage raised) closes its file
+        self._closer = weakref.finalize(self, self._file.close)
         for name in self._names:
             np.save(self._file, df[name].to_numpy(), allow_pickle=False)
 

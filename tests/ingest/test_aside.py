@@ -30,3 +30,17 @@ def test_a_table_is_taken_back_once() -> None:
     aside.take_back()
     with pytest.raises(ValueError):
         aside.take_back()
+
+
+def test_a_table_dropped_unread_closes_its_file() -> None:
+    """A trial dropped with a table still aside (a stage raised) leaves no open file behind."""
+    import gc
+    import warnings
+
+    aside = AsideTable(pd.DataFrame({"x": [1.0, 2.0]}))
+    f = aside._file
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ResourceWarning)
+        del aside
+        gc.collect()
+    assert f is not None and f.closed
