@@ -53,12 +53,15 @@ TABLES = ("cycles", "contact_events", "contact_timeline", "run_mocap", "run_esti
           "replay_cycles", "power", "head_advance", "estimate_error", "contact_truth")
 DOCUMENTS = ("metrics", "diagnostics")
 #: rows per Parquet row group of a result table: the writer encodes and flushes one group at a
-#: time, so its buffers are those of one group, not of the whole table (the 5-minute rigid trial's
-#: write stage peaked at 449 MB written whole, 427 MB in groups of this size). Not smaller: the
-#: report and the viewer read the run tables back, and in groups of 4096 rows (8 per table) they
-#: peaked 15-20 MB higher on the 2-minute trial's folder; with 16384 a table of up to 164 s at
-#: 100 Hz is one group, as before. Readers see the same table whatever the grouping.
-ROW_GROUP_ROWS = 16384
+#: time, so its buffers are those of one group, not of the whole table. A run table's group (104
+#: columns) is built as one DataFrame and converted to Arrow whole: writing a 5-minute trial's run
+#: rose 27-33 MB above the stage in groups of 16384 rows, 20-22 MB in 8192, 11-17 MB in 4096.
+#: The report and the viewer read the run tables back in no more memory in groups of this size: through
+#: Arrow's mimalloc pool, 4096-row groups had made them peak 15-20 MB higher than 16384, but
+#: with Arrow on the system allocator (``cobra_twin/__init__``) their peaks on the 5-minute
+#: trial's folder were the same (report 351-354 MB, recording 387-394 MB either way). Readers
+#: see the same table whatever the grouping.
+ROW_GROUP_ROWS = 4096
 
 
 def check_out_dir(out: Path) -> None:
