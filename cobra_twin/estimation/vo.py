@@ -230,6 +230,7 @@ class StereoVO:
                              criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
         self.last_stats: dict[str, float] = {}
         self._bm: cv2.StereoBM | None = None
+        self._K = rig.K  # (3, 3), built once: the property makes a new array per call
 
     def _detect(self, img: NDArray[np.uint8], keep: F64) -> F64:
         cfg = self.cfg
@@ -375,7 +376,7 @@ class StereoVO:
                     none)
         X, uv = X0[ok], p1[ok]
         found, rvec, tvec, inl = cv2.solvePnPRansac(
-            X, uv, self.rig.K, None, iterationsCount=cfg.ransac_iterations,
+            X, uv, self._K, None, iterationsCount=cfg.ransac_iterations,
             reprojectionError=cfg.ransac_px, confidence=0.999, flags=cv2.SOLVEPNP_EPNP)
         n_in = 0 if inl is None else len(inl)
         stats["n_inliers"] = n_in
@@ -384,7 +385,7 @@ class StereoVO:
         r_lm, t_lm, inl = self._refine(X, uv, np.asarray(rvec, np.float64), np.asarray(tvec, np.float64),
                                        np.asarray(inl, np.intp).ravel())
         stats["n_inliers"] = n_in = len(inl)
-        cov = _pose_cov(X[inl], r_lm, t_lm, self.rig.K, cfg, self._residual_sigma_px(X[inl], uv[inl], r_lm, t_lm))
+        cov = _pose_cov(X[inl], r_lm, t_lm, self._K, cfg, self._residual_sigma_px(X[inl], uv[inl], r_lm, t_lm))
         step = RelativePoseEstimate(t0, t_s, _inv_pose(r_lm, t_lm), cov, int(ok.sum()), n_in)
         return step, uv[inl], np.flatnonzero(ok)[inl]
 
@@ -411,7 +412,7 @@ class StereoVO:
     def _lm(self, X: F64, uv: F64, rvec: F64, tvec: F64) -> tuple[F64, F64]:
         """``solvePnPRefineLM`` from (rvec, tvec): it refines in place, so copies go in, and
         shaped (3, 1): given (3,) arrays OpenCV 5.1 returns them unchanged, with no error."""
-        r, t = cv2.solvePnPRefineLM(X, uv, self.rig.K, None, rvec.reshape(3, 1).copy(), tvec.reshape(3, 1).copy())
+        r, t = cv2.solvePnPRefineLM(X, uv, self._K, None, rvec.reshape(3, 1).copy(), tvec.reshape(3, 1).copy())
         return np.asarray(r, np.float64), np.asarray(t, np.float64)  # CV_64F already: no copy
 
     def _residual_sigma_px(self, X: F64, uv: F64, rvec: F64, tvec: F64) -> float | None:
@@ -423,9 +424,7 @@ class StereoVO:
         return float(np.sqrt(np.sum(e**2) / (2 * len(X) - 6)))
 
     def _reprojection_px(self, X: F64, uv: F64, rvec: F64, tvec: F64) -> F64:
-        proj, _ = cv2.projectPoints(X, rvec, tvec, self.rig.K, None)
-        err: F64 = np.linalg.norm(proj.reshape(-1, 2) - uv, axis=1)
-        return err
+        return vo_pose.reprojection_px(X, uv, rvec, tvec, self._K)
 
 
 def run_vo(frames: Iterable[tuple[float, NDArray[np.uint8], NDArray[np.uint8]]], rig: StereoRig,

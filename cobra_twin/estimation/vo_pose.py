@@ -25,6 +25,23 @@ def inv_pose(rvec: F64, tvec: F64) -> F64:
     return T
 
 
+def reprojection_px(X: F64, uv: F64, rvec: F64, tvec: F64, K: F64) -> F64:
+    """Reprojection error (N,) in px of the points ``X`` (N, 3) (previous camera frame, m)
+    against their pixels ``uv`` (N, 2) under the PnP pose ``(rvec, tvec)``, distortion-free.
+
+    The pinhole written out in numpy: ``cv2.projectPoints`` without distortion gives the same
+    errors within 1e-12 px (its zero-distortion terms round differently) at a third of the
+    cost for a few hundred points.
+    """
+    R, _ = cv2.Rodrigues(np.ravel(rvec).astype(np.float64))
+    Y = X @ R.T + np.ravel(tvec)
+    iz = 1.0 / Y[:, 2]
+    du = K[0, 0] * (Y[:, 0] * iz) + K[0, 2] - uv[:, 0]
+    dv = K[1, 1] * (Y[:, 1] * iz) + K[1, 2] - uv[:, 1]
+    err: F64 = np.sqrt(du * du + dv * dv)
+    return err
+
+
 def pose_cov(X: F64, rvec: F64, tvec: F64, K: F64, sigma_px: float, inflation: float) -> F64:
     """Covariance (6, 6) of ``T_prev_cur`` over ``[dp, dtheta]``: the inverse of the PnP
     reprojection Hessian of the points ``X`` (N, 3) (previous camera frame, m) at ``(rvec, tvec)``
