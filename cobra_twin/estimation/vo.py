@@ -136,6 +136,11 @@ class VoConfig:
     stereo_from_track: bool = True
     max_depth_m: float = 20.0
     ransac_px: float = 1.0
+    # RANSAC stops adaptively (confidence 0.999) well before 100 here: capped at 50 it took the
+    # same CPU on the 60 s throughput trial (0.49 s for its 899 calls either way) and moved its
+    # APE 0.06 mm. P3P samples (4 points) halve RANSAC's CPU (0.50 -> 0.21 s) but made imu+vo
+    # worse on the 20 s gait1 trials (APE rigid 1.62 -> 2.17 mm, sand 4.36 -> 5.94 mm): EPnP
+    # stays (issue 16)
     ransac_iterations: int = 100
     # After RANSAC, re-gate the inliers at these multiples of ransac_px, then at ransac_px, with
     # an LM refinement at each (LO-RANSAC's iterated least squares). Minimal samples are mostly
@@ -324,6 +329,9 @@ class StereoVO:
         return d.astype(np.float64), found
 
     def _track(self, img0: NDArray[np.uint8], img1: NDArray[np.uint8], pts: F64) -> tuple[F64, NDArray[np.bool_]]:
+        # Each left image's pyramid is built twice (stereo KLT, then this call a frame later),
+        # but OpenCV's Python binding takes no prebuilt pyramid (opencv/opencv#4777), and a
+        # call's fixed cost is 0.1-0.2 ms of its ~1 ms: the work is per point (issue 16)
         p0 = pts.astype(np.float32).reshape(-1, 1, 2)
         p1, st, _ = cv2.calcOpticalFlowPyrLK(img0, img1, p0, None, **self._lk)
         uv1 = p1.reshape(-1, 2).astype(np.float64)
@@ -397,6 +405,9 @@ class StereoVO:
         refining at each; the result replaces RANSAC's unless it has fewer inliers.
         """
         cfg = self.cfg
+        # this first round on RANSAC's inliers is one of the three LM calls per frame; going to
+        # the wide gate from RANSAC's pose without it (and RANSAC capped at 50) moved the 60 s
+        # throughput trial's APE 4.63 -> 3.70 mm, past the 0.1 mm it must hold: kept (issue 16)
         r0, t0 = self._lm(X[inl], uv[inl], rvec, tvec)
         r, t = r0, t0
         for gate in (*cfg.refine_gates, 1.0):
