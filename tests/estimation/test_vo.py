@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from cobra_twin.errors import EstimationError
-from cobra_twin.estimation import so3
+from cobra_twin.estimation import so3, vo_pose
 from cobra_twin.estimation.vo import (
     RelativePoseEstimate, StereoRig, StereoVO, VoConfig, VoGap, run_vo, stereo_rectification,
 )
@@ -319,3 +319,17 @@ def test_step_covariance_uses_the_residuals_sigma() -> None:
         np.testing.assert_allclose(_pose_cov(X, r, t, rig.K, vo.cfg, got),
                                    _pose_cov(X, r, t, rig.K, vo.cfg) * got**2, rtol=1e-9)
     assert StereoVO(rig)._residual_sigma_px(X, uv, r, t) is None  # the default: a fixed pixel_sigma_px
+
+
+def test_reprojection_px_is_that_of_cv2_project_points() -> None:
+    """The numpy pinhole of ``vo_pose.reprojection_px`` against ``cv2.projectPoints``."""
+    rng = np.random.default_rng(4)
+    K = np.array([[213.0, 0.0, 211.5], [0.0, 214.0, 119.5], [0.0, 0.0, 1.0]])
+    X = np.column_stack([rng.uniform(-3, 3, 300), rng.uniform(-1, 1, 300), rng.uniform(0.2, 20, 300)])
+    uv = rng.uniform(0, 424, (300, 2))
+    rvec, tvec = rng.normal(0, 0.05, (3, 1)), rng.normal(0, 0.02, (3, 1))
+    proj, _ = cv2.projectPoints(X, rvec, tvec, K, None)
+    want = np.linalg.norm(proj.reshape(-1, 2) - uv, axis=1)
+    got = vo_pose.reprojection_px(X, uv, rvec, tvec, K)
+    assert got.shape == (300,)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
