@@ -136,6 +136,11 @@ class VoConfig:
     stereo_from_track: bool = True
     max_depth_m: float = 20.0
     ransac_px: float = 1.0
+    # RANSAC stops adaptively (confidence 0.999) well before 100 here: capped at 50 it took the
+    # same CPU on the 60 s throughput trial (0.49 s for its 899 calls either way) and moved its
+    # APE 0.06 mm. P3P samples (4 points) halve RANSAC's CPU (0.50 -> 0.21 s) but made imu+vo
+    # worse on the 20 s gait1 trials (APE rigid 1.62 -> 2.17 mm, sand 4.36 -> 5.94 mm): EPnP
+    # stays (issue 16)
     ransac_iterations: int = 100
     # After RANSAC, re-gate the inliers at these multiples of ransac_px, then at ransac_px, with
     # an LM refinement at each (LO-RANSAC's iterated least squares). Minimal samples are mostly
@@ -230,6 +235,7 @@ class StereoVO:
                              criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
         self.last_stats: dict[str, float] = {}
         self._bm: cv2.StereoBM | None = None
+        self._K = rig.K  # (3, 3), built once: the property makes a new array per call
 
     def _detect(self, img: NDArray[np.uint8], keep: F64) -> F64:
         cfg = self.cfg
@@ -323,6 +329,9 @@ class StereoVO:
         return d.astype(np.float64), found
 
     def _track(self, img0: NDArray[np.uint8], img1: NDArray[np.uint8], pts: F64) -> tuple[F64, NDArray[np.bool_]]:
+        # Each left image's pyramid is built twice (stereo KLT, then this call a frame later),
+        # but OpenCV's Python binding takes no prebuilt pyramid (opencv/opencv#4777), and a
+        # call's fixed cost is 0.1-0.2 ms of its ~1 ms: the work is per point (issue 16)
         p0 = pts.astype(np.float32).reshape(-1, 1, 2)
         p1, st, _ = cv2.calcOpticalFlowPyrLK(img0, img1, p0, None, **self._lk)
         uv1 = p1.reshape(-1, 2).astype(np.float64)
@@ -375,7 +384,7 @@ class StereoVO:
                     none)
         X, uv = X0[ok], p1[ok]
         found, rvec, tvec, inl = cv2.solvePnPRansac(
-            X, uv, self.rig.K, None, iterationsCount=cfg.ransac_iterations,
+            X, uv, self._K, None, iterationsCount=cfg.ransac_iterations,
             reprojectionError=cfg.ransac_px, confidence=0.999, flags=cv2.SOLVEPNP_EPNP)
         n_in = 0 if inl is None else len(inl)
         stats["n_inliers"] = n_in
@@ -384,7 +393,7 @@ class StereoVO:
         r_lm, t_lm, inl = self._refine(X, uv, np.asarray(rvec, np.float64), np.asarray(tvec, np.float64),
                                        np.asarray(inl, np.intp).ravel())
         stats["n_inliers"] = n_in = len(inl)
-        cov = _pose_cov(X[inl], r_lm, t_lm, self.rig.K, cfg, self._residual_sigma_px(X[inl], uv[inl], r_lm, t_lm))
+        cov = _pose_cov(X[inl], r_lm, t_lm, self._K, cfg, self._residual_sigma_px(X[inl], uv[inl], r_lm, t_lm))
         step = RelativePoseEstimate(t0, t_s, _inv_pose(r_lm, t_lm), cov, int(ok.sum()), n_in)
         return step, uv[inl], np.flatnonzero(ok)[inl]
 
@@ -396,6 +405,9 @@ class StereoVO:
         refining at each; the result replaces RANSAC's unless it has fewer inliers.
         """
         cfg = self.cfg
+        # this first round on RANSAC's inliers is one of the three LM calls per frame; going to
+        # the wide gate from RANSAC's pose without it (and RANSAC capped at 50) moved the 60 s
+        # throughput trial's APE 4.63 -> 3.70 mm, past the 0.1 mm it must hold: kept (issue 16)
         r0, t0 = self._lm(X[inl], uv[inl], rvec, tvec)
         r, t = r0, t0
         for gate in (*cfg.refine_gates, 1.0):
@@ -411,7 +423,7 @@ class StereoVO:
     def _lm(self, X: F64, uv: F64, rvec: F64, tvec: F64) -> tuple[F64, F64]:
         """``solvePnPRefineLM`` from (rvec, tvec): it refines in place, so copies go in, and
         shaped (3, 1): given (3,) arrays OpenCV 5.1 returns them unchanged, with no error."""
-        r, t = cv2.solvePnPRefineLM(X, uv, self.rig.K, None, rvec.reshape(3, 1).copy(), tvec.reshape(3, 1).copy())
+        r, t = cv2.solvePnPRefineLM(X, uv, self._K, None, rvec.reshape(3, 1).copy(), tvec.reshape(3, 1).copy())
         return np.asarray(r, np.float64), np.asarray(t, np.float64)  # CV_64F already: no copy
 
     def _residual_sigma_px(self, X: F64, uv: F64, rvec: F64, tvec: F64) -> float | None:
@@ -423,9 +435,7 @@ class StereoVO:
         return float(np.sqrt(np.sum(e**2) / (2 * len(X) - 6)))
 
     def _reprojection_px(self, X: F64, uv: F64, rvec: F64, tvec: F64) -> F64:
-        proj, _ = cv2.projectPoints(X, rvec, tvec, self.rig.K, None)
-        err: F64 = np.linalg.norm(proj.reshape(-1, 2) - uv, axis=1)
-        return err
+        return vo_pose.reprojection_px(X, uv, rvec, tvec, self._K)
 
 
 def run_vo(frames: Iterable[tuple[float, NDArray[np.uint8], NDArray[np.uint8]]], rig: StereoRig,
