@@ -216,6 +216,29 @@ def family_logs(cache: Path) -> list[Any]:
     return out
 
 
+def sand_study_main(argv: list[str] | None, doc: str, study: Any) -> int:
+    """The command of a study over the family's sand members (``sand_surface_study.py``,
+    ``sand_depth_study.py``): ``study(runs, protocol)`` gives its JSON-able result, printed
+    on the last stdout line with the reading's and the whole CPU time beside the study's."""
+    from cobra_twin.estimation.contacts import score_family as sf
+    from cobra_twin.estimation.contacts.score_folds import PROTOCOLS
+
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "cobra-twin" / "contact_family")
+    ap.add_argument("--protocol", choices=PROTOCOLS, default="leave-one-out",
+                    help="each sand member scored with constants chosen on the other four (the default), or all "
+                         "on the training member (standin_family.TRAIN)")
+    args = ap.parse_args(argv)
+    t0, c0 = time.perf_counter(), time.process_time()
+    runs = [sf.read_member(m) for m in family_logs(args.cache) if m.ground == "sand"]
+    c_read = time.process_time()
+    out = study(runs, args.protocol)
+    out["cpu_s"].update({"read_s": c_read - c0, "total_s": time.process_time() - c0})
+    out["wall_s"] = time.perf_counter() - t0
+    print(json.dumps(out, default=float))
+    return 0
+
+
 def constants_from(path: Path) -> dict[str, Any]:
     """The gap fusions per kind of ground that a ``--leave-out`` run's JSON (its last line)
     chose on all members (``choice_on_all``; leave-one-out only)."""

@@ -25,18 +25,14 @@ Usage: ``python benchmarks/sand_surface_study.py`` (the family's logs from the c
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
-from contact_accuracy import family_logs
+from contact_accuracy import sand_study_main
 
 from cobra_twin.estimation.contacts import score_family as sf
 from cobra_twin.estimation.contacts import score_surface as su
-from cobra_twin.estimation.contacts.score_folds import PROTOCOLS
 
 
 def _line(name: str, family: str, r: dict[str, Any]) -> str:
@@ -80,20 +76,7 @@ def study(runs: list[sf.MemberRun], protocol: str) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "cobra-twin" / "contact_family")
-    ap.add_argument("--protocol", choices=PROTOCOLS, default="leave-one-out",
-                    help="each sand member scored with constants chosen on the other four (the default), or all "
-                         "on the training member (standin_family.TRAIN)")
-    args = ap.parse_args(argv)
-    t0, c0 = time.perf_counter(), time.process_time()
-    runs = [sf.read_member(m) for m in family_logs(args.cache) if m.ground == "sand"]
-    c_read = time.process_time()
-    out = study(runs, args.protocol)
-    out["cpu_s"].update({"read_s": c_read - c0, "total_s": time.process_time() - c0})
-    out["wall_s"] = time.perf_counter() - t0
-    print(json.dumps(out, default=float))
-    return 0
+    return sand_study_main(argv, __doc__, study)
 
 
 if __name__ == "__main__":
