@@ -5,17 +5,22 @@ For a table one late reader wants and the stages before it do not: an analysis's
 contact scoring, after the estimate and the contacts, and held in memory it sat under both
 stages' peaks. Each column is written as it is (``numpy.save``: dtype, shape and bytes), so the
 table read back is the one set aside, bit for bit; only tables of plain numeric and bool
-columns on a default index can be set aside (:func:`can_set_aside`).
+columns on a default index can be set aside (:func:`can_set_aside`). A reader that wants a few
+of its columns as one array (the scoring: the states and the forces) reads them from the file
+one at a time into that array (:meth:`AsideTable.stacked`), the table staying aside: neither
+the table nor a copy of it is ever in memory.
 """
 
 from __future__ import annotations
 
 import tempfile
 import weakref
+from collections.abc import Callable, Sequence
 from typing import IO
 
 import numpy as np
 import pandas as pd
+from numpy.typing import DTypeLike, NDArray
 
 
 def can_set_aside(df: pd.DataFrame) -> bool:
@@ -38,8 +43,38 @@ class AsideTable:
         self._file: IO[bytes] | None = tempfile.TemporaryFile(prefix="cobra-twin-aside-")
         # a table never taken back (its trial dropped, e.g. when a stage raised) closes its file
         self._closer = weakref.finalize(self, self._file.close)
+        self._offsets: dict[str, int] = {}  # where each column's .npy record starts in the file
         for name in self._names:
+            self._offsets[name] = self._file.tell()
             np.save(self._file, df[name].to_numpy(), allow_pickle=False)
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """The table's column names, in order."""
+        return tuple(self._names)
+
+    def stacked(self, names: Sequence[str], dtype: DTypeLike) -> NDArray[np.generic]:
+        """The columns ``names`` as one (N, K) array of ``dtype`` (Fortran order, as pandas'
+        ``df[names].to_numpy(dtype)``), read from the file a column at a time; the table stays
+        aside (:meth:`take_back` later still gives it whole).
+
+        Raises
+        ------
+        ValueError
+            The table was taken back or closed.
+        KeyError
+            A name is not one of :attr:`columns`.
+        """
+        f = self._file
+        if f is None:
+            raise ValueError("this table was already taken back")
+
+        def column(name: str) -> NDArray[np.generic]:
+            f.seek(self._offsets[name])
+            col: NDArray[np.generic] = np.lib.format.read_array(f, allow_pickle=False)
+            return col
+
+        return stack_columns(column, names, dtype)
 
     def take_back(self) -> pd.DataFrame:
         """The table as it was set aside (its columns read back in order); the file is removed."""
@@ -58,3 +93,19 @@ class AsideTable:
         if self._file is not None:
             self._file.close()
             self._file = None
+
+
+def stack_columns(column: Callable[[str], NDArray[np.generic]], names: Sequence[str],
+                  dtype: DTypeLike) -> NDArray[np.generic]:
+    """The columns ``column(name)`` for ``names``, each (N,), cast to ``dtype`` into one (N, K)
+    array in Fortran order (each column contiguous, as ``DataFrame.to_numpy`` gives), one column
+    held beside it at a time."""
+    if not names:
+        raise ValueError("no columns to stack")
+    first = column(names[0])
+    out = np.empty((len(first), len(names)), dtype=dtype, order="F")
+    out[:, 0] = first
+    del first
+    for j, name in enumerate(names[1:], start=1):
+        out[:, j] = column(name)
+    return out

@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
+from numpy.typing import DTypeLike, NDArray
 
 from cobra_twin.errors import IngestError, MissingRoleError
-from cobra_twin.ingest.aside import AsideTable, can_set_aside
+from cobra_twin.ingest.aside import AsideTable, can_set_aside, stack_columns
 from cobra_twin.ingest.calibration import Calibration
 from cobra_twin.ingest.images import ImageIndex
 from cobra_twin.ingest.validate import ValidationReport
@@ -21,6 +22,8 @@ TRUTH_ROLE_PREFIX = "groundtruth_"
 
 _Q = re.compile(r"^q_(\d\d)_rad$")
 _I = re.compile(r"^i_(\d\d)_a$")
+#: the roles whose :meth:`Trial.table` renames or adds columns (not read by :meth:`Trial.stacked`)
+_RENAMED_ROLES = frozenset({"joint_commands", "joint_states", "groundtruth_joint_states"})
 
 
 class TopicInfo(NamedTuple):
@@ -166,6 +169,50 @@ class Trial:
                 continue
             self._aside[topic] = AsideTable(self._tables.pop(topic))
             self._derived.pop(role, None)
+
+    def column_names(self, role: str) -> tuple[str, ...]:
+        """The columns of :meth:`table` of a role without reading a set-aside table back (only
+        for roles :meth:`table` renames nothing of: not ``joint_commands``, ``joint_states`` or
+        ``groundtruth_joint_states``).
+
+        Raises
+        ------
+        MissingRoleError
+            No readable topic serves ``role``.
+        """
+        topic = self._plain_topic(role)
+        aside = self._aside.get(topic)
+        return aside.columns if aside is not None else tuple(str(c) for c in self._tables[topic].columns)
+
+    def stacked(self, role: str, names: Sequence[str], dtype: DTypeLike) -> NDArray[np.generic]:
+        """The columns ``names`` of a role's table as one (N, K) array of ``dtype``, the values
+        and the layout (Fortran order) of ``table(role)[names].to_numpy(dtype)``; a table set
+        aside stays aside (its columns are read from its file one at a time), so no table or
+        copy of it is held beside the array (see :meth:`column_names` for the roles).
+
+        Raises
+        ------
+        MissingRoleError
+            No readable topic serves ``role``.
+        KeyError
+            A name is not a column of the role's table.
+        """
+        topic = self._plain_topic(role)
+        aside = self._aside.get(topic)
+        if aside is not None:
+            return aside.stacked(names, dtype)
+        df = self._tables[topic]
+        return stack_columns(lambda name: df[name].to_numpy(), names, dtype)
+
+    def _plain_topic(self, role: str) -> str:
+        if role in _RENAMED_ROLES:
+            raise IngestError(f"role {role}: its table() renames or adds columns, so its columns "
+                              "cannot be read as they are stored; read it with table()")
+        topic = self.roles.get(role)
+        if topic is None or (topic not in self._tables and topic not in self._aside):
+            why = "no topic serves it" if topic is None else f"topic {topic} has no readable data"
+            raise MissingRoleError(f"role {role}: {why} in {self.source}")
+        return topic
 
     def _take_back(self, topic: str) -> None:
         aside = self._aside.pop(topic, None)

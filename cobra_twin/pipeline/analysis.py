@@ -276,7 +276,8 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     trial.let_go(tuple(r for r in trial.truth_roles if r != CONTACT_TRUTH_ROLE))
     # the contact truth's one reader is the contact scoring, after the estimate and the contacts:
     # set aside in a temporary file until then (the 1 kHz states and forces, 0.12 MB per log
-    # second, sat under both stages' peaks), read back, bit for bit, when the scoring asks for it
+    # second, sat under both stages' peaks); the scoring reads only its columns from that file,
+    # straight into the truth's arrays (Trial.stacked), the table itself staying aside until let go
     trial.set_aside((CONTACT_TRUTH_ROLE,))
     est = estimate_trial(trial, EstimateConfig(sensors=cfg.sensors, calibration=cfg.calibration), progress=progress,
                          cache_dir=cache_dir)

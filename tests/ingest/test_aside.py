@@ -44,3 +44,21 @@ def test_a_table_dropped_unread_closes_its_file() -> None:
         del aside
         gc.collect()
     assert f is not None and f.closed
+
+
+def test_columns_read_from_the_file_are_the_tables_columns_stacked() -> None:
+    """:meth:`AsideTable.stacked` gives what ``df[names].to_numpy(dtype)`` gives (values, dtype;
+    each column contiguous) while the table stays aside, whole, for a later :meth:`take_back`."""
+    rng = np.random.default_rng(5)
+    df = pd.DataFrame({"t_ns": np.arange(500, dtype=np.int64), **{f"fn_{k:02d}_n": rng.normal(size=500)
+                                                                   for k in range(3)},
+                       "contact_00": rng.random(500) > 0.5})
+    aside = AsideTable(df)
+    for names, dtype in ((["fn_02_n", "fn_00_n"], float), (["contact_00"], bool), (["t_ns"], np.int64)):
+        got, want = aside.stacked(names, dtype), df[names].to_numpy(dtype)
+        assert got.dtype == want.dtype and got.flags.f_contiguous and np.array_equal(got, want), names
+    with pytest.raises(KeyError):
+        aside.stacked(["nope"], float)
+    assert aside.take_back().equals(df)
+    with pytest.raises(ValueError):
+        aside.stacked(["t_ns"], np.int64)

@@ -79,3 +79,34 @@ def test_a_table_set_aside_reads_back_bit_for_bit(rigid_trial: Path) -> None:
         trial.table("groundtruth_contacts")
     if trial.images is not None:
         trial.images.close()
+
+
+def test_the_truth_read_by_columns_from_aside_is_the_truth_of_the_whole_table(rigid_analysis: Any,
+                                                                              rigid_trial: Path) -> None:
+    """The scoring reads the contact truth's columns straight from the file it is set aside in
+    (:meth:`Trial.stacked`), the table staying aside: the same arrays (values, dtypes, layout)
+    as from the whole table read back, and the same score to the last bit."""
+    from dataclasses import asdict
+
+    from cobra_twin.estimation.contacts.score import score_estimate, truth_from_table, truth_from_trial
+
+    trial = open_trial(rigid_trial)
+    try:
+        t0 = int(trial.table("joint_states")["t_ns"].iloc[0])
+        whole = truth_from_table(trial.table("groundtruth_contacts"), 12, t0)
+        trial.set_aside(("groundtruth_contacts",))
+        by_columns = truth_from_trial(trial, 12)
+        states_only = truth_from_trial(trial, 12, forces=False)
+        assert "/groundtruth/contacts" not in trial._tables  # still aside: nothing was taken back
+        for name in ("t_s", "in_contact", "fn_n"):
+            a, b = getattr(whole, name), getattr(by_columns, name)
+            assert a.dtype == b.dtype and a.shape == b.shape and a.strides == b.strides, name
+            assert np.array_equal(a, b), name
+        assert np.array_equal(states_only.in_contact, whole.in_contact) and states_only.fn_n.shape[1] == 0
+        est = rigid_analysis.contacts
+        score_whole, score_cols = asdict(score_estimate(est, whole, t_from_s=1.0)), asdict(score_estimate(
+            est, by_columns, t_from_s=1.0))
+        assert repr(score_whole) == repr(score_cols)  # floats' repr round-trips: equal to the last bit
+    finally:
+        if trial.images is not None:
+            trial.images.close()

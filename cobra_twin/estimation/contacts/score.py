@@ -13,7 +13,7 @@ matched onsets; normal-force RMSE and correlation; duty factor error.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import pandas as pd
@@ -46,17 +46,50 @@ def truth_from_table(contacts: pd.DataFrame, n_links: int = 12, t0_ns: int | Non
     """Truth from a table with contact_XX / fn_XX_n columns (SimRun.contacts or the log's
     ``groundtruth_contacts`` role): its stamps are t_ns seconds from ``t0_ns`` when given, else
     its t_s, else t_ns from its first stamp."""
+    return _truth_from_columns(_TableColumns(contacts), n_links, t0_ns)
+
+
+class _Columns(Protocol):
+    """Columns of a truth table by name: a DataFrame's, or a trial role's read as stored."""
+
+    names: tuple[str, ...]
+
+    def stacked(self, names: list[str], dtype: type) -> NDArray[Any]: ...
+
+
+class _TableColumns:
+    def __init__(self, df: pd.DataFrame) -> None:
+        self.names, self._df = tuple(str(c) for c in df.columns), df
+
+    def stacked(self, names: list[str], dtype: type) -> NDArray[Any]:
+        out: NDArray[Any] = self._df[names].to_numpy(dtype)
+        return out
+
+
+class _RoleColumns:
+    def __init__(self, trial: Any, role: str) -> None:
+        self.names, self._trial, self._role = trial.column_names(role), trial, role
+
+    def stacked(self, names: list[str], dtype: type) -> NDArray[Any]:
+        out: NDArray[Any] = self._trial.stacked(self._role, names, dtype)
+        return out
+
+
+def _truth_from_columns(cols: _Columns, n_links: int, t0_ns: int | None, forces: bool = True) -> ContactTruth:
     ids = [f"{k:02d}" for k in range(n_links)]
-    miss = [c for c in [f"contact_{i}" for i in ids] + [f"fn_{i}_n" for i in ids] if c not in contacts.columns]
+    state_cols, force_cols = [f"contact_{i}" for i in ids], [f"fn_{i}_n" for i in ids]
+    miss = [c for c in state_cols + force_cols if c not in cols.names]
     if miss:
         raise ContactError(f"contact truth lacks columns {miss[:3]}...; expected contact_XX and fn_XX_n")
-    if t0_ns is None and "t_s" in contacts.columns:
-        t = contacts["t_s"].to_numpy(float)
+    if t0_ns is None and "t_s" in cols.names:
+        t = cols.stacked(["t_s"], float)[:, 0]
     else:
-        t_ns = contacts["t_ns"].to_numpy(np.int64)
+        t_ns = cols.stacked(["t_ns"], np.int64)[:, 0]
         t = (t_ns - (t_ns[0] if t0_ns is None else t0_ns)) * 1e-9
-    return ContactTruth(t, contacts[[f"contact_{i}" for i in ids]].to_numpy(bool),
-                        contacts[[f"fn_{i}_n" for i in ids]].to_numpy(float))
+        del t_ns
+    state = cols.stacked(state_cols, bool)
+    fn = cols.stacked(force_cols, float) if forces else np.zeros((len(t), 0))
+    return ContactTruth(t, state, fn)
 
 
 @dataclass(frozen=True)
@@ -203,11 +236,20 @@ def short_episode_fraction(state: BoolArray, t_s: FloatArray, short_s: float = S
     return float(np.mean(np.array(durations) < short_s)) if durations else float("nan")
 
 
-def truth_from_trial(trial: Any, n_links: int = 12) -> ContactTruth:
+def truth_from_trial(trial: Any, n_links: int = 12, *, forces: bool = True) -> ContactTruth:
     """Truth from a log's ``groundtruth_contacts`` role, on the clock of its joint_states
-    (seconds since the first joint message, as the detector's stamps)."""
+    (seconds since the first joint message, as the detector's stamps); without its forces
+    (``fn_n`` then (M, 0)) when ``forces`` is False.
+
+    Only the columns the truth takes are read, straight into its arrays: from a trial
+    (:meth:`~cobra_twin.ingest.Trial.stacked`) a table set aside stays aside, so neither the
+    1 kHz table (26 columns, 0.12 MB per log second) nor a copy of it is held beside them; an
+    object with only ``table`` (a trial-like stand-in) is read through its table."""
     t0 = int(trial.table("joint_states")["t_ns"].iloc[0])
-    return truth_from_table(trial.table("groundtruth_contacts"), n_links, t0)
+    role = "groundtruth_contacts"
+    cols: _Columns = (_RoleColumns(trial, role) if hasattr(trial, "stacked")
+                      else _TableColumns(trial.table(role)))
+    return _truth_from_columns(cols, n_links, t0, forces)
 
 
 def score_trial(trial: Any, est: ContactEstimate, **kw: Any) -> ContactScore | None:
