@@ -22,12 +22,16 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize_scalar
 
 from cobra_twin.errors import EstimationError, ReplayError
-from cobra_twin.estimation.evaluate import associate, path_length_m, path_step_m
-from cobra_twin.estimation.trajectory import Trajectory, evo_copy
+from cobra_twin.estimation.evaluate import path_length_m, path_step_m
+from cobra_twin.estimation.trajectory import Trajectory, evo_poses_se3, to_evo
 from cobra_twin.locomotion import Run, Segmentation, interp_columns
 
 F64 = NDArray[np.float64]
 _PATH_MAX_DIFF_S = 0.006  # head-pose pairing window, s (the runs' 200 Hz / 100 Hz samples)
+#: Poses put through the SE(3) alignment at a time (:func:`aligned_positions`): their 4x4
+#: matrices (128 B each, and evo's per-pose copies of them, some 0.25 kB each) are held for one
+#: block only, not for the whole path (some 30 MB over a 300 s trial's 100 Hz head path).
+ALIGN_BLOCK_POSES = 4096
 
 
 def on_samples(t_ns: NDArray[np.int64], src: Run, values: F64) -> F64:
@@ -100,47 +104,88 @@ def _head_track(run: Run, mask: NDArray[np.bool_], name: str) -> Trajectory:
     return Trajectory(run.t_ns[mask].astype(np.float64) * 1e-9, run.head_p_m[mask], run.head_quat_xyzw[mask], name)
 
 
-def _ape_rmse_m(ref_sync: Any, est_sync: Any, *, se3: bool) -> float:
-    """evo's APE (translation part) RMSE, m, optionally after its SE(3) Umeyama alignment
-    (``evo.main_ape.ape`` aligns ``est_sync`` in place: give it a copy to keep)."""
+def _ape_rmse_m(ref_sync: Any, est_sync: Any) -> float:
+    """evo's APE (translation part) RMSE, m, of two associated paths as they are (evo's
+    translation APE reads their positions only: no SE(3) matrix is formed)."""
     from evo import main_ape
     from evo.core import metrics
 
-    res = main_ape.ape(ref_sync, est_sync, metrics.PoseRelation.translation_part, align=se3, correct_scale=False)
+    res = main_ape.ape(ref_sync, est_sync, metrics.PoseRelation.translation_part, align=False, correct_scale=False)
     return float(res.stats["rmse"])
 
 
-def path_comparison(hw: Run, twin: Run, seg: Segmentation) -> PathComparison:
+def aligned_positions(ref_sync: Any, est_sync: Any, block: int = ALIGN_BLOCK_POSES) -> F64:
+    """(N, 3) positions, m, of ``est_sync`` after evo's SE(3) Umeyama alignment onto ``ref_sync``:
+    what ``est_sync.align(ref_sync)`` (``main_ape.ape(..., align=True)``) leaves in its
+    ``positions_xyz``, bit for bit, with the SE(3) matrices formed ``block`` poses at a time.
+
+    The alignment's steps are evo's: Umeyama's rotation and translation from the whole paths'
+    positions, then each pose's matrix (evo's, :func:`~cobra_twin.estimation.trajectory.evo_poses_se3`)
+    left-multiplied by the alignment by evo's own ``transform`` (one ``np.dot`` per pose), the
+    position read from the product; each pose's product depends on that pose alone, so the
+    blocks give what the whole path gives.
+    """
+    from evo.core import geometry, lie_algebra
+    from evo.core.trajectory import PosePath3D
+
+    p = np.asarray(est_sync.positions_xyz, dtype=np.float64)
+    q = np.asarray(est_sync.orientations_quat_wxyz, dtype=np.float64)
+    r_a, t_a, _ = geometry.umeyama_alignment(p.T, np.asarray(ref_sync.positions_xyz).T, False)
+    transform = lie_algebra.se3(r_a, t_a)
+    out = np.empty_like(p)
+    for a in range(0, p.shape[0], block):
+        b = min(a + block, p.shape[0])
+        part = PosePath3D(positions_xyz=p[a:b], orientations_quat_wxyz=q[a:b], poses_se3=list(evo_poses_se3(q[a:b], p[a:b])))
+        part.transform(transform)
+        out[a:b] = part.positions_xyz
+    return out
+
+
+def _associate(est: Trajectory, ref: Trajectory, name: str) -> tuple[Any, Any]:
+    """evo's nearest-time association of the two head paths (``ref_sync``, ``est_sync``), their
+    positions and quaternions only."""
+    from evo.core import sync
+
+    try:
+        ref_sync, est_sync = sync.associate_trajectories(to_evo(ref), to_evo(est), max_diff=_PATH_MAX_DIFF_S,
+                                                         offset_2=0.0)
+    except sync.SyncException as err:
+        raise ReplayError(f"run {name}: head paths do not pair up (association failed: {err})") from err
+    return ref_sync, est_sync
+
+
+def path_comparison(hw: Run, twin: Run, seg: Segmentation, *, block: int = ALIGN_BLOCK_POSES) -> PathComparison:
     """The twin's head path against the hardware's (see :class:`PathComparison`).
 
     The figures of ``estimation.evaluate.evaluate`` (``max_diff_s`` 6 ms, alignment none and
-    se3), from one evo association and two APE calls: the relative pose errors ``evaluate``
-    also computes (two evo RPE runs per call, most of its cost) are not part of the path gap.
+    se3), from one evo association and two APEs: the relative pose errors ``evaluate`` also
+    computes (two evo RPE runs per call, most of its cost) are not part of the path gap. The
+    aligned APE is evo's on the positions evo's alignment gives (:func:`aligned_positions`,
+    ``block`` poses at a time), so no path's SE(3) matrices are held whole.
 
     Raises
     ------
     ReplayError if fewer than 3 head poses pair up within 6 ms.
     """
+    from evo.core.trajectory import PoseTrajectory3D
+
     ref = _head_track(hw, steady_mask(hw, seg), f"{hw.name}:head")
     est = _head_track(twin, steady_mask(twin, seg), f"{twin.name}:head")
-    try:
-        ref_sync, est_sync = associate(est, ref, max_diff_s=_PATH_MAX_DIFF_S, offset_s=0.0)
-    except EstimationError as err:
-        raise ReplayError(f"run {twin.name}: head paths do not pair up ({err})") from err
+    ref_sync, est_sync = _associate(est, ref, twin.name)
     if ref_sync.num_poses < 3:
         raise ReplayError(f"run {twin.name}: only {ref_sync.num_poses} head poses pair up within "
                           f"{_PATH_MAX_DIFF_S} s of the hardware's; the runs do not overlap")
     t0, t1 = float(ref_sync.timestamps[0]), float(ref_sync.timestamps[-1])
     span = ref.p_xyz_m[(ref.t_s >= t0) & (ref.t_s <= t1)]
     length = path_length_m(span, path_step_m(span))
-    # Each path is let go once nothing reads it: the two tracks before the APEs, and the twin's
-    # unaligned path after the first (the association filled in both paths' poses, a 4x4 array
-    # per pose: the aligned APE's copy takes them whole).
     del ref, est, span
-    est_to_align = evo_copy(est_sync)
-    raw = _ape_rmse_m(ref_sync, est_sync, se3=False)
+    raw = _ape_rmse_m(ref_sync, est_sync)
+    aligned = PoseTrajectory3D(positions_xyz=aligned_positions(ref_sync, est_sync, block),
+                               orientations_quat_wxyz=est_sync.orientations_quat_wxyz,
+                               timestamps=est_sync.timestamps)
+    aligned.name = est_sync.name
     del est_sync
-    se3 = _ape_rmse_m(ref_sync, est_to_align, se3=True)
+    se3 = _ape_rmse_m(ref_sync, aligned)
     t_end = np.array([hw.t_ns[steady_mask(hw, seg)][-1]])
     d = on_samples(t_end, twin, twin.head_p_m)[0, :2] - on_samples(t_end, hw, hw.head_p_m)[0, :2]
     return PathComparison(raw, se3, float(np.hypot(d[0], d[1])), length)

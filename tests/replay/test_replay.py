@@ -55,6 +55,28 @@ def test_path_comparison_keeps_evaluates_evo_figures(nominal_replay) -> None:  #
     assert 0.0 < path.ape_se3_rmse_m < path.ape_rmse_m
 
 
+def test_the_blockwise_alignment_is_evos_whole_path_alignment(nominal_replay) -> None:  # type: ignore[no-untyped-def]
+    """The aligned head path, its SE(3) matrices formed a few poses at a time, is what evo's own
+    ``align`` leaves on the whole path (its poses derived by evo, pose by pose), bit for bit, for
+    blocks smaller than the path (one not dividing it) and one block; and so is the path gap."""
+    import copy
+
+    from cobra_twin.replay.align import _associate, _head_track, aligned_positions, path_comparison, steady_mask
+
+    case, res = nominal_replay
+    hw, twin, seg = res.hw, res.twin.run, case.segmentation
+    ref_sync, est_sync = _associate(_head_track(twin, steady_mask(twin, seg), "twin"),
+                                    _head_track(hw, steady_mask(hw, seg), "hw"), "twin")
+    by_evo = copy.deepcopy(est_sync)
+    by_evo.align(ref_sync)
+    n = est_sync.num_poses
+    assert n > 100
+    for block in (7, n // 3, n):
+        got = aligned_positions(ref_sync, est_sync, block)
+        assert got.dtype == by_evo.positions_xyz.dtype and np.array_equal(got, by_evo.positions_xyz), block
+    assert path_comparison(hw, twin, seg, block=7) == res.gap.path
+
+
 def test_both_sides_cut_into_the_same_cycles(nominal_replay) -> None:  # type: ignore[no-untyped-def]
     case, res = nominal_replay
     assert list(res.cycles.columns) == list(GAP_CYCLE_COLUMNS)
