@@ -135,7 +135,8 @@ def aligned_positions(ref_sync: Any, est_sync: Any, block: int = ALIGN_BLOCK_POS
     out = np.empty_like(p)
     for a in range(0, p.shape[0], block):
         b = min(a + block, p.shape[0])
-        part = PosePath3D(positions_xyz=p[a:b], orientations_quat_wxyz=q[a:b], poses_se3=list(evo_poses_se3(q[a:b], p[a:b])))
+        part = PosePath3D(positions_xyz=p[a:b], orientations_quat_wxyz=q[a:b],
+                          poses_se3=list(evo_poses_se3(q[a:b], p[a:b])))
         part.transform(transform)
         out[a:b] = part.positions_xyz
     return out
