@@ -53,10 +53,12 @@ class AsideTable:
         """The table's column names, in order."""
         return tuple(self._names)
 
-    def stacked(self, names: Sequence[str], dtype: DTypeLike) -> NDArray[np.generic]:
+    def stacked(self, names: Sequence[str], dtype: DTypeLike,
+                rows: tuple[int, int] | None = None) -> NDArray[np.generic]:
         """The columns ``names`` as one (N, K) array of ``dtype`` (Fortran order, as pandas'
         ``df[names].to_numpy(dtype)``), read from the file a column at a time; the table stays
-        aside (:meth:`take_back` later still gives it whole).
+        aside (:meth:`take_back` later still gives it whole). ``rows`` ``(a, b)``: only the rows
+        ``a:b`` of each column are read (N = b - a; ``0 <= a <= b <=`` the table's length).
 
         Raises
         ------
@@ -71,8 +73,17 @@ class AsideTable:
 
         def column(name: str) -> NDArray[np.generic]:
             f.seek(self._offsets[name])
-            col: NDArray[np.generic] = np.lib.format.read_array(f, allow_pickle=False)
-            return col
+            if rows is None:
+                col: NDArray[np.generic] = np.lib.format.read_array(f, allow_pickle=False)
+                return col
+            version = np.lib.format.read_magic(f)
+            fmt = np.lib.format
+            shape, _, dt = (fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0)(f)
+            a, b = rows
+            if not 0 <= a <= b <= shape[0]:
+                raise ValueError(f"rows {a}:{b} are outside the table's {shape[0]} rows")
+            f.seek(a * dt.itemsize, 1)
+            return np.frombuffer(f.read((b - a) * dt.itemsize), dtype=dt)
 
         return stack_columns(column, names, dtype)
 

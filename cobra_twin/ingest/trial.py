@@ -184,11 +184,13 @@ class Trial:
         aside = self._aside.get(topic)
         return aside.columns if aside is not None else tuple(str(c) for c in self._tables[topic].columns)
 
-    def stacked(self, role: str, names: Sequence[str], dtype: DTypeLike) -> NDArray[np.generic]:
+    def stacked(self, role: str, names: Sequence[str], dtype: DTypeLike,
+                rows: tuple[int, int] | None = None) -> NDArray[np.generic]:
         """The columns ``names`` of a role's table as one (N, K) array of ``dtype``, the values
         and the layout (Fortran order) of ``table(role)[names].to_numpy(dtype)``; a table set
         aside stays aside (its columns are read from its file one at a time), so no table or
         copy of it is held beside the array (see :meth:`column_names` for the roles).
+        ``rows`` ``(a, b)``: only those rows (``[a:b]`` of the whole array).
 
         Raises
         ------
@@ -200,9 +202,10 @@ class Trial:
         topic = self._plain_topic(role)
         aside = self._aside.get(topic)
         if aside is not None:
-            return aside.stacked(names, dtype)
+            return aside.stacked(names, dtype, rows)
         df = self._tables[topic]
-        return stack_columns(lambda name: df[name].to_numpy(), names, dtype)
+        part = slice(None) if rows is None else slice(*rows)
+        return stack_columns(lambda name: df[name].to_numpy()[part], names, dtype)
 
     def _plain_topic(self, role: str) -> str:
         if role in _RENAMED_ROLES:

@@ -27,6 +27,6 @@ def contact_truth_table(contacts: ContactEstimate, trial: Trial) -> pd.DataFrame
     if "groundtruth_contacts" not in trial.roles:
         return None
     # the diagram shows states only: the truth's forces (the larger part of it) are not read
-    state, _ = resample_truth(truth_from_trial(trial, len(contacts.link_names), forces=False), contacts.t_s)
+    state, _ = resample_truth(truth_from_trial(trial, len(contacts.link_names), forces="none"), contacts.t_s)
     ids = [n.split("_")[-1] for n in contacts.link_names]
     return pd.DataFrame({"t_s": contacts.t_s, **{f"contact_{i}": state[:, j] for j, i in enumerate(ids)}})

@@ -57,8 +57,13 @@ def test_columns_read_from_the_file_are_the_tables_columns_stacked() -> None:
     for names, dtype in ((["fn_02_n", "fn_00_n"], float), (["contact_00"], bool), (["t_ns"], np.int64)):
         got, want = aside.stacked(names, dtype), df[names].to_numpy(dtype)
         assert got.dtype == want.dtype and got.flags.f_contiguous and np.array_equal(got, want), names
+        for rows in ((0, 500), (17, 230), (499, 500), (3, 3)):
+            part = aside.stacked(names, dtype, rows)
+            assert part.flags.f_contiguous and np.array_equal(part, want[rows[0]:rows[1]]), (names, rows)
     with pytest.raises(KeyError):
         aside.stacked(["nope"], float)
+    with pytest.raises(ValueError):
+        aside.stacked(["t_ns"], np.int64, (10, 501))
     assert aside.take_back().equals(df)
     with pytest.raises(ValueError):
         aside.stacked(["t_ns"], np.int64)

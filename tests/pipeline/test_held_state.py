@@ -96,7 +96,8 @@ def test_the_truth_read_by_columns_from_aside_is_the_truth_of_the_whole_table(ri
         whole = truth_from_table(trial.table("groundtruth_contacts"), 12, t0)
         trial.set_aside(("groundtruth_contacts",))
         by_columns = truth_from_trial(trial, 12)
-        states_only = truth_from_trial(trial, 12, forces=False)
+        by_rows = truth_from_trial(trial, 12, forces="rows")  # the forces read a block of rows at a time
+        states_only = truth_from_trial(trial, 12, forces="none")
         assert "/groundtruth/contacts" not in trial._tables  # still aside: nothing was taken back
         for name in ("t_s", "in_contact", "fn_n"):
             a, b = getattr(whole, name), getattr(by_columns, name)
@@ -107,6 +108,8 @@ def test_the_truth_read_by_columns_from_aside_is_the_truth_of_the_whole_table(ri
         score_whole, score_cols = asdict(score_estimate(est, whole, t_from_s=1.0)), asdict(score_estimate(
             est, by_columns, t_from_s=1.0))
         assert repr(score_whole) == repr(score_cols)  # floats' repr round-trips: equal to the last bit
+        assert repr(score_whole) == repr(asdict(score_estimate(est, by_rows, t_from_s=1.0)))
+        assert np.array_equal(by_rows.forces_whole(), whole.fn_n)
     finally:
         if trial.images is not None:
             trial.images.close()

@@ -13,7 +13,8 @@ matched onsets; normal-force RMSE and correlation; duty factor error.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any, Protocol
+from collections.abc import Callable
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import pandas as pd
@@ -33,13 +34,34 @@ TRUTH_MIN_DWELL_S = 0.015
 SHORT_EPISODE_S = 0.2
 
 
+#: Estimate stamps whose truth forces are averaged at a time when the forces are read by rows
+#: (:class:`ForceRows`, a log's truth set aside): the truth rows under one block (some 40k rows
+#: of 12 forces at 1 kHz against a 100 Hz estimate, 4 MB) are held, not the whole (M, L) forces.
+FORCE_BLOCK_STAMPS = 4096
+#: How a truth's forces are read (:func:`truth_from_trial`)
+ForceReading = Literal["whole", "rows", "none"]
+
+
+@dataclass(frozen=True)
+class ForceRows:
+    """Truth forces (M, L) N read by rows on demand: ``read(a, b)`` gives rows ``a:b`` (Fortran order)."""
+
+    n_rows: int
+    read: Callable[[int, int], FloatArray]
+
+
 @dataclass(frozen=True)
 class ContactTruth:
-    """Contact truth at its own rate: t_s (M,), in_contact (M, L) bool, fn_n (M, L) N."""
+    """Contact truth at its own rate: t_s (M,), in_contact (M, L) bool, fn_n (M, L) N, or the
+    forces' rows read on demand (:class:`ForceRows`)."""
 
     t_s: FloatArray
     in_contact: BoolArray
-    fn_n: FloatArray
+    fn_n: FloatArray | ForceRows
+
+    def forces_whole(self) -> FloatArray:
+        """fn_n (M, L) N as one array (its rows read whole where they are read on demand)."""
+        return self.fn_n.read(0, self.fn_n.n_rows) if isinstance(self.fn_n, ForceRows) else self.fn_n
 
 
 def truth_from_table(contacts: pd.DataFrame, n_links: int = 12, t0_ns: int | None = None) -> ContactTruth:
@@ -56,6 +78,8 @@ class _Columns(Protocol):
 
     def stacked(self, names: list[str], dtype: type) -> NDArray[Any]: ...
 
+    def force_rows(self, names: list[str], n_rows: int) -> FloatArray | ForceRows: ...
+
 
 class _TableColumns:
     def __init__(self, df: pd.DataFrame) -> None:
@@ -64,6 +88,10 @@ class _TableColumns:
     def stacked(self, names: list[str], dtype: type) -> NDArray[Any]:
         out: NDArray[Any] = self._df[names].to_numpy(dtype)
         return out
+
+    def force_rows(self, names: list[str], n_rows: int) -> FloatArray | ForceRows:
+        forces: FloatArray = self.stacked(names, float)
+        return forces
 
 
 class _RoleColumns:
@@ -74,8 +102,16 @@ class _RoleColumns:
         out: NDArray[Any] = self._trial.stacked(self._role, names, dtype)
         return out
 
+    def force_rows(self, names: list[str], n_rows: int) -> FloatArray | ForceRows:
+        def read(a: int, b: int) -> FloatArray:
+            rows: FloatArray = self._trial.stacked(self._role, names, float, (a, b))
+            return rows
 
-def _truth_from_columns(cols: _Columns, n_links: int, t0_ns: int | None, forces: bool = True) -> ContactTruth:
+        return ForceRows(n_rows, read)
+
+
+def _truth_from_columns(cols: _Columns, n_links: int, t0_ns: int | None,
+                        forces: ForceReading = "whole") -> ContactTruth:
     ids = [f"{k:02d}" for k in range(n_links)]
     state_cols, force_cols = [f"contact_{i}" for i in ids], [f"fn_{i}_n" for i in ids]
     miss = [c for c in state_cols + force_cols if c not in cols.names]
@@ -88,7 +124,11 @@ def _truth_from_columns(cols: _Columns, n_links: int, t0_ns: int | None, forces:
         t = (t_ns - (t_ns[0] if t0_ns is None else t0_ns)) * 1e-9
         del t_ns
     state = cols.stacked(state_cols, bool)
-    fn = cols.stacked(force_cols, float) if forces else np.zeros((len(t), 0))
+    fn: FloatArray | ForceRows = np.zeros((len(t), 0))
+    if forces == "whole":
+        fn = cols.stacked(force_cols, float)
+    elif forces == "rows":
+        fn = cols.force_rows(force_cols, len(t))
     return ContactTruth(t, state, fn)
 
 
@@ -141,7 +181,28 @@ def resample_truth(truth: ContactTruth, t_s: FloatArray) -> tuple[BoolArray, Flo
     hi = np.maximum(np.searchsorted(truth.t_s, t_s + half), lo + 1)
     hi = np.minimum(hi, len(truth.t_s))
     lo = np.minimum(lo, hi - 1)
+    if isinstance(truth.fn_n, ForceRows):
+        return state, blockwise_interval_means(truth.fn_n, lo, hi)
     return state, interval_means(truth.fn_n, lo, hi)
+
+
+def blockwise_interval_means(x: ForceRows, lo: NDArray[np.intp], hi: NDArray[np.intp],
+                             block: int = FORCE_BLOCK_STAMPS) -> FloatArray:
+    """:func:`interval_means` of rows read on demand, ``block`` intervals at a time, each block
+    from the rows under it only: the same figures to the last bit, as each interval's sum is
+    taken over the same rows in the same layout, and an interval is summed to the end of the
+    rows (its other path) exactly where it is in the whole (a block's rows reach one past its
+    last interval's end unless that is the end of the rows)."""
+    m = x.n_rows
+    parts: list[FloatArray] = []
+    for a in range(0, len(lo), block):
+        b = min(a + block, len(lo))
+        r0, r1 = int(lo[a:b].min()), min(int(hi[a:b].max()) + 1, m)
+        parts.append(interval_means(x.read(r0, r1), lo[a:b] - r0, hi[a:b] - r0))
+    if not parts:
+        return np.zeros((0, 0))
+    out: FloatArray = np.concatenate(parts)
+    return out
 
 
 def interval_means(x: FloatArray, lo: NDArray[np.intp], hi: NDArray[np.intp]) -> FloatArray:
@@ -236,10 +297,11 @@ def short_episode_fraction(state: BoolArray, t_s: FloatArray, short_s: float = S
     return float(np.mean(np.array(durations) < short_s)) if durations else float("nan")
 
 
-def truth_from_trial(trial: Any, n_links: int = 12, *, forces: bool = True) -> ContactTruth:
+def truth_from_trial(trial: Any, n_links: int = 12, *, forces: ForceReading = "whole") -> ContactTruth:
     """Truth from a log's ``groundtruth_contacts`` role, on the clock of its joint_states
-    (seconds since the first joint message, as the detector's stamps); without its forces
-    (``fn_n`` then (M, 0)) when ``forces`` is False.
+    (seconds since the first joint message, as the detector's stamps). ``forces``: ``whole``
+    (``fn_n`` (M, L)), ``rows`` (``fn_n`` a :class:`ForceRows` reading the rows a resampling
+    asks for, :data:`FORCE_BLOCK_STAMPS` estimate stamps at a time) or ``none`` (``fn_n`` (M, 0)).
 
     Only the columns the truth takes are read, straight into its arrays: from a trial
     (:meth:`~cobra_twin.ingest.Trial.stacked`) a table set aside stays aside, so neither the
@@ -257,7 +319,7 @@ def score_trial(trial: Any, est: ContactEstimate, **kw: Any) -> ContactScore | N
     too little of it to score (fewer than two truth samples, or of the estimate's)."""
     if "groundtruth_contacts" not in getattr(trial, "roles", {}):
         return None
-    truth = truth_from_trial(trial, len(est.link_names))
+    truth = truth_from_trial(trial, len(est.link_names), forces="rows")
     if len(truth.t_s) < 2 or np.count_nonzero(est.t_s >= kw.get("t_from_s", 0.0)) < 2:
         return None
     return score_estimate(est, truth, **kw)

@@ -150,7 +150,7 @@ def score_phases(est_state: BoolArray, true_state: BoolArray, t_s: FloatArray, p
 
 def true_stance(truth: ContactTruth, t_s: FloatArray, weight_n: float, rule: StanceRule) -> BoolArray:
     """Truth stance by ``rule`` at the truth's own rate, then taken at the stamps ``t_s``."""
-    return stance_from_force(truth.fn_n, truth.t_s, weight_n, rule)[nearest(truth.t_s, t_s)]
+    return stance_from_force(truth.forces_whole(), truth.t_s, weight_n, rule)[nearest(truth.t_s, t_s)]
 
 
 def score_stance(est_state: BoolArray, t_s: FloatArray, truth: ContactTruth, total_mass_kg: float,

@@ -106,3 +106,29 @@ def test_interval_means_are_the_rows_means() -> None:
     got = interval_means(x, lo, hi)
     want = np.array([x[a:b].mean(axis=0) for a, b in zip(lo, hi, strict=True)])
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
+
+
+def test_forces_read_by_rows_give_the_whole_arrays_interval_means() -> None:
+    """Block by block, each block from the rows under it only, the interval means are the
+    whole array's to the last bit: for blocks smaller than the stamps (one not dividing them),
+    overlapping intervals and intervals that end at the last row (summed by the other path)."""
+    from cobra_twin.estimation.contacts.score import ForceRows, blockwise_interval_means, interval_means
+
+    rng = np.random.default_rng(3)
+    m = 5000
+    x = np.asfortranarray(rng.normal(100.0, 30.0, size=(m, 12)))
+    lo = np.sort(rng.integers(0, m - 1, size=700)).astype(np.intp)
+    hi = np.minimum(lo + rng.integers(1, 40, size=lo.size), m).astype(np.intp)
+    lo[-3:], hi[-3:] = m - 20, m  # the last intervals reach the end of the rows
+    reads: list[tuple[int, int]] = []
+
+    def read(a: int, b: int) -> np.ndarray:
+        reads.append((a, b))
+        return np.asfortranarray(x[a:b])
+
+    whole = interval_means(x, lo, hi)
+    for block in (1, 7, 64, 700, 5000):
+        reads.clear()
+        got = blockwise_interval_means(ForceRows(m, read), lo, hi, block)
+        assert got.shape == whole.shape and np.array_equal(got, whole), block
+        assert len(reads) == -(-lo.size // block)
