@@ -19,10 +19,10 @@ summary.png) and reports:
 - same-run reference workloads on the same file and core: a plain ``mcap`` + ``mcap_ros2``
   decode of every message (``ref_decode_cpu_s``, and ``read_over_ref_decode``), and bare
   OpenCV KLT (GFTT 400 corners, forward pyramidal LK, same window and levels as VO) on the
-  same left frames (``ref_klt_pairs_per_cpu_s``, and ``vo_over_ref_klt``), and bare PyBullet
-  stepping of the trial's replay scene for the replay's span (``ref_bare_step_cpu_s``, and
-  ``replay_over_ref_bare_step``);
-- ``log_s_per_cpu_s_ceiling``: the log's length over those two floors alone (bare stepping at the
+  same left frames (``ref_klt_pairs_per_cpu_s``, and ``vo_over_ref_klt``), and PyBullet's
+  ``stepSimulation`` alone, timed inside an untimed repeat of the trial's replay
+  (``ref_physics_cpu_s``, and ``replay_over_ref_physics``);
+- ``log_s_per_cpu_s_ceiling``: the log's length over those two floors alone (the physics at the
   paper's 1 ms and bare KLT on every pair), the most any analysis that replays and tracks every
   pair could reach on this machine, and ``cpu_s_left_for_10x_beside_floors``: what the 10x target
   leaves for everything else (read, filter, contacts, report, ...).
@@ -243,27 +243,37 @@ def ref_klt_pairs_per_cpu_s(log: Path, max_frames: int = 300) -> float:
     return (len(frames) - 1) / (time.process_time() - t)
 
 
-def ref_bare_step_cpu_s(log: Path) -> tuple[float, int]:
-    """CPU seconds of bare PyBullet stepping of the trial's replay scene for the replay's span
-    (``replay_speed.bare_stepping``: the twin's own set-up driven by the torques the replay's
-    servos applied, held between the twin's samples; no servo, no recording), and the number of
-    1 ms steps: the replay's floor. The torques come from one untimed replay of the trial (the
-    log's own torques would drive a different motion: a fair floor steps the same one)."""
-    import numpy as np
+def ref_physics_cpu_s(log: Path) -> tuple[float, int]:
+    """CPU seconds spent inside PyBullet's ``stepSimulation`` alone over a replay of the trial
+    (the one ``analyze`` runs, repeated untimed: the same scene, the same commands, the same
+    motion), and the number of 1 ms steps: the replay's physics, its floor.
+
+    Timed inside the replay rather than by stepping the scene again without its servos: held
+    between the twin's 200 Hz samples, the same torques drive another motion, 1.4x dearer to
+    step on the 20 s trial (and zero torques, the robot collapsing onto every link, 4.7x)."""
+    import pybullet as p
 
     from cobra_twin.pipeline.replay_stage import open_case
     from cobra_twin.replay.drive import ReplayStart, drive
     from cobra_twin.replay.profile import NOMINAL
-    from replay_speed import bare_stepping
 
     case, _, _ = open_case(log, contacts=False)
-    span = case.hw.duration_s + 0.05
-    rep = drive(case.track, ReplayStart.of_run(case.hw), span, case.terrain, profile=NOMINAL, t0_ns=case.hw.t0_ns)
-    tau = rep.sim.joints.filter(like="tau_").to_numpy(np.float64)
-    del rep
-    t = time.process_time()
-    n = bare_stepping(case, tau, span, NOMINAL.speed)
-    return time.process_time() - t, n
+    step, spent = p.stepSimulation, [0.0, 0]
+
+    def timed_step(*args: Any, **kwargs: Any) -> Any:
+        t = time.process_time()
+        out = step(*args, **kwargs)
+        spent[0] += time.process_time() - t
+        spent[1] += 1
+        return out
+
+    p.stepSimulation = timed_step  # the twin's loop looks it up once per run
+    try:
+        drive(case.track, ReplayStart.of_run(case.hw), case.hw.duration_s + 0.05, case.terrain, profile=NOMINAL,
+              t0_ns=case.hw.t0_ns, keep_sim=False)
+    finally:
+        p.stepSimulation = step
+    return spent[0], int(spent[1])
 
 
 def keep_figures() -> list[dict[str, Any]]:
@@ -368,13 +378,13 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
     res["vo_pairs_per_cpu_s"] = round(n_pairs / vo_s, 1) if vo_s > 0 else None
     res["ref_klt_pairs_per_cpu_s"] = round(klt, 1)
     res["vo_over_ref_klt"] = round(n_pairs / vo_s / klt, 3) if vo_s > 0 else None
-    bare_s, n_steps = ref_bare_step_cpu_s(log)
-    res["ref_bare_step_cpu_s"] = round(bare_s, 3)
-    res["ref_bare_steps"] = n_steps
-    res["replay_over_ref_bare_step"] = round(stages["replay"] / bare_s, 3) if bare_s > 0 else None
+    physics_s, n_steps = ref_physics_cpu_s(log)
+    res["ref_physics_cpu_s"] = round(physics_s, 3)
+    res["ref_physics_steps"] = n_steps
+    res["replay_over_ref_physics"] = round(stages["replay"] / physics_s, 3) if physics_s > 0 else None
     # the two floors no analysis of this trial avoids (the paper's 1 ms physics, KLT on every pair):
     # with every other stage free, log s per CPU s could be at most this
-    floor_s = bare_s + max(n_pairs - 1, 0) / klt
+    floor_s = physics_s + max(n_pairs - 1, 0) / klt
     res["floor_cpu_s"] = round(floor_s, 3)
     res["log_s_per_cpu_s_ceiling"] = round(dur / floor_s, 2) if floor_s > 0 else None
     res["cpu_s_left_for_10x_beside_floors"] = round(dur / RTF_TARGET - floor_s, 3)
