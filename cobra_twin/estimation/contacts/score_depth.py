@@ -34,8 +34,8 @@ from cobra_twin.estimation.contacts import score_family as sf
 from cobra_twin.estimation.contacts.depth import CRITERIA, FreeFit, StanceDepth, free_fit
 from cobra_twin.estimation.contacts.detect import ForceFit, ResidualDetector, make_detector
 from cobra_twin.estimation.contacts.events import GapFusion
-from cobra_twin.estimation.contacts.score_folds import Grid, choose_fold, folds_for, stability
-from cobra_twin.estimation.contacts.score_study import GridRows, kind_of
+from cobra_twin.estimation.contacts.score_folds import Grid, stability
+from cobra_twin.estimation.contacts.score_study import GridRows, held_out_choices
 from cobra_twin.estimation.contacts.still import find_still_start
 
 #: the depth fractions of the ``wide`` grid (:func:`depth_grid`): the leave-out study's (0.6-1.0,
@@ -126,21 +126,14 @@ def criterion_study(criterion: str, runs: Sequence[sf.MemberRun], rows: DepthRow
     ``grid`` (:func:`depth_grid`): per held-out member its
     depth, its fold's choice and its figures (and the issue's targets it misses against the
     |torque| baseline), the choices' stability and the mean held-out objectives."""
-    by_name = {r.member.name: r for r in runs}
-    candidates = depth_grid(grid)
-    folds = folds_for(protocol, [(r.member.name, kind_of(r), r.member.train) for r in runs])
+    held_out, choices = held_out_choices(runs, protocol, depth_grid(grid), rows.rows(criterion))
     members: dict[str, Any] = {}
-    choices = []
-    for fold in folds:
-        for kind, c in choose_fold(fold, candidates, rows.rows(criterion)).items():
-            choices.append((kind, c))
-            for name in fold.held_out:
-                run = by_name[name]
-                row = sf.scores(run, *sf.detect(run, sf.MAIN, c.fusion, c.play_fraction, rows.fit_at(criterion, run)))
-                base = sf.scores(run, *sf.detect(run, sf.BASELINE))
-                members[name] = {**figures(row), "depth_m": rows.depth(criterion, name).depth_m,
-                                 "decided_mid_m": row["gap_mid_m"], "chosen_on": list(c.members), "chosen": c.chosen,
-                                 "misses": [k for k, ok in sf.checks(row, base).items() if not ok]}
+    for run, c in held_out:
+        row = sf.scores(run, *sf.detect(run, sf.MAIN, c.fusion, c.play_fraction, rows.fit_at(criterion, run)))
+        base = sf.scores(run, *sf.detect(run, sf.BASELINE))
+        members[run.member.name] = {**figures(row), "depth_m": rows.depth(criterion, run.member.name).depth_m,
+                                    "decided_mid_m": row["gap_mid_m"], "chosen_on": list(c.members),
+                                    "chosen": c.chosen, "misses": [k for k, ok in sf.checks(row, base).items() if not ok]}
     held = list(members.values())
     return {"criterion": criterion, "grid": grid, "members": members, "stability": stability(choices),
             "held_out_mean_objective": float(np.mean([m["objective"] for m in held])),

@@ -77,7 +77,9 @@ from cobra_twin.estimation.contacts.score_family import (
 )
 from cobra_twin.estimation.contacts.score_folds import (
     Fold,
+    Grid,
     KindChoice,
+    RowOf,
     all_members_fold,
     choose_fold,
     folds_for,
@@ -193,6 +195,21 @@ def _read_all(logs: Sequence[FamilyLog], motion_source: str, joint_truth: bool,
 def kind_of(run: MemberRun) -> str:
     """A member's kind of ground as the constants are chosen per kind (``none``: force alone)."""
     return str(run.params.get("ground") or "none")
+
+
+def held_out_choices(runs: Sequence[MemberRun], protocol: str, the_grid: Grid,
+                     row_of: RowOf) -> tuple[list[tuple[MemberRun, KindChoice]], list[tuple[str, KindChoice]]]:
+    """Every fold of ``protocol`` over ``runs`` chosen on its training members
+    (:func:`~score_folds.choose_fold`): each held-out run with its kind's choice, in fold order,
+    and every fold's (kind, choice) for :func:`~score_folds.stability`."""
+    by_name = {r.member.name: r for r in runs}
+    held: list[tuple[MemberRun, KindChoice]] = []
+    choices: list[tuple[str, KindChoice]] = []
+    for fold in folds_for(protocol, [(r.member.name, kind_of(r), r.member.train) for r in runs]):
+        choice = choose_fold(fold, the_grid, row_of)
+        choices += choice.items()
+        held += [(by_name[n], choice[kind_of(by_name[n])]) for n in fold.held_out if kind_of(by_name[n]) in choice]
+    return held, choices
 
 
 def _json_choice(choice: dict[str, KindChoice]) -> dict[str, Any]:

@@ -45,12 +45,10 @@ from cobra_twin.estimation.contacts.events import GapFusion
 from cobra_twin.estimation.contacts.score_folds import (
     Grid,
     KindChoice,
-    choose_fold,
     choose_kind,
-    folds_for,
     stability,
 )
-from cobra_twin.estimation.contacts.score_study import GridRows, kind_of
+from cobra_twin.estimation.contacts.score_study import GridRows, held_out_choices, kind_of
 from cobra_twin.estimation.contacts.still import PLAY_FRACTION, find_still_start
 from cobra_twin.estimation.contacts.surface import event_gap, fit_compliance
 
@@ -283,18 +281,9 @@ def family_study(family: str, runs: Sequence[sf.MemberRun], rows: FamilyRows,
     """One family's folds over ``runs`` (one kind of ground): per held-out member its fold's
     choice and figures, the choices' stability, the mean held-out objectives, CPU time."""
     c0, cpu0 = time.process_time(), rows.cpu_s
-    by_name = {r.member.name: r for r in runs}
-    grid = family_grid(family)
-    folds = folds_for(protocol, [(r.member.name, kind_of(r), r.member.train) for r in runs])
-    members: dict[str, Any] = {}
-    choices = []
-    for fold in folds:
-        choice = choose_fold(fold, grid, rows)
-        for kind, c in choice.items():
-            choices.append((kind, c))
-            for name in fold.held_out:
-                members[name] = {**score_choice(rows, by_name[name], c), "chosen_on": list(c.members),
-                                 "chosen": {**c.chosen, "mid_point": label(c.fusion)}}
+    held_out, choices = held_out_choices(runs, protocol, family_grid(family), rows)
+    members = {run.member.name: {**score_choice(rows, run, c), "chosen_on": list(c.members),
+                                 "chosen": {**c.chosen, "mid_point": label(c.fusion)}} for run, c in held_out}
     ceilings = {r.member.name: family_ceiling(family, r, rows) for r in runs}
     held = list(members.values())
     return {"members": members, "ceiling": ceilings,
