@@ -27,6 +27,10 @@ summary.png) and reports:
   pair could reach on this machine, and ``cpu_s_left_for_10x_beside_floors``: what the 10x target
   leaves for everything else (read, filter, contacts, report, ...).
 
+``--replay-profile fast`` runs the replay (and its physics floor) with that twin profile, as
+``analyze --replay-profile`` does: each row keeps the replay's ``twin_advance_gap`` so the speed
+can be held against what the replay then measures.
+
 ``--profile`` also writes ``benchmarks/profiles/<trial>.prof`` (cProfile, CPU clock) and a
 top-20 text beside it. With ``--cache`` a second run reads the Parquet and VO caches a first one filled
 (``cached``: the figures of that second run).
@@ -243,10 +247,11 @@ def ref_klt_pairs_per_cpu_s(log: Path, max_frames: int = 300) -> float:
     return (len(frames) - 1) / (time.process_time() - t)
 
 
-def ref_physics_cpu_s(log: Path) -> tuple[float, int]:
+def ref_physics_cpu_s(log: Path, replay_profile: str = "nominal") -> tuple[float, int]:
     """CPU seconds spent inside PyBullet's ``stepSimulation`` alone over a replay of the trial
-    (the one ``analyze`` runs, repeated untimed: the same scene, the same commands, the same
-    motion), and the number of 1 ms steps: the replay's physics, its floor.
+    (the one ``analyze`` runs with ``replay_profile``, repeated untimed: the same scene, the same
+    commands, the same motion), and the number of steps (1 ms at the paper's step): the
+    replay's physics, its floor.
 
     Timed inside the replay rather than by stepping the scene again without its servos: held
     between the twin's 200 Hz samples, the same torques drive another motion, 1.4x dearer to
@@ -255,7 +260,7 @@ def ref_physics_cpu_s(log: Path) -> tuple[float, int]:
 
     from cobra_twin.pipeline.replay_stage import open_case
     from cobra_twin.replay.drive import ReplayStart, drive
-    from cobra_twin.replay.profile import NOMINAL
+    from cobra_twin.replay.profile import load_profile
 
     case, _, _ = open_case(log, contacts=False)
     step, spent = p.stepSimulation, [0.0, 0]
@@ -269,11 +274,21 @@ def ref_physics_cpu_s(log: Path) -> tuple[float, int]:
 
     p.stepSimulation = timed_step  # the twin's loop looks it up once per run
     try:
-        drive(case.track, ReplayStart.of_run(case.hw), case.hw.duration_s + 0.05, case.terrain, profile=NOMINAL,
+        drive(case.track, ReplayStart.of_run(case.hw), case.hw.duration_s + 0.05, case.terrain,
+              profile=load_profile(replay_profile),
               t0_ns=case.hw.t0_ns, keep_sim=False)
     finally:
         p.stepSimulation = step
     return spent[0], int(spent[1])
+
+
+def _twin_advance_gap(a: Any) -> float | None:
+    """The replay's headline figure (twin advance per cycle over the hardware's, minus 1), None
+    when the replay did not run."""
+    outcome = a.replay
+    if outcome is None or outcome.result is None:
+        return None
+    return float(outcome.result.gap.advance_gap)
 
 
 def keep_figures() -> list[dict[str, Any]]:
@@ -290,15 +305,18 @@ def keep_figures() -> list[dict[str, Any]]:
                         "vo_pairs": 0 if vo is None else len(vo.frames),
                         "advance_per_cycle_m": a.displacement_per_cycle_m,
                         "ape_rmse_m": None if a.evaluation is None else a.evaluation.ape_rmse_m,
-                        "contact_state_f1": None if a.contact_score is None else a.contact_score.state_f1})
+                        "contact_state_f1": None if a.contact_score is None else a.contact_score.state_f1,
+                        "twin_advance_gap": _twin_advance_gap(a)})
         return summarize(a)
 
     job.summarize = keep
     return figures
 
 
-def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) -> dict[str, Any]:
-    """One trial's analysis in this (fresh) process; the figures as a dict."""
+def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None,
+          replay_profile: str = "nominal") -> dict[str, Any]:
+    """One trial's analysis in this (fresh) process (the replay with ``replay_profile``); the
+    figures as a dict."""
     os.sched_setaffinity(0, {0})
     t_imp = time.process_time()
     import cv2
@@ -333,7 +351,8 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
     if prof is not None:
         prof.enable()
     with contextlib.redirect_stdout(io.StringIO()):
-        analyses, failures = cli_analysis.analyze_logs([(log.stem, log)], out, AnalysisConfig(), cache_dir)
+        analyses, failures = cli_analysis.analyze_logs([(log.stem, log)], out,
+                                                        AnalysisConfig(replay_profile=replay_profile), cache_dir)
         cli_analysis.finish(analyses, failures, out, False, "throughput", False)
         memory.mark("summary")
     memory.mark("end")
@@ -357,6 +376,7 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
         "rss_by_stage_mb": memory.rows,
         "advance_per_cycle_m": fig["advance_per_cycle_m"], "ape_rmse_m": fig["ape_rmse_m"],
         "contact_state_f1": fig["contact_state_f1"],
+        "replay_profile": replay_profile, "twin_advance_gap": fig["twin_advance_gap"],
     }
     if prof is not None and profile is not None:
         import pstats
@@ -378,11 +398,11 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None) ->
     res["vo_pairs_per_cpu_s"] = round(n_pairs / vo_s, 1) if vo_s > 0 else None
     res["ref_klt_pairs_per_cpu_s"] = round(klt, 1)
     res["vo_over_ref_klt"] = round(n_pairs / vo_s / klt, 3) if vo_s > 0 else None
-    physics_s, n_steps = ref_physics_cpu_s(log)
+    physics_s, n_steps = ref_physics_cpu_s(log, replay_profile)
     res["ref_physics_cpu_s"] = round(physics_s, 3)
     res["ref_physics_steps"] = n_steps
     res["replay_over_ref_physics"] = round(stages["replay"] / physics_s, 3) if physics_s > 0 else None
-    # the two floors no analysis of this trial avoids (the paper's 1 ms physics, KLT on every pair):
+    # the two floors no analysis of this trial avoids (the replay's physics at its step, KLT on every pair):
     # with every other stage free, log s per CPU s could be at most this
     floor_s = physics_s + max(n_pairs - 1, 0) / klt
     res["floor_cpu_s"] = round(floor_s, 3)
@@ -422,9 +442,10 @@ def child_set(logs: list[Path], out: Path) -> dict[str, Any]:
             "rss_by_stage_mb": memory.rows, "figures": figures}
 
 
-def run_child(log: Path, cache_dir: Path | None, profile: Path | None) -> dict[str, Any]:
+def run_child(log: Path, cache_dir: Path | None, profile: Path | None,
+              replay_profile: str = "nominal") -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="thr-out-") as out:
-        cmd = [sys.executable, __file__, "--child", str(log), "--out", out]
+        cmd = [sys.executable, __file__, "--child", str(log), "--out", out, "--replay-profile", replay_profile]
         if cache_dir is not None:
             cmd += ["--cache-dir", str(cache_dir)]
         if profile is not None:
@@ -558,6 +579,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--together", action="store_true",
                     help="also analyse all the trials in one analyze (one process): its peak RSS against the "
                          "largest single trial's (together_over_max_single_mb)")
+    ap.add_argument("--replay-profile", default="nominal", metavar="NAME_OR_FILE",
+                    help="the twin profile the replay runs with, as analyze's --replay-profile (e.g. fast: the "
+                         "same twin at a 2 ms step; the paper's 1 ms by default). Each row keeps the replay's "
+                         "twin_advance_gap, to set the speed against what the replay measures")
     ap.add_argument("--child", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--child-set", type=Path, nargs="+", help=argparse.SUPPRESS)
     ap.add_argument("--out", type=Path, help=argparse.SUPPRESS)
@@ -565,7 +590,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile-to", type=Path, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child is not None:
-        print(json.dumps(child(args.child, args.out, args.cache_dir, args.profile_to)))
+        print(json.dumps(child(args.child, args.out, args.cache_dir, args.profile_to, args.replay_profile)))
         return 0
     if args.child_set is not None:
         print(json.dumps(child_set(args.child_set, args.out)))
@@ -574,13 +599,14 @@ def main(argv: list[str] | None = None) -> int:
     logs = args.logs or make_trials(args.work, trials)
     rows = []
     for log in logs:
-        row = run_child(log, None, None)
+        rp = args.replay_profile
+        row = run_child(log, None, None, rp)
         if args.cache:
             with tempfile.TemporaryDirectory(prefix="thr-cache-") as cache:
-                run_child(log, Path(cache), None)  # fills the cache
-                row["cached"] = run_child(log, Path(cache), None)
+                run_child(log, Path(cache), None, rp)  # fills the cache
+                row["cached"] = run_child(log, Path(cache), None, rp)
         if args.profile:
-            row["profile"] = run_child(log, None, HERE / "profiles" / f"{log.stem}.prof")["profile"]
+            row["profile"] = run_child(log, None, HERE / "profiles" / f"{log.stem}.prof", rp)["profile"]
         rows.append(row)
         print(json.dumps(row), file=sys.stderr)
     print(table(rows))
