@@ -50,6 +50,7 @@ from cobra_twin.estimation.contacts.events import (
 )
 from cobra_twin.estimation.contacts.inputs import backlash_corrected, condition_motion
 from cobra_twin.estimation.contacts.isolate import ForceEstimate, IsolationConfig, isolate
+from cobra_twin.estimation.contacts.play_gap import gap_play_sigma
 from cobra_twin.estimation.contacts.still import (
     PLAY_BLEND_PERIODS,
     PLAY_FRACTION,
@@ -145,9 +146,10 @@ ForceFitParts = tuple[Prepared, Residual, ForceEstimate]
 class ForceFit:
     """What the residual detector computes before deciding contact: the motion it ran on, the
     prepared chain and residual, the force fit (normal force low-passed and clipped at 0), and
-    the trial's stance depth (None where the detector's fusion does not read one), and the
+    the trial's stance depth (None where the detector's fusion does not read one), the
     joint compliance read from the trial (None where the detector does not read one; see
-    ``compliance``)."""
+    ``compliance``), and the gaps' uncertainty from the gear play (N, L) m (None where the
+    detector does not read it; see ``play_gap``)."""
 
     motion: MotionInput
     prep: Prepared
@@ -155,6 +157,7 @@ class ForceFit:
     forces: ForceEstimate
     depth: StanceDepth | None
     compliance: JointCompliance | None = None
+    gap_sigma_m: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -187,6 +190,9 @@ class ResidualDetector:
     # deflection taken out and the gap prior's scale at that level: True always, False never,
     # None where the fusion reads the level (a rigid fusion with a ``depth_fraction``)
     rigid_calibration: bool | None = None
+    # the fit also gives the gaps' uncertainty from the gear play (``play_gap``): True always
+    # (a study whose candidate fusions may read it), None where the fusion reads it
+    play_gap_sigma: bool | None = None
 
     def __post_init__(self) -> None:
         if self.ground is not None and self.ground not in GAP_FUSION:
@@ -227,6 +233,8 @@ class ResidualDetector:
                 prep, res, forces = self._fit_conditioned(conditioned, isolation)
         out = ForceFit(motion, prep, res, forces, None, compliance)
         fusion = self.effective_fusion()
+        if self.play_gap_sigma or (self.play_gap_sigma is None and fusion is not None and fusion.play_sigma):
+            out = replace(out, gap_sigma_m=gap_play_sigma(prep, self.isolation, self.backlash_rad))
         return out if fusion is None or fusion.depth_fraction is None else replace(out, depth=self._depth(out))
 
     def _play_taken_up(self, motion: MotionInput, corrected: MotionInput) -> MotionInput:
@@ -305,8 +313,11 @@ class ResidualDetector:
             depth = fit.depth if fit.depth is not None else self._depth(fit)
             fusion = fusion.at_depth(depth.depth_m)
         if fusion is not None:
+            gap_sigma = None if not fusion.play_sigma else fit.gap_sigma_m if fit.gap_sigma_m is not None \
+                else gap_play_sigma(fit.prep, self.isolation, self.backlash_rad)
             state, sigma, on, off = fused_contact_state(fn, gap, self.hysteresis, fusion, down,
-                                                        self.model.total_mass_kg * abs(float(G_WORLD_MPS2[2])))
+                                                        self.model.total_mass_kg * abs(float(G_WORLD_MPS2[2])),
+                                                        gap_sigma)
         else:
             state, sigma, on, off = contact_state(fn, motion.t_s, self.hysteresis)
             if down is not None:
@@ -328,7 +339,8 @@ class ResidualDetector:
                                                           "gap_scale_m": fusion.gap_scale_m,
                                                           "switch_cost": fusion.switch_cost,
                                                           "force_weight_fraction": fusion.force_weight_fraction,
-                                                          "gap_clip_on": fusion.gap_clip_on}}
+                                                          "gap_clip_on": fusion.gap_clip_on,
+                                                          "play_sigma": fusion.play_sigma}}
         return _finish(self.name, self.model.link_names, motion, fn, state, period_s, thr, fit.forces)
 
 

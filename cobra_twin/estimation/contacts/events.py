@@ -92,7 +92,9 @@ class GapFusion:
     robot's weight (stance as force-plate practice counts it, see ``score_stance``), the
     noise-based one where that is higher; None: the noise-based one alone. ``gap_clip_on``:
     the most evidence for contact a small gap alone can give (a link near the ground need not
-    carry load), ``clip`` when None.
+    carry load), ``clip`` when None. ``play_sigma``: the gap's evidence weighed down where the
+    gear play leaves the gap uncertain (its scale ``sqrt(gap_scale_m^2 + sigma^2)``, ``sigma``
+    per link and sample from :func:`~cobra_twin.estimation.contacts.play_gap.gap_play_sigma`).
     """
 
     gap_mid_m: float
@@ -102,6 +104,7 @@ class GapFusion:
     depth_fraction: float | None = None
     force_weight_fraction: float | None = None
     gap_clip_on: float | None = None
+    play_sigma: bool = False
 
     def __post_init__(self) -> None:
         if not (self.gap_mid_m > 0 and self.gap_scale_m > 0 and self.clip > 0 and self.switch_cost >= 0):
@@ -163,14 +166,16 @@ def viterbi_two_state(evidence: FloatArray, switch_cost: float) -> BoolArray:
 
 def fused_contact_state(signal: FloatArray, gap_m: FloatArray, config: HysteresisConfig,
                         fusion: GapFusion, down: BoolArray | None = None,
-                        weight_n: float | None = None) -> tuple[BoolArray, float, float, float]:
+                        weight_n: float | None = None,
+                        gap_sigma_m: FloatArray | None = None) -> tuple[BoolArray, float, float, float]:
     """Per-link contact state (N, L) from force and gap (see :class:`GapFusion`),
     and the (sigma, on, off) thresholds of the force term (``off``: its mid-point).
 
     ``down`` (N,) marks samples where every link is known to be down (a straight robot's
     still start): there the evidence is pinned to "on" (enough to outweigh any switch), so
     the decoder leaves that span only when the gait lifts a link. ``weight_n``: the robot's
-    weight (N), needed by a fusion with a ``force_weight_fraction``.
+    weight (N), needed by a fusion with a ``force_weight_fraction``. ``gap_sigma_m`` (N, L):
+    the gaps' uncertainty from the gear play (m), needed by a fusion with ``play_sigma``.
     """
     sigma, on, off = thresholds(signal, config)
     if fusion.force_weight_fraction is not None:
@@ -179,11 +184,22 @@ def fused_contact_state(signal: FloatArray, gap_m: FloatArray, config: Hysteresi
         off = max(off, fusion.force_weight_fraction * weight_n)
     force = np.clip((signal - off) / off, -fusion.clip, fusion.clip)
     gap_on = fusion.clip if fusion.gap_clip_on is None else fusion.gap_clip_on
-    gap = np.clip((fusion.gap_mid_m - gap_m) / fusion.gap_scale_m, -fusion.clip, gap_on)
+    gap = np.clip((fusion.gap_mid_m - gap_m) / _gap_scale(fusion, gap_sigma_m), -fusion.clip, gap_on)
     evidence = force + gap
     if down is not None and down.any():
         evidence[down] = 2.0 * fusion.clip + fusion.switch_cost
     return viterbi_two_state(evidence, fusion.switch_cost), sigma, on, off
+
+
+def _gap_scale(fusion: GapFusion, gap_sigma_m: FloatArray | None) -> float | FloatArray:
+    """The gap evidence's scale: the fusion's, widened by the play's uncertainty with ``play_sigma``."""
+    if not fusion.play_sigma:
+        return fusion.gap_scale_m
+    if gap_sigma_m is None:
+        raise ContactError("gap fusion with play_sigma needs the gaps' play uncertainty (gap_sigma_m); "
+                           "compute it with play_gap.gap_play_sigma")
+    out: FloatArray = np.sqrt(fusion.gap_scale_m**2 + gap_sigma_m**2)
+    return out
 
 
 def remove_short(state: BoolArray, t_s: FloatArray, min_dwell_s: float,

@@ -256,8 +256,12 @@ def motion_from_trial(trial: object, n_joints: int = 11) -> MotionInput:
     return motion_from_imu(joints, imu, np.asarray(calib.T_head_imu, float), n_joints)
 
 
+#: torque (N m) over which the torque-sign model of the gear play takes the play up (``tanh``)
+TAKE_UP_NM = 0.3
+
+
 def backlash_corrected(motion: MotionInput, backlash_rad: float | None,
-                       take_up_nm: float = 0.3) -> MotionInput:
+                       take_up_nm: float = TAKE_UP_NM) -> MotionInput:
     """Link angles from shaft angles: ``q_link = q_shaft - (b / 2) tanh(tau / take_up)``.
 
     The encoder reads the servo shaft; the link lags it by half the gear play on the side

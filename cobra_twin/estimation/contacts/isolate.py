@@ -115,11 +115,11 @@ def candidate_points(model: ChainModel, prep: Prepared, config: IsolationConfig)
     shell would miss); without it, the lowest point of a round shell of ``radius_m``.
     Computed block by block (:meth:`Prepared.blocks`), the per-vertex offsets of one block at a time.
     """
-    return np.concatenate([_shell_points(model, prep.state_rows(rows), config) for rows in prep.blocks()]
+    return np.concatenate([shell_points(model, prep.state_rows(rows), config) for rows in prep.blocks()]
                           or [np.zeros((0, model.n_links, config.points_per_link, 3))])
 
 
-def _shell_points(model: ChainModel, st: ChainState, config: IsolationConfig) -> FloatArray:
+def shell_points(model: ChainModel, st: ChainState, config: IsolationConfig) -> FloatArray:
     """:func:`candidate_points` of the samples of one chain state (n, L, P, 3)."""
     axis = np.matmul(st.R_world_link, np.asarray(model.body_axis_link, float))  # (n, L, 3)
     p = config.points_per_link
@@ -359,7 +359,7 @@ def _block_design(prob: _Problem, rows: slice) -> _BlockDesign:
     """The candidate points, gaps, ridge and design of the samples ``rows``."""
     cfg = prob.config
     st = prob.prep.state_rows(rows)
-    pts = _shell_points(prob.model, st, cfg)
+    pts = shell_points(prob.model, st, cfg)
     PG = pts.shape[2] * len(prob.gens)
     gap = link_gaps(pts, cfg.fit_ground_plane)
     if cfg.gap_scale_m is None:

@@ -250,7 +250,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     runs = _read_all(logs, motion_source, joint_truth, rigid_calibration)
     by_name = {r.member.name: r for r in runs}
     folds = folds_for(protocol, [(r.member.name, kind_of(r), r.member.train) for r in runs])
-    c_read, rows_of, the_grid = time.process_time(), GridRows(runs), grid(rigid_calibration, blends=True)
+    c_read, rows_of, the_grid = time.process_time(), GridRows(runs), grid(rigid_calibration, blends=True, plays=True)
     rows, per_member, fold_choices = [], {}, []
     for fold in folds:
         choice = choose_fold(fold, the_grid, rows_of)
