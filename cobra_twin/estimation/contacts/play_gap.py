@@ -34,13 +34,16 @@ from numpy.typing import NDArray
 
 from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM
 from cobra_twin.estimation.contacts.isolate import IsolationConfig, shell_points, link_gaps
-from cobra_twin.estimation.contacts.residual import Prepared
+from cobra_twin.estimation.contacts.residual import MotionInput, Prepared
 
 FloatArray = NDArray[np.float64]
 
 #: the joint-angle step of the gaps' forward difference (rad): 1 deg, small against the
 #: 2-10 deg plays of the family, large against the angles' rounding
 DIFF_STEP_RAD = np.radians(1.0)
+#: samples between two evaluations of the gaps' derivatives (interpolated between): 40 ms, a
+#: tenth of a gait period at 2.5 Hz, against the family's 0.3 Hz
+DIFF_STRIDE = 4
 
 
 def angle_uncertainty(tau_nm: FloatArray, backlash_rad: float, take_up_nm: float = TAKE_UP_NM) -> FloatArray:
@@ -54,22 +57,43 @@ def gap_play_sigma(prep: Prepared, isolation: IsolationConfig, backlash_rad: flo
                    take_up_nm: float = TAKE_UP_NM) -> FloatArray:
     """Standard deviation (N, L) m of each link's kinematic gap from the gear play (see module
     doc), on the prepared (corrected, conditioned) motion ``prep``, block by block; zeros
-    without play."""
+    without play. The gaps' derivatives are taken every :data:`DIFF_STRIDE` samples and
+    interpolated between (the posture moves at the gait's pace), the torques' uncertainty at
+    every sample."""
     n, L = prep.n_samples, prep.model.n_links
     if not backlash_rad:
         return np.zeros((n, L))
     u = angle_uncertainty(prep.motion.tau_nm, backlash_rad, take_up_nm)
     var = np.zeros((n, L))
     for rows in prep.blocks():
-        sub = prep.take(rows)
-        g0 = _gaps(sub, isolation)
-        for k in range(sub.motion.q_rad.shape[1]):
-            q = sub.motion.q_rad.copy()
-            q[:, k] += DIFF_STEP_RAD
-            dg = (_gaps(Prepared(replace(sub.motion, q_rad=q), sub.model), isolation) - g0) / DIFF_STEP_RAD
-            var[rows] += (dg * u[rows, k:k + 1]) ** 2
+        idx = np.arange(rows.start, rows.stop)
+        at = np.unique(np.r_[idx[::DIFF_STRIDE], idx[-1]])
+        dg = gap_derivatives(Prepared(motion_at(prep.motion, at), prep.model), isolation)  # (m, L, J)
+        t, t_at = prep.motion.t_s[idx], prep.motion.t_s[at]
+        for k in range(dg.shape[2]):
+            d = np.stack([np.interp(t, t_at, dg[:, link, k]) for link in range(L)], axis=1)
+            var[idx] += (d * u[idx, k:k + 1]) ** 2
     out: FloatArray = np.sqrt(var)
     return out
+
+
+def gap_derivatives(prep: Prepared, isolation: IsolationConfig) -> FloatArray:
+    """Forward differences (N, L, J) m/rad of the links' kinematic gaps by each joint angle."""
+    g0 = _gaps(prep, isolation)
+    n_joints = prep.motion.q_rad.shape[1]
+    out = np.empty((g0.shape[0], g0.shape[1], n_joints))
+    for k in range(n_joints):
+        q = prep.motion.q_rad.copy()
+        q[:, k] += DIFF_STEP_RAD
+        out[:, :, k] = (_gaps(Prepared(replace(prep.motion, q_rad=q), prep.model), isolation) - g0) / DIFF_STEP_RAD
+    return out
+
+
+def motion_at(motion: MotionInput, idx: NDArray[np.int64]) -> MotionInput:
+    """The samples ``idx`` (sorted) of a motion."""
+    m = motion
+    return MotionInput(m.t_s[idx], m.q_rad[idx], m.dq_radps[idx], m.tau_nm[idx], m.R_world_head[idx],
+                       m.w_world_radps[idx], m.v_world_mps[idx], None if m.a_world_mps2 is None else m.a_world_mps2[idx])
 
 
 def _gaps(prep: Prepared, isolation: IsolationConfig) -> FloatArray:

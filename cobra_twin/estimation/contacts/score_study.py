@@ -5,7 +5,8 @@ Reads contact truth (scoring only). The members are read and scored by :mod:`sco
 the folds and the choice in each come from :mod:`score_folds`; every figure is measured on a
 fold's held-out members only (see ``benchmarks/contact_accuracy.py --leave-out``), and beside
 the observer's: the |torque| threshold baseline, the raw per-sample figures, where its onsets
-are missed (``score_stance.onset_misses``: timing, split, spurious, merged, missed) and how far
+are missed (``score_stance.onset_misses``: timing, split, spurious, merged, missed), how far
+they sit from the truth's (``score_offsets.onset_offsets``: signed offsets within half a period) and how far
 the truth's own stance definition moves them (``definition_ceiling``).
 
 Protocols (``protocol``). ``leave-one-out`` (the default, cross-validation): every member is
@@ -87,6 +88,7 @@ from cobra_twin.estimation.contacts.score_folds import (
     stability,
 )
 from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS, PLAY_FRACTION
+from cobra_twin.estimation.contacts.score_offsets import diagnose_offsets, offsets_line
 from cobra_twin.estimation.contacts.score_stance import (
     StanceRule,
     clean_phases,
@@ -225,10 +227,13 @@ def score_member(run: MemberRun, choice: dict[str, Any]) -> tuple[dict[str, Any]
     base = scores(run, *detect(run, BASELINE))
     misses = diagnose_onsets(est.state, est.t_s, run.truth, run.mass_kg, run.period_s, t_from_s=SKIP_S)
     ceiling = definition_ceiling(run.truth, est.t_s, run.mass_kg, run.period_s, t_from_s=SKIP_S)
-    print(member_line(main) + "\n" + member_line(base) + "\n" + misses_line(misses, ceiling), file=sys.stderr)
+    offsets = diagnose_offsets(est.state, est.t_s, run.truth, run.mass_kg, run.period_s, t_from_s=SKIP_S)
+    print(member_line(main) + "\n" + member_line(base) + "\n" + misses_line(misses, ceiling) + "\n"
+          + offsets_line(offsets), file=sys.stderr)
     mine = choice.get(kind_of(run)) or {}
     entry = {"ground": run.member.ground, "checks": checks(main, base), "observer": main, "baseline": base,
-             "onset_misses": misses.to_dict(), "definition_ceiling": ceiling, "chosen_on": mine.get("members", []),
+             "onset_misses": misses.to_dict(), "onset_offsets": offsets.to_dict(), "definition_ceiling": ceiling,
+             "chosen_on": mine.get("members", []),
              # the grid's hold objective here, and the mean its fold chose by (NaN: built-in constants)
              "hold_objective": {"held_out": hold_objective(main),
                                 "train": (mine.get("chosen") or {}).get("hold_objective", float("nan"))}}
@@ -368,6 +373,8 @@ def summarize_study(logs: Sequence[FamilyLog], protocol: str, folds: Sequence[tu
         "onset_diagnosis": {n: {k: v for k, v in d["onset_misses"].items() if k != "missed_durations_s"}
                             for n, d in per_member.items() if "onset_misses" in d},
         "definition_ceiling": {n: d["definition_ceiling"] for n, d in per_member.items() if "definition_ceiling" in d},
+        # how far the onsets sit from the truth's (matched within half a period; see score_offsets)
+        "onset_offsets": {n: d["onset_offsets"] for n, d in per_member.items() if "onset_offsets" in d},
     }
     summary["rtf_pass"] = summary["rtf"] >= TARGETS["rtf"]
     summary["pass"] = bool(per_member) and not summary["misses"] and summary["rtf_pass"]
