@@ -23,7 +23,8 @@ one JSON object. Speeds measured on a shared 2-core machine are noisy.
 grounds of :mod:`cobra_twin.datasets.standin_family` (logs cached in ``--cache``). The
 residual detector's gap-fusion constants (gap mid-point, scale, switch cost, the force
 term's mid-point as a share of the robot's weight or from the noise alone, a cap on the gap's
-evidence, per kind of ground; on sand also the mid-point as a fraction of the trial's own
+evidence, whether the gap's evidence is weighed down where the gear play leaves it uncertain
+(``estimation/contacts/play_gap.py``), per kind of ground; on sand also the mid-point as a fraction of the trial's own
 stance depth, see ``estimation/contacts/depth.py``), then the still start's hold (the share of
 the gear play a shaft turns before the links move, see ``estimation/contacts/still.py``) are
 chosen by a grid search on the training members of a fold, and
@@ -42,7 +43,9 @@ same constants (``stability``), the choice on all members (``choice_on_all``) an
 CPU time (``cpu_s``).
 Beside each held-out member's figures: where its onsets are missed (``onset_diagnosis``: matched
 within 5 % of the period, timing errors within twice that, split and spurious estimated
-episodes, true episodes merged or missed, the truth's short swings) and the truth's own
+episodes, true episodes merged or missed, the truth's short swings), how far they sit from the
+truth's (``onset_offsets``: signed offsets matched within half a period, their median, quartiles
+and spread per link, see ``estimation/contacts/score_offsets.py``) and the truth's own
 ceiling (``definition_ceiling``: onset F1 of the truth at 1 % of the weight against 2 % / 5 %).
 """
 

@@ -23,6 +23,25 @@ The gap fusion (``events.GapFusion.play_sigma``) then weighs the gap's evidence 
 ``gap_scale / sqrt(gap_scale^2 + sigma^2)``: where the play leaves a gap uncertain, the force
 decides. Every number is the robot description's play, the torque-sign model's own take-up
 and the trial's own torques; nothing is fitted.
+
+Measured (``benchmarks/contact_accuracy.py --leave-out``, leave-one-out, the grid offering
+``play_sigma`` off and on beside every other constant; main f3748c5 without it -> with it):
+every one of the 11 folds chose it on its training members; the mean held-out objective rose
+from 1.998 to 2.065 (rigid) and 1.884 to 1.955 (sand). Held out, at 2 % of the weight (state F1
+/ onset F1 within 5 % of the period / lift-off F1 / duty error): ``rigid_nominal``
+.925/.52/.67/.043 -> .931/.61/.80/.040, ``rigid_soft_light`` .920/.45/.71/.068 -> .928/.52/.71/.057,
+``rigid_heavy_play_g2`` .895/.59/.59/.035 -> .921/.62/.72/.024, ``sand_nominal``
+.947/.59/.58/.022 -> .951/.69/.62/.009, ``sand_g2_play`` .951/.73/.54/.008 -> .951/.79/.54/.005;
+worse on ``rigid_g2_mu08`` (.933/.74/.82/.034 -> .908/.65/.81/.063, 0-3 deg of play: its fold's
+other constants moved), ``ripples`` (.888/.64/.69/.023 -> .904/.61/.78/.049), ``sand_firm_light``
+(.949/.67/.62/.016 -> .948/.60/.70/.041) and ``sand_soft_round`` (.885/.21/.19/.149 ->
+.846/.15/.20/.211); unchanged where there is no play to speak of (``rigid_stiff_round``,
+``sand_heavy``). No member reaches onset F1 0.8. The folds pair it with a sharper gap scale
+(1.2 mm on rigid ground against 2.4 mm): the gap trusted where the play is taken up, the force
+where it is not; the shipped constants (``events.GAP_FUSION``) with ``play_sigma`` alone move
+the family's figures by at most +-0.03 in onset F1 and raise three rigid duty errors. Cost:
+the derivatives take 11 gap evaluations every 4th sample (held-out CPU rtf rigid 50-57x ->
+34-47x, sand 33-37x -> 24-27x, on the shared machine).
 """
 
 from __future__ import annotations
@@ -34,7 +53,7 @@ from numpy.typing import NDArray
 
 from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM
 from cobra_twin.estimation.contacts.isolate import IsolationConfig, shell_points, link_gaps
-from cobra_twin.estimation.contacts.residual import MotionInput, Prepared
+from cobra_twin.estimation.contacts.residual import TERMS_BLOCK, Prepared, motion_rows
 
 FloatArray = NDArray[np.float64]
 
@@ -56,25 +75,37 @@ def angle_uncertainty(tau_nm: FloatArray, backlash_rad: float, take_up_nm: float
 def gap_play_sigma(prep: Prepared, isolation: IsolationConfig, backlash_rad: float | None,
                    take_up_nm: float = TAKE_UP_NM) -> FloatArray:
     """Standard deviation (N, L) m of each link's kinematic gap from the gear play (see module
-    doc), on the prepared (corrected, conditioned) motion ``prep``, block by block; zeros
-    without play. The gaps' derivatives are taken every :data:`DIFF_STRIDE` samples and
-    interpolated between (the posture moves at the gait's pace), the torques' uncertainty at
-    every sample."""
+    doc), on the prepared (corrected, conditioned) motion ``prep``; zeros without play. The
+    gaps' derivatives are taken every :data:`DIFF_STRIDE` samples (and at the last), a block of
+    them at a time, and interpolated between (the posture moves at the gait's pace), the
+    torques' uncertainty at every sample."""
     n, L = prep.n_samples, prep.model.n_links
     if not backlash_rad:
         return np.zeros((n, L))
     u = angle_uncertainty(prep.motion.tau_nm, backlash_rad, take_up_nm)
+    at = np.unique(np.r_[np.arange(0, n, DIFF_STRIDE), n - 1])
+    if len(at) < 3:  # a motion piece needs 3 samples: a very short motion is taken whole
+        at = np.arange(n)
+    dg = np.concatenate([gap_derivatives(Prepared(motion_rows(prep.motion, part), prep.model), isolation)
+                         for part in _chunks(at)])  # (len(at), L, J)
+    t_at = prep.motion.t_s[at]
     var = np.zeros((n, L))
     for rows in prep.blocks():
-        idx = np.arange(rows.start, rows.stop)
-        at = np.unique(np.r_[idx[::DIFF_STRIDE], idx[-1]])
-        dg = gap_derivatives(Prepared(motion_at(prep.motion, at), prep.model), isolation)  # (m, L, J)
-        t, t_at = prep.motion.t_s[idx], prep.motion.t_s[at]
+        t = prep.motion.t_s[rows]
         for k in range(dg.shape[2]):
             d = np.stack([np.interp(t, t_at, dg[:, link, k]) for link in range(L)], axis=1)
-            var[idx] += (d * u[idx, k:k + 1]) ** 2
+            var[rows] += (d * u[rows, k:k + 1]) ** 2
     out: FloatArray = np.sqrt(var)
     return out
+
+
+def _chunks(idx: NDArray[np.int64]) -> list[NDArray[np.int64]]:
+    """``idx`` in pieces of :data:`~.residual.TERMS_BLOCK`, none shorter than the 3 samples a
+    motion needs (a short tail joins the piece before it)."""
+    parts = [idx[a:a + TERMS_BLOCK] for a in range(0, len(idx), TERMS_BLOCK)]
+    if len(parts) > 1 and len(parts[-1]) < 3:
+        parts[-2:] = [np.concatenate(parts[-2:])]
+    return parts
 
 
 def gap_derivatives(prep: Prepared, isolation: IsolationConfig) -> FloatArray:
@@ -87,13 +118,6 @@ def gap_derivatives(prep: Prepared, isolation: IsolationConfig) -> FloatArray:
         q[:, k] += DIFF_STEP_RAD
         out[:, :, k] = (_gaps(Prepared(replace(prep.motion, q_rad=q), prep.model), isolation) - g0) / DIFF_STEP_RAD
     return out
-
-
-def motion_at(motion: MotionInput, idx: NDArray[np.int64]) -> MotionInput:
-    """The samples ``idx`` (sorted) of a motion."""
-    m = motion
-    return MotionInput(m.t_s[idx], m.q_rad[idx], m.dq_radps[idx], m.tau_nm[idx], m.R_world_head[idx],
-                       m.w_world_radps[idx], m.v_world_mps[idx], None if m.a_world_mps2 is None else m.a_world_mps2[idx])
 
 
 def _gaps(prep: Prepared, isolation: IsolationConfig) -> FloatArray:

@@ -147,8 +147,8 @@ class Prepared:
         return Prepared(motion_rows(self.motion, rows), self.model)
 
 
-def motion_rows(motion: MotionInput, rows: slice) -> MotionInput:
-    """The samples ``rows`` of a motion."""
+def motion_rows(motion: MotionInput, rows: slice | NDArray[np.int64]) -> MotionInput:
+    """The samples ``rows`` (a slice, or sorted indices) of a motion."""
     m = motion
     return MotionInput(m.t_s[rows], m.q_rad[rows], m.dq_radps[rows], m.tau_nm[rows], m.R_world_head[rows],
                        m.w_world_radps[rows], m.v_world_mps[rows],

@@ -10,6 +10,37 @@ bound: the shift is read from the truth), and per link the median offset and the
 it (the median absolute deviation): a link whose offset repeats cycle after cycle (small
 spread) and differs from the others' is biased by something of that link (its place on the
 body, its joints' play), not by noise.
+
+What it found (``benchmarks/contact_accuracy.py --leave-out`` at main f3748c5, each member with
+its fold's constants; 2 % of the weight, gait 0.3 Hz: tolerance 167 ms, window 1.67 s). Median
+offset / quartiles / share within 167 ms (with the median taken out) / per link, the spread
+about the link's own median (MAD): ``rigid_nominal`` +90 / +32..+180 ms / 0.60 (0.73) / 10 ms;
+``rigid_soft_light`` +100 / +30..+200 / 0.48 (0.77) / 25; ``rigid_stiff_round`` -30 / -125..0 /
+0.77 (0.80) / 8; ``rigid_heavy_play_g2`` -30 / -160..+20 / 0.69 (0.69) / 10; ``rigid_g2_mu08`` 0 /
+-40..+70 / 0.84 (0.84) / 3; ``ripples`` +5 / -83..+115 / 0.75 (0.75) / 63; ``sand_nominal`` +15 /
+-120..+110 / 0.66 (0.72) / 7; ``sand_soft_round`` +245 / +140..+528 / 0.29 (0.61) / 12;
+``sand_firm_light`` -50 / -108..+110 / 0.70 (0.63) / 10; ``sand_g2_play`` +40 / 0..+90 / 0.87
+(0.94) / 8; ``sand_heavy`` +65 / +40..+150 / 0.80 (0.93) / 0. The medians differ in sign within
+each kind of ground, so no lag per ground (nor the momentum observer's own, 1/K = 17 ms at
+K = 60/s; the motion and force filters are zero-phase) takes them out: the whole estimate
+moved 20 ms earlier changes onset F1 by -0.09..+0.06 per member (up on 7, down on 4); the
+onsets alone moved (the stances lengthened, which also merges short estimated swings) by
+-0.03..+0.10. The offsets are a bias per
+link: they repeat cycle after cycle (spread 0-25 ms, 63 on the ripples) while the links'
+medians differ by a standard deviation of 65-300 ms within a member (``rigid_nominal``: -240 to
++440 ms). With the true link angles (``--joint-truth``) onset F1 rises on the members with play
+(``rigid_nominal`` 0.52 -> 0.78, ``rigid_soft_light`` 0.45 -> 0.87, ``rigid_heavy_play_g2``
+0.59 -> 0.72, ``sand_nominal`` 0.59 -> 0.81) and not on ``rigid_stiff_round`` (no play, 0.59 ->
+0.58): the play behind the encoders is the largest cause (see ``play_gap``); on soft sand
+(``sand_soft_round``) the estimated force stays near zero for 0.3-0.6 s after the true force has
+passed 2 % of the weight (the true force ramps: 10 % of the weight 290 ms after its onset).
+Measured on the same held-out estimates and not kept (each moved onset F1 by less than +-0.1,
+up on some members and down on others): the onset moved to the nearest sustained crossing of
+the force evidence (or of the summed evidence) within 50-500 ms, or back along the force's run
+above its mid-point; the gap's evidence against contact capped at 0.5-2; a decoder with the
+stance rule's minimum durations (stance 100 ms, swing 30 ms) at switch costs 1-5 (0.59 -> 0.74
+on ``rigid_stiff_round``, whose true stances chatter; lower on 8 of the 11); on sand the force
+fit's gap prior widened to the trial's stance depth (``sand_nominal`` 0.69 -> 0.40).
 """
 
 from __future__ import annotations

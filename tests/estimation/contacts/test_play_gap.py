@@ -82,3 +82,31 @@ def test_the_detector_reads_the_play_uncertainty_only_where_its_fusion_asks() ->
     assert est.thresholds["gap_fusion"]["play_sigma"] is True
     # a fit made without it (a study's shared fit) is given it at decision time
     assert (asks.decide(plain.fit(motion)).state == est.state).all()
+
+
+def test_derivatives_every_few_samples_follow_a_moving_posture() -> None:
+    """A pitch joint bending slowly: the gaps' uncertainty from derivatives taken every 4th
+    sample and interpolated is that of derivatives at every sample at most samples (the plane
+    fit's choice of links makes the derivatives jump where links tie), and per link over the
+    motion within 3 %; a 3-sample motion is taken whole."""
+    from cobra_twin.estimation.contacts import play_gap
+
+    model = ChainModel.from_spec(COBRA)
+    n = 200
+    m = _lying(np.zeros((n, 11)))
+    from dataclasses import replace
+
+    q = np.zeros((n, 11))
+    q[:, 4] = np.linspace(0.0, 0.4, n)  # joint 5, a pitch joint (see COBRA.joint_axes)
+    m = replace(m, q_rad=q)
+    b = math.radians(6.0)
+    strided = gap_play_sigma(prepare(model, m), IsolationConfig(), b)
+    every = np.sqrt(np.einsum("nlk,nk->nl", play_gap.gap_derivatives(prepare(model, m), IsolationConfig()) ** 2,
+                              angle_uncertainty(m.tau_nm, b) ** 2))
+    rel = np.abs(strided - every) / np.maximum(every, 1e-4)
+    assert np.median(rel) < 0.01
+    assert strided.mean(axis=0) == pytest.approx(every.mean(axis=0), rel=0.03)
+    short = replace(m, t_s=m.t_s[:3], q_rad=q[:3], dq_radps=m.dq_radps[:3], tau_nm=m.tau_nm[:3],
+                    R_world_head=m.R_world_head[:3], w_world_radps=m.w_world_radps[:3],
+                    v_world_mps=m.v_world_mps[:3])
+    assert gap_play_sigma(prepare(model, short), IsolationConfig(), b).shape == (3, 12)
