@@ -233,7 +233,7 @@ class ResidualDetector:
                 prep, res, forces = self._fit_conditioned(conditioned, isolation)
         out = ForceFit(motion, prep, res, forces, None, compliance)
         fusion = self.effective_fusion()
-        if self.play_gap_sigma or (self.play_gap_sigma is None and fusion is not None and fusion.reads_play):
+        if self.play_gap_sigma or (self.play_gap_sigma is None and fusion is not None and fusion.play_sigma):
             out = replace(out, gap_sigma_m=gap_play_sigma(prep, self.isolation, self.backlash_rad))
         return out if fusion is None or fusion.depth_fraction is None else replace(out, depth=self._depth(out))
 
@@ -313,7 +313,7 @@ class ResidualDetector:
             depth = fit.depth if fit.depth is not None else self._depth(fit)
             fusion = fusion.at_depth(depth.depth_m)
         if fusion is not None:
-            gap_sigma = None if not fusion.reads_play else fit.gap_sigma_m if fit.gap_sigma_m is not None \
+            gap_sigma = None if not fusion.play_sigma else fit.gap_sigma_m if fit.gap_sigma_m is not None \
                 else gap_play_sigma(fit.prep, self.isolation, self.backlash_rad)
             state, sigma, on, off = fused_contact_state(fn, gap, self.hysteresis, fusion, down,
                                                         self.model.total_mass_kg * abs(float(G_WORLD_MPS2[2])),
@@ -340,8 +340,7 @@ class ResidualDetector:
                                                           "switch_cost": fusion.switch_cost,
                                                           "force_weight_fraction": fusion.force_weight_fraction,
                                                           "gap_clip_on": fusion.gap_clip_on,
-                                                          "play_sigma": fusion.play_sigma,
-                                                          "play_shift": fusion.play_shift}}
+                                                          "play_sigma": fusion.play_sigma}}
         return _finish(self.name, self.model.link_names, motion, fn, state, period_s, thr, fit.forces)
 
 

@@ -95,9 +95,6 @@ class GapFusion:
     carry load), ``clip`` when None. ``play_sigma``: the gap's evidence weighed down where the
     gear play leaves the gap uncertain (its scale ``sqrt(gap_scale_m^2 + sigma^2)``, ``sigma``
     per link and sample from :func:`~cobra_twin.estimation.contacts.play_gap.gap_play_sigma`).
-    ``play_shift``: the gap's evidence read at the gap less this many ``sigma`` (not below 0):
-    the least gap the play leaves likely, a link touching down before its torque has taken up
-    the play counted as low as the play lets it be; 0 reads the gap as the torque-sign model gives it.
     """
 
     gap_mid_m: float
@@ -108,7 +105,6 @@ class GapFusion:
     force_weight_fraction: float | None = None
     gap_clip_on: float | None = None
     play_sigma: bool = False
-    play_shift: float = 0.0
 
     def __post_init__(self) -> None:
         if not (self.gap_mid_m > 0 and self.gap_scale_m > 0 and self.clip > 0 and self.switch_cost >= 0):
@@ -121,13 +117,6 @@ class GapFusion:
                                "or None")
         if self.gap_clip_on is not None and not 0 <= self.gap_clip_on <= self.clip:
             raise ContactError(f"gap fusion gap_clip_on {self.gap_clip_on}; give one in [0, clip = {self.clip}] or None")
-        if not self.play_shift >= 0:
-            raise ContactError(f"gap fusion play_shift {self.play_shift}; give a non-negative number of sigmas")
-
-    @property
-    def reads_play(self) -> bool:
-        """Whether the fusion reads the gaps' play uncertainty (``play_sigma`` or ``play_shift``)."""
-        return self.play_sigma or self.play_shift > 0
 
     def at_depth(self, depth_m: float) -> GapFusion:
         """The fixed-mid-point fusion for a trial of stance depth ``depth_m`` (m): mid-point
@@ -186,8 +175,7 @@ def fused_contact_state(signal: FloatArray, gap_m: FloatArray, config: Hysteresi
     still start): there the evidence is pinned to "on" (enough to outweigh any switch), so
     the decoder leaves that span only when the gait lifts a link. ``weight_n``: the robot's
     weight (N), needed by a fusion with a ``force_weight_fraction``. ``gap_sigma_m`` (N, L):
-    the gaps' uncertainty from the gear play (m), needed by a fusion that reads it (``play_sigma``,
-    ``play_shift``).
+    the gaps' uncertainty from the gear play (m), needed by a fusion with ``play_sigma``.
     """
     sigma, on, off = thresholds(signal, config)
     if fusion.force_weight_fraction is not None:
@@ -196,8 +184,6 @@ def fused_contact_state(signal: FloatArray, gap_m: FloatArray, config: Hysteresi
         off = max(off, fusion.force_weight_fraction * weight_n)
     force = np.clip((signal - off) / off, -fusion.clip, fusion.clip)
     gap_on = fusion.clip if fusion.gap_clip_on is None else fusion.gap_clip_on
-    if fusion.play_shift > 0:
-        gap_m = np.maximum(gap_m - fusion.play_shift * _play_sigma(gap_sigma_m), 0.0)
     gap = np.clip((fusion.gap_mid_m - gap_m) / _gap_scale(fusion, gap_sigma_m), -fusion.clip, gap_on)
     evidence = force + gap
     if down is not None and down.any():
@@ -209,15 +195,11 @@ def _gap_scale(fusion: GapFusion, gap_sigma_m: FloatArray | None) -> float | Flo
     """The gap evidence's scale: the fusion's, widened by the play's uncertainty with ``play_sigma``."""
     if not fusion.play_sigma:
         return fusion.gap_scale_m
-    out: FloatArray = np.sqrt(fusion.gap_scale_m**2 + _play_sigma(gap_sigma_m) ** 2)
-    return out
-
-
-def _play_sigma(gap_sigma_m: FloatArray | None) -> FloatArray:
     if gap_sigma_m is None:
-        raise ContactError("gap fusion with play_sigma or play_shift needs the gaps' play uncertainty (gap_sigma_m); "
+        raise ContactError("gap fusion with play_sigma needs the gaps' play uncertainty (gap_sigma_m); "
                            "compute it with play_gap.gap_play_sigma")
-    return gap_sigma_m
+    out: FloatArray = np.sqrt(fusion.gap_scale_m**2 + gap_sigma_m**2)
+    return out
 
 
 def remove_short(state: BoolArray, t_s: FloatArray, min_dwell_s: float,

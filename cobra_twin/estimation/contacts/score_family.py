@@ -53,8 +53,6 @@ from cobra_twin.ingest import open_trial
 from cobra_twin.model.spec import COBRA
 
 FloatArray = NDArray[np.float64]
-#: one (``play_sigma``, ``play_shift``) setting of the grid's fusions
-PlaySetting = tuple[bool, float]
 
 #: the grid the fusion constants are chosen from: gap mid-point (m), scale (fraction of the
 #: mid-point), switch cost
@@ -73,9 +71,7 @@ GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.002, 0.003, 0.004, 
                                       "force_weight_fraction": (None, 0.02), "gap_clip_on": (None, 1.0),
                                       # the gap's evidence weighed down where the gear play leaves
                                       # it uncertain (``play_gap``; False first: ties keep it off)
-                                      "play_sigma": (False, True),
-                                      # ... and read at the gap less this many of its play sigmas
-                                      "play_shift": (0.0, 1.0)}
+                                      "play_sigma": (False, True)}
 #: why these hand-overs: None is the detector without the play operator (the torque-sign model
 #: throughout, as before it); 1/4, 1/3 and 1/2 of a period are the values first compared on the
 #: held-out figures (1/3 shipped), kept so the folds can confirm or move that choice on training
@@ -207,7 +203,7 @@ def force_fit(run: MemberRun, play_fraction: float | None = None,
     """The main detector's force fit of a member (with its stance depth where its ground's
     fusion reads one), for the grid's candidates to decide from; ``play_fraction`` and
     ``blend_periods`` as in :func:`detect` (the play operator runs until the hold ends)."""
-    # with the gaps' play uncertainty, which the grid's ``play_sigma`` / ``play_shift`` candidates read
+    # with the gaps' play uncertainty, which the grid's ``play_sigma`` candidates read
     detector = make_detector(MAIN, run.model, **_fit_params(run, play_fraction, blend_periods), play_gap_sigma=True)
     if not isinstance(detector, ResidualDetector):  # pragma: no cover - MAIN is a residual detector
         raise ContactError(f"{MAIN} is not a residual detector")
@@ -263,32 +259,28 @@ def grid_values(key: str) -> list[float]:
     return [float(v) for v in GRID[key] if v is not None]
 
 
-def fixed_candidates(plays: Sequence[PlaySetting] = ((False, 0.0),)) -> list[GapFusion]:
-    """The grid's fusions with a fixed gap mid-point (``plays``: the (``play_sigma``,
-    ``play_shift``) settings)."""
+def fixed_candidates(plays: Sequence[bool] = (False,)) -> list[GapFusion]:
+    """The grid's fusions with a fixed gap mid-point (``plays``: the ``play_sigma`` settings)."""
     return [GapFusion(gap_mid_m=mid, gap_scale_m=scale * mid, switch_cost=cost, force_weight_fraction=fw,
-                      gap_clip_on=cap, play_sigma=play[0], play_shift=play[1])
+                      gap_clip_on=cap, play_sigma=play)
             for play, mid, scale, cost, (fw, cap) in itertools.product(
                 plays, grid_values("gap_mid_m"), grid_values("gap_scale"), grid_values("switch_cost"),
                 force_terms())]
 
 
-def play_settings() -> list[PlaySetting]:
-    """The grid's (``play_sigma``, ``play_shift``) settings (see ``play_gap``), the plain
-    reading of the gap first."""
-    return [(bool(a), float(b or 0.0)) for a, b in itertools.product(GRID["play_sigma"], GRID["play_shift"])]
+def play_sigmas() -> list[bool]:
+    """The grid's ``play_sigma`` settings (see ``play_gap``), off first."""
+    return [bool(v) for v in GRID["play_sigma"]]
 
 
-def depth_candidates(kind: str, fallback_mid_m: float,
-                     plays: Sequence[PlaySetting] = ((False, 0.0),)) -> list[GapFusion]:
+def depth_candidates(kind: str, fallback_mid_m: float, plays: Sequence[bool] = (False,)) -> list[GapFusion]:
     """The grid's fusions whose mid-point is a fraction of the trial's own length: its stance
     depth on deformable ground (see ``depth``; ``depth_fraction``), the loaded links' gap level
     on rigid ground (see ``compliance``; ``level_fraction``); ``fallback_mid_m`` where a trial's
-    length is not found; ``plays``: the (``play_sigma``, ``play_shift``) settings (see :func:`grid`)."""
+    length is not found; ``plays``: the ``play_sigma`` settings (see :func:`grid`)."""
     key = "level_fraction" if kind in LEVEL_GROUNDS else "depth_fraction"
     return [GapFusion(gap_mid_m=fallback_mid_m, gap_scale_m=scale * fallback_mid_m, switch_cost=cost,
-                      depth_fraction=f, force_weight_fraction=fw, gap_clip_on=cap, play_sigma=play[0],
-                      play_shift=play[1])
+                      depth_fraction=f, force_weight_fraction=fw, gap_clip_on=cap, play_sigma=play)
             for play, f, scale, cost, (fw, cap) in itertools.product(
                 plays, grid_values(key), grid_values("gap_scale"), grid_values("switch_cost"), force_terms())]
 
@@ -303,9 +295,9 @@ def grid(levels: bool = False, blends: bool = False, plays: bool = False) -> Gri
     also mid-points as fractions of the gap level on :data:`LEVEL_GROUNDS` (whose fits then
     read it); ``blends``: the play operator's hand-overs (:data:`HAND_OVERS`) chosen with the
     hold (their rows need a force fit per hold and hand-over: ``score_study.GridRows``);
-    ``plays``: every fusion also with the gap weighed by the play's uncertainty and read at the
-    least gap it leaves likely (:func:`play_settings`; the fits then carry it, see :func:`force_fit`)."""
-    settings = play_settings() if plays else [(False, 0.0)]
+    ``plays``: every fusion also with the gap weighed by the play's uncertainty
+    (:func:`play_sigmas`; the fits then carry it, see :func:`force_fit`)."""
+    settings = play_sigmas() if plays else [False]
     return Grid(fixed_candidates(settings), functools.partial(depth_candidates, plays=settings),
                 DEPTH_GROUNDS + (LEVEL_GROUNDS if levels else ()),
                 grid_values("still_play_fraction"), PLAY_FRACTION, HAND_OVERS if blends else (),

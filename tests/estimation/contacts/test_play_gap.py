@@ -110,23 +110,3 @@ def test_derivatives_every_few_samples_follow_a_moving_posture() -> None:
                     R_world_head=m.R_world_head[:3], w_world_radps=m.w_world_radps[:3],
                     v_world_mps=m.v_world_mps[:3])
     assert gap_play_sigma(prepare(model, short), IsolationConfig(), b).shape == (3, 12)
-
-
-def test_play_shift_reads_the_least_gap_the_play_leaves_likely() -> None:
-    """An unloaded link 1 cm up with a 1 cm play uncertainty: read 1 sigma lower it is at the
-    ground, and the gap alone says contact; a negative shift is refused."""
-    n = 100
-    fn = np.zeros((n, 1))
-    gap = np.full((n, 1), 0.01)
-    plain = GapFusion(gap_mid_m=0.004, gap_scale_m=0.0024, switch_cost=5.0)
-    from dataclasses import replace
-
-    assert not fused_contact_state(fn, gap, HysteresisConfig(), plain)[0].any()
-    shifted = replace(plain, play_shift=1.0)
-    assert shifted.reads_play and not plain.reads_play
-    state, *_ = fused_contact_state(fn, gap, HysteresisConfig(), shifted, gap_sigma_m=np.full((n, 1), 0.01))
-    assert state.all()
-    with pytest.raises(ContactError, match="play_shift"):
-        fused_contact_state(fn, gap, HysteresisConfig(), shifted)
-    with pytest.raises(ContactError, match="play_shift"):
-        GapFusion(gap_mid_m=0.004, gap_scale_m=0.0024, play_shift=-1.0)
