@@ -42,6 +42,13 @@ where it is not; the shipped constants (``events.GAP_FUSION``) with ``play_sigma
 the family's figures by at most +-0.03 in onset F1 and raise three rigid duty errors. Cost:
 the derivatives take 11 gap evaluations every 4th sample (held-out CPU rtf rigid 50-57x ->
 34-47x, sand 33-37x -> 24-27x, on the shared machine).
+
+Tried and not kept (commit cbb5ec7, reverted): the gap's evidence also read at the gap less one
+sigma (the least gap the play leaves likely; the grid offering it on and off with
+``play_sigma``). No rigid fold chose it; four of the five sand folds did, and held out the sand
+objective fell (mean 1.955 -> 1.930): onset F1 ``sand_firm_light`` .60 -> .67, ``sand_heavy``
+.79 -> .81, ``sand_g2_play`` .79 -> .77, but duty error ``sand_g2_play`` .005 -> .053,
+``sand_firm_light`` .041 -> .054 and its first lift-off +50 -> +110 ms.
 """
 
 from __future__ import annotations
