@@ -23,8 +23,8 @@ one JSON object. Speeds measured on a shared 2-core machine are noisy.
 grounds of :mod:`cobra_twin.datasets.standin_family` (logs cached in ``--cache``). The
 residual detector's gap-fusion constants (gap mid-point, scale, switch cost, the force
 term's mid-point as a share of the robot's weight or from the noise alone, a cap on the gap's
-evidence, whether the gap's evidence is weighed down where the gear play leaves it uncertain
-(``estimation/contacts/play_gap.py``), per kind of ground; on sand also the mid-point as a fraction of the trial's own
+evidence (with ``--play-sigma`` also whether the gap's evidence is weighed down where the gear
+play leaves it uncertain, ``estimation/contacts/play_gap.py``), per kind of ground; on sand also the mid-point as a fraction of the trial's own
 stance depth, see ``estimation/contacts/depth.py``), then the still start's hold (the share of
 the gear play a shaft turns before the links move, see ``estimation/contacts/still.py``) are
 chosen by a grid search on the training members of a fold, and
@@ -257,12 +257,12 @@ def constants_from(path: Path) -> dict[str, Any]:
 
 def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth: bool = False,
                     protocol: str = "leave-one-out", rigid_calibration: bool = False,
-                    shipped_blend: str | None = None) -> dict[str, Any]:
+                    shipped_blend: str | None = None, play_sigma: bool = False) -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_study import leave_out_study as study
     from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 
     blend = PLAY_BLEND_PERIODS if shipped_blend is None else hand_over(shipped_blend)
-    return study(logs, rows, motion, joint_truth, protocol, rigid_calibration, blend)
+    return study(logs, rows, motion, joint_truth, protocol, rigid_calibration, blend, play_sigma)
 
 
 def hand_over(text: str) -> float | None:
@@ -317,10 +317,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="--leave-out: score the shipped detector (the JSON's 'shipped') with this hand-over of the "
                          "still start's play operator (gait periods, e.g. 0.5 or 1/3, or none) in place of the "
                          "built-in still.PLAY_BLEND_PERIODS; the folds choose theirs on their training members")
+    ap.add_argument("--play-sigma", action="store_true",
+                    help="--leave-out: the grid also offers every fusion with the gap's evidence weighed down where "
+                         "the gear play leaves it uncertain (estimation/contacts/play_gap.py); off by default: "
+                         "analyze does not ship it (its figures held out and shipped are in play_gap's module doc)")
     args = ap.parse_args(argv)
     if args.leave_out:
         summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth, args.protocol,
-                                  args.rigid_calibration, args.shipped_blend_periods)
+                                  args.rigid_calibration, args.shipped_blend_periods, args.play_sigma)
         print(json.dumps(summary, default=float))
         return 0
     with tempfile.TemporaryDirectory(prefix="cobra_contacts_bench_") as tmp:

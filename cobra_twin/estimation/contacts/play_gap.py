@@ -43,6 +43,13 @@ the family's figures by at most +-0.03 in onset F1 and raise three rigid duty er
 the derivatives take 11 gap evaluations every 4th sample (held-out CPU rtf rigid 50-57x ->
 34-47x, sand 33-37x -> 24-27x, on the shared machine).
 
+The leave-out study offers it only with ``--play-sigma`` (``score_study.leave_out_study(...,
+play_sigma=True)``): ``analyze`` does not ship it, and held out it trades the state F1 target
+on ``sand_soft_round`` (0.846 at 2 %, under 0.85) and one more duty miss (``rigid_g2_mu08``)
+for onset and lift-off gains elsewhere (targets met, of 11: state F1 at 2 % 11 -> 10, duty
+8 -> 7, first lift-off 9 -> 10, onset 0 -> 0), so the default study keeps scoring the detector
+family ``analyze`` ships from. The figures above are that flag's.
+
 Tried and not kept (commit cbb5ec7, reverted): the gap's evidence also read at the gap less one
 sigma (the least gap the play leaves likely; the grid offering it on and off with
 ``play_sigma``). No rigid fold chose it; four of the five sand folds did, and held out the sand

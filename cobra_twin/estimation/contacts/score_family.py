@@ -199,12 +199,14 @@ def timed(run: MemberRun, method: str, fusion: GapFusion | None = None, play_fra
 
 
 def force_fit(run: MemberRun, play_fraction: float | None = None,
-              blend_periods: float | None = PLAY_BLEND_PERIODS) -> ForceFit:
+              blend_periods: float | None = PLAY_BLEND_PERIODS, play_gap_sigma: bool = False) -> ForceFit:
     """The main detector's force fit of a member (with its stance depth where its ground's
     fusion reads one), for the grid's candidates to decide from; ``play_fraction`` and
-    ``blend_periods`` as in :func:`detect` (the play operator runs until the hold ends)."""
-    # with the gaps' play uncertainty, which the grid's ``play_sigma`` candidates read
-    detector = make_detector(MAIN, run.model, **_fit_params(run, play_fraction, blend_periods), play_gap_sigma=True)
+    ``blend_periods`` as in :func:`detect` (the play operator runs until the hold ends);
+    ``play_gap_sigma``: the fit also carries the gaps' play uncertainty, which the grid's
+    ``play_sigma`` candidates read (see :func:`grid`)."""
+    detector = make_detector(MAIN, run.model, **_fit_params(run, play_fraction, blend_periods),
+                             play_gap_sigma=play_gap_sigma)
     if not isinstance(detector, ResidualDetector):  # pragma: no cover - MAIN is a residual detector
         raise ContactError(f"{MAIN} is not a residual detector")
     return detector.fit(run.motion)

@@ -141,9 +141,11 @@ class GridRows:
     (:func:`force_fit` where None; another study's fit, e.g. its gaps in units of a per-trial
     length, see ``score_surface``), one per member, for the default hand-over only."""
 
-    def __init__(self, runs: Sequence[MemberRun], fit_of: Callable[[MemberRun], ForceFit] | None = None) -> None:
+    def __init__(self, runs: Sequence[MemberRun], fit_of: Callable[[MemberRun], ForceFit] | None = None,
+                 play_gap_sigma: bool = False) -> None:
         self._runs = {r.member.name: r for r in runs}
         self._fit_of = fit_of
+        self._play_gap_sigma = play_gap_sigma  # the fits carry the gaps' play uncertainty (``play_sigma`` rows)
         self._fits: dict[tuple[str, float | None, float | None], ForceFit] = {}
         self._true: dict[str, BoolArray] = {}
         self._rows: dict[tuple[str, GapFusion, float | None, float | None], float] = {}
@@ -159,7 +161,8 @@ class GridRows:
         key = (name, hold, blend_periods)
         if key not in self._fits:
             run = self._runs[name]
-            self._fits[key] = self._fit_of(run) if self._fit_of is not None else force_fit(run, hold, blend_periods)
+            self._fits[key] = self._fit_of(run) if self._fit_of is not None else force_fit(run, hold, blend_periods,
+                                                                                          self._play_gap_sigma)
         return self._fits[key]
 
     def __call__(self, name: str, fusion: GapFusion, play_fraction: float | None,
@@ -243,19 +246,22 @@ def score_member(run: MemberRun, choice: dict[str, Any]) -> tuple[dict[str, Any]
 def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, motion_source: str = "imu",
                     joint_truth: bool = False, protocol: str = "leave-one-out",
                     rigid_calibration: bool = False,
-                    shipped_blend_periods: float | None = PLAY_BLEND_PERIODS) -> dict[str, Any]:
+                    shipped_blend_periods: float | None = PLAY_BLEND_PERIODS, play_sigma: bool = False) -> dict[str, Any]:
     """The whole study (see module doc) under ``protocol`` (one of ``score_folds.PROTOCOLS``):
     one JSON-able summary; ``joint_truth``: the oracle of :func:`read_member` (constants
     chosen and members scored on the true link angles); ``rigid_calibration``: every rigid
     member's fit reads its joints' compliance and gap level, and the grid offers mid-points in
     units of that level (see ``compliance``; off by default: under leave-one-out it scored
     below the plain fit, see the README); ``shipped_blend_periods``: the play operator's
-    hand-over the ``shipped`` part scores (:func:`score_shipped`; the detector's default)."""
+    hand-over the ``shipped`` part scores (:func:`score_shipped`; the detector's default);
+    ``play_sigma``: the grid also offers every fusion with the gaps' play uncertainty
+    (``play_gap``; off by default: ``analyze`` does not ship it, see its module doc)."""
     c0 = time.process_time()
     runs = _read_all(logs, motion_source, joint_truth, rigid_calibration)
     by_name = {r.member.name: r for r in runs}
     folds = folds_for(protocol, [(r.member.name, kind_of(r), r.member.train) for r in runs])
-    c_read, rows_of, the_grid = time.process_time(), GridRows(runs), grid(rigid_calibration, blends=True, plays=True)
+    c_read, rows_of, the_grid = time.process_time(), GridRows(runs, play_gap_sigma=play_sigma), \
+        grid(rigid_calibration, blends=True, plays=play_sigma)
     rows, per_member, fold_choices = [], {}, []
     for fold in folds:
         choice = choose_fold(fold, the_grid, rows_of)

@@ -20,7 +20,8 @@ def test_grid_rows_fit_each_member_once_and_decide_each_candidate_once(monkeypat
     decided: list[tuple[str, float, float | None]] = []
     depth = {"a": SimpleNamespace(depth_m=0.05), "b": None}  # a's stance depth is found, b's is not
 
-    def fake_fit(run: SimpleNamespace, play: float | None, blend: float | None) -> SimpleNamespace:
+    def fake_fit(run: SimpleNamespace, play: float | None, blend: float | None, sigma: bool) -> SimpleNamespace:
+        assert not sigma  # the gaps' play uncertainty is computed only where the grid offers it
         fits.append(run.member.name)
         return SimpleNamespace(name=run.member.name, depth=depth[run.member.name])
 
@@ -60,7 +61,8 @@ def test_grid_rows_fit_once_per_member_hold_and_hand_over(monkeypatch: pytest.Mo
     fits: list[tuple[str, float | None, float | None]] = []
     decided: list[tuple[str, float | None, float | None, tuple[str, float | None, float | None]]] = []
 
-    def fake_fit(run: SimpleNamespace, play: float | None, blend: float | None) -> SimpleNamespace:
+    def fake_fit(run: SimpleNamespace, play: float | None, blend: float | None, sigma: bool) -> SimpleNamespace:
+        assert not sigma
         fits.append((run.member.name, play, blend))
         return SimpleNamespace(key=fits[-1], depth=None)
 
