@@ -84,20 +84,22 @@ def _parse(msgtype: str, schema_encoding: str, text: str) -> dict[str, Any]:
     raise DecoderUnavailable(f"schema encoding {schema_encoding!r} is not supported")
 
 
-def _complete(store: Typestore, msgtype: str, default: Typestore) -> None:
-    """Pull types referenced but not defined from ``default`` until ``msgtype`` resolves.
+def _complete(store: Typestore, msgtype: str, default_name: str) -> None:
+    """Pull types referenced but not defined from the default store ``default_name`` until
+    ``msgtype`` resolves.
 
     Types newer than the default distro (``service_msgs`` came with Iron) are taken from
-    the latest store.
+    the latest store. Either store is loaded only when a type is missing (a log that embeds
+    whole definitions, as every MCAP the twin writes does, never imports them).
     """
-    latest = default_store("ros2_jazzy")
     for _ in range(64):
         try:
             store.get_msgdef(msgtype)
             return
         except KeyError as err:
             missing = str(err.args[0]) if err.args else ""
-            source = default if missing in default.fielddefs else latest
+            default = default_store(default_name)
+            source = default if missing in default.fielddefs else default_store("ros2_jazzy")
             if missing not in source.fielddefs or missing in store.fielddefs:
                 raise DecoderUnavailable(
                     f"type {missing!r} is neither defined in the file nor in the default store"
@@ -111,30 +113,42 @@ def build_store(
 ) -> tuple[Typestore, list[str]]:
     """A type store that knows ``msgtype``; returns it and notes on where types came from.
 
+    A store built from an embedded definition is shared by every channel (of this log or a
+    later one in the process) with the same type, encoding and text: parsing the text and
+    generating the types' classes and (de)serialisers is most of a log's set-up (a COBRA log's
+    14 channels have 8 distinct definitions). A definition one channel gets wrong still costs
+    only the channels that embed that same text.
+
     Raises
     ------
     DecoderUnavailable
         Neither the embedded definition nor the default store describes ``msgtype``.
     """
-    default = default_store(default_name)
     notes: list[str] = []
     if schema_text.strip():
         try:
-            typs = _parse(msgtype, schema_encoding, schema_text)
-            store = get_typestore(Stores.EMPTY)
-            store.register(typs)
-            _complete(store, internal_name(msgtype), default)
-            return store, notes
+            return _embedded_store(msgtype, schema_encoding, schema_text, default_name), notes
         except DecoderUnavailable as err:
             notes.append(f"embedded definition of {msgtype} unusable ({err})")
         except Exception as err:  # rosbags raises many types on bad text
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             notes.append(f"embedded definition of {msgtype} unparsable ({first[:120]})")
+    default = default_store(default_name)
     if msgtype in default.fielddefs:
         notes.append(f"{msgtype} decoded with the {default_name} default type store")
         return default, notes
     reason = "; ".join(notes) if notes else "no definition embedded in the file"
     raise DecoderUnavailable(f"unknown type {msgtype}: {reason}, and not in the {default_name} store")
+
+
+@lru_cache(maxsize=64)
+def _embedded_store(msgtype: str, schema_encoding: str, schema_text: str, default_name: str) -> Typestore:
+    """The store of one embedded definition (see :func:`build_store`; raises what it catches)."""
+    typs = _parse(msgtype, schema_encoding, schema_text)
+    store = get_typestore(Stores.EMPTY)
+    store.register(typs)
+    _complete(store, internal_name(msgtype), default_name)
+    return store
 
 
 def make_decoder(
