@@ -26,11 +26,13 @@ the reported sigmas stay the forward filter's (the sigmas are then upper bounds)
 
 The tape grows with the log (0.24 MB per second of a 200 Hz COBRA log: 72 MB for 5 minutes),
 so it is held in memory only up to :data:`TAPE_WINDOW_BYTES`: each full window goes to an
-anonymous temporary file (pickled, exact to the bit, every array in its own memory layout), and
+anonymous temporary file (packed into a few flat arrays by :mod:`~cobra_twin.estimation.tape_window`
+and pickled: exact to the bit, every array read back in its own memory layout), and
 the backward sweep, which visits the tape newest first, reads the windows back one at a time
-(newest first). The estimate's memory is then flat in the trial's length, for about 0.5 s of
-filter CPU per minute of log past the first window (measured on a filter that runs twice); where no temporary file can be made the tape
-stays in memory whole.
+(newest first). The estimate's memory is then flat in the trial's length, for about 0.1 s of
+CPU per window to pack and read back (one window per ~68 s of log past the first), plus the
+file write, whose system time varied from 5 to 300 ms per window on the shared test machine;
+where no temporary file can be made the tape stays in memory whole.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ from typing import IO, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from cobra_twin.estimation import so3
+from cobra_twin.estimation import so3, tape_window
 from cobra_twin.estimation.measurements import BA_, BG_, CP_, CTH_, N_ERR, P_, TH_, V_
 
 F64 = NDArray[np.float64]
@@ -51,9 +53,11 @@ I64 = NDArray[np.int64]
 N_SMOOTHED = 9  # p, v, theta: the rows of P kept per recorded state
 #: bytes of tape arrays held in memory before a window of them goes to the temporary file
 #: (16 MB: about 68 s of a 200 Hz log with VO at 15 Hz). Spilling costs CPU (on the 300 s
-#: rigid trial, whose filter runs twice, the filter took 9.1 s with these windows, 8.8 s with
-#: 4 MB ones, against 6.9-7.1 s with the tape in memory), so a trial of up to a minute, the
-#: issue's, never touches the file; past it the tape's memory stays at this size
+#: rigid trial, when both its filter passes taped and windows were pickled op by op, the filter
+#: took 9.1 s with these windows, 8.8 s with 4 MB ones, against 6.9-7.1 s with the tape in
+#: memory; now one pass tapes and its 4 windows cost 0.4 s packed and read back, plus their
+#: writes), so a trial of up to a minute, the issue's, never touches the file; past it the
+#: tape's memory stays at this size
 TAPE_WINDOW_BYTES = 16 * 2**20
 
 
@@ -89,6 +93,7 @@ class _Record(NamedTuple):
 
 
 _Op = _Steps | _Update | _Clone | _Record
+_OP_CLASSES = (_Steps, _Update, _Clone, _Record)  # the kinds of op a packed window holds
 
 
 class SmootherTape:
@@ -144,16 +149,16 @@ class SmootherTape:
                 return
         self._file.seek(0, 2)
         self._windows.append(self._file.tell())
-        pickle.dump(self.ops, self._file, protocol=pickle.HIGHEST_PROTOCOL)
+        pickle.dump(tape_window.pack(self.ops, _OP_CLASSES), self._file, protocol=pickle.HIGHEST_PROTOCOL)
         self.ops, self._held = [], 0
 
     def _newest_first(self) -> Iterator[_Op]:
         """Every op, newest first: the window in memory, then the spilled ones read back in turn;
         the file is closed (and gone) at the end.
 
-        Pickling keeps each array's values and, for a C- or F-ordered one, its layout (which
-        decides the summation order of a product): the F blocks are kept as such, ``dR`` as
-        the C-ordered array of a block or, for a single step, its F-ordered transpose (both
+        A window read back keeps each array's values and, for a C- or F-ordered one, its layout
+        (which decides the summation order of a product): the F blocks are kept as such, ``dR``
+        as the C-ordered array of a block or, for a single step, its F-ordered transpose (both
         the strides the sweep's products have always read)."""
         yield from reversed(self.ops)
         self.ops, self._held = [], 0
@@ -162,7 +167,7 @@ class SmootherTape:
         try:
             for offset in reversed(self._windows):
                 self._file.seek(offset)
-                window: list[_Op] = pickle.load(self._file)
+                window: list[_Op] = tape_window.unpack(pickle.load(self._file), _OP_CLASSES)
                 yield from reversed(window)
                 del window
         finally:
