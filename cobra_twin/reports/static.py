@@ -44,10 +44,25 @@ def new_figure(w_in: float, h_in: float) -> Figure:
     return fig
 
 
+def tight(fig: Figure) -> None:
+    """``fig.tight_layout()``, the figure then left with no layout engine at all.
+
+    After ``tight_layout`` matplotlib keeps a placeholder engine on the figure, and for any
+    engine ``savefig`` runs a whole draw pass (text layout, ticks, every artist, nothing
+    rendered) before the draw it renders: with the layout already done, that pass changes
+    nothing but costs about a quarter of the save (the PNGs are byte-identical without it).
+    """
+    from matplotlib import rc_context
+
+    fig.tight_layout()
+    with rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
+        fig.set_layout_engine(None)  # None under these rc values: no engine
+
+
 def png_uri(fig: Figure) -> str:
     """The figure as a ``data:`` URI (PNG, base64), so the page needs no other file."""
     buf = io.BytesIO()
-    fig.tight_layout()
+    tight(fig)
     fig.savefig(buf, format="png")
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cobra_twin.errors import ReportError
+from cobra_twin.reports.static import tight
 
 
 class TrialPlot(NamedTuple):
@@ -71,7 +72,7 @@ def summary_figure(trials: Sequence[TrialPlot], path: str | os.PathLike[str], ti
                ylim=(0.0, 1.3 * max(values + [0.01])))
     ax_bar.grid(True, axis="y", alpha=0.3)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    tight(fig)
     out = Path(path)
     try:
         fig.savefig(out)
