@@ -305,7 +305,8 @@ def estimate_trial(trial: Any, config: EstimateConfig | None = None, *, stance: 
 def _may_rescale_vo(ms: list[Measurement], below: float) -> bool:
     """Whether :func:`_consistent_vo` can rescale VO at all (some VO relative poses, and a threshold):
     the first pass is then expected to be filtered again (this VO's covariance is pessimistic: on
-    the benchmark trials its mean NIS is ~0.06 of its dof, so the second pass is the rule)."""
+    the 20 s and 60 s rigid benchmark trials its mean NIS is 0.06 and 0.10 of its dof, so the
+    second pass is the rule)."""
     return below > 0 and any(isinstance(m, RelativePose) for m in ms)
 
 
