@@ -272,17 +272,10 @@ def estimate_trial(trial: Any, config: EstimateConfig | None = None, *, stance: 
     notes += noise_notes
     eskf_cfg = replace(cfg.eskf, noise=noise)
     still_until = commands_start_s(trial, t0_ns)
-    # a pass that may be filtered again is only read for its innovations: it keeps no smoother tape
-    # (on a tape past its window, a 300 s trial's, that tape was pickled to a file, never read back)
-    untaped = eskf_cfg.smooth and _may_rescale_vo(ms, cfg.vo_nis_tighten_below)
-    first = forward_pass(imu, ms, replace(eskf_cfg, smooth=False) if untaped else eskf_cfg, R0=R0, p0=p0,
-                         T_body_imu=rig.T_body_imu, still_until_s=still_until)
+    first = forward_pass(imu, ms, eskf_cfg, R0=R0, p0=p0, T_body_imu=rig.T_body_imu, still_until_s=still_until)
     scaled = _consistent_vo(ms, first.updates, cfg.vo_nis_tighten_below)
-    if scaled is None and not untaped:
+    if scaled is None:
         res = first.finish()
-    elif scaled is None:  # VO was consistent after all: the same pass again, with the tape, smoothed
-        del first
-        res = run_eskf(imu, ms, eskf_cfg, R0=R0, p0=p0, T_body_imu=rig.T_body_imu, still_until_s=still_until)
     else:  # the first pass is only read for its innovations: it is never smoothed
         del first
         ms, scale = scaled
@@ -300,14 +293,6 @@ def estimate_trial(trial: Any, config: EstimateConfig | None = None, *, stance: 
     notes += aiding_notes(aiding, float(res.t_s[-1]), 0.0)
     return EstimateResult(head, res, vo, sensors, offset, estimated, tuple(notes), aiding, rig.body_frame,
                           rig.calibration)
-
-
-def _may_rescale_vo(ms: list[Measurement], below: float) -> bool:
-    """Whether :func:`_consistent_vo` can rescale VO at all (some VO relative poses, and a threshold):
-    the first pass is then expected to be filtered again (this VO's covariance is pessimistic: on
-    the 20 s and 60 s rigid benchmark trials its mean NIS is 0.06 and 0.10 of its dof, so the
-    second pass is the rule)."""
-    return below > 0 and any(isinstance(m, RelativePose) for m in ms)
 
 
 def _consistent_vo(ms: list[Measurement], u: pd.DataFrame,

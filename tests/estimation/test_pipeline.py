@@ -66,19 +66,6 @@ def test_vo_alone_and_mocap_ablation(hard_trial, hard_vo) -> None:
     assert evaluate(mc.head, ref, align="none", clock_offset_s=0.0).ape_rmse_m < 0.01  # mocap fixes the world
 
 
-def test_untaped_first_pass_refiltered_when_vo_was_consistent(hard_trial, hard_vo) -> None:
-    """A first pass that might be filtered again keeps no smoother tape: where VO then needs no
-    rescaling, the pass is run again with it, and the result is the taped first pass's, bit for bit."""
-    never = estimate_trial(hard_trial, EstimateConfig(sensors=("imu", "vo"), vo_nis_tighten_below=0.0), vo=hard_vo)
-    again = estimate_trial(hard_trial, EstimateConfig(sensors=("imu", "vo"), vo_nis_tighten_below=1e-12), vo=hard_vo)
-    assert not any(n.startswith("VO covariance") for n in never.notes + again.notes)
-    assert never.eskf is not None and again.eskf is not None and again.eskf.init["smoothed"]
-    for name in ("t_s", "p_m", "v_mps", "quat_xyzw", "ba_mps2", "bg_radps", "sigma"):
-        assert np.array_equal(getattr(never.eskf, name), getattr(again.eskf, name)), name
-    assert never.eskf.updates.equals(again.eskf.updates)
-    assert np.array_equal(never.head.p_xyz_m, again.head.p_xyz_m)
-
-
 def test_unknown_or_impossible_sensor_sets(hard_trial) -> None:
     with pytest.raises(EstimationError, match="unknown sensor"):
         estimate_trial(hard_trial, EstimateConfig(sensors=("imu", "lidar")))
