@@ -48,9 +48,10 @@ from cobra_twin.estimation.contacts.events import (
     hysteresis,
     lowpass,
 )
-from cobra_twin.estimation.contacts.inputs import backlash_corrected, condition_motion
+from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, backlash_corrected, condition_motion
 from cobra_twin.estimation.contacts.isolate import ForceEstimate, IsolationConfig, isolate
 from cobra_twin.estimation.contacts.play_gap import gap_play_sigma
+from cobra_twin.estimation.contacts.play_models import load_gated_angles
 from cobra_twin.estimation.contacts.still import (
     PLAY_BLEND_PERIODS,
     PLAY_FRACTION,
@@ -193,8 +194,17 @@ class ResidualDetector:
     # the fit also gives the gaps' uncertainty from the gear play (``play_gap``): True always
     # (a study whose candidate fusions may read it), None where the fusion reads it
     play_gap_sigma: bool | None = None
+    # the link angles of the load-gated play operator over the whole trial (``play_models``):
+    # the link on the loaded side once |tau| passes this many take-ups (``inputs.TAKE_UP_NM``),
+    # else kept where it lies inside the play, from the links lying straight at a straight still
+    # start (the still start's own operator and hand-over then unused); None: the torque-sign
+    # model (with the still start's operator, see ``still_play_blend_periods``)
+    play_gate_take_ups: float | None = None
 
     def __post_init__(self) -> None:
+        if self.play_gate_take_ups is not None and not self.play_gate_take_ups > 0:
+            raise ContactError(f"play gate {self.play_gate_take_ups} take-ups must be > 0 (None: the torque-sign "
+                               "model)")
         if self.ground is not None and self.ground not in GAP_FUSION:
             raise ContactError(f"unknown ground {self.ground!r}; use one of {list(GAP_FUSION)} or None")
 
@@ -218,7 +228,7 @@ class ResidualDetector:
         and the force fit's gap prior growing tenfold at that level (``IsolationConfig.gap_scale_m``:
         a link as far above the plane as a loaded link typically shows needs ten times the
         evidence to carry load; 1 cm by default, the trial's own figure here)."""
-        corrected = self._play_taken_up(motion, backlash_corrected(motion, self.backlash_rad))
+        corrected = self._link_angles(motion)
         conditioned = condition_motion(corrected, self.motion_cutoff_hz)
         compliance = None
         if not self._calibrates():
@@ -236,6 +246,18 @@ class ResidualDetector:
         if self.play_gap_sigma or (self.play_gap_sigma is None and fusion is not None and fusion.play_sigma):
             out = replace(out, gap_sigma_m=gap_play_sigma(prep, self.isolation, self.backlash_rad))
         return out if fusion is None or fusion.depth_fraction is None else replace(out, depth=self._depth(out))
+
+    def _link_angles(self, motion: MotionInput) -> MotionInput:
+        """``motion`` with its shaft angles turned into link angles behind the gear play: the
+        torque-sign model with the still start's play taken up (:meth:`_play_taken_up`), or
+        with ``play_gate_take_ups`` the load-gated operator over the whole trial; ``motion``
+        without play."""
+        if self.play_gate_take_ups is None or not self.backlash_rad:
+            return self._play_taken_up(motion, backlash_corrected(motion, self.backlash_rad))
+        still = self._still(motion)
+        link0 = np.zeros(motion.q_rad.shape[1]) if still.found and still.straight else None
+        return replace(motion, q_rad=load_gated_angles(motion.q_rad, motion.tau_nm, self.backlash_rad,
+                                                       self.play_gate_take_ups * TAKE_UP_NM, link0))
 
     def _play_taken_up(self, motion: MotionInput, corrected: MotionInput) -> MotionInput:
         """``corrected`` (the torque-sign model's link angles) with a straight still start's
@@ -327,7 +349,10 @@ class ResidualDetector:
                "still_hold_s": still.hold_s,
                # the gait periods over which the fit's play operator hands over (None: not used)
                "still_play_blend_periods": self.still_play_blend_periods
-               if still.found and still.straight and self.backlash_rad else None,
+               if still.found and still.straight and self.backlash_rad and self.play_gate_take_ups is None else None,
+               # the load-gated play operator's gate (take-ups), only where it is used
+               **({"play_gate_take_ups": self.play_gate_take_ups}
+                  if self.play_gate_take_ups is not None and self.backlash_rad else {}),
                # the joints' compliance read from the trial (rad/N m; None: not read)
                "joint_compliance_rad_per_nm": None if fit.compliance is None else fit.compliance.c_rad_per_nm,
                # the loaded links' mean gap at it (m; the force fit's gap prior scale; None: not read)

@@ -21,7 +21,38 @@ The torque in the log is the motor current's torque less the servo model's gear 
 the shaft rate (``ServoModel.torque_from_current``, at ingest): what remains beside the torque
 crossing the gear is the shaft's (rotor's) inertia times its acceleration, which the servo
 model does not carry (:func:`gear_torque` takes it from a caller). Measured against the
-family's true link angles in ``score_play`` (the module doc there has the table).
+family's true link angles in ``score_play`` (the module doc there has the table): the
+load-gated operator is the nearest of the three (0.0-0.5 deg RMS below the torque-sign
+model's 2.1-2.8 deg with 6-9 deg of play), the plain operator the furthest (3.4-5.2), and the
+rotor's inertia changes nothing.
+
+The detector offers the load-gated operator (``ResidualDetector.play_gate_take_ups``, off by
+default) and the leave-out study offers its gates (``score_family.PLAY_GATES``: None, 1, 2
+take-ups, each with its own force fits) behind ``benchmarks/contact_accuracy.py --leave-out
+--play-gate``. Measured there (branch playop from main d7a3225, leave-one-out): 9 of the 11
+folds kept the torque-sign model on their training members; the ``ripples`` fold and the
+``sand_firm_light`` fold chose 1 take-up (training hold objective 2.093 -> 2.119, 2.092 ->
+2.233), and held out both fell: ``ripples`` state F1 at 2 % / onset F1 within 5 % of the
+period / lift-off F1 / duty error .888/.64/.69/.023 -> .867/.50/.63/.010, ``sand_firm_light``
+.949/.67/.62/.016 -> .774/.09/.04/.351 (first lift-off +60 -> +1360 ms; the fold also moved its
+sand constants to the stance depth's full mid-point and switch cost 20). Targets met, of 11
+(without -> with): state F1 at 1 / 2 / 5 % 11 / 11 / 10 -> 10 / 10 / 9, onset 0 -> 0, duty 8 -> 7,
+first lift-off 9 -> 8, beats the baseline 7 -> 7; the other nine members' figures are unchanged;
+mean held-out hold objective rigid 1.998 -> 1.966, sand 1.884 -> 1.297. The shipped detector
+(``events.GAP_FUSION``) with the gate on (``--shipped-play-gate 1`` / ``2``) is worse than
+without on the family as a whole: mean hold objective rigid 1.909 -> 1.875 / 1.766, sand
+2.028 -> 1.677 / 1.957; onset F1 within 5 % of the period up on 1 / 3 of the 11 members and down
+on 8 / 7 (``sand_nominal`` .71 -> .51 / .65, ``sand_firm_light`` .67 -> .31 / .75, ``sand_soft_round``
+.27 -> .34 / .21); targets met 1 onset, 7 duty, 10 first lift-off -> 0 / 1, 6 / 6, 7 / 9.
+
+So link angles 0.2-0.5 deg nearer the truth do not carry to the onsets: the oracle's gain
+(true angles, ``--joint-truth``) needs the whole 2 deg that is left, most of it where the
+joint's torque is under 0.6 N m and its sign says little about the side of the play the link
+sits on (``score_play``); a model that only remembers the last side (the link a fixed half-play
+from its shaft on the side of the last torque past the gate) is further still from the truth
+(at or above the torque-sign model on 10, 10 and 8 of the 10 members with play at 0.5, 1 and 2
+take-ups; ``rigid_nominal`` 2.72 / 2.57 / 2.50 deg against 2.46; measured in a scratch script,
+not kept). ``analyze`` does not ship the option.
 """
 
 from __future__ import annotations

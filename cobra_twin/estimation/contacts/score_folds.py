@@ -33,7 +33,8 @@ from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 #: hand-over periods])`` -> the fusion's objective where the play fraction is None (the detector's
 #: default hold), else the hold's objective (which also weighs the still start's first lift-off);
 #: the fourth argument (the play operator's hand-over in gait periods, None: no operator; the
-#: detector's default where not given) only where the grid has ``blends``
+#: detector's default where not given) only where the grid has ``blends``; a fifth (the load-gated
+#: play operator's gate in take-ups, None: the torque-sign model) only where the grid has ``gates``
 RowOf = Callable[..., float]
 PROTOCOLS = ("leave-one-out", "single-train")
 
@@ -52,7 +53,9 @@ class Grid(NamedTuple):
     the kind and the best fixed mid-point as fallback (``depth``), then the still start's play fractions (``holds``;
     ``default_hold`` wins a tie); with ``blends``, the play operator's hand-overs (gait periods,
     None: no operator) chosen with the hold, the pair (``default_hold``, ``default_blend``)
-    winning a tie (see :func:`choose_kind`)."""
+    winning a tie (see :func:`choose_kind`); with ``gates`` other than ``(None,)``, the load-gated
+    play operator's gates (take-ups; None: the torque-sign model, first in a tie), each a choice
+    of its own."""
 
     fixed: Sequence[GapFusion]
     depth: Callable[[str, float], Sequence[GapFusion]]
@@ -61,6 +64,7 @@ class Grid(NamedTuple):
     default_hold: float
     blends: Sequence[float | None] = ()
     default_blend: float | None = PLAY_BLEND_PERIODS
+    gates: Sequence[float | None] = (None,)
 
 
 class KindChoice(NamedTuple):
@@ -68,13 +72,15 @@ class KindChoice(NamedTuple):
     the still-start play fraction, the JSON row (the fusion's fields, ``objective``,
     ``still_play_fraction``, ``hold_objective``: mean objectives over ``members``; with the
     grid's ``blends`` also ``still_play_blend_periods``), and the play operator's hand-over
-    (gait periods; None: no operator; the detector's default where the grid has no ``blends``)."""
+    (gait periods; None: no operator; the detector's default where the grid has no ``blends``), and
+    the load-gated play operator's gate (take-ups; None: the torque-sign model)."""
 
     members: tuple[str, ...]
     fusion: GapFusion
     play_fraction: float
     chosen: dict[str, Any]
     blend_periods: float | None = PLAY_BLEND_PERIODS
+    play_gate: float | None = None
 
 
 def leave_one_out_folds(members: Sequence[tuple[str, str]]) -> list[Fold]:
@@ -130,6 +136,30 @@ def _pick(table: Sequence[tuple[Any, float]], default: Any) -> tuple[Any, float]
 
 
 def choose_kind(kind: str, names: Sequence[str], grid: Grid, row_of: RowOf) -> KindChoice:
+    """The best choice of :func:`choose_one` over ``names`` for each of the grid's gates (only
+    ``(None,)``: that one alone, ``row_of`` read without a gate); per gate ``row_of`` gets it
+    as its fifth argument, and a gate's choice is made as :func:`choose_one` makes it (with a
+    gate the operator runs from the still start, so no hand-over is chosen: None). The gates'
+    choices compete on their mean hold objective, a tie to the first (None first in
+    :data:`score_family.PLAY_GATES`); the choice's row then has ``play_gate_take_ups``."""
+    if tuple(grid.gates) == (None,):
+        return choose_one(kind, names, grid, row_of)
+    choices = []
+    for gate in grid.gates:
+        sub = grid._replace(gates=(None,)) if gate is None else \
+            grid._replace(gates=(None,), blends=(None,), default_blend=None)
+
+        def gated(n: str, f: GapFusion, h: float | None, b: float | None = PLAY_BLEND_PERIODS,
+                  g: float | None = gate) -> float:
+            return row_of(n, f, h, b, g)
+
+        c = choose_one(kind, names, sub, gated)
+        choices.append(c._replace(play_gate=gate, chosen={**c.chosen, "play_gate_take_ups": gate}))
+    # max() keeps the first of equal objectives: a tie goes to the grid's order
+    return max(choices, key=lambda c: float(c.chosen["hold_objective"]))
+
+
+def choose_one(kind: str, names: Sequence[str], grid: Grid, row_of: RowOf) -> KindChoice:
     """The candidate with the best mean objective over ``names`` (members of one kind of
     ground): first the fixed fusions, on ``grid.depth_kinds`` then also the depth fusions
     with the best fixed mid-point as fallback; then, with the chosen fusion, the still
@@ -176,16 +206,18 @@ def stability(choices: Sequence[tuple[str, KindChoice]]) -> dict[str, dict[str, 
     out: dict[str, dict[str, Any]] = {}
     for kind in sorted({k for k, _ in choices}):
         mine = [c for k, c in choices if k == kind]
-        keys = [(c.fusion, c.play_fraction, c.blend_periods) for c in mine]
+        keys = [(c.fusion, c.play_fraction, c.blend_periods, c.play_gate) for c in mine]
         common, n_common = Counter(keys).most_common(1)[0]
         rows = [{**fusion_fields(c.fusion), "still_play_fraction": c.play_fraction,
-                 "still_play_blend_periods": c.blend_periods} for c in mine]
+                 "still_play_blend_periods": c.blend_periods,
+                 **({} if c.play_gate is None else {"play_gate_take_ups": c.play_gate})} for c in mine]
         # every constant any fold's fusion has (a fusion type of the study may add some; None where absent)
         names = dict.fromkeys(name for r in rows for name in r)
         per_constant = {name: dict(Counter(str(r.get(name)) for r in rows)) for name in names}
         out[kind] = {"folds": len(mine), "distinct": len(set(keys)), "same_as_most_common": n_common,
                      "most_common": {**fusion_fields(common[0]), "still_play_fraction": common[1],
-                                     "still_play_blend_periods": common[2]},
+                                     "still_play_blend_periods": common[2],
+                                     **({} if common[3] is None else {"play_gate_take_ups": common[3]})},
                      "per_constant": per_constant}
     return out
 

@@ -66,6 +66,7 @@ from cobra_twin.estimation.contacts.score_family import (
     force_fit,
     fusion_for,
     blend_for,
+    gate_for,
     grid,
     hold_objective,
     member_line,
@@ -146,32 +147,39 @@ class GridRows:
         self._runs = {r.member.name: r for r in runs}
         self._fit_of = fit_of
         self._play_gap_sigma = play_gap_sigma  # the fits carry the gaps' play uncertainty (``play_sigma`` rows)
-        self._fits: dict[tuple[str, float | None, float | None], ForceFit] = {}
+        self._fits: dict[tuple[str, float | None, float | None, float | None], ForceFit] = {}
         self._true: dict[str, BoolArray] = {}
-        self._rows: dict[tuple[str, GapFusion, float | None, float | None], float] = {}
+        self._rows: dict[tuple[str, GapFusion, float | None, float | None, float | None], float] = {}
         self.cpu_s = 0.0
 
-    def fit(self, name: str, play_fraction: float | None, blend_periods: float | None) -> ForceFit:
-        """The member's force fit with this hold and hand-over, once per fit setting."""
-        if self._fit_of is not None and blend_periods != PLAY_BLEND_PERIODS:
+    def fit(self, name: str, play_fraction: float | None, blend_periods: float | None,
+            play_gate: float | None = None) -> ForceFit:
+        """The member's force fit with this hold and hand-over (with a load-gated operator's
+        ``play_gate``: neither is read, one fit per gate), once per fit setting."""
+        if self._fit_of is not None and (blend_periods != PLAY_BLEND_PERIODS or play_gate is not None):
             raise ContactError(f"hand-over {blend_periods} with a study's own fit; its rows are for the detector's "
                                f"default {PLAY_BLEND_PERIODS:.3f} only (use GridRows without fit_of)")
+        if play_gate is not None:
+            blend_periods = None
         hold = None if blend_periods is None or self._fit_of is not None else \
             PLAY_FRACTION if play_fraction is None else play_fraction
-        key = (name, hold, blend_periods)
+        key = (name, hold, blend_periods, play_gate)
         if key not in self._fits:
             run = self._runs[name]
+            gate = {} if play_gate is None else {"play_gate": play_gate}  # only where set (see __call__)
             self._fits[key] = self._fit_of(run) if self._fit_of is not None else force_fit(run, hold, blend_periods,
-                                                                                          self._play_gap_sigma)
+                                                                                          self._play_gap_sigma, **gate)
         return self._fits[key]
 
     def __call__(self, name: str, fusion: GapFusion, play_fraction: float | None,
-                 blend_periods: float | None = PLAY_BLEND_PERIODS) -> float:
+                 blend_periods: float | None = PLAY_BLEND_PERIODS, play_gate: float | None = None) -> float:
         c0, run = time.process_time(), self._runs[name]
-        fit = self.fit(name, play_fraction, blend_periods)
-        key = (name, _decided_as(fusion, fit), play_fraction, blend_periods)
+        fit = self.fit(name, play_fraction, blend_periods, play_gate)
+        key = (name, _decided_as(fusion, fit), play_fraction, blend_periods, play_gate)
         if key not in self._rows:
-            est, _ = detect(run, MAIN, fusion, play_fraction, fit, blend_periods)
+            # the gate passed only where set: without one, detect is called as before the option
+            est, _ = detect(run, MAIN, fusion, play_fraction, fit, blend_periods,
+                            **({} if play_gate is None else {"play_gate": play_gate}))
             if name not in self._true:
                 self._true[name] = true_stance(run.truth, est.t_s, run.mass_kg * GRAVITY_MPS2, OBJECTIVE_RULE)
             figures = objective_figures(run, est, self._true[name], play_fraction is not None)
@@ -225,7 +233,8 @@ def score_member(run: MemberRun, choice: dict[str, Any]) -> tuple[dict[str, Any]
     """One held-out member scored with a fold's choice (JSON-shaped: kind -> ``chosen``):
     its per-member entry (checks, observer and baseline figures, onset misses, the truth's
     ceiling) and its two rows (observer, baseline); the lines printed on stderr."""
-    est, cpu = timed(run, MAIN, fusion_for(choice, run), play_fraction_for(choice, run), blend_for(choice, run))
+    est, cpu = timed(run, MAIN, fusion_for(choice, run), play_fraction_for(choice, run), blend_for(choice, run),
+                     gate_for(choice, run))
     main = scores(run, est, cpu)
     base = scores(run, *detect(run, BASELINE))
     misses = diagnose_onsets(est.state, est.t_s, run.truth, run.mass_kg, run.period_s, t_from_s=SKIP_S)
@@ -246,7 +255,8 @@ def score_member(run: MemberRun, choice: dict[str, Any]) -> tuple[dict[str, Any]
 def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, motion_source: str = "imu",
                     joint_truth: bool = False, protocol: str = "leave-one-out",
                     rigid_calibration: bool = False,
-                    shipped_blend_periods: float | None = PLAY_BLEND_PERIODS, play_sigma: bool = False) -> dict[str, Any]:
+                    shipped_blend_periods: float | None = PLAY_BLEND_PERIODS, play_sigma: bool = False,
+                    play_gate: bool = False, shipped_play_gate: float | None = None) -> dict[str, Any]:
     """The whole study (see module doc) under ``protocol`` (one of ``score_folds.PROTOCOLS``):
     one JSON-able summary; ``joint_truth``: the oracle of :func:`read_member` (constants
     chosen and members scored on the true link angles); ``rigid_calibration``: every rigid
@@ -255,13 +265,16 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     below the plain fit, see the README); ``shipped_blend_periods``: the play operator's
     hand-over the ``shipped`` part scores (:func:`score_shipped`; the detector's default);
     ``play_sigma``: the grid also offers every fusion with the gaps' play uncertainty
-    (``play_gap``; off by default: ``analyze`` does not ship it, see its module doc)."""
+    (``play_gap``; off by default: ``analyze`` does not ship it, see its module doc);
+    ``play_gate``: the grid also offers the load-gated play operator at each of
+    ``score_family.PLAY_GATES`` (``play_models``; off by default, not shipped);
+    ``shipped_play_gate``: the ``shipped`` part scored with that gate (take-ups; None: as shipped)."""
     c0 = time.process_time()
     runs = _read_all(logs, motion_source, joint_truth, rigid_calibration)
     by_name = {r.member.name: r for r in runs}
     folds = folds_for(protocol, [(r.member.name, kind_of(r), r.member.train) for r in runs])
     c_read, rows_of, the_grid = time.process_time(), GridRows(runs, play_gap_sigma=play_sigma), \
-        grid(rigid_calibration, blends=True, plays=play_sigma)
+        grid(rigid_calibration, blends=True, plays=play_sigma, gates=play_gate)
     rows, per_member, fold_choices = [], {}, []
     for fold in folds:
         choice = choose_fold(fold, the_grid, rows_of)
@@ -280,7 +293,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     if rows_path is not None:
         rows_path.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     summary = summarize_study(logs, protocol, list(zip(folds, fold_choices)), per_member, on_all)
-    summary["shipped"] = score_shipped(runs, per_member, shipped_blend_periods)
+    summary["shipped"] = score_shipped(runs, per_member, shipped_blend_periods, shipped_play_gate)
     for ground, o in summary["hold_objective"].items():
         print(f"{ground}: hold objective chosen by {o['train_mean']:.3f} on the training members, "
               f"{o['held_out_mean']:.3f} held out (mean over {o['members']} held-out members)", file=sys.stderr)
@@ -300,18 +313,20 @@ SHIPPED_FIGURES = ("state_f1_1pct", "state_f1_2pct", "state_f1_5pct", "onset_f1_
 
 
 def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
-                  blend_periods: float | None = PLAY_BLEND_PERIODS) -> dict[str, Any]:
+                  blend_periods: float | None = PLAY_BLEND_PERIODS, play_gate: float | None = None) -> dict[str, Any]:
     """Every member scored with the detector as ``analyze`` runs it: the built-in fusion
     constants (``events.GAP_FUSION``), the default still-start hold, none of the study's
     options. Held out wherever those constants were not chosen on the member (the rigid ones
     on the twin's paper campaigns, the sand ones on ``sand_nominal``: see ``GAP_FUSION``).
     ``per_member``: the study's entries, whose baseline rows are reused where present;
     ``blend_periods``: the play operator's hand-over (the detector's default
-    ``still.PLAY_BLEND_PERIODS``; another to score the shipped detector with it)."""
+    ``still.PLAY_BLEND_PERIODS``; another to score the shipped detector with it); ``play_gate``:
+    the shipped detector with the load-gated play operator at that gate (take-ups; None: off)."""
     out: dict[str, Any] = {}
     for run in runs:
         params = {**{k: v for k, v in run.params.items() if k != "rigid_calibration"},
-                  "still_play_blend_periods": blend_periods}
+                  "still_play_blend_periods": blend_periods,
+                  **({} if play_gate is None else {"play_gate_take_ups": play_gate})}
         c0 = time.process_time()
         est = make_detector(MAIN, run.model, **params).detect(run.motion, run.period_s)
         row = scores(run, est, time.process_time() - c0)
@@ -319,12 +334,15 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
         base = per_member[name]["baseline"] if name in per_member else scores(run, *detect(run, BASELINE))
         out[name] = {"ground": run.member.ground, "checks": checks(row, base), "hold_objective": hold_objective(row),
                      **{k: row[k] for k in SHIPPED_FIGURES}}
-        print(f"shipped{'' if blend_periods == PLAY_BLEND_PERIODS else f' @{blend_periods}'}   " + member_line(row),
+        tag = ('' if blend_periods == PLAY_BLEND_PERIODS else f' @{blend_periods}') + \
+            ('' if play_gate is None else f' gate {play_gate:g}')
+        print(f"shipped{tag}   " + member_line(row),
               file=sys.stderr)
     means = {g: float(np.mean([d["hold_objective"] for d in out.values() if d["ground"] == g]))
              for g in sorted({d["ground"] for d in out.values()})}
     return {"constants": {kind: fusion_fields(f) for kind, f in GAP_FUSION.items()},
-            "still_play_fraction": PLAY_FRACTION, "still_play_blend_periods": blend_periods, "per_member": out,
+            "still_play_fraction": PLAY_FRACTION, "still_play_blend_periods": blend_periods,
+            "play_gate_take_ups": play_gate, "per_member": out,
             # per member's ground, beside the study's own held-out mean (``hold_objective``)
             "hold_objective_mean": means,
             "misses": {n: [k for k, ok in d["checks"].items() if not ok] for n, d in out.items()

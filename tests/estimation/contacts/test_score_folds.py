@@ -171,3 +171,29 @@ def test_the_fusion_is_chosen_without_the_operator_and_the_hold_with_the_hand_ov
     assert (tie.play_fraction, tie.blend_periods) == (1.0, 1.0 / 3.0)
     plain = choose_kind("rigid", ["a"], GRID, FakeRows({}, {}))  # no blends: no hand-over chosen
     assert "still_play_blend_periods" not in plain.chosen and plain.blend_periods == PLAY_BLEND_PERIODS
+
+
+class GatedRows:
+    """Objectives that depend on the load-gated operator's gate alone (hand-over ignored)."""
+
+    def __init__(self, by_gate: Mapping[float | None, float]) -> None:
+        self.by_gate = by_gate
+        self.blends: set[float | None] = set()
+
+    def __call__(self, name: str, fusion: GapFusion, play: float | None, blend: float | None = None,
+                 gate: float | None = None) -> float:
+        if gate is not None:
+            self.blends.add(blend)
+        return self.by_gate[gate]
+
+
+def test_the_gates_compete_on_their_hold_objective_and_a_tie_keeps_the_torque_sign_model() -> None:
+    grid = GRID._replace(blends=(None, PLAY_BLEND_PERIODS), gates=(None, 1.0, 2.0))
+    rows = GatedRows({None: 0.5, 1.0: 0.7, 2.0: 0.6})
+    c = choose_kind("rigid", ("a", "b"), grid, rows)
+    assert (c.play_gate, c.chosen["play_gate_take_ups"]) == (1.0, 1.0)
+    assert c.blend_periods is None and rows.blends == {None}  # a gated operator chooses no hand-over
+    tie = choose_kind("rigid", ("a",), grid, GatedRows({None: 0.5, 1.0: 0.5, 2.0: 0.5}))
+    assert tie.play_gate is None and tie.chosen["play_gate_take_ups"] is None
+    plain = choose_kind("rigid", ("a",), GRID, FakeRows({}, {}))
+    assert plain.play_gate is None and "play_gate_take_ups" not in plain.chosen
