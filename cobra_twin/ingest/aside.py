@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import tempfile
 import weakref
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import IO
 
 import numpy as np
 import pandas as pd
-from numpy.typing import DTypeLike, NDArray
+from numpy.typing import ArrayLike, DTypeLike, NDArray
 
 
 def can_set_aside(df: pd.DataFrame) -> bool:
@@ -34,19 +34,27 @@ def can_set_aside(df: pd.DataFrame) -> bool:
 
 
 class AsideTable:
-    """One table in a temporary file (removed when read back or closed): :meth:`take_back` once."""
+    """One table in a temporary file (removed when read back or closed): :meth:`take_back` once.
 
-    def __init__(self, df: pd.DataFrame) -> None:
-        if not can_set_aside(df):
+    Made from a table in memory (``AsideTable(df)``), or from one written block by block
+    without ever being whole in memory (:class:`AsideSpool`)."""
+
+    def __init__(self, df: pd.DataFrame | None,
+                 write: Callable[[IO[bytes]], dict[str, int]] | None = None) -> None:
+        if df is not None and not can_set_aside(df):
             raise ValueError("only tables of numeric or bool columns on a default index can be set aside")
-        self._names = [str(c) for c in df.columns]
         self._file: IO[bytes] | None = tempfile.TemporaryFile(prefix="cobra-twin-aside-")
         # a table never taken back (its trial dropped, e.g. when a stage raised) closes its file
         self._closer = weakref.finalize(self, self._file.close)
-        self._offsets: dict[str, int] = {}  # where each column's .npy record starts in the file
-        for name in self._names:
-            self._offsets[name] = self._file.tell()
-            np.save(self._file, df[name].to_numpy(), allow_pickle=False)
+        # where each column's .npy record starts in the file, in the table's column order
+        self._offsets: dict[str, int] = {}
+        if df is not None:
+            for name in (str(c) for c in df.columns):
+                self._offsets[name] = self._file.tell()
+                np.save(self._file, df[name].to_numpy(), allow_pickle=False)
+        elif write is not None:
+            self._offsets = write(self._file)
+        self._names = list(self._offsets)
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -120,3 +128,91 @@ def stack_columns(column: Callable[[str], NDArray[np.generic]], names: Sequence[
     for j, name in enumerate(names[1:], start=1):
         out[:, j] = column(name)
     return out
+
+
+class AsideSpool:
+    """A table written to a temporary file a block of rows at a time, never whole in memory,
+    then made an :class:`AsideTable` (:meth:`finish`): the same table, bit for bit, as
+    ``AsideTable(df)`` of the blocks' columns concatenated.
+
+    The blocks go to a spool file as they come (each column's bytes of a block one after the
+    other); :meth:`finish` copies each column's pieces, in block order, into the table's file
+    behind one ``.npy`` header, :data:`COPY_BYTES` at most in memory at a time, and removes
+    the spool. Only 1-D numeric or bool columns of one dtype across the blocks are taken
+    (:meth:`append` says False, and keeps nothing of the block, otherwise).
+    """
+
+    def __init__(self) -> None:
+        self._file: IO[bytes] | None = tempfile.TemporaryFile(prefix="cobra-twin-spool-")
+        self._closer = weakref.finalize(self, self._file.close)
+        self._dtypes: dict[str, np.dtype[np.generic]] = {}
+        self._pieces: dict[str, list[tuple[int, int]]] = {}  # per column: (offset, bytes) per block
+        self.rows = 0
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """The spooled columns' names, in the first block's order."""
+        return tuple(self._dtypes)
+
+    def append(self, block: Mapping[str, ArrayLike]) -> bool:
+        """Write one block (name -> (m,) array, all of one length m) after the others; False
+        when its columns, their dtypes or their shapes are not those of the first block's."""
+        f = self._file
+        if f is None:
+            raise ValueError("this spool was already finished")
+        cols = {str(k): np.ascontiguousarray(v) for k, v in block.items()}
+        m = len(next(iter(cols.values()))) if cols else 0
+        kinds = {k: a.dtype for k, a in cols.items()}
+        if not cols or any(a.shape != (m,) or a.dtype.kind not in "biuf" for a in cols.values()) or (
+                self._dtypes and kinds != self._dtypes) or (self._dtypes and list(kinds) != list(self._dtypes)):
+            return False
+        self._dtypes = self._dtypes or kinds
+        f.seek(0, 2)
+        for k, a in cols.items():
+            self._pieces.setdefault(k, []).append((f.tell(), a.nbytes))
+            f.write(a.data)
+        self.rows += m
+        return True
+
+    def finish(self, names: Sequence[str]) -> AsideTable:
+        """The table of the blocks' columns in the order ``names`` (the columns appended, each
+        once), set aside; the spool file is removed.
+
+        Raises
+        ------
+        ValueError
+            ``names`` are not the blocks' columns, or the spool was finished already.
+        """
+        f = self._file
+        if f is None:
+            raise ValueError("this spool was already finished")
+        if sorted(names) != sorted(self._dtypes) or len(set(names)) != len(names):
+            raise ValueError(f"columns {list(names)} are not the spooled {list(self._dtypes)}")
+        self._file = None
+        try:
+            return AsideTable(None, lambda out: self._copy_columns(f, out, names))
+        finally:
+            f.close()
+
+    def _copy_columns(self, spool: IO[bytes], out: IO[bytes], names: Sequence[str]) -> dict[str, int]:
+        fmt = np.lib.format
+        offsets = {}
+        for name in names:
+            dtype = self._dtypes[name]
+            offsets[name] = out.tell()
+            header = {"descr": fmt.dtype_to_descr(dtype), "fortran_order": False, "shape": (self.rows,)}
+            try:
+                fmt.write_array_header_1_0(out, header)
+            except ValueError:  # a header too long for format 1.0 (as numpy.save falls back)
+                fmt.write_array_header_2_0(out, header)
+            for at, size in self._pieces[name]:
+                spool.seek(at)
+                while size > 0:
+                    part = spool.read(min(size, COPY_BYTES))
+                    out.write(part)
+                    size -= len(part)
+        return offsets
+
+
+#: bytes of a spooled column copied at a time into its table's file (:meth:`AsideSpool.finish`)
+COPY_BYTES = 1 << 20

@@ -17,6 +17,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from cobra_twin.ingest import batch
+from cobra_twin.ingest.aside import AsideSpool, AsideTable
 from cobra_twin.ingest.calibration import Calibration
 from cobra_twin.ingest.column_store import ColumnStore
 from cobra_twin.ingest.decode import IMAGE_TYPES, normalize_type, row_function, stamp_ns
@@ -52,6 +53,9 @@ class Ingested:
     notes: list[str]
     calibration: Calibration | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    #: tables written to temporary files as they were decoded (``ingest_source``'s ``aside``),
+    #: by topic: never in memory whole, and not in ``tables``
+    aside: dict[str, AsideTable] = field(default_factory=dict)
 
 
 class _Acc:
@@ -66,9 +70,9 @@ class _Acc:
 
     __slots__ = ("msgtype", "rows", "t", "log_t", "refs", "fail", "fail_t", "error", "fn",
                  "image", "cdr", "encoding", "layout", "first", "pending", "pending_log_t", "parts",
-                 "counted", "non_finite", "spoiled", "store", "expected")
+                 "counted", "non_finite", "spoiled", "store", "expected", "spool")
 
-    def __init__(self, ch: Channel, count_only: bool = False) -> None:
+    def __init__(self, ch: Channel, count_only: bool = False, spool: bool = False) -> None:
         self.msgtype = normalize_type(ch.msgtype)
         self.encoding = ch.encoding
         self.rows: list[dict[str, Any]] = []
@@ -96,9 +100,12 @@ class _Acc:
         # a topic the caller lets go (``skip``): its column blocks are reduced to their stamps and
         # their count of non-finite rows (``non_finite``) as they are decoded, and dropped;
         # ``counted`` is the blocks' columns and dtypes while they all agree, else ``spoiled``
-        self.counted: tuple[tuple[str, str], ...] | None = () if count_only else None
+        self.counted: tuple[tuple[str, str], ...] | None = () if count_only or spool else None
         self.non_finite = 0
         self.spoiled = False
+        # a topic set aside (``aside``): reduced as a skipped one is, its blocks' columns also
+        # written to a temporary file as they are decoded (the table is made from it at the end)
+        self.spool = AsideSpool() if spool else None
 
 
 BLOCK = 4096  # messages decoded column-wise at a time (bounds the raw bytes held)
@@ -123,20 +130,23 @@ def declared_total(src: LogSource) -> int | None:
 
 
 def ingest_source(src: LogSource, progress: Callable[[int], object] | None = None,
-                  skip: frozenset[str] = frozenset()) -> Ingested:
+                  skip: frozenset[str] = frozenset(), aside: frozenset[str] = frozenset()) -> Ingested:
     """Read every message of ``src`` once.
 
     ``progress``, when given, is called with the number of messages read since its last
     call, every :data:`PROGRESS_EVERY` messages and once at the end. ``skip``: topics whose
     table the caller will not read: their messages are decoded a block at a time for the
     validation report (stamps, non-finite rows: the same statistics as a full read) and their
-    columns dropped there, so the result has no table for them.
+    columns dropped there, so the result has no table for them. ``aside``: topics whose table
+    the caller sets aside until a late reader (:class:`~cobra_twin.ingest.aside.AsideTable`):
+    reduced as skipped ones are, and their blocks' columns written to a temporary file as they
+    are decoded, so the table (in ``Ingested.aside``, not ``tables``) is never whole in memory.
 
     Raises
     ------
     SkipNotExact
-        A skipped topic could not be reduced exactly (see :class:`SkipNotExact`): read again
-        without ``skip``.
+        A skipped or set-aside topic could not be reduced exactly (see :class:`SkipNotExact`):
+        read again without ``skip`` and ``aside``.
     """
     accs: dict[str, _Acc] = {}
     by_id: dict[int, tuple[Channel, _Acc]] = {}
@@ -147,7 +157,7 @@ def ingest_source(src: LogSource, progress: Callable[[int], object] | None = Non
             return None
         acc = accs.get(ch.topic)
         if acc is None:
-            acc = accs[ch.topic] = _Acc(ch, ch.topic in skip)
+            acc = accs[ch.topic] = _Acc(ch, ch.topic in skip, ch.topic in aside and ch.topic not in skip)
         by_id[cid] = (ch, acc)
         return by_id[cid]
 
@@ -270,6 +280,8 @@ def _flush(ch: Channel, acc: _Acc) -> None:
             acc.rows = []
         cols["log_t_ns"] = np.asarray(log_t, dtype=np.int64)
         if _counted(acc, cols):
+            if acc.spool is not None and not acc.spool.append(cols):
+                acc.spoiled = True  # columns the file cannot take: the topic is read again whole
             _stored(acc, {"t_ns": cols["t_ns"], "log_t_ns": cols["log_t_ns"]})
         elif not _stored(acc, cols):
             acc.parts.append(cols)
@@ -411,6 +423,7 @@ def _table(acc: _Acc) -> pd.DataFrame | None:
 
 def _finish(src: LogSource, accs: Mapping[str, _Acc]) -> Ingested:
     tables: dict[str, pd.DataFrame] = {}
+    aside: dict[str, AsideTable] = {}
     images: dict[str, ImageStream] = {}
     stats: dict[str, StreamStats] = {}
     reader_losses = list(src.losses())
@@ -425,6 +438,8 @@ def _finish(src: LogSource, accs: Mapping[str, _Acc]) -> Ingested:
         t, log_t = _stamps(acc)
         if acc.counted:
             acc.store = None
+            if acc.spool is not None and acc.spool.rows:
+                aside[topic] = acc.spool.finish(_front_first(list(acc.spool.columns)))
         table = _table(acc)
         if table is not None:
             tables[topic] = table
@@ -463,7 +478,7 @@ def _finish(src: LogSource, accs: Mapping[str, _Acc]) -> Ingested:
         losses.extend(_declared_residual(src, stats, reader_losses))
     calib = src.calibration() if hasattr(src, "calibration") else None
     return Ingested(str(src.path), src.format, src.metadata(), types, tables, images, stats,
-                    losses, notes, calib)
+                    losses, notes, calib, aside=aside)
 
 
 def _declared_residual(src: Any, stats: Mapping[str, StreamStats],

@@ -38,6 +38,7 @@ def open_trial(
     cache_dir: str | os.PathLike[str] | None = None,
     progress: StageProgress | None = None,
     skip: Iterable[str] = (),
+    aside: Iterable[str] = (),
 ) -> Trial:
     """Read one trial log (MCAP, ROS 2 bag folder or lone .db3, ROS 1 bag, EuRoC folder).
 
@@ -56,6 +57,10 @@ def open_trial(
         log), but the topics the topic map names for them are never made into tables (read
         from the log, their messages are decoded a block at a time for the report's statistics
         and dropped; from the cache, not loaded). A Parquet cache being filled gets every table.
+    aside : roles whose tables the caller reads late, if at all: read from the log, the topics
+        the topic map names for them are written to temporary files as they are decoded, never
+        whole in memory, and the trial has them set aside (:meth:`Trial.set_aside`: a
+        :meth:`Trial.table` of them reads them back); from the cache they are loaded as usual.
 
     Raises
     ------
@@ -78,9 +83,10 @@ def open_trial(
     hints = _type_hints(tmap)
     dropped = tuple(skip)
     skipped = skipped_topics(tmap, dropped)
-    trial = _open(path, hints, tmap, required, skipped, cache_dir, progress)
-    if any(t in skipped for r, t in trial.roles.items() if r not in dropped):
-        trial = _open(path, hints, tmap, required, frozenset(), cache_dir, progress)  # a kept role reads one
+    later = frozenset(tmap.topics[r] for r in aside if r in tmap.topics) - skipped
+    trial = _open(path, hints, tmap, required, (skipped, later), cache_dir, progress)
+    if any(t in skipped for r, t in trial.roles.items() if r not in dropped):  # a kept role reads one
+        trial = _open(path, hints, tmap, required, (frozenset(), later), cache_dir, progress)
     return trial.without(dropped)
 
 
@@ -91,10 +97,11 @@ def skipped_topics(tmap: TopicMap, roles: tuple[str, ...]) -> frozenset[str]:
 
 
 def _open(path: Path, hints: dict[str, str], tmap: TopicMap, required: tuple[str, ...],
-          skipped: frozenset[str], cache_dir: str | os.PathLike[str] | None,
+          topics: tuple[frozenset[str], frozenset[str]], cache_dir: str | os.PathLike[str] | None,
           progress: StageProgress) -> Trial:
-    """The trial from the cache, else from the log (into the cache, whole); ``skipped`` topics
-    get no table where the cache is not being filled."""
+    """The trial from the cache, else from the log (into the cache, whole); ``topics``: those
+    skipped (no table) and those set aside as they are read, where the cache is not being filled."""
+    skipped, later = topics
     _fmt, target = detect_format(path)
     ing = None
     key = None
@@ -104,7 +111,7 @@ def _open(path: Path, hints: dict[str, str], tmap: TopicMap, required: tuple[str
         if ing is not None:
             progress.stage("read", None)
     if ing is None:
-        ing = _read(path, hints, progress, skipped if cache_dir is None else frozenset())
+        ing = _read(path, hints, progress, *((skipped, later) if cache_dir is None else (frozenset(), frozenset())))
         if cache_dir is not None and key is not None:
             cache.save(Path(cache_dir), key, ing)
     return assemble(ing, tmap, required)
@@ -153,12 +160,12 @@ def _type_hints(tmap: TopicMap) -> dict[str, str]:
 
 
 def _read(path: Path, hints: dict[str, str], progress: StageProgress | None = None,
-          skip: frozenset[str] = frozenset()) -> Ingested:
+          skip: frozenset[str] = frozenset(), aside: frozenset[str] = frozenset()) -> Ingested:
     progress = reporting_to(progress)
     src = open_source(path, hints)
     try:
         progress.stage("read", declared_total(src))
-        ing = ingest_source(src, progress.update, skip)
+        ing = ingest_source(src, progress.update, skip, aside)
     except SkipNotExact:  # a skipped topic's statistics need its whole table: read it all
         return _read(path, hints, progress)
     finally:
@@ -209,7 +216,7 @@ def assemble(ing: Ingested, tmap: TopicMap, required: tuple[str, ...] = ()) -> T
         if role not in roles:
             raise MissingRoleError(_missing_message(role, tmap, ing))
     return Trial(ing.source, ing.format, dict(ing.metadata), topics, roles, calib, report,
-                 _images(ing, roles), dict(ing.tables), _torque_function())
+                 _images(ing, roles), dict(ing.tables), _torque_function(), _aside=dict(ing.aside))
 
 
 def _missing_message(role: str, tmap: TopicMap, ing: Ingested) -> str:

@@ -135,9 +135,11 @@ class Trial:
         later stage reads; its roles, topics and validation report are unchanged (what the
         log holds), but :meth:`table` of a dropped role raises :class:`MissingRoleError`."""
         drop = {self.roles[r] for r in roles if r in self.roles}
-        if not drop & set(self._tables):
+        if not drop & (set(self._tables) | set(self._aside)):
             return self
-        return replace(self, _tables={t: df for t, df in self._tables.items() if t not in drop})
+        # (a table set aside is shared with this trial: the one of them that reads it back has it)
+        return replace(self, _tables={t: df for t, df in self._tables.items() if t not in drop},
+                       _aside={t: a for t, a in self._aside.items() if t not in drop})
 
     @property
     def truth_roles(self) -> tuple[str, ...]:

@@ -49,7 +49,11 @@ from cobra_twin.pipeline.hardware import hardware_run
 from cobra_twin.pipeline.memory import release_freed
 from cobra_twin.pipeline.progress import StageProgress, reporting_to
 from cobra_twin.pipeline.replay_stage import ReplayOutcome, replay_stage
-from cobra_twin.pipeline.truth_series import TRUTH_THE_ANALYSIS_SKIPS, contact_truth_table
+from cobra_twin.pipeline.truth_series import (
+    TRUTH_THE_ANALYSIS_SETS_ASIDE,
+    TRUTH_THE_ANALYSIS_SKIPS,
+    contact_truth_table,
+)
 from cobra_twin.pipeline.verdict import Verdict, assess
 
 BoolArray = NDArray[np.bool_]
@@ -179,10 +183,11 @@ def open_for_analysis(path: str | os.PathLike[str], cfg: AnalysisConfig, *,
                       cache_dir: str | os.PathLike[str] | None = None,
                       progress: StageProgress | None = None) -> Trial:
     """The trial opened with the roles ``cfg``'s sensors need (the caller closes its images),
-    without the tables no stage reads (never decoded into tables: see ``open_trial``'s ``skip``)."""
+    without the tables no stage reads (never decoded into tables: see ``open_trial``'s ``skip``),
+    the truth read late set aside as it is read (``open_trial``'s ``aside``)."""
     require = ["imu", "joint_states"] + (["left_image", "right_image"] if "vo" in cfg.sensors else [])
     trial = open_trial(path, topic_map, require=tuple(require), cache_dir=cache_dir,
-                       progress=progress, skip=TRUTH_THE_ANALYSIS_SKIPS)
+                       progress=progress, skip=TRUTH_THE_ANALYSIS_SKIPS, aside=TRUTH_THE_ANALYSIS_SETS_ASIDE)
     release_freed()  # the decoder's blocks: freed, but held by the allocator (see pipeline.memory)
     return trial
 

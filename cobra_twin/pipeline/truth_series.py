@@ -20,6 +20,12 @@ from cobra_twin.ingest import Trial
 #: opened for it), 19 MB per minute of log that sat under every stage's peak
 TRUTH_THE_ANALYSIS_SKIPS = ("groundtruth_joint_states", "groundtruth_com")
 
+#: truth roles the analysis reads late, if at all: set aside in temporary files as the log is
+#: read, never whole in memory (:func:`cobra_twin.ingest.open_trial`'s ``aside``): the 1 kHz
+#: contact truth (read by the contact scoring only) and head pose (the reference only where the
+#: log has no motion capture), 0.20 MB per log second that sat under the read's peak
+TRUTH_THE_ANALYSIS_SETS_ASIDE = ("groundtruth_contacts", "groundtruth_head_pose")
+
 
 def contact_truth_table(contacts: ContactEstimate, trial: Trial) -> pd.DataFrame | None:
     """The log's contact truth resampled onto the detector's stamps: ``t_s`` and ``contact_NN``

@@ -67,3 +67,62 @@ def test_columns_read_from_the_file_are_the_tables_columns_stacked() -> None:
     assert aside.take_back().equals(df)
     with pytest.raises(ValueError):
         aside.stacked(["t_ns"], np.int64)
+
+
+def _blocks(rng: np.random.Generator, sizes: tuple[int, ...]) -> list[dict[str, np.ndarray]]:
+    out, k = [], 0
+    for n in sizes:
+        out.append({"t_ns": np.arange(k, k + n, dtype=np.int64), "fn_00_n": rng.normal(size=n),
+                    "contact_00": rng.random(n) > 0.5, "u8": (np.arange(k, k + n) % 5).astype(np.uint8),
+                    "log_t_ns": np.arange(k, k + n, dtype=np.int64) + 7})
+        k += n
+    return out
+
+
+def test_a_table_spooled_block_by_block_is_the_whole_table_set_aside() -> None:
+    """:class:`AsideSpool`'s table (blocks written as they come, one column's pieces joined at
+    the end, copied a few bytes at a time) is ``AsideTable`` of the blocks concatenated: the
+    same columns in the order asked for, dtypes and bits, whole and by rows."""
+    import cobra_twin.ingest.aside as aside_mod
+    from cobra_twin.ingest.aside import AsideSpool
+
+    rng = np.random.default_rng(6)
+    blocks = _blocks(rng, (7, 1, 300, 64))
+    names = ["t_ns", "log_t_ns", "fn_00_n", "contact_00", "u8"]
+    whole = pd.DataFrame({k: np.concatenate([b[k] for b in blocks]) for k in names})
+    spool = AsideSpool()
+    for b in blocks:
+        assert spool.append(b)
+    assert spool.rows == len(whole) and spool.columns == ("t_ns", "fn_00_n", "contact_00", "u8", "log_t_ns")
+    old = aside_mod.COPY_BYTES
+    aside_mod.COPY_BYTES = 24  # a column copied in many pieces
+    try:
+        table = spool.finish(names)
+    finally:
+        aside_mod.COPY_BYTES = old
+    assert table.columns == tuple(names)
+    for rows in (None, (0, 372), (5, 9), (371, 372)):
+        got, want = table.stacked(["fn_00_n", "u8"], float, rows), whole[["fn_00_n", "u8"]].to_numpy(float)
+        assert np.array_equal(got, want if rows is None else want[rows[0]:rows[1]])
+    back = table.take_back()
+    assert back.equals(whole) and (back.dtypes == whole.dtypes).all() and list(back.columns) == names
+    with pytest.raises(ValueError):
+        spool.finish(names)
+
+
+def test_a_spool_takes_only_blocks_of_its_first_blocks_columns() -> None:
+    from cobra_twin.ingest.aside import AsideSpool
+
+    rng = np.random.default_rng(7)
+    first, second = _blocks(rng, (5, 6))
+    spool = AsideSpool()
+    assert spool.append(first)
+    assert not spool.append({**second, "fn_00_n": second["fn_00_n"].astype(np.float32)})  # dtype
+    assert not spool.append({k: v for k, v in second.items() if k != "u8"})  # columns
+    assert not spool.append({**second, "fn_00_n": np.zeros((6, 2))})  # shape
+    assert not spool.append(dict(reversed(second.items())))  # order
+    assert not AsideSpool().append({"frame_id": np.array(["a", "b"], dtype=object)})  # objects
+    assert spool.rows == 5
+    with pytest.raises(ValueError):
+        spool.finish(["t_ns"])
+    assert spool.finish(list(first)).take_back().equals(pd.DataFrame(first))

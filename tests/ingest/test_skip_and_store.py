@@ -102,3 +102,50 @@ def test_a_store_takes_only_blocks_of_its_columns() -> None:
     for k, col in store.columns().items():
         np.testing.assert_array_equal(col, np.concatenate([b[k] for b in blocks]))
         assert col.dtype == blocks[0][k].dtype
+
+
+ASIDE = ("groundtruth_contacts", "groundtruth_head_pose")
+
+
+def _same_with_aside(aside: Trial, whole: Trial) -> None:
+    """``aside``'s set-aside tables read back are ``whole``'s, and the rest of it is ``whole``."""
+    topics = {whole.roles[r] for r in ASIDE}
+    assert set(aside._aside) == topics and not topics & set(aside._tables)
+    assert [t for t in whole._tables if t not in topics] == list(aside._tables)
+    for role in ASIDE:
+        pd.testing.assert_frame_equal(aside.table(role), whole.table(role), check_exact=True, obj=role)
+    assert aside.roles == whole.roles and aside.topics == whole.topics
+    assert aside.report.to_dict() == whole.report.to_dict()
+    for topic, table in whole._tables.items():
+        pd.testing.assert_frame_equal(aside._tables[topic], table, check_exact=True, obj=topic)
+
+
+def test_a_role_set_aside_as_it_is_read_is_the_whole_reads_table(rigid_trial: Path,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """Tables written to their temporary files block by block as the log is decoded (never
+    whole in memory) read back as the whole read's, and the trial is otherwise the whole read's
+    (same roles, report, other tables; with ``skip`` as well)."""
+    monkeypatch.setattr(ingest, "BLOCK", 1000)  # several spooled blocks per topic
+    whole = open_trial(rigid_trial)
+    _same_with_aside(open_trial(rigid_trial, aside=ASIDE), whole)
+    _same_with_aside(open_trial(rigid_trial, skip=SKIP, aside=ASIDE), whole.without(SKIP))
+
+
+def test_a_topic_set_aside_off_its_blocks_is_read_whole(rigid_trial: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A topic to set aside whose later block is decoded message by message cannot be spooled
+    exactly: the opener reads the log whole instead, and the table is the whole read's."""
+    monkeypatch.setattr(ingest, "BLOCK", 1000)
+    decode = batch.decode_block
+    calls: dict[str, int] = {}
+
+    def off_layout_second_block(msgtype: str, *args: Any) -> Any:
+        calls[msgtype] = calls.get(msgtype, 0) + 1  # 1: the layout check, 2: the first block
+        return None if msgtype == "cobra_msgs/msg/LinkContacts" and calls[msgtype] == 3 else decode(msgtype, *args)
+
+    monkeypatch.setattr(batch, "decode_block", off_layout_second_block)
+    aside = open_trial(rigid_trial, aside=ASIDE)
+    assert calls.get("cobra_msgs/msg/LinkContacts", 0) >= 3, calls
+    calls.clear()
+    whole = open_trial(rigid_trial)
+    assert aside.roles["groundtruth_contacts"] in aside._tables
+    _same_trial(aside, whole)
