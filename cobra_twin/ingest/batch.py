@@ -236,6 +236,19 @@ def _contacts(b: Block) -> Columns:
     return cols
 
 
+def _camera_info(b: Block) -> Columns:
+    """The CameraInfo row of :func:`cobra_twin.ingest.decode.row_function` column-wise: decoded
+    one by one, its 2 x 30 Python objects per message (1800 messages per camera on a 2-minute
+    log) were freed at the read's end into the interpreter's object arenas, which other
+    survivors kept resident (5.7 MB of them on that log, growing with it)."""
+    cols: Columns = {"t_ns": b.stamp_ns(), "frame_id": np.full(b.n, b.string("header.frame_id"), dtype=object),
+                     "width": b["width"].astype(np.int64), "height": b["height"].astype(np.int64)}
+    for name in ("k", "p"):
+        vals = b.f64(name)
+        cols.update({f"{name}_{i}": vals[:, i] for i in range(vals.shape[1])})
+    return cols
+
+
 TABLES: dict[str, Callable[[Block], Columns]] = {
     "sensor_msgs/msg/Imu": _imu,
     "sensor_msgs/msg/JointState": _joint_state,
@@ -243,6 +256,7 @@ TABLES: dict[str, Callable[[Block], Columns]] = {
     "geometry_msgs/msg/PointStamped": _point_stamped,
     "sensor_msgs/msg/BatteryState": _battery,
     "cobra_msgs/msg/LinkContacts": _contacts,
+    "sensor_msgs/msg/CameraInfo": _camera_info,
 }
 
 

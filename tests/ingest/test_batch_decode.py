@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,7 +18,16 @@ from .checks import assert_same_read
 def test_column_wise_tables_equal_the_per_message_ones(rigid_trial: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     hints = _type_hints(TopicMap.default())
     monkeypatch.setattr(ingest, "BLOCK", 1000)  # several blocks per topic
+    decoded: set[str] = set()
+    decode = batch.decode_block
+
+    def noted(msgtype: str, *args: Any) -> Any:
+        decoded.add(msgtype)
+        return decode(msgtype, *args)
+
+    monkeypatch.setattr(batch, "decode_block", noted)
     new = _read(rigid_trial, hints)
+    assert decoded >= {"sensor_msgs/msg/CameraInfo", "sensor_msgs/msg/Imu", "sensor_msgs/msg/JointState"}
     monkeypatch.setattr(batch, "batchable", lambda msgtype: False)
     old = _read(rigid_trial, hints)
     assert_same_read(new, old, losses=True)
