@@ -113,3 +113,24 @@ def test_the_truth_read_by_columns_from_aside_is_the_truth_of_the_whole_table(ri
     finally:
         if trial.images is not None:
             trial.images.close()
+
+
+def test_the_analysis_reads_its_late_truth_straight_into_temporary_files(rigid_trial: Path) -> None:
+    """``open_for_analysis`` sets the contact and head-pose truth aside as it reads the log (never
+    whole in memory): the trial holds them aside, and read back they are the whole read's."""
+    import pandas as pd
+
+    from cobra_twin.pipeline import AnalysisConfig
+    from cobra_twin.pipeline.analysis import open_for_analysis
+    from cobra_twin.pipeline.truth_series import TRUTH_THE_ANALYSIS_SETS_ASIDE
+
+    trial, whole = open_for_analysis(rigid_trial, AnalysisConfig()), open_trial(rigid_trial)
+    try:
+        topics = {trial.roles[r] for r in TRUTH_THE_ANALYSIS_SETS_ASIDE}
+        assert set(trial._aside) == topics and not topics & set(trial._tables)
+        for role in TRUTH_THE_ANALYSIS_SETS_ASIDE:
+            pd.testing.assert_frame_equal(trial.table(role), whole.table(role), check_exact=True, obj=role)
+    finally:
+        for t in (trial, whole):
+            if t.images is not None:
+                t.images.close()
