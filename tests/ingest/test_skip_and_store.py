@@ -47,18 +47,25 @@ def test_a_skipped_role_gives_the_whole_reads_trial_without_it(rigid_trial: Path
         skipped.table("groundtruth_com")
 
 
-def test_a_skipped_topic_off_its_blocks_is_read_whole(rigid_trial: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """A skipped topic whose later block is decoded message by message cannot be reduced
-    exactly: ingest says so (SkipNotExact) and the opener reads the log whole instead."""
+def _second_block_off_layout(monkeypatch: pytest.MonkeyPatch, msgtype: str) -> dict[str, int]:
+    """Blocks of 1000 messages, and ``msgtype``'s second block decoded message by message (its
+    batch decode refused, as for a block off the type's layout); the calls per type, counted."""
     monkeypatch.setattr(ingest, "BLOCK", 1000)
     decode = batch.decode_block
     calls: dict[str, int] = {}
 
-    def off_layout_second_block(msgtype: str, *args: Any) -> Any:
-        calls[msgtype] = calls.get(msgtype, 0) + 1  # 1: the layout check, 2: the first block
-        return None if msgtype == "geometry_msgs/msg/PointStamped" and calls[msgtype] == 3 else decode(msgtype, *args)
+    def off_layout_second_block(kind: str, *args: Any) -> Any:
+        calls[kind] = calls.get(kind, 0) + 1  # 1: the layout check, 2: the first block
+        return None if kind == msgtype and calls[kind] == 3 else decode(kind, *args)
 
     monkeypatch.setattr(batch, "decode_block", off_layout_second_block)
+    return calls
+
+
+def test_a_skipped_topic_off_its_blocks_is_read_whole(rigid_trial: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A skipped topic whose later block is decoded message by message cannot be reduced
+    exactly: ingest says so (SkipNotExact) and the opener reads the log whole instead."""
+    calls = _second_block_off_layout(monkeypatch, "geometry_msgs/msg/PointStamped")
     src = open_source(rigid_trial, _type_hints(TopicMap.default()))
     try:
         with pytest.raises(ingest.SkipNotExact):
@@ -134,15 +141,7 @@ def test_a_role_set_aside_as_it_is_read_is_the_whole_reads_table(rigid_trial: Pa
 def test_a_topic_set_aside_off_its_blocks_is_read_whole(rigid_trial: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A topic to set aside whose later block is decoded message by message cannot be spooled
     exactly: the opener reads the log whole instead, and the table is the whole read's."""
-    monkeypatch.setattr(ingest, "BLOCK", 1000)
-    decode = batch.decode_block
-    calls: dict[str, int] = {}
-
-    def off_layout_second_block(msgtype: str, *args: Any) -> Any:
-        calls[msgtype] = calls.get(msgtype, 0) + 1  # 1: the layout check, 2: the first block
-        return None if msgtype == "cobra_msgs/msg/LinkContacts" and calls[msgtype] == 3 else decode(msgtype, *args)
-
-    monkeypatch.setattr(batch, "decode_block", off_layout_second_block)
+    calls = _second_block_off_layout(monkeypatch, "cobra_msgs/msg/LinkContacts")
     aside = open_trial(rigid_trial, aside=ASIDE)
     assert calls.get("cobra_msgs/msg/LinkContacts", 0) >= 3, calls
     calls.clear()
