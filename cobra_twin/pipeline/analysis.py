@@ -48,6 +48,7 @@ from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.pipeline.hardware import hardware_run
 from cobra_twin.pipeline.memory import release_freed
 from cobra_twin.pipeline.progress import StageProgress, reporting_to
+from cobra_twin.pipeline.released import contacts_past_scoring, estimate_past_contacts
 from cobra_twin.pipeline.replay_stage import ReplayOutcome, replay_stage
 from cobra_twin.pipeline.truth_series import (
     TRUTH_THE_ANALYSIS_SETS_ASIDE,
@@ -297,6 +298,9 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     contacts = infer_contacts(trial, ContactConfig(cfg.contact_method), spec, 1.0 / hint if hint else None, est)
     score = score_trial(trial, contacts, t_from_s=cfg.contact_skip_s)
     contact_truth = _contact_truth(trial, contacts) if score is not None else None
+    # the filter's per-state arrays and the fit's world forces, gaps and misfit: read by the
+    # contacts stage alone, held to the end of the analysis otherwise (see pipeline.released)
+    est, contacts = estimate_past_contacts(est), contacts_past_scoring(contacts)
     # the truth is scored (the reference above, the contacts here): no later stage reads it, so
     # its tables (the 1 kHz contact and pose truth) leave the trial before the locomotion and the
     # replay, not after
@@ -312,6 +316,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
         notes.append("no battery_state: standby power at the nominal pack voltage")
     verdicts = {src: assess(trial, est, src, locs.get(src), cfg.max_unaided_s, cfg.sensors, failures.get(src, ""))
                 for src in heads}
+    del heads  # motion capture's head track (the runs hold theirs at the joint stamps): not past here
     # the replay reads only the commands: the other tables (the IMU, the joint states, motion
     # capture, 0.07 MB per log second) leave the trial before it, not after the analysis
     _keep_only(trial, REPLAY_ROLES)
