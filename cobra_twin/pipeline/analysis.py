@@ -48,7 +48,7 @@ from cobra_twin.model.spec import COBRA, CobraSpec
 from cobra_twin.pipeline.hardware import hardware_run
 from cobra_twin.pipeline.memory import release_freed
 from cobra_twin.pipeline.progress import StageProgress, reporting_to
-from cobra_twin.pipeline.released import contacts_past_scoring, estimate_past_contacts
+from cobra_twin.pipeline.released import contacts_past_scoring, estimate_past_contacts, estimate_past_estimate
 from cobra_twin.pipeline.replay_stage import ReplayOutcome, replay_stage
 from cobra_twin.pipeline.truth_series import (
     TRUTH_THE_ANALYSIS_SETS_ASIDE,
@@ -292,6 +292,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     if ref is not None:
         evaluation = evaluate(est.head, ref, max_diff_s=0.01, align="se3", clock_offset_s="auto",
                               gait_cycle_s=1.0 / hint if hint else None)
+    est = estimate_past_estimate(est)  # the filter's position, accel bias, 1-sigma: read by none past here
     release_freed()  # VO's frames and the filter's and the smoother's per-step temporaries
     # the contact detector is fed the estimator's attitude and rates: one head filter per analysis
     progress.stage("contacts")

@@ -140,13 +140,17 @@ def test_past_their_stage_the_filter_states_and_the_fit_detail_are_let_go(rigid_
     """What the analysis hands the writer of the estimate and the contacts: the filter's
     per-state arrays and the fit's world forces, gaps and misfit with no rows (their trailing
     shape kept), everything the results read whole."""
-    from cobra_twin.pipeline.released import CONTACT_FIT_LET_GO, FILTER_STATES_LET_GO
+    from cobra_twin.pipeline.released import (
+        CONTACT_FIT_LET_GO,
+        FILTER_STATES_PAST_CONTACTS,
+        FILTER_STATES_PAST_ESTIMATE,
+    )
 
     est, contacts = rigid_analysis.estimate, rigid_analysis.contacts
     eskf, fit = est.eskf, contacts.forces
     assert eskf is not None and fit is not None
     trailing = {"p_m": (3,), "v_mps": (3,), "quat_xyzw": (4,), "ba_mps2": (3,), "bg_radps": (3,), "sigma": (15,)}
-    for name in FILTER_STATES_LET_GO:
+    for name in FILTER_STATES_PAST_ESTIMATE + FILTER_STATES_PAST_CONTACTS:
         assert getattr(eskf, name).shape == (0, *trailing[name]), name
     n, links = contacts.state.shape
     for name, shape in zip(CONTACT_FIT_LET_GO, ((0, links, 3), (0, links), (0,)), strict=True):
@@ -155,5 +159,6 @@ def test_past_their_stage_the_filter_states_and_the_fit_detail_are_let_go(rigid_
     assert est.diagnostics()["filter"]["n_states"] == len(est.head)
     assert fit.fn_n.shape == (n, links) and fit.t_s.shape == (n,)
     timeline = contacts.timeline()
-    assert [c for c in timeline.columns if c.startswith("fn_")] == [f"fn_{k.split('_')[-1]}_n" for k in contacts.link_names]
+    ids = [k.split("_")[-1] for k in contacts.link_names]
+    assert [c for c in timeline.columns if c.startswith("fn_")] == [f"fn_{i}_n" for i in ids]
     assert np.array_equal(timeline.filter(like="fn_").to_numpy(), contacts.signal)
