@@ -55,7 +55,7 @@ from cobra_twin.estimation.contacts.play_models import gear_torque, load_gated_a
 from cobra_twin.estimation.contacts.residual import MotionInput
 from cobra_twin.estimation.contacts.score_family import FamilyLog, read_member, true_link_angles
 from cobra_twin.estimation.contacts.score_stance import StanceRule, edges, true_stance
-from cobra_twin.estimation.contacts.still import find_still_start
+from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS, find_still_start
 from cobra_twin.ingest import open_trial
 
 FloatArray = NDArray[np.float64]
@@ -103,7 +103,7 @@ def angle_errors(member: FamilyLog, near_s: float = NEAR_ONSET_S) -> dict[str, A
     truth_q = true_link_angles(open_trial(member.path), motion.t_s, motion.q_rad.shape[1])
     still = find_still_start(motion.t_s, motion.q_rad, play_rad=play)
     link0 = np.zeros(motion.q_rad.shape[1]) if still.found and still.straight else motion.q_rad[0]
-    t_from = still.hold_s + 0.25 * run.period_s
+    t_from = still.hold_s + PLAY_BLEND_PERIODS * run.period_s
     after = (motion.t_s >= t_from)[:, None] & np.ones(motion.q_rad.shape, dtype=bool)
     stance = true_stance(run.truth, motion.t_s, run.mass_kg * GRAVITY_MPS2, StanceRule())
     near = after & near_onsets(motion.t_s, edges(stance, motion.t_s, True), motion.q_rad.shape[1], near_s)

@@ -34,6 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from cobra_twin.estimation.contacts.play_models import play_operator
+
 FloatArray = NDArray[np.float64]
 
 #: share of the gear play a shaft turns before the links move (see module doc)
@@ -124,13 +126,8 @@ def play_operator_angles(t_s: FloatArray, q_shaft_rad: FloatArray, q_loaded_rad:
     """
     if not (still.found and still.straight and play_rad > 0):
         return q_loaded_rad
-    half = 0.5 * play_rad
     stop = int(np.searchsorted(t_s, still.hold_s + max(blend_s, 0.0), side="right"))
-    link = np.zeros(q_shaft_rad.shape[1])
-    driven = np.empty((stop, q_shaft_rad.shape[1]))
-    for i in range(stop):
-        link = np.clip(link, q_shaft_rad[i] - half, q_shaft_rad[i] + half)
-        driven[i] = link
+    driven = play_operator(q_shaft_rad[:stop], play_rad, np.zeros(q_shaft_rad.shape[1]))
     w = np.clip((t_s[:stop] - still.hold_s) / blend_s, 0.0, 1.0)[:, None] if blend_s > 0 \
         else (t_s[:stop] > still.hold_s)[:, None].astype(float)
     out = q_loaded_rad.copy()
