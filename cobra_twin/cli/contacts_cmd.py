@@ -115,8 +115,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _write(args: argparse.Namespace, trial: Any, est: Any, metrics: dict[str, Any] | None) -> Any:
     """The result folder (events, timeline, metrics, gait diagram); returns the input verdict."""
-    from cobra_twin.estimation.contacts.plot import gait_diagram
     from cobra_twin.pipeline import ResultWriter, input_verdict
+    from cobra_twin.reports.static import gait_diagram_figure, save_png
 
     truth_state = metrics.pop("_truth_state", None) if metrics else None
     trial_id = str(trial.metadata.get("trial_id", args.log.name))
@@ -133,8 +133,8 @@ def _write(args: argparse.Namespace, trial: Any, est: Any, metrics: dict[str, An
         w.table("contact_timeline", est.timeline())
         verdict = input_verdict(trial, ("joint_states", "imu"))
         w.json("metrics", {"metadata": dict(trial.metadata), "verdict": verdict.to_dict(), "contacts": contacts})
-        gait_diagram(w.file("gait_diagram.png"), est.t_s, est.state, est.link_names,
-                     f"{trial_id} ({est.method})", truth_state)
+        save_png(gait_diagram_figure(np.asarray(est.t_s, np.float64), est.state, truth_state, est.link_names,
+                                     f"{trial_id} ({est.method}): links in contact"), w.file("gait_diagram.png"))
     return verdict
 
 

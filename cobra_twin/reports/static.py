@@ -12,6 +12,7 @@ from __future__ import annotations
 import base64
 import io
 from collections.abc import Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -65,6 +66,14 @@ def png_uri(fig: Figure) -> str:
     tight(fig)
     fig.savefig(buf, format="png")
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def save_png(fig: Figure, path: str | Path, dpi: float = 110) -> Path:
+    """Write the figure to ``path`` as a PNG file (laid out once, drawn once); returns the path."""
+    tight(fig)
+    out = Path(path)
+    fig.savefig(out, format="png", dpi=dpi)
+    return out
 
 
 class PathXY(NamedTuple):
@@ -165,8 +174,8 @@ def fig_d(curves: pd.DataFrame) -> str:
 MAX_DIAGRAM_COLUMNS = 2000
 
 
-def gait_diagram(t_s: F64, state: NDArray[np.bool_], truth: NDArray[np.bool_] | None,
-                 link_labels: Sequence[str]) -> str:
+def gait_diagram_figure(t_s: F64, state: NDArray[np.bool_], truth: NDArray[np.bool_] | None,
+                        link_labels: Sequence[str], title: str = "gait diagram: links in contact") -> Figure:
     """Contact state per link over time: inferred (dark bars) in front of the truth (light
     band, where the log has it). ``state``/``truth`` (N, L) on the stamps ``t_s`` (N,)."""
     from matplotlib.patches import Patch
@@ -186,9 +195,15 @@ def gait_diagram(t_s: F64, state: NDArray[np.bool_], truth: NDArray[np.bool_] | 
               interpolation="nearest")
     ax.set_ylim(state.shape[1] - 0.5, -0.5)
     ax.set_yticks(range(state.shape[1]), list(link_labels), fontsize=7)
-    ax.set(xlabel="time since t0 [s]", title="gait diagram: links in contact")
+    ax.set(xlabel="time since t0 [s]", title=plain(title))
     ax.legend(handles=handles, fontsize=8, loc="upper right", ncol=2)
-    return png_uri(fig)
+    return fig
+
+
+def gait_diagram(t_s: F64, state: NDArray[np.bool_], truth: NDArray[np.bool_] | None,
+                 link_labels: Sequence[str]) -> str:
+    """The report's gait diagram (:func:`gait_diagram_figure`) as a ``data:`` URI."""
+    return png_uri(gait_diagram_figure(t_s, state, truth, link_labels))
 
 
 class TrialBar(NamedTuple):
