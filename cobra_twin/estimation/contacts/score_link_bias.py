@@ -44,8 +44,10 @@ across links and the SD of the residual, to be read against the first column.)
 
 Step 1 holds: the gap at the onset repeats per link (MAD 0-2 mm on most links) and differs
 across links by 10-22 mm SD on the members with play (2-10 mm from the true angles). Step 2
-fails: the loaded links' gap is 0-13 mm on every link and ANTI-correlated with the onset gap
-(r -0.64..+0.07, a residual no smaller than the target's SD), and so is the gap over the TRUE
+fails: the loaded links' gap is small on nearly every link (median over the family's links
+3.7 mm, 90th percentile 10.6, against per-member medians of the onset gap of 4-39 mm) and
+ANTI-correlated with the onset gap (r -0.64..+0.07, a residual no smaller than the target's SD),
+and so is the gap over the TRUE
 stance (r -0.55..+0.18): not the force fit's selection (76-100 % of its loaded link-samples are
 in true stance, 95 % on ``rigid_nominal``) but the gait's own. The gap at the fit's force
 up-crossings tracks on no threshold across the members (r -0.20..+0.75 at 1 % of the weight,
@@ -53,9 +55,10 @@ up-crossings tracks on no threshold across the members (r -0.20..+0.75 at 1 % of
 window needs the true onset. Step 3 says why: on ``rigid_nominal`` the gap's error about the true
 onsets is on average 16.7 mm (|per-link median|) at the onset, 4.6 at +0.25 s and 1.7 at +0.5 s
 into the stance, 8.1 at -0.25 s and 13.7 at -1 s in the swing (``sand_g2_play`` 17.3 at the
-onset, 4.8 / 6.9 after, 9.7 / 12.5 before): the error at the touch-down is the touch-down's (the
-link comes down with its play on the unloaded side, and the play flips as it takes the load),
-not an offset of the link's gap over the gait. Step 4 (the shipped detector, state F1 / onset F1
+onset, 4.8 / 6.9 after, 9.7 / 12.5 before): the error at the touch-down is the touch-down's,
+where the joints' torques change side and the torque-sign model's angle error is largest
+(``play_gap``: 2.4-2.8 deg RMS within 0.3 s of the onsets, 1.5-1.9 elsewhere), not an offset of
+the link's gap over the gait. Step 4 (the shipped detector, state F1 / onset F1
 within 5 % of the period / duty error at 2 % of the weight, NOT held out; none -> loaded
 deviation -> the truth's per-link error at the onsets): ``rigid_nominal`` .939/.69/.010 ->
 .932/.61/.007 -> .881/.49/.121, ``rigid_soft_light`` .939/.70/.008 -> .940/.64/.015 ->
@@ -250,7 +253,8 @@ class LinkBiasDiagnosis:
                 "onset_gap_true_angles": stat(self.onset_gap_true_angles), "onset_error": stat(self.onset_error),
                 "estimates_m": {k: v.tolist() for k, v in self.estimates.items()},
                 "tracking": {k: vars(v) for k, v in self.tracking.items()},
-                "error_profile_m": {f"{lag:+g}": {"mean_abs": a, "sd": b} for lag, (a, b) in self.error_profile.items()},
+                "error_profile_m": {f"{lag:+g}": {"mean_abs": a, "sd": b}
+                                    for lag, (a, b) in self.error_profile.items()},
                 "offsets": self.offsets, "loaded_in_true_stance": self.loaded_in_true_stance}
 
 
@@ -293,4 +297,5 @@ def diagnosis_line(d: LinkBiasDiagnosis) -> str:
             f"(true angles {1000 * np.nanstd(d.onset_gap_true_angles.median):.1f}), spread per link (MAD) median "
             f"{1000 * float(np.median(spread)) if spread.size else float('nan'):.1f} max "
             f"{1000 * float(np.max(spread)) if spread.size else float('nan'):.1f} mm | {track} | error at onset "
-            f"|m| {1000 * at0[0]:.1f} mm | loaded in true stance {d.loaded_in_true_stance:.2f} | state/onset/duty {offs}")
+            f"|m| {1000 * at0[0]:.1f} mm | loaded in true stance {d.loaded_in_true_stance:.2f} | "
+            f"state/onset/duty {offs}")
