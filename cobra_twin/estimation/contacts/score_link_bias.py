@@ -23,7 +23,8 @@ each step of that argument against the truth (:func:`diagnose_member`):
    median), and the truth's own per-link error at the onsets (an oracle upper bound).
 
 Measured (``benchmarks/link_bias.py``, branch linkbias from main f727e74, imu motion, the
-shipped detector's force fit, onsets from 1 s after the still start; mm)::
+shipped detector's force fit, onsets from 1 s after the still start; mm; the diagnosis is made
+on the truth of every member, no constant is chosen from it)::
 
     member               gap@onset SD  MAD  | loaded r / res | cross 2% r / res | true stance r | early r / res
     rigid_nominal         22.0          0-2 | -0.64 / 24.6   | +0.56 / 18.4     | -0.55         | +0.59 / 17.9
@@ -72,7 +73,21 @@ deviation -> the truth's per-link error at the onsets): ``rigid_nominal`` .939/.
 truth's own per-link onset error, taken out as a constant, lowers onset F1 on 8 of the 11 (by
 up to 0.27) and raises the duty error on 8 (the constant that brings a link down at its
 touch-down brings it down through the late swing too: early onsets, long stances); the
-truth-free one moves onset F1 by -0.16..+0.07 (down on 7) and raises the duty error on 5. So
+truth-free one moves onset F1 by -0.16..+0.07 (down on 7) and raises the duty error on 5.
+With each member's detector as its leave-out fold chose it (``--choices-from`` the baseline
+``--leave-out`` JSON of main f727e74; the ``none`` column then reproduces that run's held-out
+figures exactly), none -> loaded deviation -> truth's error: ``rigid_nominal`` .925/.52/.043 ->
+.910/.51/.050 -> .888/.56/.082, ``rigid_soft_light`` .920/.45/.068 -> .906/.46/.074 ->
+.889/.57/.030, ``rigid_stiff_round`` .876/.59/.085 -> .878/.57/.093 -> .850/.56/.065,
+``rigid_heavy_play_g2`` .895/.59/.035 -> .885/.58/.059 -> .882/.55/.072, ``rigid_g2_mu08``
+.933/.74/.034 -> .919/.70/.039 -> .914/.79/.016, ``ripples`` .888/.64/.023 -> .881/.65/.049 ->
+.854/.49/.035, ``sand_nominal`` .947/.59/.022 -> .943/.58/.016 -> .946/.62/.011,
+``sand_soft_round`` .885/.21/.149 -> .885/.26/.156 -> .904/.42/.109, ``sand_firm_light``
+.949/.67/.016 -> .941/.53/.011 -> .878/.41/.136, ``sand_g2_play`` .951/.73/.008 -> .942/.68/.003 ->
+.908/.62/.103, ``sand_heavy`` .955/.79/.035 -> .954/.82/.029 -> .966/1.00/.017: the truth-free
+offset lowers onset F1 on 7 of the 11 and state F1 on 10, and adds two duty misses
+(``rigid_nominal``, ``rigid_heavy_play_g2``); even the oracle raises onset F1 on only 6 (down on
+5), lowers state F1 on 9, adds four duty misses and brings one member to 0.8 (``sand_heavy``). So
 the per-link gap bias was not built into the detector (no ``link_bias`` module, no detector
 field, no study option: there is nothing for the leave-out protocol to choose that the oracle
 itself does not lose): what the onsets need is the link angle at the touch-down, a model of
@@ -89,8 +104,19 @@ from numpy.typing import NDArray
 
 from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.estimation.contacts.compliance import LOADED_WEIGHT_FRACTION
-from cobra_twin.estimation.contacts.detect import ForceFit, ResidualDetector
-from cobra_twin.estimation.contacts.score_family import SKIP_S, FamilyLog, MemberRun, force_fit, read_member
+from cobra_twin.estimation.contacts.detect import ForceFit
+from cobra_twin.estimation.contacts.score_family import (
+    MAIN,
+    SKIP_S,
+    FamilyLog,
+    MemberRun,
+    blend_for,
+    detect,
+    force_fit,
+    fusion_for,
+    play_fraction_for,
+    read_member,
+)
 from cobra_twin.estimation.contacts.score_stance import StanceRule, edges, score_stance, true_stance
 
 FloatArray = NDArray[np.float64]
@@ -215,11 +241,22 @@ def with_gap_offset(fit: ForceFit, offset_m: FloatArray) -> ForceFit:
     return replace(fit, forces=replace(fit.forces, gap_m=fit.forces.gap_m - np.asarray(offset_m, float)[None, :]))
 
 
-def offset_scores(run: MemberRun, fit: ForceFit, offset_m: FloatArray) -> dict[str, float]:
-    """The member's detector (its shipped parameters) deciding from ``fit`` with the per-link
-    constant ``offset_m`` (L,) taken out of every gap (:func:`with_gap_offset`): state F1, onset
-    F1 within 5 % of the period and duty error, stance at 2 % of the weight."""
-    est = ResidualDetector(run.model, **run.params).decide(with_gap_offset(fit, offset_m), run.period_s)
+def member_fit(run: MemberRun, choice: dict[str, Any] | None = None) -> ForceFit:
+    """The member's force fit as its detector makes it: the shipped one (``choice`` None), or
+    that of a leave-out fold's ``choice`` (JSON-shaped, kind of ground -> ``{"chosen": ...}``:
+    its still-start hold and play hand-over)."""
+    return force_fit(run, play_fraction_for(choice or {}, run), blend_for(choice or {}, run))
+
+
+def offset_scores(run: MemberRun, fit: ForceFit, offset_m: FloatArray,
+                  choice: dict[str, Any] | None = None) -> dict[str, float]:
+    """The member's detector (shipped, or as a fold's ``choice`` made it, see :func:`member_fit`)
+    deciding from its ``fit`` with the per-link constant ``offset_m`` (L,) taken out of every
+    gap (:func:`with_gap_offset`): state F1, onset F1 within 5 % of the period and duty error,
+    stance at 2 % of the weight."""
+    c = choice or {}
+    est, _ = detect(run, MAIN, fusion_for(c, run), play_fraction_for(c, run), with_gap_offset(fit, offset_m),
+                    blend_for(c, run))
     s = next(x for x in score_stance(est.state, est.t_s, run.truth, run.mass_kg, run.period_s, t_from_s=SKIP_S)
              if x.weight_fraction == 0.02)
     return {"state_f1": s.state_f1, "onset_f1_5pct": s.onset_f1["5pct"], "duty_error": s.duty_error}
@@ -258,11 +295,12 @@ class LinkBiasDiagnosis:
                 "offsets": self.offsets, "loaded_in_true_stance": self.loaded_in_true_stance}
 
 
-def diagnose_member(member: FamilyLog) -> LinkBiasDiagnosis:
+def diagnose_member(member: FamilyLog, choice: dict[str, Any] | None = None) -> LinkBiasDiagnosis:
     """The diagnosis of one member of the family (see module doc): its shipped detector's force
-    fit on the measured and on the true link angles."""
+    fit on the measured and on the true link angles, or with ``choice`` that of its leave-out
+    fold's detector (:func:`member_fit`)."""
     run, run_true = read_member(member), read_member(member, joint_truth=True)
-    fit, fit_true = force_fit(run), force_fit(run_true)
+    fit, fit_true = member_fit(run, choice), member_fit(run_true, choice)
     t, weight = fit.motion.t_s, run.mass_kg * GRAVITY_MPS2
     from_s = member.still_s + FROM_AFTER_STILL_S
     true = true_stance(run.truth, t, weight, StanceRule(weight_fraction=0.02))
@@ -283,7 +321,7 @@ def diagnose_member(member: FamilyLog) -> LinkBiasDiagnosis:
                "truth_onset_error": np.nan_to_num(onset_error.median)}
     return LinkBiasDiagnosis(member.name, onset_gap, at_onsets(fit_true.forces.gap_m, t, onsets), onset_error, ests,
                              {k: tracking(v, onset_gap.median) for k, v in ests.items()}, profile,
-                             {k: offset_scores(run, fit, v) for k, v in offsets.items()}, share)
+                             {k: offset_scores(run, fit, v, choice) for k, v in offsets.items()}, share)
 
 
 def diagnosis_line(d: LinkBiasDiagnosis) -> str:
