@@ -48,8 +48,7 @@ across links by 10-22 mm SD on the members with play (2-10 mm from the true angl
 fails: the loaded links' gap is small on nearly every link (median over the family's links
 3.7 mm, 90th percentile 10.6, against per-member medians of the onset gap of 4-39 mm) and
 ANTI-correlated with the onset gap (r -0.64..+0.07, a residual no smaller than the target's SD),
-and so is the gap over the TRUE
-stance (r -0.55..+0.18): not the force fit's selection (76-100 % of its loaded link-samples are
+and so is the gap over the TRUE stance (r -0.55..+0.18): not the force fit's selection (76-100 % of its loaded link-samples are
 in true stance, 95 % on ``rigid_nominal``) but the gait's own. The gap at the fit's force
 up-crossings tracks on no threshold across the members (r -0.20..+0.75 at 1 % of the weight,
 -0.31..+0.86 at 8 %). Only the first 150 ms of the TRUE stance tracks (r +0.12..+0.84), and that
@@ -89,8 +88,9 @@ offset lowers onset F1 on 7 of the 11 and state F1 on 10, and adds two duty miss
 (``rigid_nominal``, ``rigid_heavy_play_g2``); even the oracle raises onset F1 on only 6 (down on
 5), lowers state F1 on 9, adds four duty misses and brings one member to 0.8 (``sand_heavy``). So
 the per-link gap bias was not built into the detector (no ``link_bias`` module, no detector
-field, no study option: there is nothing for the leave-out protocol to choose that the oracle
-itself does not lose): what the onsets need is the link angle at the touch-down, a model of
+field, no study option: the truth-free offset loses on the shipped and on the folds' detectors
+alike, and even the truth's own offset brings one member to 0.8 at the cost of state F1 and duty
+on most): what the onsets need is the link angle at the touch-down, a model of
 the play over time (``play_models``), not a constant per link.
 """
 
