@@ -32,8 +32,13 @@ summary.png) and reports:
 can be held against what the replay then measures.
 
 ``--profile`` also writes ``benchmarks/profiles/<trial>.prof`` (cProfile, CPU clock) and a
-top-20 text beside it. With ``--cache`` a second run reads the Parquet and VO caches a first one filled
-(``cached``: the figures of that second run).
+top-20 text beside it, and reads from that profile the CPU time spent inside the compiled
+libraries' own calls (``compiled_calls_cpu_s``: PyBullet, OpenCV, zstd, per library with their
+top calls; the Python around them excluded), the log's length over it
+(``log_s_per_cpu_s_ceiling_compiled``: the most any code calling them as the analysis does could
+reach) and its share of what 10x allows (``compiled_calls_over_10x_budget``).
+With ``--cache`` a second run reads the Parquet and VO caches a first one filled (``cached``:
+the figures of that second run).
 
 ``--lengths 20 60 120`` analyses generated rigid trials of those lengths instead (generated once
 into ``--work`` like the others); the summary then holds ``peak_rss_mb_by_length`` and
@@ -282,6 +287,35 @@ def ref_physics_cpu_s(log: Path, replay_profile: str = "nominal") -> tuple[float
     return spent[0], int(spent[1])
 
 
+#: the compiled libraries whose calls the analysis makes as its algorithms require (the twin's
+#: 1 kHz step and its servo I/O, OpenCV's tracking, PnP and stereo on every pair, the log's zstd
+#: chunks): their own CPU time, Python around them excluded, is what no rewrite of ours removes
+COMPILED_LIBRARIES = ("pybullet", "opencv", "zstd")
+#: OpenCV's drawing calls (the recording's overlays): a choice of ours, not counted
+OPENCV_DRAWING = ("circle", "line", "arrowedLine", "polylines", "putText", "rectangle")
+
+
+def compiled_calls_cpu_s(stats: Any) -> dict[str, Any]:
+    """CPU seconds spent inside the calls of :data:`COMPILED_LIBRARIES` in a profile
+    (``pstats.Stats``: the calls' own time), per library, their top calls and the total."""
+    import cv2
+
+    cv_names = {f"<{n}>" for n in dir(cv2) if n not in OPENCV_DRAWING}
+    spent: dict[str, list[tuple[float, int, str]]] = {k: [] for k in COMPILED_LIBRARIES}
+    for (file, _, name), (_, n_calls, own_s, _, _) in stats.stats.items():
+        if file != "~":
+            continue
+        lib = ("pybullet" if "pybullet." in name else "zstd" if "zstandard" in name
+               else "opencv" if name in cv_names or "of 'cv2." in name else None)
+        if lib is not None:
+            spent[lib].append((own_s, n_calls, name))
+    out: dict[str, Any] = {lib: round(sum(s for s, _, _ in calls), 3) for lib, calls in spent.items()}
+    out["top"] = {lib: [{"call": n, "cpu_s": round(s, 3), "calls": c} for s, c, n in sorted(calls, reverse=True)[:5]]
+                  for lib, calls in spent.items()}
+    out["total"] = round(sum(out[lib] for lib in COMPILED_LIBRARIES), 3)
+    return out
+
+
 def _twin_advance_gap(a: Any) -> float | None:
     """The replay's headline figure (twin advance per cycle over the hardware's, minus 1), None
     when the replay did not run."""
@@ -388,6 +422,7 @@ def child(log: Path, out: Path, cache_dir: Path | None, profile: Path | None,
         pstats.Stats(prof, stream=text).sort_stats("tottime").print_stats(20)
         profile.with_suffix(".txt").write_text(text.getvalue())
         res["profile"] = str(profile)
+        res["compiled_calls_cpu_s"] = compiled_calls_cpu_s(pstats.Stats(prof))
         return res  # a profiled run's times are not the benchmark's
     ref_s, n_msgs = ref_decode_cpu_s(log)
     res["ref_decode_cpu_s"] = round(ref_s, 3)
@@ -606,7 +641,12 @@ def main(argv: list[str] | None = None) -> int:
                 run_child(log, Path(cache), None, rp)  # fills the cache
                 row["cached"] = run_child(log, Path(cache), None, rp)
         if args.profile:
-            row["profile"] = run_child(log, None, HERE / "profiles" / f"{log.stem}.prof", rp)["profile"]
+            profiled = run_child(log, None, HERE / "profiles" / f"{log.stem}.prof", rp)
+            row["profile"] = profiled["profile"]
+            compiled = profiled["compiled_calls_cpu_s"]
+            row["compiled_calls_cpu_s"] = compiled
+            row["log_s_per_cpu_s_ceiling_compiled"] = round(row["log_s"] / compiled["total"], 2)
+            row["compiled_calls_over_10x_budget"] = round(compiled["total"] / (row["log_s"] / RTF_TARGET), 2)
         rows.append(row)
         print(json.dumps(row), file=sys.stderr)
     print(table(rows))
