@@ -260,13 +260,13 @@ def constants_from(path: Path) -> dict[str, Any]:
 def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth: bool = False,
                     protocol: str = "leave-one-out", rigid_calibration: bool = False,
                     shipped_blend: str | None = None, play_sigma: bool = False, play_gate: bool = False,
-                    shipped_play_gate: float | None = None) -> dict[str, Any]:
+                    shipped_play_gate: float | None = None, play_fit: bool = False) -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_study import leave_out_study as study
     from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 
     blend = PLAY_BLEND_PERIODS if shipped_blend is None else hand_over(shipped_blend)
     return study(logs, rows, motion, joint_truth, protocol, rigid_calibration, blend, play_sigma, play_gate,
-                 shipped_play_gate)
+                 shipped_play_gate, play_fit)
 
 
 def hand_over(text: str) -> float | None:
@@ -333,11 +333,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shipped-play-gate", type=float, default=None, metavar="TAKE_UPS",
                     help="--leave-out: score the shipped detector (the JSON's 'shipped') with the load-gated play "
                          "operator at this gate (in take-ups of inputs.TAKE_UP_NM) in place of the torque-sign model")
+    ap.add_argument("--play-fit", action="store_true",
+                    help="--leave-out: the grid also offers the link angles behind the play refitted to the contact "
+                         "constraint (the links a first fit finds loaded put onto the ground plane; "
+                         "estimation/contacts/play_fit.py) at each gap scatter of score_family.PLAY_FITS, off first; "
+                         "off by default: analyze does not ship it")
     args = ap.parse_args(argv)
     if args.leave_out:
         summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth, args.protocol,
                                   args.rigid_calibration, args.shipped_blend_periods, args.play_sigma,
-                                  args.play_gate, args.shipped_play_gate)
+                                  args.play_gate, args.shipped_play_gate, args.play_fit)
         print(json.dumps(summary, default=float))
         return 0
     with tempfile.TemporaryDirectory(prefix="cobra_contacts_bench_") as tmp:

@@ -51,6 +51,7 @@ from cobra_twin.estimation.contacts.events import (
 from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, backlash_corrected, condition_motion
 from cobra_twin.estimation.contacts.isolate import ForceEstimate, IsolationConfig, isolate
 from cobra_twin.estimation.contacts.play_gap import gap_play_sigma
+from cobra_twin.estimation.contacts.play_fit import fit_play
 from cobra_twin.estimation.contacts.play_models import load_gated_angles
 from cobra_twin.estimation.contacts.still import (
     PLAY_BLEND_PERIODS,
@@ -200,8 +201,14 @@ class ResidualDetector:
     # start (the still start's own operator and hand-over then unused); None: the torque-sign
     # model (with the still start's operator, see ``still_play_blend_periods``)
     play_gate_take_ups: float | None = None
+    # the link angles behind the play refitted to the contact constraint (``play_fit``): after a
+    # first fit, the links it finds loaded put onto a level ground plane up to this scatter (m),
+    # then the fit run again on those angles; None: off
+    play_fit_gap_m: float | None = None
 
     def __post_init__(self) -> None:
+        if self.play_fit_gap_m is not None and not self.play_fit_gap_m > 0:
+            raise ContactError(f"play fit gap scatter {self.play_fit_gap_m} m must be > 0 (None: off)")
         if self.play_gate_take_ups is not None and not self.play_gate_take_ups > 0:
             raise ContactError(f"play gate {self.play_gate_take_ups} take-ups must be > 0 (None: the torque-sign "
                                "model)")
@@ -219,7 +226,7 @@ class ResidualDetector:
         """The gap fusion this detector decodes with (``fusion``, else its ground's constants)."""
         return self.fusion or (GAP_FUSION[self.ground] if self.ground is not None else None)
 
-    def fit(self, motion: MotionInput) -> ForceFit:
+    def fit(self, motion: MotionInput, first: ForceFit | None = None) -> ForceFit:
         """Residual and force fit of one trial (the costly part), and its stance depth where
         this detector's fusion reads one; :meth:`decide` turns it into contact states. On
         rigid ground (see ``rigid_calibration``) the fit runs twice: once on the
@@ -227,8 +234,27 @@ class ResidualDetector:
         gap level (:func:`calibrate_compliance`), then with the springs' deflection taken out
         and the force fit's gap prior growing tenfold at that level (``IsolationConfig.gap_scale_m``:
         a link as far above the plane as a loaded link typically shows needs ten times the
-        evidence to carry load; 1 cm by default, the trial's own figure here)."""
+        evidence to carry load; 1 cm by default, the trial's own figure here). With
+        ``play_fit_gap_m`` all that runs twice, the second time on the link angles of the contact
+        constraint from the first's loaded links (:meth:`_play_fit`); ``first``: that first fit
+        where already made (the fit of this detector without the play fit), reused."""
         corrected = self._link_angles(motion)
+        if self.play_fit_gap_m is None or not self.backlash_rad:
+            return self._fit_angles(motion, corrected)
+        out = self._fit_angles(motion, corrected) if first is None else first
+        return self._fit_angles(motion, self._play_fit(motion, corrected, out))
+
+    def _play_fit(self, motion: MotionInput, corrected: MotionInput, first: ForceFit) -> MotionInput:
+        """``corrected`` with the link angles of the contact constraint (``play_fit.fit_play``)
+        from the links ``first`` finds loaded (``compliance.loaded_links``)."""
+        weight = self.model.total_mass_kg * abs(float(G_WORLD_MPS2[2]))
+        fitted = fit_play(self.model, corrected, motion.q_rad, loaded_links(first.forces.fn_n, weight),
+                          float(self.backlash_rad or 0.0), self.isolation, self.motion_cutoff_hz,
+                          float(self.play_fit_gap_m or 0.0))
+        return replace(corrected, q_rad=fitted.q_link_rad)
+
+    def _fit_angles(self, motion: MotionInput, corrected: MotionInput) -> ForceFit:
+        """The whole of :meth:`fit` on the link angles ``corrected``."""
         conditioned = condition_motion(corrected, self.motion_cutoff_hz)
         compliance = None
         if not self._calibrates():
@@ -353,6 +379,9 @@ class ResidualDetector:
                # the load-gated play operator's gate (take-ups), only where it is used
                **({"play_gate_take_ups": self.play_gate_take_ups}
                   if self.play_gate_take_ups is not None and self.backlash_rad else {}),
+               # the contact constraint's gap scatter (m), only where the play fit is used
+               **({"play_fit_gap_m": self.play_fit_gap_m} if self.play_fit_gap_m is not None and self.backlash_rad
+                  else {}),
                # the joints' compliance read from the trial (rad/N m; None: not read)
                "joint_compliance_rad_per_nm": None if fit.compliance is None else fit.compliance.c_rad_per_nm,
                # the loaded links' mean gap at it (m; the force fit's gap prior scale; None: not read)

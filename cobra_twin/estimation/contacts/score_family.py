@@ -74,7 +74,10 @@ GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.002, 0.003, 0.004, 
                                       "play_sigma": (False, True),
                                       # the load-gated play operator's gate in take-ups (``play_models``;
                                       # None first: the torque-sign model, ties keep it)
-                                      "play_gate_take_ups": (None, 1.0, 2.0)}
+                                      "play_gate_take_ups": (None, 1.0, 2.0),
+                                      # the contact constraint's gap scatter (m; ``play_fit``; None
+                                      # first: the torque-sign model, ties keep it)
+                                      "play_fit_gap_m": (None, 0.005, 0.01)}
 #: why these hand-overs: None is the detector without the play operator (the torque-sign model
 #: throughout, as before it); 1/4, 1/3 and 1/2 of a period are the values first compared on the
 #: held-out figures (1/3 shipped), kept so the folds can confirm or move that choice on training
@@ -87,6 +90,11 @@ HAND_OVERS = GRID["still_play_blend_periods"]
 #: angles on every member with play (a diagnosis against the truth of every member, not a
 #: held-out score: the folds choose among these on their training members' objectives)
 PLAY_GATES = GRID["play_gate_take_ups"]
+#: why these scatters: 5 mm is how far the links the truth has in stance lie from their mean
+#: height at the true link angles (4.5 mm on ``rigid_nominal``: the shell and contact model's own
+#: scatter, a diagnosis against the truth, see ``play_fit``); 1 cm a softer constraint for grounds
+#: that are less of a plane (ripples, sand)
+PLAY_FITS = GRID["play_fit_gap_m"]
 #: kinds of ground whose gap mid-point may also be a fraction of the trial's own stance depth
 #: (see ``depth``): the grid then offers ``depth_fraction`` in place of a fixed mid-point
 DEPTH_GROUNDS = ("deformable",)
@@ -178,14 +186,15 @@ def true_link_angles(trial: Any, t_s: FloatArray, n_joints: int) -> FloatArray:
 def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
            play_fraction: float | None = None, fit: ForceFit | None = None,
            blend_periods: float | None = PLAY_BLEND_PERIODS,
-           play_gate: float | None = None) -> tuple[ContactEstimate, float]:
+           play_gate: float | None = None, play_fit: float | None = None) -> tuple[ContactEstimate, float]:
     """Run one detector on a member (``play_fraction``: the still start's hold, see
     ``still``; None: the detector's default; ``blend_periods``: the play operator's hand-over,
     None: no operator); the estimate and its CPU time (s). ``fit``: the member's force fit
     (:func:`force_fit`, of the same hold and hand-over) to decide from instead of fitting
     again (the grid's fusions differ only in how they decide); ``play_gate``: the load-gated
-    play operator's gate (take-ups; None: the torque-sign model)."""
-    params = {} if method == BASELINE else {**_fit_params(run, play_fraction, blend_periods, play_gate),
+    play operator's gate (take-ups; None: the torque-sign model); ``play_fit``: the contact
+    constraint's gap scatter (m; None: off; see ``play_fit``)."""
+    params = {} if method == BASELINE else {**_fit_params(run, play_fraction, blend_periods, play_gate, play_fit),
                                            **({"fusion": fusion} if fusion else {})}
     c0 = time.process_time()
     detector = make_detector(method, run.model, **params)
@@ -197,35 +206,40 @@ def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
 
 
 def _fit_params(run: MemberRun, play_fraction: float | None, blend_periods: float | None,
-                play_gate: float | None = None) -> dict[str, Any]:
+                play_gate: float | None = None, play_fit: float | None = None) -> dict[str, Any]:
     # the member's detector parameters with the still start's hold, the play operator's hand-over
     # and the load-gated operator's gate (only where set: the shipped detector's parameters unchanged)
     return {**run.params, **({} if play_fraction is None else {"still_play_fraction": play_fraction}),
             "still_play_blend_periods": blend_periods,
-            **({} if play_gate is None else {"play_gate_take_ups": play_gate})}
+            **({} if play_gate is None else {"play_gate_take_ups": play_gate}),
+            **({} if play_fit is None else {"play_fit_gap_m": play_fit})}
 
 
 def timed(run: MemberRun, method: str, fusion: GapFusion | None = None, play_fraction: float | None = None,
           blend_periods: float | None = PLAY_BLEND_PERIODS,
-          play_gate: float | None = None) -> tuple[ContactEstimate, float]:
+          play_gate: float | None = None, play_fit: float | None = None) -> tuple[ContactEstimate, float]:
     """:func:`detect` run :data:`TIMING_REPEATS` times: the estimate and the least CPU time (s)."""
-    runs = [detect(run, method, fusion, play_fraction, None, blend_periods, play_gate) for _ in range(TIMING_REPEATS)]
+    runs = [detect(run, method, fusion, play_fraction, None, blend_periods, play_gate, play_fit)
+            for _ in range(TIMING_REPEATS)]
     return runs[0][0], min(cpu for _, cpu in runs)
 
 
 def force_fit(run: MemberRun, play_fraction: float | None = None,
               blend_periods: float | None = PLAY_BLEND_PERIODS, play_gap_sigma: bool = False,
-              play_gate: float | None = None) -> ForceFit:
+              play_gate: float | None = None, play_fit: float | None = None,
+              first: ForceFit | None = None) -> ForceFit:
     """The main detector's force fit of a member (with its stance depth where its ground's
     fusion reads one), for the grid's candidates to decide from; ``play_fraction`` and
     ``blend_periods`` as in :func:`detect` (the play operator runs until the hold ends);
     ``play_gap_sigma``: the fit also carries the gaps' play uncertainty, which the grid's
-    ``play_sigma`` candidates read (see :func:`grid`); ``play_gate`` as in :func:`detect`."""
-    detector = make_detector(MAIN, run.model, **_fit_params(run, play_fraction, blend_periods, play_gate),
+    ``play_sigma`` candidates read (see :func:`grid`); ``play_gate`` and ``play_fit`` as in
+    :func:`detect`; ``first``: with ``play_fit``, the fit of the same settings without it (its
+    first pass, reused)."""
+    detector = make_detector(MAIN, run.model, **_fit_params(run, play_fraction, blend_periods, play_gate, play_fit),
                              play_gap_sigma=play_gap_sigma)
     if not isinstance(detector, ResidualDetector):  # pragma: no cover - MAIN is a residual detector
         raise ContactError(f"{MAIN} is not a residual detector")
-    return detector.fit(run.motion)
+    return detector.fit(run.motion, first)
 
 
 def scores(run: MemberRun, est: ContactEstimate, cpu_s: float) -> dict[str, Any]:
@@ -308,7 +322,8 @@ def fusion_of(c: dict[str, Any]) -> GapFusion:
     return GapFusion(**{f.name: c[f.name] for f in fields(GapFusion) if f.name in c})
 
 
-def grid(levels: bool = False, blends: bool = False, plays: bool = False, gates: bool = False) -> Grid:
+def grid(levels: bool = False, blends: bool = False, plays: bool = False, gates: bool = False,
+         fits: bool = False) -> Grid:
     """The study's candidates (:data:`GRID`) for :func:`score_folds.choose_kind`; ``levels``:
     also mid-points as fractions of the gap level on :data:`LEVEL_GROUNDS` (whose fits then
     read it); ``blends``: the play operator's hand-overs (:data:`HAND_OVERS`) chosen with the
@@ -316,12 +331,13 @@ def grid(levels: bool = False, blends: bool = False, plays: bool = False, gates:
     ``plays``: every fusion also with the gap weighed by the play's uncertainty
     (:func:`play_sigmas`; the fits then carry it, see :func:`force_fit`); ``gates``: the
     load-gated play operator's gates (:data:`PLAY_GATES`, None the torque-sign model), each
-    with its own fits (see ``score_folds.choose_kind``)."""
+    with its own fits (see ``score_folds.choose_kind``); ``fits``: the contact constraint's gap
+    scatters (:data:`PLAY_FITS`, None off), each with its own fits."""
     settings = play_sigmas() if plays else [False]
     return Grid(fixed_candidates(settings), functools.partial(depth_candidates, plays=settings),
                 DEPTH_GROUNDS + (LEVEL_GROUNDS if levels else ()),
                 grid_values("still_play_fraction"), PLAY_FRACTION, HAND_OVERS if blends else (),
-                PLAY_BLEND_PERIODS, PLAY_GATES if gates else (None,))
+                PLAY_BLEND_PERIODS, PLAY_GATES if gates else (None,), PLAY_FITS if fits else (None,))
 
 
 def fusion_for(choice: dict[str, Any], run: MemberRun) -> GapFusion | None:
@@ -356,9 +372,19 @@ def blend_for(choice: dict[str, Any], run: MemberRun) -> float | None:
 def gate_for(choice: dict[str, Any], run: MemberRun) -> float | None:
     """The chosen gate of the load-gated play operator (take-ups; None: the torque-sign model,
     also where none was chosen) for a member's kind of ground."""
+    return _chosen_number(choice, run, "play_gate_take_ups")
+
+
+def play_fit_for(choice: dict[str, Any], run: MemberRun) -> float | None:
+    """The chosen gap scatter of the contact constraint (m; None: off, also where none was
+    chosen) for a member's kind of ground."""
+    return _chosen_number(choice, run, "play_fit_gap_m")
+
+
+def _chosen_number(choice: dict[str, Any], run: MemberRun, key: str) -> float | None:
     c = choice.get(run.params.get("ground") or "none", {}).get("chosen") or {}
-    g = c.get("play_gate_take_ups")
-    return None if g is None else float(g)
+    v = c.get(key)
+    return None if v is None else float(v)
 
 
 def checks(main: dict[str, Any], base: dict[str, Any]) -> dict[str, bool]:

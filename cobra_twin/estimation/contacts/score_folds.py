@@ -18,6 +18,7 @@ its tests use fake rows.
 
 from __future__ import annotations
 
+import itertools
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
@@ -35,6 +36,7 @@ from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 #: the fourth argument (the play operator's hand-over in gait periods, None: no operator; the
 #: detector's default where not given) only where the grid has ``blends``; a fifth (the load-gated
 #: play operator's gate in take-ups, None: the torque-sign model) only where the grid has ``gates``
+#: (or ``play_fits``); a sixth (the contact constraint's gap scatter in m) only where a play fit is chosen
 RowOf = Callable[..., float]
 PROTOCOLS = ("leave-one-out", "single-train")
 
@@ -55,7 +57,8 @@ class Grid(NamedTuple):
     None: no operator) chosen with the hold, the pair (``default_hold``, ``default_blend``)
     winning a tie (see :func:`choose_kind`); with ``gates`` other than ``(None,)``, the load-gated
     play operator's gates (take-ups; None: the torque-sign model, first in a tie), each a choice
-    of its own."""
+    of its own; so too with ``play_fits`` other than ``(None,)``, the contact constraint's gap
+    scatters (m; None: off, first in a tie; ``play_fit``), with every gate."""
 
     fixed: Sequence[GapFusion]
     depth: Callable[[str, float], Sequence[GapFusion]]
@@ -65,6 +68,7 @@ class Grid(NamedTuple):
     blends: Sequence[float | None] = ()
     default_blend: float | None = PLAY_BLEND_PERIODS
     gates: Sequence[float | None] = (None,)
+    play_fits: Sequence[float | None] = (None,)
 
 
 class KindChoice(NamedTuple):
@@ -73,7 +77,8 @@ class KindChoice(NamedTuple):
     ``still_play_fraction``, ``hold_objective``: mean objectives over ``members``; with the
     grid's ``blends`` also ``still_play_blend_periods``), and the play operator's hand-over
     (gait periods; None: no operator; the detector's default where the grid has no ``blends``), and
-    the load-gated play operator's gate (take-ups; None: the torque-sign model)."""
+    the load-gated play operator's gate (take-ups; None: the torque-sign model), and the
+    contact constraint's gap scatter (m; None: no play fit)."""
 
     members: tuple[str, ...]
     fusion: GapFusion
@@ -81,6 +86,7 @@ class KindChoice(NamedTuple):
     chosen: dict[str, Any]
     blend_periods: float | None = PLAY_BLEND_PERIODS
     play_gate: float | None = None
+    play_fit: float | None = None
 
 
 def leave_one_out_folds(members: Sequence[tuple[str, str]]) -> list[Fold]:
@@ -141,20 +147,25 @@ def choose_kind(kind: str, names: Sequence[str], grid: Grid, row_of: RowOf) -> K
     as its fifth argument, and a gate's choice is made as :func:`choose_one` makes it (with a
     gate the operator runs from the still start, so no hand-over is chosen: None). The gates'
     choices compete on their mean hold objective, a tie to the first (None first in
-    :data:`score_family.PLAY_GATES`); the choice's row then has ``play_gate_take_ups``."""
-    if tuple(grid.gates) == (None,):
+    :data:`score_family.PLAY_GATES`); the choice's row then has ``play_gate_take_ups``. With
+    ``play_fits`` each (gate, gap scatter) pair likewise, the scatter ``row_of``'s sixth argument
+    (given only where set), the row's ``play_fit_gap_m`` (None first: ties keep it off)."""
+    if tuple(grid.gates) == (None,) and tuple(grid.play_fits) == (None,):
         return choose_one(kind, names, grid, row_of)
     choices = []
-    for gate in grid.gates:
-        sub = grid._replace(gates=(None,)) if gate is None else \
-            grid._replace(gates=(None,), blends=(None,), default_blend=None)
+    for gate, play_fit in itertools.product(grid.gates, grid.play_fits):
+        sub = grid._replace(gates=(None,), play_fits=(None,)) if gate is None else \
+            grid._replace(gates=(None,), play_fits=(None,), blends=(None,), default_blend=None)
+        extra = (gate,) if play_fit is None else (gate, play_fit)
 
-        def gated(n: str, f: GapFusion, h: float | None, b: float | None = PLAY_BLEND_PERIODS,
-                  g: float | None = gate) -> float:
-            return row_of(n, f, h, b, g)
+        def setting(n: str, f: GapFusion, h: float | None, b: float | None = PLAY_BLEND_PERIODS,
+                    more: tuple[float | None, ...] = extra) -> float:
+            return row_of(n, f, h, b, *more)
 
-        c = choose_one(kind, names, sub, gated)
-        choices.append(c._replace(play_gate=gate, chosen={**c.chosen, "play_gate_take_ups": gate}))
+        c = choose_one(kind, names, sub, setting)
+        fitted = {} if tuple(grid.play_fits) == (None,) else {"play_fit_gap_m": play_fit}
+        choices.append(c._replace(play_gate=gate, play_fit=play_fit,
+                                  chosen={**c.chosen, "play_gate_take_ups": gate, **fitted}))
     # max() keeps the first of equal objectives: a tie goes to the grid's order
     return max(choices, key=lambda c: float(c.chosen["hold_objective"]))
 
@@ -206,18 +217,20 @@ def stability(choices: Sequence[tuple[str, KindChoice]]) -> dict[str, dict[str, 
     out: dict[str, dict[str, Any]] = {}
     for kind in sorted({k for k, _ in choices}):
         mine = [c for k, c in choices if k == kind]
-        keys = [(c.fusion, c.play_fraction, c.blend_periods, c.play_gate) for c in mine]
+        keys = [(c.fusion, c.play_fraction, c.blend_periods, c.play_gate, c.play_fit) for c in mine]
         common, n_common = Counter(keys).most_common(1)[0]
         rows = [{**fusion_fields(c.fusion), "still_play_fraction": c.play_fraction,
                  "still_play_blend_periods": c.blend_periods,
-                 **({} if c.play_gate is None else {"play_gate_take_ups": c.play_gate})} for c in mine]
+                 **({} if c.play_gate is None else {"play_gate_take_ups": c.play_gate}),
+                 **({} if c.play_fit is None else {"play_fit_gap_m": c.play_fit})} for c in mine]
         # every constant any fold's fusion has (a fusion type of the study may add some; None where absent)
         names = dict.fromkeys(name for r in rows for name in r)
         per_constant = {name: dict(Counter(str(r.get(name)) for r in rows)) for name in names}
         out[kind] = {"folds": len(mine), "distinct": len(set(keys)), "same_as_most_common": n_common,
                      "most_common": {**fusion_fields(common[0]), "still_play_fraction": common[1],
                                      "still_play_blend_periods": common[2],
-                                     **({} if common[3] is None else {"play_gate_take_ups": common[3]})},
+                                     **({} if common[3] is None else {"play_gate_take_ups": common[3]}),
+                                     **({} if common[4] is None else {"play_fit_gap_m": common[4]})},
                      "per_constant": per_constant}
     return out
 

@@ -67,6 +67,7 @@ from cobra_twin.estimation.contacts.score_family import (
     fusion_for,
     blend_for,
     gate_for,
+    play_fit_for,
     grid,
     hold_objective,
     member_line,
@@ -147,39 +148,45 @@ class GridRows:
         self._runs = {r.member.name: r for r in runs}
         self._fit_of = fit_of
         self._play_gap_sigma = play_gap_sigma  # the fits carry the gaps' play uncertainty (``play_sigma`` rows)
-        self._fits: dict[tuple[str, float | None, float | None, float | None], ForceFit] = {}
+        self._fits: dict[tuple[str, float | None, float | None, float | None, float | None], ForceFit] = {}
         self._true: dict[str, BoolArray] = {}
-        self._rows: dict[tuple[str, GapFusion, float | None, float | None, float | None], float] = {}
+        self._rows: dict[tuple[str, GapFusion, float | None, float | None, float | None, float | None], float] = {}
         self.cpu_s = 0.0
 
     def fit(self, name: str, play_fraction: float | None, blend_periods: float | None,
-            play_gate: float | None = None) -> ForceFit:
+            play_gate: float | None = None, play_fit: float | None = None) -> ForceFit:
         """The member's force fit with this hold and hand-over (with a load-gated operator's
-        ``play_gate``: neither is read, one fit per gate), once per fit setting."""
-        if self._fit_of is not None and (blend_periods != PLAY_BLEND_PERIODS or play_gate is not None):
+        ``play_gate``: neither is read, one fit per gate; with the contact constraint's
+        ``play_fit``, a second pass from the fit without it), once per fit setting."""
+        if self._fit_of is not None and (blend_periods != PLAY_BLEND_PERIODS or play_gate is not None
+                                         or play_fit is not None):
             raise ContactError(f"hand-over {blend_periods} with a study's own fit; its rows are for the detector's "
                                f"default {PLAY_BLEND_PERIODS:.3f} only (use GridRows without fit_of)")
         if play_gate is not None:
             blend_periods = None
         hold = None if blend_periods is None or self._fit_of is not None else \
             PLAY_FRACTION if play_fraction is None else play_fraction
-        key = (name, hold, blend_periods, play_gate)
+        key = (name, hold, blend_periods, play_gate, play_fit)
         if key not in self._fits:
             run = self._runs[name]
-            gate = {} if play_gate is None else {"play_gate": play_gate}  # only where set (see __call__)
+            gate: dict[str, Any] = {} if play_gate is None else {"play_gate": play_gate}  # only where set (see __call__)
+            if play_fit is not None:  # its first pass is the fit without it
+                gate.update(play_fit=play_fit, first=self.fit(name, play_fraction, blend_periods, play_gate))
             self._fits[key] = self._fit_of(run) if self._fit_of is not None else force_fit(run, hold, blend_periods,
                                                                                           self._play_gap_sigma, **gate)
         return self._fits[key]
 
     def __call__(self, name: str, fusion: GapFusion, play_fraction: float | None,
-                 blend_periods: float | None = PLAY_BLEND_PERIODS, play_gate: float | None = None) -> float:
+                 blend_periods: float | None = PLAY_BLEND_PERIODS, play_gate: float | None = None,
+                 play_fit: float | None = None) -> float:
         c0, run = time.process_time(), self._runs[name]
-        fit = self.fit(name, play_fraction, blend_periods, play_gate)
-        key = (name, _decided_as(fusion, fit), play_fraction, blend_periods, play_gate)
+        fit = self.fit(name, play_fraction, blend_periods, play_gate, play_fit)
+        key = (name, _decided_as(fusion, fit), play_fraction, blend_periods, play_gate, play_fit)
         if key not in self._rows:
             # the gate passed only where set: without one, detect is called as before the option
             est, _ = detect(run, MAIN, fusion, play_fraction, fit, blend_periods,
-                            **({} if play_gate is None else {"play_gate": play_gate}))
+                            **({} if play_gate is None else {"play_gate": play_gate}),
+                            **({} if play_fit is None else {"play_fit": play_fit}))
             if name not in self._true:
                 self._true[name] = true_stance(run.truth, est.t_s, run.mass_kg * GRAVITY_MPS2, OBJECTIVE_RULE)
             figures = objective_figures(run, est, self._true[name], play_fraction is not None)
@@ -234,7 +241,7 @@ def score_member(run: MemberRun, choice: dict[str, Any]) -> tuple[dict[str, Any]
     its per-member entry (checks, observer and baseline figures, onset misses, the truth's
     ceiling) and its two rows (observer, baseline); the lines printed on stderr."""
     est, cpu = timed(run, MAIN, fusion_for(choice, run), play_fraction_for(choice, run), blend_for(choice, run),
-                     gate_for(choice, run))
+                     gate_for(choice, run), play_fit_for(choice, run))
     main = scores(run, est, cpu)
     base = scores(run, *detect(run, BASELINE))
     misses = diagnose_onsets(est.state, est.t_s, run.truth, run.mass_kg, run.period_s, t_from_s=SKIP_S)
@@ -256,7 +263,8 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
                     joint_truth: bool = False, protocol: str = "leave-one-out",
                     rigid_calibration: bool = False,
                     shipped_blend_periods: float | None = PLAY_BLEND_PERIODS, play_sigma: bool = False,
-                    play_gate: bool = False, shipped_play_gate: float | None = None) -> dict[str, Any]:
+                    play_gate: bool = False, shipped_play_gate: float | None = None,
+                    play_fit: bool = False) -> dict[str, Any]:
     """The whole study (see module doc) under ``protocol`` (one of ``score_folds.PROTOCOLS``):
     one JSON-able summary; ``joint_truth``: the oracle of :func:`read_member` (constants
     chosen and members scored on the true link angles); ``rigid_calibration``: every rigid
@@ -268,13 +276,15 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     (``play_gap``; off by default: ``analyze`` does not ship it, see its module doc);
     ``play_gate``: the grid also offers the load-gated play operator at each of
     ``score_family.PLAY_GATES`` (``play_models``; off by default, not shipped);
-    ``shipped_play_gate``: the ``shipped`` part scored with that gate (take-ups; None: as shipped)."""
+    ``shipped_play_gate``: the ``shipped`` part scored with that gate (take-ups; None: as shipped);
+    ``play_fit``: the grid also offers the contact constraint's link angles at each of
+    ``score_family.PLAY_FITS`` (``play_fit``; off by default, not shipped)."""
     c0 = time.process_time()
     runs = _read_all(logs, motion_source, joint_truth, rigid_calibration)
     by_name = {r.member.name: r for r in runs}
     folds = folds_for(protocol, [(r.member.name, kind_of(r), r.member.train) for r in runs])
     c_read, rows_of, the_grid = time.process_time(), GridRows(runs, play_gap_sigma=play_sigma), \
-        grid(rigid_calibration, blends=True, plays=play_sigma, gates=play_gate)
+        grid(rigid_calibration, blends=True, plays=play_sigma, gates=play_gate, fits=play_fit)
     rows, per_member, fold_choices = [], {}, []
     for fold in folds:
         choice = choose_fold(fold, the_grid, rows_of)

@@ -197,3 +197,32 @@ def test_the_gates_compete_on_their_hold_objective_and_a_tie_keeps_the_torque_si
     assert tie.play_gate is None and tie.chosen["play_gate_take_ups"] is None
     plain = choose_kind("rigid", ("a",), GRID, FakeRows({}, {}))
     assert plain.play_gate is None and "play_gate_take_ups" not in plain.chosen
+
+
+class FittedRows:
+    """Objectives that depend on the contact constraint's gap scatter alone (the sixth
+    argument, given only where a play fit is set); records the settings read."""
+
+    def __init__(self, by_fit: Mapping[float | None, float]) -> None:
+        self.by_fit = by_fit
+        self.settings: set[tuple[float | None, ...]] = set()
+
+    def __call__(self, name: str, fusion: GapFusion, play: float | None, blend: float | None = None,
+                 *more: float | None) -> float:
+        self.settings.add(more)
+        return self.by_fit[more[1] if len(more) > 1 else None]
+
+
+def test_the_play_fits_compete_on_their_hold_objective_and_a_tie_keeps_them_off() -> None:
+    grid = GRID._replace(blends=(None, PLAY_BLEND_PERIODS), play_fits=(None, 0.005, 0.01))
+    rows = FittedRows({None: 0.5, 0.005: 0.7, 0.01: 0.6})
+    c = choose_kind("rigid", ("a", "b"), grid, rows)
+    assert (c.play_fit, c.chosen["play_fit_gap_m"]) == (0.005, 0.005) and c.play_gate is None
+    assert c.blend_periods == PLAY_BLEND_PERIODS  # with a play fit the hand-over is still chosen
+    assert rows.settings == {(None,), (None, 0.005), (None, 0.01)}  # off: read without a scatter
+    tie = choose_kind("rigid", ("a",), grid, FittedRows({None: 0.5, 0.005: 0.5, 0.01: 0.5}))
+    assert tie.play_fit is None and tie.chosen["play_fit_gap_m"] is None
+    st = stability([("rigid", c), ("rigid", tie)])["rigid"]
+    assert st["per_constant"]["play_fit_gap_m"] == {"0.005": 1, "None": 1} and st["distinct"] == 2
+    plain = choose_kind("rigid", ("a",), GRID, FakeRows({}, {}))
+    assert plain.play_fit is None and "play_fit_gap_m" not in plain.chosen

@@ -1,0 +1,164 @@
+"""Link angles behind the gear play from the contact constraint: loaded links lie on the ground.
+
+The encoders read the servo shafts; each link sits somewhere within half the play ``b / 2`` of
+its shaft. The torque-sign model (``inputs.backlash_corrected``) puts it at ``-(b / 2) tanh(tau /
+take_up)``, which leaves about 2 deg RMS of link-angle error with 6-9 deg of play and, through
+the chain, puts the links the truth has in stance 10 mm apart in height (the spread of the
+loaded links' lowest points about their mean, per sample; 4.5 mm from the true link angles:
+the shell and contact model's own scatter; ``rigid_nominal``). As legged-robot leg odometry
+does, the links that carry load tell where the others are: they lie on the ground. So, per
+sample, the play positions ``d`` (J,) (the link angle less the torque-sign model's) are those
+that minimise
+
+    sum_{l loaded} (z_l + dz_l/dq . d - c)^2 / s_g^2  +  sum_j d_j^2 / s_j^2
+
+over ``d`` and the ground's height ``c`` (the plane level in the head attitude's world frame:
+the attitude is measured, and a tilt left free took the constraint's information away in the
+diagnosis below), one Gauss-Newton step at a time from the torque-sign angles, each step's link
+angles clipped into the play (:func:`fit_play`). ``z_l`` is the height of link ``l``'s lowest
+shell point (``isolate.candidate_points``), ``dz_l/dq`` the derivative of that point held fixed
+to its link (:func:`height_jacobian`; the soft support point of a rolled flat underside also
+slides on its own, about 1 % of the derivative); ``s_g`` the
+loaded links' scatter about the plane (``gap_sigma_m``, the study's constant); ``s_j`` how
+unsure the torque-sign model is of joint ``j``'s side, ``(b / 2) sqrt(1 - tanh^2(tau / take_up))``
+(half the play at zero torque, the play taken up at several take-ups) with a floor of
+:data:`PRIOR_FLOOR_FRACTION` of half the play. The loaded links are those a first force fit
+finds carrying a clear share of the weight (``compliance.loaded_links``); on sand they sit
+at about one stance depth, the same for all, which the plane's height absorbs. The temporal
+smoothness is the detector's own conditioning (a zero-phase 3 Hz low-pass of the angles,
+``inputs.condition_motion``), which the second force fit runs on.
+
+Measured against the family's true link angles and the gaps they give (``score_play_fit``,
+``benchmarks/play_angles.py --play-fit``; see that module's doc for the table): the link angles
+move little (RMS over the gait 0.0-0.2 deg nearer the truth; pitch joints near the true onsets
+0.0-0.4 deg), but the kinematic gaps the decoder reads come 2-3 times nearer to those of the
+true angles (RMS 15-18 mm -> 5-9 mm on every member with 6-9 deg of play; just before the true
+onsets their mean bias +5..+10 mm -> +2..+4 mm), where the load-gated operator
+(``play_models``), 0.2-0.5 deg nearer in angle, put the gaps further off (17-29 mm).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.dynamics import ChainModel, ChainState
+from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, condition_motion
+from cobra_twin.estimation.contacts.isolate import IsolationConfig, shell_points
+from cobra_twin.estimation.contacts.residual import MotionInput, prepare
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: the torque-sign model's uncertainty never below this share of half the play: far past the
+#: take-up the side is sure, but the model's take-up and the servo's friction are not exact
+PRIOR_FLOOR_FRACTION = 0.05
+#: Gauss-Newton steps from the torque-sign angles (the second moves the gaps by under 1 mm)
+ITERATIONS = 2
+#: the ground's height is free: its prior (1 / m^2) only keeps a sample without loaded links solvable
+_HEIGHT_PRIOR_PER_M2 = 1e-9
+
+
+@dataclass(frozen=True)
+class PlayFit:
+    """Link angles behind the gear play fitted to the contact constraint (see module doc).
+
+    Attributes
+    ----------
+    q_link_rad : (N, J) link angles, rad, each within half the play of its shaft.
+    offset_rad : (N, J) ``q_link_rad`` less the torque-sign model's link angles, rad.
+    n_loaded : (N,) links taken as loaded at each sample.
+    gap_sigma_m : the loaded links' scatter about the plane the fit allowed, m.
+    iterations : Gauss-Newton steps taken.
+    """
+
+    q_link_rad: FloatArray
+    offset_rad: FloatArray
+    n_loaded: NDArray[np.int64]
+    gap_sigma_m: float
+    iterations: int
+
+
+def prior_sigma(tau_nm: FloatArray, play_rad: float, take_up_nm: float = TAKE_UP_NM) -> FloatArray:
+    """How unsure (N, J) rad the torque-sign model is of each link's place in the play:
+    ``(b / 2) sqrt(1 - tanh^2(tau / take_up))``, at least :data:`PRIOR_FLOOR_FRACTION` of ``b / 2``."""
+    half = 0.5 * play_rad
+    out: FloatArray = half * (np.sqrt(1.0 - np.tanh(tau_nm / take_up_nm) ** 2) + PRIOR_FLOOR_FRACTION)
+    return out
+
+
+def lowest_points(model: ChainModel, st: ChainState, isolation: IsolationConfig) -> FloatArray:
+    """Each link's lowest candidate shell point (n, L, 3), world axes, head origin at 0."""
+    pts = shell_points(model, st, isolation)  # (n, L, P, 3)
+    low: FloatArray = np.take_along_axis(pts, pts[..., 2].argmin(axis=2)[:, :, None, None], axis=2)[:, :, 0]
+    return low
+
+
+def height_jacobian(model: ChainModel, st: ChainState, points: FloatArray) -> FloatArray:
+    """``dz_l / dq_k`` (n, L, J) m/rad: the height change of the world points ``points`` (n, L, 3),
+    each fixed to its link ``l``, per radian of joint ``k`` (which moves the links after it):
+    the z component of ``z_k x (x_l - p_k)``."""
+    z = st.z_world_joint[:, 1:]  # (n, J, 3) joint axes
+    p = st.p_world_link[:, 1:]  # (n, J, 3) joint origins
+    r = points[:, None, :, :] - p[:, :, None, :]  # (n, J, L, 3)
+    dz = z[:, :, None, 0] * r[..., 1] - z[:, :, None, 1] * r[..., 0]  # (n, J, L)
+    moved = np.arange(model.n_links)[None, :] >= np.arange(1, model.n_links)[:, None]  # (J, L)
+    out: FloatArray = np.transpose(dz * moved[None], (0, 2, 1))
+    return out
+
+
+def _step(points: FloatArray, jac: FloatArray, loaded: BoolArray, offset: FloatArray, sigma: FloatArray,
+          gap_sigma_m: float) -> FloatArray:
+    """One Gauss-Newton increment (n, J) rad of the play offsets: the normal equations of the
+    loaded links' heights about a level plane of free height and the prior on the offsets
+    (current ``offset`` (n, J), uncertainty ``sigma`` (n, J)), solved per sample."""
+    n, L, J = jac.shape
+    A = np.concatenate([jac, -np.ones((n, L, 1))], axis=2)  # (n, L, J + 1): offsets, then the height
+    w = loaded / gap_sigma_m**2
+    H = np.einsum("nl,nli,nlj->nij", w, A, A)
+    g = np.einsum("nl,nli,nl->ni", w, A, points[..., 2])
+    prior = np.concatenate([1.0 / sigma**2, np.full((n, 1), _HEIGHT_PRIOR_PER_M2)], axis=1)
+    H[:, np.arange(J + 1), np.arange(J + 1)] += prior
+    g[:, :J] += offset / sigma**2
+    step: FloatArray = np.linalg.solve(H, -g[..., None])[:, :J, 0]
+    return step
+
+
+def fit_play(model: ChainModel, corrected: MotionInput, shaft_rad: FloatArray, loaded: BoolArray, play_rad: float,
+             isolation: IsolationConfig, cutoff_hz: float | None, gap_sigma_m: float,
+             iterations: int = ITERATIONS) -> PlayFit:
+    """The link angles of the contact constraint (see module doc).
+
+    Parameters
+    ----------
+    corrected : the motion with the torque-sign model's link angles (the prior), (N, J) rad.
+    shaft_rad : (N, J) the shaft (encoder) angles, rad: the play's centre.
+    loaded : (N, L) links taken as carrying load at each sample (a first force fit's).
+    play_rad : the whole play ``b``, rad (the robot description's).
+    cutoff_hz : the detector's conditioning low-pass, under which the heights are read.
+    gap_sigma_m : the loaded links' scatter about the plane, m.
+    """
+    n, J = corrected.q_rad.shape
+    if shaft_rad.shape != (n, J) or loaded.shape != (n, model.n_links):
+        raise ContactError(f"shaft angles {shaft_rad.shape} and loaded links {loaded.shape}; expected "
+                           f"{(n, J)} and {(n, model.n_links)}")
+    if not (play_rad > 0 and gap_sigma_m > 0 and iterations >= 1):
+        raise ContactError(f"play {play_rad} rad, gap sigma {gap_sigma_m} m, {iterations} steps; all must be "
+                           "positive (no play: nothing to fit)")
+    sigma = prior_sigma(corrected.tau_nm, play_rad)
+    lo, hi = shaft_rad - 0.5 * play_rad, shaft_rad + 0.5 * play_rad
+    q = corrected.q_rad
+    for _ in range(iterations):
+        prep = prepare(model, condition_motion(replace(corrected, q_rad=q), cutoff_hz))
+        offset = q - corrected.q_rad
+        step = np.empty_like(q)
+        for rows in prep.blocks():
+            st = prep.state_rows(rows)
+            points = lowest_points(model, st, isolation)
+            step[rows] = _step(points, height_jacobian(model, st, points), loaded[rows], offset[rows],
+                               sigma[rows], gap_sigma_m)
+        q = np.clip(q + step, lo, hi)
+    return PlayFit(q, q - corrected.q_rad, loaded.sum(axis=1).astype(np.int64), gap_sigma_m, iterations)
