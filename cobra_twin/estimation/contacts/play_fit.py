@@ -30,11 +30,12 @@ smoothness is the detector's own conditioning (a zero-phase 3 Hz low-pass of the
 
 Measured against the family's true link angles and the gaps they give (``score_play_fit``,
 ``benchmarks/play_angles.py --play-fit``; see that module's doc for the table): the link angles
-move little (RMS over the gait 0.0-0.2 deg nearer the truth; pitch joints near the true onsets
+move little (RMS over the gait 0.0-0.14 deg nearer the truth; pitch joints near the true onsets
 0.0-0.4 deg), but the kinematic gaps the decoder reads come 2-3 times nearer to those of the
 true angles (RMS 15-18 mm -> 5-9 mm on every member with 6-9 deg of play; just before the true
 onsets their mean bias +5..+10 mm -> +2..+4 mm), where the load-gated operator
-(``play_models``), 0.2-0.5 deg nearer in angle, put the gaps further off (17-29 mm).
+(``play_models``), 0.1-0.5 deg nearer in angle, put the gaps further off (16-29 mm; a scratch
+measurement, see ``score_play_fit``).
 """
 
 from __future__ import annotations
