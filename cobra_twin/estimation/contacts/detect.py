@@ -58,6 +58,7 @@ from cobra_twin.estimation.contacts.still import (
     PLAY_FRACTION,
     StillStart,
     find_still_start,
+    hand_over_share,
     play_operator_angles,
 )
 from cobra_twin.estimation.contacts.residual import (
@@ -242,19 +243,25 @@ class ResidualDetector:
         if self.play_fit_gap_m is None or not self.backlash_rad:
             return self._fit_angles(motion, corrected)
         out = self._fit_angles(motion, corrected) if first is None else first
-        return self._fit_angles(motion, self._play_fit(motion, corrected, out))
+        # the stance depth stays the first pass's: the constraint lays the loaded links onto one
+        # plane, so the second pass's gaps no longer show how far they sink below one another
+        return self._fit_angles(motion, self._play_fit(motion, corrected, out), out.depth)
 
     def _play_fit(self, motion: MotionInput, corrected: MotionInput, first: ForceFit) -> MotionInput:
         """``corrected`` with the link angles of the contact constraint (``play_fit.fit_play``)
-        from the links ``first`` finds loaded (``compliance.loaded_links``)."""
+        from the links ``first`` finds loaded (``compliance.loaded_links``), the still start's play
+        operator's angles taken as known in its share (:func:`still.hand_over_share`)."""
         weight = self.model.total_mass_kg * abs(float(G_WORLD_MPS2[2]))
+        hand = None if self.play_gate_take_ups is not None else self._operator_hand_over(motion)
+        known = None if hand is None else 1.0 - hand_over_share(motion.t_s, *hand)
         fitted = fit_play(self.model, corrected, motion.q_rad, loaded_links(first.forces.fn_n, weight),
                           float(self.backlash_rad or 0.0), self.isolation, self.motion_cutoff_hz,
-                          float(self.play_fit_gap_m or 0.0))
+                          float(self.play_fit_gap_m or 0.0), known=known)
         return replace(corrected, q_rad=fitted.q_link_rad)
 
-    def _fit_angles(self, motion: MotionInput, corrected: MotionInput) -> ForceFit:
-        """The whole of :meth:`fit` on the link angles ``corrected``."""
+    def _fit_angles(self, motion: MotionInput, corrected: MotionInput, depth: StanceDepth | None = None) -> ForceFit:
+        """The whole of :meth:`fit` on the link angles ``corrected`` (with the stance depth
+        ``depth`` where given, else read from this fit where the fusion reads one)."""
         conditioned = condition_motion(corrected, self.motion_cutoff_hz)
         compliance = None
         if not self._calibrates():
@@ -271,7 +278,9 @@ class ResidualDetector:
         fusion = self.effective_fusion()
         if self.play_gap_sigma or (self.play_gap_sigma is None and fusion is not None and fusion.play_sigma):
             out = replace(out, gap_sigma_m=gap_play_sigma(prep, self.isolation, self.backlash_rad))
-        return out if fusion is None or fusion.depth_fraction is None else replace(out, depth=self._depth(out))
+        if fusion is None or fusion.depth_fraction is None:
+            return out
+        return replace(out, depth=self._depth(out) if depth is None else depth)
 
     def _link_angles(self, motion: MotionInput) -> MotionInput:
         """``motion`` with its shaft angles turned into link angles behind the gear play: the
@@ -291,15 +300,23 @@ class ResidualDetector:
         back to ``corrected`` over ``still_play_blend_periods`` of the trial's gait period
         (see ``still``); ``corrected`` where the detector does not hold the still start, the
         robot does not lie straight or has no play."""
-        if self.still_play_blend_periods is None or not (self.still_start and self.backlash_rad):
+        hand = self._operator_hand_over(motion)
+        if hand is None:
             return corrected
+        still, blend = hand
+        return replace(corrected, q_rad=play_operator_angles(motion.t_s, motion.q_rad, corrected.q_rad, still,
+                                                             float(self.backlash_rad or 0.0), blend))
+
+    def _operator_hand_over(self, motion: MotionInput) -> tuple[StillStart, float] | None:
+        """The straight still start whose play operator :meth:`_play_taken_up` runs, and its
+        hand-over (s); None where it does not run."""
+        if self.still_play_blend_periods is None or not (self.still_start and self.backlash_rad):
+            return None
         still = self._still(motion)
         if not (still.found and still.straight):
-            return corrected
+            return None
         period = dominant_period_s(motion.q_rad, motion.t_s)
-        blend = self.still_play_blend_periods * period if period else 0.0
-        return replace(corrected, q_rad=play_operator_angles(motion.t_s, motion.q_rad, corrected.q_rad, still,
-                                                             self.backlash_rad, blend))
+        return still, (self.still_play_blend_periods * period if period else 0.0)
 
     def _calibration(self, conditioned: MotionInput, motion: MotionInput) -> tuple[JointCompliance, ForceFitParts]:
         """The joints' compliance and gap level from a first force fit of the play-corrected,

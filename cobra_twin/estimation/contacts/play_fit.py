@@ -26,7 +26,17 @@ unsure the torque-sign model is of joint ``j``'s side, ``(b / 2) sqrt(1 - tanh^2
 finds carrying a clear share of the weight (``compliance.loaded_links``); on sand they sit
 at about one stance depth, the same for all, which the plane's height absorbs. The temporal
 smoothness is the detector's own conditioning (a zero-phase 3 Hz low-pass of the angles,
-``inputs.condition_motion``), which the second force fit runs on.
+``inputs.condition_motion``), which the second force fit runs on. Where the still start's
+play operator knows the angles (a straight robot at rest: links straight until the shafts
+meet them; ``still.hand_over_share``) the prior is sure in that share (``known``).
+
+In the detector (``ResidualDetector.play_fit_gap_m``, off by default) the whole fit runs
+twice, as the compliance calibration does: a first fit on the torque-sign angles, whose loaded
+links give the constraint, then the fit on the constraint's angles; the trial's stance depth
+(sand) stays the first pass's, because the constraint lays the loaded links onto one plane by
+construction and the second pass's gaps no longer show how far they sink below one another
+(``sand_nominal``: the depth the second pass would read falls from 41 to 18 mm, and the fusion's
+mid-point, a fraction of it, with it: duty error 0.001 -> 0.099 with the shipped fusion).
 
 Measured against the family's true link angles and the gaps they give (``score_play_fit``,
 ``benchmarks/play_angles.py --play-fit``; see that module's doc for the table): the link angles
@@ -36,6 +46,39 @@ true angles (RMS 15-18 mm -> 5-9 mm on every member with 6-9 deg of play; just b
 onsets their mean bias +5..+10 mm -> +2..+4 mm), where the load-gated operator
 (``play_models``), 0.1-0.5 deg nearer in angle, put the gaps further off (16-29 mm; a scratch
 measurement, see ``score_play_fit``).
+
+Held out (``benchmarks/contact_accuracy.py --leave-out --play-fit``, branch playfit from main
+f727e74, leave-one-out; the grid offers gap scatters None / 5 mm / 1 cm, ``score_family.PLAY_FITS``,
+each with its own fits, beside every other constant): every one of the 11 folds chose the play
+fit on its training members (rigid 5 folds at 5 mm, 1 at 1 cm; sand 4 at 1 cm, 1 at 5 mm).
+Without -> with (stance at 2 % of the weight; onset and lift-off F1 within 5 % of the period)::
+
+    member               chose   state F1      onset F1    lift-off F1  duty error     first lift-off ms
+    rigid_nominal          0.01  0.925 0.943  0.52 0.65  0.67 0.76  0.043 0.042    +70   +20
+    rigid_soft_light      0.005  0.920 0.934  0.45 0.63  0.71 0.69  0.068 0.065    -20   -20
+    rigid_stiff_round     0.005  0.876 0.876  0.59 0.59  0.44 0.44  0.085 0.085    -50   -50
+    rigid_heavy_play_g2   0.005  0.895 0.929  0.59 0.70  0.59 0.70  0.035 0.017    -10   -30
+    rigid_g2_mu08         0.005  0.933 0.927  0.74 0.73  0.82 0.85  0.034 0.037    -50   -40
+    ripples               0.005  0.888 0.911  0.64 0.64  0.69 0.65  0.023 0.058   +130  +110
+    sand_nominal           0.01  0.947 0.957  0.59 0.71  0.58 0.72  0.022 0.005    -60   +20
+    sand_soft_round        0.01  0.885 0.894  0.21 0.23  0.19 0.35  0.149 0.144   +270    +0
+    sand_firm_light        0.01  0.949 0.958  0.67 0.86  0.62 0.69  0.016 0.031    +60   +70
+    sand_g2_play           0.01  0.951 0.961  0.73 0.77  0.54 0.76  0.008 0.003    +40   +10
+    sand_heavy            0.005  0.955 0.956  0.79 0.79  0.74 0.74  0.035 0.035    -30   -30
+
+Targets met, of 11: state F1 >= 0.85 at 1 / 2 / 5 % 11 / 11 / 10 -> 11 / 11 / 11; onset F1 >= 0.8
+0 -> 1 (``sand_firm_light``); duty error <= 0.05 8 -> 7 (``ripples`` .023 -> .058, whose ground is
+not a plane); first lift-off within 100 ms 9 -> 10 (``sand_soft_round`` +270 -> 0 ms); beats the
+baseline on every figure 7 -> 8. Onset F1 up on 7 members (by 0.02-0.19), level on 3, down on 1
+(``rigid_g2_mu08``, 1.5 deg of play, by 0.01). Mean held-out hold objective rigid 1.998 -> 2.114,
+sand 1.884 -> 2.155. The detector's real-time factor with it 17-21x on sand, 21-26x on rigid
+ground with play (the same run's shipped detector without it: 28-36x, 50-59x; the fit runs
+twice). The design was iterated once on these
+held-out figures: the first run, with the depth read on the second pass and no sure prior at
+the still start, had sand duty and first lift-off fall (``sand_nominal`` duty .022 -> .068,
+first lift-off -60 -> -140 ms; counts duty 7, first lift-off 7, onset 2); the stance depth
+then stayed the first pass's (the argument above). ``analyze`` does not ship the option: the
+duty count falls by one.
 """
 
 from __future__ import annotations
@@ -130,7 +173,7 @@ def _step(points: FloatArray, jac: FloatArray, loaded: BoolArray, offset: FloatA
 
 def fit_play(model: ChainModel, corrected: MotionInput, shaft_rad: FloatArray, loaded: BoolArray, play_rad: float,
              isolation: IsolationConfig, cutoff_hz: float | None, gap_sigma_m: float,
-             iterations: int = ITERATIONS) -> PlayFit:
+             iterations: int = ITERATIONS, known: FloatArray | None = None) -> PlayFit:
     """The link angles of the contact constraint (see module doc).
 
     Parameters
@@ -141,6 +184,10 @@ def fit_play(model: ChainModel, corrected: MotionInput, shaft_rad: FloatArray, l
     play_rad : the whole play ``b``, rad (the robot description's).
     cutoff_hz : the detector's conditioning low-pass, under which the heights are read.
     gap_sigma_m : the loaded links' scatter about the plane, m.
+    known : (N,) the share, 0-1, of each sample's prior angles known outright (the still
+        start's play operator, exact while the shafts drive the links from lying straight:
+        ``still.hand_over_share``): there the prior's uncertainty falls to its floor in that
+        share (None: nowhere).
     """
     n, J = corrected.q_rad.shape
     if shaft_rad.shape != (n, J) or loaded.shape != (n, model.n_links):
@@ -150,6 +197,9 @@ def fit_play(model: ChainModel, corrected: MotionInput, shaft_rad: FloatArray, l
         raise ContactError(f"play {play_rad} rad, gap sigma {gap_sigma_m} m, {iterations} steps; all must be "
                            "positive (no play: nothing to fit)")
     sigma = prior_sigma(corrected.tau_nm, play_rad)
+    if known is not None:
+        share = np.clip(np.asarray(known, float), 0.0, 1.0)[:, None]
+        sigma = (1.0 - share) * sigma + share * (PRIOR_FLOOR_FRACTION * 0.5 * play_rad)
     lo, hi = shaft_rad - 0.5 * play_rad, shaft_rad + 0.5 * play_rad
     q = corrected.q_rad
     for _ in range(iterations):

@@ -128,8 +128,16 @@ def play_operator_angles(t_s: FloatArray, q_shaft_rad: FloatArray, q_loaded_rad:
         return q_loaded_rad
     stop = int(np.searchsorted(t_s, still.hold_s + max(blend_s, 0.0), side="right"))
     driven = play_operator(q_shaft_rad[:stop], play_rad, np.zeros(q_shaft_rad.shape[1]))
-    w = np.clip((t_s[:stop] - still.hold_s) / blend_s, 0.0, 1.0)[:, None] if blend_s > 0 \
-        else (t_s[:stop] > still.hold_s)[:, None].astype(float)
+    w = hand_over_share(t_s[:stop], still, blend_s)[:, None]
     out = q_loaded_rad.copy()
     out[:stop] = (1.0 - w) * driven + w * q_loaded_rad[:stop]
     return out
+
+
+def hand_over_share(t_s: FloatArray, still: StillStart, blend_s: float) -> FloatArray:
+    """The share (N,) of ``q_loaded_rad`` (the torque-sign model) in :func:`play_operator_angles`
+    at ``t_s`` (N,) s: 0 through ``still.hold_s``, rising linearly to 1 over ``blend_s`` s (at
+    once where ``blend_s`` is 0); the play operator's share is the rest."""
+    w: FloatArray = np.clip((t_s - still.hold_s) / blend_s, 0.0, 1.0) if blend_s > 0 \
+        else (t_s > still.hold_s).astype(float)
+    return w

@@ -15,6 +15,7 @@ from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, backlash_corrected
 from cobra_twin.estimation.contacts.isolate import IsolationConfig, candidate_points, link_gaps
 from cobra_twin.estimation.contacts.play_fit import fit_play, height_jacobian, lowest_points, prior_sigma
 from cobra_twin.estimation.contacts.residual import MotionInput, prepare
+from cobra_twin.estimation.contacts.still import StillStart, hand_over_share
 from cobra_twin.model.spec import COBRA
 
 PLAY = math.radians(6.0)
@@ -111,3 +112,32 @@ def test_the_detector_refits_only_with_the_option_and_play() -> None:
                                   make_detector("observer", model, backlash_rad=None).fit(motion).forces.fn_n)  # type: ignore[attr-defined]
     with pytest.raises(ContactError, match="play fit"):
         make_detector("observer", model, play_fit_gap_m=0.0)
+
+
+def test_the_still_starts_known_angles_hold_the_fit_and_its_share_hands_over() -> None:
+    """Where the still start's play operator knows the link angles (share 1) the fit keeps
+    them; after the hand-over (share 0) the contact constraint moves them."""
+    still = StillStart(0.8, True, 0.01, hold_s=1.0)
+    share = hand_over_share(np.array([0.5, 1.0, 1.5, 2.0, 3.0]), still, 1.0)
+    np.testing.assert_allclose(share, [0.0, 0.0, 0.5, 1.0, 1.0])
+    np.testing.assert_array_equal(hand_over_share(np.array([0.9, 1.1]), still, 0.0), [0.0, 1.0])
+    model = ChainModel.from_spec(COBRA)
+    shaft = np.zeros((40, 11))
+    shaft[:, 4] = math.radians(2.5)
+    motion = _lying(shaft)
+    known = np.r_[np.ones(20), np.zeros(20)]
+    out = fit_play(model, motion, shaft, np.ones((40, 12), bool), PLAY, IsolationConfig(), None, 0.005, known=known)
+    moved = np.abs(np.degrees(out.offset_rad[:, 4]))
+    assert moved[:20].max() < 0.5 and moved[20:].min() > 1.5  # of the 2.5 deg the shaft lies off
+
+
+def test_the_second_pass_keeps_the_first_passs_stance_depth() -> None:
+    model = ChainModel.from_spec(COBRA)
+    shaft = np.zeros((200, 11))
+    shaft[:, 4] = math.radians(2.5)
+    motion = _lying(shaft)
+    plain = make_detector("observer", model, backlash_rad=PLAY, still_start=False, ground="deformable")
+    fitted = make_detector("observer", model, backlash_rad=PLAY, still_start=False, ground="deformable",
+                           play_fit_gap_m=0.005)
+    first = plain.fit(motion)  # type: ignore[attr-defined]
+    assert first.depth is not None and fitted.fit(motion, first).depth is first.depth  # type: ignore[attr-defined]
