@@ -25,8 +25,9 @@ residual detector's gap-fusion constants (gap mid-point, scale, switch cost, the
 term's mid-point as a share of the robot's weight or from the noise alone, a cap on the gap's
 evidence (with ``--play-sigma`` also whether the gap's evidence is weighed down where the gear
 play leaves it uncertain, ``estimation/contacts/play_gap.py``; with ``--play-gate`` also the link
-angles behind the play from the load-gated play operator at a gate, ``estimation/contacts/play_models.py``),
-per kind of ground; on sand also the mid-point as a fraction of the trial's own
+angles behind the play from the load-gated play operator at a gate, ``estimation/contacts/play_models.py``;
+with ``--play-fit`` also the link angles refitted to the contact constraint at a gap scatter,
+``estimation/contacts/play_fit.py``), per kind of ground; on sand also the mid-point as a fraction of the trial's own
 stance depth, see ``estimation/contacts/depth.py``), then the still start's hold (the share of
 the gear play a shaft turns before the links move, see ``estimation/contacts/still.py``) are
 chosen by a grid search on the training members of a fold, and
@@ -260,13 +261,14 @@ def constants_from(path: Path) -> dict[str, Any]:
 def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth: bool = False,
                     protocol: str = "leave-one-out", rigid_calibration: bool = False,
                     shipped_blend: str | None = None, play_sigma: bool = False, play_gate: bool = False,
-                    shipped_play_gate: float | None = None, play_fit: bool = False) -> dict[str, Any]:
+                    shipped_play_gate: float | None = None, play_fit: bool = False,
+                    shipped_play_fit: float | None = None) -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_study import leave_out_study as study
     from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 
     blend = PLAY_BLEND_PERIODS if shipped_blend is None else hand_over(shipped_blend)
     return study(logs, rows, motion, joint_truth, protocol, rigid_calibration, blend, play_sigma, play_gate,
-                 shipped_play_gate, play_fit)
+                 shipped_play_gate, play_fit, shipped_play_fit)
 
 
 def hand_over(text: str) -> float | None:
@@ -338,11 +340,14 @@ def main(argv: list[str] | None = None) -> int:
                          "constraint (the links a first fit finds loaded put onto the ground plane; "
                          "estimation/contacts/play_fit.py) at each gap scatter of score_family.PLAY_FITS, off first; "
                          "off by default: analyze does not ship it")
+    ap.add_argument("--shipped-play-fit", type=float, default=None, metavar="GAP_M",
+                    help="--leave-out: score the shipped detector (the JSON's 'shipped') with the contact "
+                         "constraint's link angles at this gap scatter (m)")
     args = ap.parse_args(argv)
     if args.leave_out:
         summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth, args.protocol,
                                   args.rigid_calibration, args.shipped_blend_periods, args.play_sigma,
-                                  args.play_gate, args.shipped_play_gate, args.play_fit)
+                                  args.play_gate, args.shipped_play_gate, args.play_fit, args.shipped_play_fit)
         print(json.dumps(summary, default=float))
         return 0
     with tempfile.TemporaryDirectory(prefix="cobra_contacts_bench_") as tmp:

@@ -77,8 +77,18 @@ twice). The design was iterated once on these
 held-out figures: the first run, with the depth read on the second pass and no sure prior at
 the still start, had sand duty and first lift-off fall (``sand_nominal`` duty .022 -> .068,
 first lift-off -60 -> -140 ms; counts duty 7, first lift-off 7, onset 2); the stance depth
-then stayed the first pass's (the argument above). ``analyze`` does not ship the option: the
-duty count falls by one.
+then stayed the first pass's (the argument above).
+
+The shipped detector (built-in ``events.GAP_FUSION``) with the option at 5 mm
+(``--shipped-play-fit 0.005``), without -> with: onset F1 within 5 % of the period
+``rigid_nominal`` .69 -> .81, ``rigid_soft_light`` .70 -> .89, ``rigid_heavy_play_g2`` .54 -> .51,
+``rigid_g2_mu08`` .61 -> .61, ``ripples`` .56 -> .59, ``sand_nominal`` .71 -> .71,
+``sand_soft_round`` .27 -> .30, ``sand_firm_light`` .67 -> .83, ``sand_g2_play`` .85 -> .82,
+``sand_heavy`` .75 -> .82 (``rigid_stiff_round``, no play, unchanged); targets met state F1 at
+1 / 2 / 5 % 11 / 11 / 9 -> 11 / 11 / 9, onset 1 -> 5, duty 7 -> 7, first lift-off 10 -> 9
+(``ripples`` +80 -> +120 ms), beats the baseline 8 -> 7; mean hold objective rigid 1.909 -> 1.994,
+sand 2.028 -> 2.170. ``analyze`` does not ship the option: held out the duty count falls by one
+(``ripples``), shipped the first lift-off and baseline counts by one each.
 """
 
 from __future__ import annotations

@@ -264,7 +264,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
                     rigid_calibration: bool = False,
                     shipped_blend_periods: float | None = PLAY_BLEND_PERIODS, play_sigma: bool = False,
                     play_gate: bool = False, shipped_play_gate: float | None = None,
-                    play_fit: bool = False) -> dict[str, Any]:
+                    play_fit: bool = False, shipped_play_fit: float | None = None) -> dict[str, Any]:
     """The whole study (see module doc) under ``protocol`` (one of ``score_folds.PROTOCOLS``):
     one JSON-able summary; ``joint_truth``: the oracle of :func:`read_member` (constants
     chosen and members scored on the true link angles); ``rigid_calibration``: every rigid
@@ -278,7 +278,8 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     ``score_family.PLAY_GATES`` (``play_models``; off by default, not shipped);
     ``shipped_play_gate``: the ``shipped`` part scored with that gate (take-ups; None: as shipped);
     ``play_fit``: the grid also offers the contact constraint's link angles at each of
-    ``score_family.PLAY_FITS`` (``play_fit``; off by default, not shipped)."""
+    ``score_family.PLAY_FITS`` (``play_fit``; off by default, not shipped); ``shipped_play_fit``:
+    the ``shipped`` part scored with the contact constraint at that gap scatter (m; None: as shipped)."""
     c0 = time.process_time()
     runs = _read_all(logs, motion_source, joint_truth, rigid_calibration)
     by_name = {r.member.name: r for r in runs}
@@ -303,7 +304,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     if rows_path is not None:
         rows_path.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     summary = summarize_study(logs, protocol, list(zip(folds, fold_choices)), per_member, on_all)
-    summary["shipped"] = score_shipped(runs, per_member, shipped_blend_periods, shipped_play_gate)
+    summary["shipped"] = score_shipped(runs, per_member, shipped_blend_periods, shipped_play_gate, shipped_play_fit)
     for ground, o in summary["hold_objective"].items():
         print(f"{ground}: hold objective chosen by {o['train_mean']:.3f} on the training members, "
               f"{o['held_out_mean']:.3f} held out (mean over {o['members']} held-out members)", file=sys.stderr)
@@ -323,7 +324,8 @@ SHIPPED_FIGURES = ("state_f1_1pct", "state_f1_2pct", "state_f1_5pct", "onset_f1_
 
 
 def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
-                  blend_periods: float | None = PLAY_BLEND_PERIODS, play_gate: float | None = None) -> dict[str, Any]:
+                  blend_periods: float | None = PLAY_BLEND_PERIODS, play_gate: float | None = None,
+                  play_fit: float | None = None) -> dict[str, Any]:
     """Every member scored with the detector as ``analyze`` runs it: the built-in fusion
     constants (``events.GAP_FUSION``), the default still-start hold, none of the study's
     options. Held out wherever those constants were not chosen on the member (the rigid ones
@@ -331,12 +333,14 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
     ``per_member``: the study's entries, whose baseline rows are reused where present;
     ``blend_periods``: the play operator's hand-over (the detector's default
     ``still.PLAY_BLEND_PERIODS``; another to score the shipped detector with it); ``play_gate``:
-    the shipped detector with the load-gated play operator at that gate (take-ups; None: off)."""
+    the shipped detector with the load-gated play operator at that gate (take-ups; None: off);
+    ``play_fit``: with the contact constraint's link angles at that gap scatter (m; None: off)."""
     out: dict[str, Any] = {}
     for run in runs:
         params = {**{k: v for k, v in run.params.items() if k != "rigid_calibration"},
                   "still_play_blend_periods": blend_periods,
-                  **({} if play_gate is None else {"play_gate_take_ups": play_gate})}
+                  **({} if play_gate is None else {"play_gate_take_ups": play_gate}),
+                  **({} if play_fit is None else {"play_fit_gap_m": play_fit})}
         c0 = time.process_time()
         est = make_detector(MAIN, run.model, **params).detect(run.motion, run.period_s)
         row = scores(run, est, time.process_time() - c0)
@@ -345,14 +349,15 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
         out[name] = {"ground": run.member.ground, "checks": checks(row, base), "hold_objective": hold_objective(row),
                      **{k: row[k] for k in SHIPPED_FIGURES}}
         tag = ('' if blend_periods == PLAY_BLEND_PERIODS else f' @{blend_periods}') + \
-            ('' if play_gate is None else f' gate {play_gate:g}')
+            ('' if play_gate is None else f' gate {play_gate:g}') + ('' if play_fit is None else f' fit {play_fit:g}')
         print(f"shipped{tag}   " + member_line(row),
               file=sys.stderr)
     means = {g: float(np.mean([d["hold_objective"] for d in out.values() if d["ground"] == g]))
              for g in sorted({d["ground"] for d in out.values()})}
     return {"constants": {kind: fusion_fields(f) for kind, f in GAP_FUSION.items()},
             "still_play_fraction": PLAY_FRACTION, "still_play_blend_periods": blend_periods,
-            "play_gate_take_ups": play_gate, "per_member": out,
+            "play_gate_take_ups": play_gate, **({} if play_fit is None else {"play_fit_gap_m": play_fit}),
+            "per_member": out,
             # per member's ground, beside the study's own held-out mean (``hold_objective``)
             "hold_objective_mean": means,
             "misses": {n: [k for k, ok in d["checks"].items() if not ok] for n, d in out.items()
