@@ -13,8 +13,7 @@ that minimise
     sum_{l loaded} (z_l + dz_l/dq . d - c)^2 / s_g^2  +  sum_j d_j^2 / s_j^2
 
 over ``d`` and the ground's height ``c`` (the plane level in the head attitude's world frame:
-the attitude is measured, and a tilt left free took the constraint's information away in the
-diagnosis below), one Gauss-Newton step at a time from the torque-sign angles, each step's link
+the attitude is measured; a plane tilted as the gaps' plane is did worse, see the end), one Gauss-Newton step at a time from the torque-sign angles, each step's link
 angles clipped into the play (:func:`fit_play`). ``z_l`` is the height of link ``l``'s lowest
 shell point (``isolate.candidate_points``), ``dz_l/dq`` the derivative of that point held fixed
 to its link (:func:`height_jacobian`; the soft support point of a rolled flat underside also
@@ -89,6 +88,13 @@ The shipped detector (built-in ``events.GAP_FUSION``) with the option at 5 mm
 (``ripples`` +80 -> +120 ms), beats the baseline 8 -> 7; mean hold objective rigid 1.909 -> 1.994,
 sand 2.028 -> 2.170. ``analyze`` does not ship the option: held out the duty count falls by one
 (``ripples``), shipped the first lift-off and baseline counts by one each.
+
+Tried with the shipped fusion in a scratch script and not kept: the constraint's plane tilted
+as the gaps' plane is (``isolate.kinematic_gap``'s 0.05 rad tilt prior; ``ripples`` better, hold
+objective 1.743 -> 1.884, every other member with play worse, ``rigid_soft_light`` 2.646 ->
+2.521, ``sand_firm_light`` 2.442 -> 2.343); a third pass from the second's loaded links (no
+member better by more than 0.07, ``sand_nominal`` 2.427 -> 2.367, and the detector at 10x on
+sand).
 """
 
 from __future__ import annotations
@@ -110,7 +116,8 @@ BoolArray = NDArray[np.bool_]
 #: the torque-sign model's uncertainty never below this share of half the play: far past the
 #: take-up the side is sure, but the model's take-up and the servo's friction are not exact
 PRIOR_FLOOR_FRACTION = 0.05
-#: Gauss-Newton steps from the torque-sign angles (the second moves the gaps by under 1 mm)
+#: Gauss-Newton steps from the torque-sign angles (one and three left the RMS error against the
+#: true angles within 0.03 deg of each other on ``rigid_nominal``, a scratch diagnosis)
 ITERATIONS = 2
 #: the ground's height is free: its prior (1 / m^2) only keeps a sample without loaded links solvable
 _HEIGHT_PRIOR_PER_M2 = 1e-9
