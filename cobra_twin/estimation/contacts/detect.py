@@ -51,7 +51,7 @@ from cobra_twin.estimation.contacts.events import (
 from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, backlash_corrected, condition_motion
 from cobra_twin.estimation.contacts.isolate import ForceEstimate, IsolationConfig, isolate
 from cobra_twin.estimation.contacts.play_gap import gap_play_sigma
-from cobra_twin.estimation.contacts.play_fit import fit_play
+from cobra_twin.estimation.contacts.play_fit import PLANES, PlayFit, fit_play
 from cobra_twin.estimation.contacts.play_models import load_gated_angles
 from cobra_twin.estimation.contacts.still import (
     PLAY_BLEND_PERIODS,
@@ -161,6 +161,8 @@ class ForceFit:
     depth: StanceDepth | None
     compliance: JointCompliance | None = None
     gap_sigma_m: FloatArray | None = None
+    # the contact constraint's plane slopes (dz/dx, dz/dy) where its plane is the trial's (``play_fit``)
+    play_tilt: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -206,8 +208,13 @@ class ResidualDetector:
     # first fit, the links it finds loaded put onto a level ground plane up to this scatter (m),
     # then the fit run again on those angles; None: off
     play_fit_gap_m: float | None = None
+    # that plane level in the head attitude's world frame (``level``), or tilted as the trial's
+    # loaded links show (``trial``, ``play_fit.plane_tilt``)
+    play_fit_plane: str = "level"
 
     def __post_init__(self) -> None:
+        if self.play_fit_plane not in PLANES:
+            raise ContactError(f"play fit plane {self.play_fit_plane!r}; use one of {', '.join(PLANES)}")
         if self.play_fit_gap_m is not None and not self.play_fit_gap_m > 0:
             raise ContactError(f"play fit gap scatter {self.play_fit_gap_m} m must be > 0 (None: off)")
         if self.play_gate_take_ups is not None and not self.play_gate_take_ups > 0:
@@ -245,19 +252,20 @@ class ResidualDetector:
         out = self._fit_angles(motion, corrected) if first is None else first
         # the stance depth stays the first pass's: the constraint lays the loaded links onto one
         # plane, so the second pass's gaps no longer show how far they sink below one another
-        return self._fit_angles(motion, self._play_fit(motion, corrected, out), out.depth)
+        fitted = self._play_fit(motion, corrected, out)
+        again = self._fit_angles(motion, replace(corrected, q_rad=fitted.q_link_rad), out.depth)
+        return again if self.play_fit_plane == "level" else replace(again, play_tilt=fitted.tilt)
 
-    def _play_fit(self, motion: MotionInput, corrected: MotionInput, first: ForceFit) -> MotionInput:
-        """``corrected`` with the link angles of the contact constraint (``play_fit.fit_play``)
+    def _play_fit(self, motion: MotionInput, corrected: MotionInput, first: ForceFit) -> PlayFit:
+        """The link angles of the contact constraint in place of ``corrected``'s (``play_fit.fit_play``)
         from the links ``first`` finds loaded (``compliance.loaded_links``), the still start's play
         operator's angles taken as known in its share (:func:`still.hand_over_share`)."""
         weight = self.model.total_mass_kg * abs(float(G_WORLD_MPS2[2]))
         hand = None if self.play_gate_take_ups is not None else self._operator_hand_over(motion)
         known = None if hand is None else 1.0 - hand_over_share(motion.t_s, *hand)
-        fitted = fit_play(self.model, corrected, motion.q_rad, loaded_links(first.forces.fn_n, weight),
-                          float(self.backlash_rad or 0.0), self.isolation, self.motion_cutoff_hz,
-                          float(self.play_fit_gap_m or 0.0), known=known)
-        return replace(corrected, q_rad=fitted.q_link_rad)
+        return fit_play(self.model, corrected, motion.q_rad, loaded_links(first.forces.fn_n, weight),
+                        float(self.backlash_rad or 0.0), self.isolation, self.motion_cutoff_hz,
+                        float(self.play_fit_gap_m or 0.0), known=known, plane=self.play_fit_plane)
 
     def _fit_angles(self, motion: MotionInput, corrected: MotionInput, depth: StanceDepth | None = None) -> ForceFit:
         """The whole of :meth:`fit` on the link angles ``corrected`` (with the stance depth
@@ -399,6 +407,8 @@ class ResidualDetector:
                # the contact constraint's gap scatter (m), only where the play fit is used
                **({"play_fit_gap_m": self.play_fit_gap_m} if self.play_fit_gap_m is not None and self.backlash_rad
                   else {}),
+               # the slopes (dz/dx, dz/dy) of its plane where that is the trial's
+               **({"play_fit_tilt": [float(v) for v in fit.play_tilt]} if fit.play_tilt is not None else {}),
                # the joints' compliance read from the trial (rad/N m; None: not read)
                "joint_compliance_rad_per_nm": None if fit.compliance is None else fit.compliance.c_rad_per_nm,
                # the loaded links' mean gap at it (m; the force fit's gap prior scale; None: not read)

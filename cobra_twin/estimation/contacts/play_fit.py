@@ -99,7 +99,7 @@ sand).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -121,6 +121,14 @@ PRIOR_FLOOR_FRACTION = 0.05
 ITERATIONS = 2
 #: the ground's height is free: its prior (1 / m^2) only keeps a sample without loaded links solvable
 _HEIGHT_PRIOR_PER_M2 = 1e-9
+#: the constraint's planes: ``level`` in the head attitude's world frame, or ``trial``, tilted as
+#: the trial's loaded links show (:func:`plane_tilt`)
+PLANES = ("level", "trial")
+#: a sample gives the trial's tilt only with at least this many loaded links (three make a plane)
+TILT_MIN_LOADED = 3
+#: loaded links further than this many robust SDs (1.4826 MAD) off the first tilt's plane are
+#: left out of the second (a link wrongly taken as loaded)
+TILT_OUTLIER_SD = 3.0
 
 
 @dataclass(frozen=True)
@@ -134,6 +142,8 @@ class PlayFit:
     n_loaded : (N,) links taken as loaded at each sample.
     gap_sigma_m : the loaded links' scatter about the plane the fit allowed, m.
     iterations : Gauss-Newton steps taken.
+    tilt : (2,) the plane's slopes ``(dz/dx, dz/dy)`` in the head attitude's world frame
+        (zeros: the level plane).
     """
 
     q_link_rad: FloatArray
@@ -141,6 +151,7 @@ class PlayFit:
     n_loaded: NDArray[np.int64]
     gap_sigma_m: float
     iterations: int
+    tilt: FloatArray = field(default_factory=lambda: np.zeros(2))
 
 
 def prior_sigma(tau_nm: FloatArray, play_rad: float, take_up_nm: float = TAKE_UP_NM) -> FloatArray:
@@ -171,6 +182,46 @@ def height_jacobian(model: ChainModel, st: ChainState, points: FloatArray) -> Fl
     return out
 
 
+def up_jacobian(model: ChainModel, st: ChainState, points: FloatArray, tilt: FloatArray) -> FloatArray:
+    """``dh_l / dq_k`` (n, L, J) m/rad of the height ``h = z - t_x x - t_y y`` above the plane of
+    slopes ``tilt`` (2,) of the world points ``points`` (n, L, 3), each fixed to its link
+    (:func:`height_jacobian` for the level plane): ``u . (z_k x (x_l - p_k))``, ``u = (-t_x, -t_y, 1)``."""
+    u = np.array([-tilt[0], -tilt[1], 1.0])
+    z = st.z_world_joint[:, 1:, None, :]  # (n, J, 1, 3) joint axes
+    r = points[:, None, :, :] - st.p_world_link[:, 1:, None, :]  # (n, J, L, 3)
+    dh = np.einsum("njlc,c->njl", np.cross(z, r), u)
+    moved = np.arange(model.n_links)[None, :] >= np.arange(1, model.n_links)[:, None]  # (J, L)
+    out: FloatArray = np.transpose(dh * moved[None], (0, 2, 1))
+    return out
+
+
+def plane_tilt(points: FloatArray, loaded: BoolArray) -> FloatArray:
+    """The slopes (2,) ``(dz/dx, dz/dy)`` of one plane under the loaded links' points over a
+    whole trial, each sample's height free: least squares pooled over the samples with at
+    least :data:`TILT_MIN_LOADED` loaded links (each sample's points about their mean), then
+    once more without the points :data:`TILT_OUTLIER_SD` robust SDs off the first plane.
+
+    Parameters
+    ----------
+    points : (N, L, 3) each link's lowest shell point, world axes (the head attitude's).
+    loaded : (N, L) links taken as carrying load.
+    """
+    use = loaded & (loaded.sum(axis=1) >= TILT_MIN_LOADED)[:, None]
+    tilt = np.zeros(2)
+    for _ in range(2):
+        w = use.astype(float)
+        mean = np.einsum("nl,nlc->nc", w, points) / np.maximum(w.sum(axis=1), 1.0)[:, None]
+        d = (points - mean[:, None, :]) * w[..., None]  # (N, L, 3), zero where unused
+        S = np.einsum("nli,nlj->ij", d[..., :2], d[..., :2])
+        if not use.any() or np.linalg.cond(S) > 1e8:  # no sample, or all in a line: stay level
+            return np.zeros(2)
+        tilt = np.linalg.solve(S, np.einsum("nli,nl->i", d[..., :2], d[..., 2]))
+        e = np.abs(d[..., 2] - d[..., :2] @ tilt)
+        mad = 1.4826 * float(np.median(e[use]))
+        use = use & (e <= TILT_OUTLIER_SD * max(mad, 1e-6))
+    return tilt
+
+
 def _step(points: FloatArray, jac: FloatArray, loaded: BoolArray, offset: FloatArray, sigma: FloatArray,
           gap_sigma_m: float) -> FloatArray:
     """One Gauss-Newton increment (n, J) rad of the play offsets: the normal equations of the
@@ -188,9 +239,22 @@ def _step(points: FloatArray, jac: FloatArray, loaded: BoolArray, offset: FloatA
     return step
 
 
+def _heights(model: ChainModel, st: ChainState, isolation: IsolationConfig,
+             tilt: FloatArray | None) -> tuple[FloatArray, FloatArray]:
+    """Each link's lowest point (n, L, 3), its height in ``[..., 2]`` taken above the plane of
+    slopes ``tilt`` (None: level), and that height's derivative (n, L, J) per joint angle."""
+    points = lowest_points(model, st, isolation)
+    if tilt is None:
+        return points, height_jacobian(model, st, points)
+    jac = up_jacobian(model, st, points, tilt)
+    points = points.copy()
+    points[..., 2] -= points[..., :2] @ tilt
+    return points, jac
+
+
 def fit_play(model: ChainModel, corrected: MotionInput, shaft_rad: FloatArray, loaded: BoolArray, play_rad: float,
              isolation: IsolationConfig, cutoff_hz: float | None, gap_sigma_m: float,
-             iterations: int = ITERATIONS, known: FloatArray | None = None) -> PlayFit:
+             iterations: int = ITERATIONS, known: FloatArray | None = None, plane: str = "level") -> PlayFit:
     """The link angles of the contact constraint (see module doc).
 
     Parameters
@@ -205,11 +269,16 @@ def fit_play(model: ChainModel, corrected: MotionInput, shaft_rad: FloatArray, l
         start's play operator, exact while the shafts drive the links from lying straight:
         ``still.hand_over_share``): there the prior's uncertainty falls to its floor in that
         share (None: nowhere).
+    plane : ``level`` (the plane level in the head attitude's world frame) or ``trial`` (tilted
+        by :func:`plane_tilt` of the loaded links' points on the prior's angles, the same for
+        the whole trial).
     """
     n, J = corrected.q_rad.shape
     if shaft_rad.shape != (n, J) or loaded.shape != (n, model.n_links):
         raise ContactError(f"shaft angles {shaft_rad.shape} and loaded links {loaded.shape}; expected "
                            f"{(n, J)} and {(n, model.n_links)}")
+    if plane not in PLANES:
+        raise ContactError(f"play fit plane {plane!r}; use one of {', '.join(PLANES)}")
     if not (play_rad > 0 and gap_sigma_m > 0 and iterations >= 1):
         raise ContactError(f"play {play_rad} rad, gap sigma {gap_sigma_m} m, {iterations} steps; all must be "
                            "positive (no play: nothing to fit)")
@@ -219,14 +288,18 @@ def fit_play(model: ChainModel, corrected: MotionInput, shaft_rad: FloatArray, l
         sigma = (1.0 - share) * sigma + share * (PRIOR_FLOOR_FRACTION * 0.5 * play_rad)
     lo, hi = shaft_rad - 0.5 * play_rad, shaft_rad + 0.5 * play_rad
     q = corrected.q_rad
-    for _ in range(iterations):
-        prep = prepare(model, condition_motion(replace(corrected, q_rad=q), cutoff_hz))
+    prep = prepare(model, condition_motion(corrected, cutoff_hz))  # the first step's, on the prior's angles
+    tilt = None if plane == "level" else plane_tilt(
+        np.concatenate([lowest_points(model, prep.state_rows(rows), isolation) for rows in prep.blocks()]), loaded)
+    for k in range(iterations):
+        if k:
+            prep = prepare(model, condition_motion(replace(corrected, q_rad=q), cutoff_hz))
         offset = q - corrected.q_rad
         step = np.empty_like(q)
         for rows in prep.blocks():
-            st = prep.state_rows(rows)
-            points = lowest_points(model, st, isolation)
-            step[rows] = _step(points, height_jacobian(model, st, points), loaded[rows], offset[rows],
-                               sigma[rows], gap_sigma_m)
+            points, jac = _heights(model, prep.state_rows(rows), isolation, tilt)
+            step[rows] = _step(points, jac, loaded[rows], offset[rows], sigma[rows], gap_sigma_m)
         q = np.clip(q + step, lo, hi)
-    return PlayFit(q, q - corrected.q_rad, loaded.sum(axis=1).astype(np.int64), gap_sigma_m, iterations)
+    return PlayFit(q, q - corrected.q_rad, loaded.sum(axis=1).astype(np.int64), gap_sigma_m, iterations,
+                   np.zeros(2) if tilt is None else tilt)
+
