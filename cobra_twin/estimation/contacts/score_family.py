@@ -141,13 +141,14 @@ MOTIONS = ("estimate", "imu")
 
 
 def read_member(member: FamilyLog, motion_source: str = "imu", joint_truth: bool = False,
-                rigid_calibration: bool = False) -> MemberRun:
+                rigid_calibration: bool = False, play_fit_plane: str = "level") -> MemberRun:
     """Open a member's log and prepare the detector's input: the head motion from the head
     estimator (``estimate``) or from the IMU alone (``imu``). ``joint_truth`` (an oracle, for
     the study only): the true link angles in place of the measured shaft angles, and no
     backlash correction (see :func:`true_link_angles`). ``rigid_calibration``: on
     :data:`LEVEL_GROUNDS` every force fit also reads the joints' compliance and the gap level
-    (``ResidualDetector.rigid_calibration``, see ``compliance``)."""
+    (``ResidualDetector.rigid_calibration``, see ``compliance``). ``play_fit_plane``: the plane
+    of every play fit run on the member (``ResidualDetector.play_fit_plane``; ``level`` the default)."""
     if motion_source not in MOTIONS:
         raise ContactError(f"motion source {motion_source!r}; choose one of {', '.join(MOTIONS)}")
     trial = open_trial(member.path)
@@ -161,6 +162,8 @@ def read_member(member: FamilyLog, motion_source: str = "imu", joint_truth: bool
     params = detector_params(config, trial, body)
     if rigid_calibration and params.get("ground") in LEVEL_GROUNDS:  # every fit then reads the gap level
         params["rigid_calibration"] = True
+    if play_fit_plane != "level":
+        params["play_fit_plane"] = play_fit_plane
     if joint_truth:
         motion = replace(motion, q_rad=true_link_angles(trial, motion.t_s, body.spec.n_joints))
         params = {**params, "backlash_rad": None}

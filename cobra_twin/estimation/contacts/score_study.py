@@ -202,11 +202,11 @@ class GridRows:
 
 
 def _read_all(logs: Sequence[FamilyLog], motion_source: str, joint_truth: bool,
-              rigid_calibration: bool) -> list[MemberRun]:
+              rigid_calibration: bool, play_fit_plane: str = "level") -> list[MemberRun]:
     runs = []
     for m in logs:
         t0 = time.perf_counter()
-        runs.append(read_member(m, motion_source, joint_truth, rigid_calibration))
+        runs.append(read_member(m, motion_source, joint_truth, rigid_calibration, play_fit_plane))
         print(f"{m.name}: {m.path.name} read in {time.perf_counter() - t0:.1f} s, body model: {runs[-1].body_source}",
               file=sys.stderr)
     return runs
@@ -264,7 +264,8 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
                     rigid_calibration: bool = False,
                     shipped_blend_periods: float | None = PLAY_BLEND_PERIODS, play_sigma: bool = False,
                     play_gate: bool = False, shipped_play_gate: float | None = None,
-                    play_fit: bool = False, shipped_play_fit: float | None = None) -> dict[str, Any]:
+                    play_fit: bool = False, shipped_play_fit: float | None = None,
+                    play_fit_plane: str = "level") -> dict[str, Any]:
     """The whole study (see module doc) under ``protocol`` (one of ``score_folds.PROTOCOLS``):
     one JSON-able summary; ``joint_truth``: the oracle of :func:`read_member` (constants
     chosen and members scored on the true link angles); ``rigid_calibration``: every rigid
@@ -279,9 +280,10 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     ``shipped_play_gate``: the ``shipped`` part scored with that gate (take-ups; None: as shipped);
     ``play_fit``: the grid also offers the contact constraint's link angles at each of
     ``score_family.PLAY_FITS`` (``play_fit``; off by default, not shipped); ``shipped_play_fit``:
-    the ``shipped`` part scored with the contact constraint at that gap scatter (m; None: as shipped)."""
+    the ``shipped`` part scored with the contact constraint at that gap scatter (m; None: as shipped);
+    ``play_fit_plane``: the plane of every play fit (``level``, or ``trial``: ``play_fit.plane_tilt``)."""
     c0 = time.process_time()
-    runs = _read_all(logs, motion_source, joint_truth, rigid_calibration)
+    runs = _read_all(logs, motion_source, joint_truth, rigid_calibration, play_fit_plane)
     by_name = {r.member.name: r for r in runs}
     folds = folds_for(protocol, [(r.member.name, kind_of(r), r.member.train) for r in runs])
     c_read, rows_of, the_grid = time.process_time(), GridRows(runs, play_gap_sigma=play_sigma), \
@@ -313,6 +315,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
               f"({st['distinct']} distinct choices); on all members: {summary['choice_on_all'][kind]['chosen']}",
               file=sys.stderr)
     summary.update({"motion_source": motion_source, "cpu_s": cpu, "rigid_calibration": rigid_calibration,
+                    "play_fit_plane": play_fit_plane,
                     "joint_angles": "truth (oracle: /groundtruth/joint_states, no backlash correction)" if joint_truth
                     else "measured (shaft angles, backlash-corrected)"})
     return summary
