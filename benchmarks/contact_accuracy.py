@@ -343,9 +343,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shipped-play-fit", type=float, default=None, metavar="GAP_M",
                     help="--leave-out: score the shipped detector (the JSON's 'shipped') with the contact "
                          "constraint's link angles at this gap scatter (m)")
-    ap.add_argument("--play-fit-plane", choices=("level", "trial"), default="level",
+    ap.add_argument("--play-fit-plane", choices=("level", "trial", "joint"), default="level",
                     help="--leave-out: the plane of every play fit (--play-fit, --shipped-play-fit): level in the head "
-                         "attitude's world frame, or tilted as the trial's loaded links show (play_fit.plane_tilt)")
+                         "attitude's world frame, or tilted as the trial's loaded links show (trial: play_fit.plane_tilt; "
+                         "joint: that tilt fitted with the play offsets)")
     args = ap.parse_args(argv)
     if args.leave_out:
         summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth, args.protocol,

@@ -26,7 +26,8 @@ first lift-off after the still start), in these variants:
 - ``+fit``: each of those with the contact constraint's link angles (``play_fit_gap_m`` 5 mm,
   as ``contact_accuracy.py --shipped-play-fit 0.005``), the plane level;
 - ``+fit tilt``: the same with the plane tilted as the trial's loaded links show
-  (``play_fit_plane="trial"``, see ``play_fit.trial_tilt``).
+  (``play_fit_plane="trial"``, see ``play_fit.plane_tilt``), and ``+fit joint`` with that tilt
+  fitted together with the play offsets (``play_fit_plane="joint"``).
 
 Beside the scores, from the truth (evaluation only): the still start's creep (the centre of
 mass's displacement from 0.5 s to the end of the still start, mm: the robot must not slide
@@ -56,9 +57,9 @@ HEADING_SEEDS = {"a": 22, "b": 7}
 PLAY_FIT_GAP_M = 0.005
 #: (label, kind of ground in place of the log's, play fit gap scatter m, play fit plane)
 VARIANTS = (("shipped", None, None, "level"), ("shipped+fit", None, PLAY_FIT_GAP_M, "level"),
-            ("shipped+fit tilt", None, PLAY_FIT_GAP_M, "trial"),
+            ("shipped+fit tilt", None, PLAY_FIT_GAP_M, "trial"), ("shipped+fit joint", None, PLAY_FIT_GAP_M, "joint"),
             ("rigid", "rigid", None, "level"), ("rigid+fit", "rigid", PLAY_FIT_GAP_M, "level"),
-            ("rigid+fit tilt", "rigid", PLAY_FIT_GAP_M, "trial"))
+            ("rigid+fit tilt", "rigid", PLAY_FIT_GAP_M, "trial"), ("rigid+fit joint", "rigid", PLAY_FIT_GAP_M, "joint"))
 #: the still start's first part, settling from the start pose, not counted in its creep (s)
 SETTLE_S = 0.5
 
@@ -85,7 +86,7 @@ def motion_truth(path: Path, still_s: float) -> dict[str, float]:
             "travel_across_m": float(p[-1, 1] - b[1]), "rise_m": float(p[-1, 2] - b[2])}
 
 
-def plane_found(run: Any) -> dict[str, float]:
+def plane_found(run: Any, plane: str = "trial") -> dict[str, float]:
     """The plane the trial fit finds on a member (a log without a kind of ground read as rigid
     ground): its tilt (deg) and the direction it falls toward (deg from +x, the head attitude's
     world frame)."""
@@ -93,19 +94,19 @@ def plane_found(run: Any) -> dict[str, float]:
     from cobra_twin.estimation.contacts.score_family import MAIN
 
     det = make_detector(MAIN, run.model, **{**run.params, "ground": run.params.get("ground") or "rigid", "play_fit_gap_m": PLAY_FIT_GAP_M,
-                                            "play_fit_plane": "trial"})
+                                            "play_fit_plane": plane})
     gx, gy = det.detect(run.motion, run.period_s).thresholds["play_fit_tilt"]
     return {"tilt_deg": math.degrees(math.atan(math.hypot(gx, gy))),
             "fall_dir_deg": math.degrees(math.atan2(-gy, -gx))}
 
 
-def score_variants(runs: list[Any], tilt: bool) -> dict[str, Any]:
+def score_variants(runs: list[Any], planes: tuple[str, ...]) -> dict[str, Any]:
     """Every variant of :data:`VARIANTS` on every run (``score_shipped``'s per-member figures)."""
     from cobra_twin.estimation.contacts.score_study import score_shipped
 
     out: dict[str, Any] = {}
     for label, ground, gap_m, plane in VARIANTS:
-        if plane != "level" and not tilt:
+        if plane != "level" and plane not in planes:
             continue
         print(f"-- {label}", file=sys.stderr)
         over = {**({} if ground is None else {"ground": ground}),
@@ -127,7 +128,7 @@ def table(scored: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def family_planes(cache: Path) -> dict[str, dict[str, float]]:
+def family_planes(cache: Path, planes: tuple[str, ...]) -> dict[str, dict[str, dict[str, float]]]:
     """:func:`plane_found` on every member of the stand-in family (their grounds are level)."""
     from cobra_twin.datasets.standin_family import STILL_S, family, member_log
     from cobra_twin.estimation.contacts import score_family as sf
@@ -136,9 +137,9 @@ def family_planes(cache: Path) -> dict[str, dict[str, float]]:
     for m in family():
         run = sf.read_member(sf.FamilyLog(m.name, m.ground, m.freq_hz, STILL_S, False, member_log(m, cache),
                                           m.describe()))
-        out[m.name] = plane_found(run) if run.params.get("backlash_rad") else {"tilt_deg": float("nan"),
-                                                                                 "fall_dir_deg": float("nan")}
-        print(f"{m.name}: trial plane {out[m.name]}", file=sys.stderr)
+        if run.params.get("backlash_rad"):  # without play there is no play fit
+            out[m.name] = {plane: plane_found(run, plane) for plane in planes}
+            print(f"{m.name}: planes {out[m.name]}", file=sys.stderr)
     return out
 
 
@@ -149,7 +150,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "cobra-twin" / "contact_family")
     ap.add_argument("--mu", type=float, default=0.5, help="the slope's friction coefficient")
-    ap.add_argument("--no-tilt", action="store_true", help="leave out the variants with the trial's plane tilt")
+    ap.add_argument("--planes", default="trial,joint",
+                    help="the tilted planes of the play fit scored beside the level one (comma-separated, of "
+                         "play_fit.PLANES; 'none' for none)")
     ap.add_argument("--family", action="store_true",
                     help="also the plane tilt the trial fit finds on every member of the stand-in family (level grounds)")
     args = ap.parse_args(argv)
@@ -161,12 +164,13 @@ def main(argv: list[str] | None = None) -> int:
         truth[m.name] = {"log": log.name, "angle_deg": dict(m.terrain_params)["angle_deg"], "seed": m.seed,
                          **motion_truth(log, STILL_S)}
         print(f"{m.name}: {log.name} {truth[m.name]}", file=sys.stderr)
-    if not args.no_tilt:
-        for r in runs:
-            truth[r.member.name]["plane_found"] = plane_found(r)
-            print(f"{r.member.name}: trial plane {truth[r.member.name]['plane_found']}", file=sys.stderr)
-    family = family_planes(args.cache) if args.family else None
-    scored = score_variants(runs, not args.no_tilt)
+    planes = tuple(p for p in args.planes.split(",") if p and p != "none")
+    for r in runs:
+        for plane in planes:
+            truth[r.member.name][f"plane_found_{plane}"] = found = plane_found(r, plane)
+            print(f"{r.member.name}: {plane} plane {found}", file=sys.stderr)
+    family = family_planes(args.cache, planes) if args.family else None
+    scored = score_variants(runs, planes)
     print(table(scored), file=sys.stderr)
     print(json.dumps({"members": truth, "mu": args.mu, "play_fit_gap_m": PLAY_FIT_GAP_M, "scores": scored, "family_planes": family,
                       "cpu_s": time.process_time() - c0, "wall_s": time.perf_counter() - t0}, default=float))

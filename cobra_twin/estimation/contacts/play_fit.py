@@ -121,9 +121,10 @@ PRIOR_FLOOR_FRACTION = 0.05
 ITERATIONS = 2
 #: the ground's height is free: its prior (1 / m^2) only keeps a sample without loaded links solvable
 _HEIGHT_PRIOR_PER_M2 = 1e-9
-#: the constraint's planes: ``level`` in the head attitude's world frame, or ``trial``, tilted as
-#: the trial's loaded links show (:func:`plane_tilt`)
-PLANES = ("level", "trial")
+#: the constraint's planes: ``level`` in the head attitude's world frame; ``trial``, tilted as
+#: the trial's loaded links show on the prior's angles (:func:`plane_tilt`); ``joint``, that tilt
+#: then fitted with the play offsets, one tilt for the trial (:func:`_joint_step`)
+PLANES = ("level", "trial", "joint")
 #: a sample gives the trial's tilt only with at least this many loaded links (three make a plane)
 TILT_MIN_LOADED = 3
 #: loaded links further than this many robust SDs (1.4826 MAD) off the first tilt's plane are
@@ -252,6 +253,31 @@ def _heights(model: ChainModel, st: ChainState, isolation: IsolationConfig,
     return points, jac
 
 
+def _joint_step(points: FloatArray, jac: FloatArray, loaded: BoolArray, offset: FloatArray, sigma: FloatArray,
+                gap_sigma_m: float) -> tuple[FloatArray, FloatArray]:
+    """:func:`_step` with the plane's slopes (2,) one more unknown shared by every sample: the
+    increments (N, J) rad of the offsets and (2,) of the slopes, each sample's offsets and
+    height eliminated (their Schur complement) before the slopes are solved. ``points`` (N, L, 3):
+    heights above the current plane in ``[..., 2]``, world x, y in ``[..., :2]``."""
+    n, L, J = jac.shape
+    A = np.concatenate([jac, -np.ones((n, L, 1))], axis=2)  # (n, L, J + 1)
+    E = -points[..., :2]  # (n, L, 2): a height's change per unit slope
+    w = loaded / gap_sigma_m**2
+    H = np.einsum("nl,nli,nlj->nij", w, A, A)
+    H[:, np.arange(J + 1), np.arange(J + 1)] += np.concatenate(
+        [1.0 / sigma**2, np.full((n, 1), _HEIGHT_PRIOR_PER_M2)], axis=1)
+    g = np.einsum("nl,nli,nl->ni", w, A, points[..., 2])
+    g[:, :J] += offset / sigma**2
+    B = np.einsum("nl,nli,nlk->nik", w, A, E)  # (n, J + 1, 2)
+    Hi_B = np.linalg.solve(H, B)
+    Hi_g = np.linalg.solve(H, g[..., None])[..., 0]
+    S = np.einsum("nl,nlk,nlm->km", w, E, E) - np.einsum("nik,nim->km", B, Hi_B)
+    rhs = np.einsum("nlk,nl->k", E, w * points[..., 2]) - np.einsum("nik,ni->k", B, Hi_g)
+    dt = np.linalg.solve(S + 1e-9 * np.eye(2), -rhs)
+    step: FloatArray = (-Hi_g - Hi_B @ dt)[:, :J]
+    return step, dt
+
+
 def fit_play(model: ChainModel, corrected: MotionInput, shaft_rad: FloatArray, loaded: BoolArray, play_rad: float,
              isolation: IsolationConfig, cutoff_hz: float | None, gap_sigma_m: float,
              iterations: int = ITERATIONS, known: FloatArray | None = None, plane: str = "level") -> PlayFit:
@@ -269,9 +295,9 @@ def fit_play(model: ChainModel, corrected: MotionInput, shaft_rad: FloatArray, l
         start's play operator, exact while the shafts drive the links from lying straight:
         ``still.hand_over_share``): there the prior's uncertainty falls to its floor in that
         share (None: nowhere).
-    plane : ``level`` (the plane level in the head attitude's world frame) or ``trial`` (tilted
+    plane : ``level`` (the plane level in the head attitude's world frame), ``trial`` (tilted
         by :func:`plane_tilt` of the loaded links' points on the prior's angles, the same for
-        the whole trial).
+        the whole trial) or ``joint`` (that tilt the start of one fitted with the offsets).
     """
     n, J = corrected.q_rad.shape
     if shaft_rad.shape != (n, J) or loaded.shape != (n, model.n_links):
@@ -295,10 +321,16 @@ def fit_play(model: ChainModel, corrected: MotionInput, shaft_rad: FloatArray, l
         if k:
             prep = prepare(model, condition_motion(replace(corrected, q_rad=q), cutoff_hz))
         offset = q - corrected.q_rad
-        step = np.empty_like(q)
-        for rows in prep.blocks():
-            points, jac = _heights(model, prep.state_rows(rows), isolation, tilt)
-            step[rows] = _step(points, jac, loaded[rows], offset[rows], sigma[rows], gap_sigma_m)
+        if plane == "joint" and tilt is not None:
+            parts = [_heights(model, prep.state_rows(rows), isolation, tilt) for rows in prep.blocks()]
+            step, dt = _joint_step(np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts]),
+                                   loaded, offset, sigma, gap_sigma_m)
+            tilt = tilt + dt
+        else:
+            step = np.empty_like(q)
+            for rows in prep.blocks():
+                points, jac = _heights(model, prep.state_rows(rows), isolation, tilt)
+                step[rows] = _step(points, jac, loaded[rows], offset[rows], sigma[rows], gap_sigma_m)
         q = np.clip(q + step, lo, hi)
     return PlayFit(q, q - corrected.q_rad, loaded.sum(axis=1).astype(np.int64), gap_sigma_m, iterations,
                    np.zeros(2) if tilt is None else tilt)

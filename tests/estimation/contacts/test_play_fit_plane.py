@@ -109,6 +109,24 @@ def test_on_an_incline_the_trial_plane_keeps_a_true_chain_that_the_level_plane_b
         fit_play(model, motion, q, loaded, PLAY, IsolationConfig(), None, 0.005, plane="tilted")
 
 
+def test_the_joint_plane_corrects_a_tilt_the_prior_angles_bias() -> None:
+    """Pitch joint 4's shaft reads 1.5 deg off its straight link (no torque: the prior unsure),
+    so the tail rises and the loaded links' points on the prior's angles tilt the trial's
+    plane off the 8 deg incline; fitting the slopes with the offsets brings it back."""
+    model = ChainModel.from_spec(COBRA)
+    q = _bent(30)
+    shaft = q.copy()
+    shaft[:, 4] = math.radians(1.5)
+    motion = _on_incline(shaft, SLOPE)
+    loaded = np.ones((30, 12), bool)
+    trial = fit_play(model, motion, shaft, loaded, PLAY, IsolationConfig(), None, 0.005, plane="trial")
+    joint = fit_play(model, motion, shaft, loaded, PLAY, IsolationConfig(), None, 0.005, plane="joint")
+    truth = np.array([-math.tan(SLOPE), 0.0])
+    off = np.abs(trial.tilt - truth).max()
+    assert off > 3e-3 and np.abs(joint.tilt - truth).max() < 0.5 * off
+    assert np.abs(np.degrees(joint.q_link_rad[:, 4])).max() < np.abs(np.degrees(trial.q_link_rad[:, 4])).max()
+
+
 def test_the_detectors_level_default_is_the_level_plane_and_the_trial_plane_is_reported() -> None:
     model = ChainModel.from_spec(COBRA)
     motion = _on_incline(_bent(200), SLOPE)
