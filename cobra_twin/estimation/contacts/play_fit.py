@@ -95,6 +95,73 @@ objective 1.743 -> 1.884, every other member with play worse, ``rigid_soft_light
 2.521, ``sand_firm_light`` 2.442 -> 2.343); a third pass from the second's loaded links (no
 member better by more than 0.07, ``sand_nominal`` 2.427 -> 2.367, and the detector at 10x on
 sand).
+
+On inclined ground (``benchmarks/contact_slopes.py``: the default robot, backlash 2-10 deg, on
+rigid ``SlopeTerrain`` planes of 0 / 5 / 10 deg, mu 0.5, two trial seeds whose start heading lays
+the body across the fall line, so that it sidewinds UP the slope (``a``, 0.66-0.86 m over 10 s)
+and DOWN it (``b``, 0.84-1.06 m); the still start holds: the centre of mass creeps < 0.03 mm).
+Stance at 2 % of the weight, onset and lift-off F1 within 5 % of the period; ``shipped``: as
+``analyze`` reads these logs (terrain ``slope``: no kind of ground, force alone), ``rigid``: the
+same logs decoded as rigid ground (the rigid fusion); ``+fit``: the level plane at 5 mm;
+``tilt``: ``plane="trial"``; ``joint``: ``plane="joint"``::
+
+    member     variant            state F1  onset F1  lift-off F1  duty err
+    slope0_a   shipped  / +fit      .909 .943  .52 .72   .48 .74   .082 .039
+    slope5_a   shipped  / +fit      .908 .924  .58 .68   .36 .51   .046 .016
+    slope10_a  shipped  / +fit      .894 .904  .60 .57   .39 .44   .058 .049
+    slope0_b   shipped  / +fit      .927 .946  .46 .69   .60 .74   .049 .020
+    slope5_b   shipped  / +fit      .905 .935  .54 .68   .43 .66   .058 .021
+    slope10_b  shipped  / +fit      .888 .898  .43 .41   .50 .55   .030 .022
+    slope0_a   rigid    / +fit      .941 .955  .68 .78   .68 .80   .018 .021
+    slope5_a   rigid    / +fit      .923 .938  .56 .76   .60 .59   .009 .014
+    slope10_a  rigid    / +fit      .897 .905  .47 .56   .56 .43   .022 .004
+    slope0_b   rigid    / +fit      .944 .957  .71 .81   .73 .80   .012 .011
+    slope5_b   rigid    / +fit      .921 .935  .58 .73   .69 .75   .000 .003
+    slope10_b  rigid    / +fit      .873 .912  .61 .52   .51 .70   .070 .023
+    +fit tilt, shipped (a 0/5/10, b 0/5/10)  state .944 .935 .910 .948 .924 .900, onset .72 .71 .65 .70 .66 .37
+    +fit tilt, rigid                         state .958 .944 .914 .957 .934 .881, onset .79 .73 .55 .84 .71 .51
+    +fit joint, shipped                      state .941 .936 .911 .947 .919 .897, onset .71 .71 .65 .70 .66 .37
+    +fit joint, rigid                        state .958 .943 .915 .958 .932 .876, onset .76 .73 .55 .81 .75 .52
+
+So the level plane does not degrade the detector on these slopes as a whole: state F1 up on
+all 12 (member, decoding) pairs, duty error down on 9 (up by at most 0.005 on 3), onset F1 up
+on 9 and down on 3, all three at 10 deg (``shipped`` .60 -> .57, .43 -> .41; ``rigid`` on
+``slope10_b`` .61 -> .52), and the first lift-off of ``slope10_a`` decoded as rigid goes
++40 -> +110 ms. The plane the trial's
+loaded links show (``plane_tilt``) finds the incline's direction (within 1-17 deg of the fall
+line, the filter's yaw counted from the start heading) but not its size: 7.1 / 8.9 deg on the
+10 deg slopes (up / down), 2.2 / 4.5 on the 5 deg ones, and 0.8-3.3 deg on the family's level
+grounds (``contact_slopes.py --family``), there falling across the body (72-126 deg from its
+start axis); on the slopes that bias takes from the tilt where the robot climbs and adds where
+it descends: it leans with the travel. With the TRUE link angles and head attitude (a scratch
+diagnosis) the tilt is 0.0-0.1 deg on level ground and 9.8 / 11.5 on the 10 deg slopes, with the
+true angles and the filter's attitude 0.2-0.4 / 9.7 / 9.4: the bias is the torque-sign model's
+play angles. ``joint`` (the tilt fitted with the offsets) moves it by up to 1.4 deg (7.5 / 10.1
+deg on the 10 deg slopes, 0.9-3.7 on level). On the slopes neither beats the level plane
+consistently: ``tilt`` raises onset F1 on ``slope10_a`` (shipped .57 -> .65) but lowers
+``slope10_b`` decoded as rigid (state F1 .912 -> .881, duty error .023 -> .067).
+Held out on the family (``contact_accuracy.py --leave-out --play-fit --shipped-play-fit 0.005
+--play-fit-plane trial`` against the same without ``--play-fit-plane``, main a24a78b)::
+
+    member               state F1     onset F1    lift-off F1  duty error    first lift-off ms
+    rigid_nominal        0.943 0.950  0.65 0.66  0.76 0.82  0.042 0.031    +20  +20
+    rigid_soft_light     0.934 0.939  0.63 0.67  0.69 0.70  0.065 0.060    -20  -20
+    rigid_stiff_round    0.876 0.875  0.59 0.63  0.44 0.50  0.085 0.089    -50  -50
+    rigid_heavy_play_g2  0.929 0.927  0.70 0.70  0.70 0.70  0.017 0.029    -30  -30
+    rigid_g2_mu08        0.927 0.928  0.73 0.71  0.85 0.85  0.037 0.037    -40  -50
+    ripples              0.911 0.911  0.64 0.67  0.65 0.67  0.058 0.066   +110 +170
+    sand_nominal         0.957 0.960  0.71 0.77  0.72 0.78  0.005 0.007    +20  -30
+    sand_soft_round      0.894 0.858  0.23 0.10  0.35 0.26  0.144 0.199     +0  -20
+    sand_firm_light      0.958 0.956  0.86 0.89  0.69 0.67  0.031 0.036    +70  +80
+    sand_g2_play         0.961 0.963  0.77 0.82  0.76 0.78  0.003 0.001    +10  +50
+    sand_heavy           0.956 0.959  0.79 0.84  0.74 0.78  0.035 0.034    -30  -30
+
+Targets met (level -> trial): state F1 at 1 / 2 / 5 % 11 / 11 / 11 -> 10 / 11 / 11, onset 1 -> 3,
+duty 7 -> 7, first lift-off 10 -> 10, beats the baseline 8 -> 7; mean held-out hold objective
+rigid 2.114 -> 2.137, sand 2.155 -> 2.124 (``rigid_stiff_round`` has no play: its change is its
+fold's other constants). The shipped detector with the fit at 5 mm: onset 5 -> 4, beats the
+baseline 7 -> 8, the rest equal; hold objective rigid 1.994 -> 1.998, sand 2.170 -> 2.170.
+The level plane stays the default.
 """
 
 from __future__ import annotations
