@@ -33,8 +33,9 @@ Beside the scores, from the truth (evaluation only): the still start's creep (th
 mass's displacement from 0.5 s to the end of the still start, mm: the robot must not slide
 off), the travel after it (displacement along the fall line +x, m, and its rise, m), and the
 plane tilt the trial fit found (deg, its direction from +x).
-Run: ``PYTHONPATH=. .venv/bin/python benchmarks/contact_slopes.py``; the last line is one JSON
-object.
+Run: ``PYTHONPATH=. .venv/bin/python benchmarks/contact_slopes.py [--family]`` (about 1 min of CPU;
+``--family``: also the tilts found on the family); the last line is one JSON object. The measured
+table and what it shows are in ``estimation/contacts/play_fit.py``'s module doc.
 """
 
 from __future__ import annotations
