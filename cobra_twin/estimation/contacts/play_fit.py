@@ -161,7 +161,16 @@ duty 7 -> 7, first lift-off 10 -> 10, beats the baseline 8 -> 7; mean held-out h
 rigid 2.114 -> 2.137, sand 2.155 -> 2.124 (``rigid_stiff_round`` has no play: its change is its
 fold's other constants). The shipped detector with the fit at 5 mm: onset 5 -> 4, beats the
 baseline 7 -> 8, the rest equal; hold objective rigid 1.994 -> 1.998, sand 2.170 -> 2.170.
-The level plane stays the default.
+With ``--play-fit-plane joint`` (the same run otherwise): held out state F1 at 1 % 11 -> 10
+(``sand_soft_round`` .894 -> .859 at 2 %, onset .23 -> .10, duty .144 -> .198), onset 1 -> 2,
+beats the baseline 8 -> 7, the rest equal; onset F1 up on 4 members (by up to 0.04), down on 4
+(``sand_soft_round`` by 0.13, the others by up to 0.03); hold objective rigid 2.114 -> 2.121,
+sand 2.155 -> 2.086. The shipped detector with it: onset 5 -> 5, beats the baseline 7 -> 8
+(``ripples`` duty .102 -> .068), hold objective rigid 1.994 -> 2.026, sand 2.170 -> 2.191.
+Neither tilted plane is level-equivalent on level ground (it finds the 1-4 deg bias above) nor
+better held out; the level plane stays the default. The design was not iterated on these held-out
+figures (``trial`` and ``joint`` were both written before the family runs; ``joint`` after the
+slope runs had shown ``trial``'s bias).
 """
 
 from __future__ import annotations
