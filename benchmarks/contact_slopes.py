@@ -6,12 +6,13 @@ LEVEL in the head attitude's world frame. The paper's COBRA sidewinds on "flat o
 surfaces"; this benchmark measures what an incline does. Members: the default robot (flat
 shell, backlash 2-10 deg drawn per joint, as ``rigid_nominal``) on ``SlopeTerrain`` (a rigid
 plane descending toward world +x, friction ``--mu``, contact stiffness 1e4 N/m and damping
-1e3 N s/m per link as ``rigid_nominal``), at each slope of ``SLOPES_DEG`` and two trial seeds
-whose drawn start heading lays the body across the fall line (:data:`HEADING_SEEDS`: seed 22
-heads -100 deg, seed 7 +100 deg from +x), so that the sidewinding travel, about normal to the
-body, runs up the slope on one and down it on the other (the measured direction is printed:
-``travel``). They are NOT members of the family (the leave-out study is unchanged); their logs
-are cached beside the family's (``standin_family.member_log``, ``--cache``).
+1e3 N s/m per link as ``rigid_nominal``), at each slope of ``SLOPES_DEG`` and four trial seeds
+whose drawn start heading lays the body across the fall line (:data:`HEADING_SEEDS`: seeds 22
+and 19 head -100 and -79 deg from +x, seeds 7 and 9 +100 deg), so that the sidewinding travel,
+about normal to the body, runs up the slope (``a``, ``c``) or down it (``b``, ``d``; the measured
+travel is in the output: ``travel_downhill_m``, ``rise_m``). They are NOT members of the family
+(the leave-out study is unchanged); their logs are cached beside the family's
+(``standin_family.member_log``, ``--cache``).
 
 Each member is scored as the study scores the shipped detector (``score_study.score_shipped``:
 the built-in fusion constants, every figure of ``score_family.scores``: stance state F1 at 1 /
@@ -32,8 +33,9 @@ first lift-off after the still start), in these variants:
 Beside the scores, from the truth (evaluation only): the still start's creep (the centre of
 mass's displacement from 0.5 s to the end of the still start, mm: the robot must not slide
 off), the travel after it (displacement along the fall line +x, m, and its rise, m), and the
-plane tilt the trial fit found (deg, its direction from +x).
-Run: ``PYTHONPATH=. .venv/bin/python benchmarks/contact_slopes.py [--family]`` (about 1 min of CPU;
+plane tilt each tilted plane finds (deg, and the direction it falls toward, deg from the
+filter's +x).
+Run: ``PYTHONPATH=. .venv/bin/python benchmarks/contact_slopes.py [--family]`` (about 1.5 min of CPU;
 ``--family``: also the tilts found on the family); the last line is one JSON object. The measured
 table and what it shows are in ``estimation/contacts/play_fit.py``'s module doc.
 """
@@ -53,8 +55,8 @@ import numpy as np
 
 SLOPES_DEG = (0.0, 5.0, 10.0)
 #: trial seeds whose drawn start heading lays the body across the fall line (world +x):
-#: 22 -> -100.2 deg, 7 -> +99.5 deg (``TrialConfig.seeds_of``: the trial draws its heading)
-HEADING_SEEDS = {"a": 22, "b": 7}
+#: 22 -> -100.2, 7 -> +99.5, 19 -> -78.8, 9 -> +100.4 deg (``TrialConfig.seeds_of``: the trial draws its heading)
+HEADING_SEEDS = {"a": 22, "b": 7, "c": 19, "d": 9}
 PLAY_FIT_GAP_M = 0.005
 #: (label, kind of ground in place of the log's, play fit gap scatter m, play fit plane)
 VARIANTS = (("shipped", None, None, "level"), ("shipped+fit", None, PLAY_FIT_GAP_M, "level"),
@@ -82,7 +84,7 @@ def motion_truth(path: Path, still_s: float) -> dict[str, float]:
     com = open_trial(path).table("groundtruth_com")
     t = (com["t_ns"].to_numpy(np.int64) - int(com["t_ns"].iloc[0])) * 1e-9
     p = com[["x_m", "y_m", "z_m"]].to_numpy(float)
-    a, b = p[np.searchsorted(t, SETTLE_S)], p[min(np.searchsorted(t, still_s), len(p) - 1)]
+    a, b = p[int(np.searchsorted(t, SETTLE_S))], p[min(int(np.searchsorted(t, still_s)), len(p) - 1)]
     return {"still_creep_mm": 1000.0 * float(np.linalg.norm(b - a)), "travel_downhill_m": float(p[-1, 0] - b[0]),
             "travel_across_m": float(p[-1, 1] - b[1]), "rise_m": float(p[-1, 2] - b[2])}
 

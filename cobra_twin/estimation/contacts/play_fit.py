@@ -97,49 +97,62 @@ member better by more than 0.07, ``sand_nominal`` 2.427 -> 2.367, and the detect
 sand).
 
 On inclined ground (``benchmarks/contact_slopes.py``: the default robot, backlash 2-10 deg, on
-rigid ``SlopeTerrain`` planes of 0 / 5 / 10 deg, mu 0.5, two trial seeds whose start heading lays
-the body across the fall line, so that it sidewinds UP the slope (``a``, 0.66-0.86 m over 10 s)
-and DOWN it (``b``, 0.84-1.06 m); the still start holds: the centre of mass creeps < 0.03 mm).
-Stance at 2 % of the weight, onset and lift-off F1 within 5 % of the period; ``shipped``: as
-``analyze`` reads these logs (terrain ``slope``: no kind of ground, force alone), ``rigid``: the
-same logs decoded as rigid ground (the rigid fusion); ``+fit``: the level plane at 5 mm;
-``tilt``: ``plane="trial"``; ``joint``: ``plane="joint"``::
+rigid ``SlopeTerrain`` planes of 0 / 5 / 10 deg, mu 0.5, four trial seeds whose start heading
+lays the body across the fall line, so that it sidewinds UP the slope (``a``, ``c``: 0.66-0.86 m
+over the 10 s of gait) or DOWN it (``b``, ``d``: 0.84-1.08 m); the still start holds: the centre
+of mass creeps < 0.03 mm). Stance at 2 % of the weight, onset and lift-off F1 within 5 % of the
+period; ``shipped``: as ``analyze`` reads these logs (terrain ``slope``: no kind of ground, the
+force alone), ``rigid``: the same logs decoded as rigid ground (the rigid fusion); each without
+-> with the play fit at 5 mm, level plane::
 
-    member     variant            state F1  onset F1  lift-off F1  duty err
-    slope0_a   shipped  / +fit      .909 .943  .52 .72   .48 .74   .082 .039
-    slope5_a   shipped  / +fit      .908 .924  .58 .68   .36 .51   .046 .016
-    slope10_a  shipped  / +fit      .894 .904  .60 .57   .39 .44   .058 .049
-    slope0_b   shipped  / +fit      .927 .946  .46 .69   .60 .74   .049 .020
-    slope5_b   shipped  / +fit      .905 .935  .54 .68   .43 .66   .058 .021
-    slope10_b  shipped  / +fit      .888 .898  .43 .41   .50 .55   .030 .022
-    slope0_a   rigid    / +fit      .941 .955  .68 .78   .68 .80   .018 .021
-    slope5_a   rigid    / +fit      .923 .938  .56 .76   .60 .59   .009 .014
-    slope10_a  rigid    / +fit      .897 .905  .47 .56   .56 .43   .022 .004
-    slope0_b   rigid    / +fit      .944 .957  .71 .81   .73 .80   .012 .011
-    slope5_b   rigid    / +fit      .921 .935  .58 .73   .69 .75   .000 .003
-    slope10_b  rigid    / +fit      .873 .912  .61 .52   .51 .70   .070 .023
-    +fit tilt, shipped (a 0/5/10, b 0/5/10)  state .944 .935 .910 .948 .924 .900, onset .72 .71 .65 .70 .66 .37
-    +fit tilt, rigid                         state .958 .944 .914 .957 .934 .881, onset .79 .73 .55 .84 .71 .51
-    +fit joint, shipped                      state .941 .936 .911 .947 .919 .897, onset .71 .71 .65 .70 .66 .37
-    +fit joint, rigid                        state .958 .943 .915 .958 .932 .876, onset .76 .73 .55 .81 .75 .52
+    member     decoding  state F1   onset F1   lift-off F1  duty err   first lift-off ms
+    slope0_a   shipped   0.909 0.943  0.52 0.72  0.48 0.74    0.082 0.039   +30  +30
+    slope5_a   shipped   0.908 0.924  0.58 0.68  0.36 0.51    0.046 0.016   +20  +20
+    slope10_a  shipped   0.894 0.904  0.60 0.57  0.39 0.44    0.058 0.049   +40  +40
+    slope0_b   shipped   0.927 0.946  0.46 0.69  0.60 0.74    0.049 0.020   +20  +20
+    slope5_b   shipped   0.905 0.935  0.54 0.68  0.43 0.66    0.058 0.021   +20  +20
+    slope10_b  shipped   0.888 0.898  0.43 0.41  0.50 0.55    0.030 0.022   +20  +20
+    slope0_c   shipped   0.918 0.942  0.48 0.65  0.61 0.75    0.048 0.025   +20  +20
+    slope5_c   shipped   0.923 0.930  0.65 0.67  0.55 0.52    0.033 0.015   +20  +20
+    slope10_c  shipped   0.899 0.905  0.69 0.66  0.32 0.39    0.068 0.032   +30  +30
+    slope0_d   shipped   0.919 0.946  0.56 0.72  0.48 0.76    0.065 0.025   +30  +30
+    slope5_d   shipped   0.905 0.932  0.47 0.60  0.53 0.67    0.066 0.019   +20  +20
+    slope10_d  shipped   0.894 0.906  0.45 0.39  0.47 0.59    0.040 0.022   +20  +20
+    slope0_a   rigid     0.941 0.955  0.68 0.78  0.68 0.80    0.018 0.021   +50  +30
+    slope5_a   rigid     0.923 0.938  0.56 0.76  0.60 0.59    0.009 0.014   +20  +50
+    slope10_a  rigid     0.897 0.905  0.47 0.56  0.56 0.43    0.022 0.004   +40 +110
+    slope0_b   rigid     0.944 0.957  0.71 0.81  0.73 0.80    0.012 0.011   +40  +20
+    slope5_b   rigid     0.921 0.935  0.58 0.73  0.69 0.75    0.000 0.003   +30  +20
+    slope10_b  rigid     0.873 0.912  0.61 0.52  0.51 0.70    0.070 0.023   +20  +20
+    slope0_c   rigid     0.940 0.956  0.74 0.81  0.70 0.79    0.004 0.011   +90  +90
+    slope5_c   rigid     0.908 0.928  0.51 0.57  0.56 0.67    0.026 0.006   +20  +20
+    slope10_c  rigid     0.858 0.904  0.42 0.45  0.49 0.67    0.066 0.018   +70  +30
+    slope0_d   rigid     0.943 0.956  0.70 0.85  0.68 0.75    0.018 0.014   +40  +30
+    slope5_d   rigid     0.913 0.936  0.55 0.70  0.64 0.73    0.003 0.001   +20  +20
+    slope10_d  rigid     0.869 0.905  0.61 0.56  0.51 0.66    0.071 0.028   +20  +20
 
-So the level plane does not degrade the detector on these slopes as a whole: state F1 up on
-all 12 (member, decoding) pairs, duty error down on 9 (up by at most 0.005 on 3), onset F1 up
-on 9 and down on 3, all three at 10 deg (``shipped`` .60 -> .57, .43 -> .41; ``rigid`` on
-``slope10_b`` .61 -> .52), and the first lift-off of ``slope10_a`` decoded as rigid goes
-+40 -> +110 ms. The plane the trial's
-loaded links show (``plane_tilt``) finds the incline's direction (within 1-17 deg of the fall
-line, the filter's yaw counted from the start heading) but not its size: 7.1 / 8.9 deg on the
-10 deg slopes (up / down), 2.2 / 4.5 on the 5 deg ones, and 0.8-3.3 deg on the family's level
-grounds (``contact_slopes.py --family``), there falling across the body (72-126 deg from its
-start axis); on the slopes that bias takes from the tilt where the robot climbs and adds where
-it descends: it leans with the travel. With the TRUE link angles and head attitude (a scratch
-diagnosis) the tilt is 0.0-0.1 deg on level ground and 9.8 / 11.5 on the 10 deg slopes, with the
-true angles and the filter's attitude 0.2-0.4 / 9.7 / 9.4: the bias is the torque-sign model's
-play angles. ``joint`` (the tilt fitted with the offsets) moves it by up to 1.4 deg (7.5 / 10.1
-deg on the 10 deg slopes, 0.9-3.7 on level). On the slopes neither beats the level plane
-consistently: ``tilt`` raises onset F1 on ``slope10_a`` (shipped .57 -> .65) but lowers
-``slope10_b`` decoded as rigid (state F1 .912 -> .881, duty error .023 -> .067).
+The level plane does not degrade the detector on a slope as a whole: of the 24 (member,
+decoding) pairs, state F1 rises on 24, lift-off F1 on 21, duty error falls on 20; but onset F1,
+up on 18, falls on 6, and those are all 6 of the 8 pairs at 10 deg (mean at 10 deg shipped .542
+-> .507, rigid .530 -> .523; at 0 and 5 deg up on all 16), and the first lift-off of
+``slope10_a`` decoded as rigid goes +40 -> +110 ms. The plane the trial's loaded links show
+(``plane_tilt``) finds the incline's direction (mostly within 1-17 deg of the fall line, the
+filter's yaw counted from the start heading; ``slope5_c`` 42 deg off) but not its size: 6.6-8.9
+deg on the 10 deg slopes, 1.4-4.5 on the 5 deg ones, and 0.7-1.8 deg on these level ones and
+0.8-3.3 deg on the family's (``contact_slopes.py --family``), there falling across the body
+(72-126 deg from its start axis); on the slopes that bias takes from the tilt where the robot
+climbs and adds where it descends: it leans with the travel. With the TRUE link angles and head
+attitude (a scratch diagnosis on ``slope0_a``, ``slope10_a``, ``slope10_b``, ``rigid_nominal``)
+the tilt is 0.0-0.1 deg on level ground and 9.8 / 11.5 on the 10 deg slopes, with the true angles
+and the filter's attitude 0.2-0.4 / 9.7 / 9.4: the bias is the torque-sign model's play angles.
+``joint`` (the tilt fitted with the offsets) moves it by up to 2.0 deg (5.9-10.1 deg on the
+10 deg slopes, 0.7-3.7 on level). Against the level plane both tilted planes do worse on the
+slopes: ``trial`` state F1 up on 8 of the 24 pairs and down on 16, duty error down on 7 and up on
+16, onset F1 up on 9, down on 11 (at 10 deg: up on 2, down on 6; mean state F1 at 10 deg decoded
+as rigid .907 -> .877, duty error .018 -> .057); ``joint`` alike (state 9 / 15, duty 7 / 17,
+onset 10 / 11). The detector's CPU real-time factor on these 12 s trials: shipped 54-68x, with
+the play fit 20-28x (``trial``, ``joint`` 16-27x).
+
 Held out on the family (``contact_accuracy.py --leave-out --play-fit --shipped-play-fit 0.005
 --play-fit-plane trial`` against the same without ``--play-fit-plane``, main a24a78b)::
 

@@ -41,7 +41,7 @@ def _on_incline(q: np.ndarray, slope_rad: float, heading_rad: float = 0.6) -> Mo
     n = len(q)
     R = _rot_y(slope_rad) @ _rot_z(heading_rad)
     z = np.zeros((n, 3))
-    return MotionInput(np.arange(n) * 0.01, q, np.zeros_like(q), np.zeros_like(q), np.tile(R, (n, 1, 1)), z, z)
+    return MotionInput(np.arange(n, dtype=np.float64) * 0.01, q, np.zeros_like(q), np.zeros_like(q), np.tile(R, (n, 1, 1)), z, z)
 
 
 def _lowest(model: ChainModel, motion: MotionInput) -> np.ndarray:
