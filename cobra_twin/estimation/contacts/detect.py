@@ -209,7 +209,8 @@ class ResidualDetector:
     # then the fit run again on those angles; None: off
     play_fit_gap_m: float | None = None
     # that plane level in the head attitude's world frame (``level``), or tilted as the trial's
-    # loaded links show (``trial``, ``play_fit.plane_tilt``)
+    # loaded links show (``trial``: ``play_fit.plane_tilt``; ``joint``: that tilt fitted with the
+    # play offsets); neither tilted plane did better on slopes or held out (see ``play_fit``)
     play_fit_plane: str = "level"
 
     def __post_init__(self) -> None:
