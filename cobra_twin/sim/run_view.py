@@ -13,8 +13,10 @@ Both give the same arrays, bit for bit (tests/sim/test_run_view.py).
 
 from __future__ import annotations
 
+import tempfile
+import weakref
 from itertools import chain
-from typing import TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -98,10 +100,79 @@ def _view(spec: CobraSpec, t_s: F64, q: F64, dq: F64, tau: F64, qcmd: F64, head_
                mass_kg=float(m.sum()), spec_source="twin spec")
 
 
+class ViewArrays(NamedTuple):
+    """A recorded run view's arrays, one row per view sample: ``q``, ``dq``, ``tau``, ``qcmd``
+    (N, J) rad, rad/s, N m, rad; ``head_p`` (N, 3) m; ``head_quat`` (N, 4) xyzw; ``links``
+    (N, L, 3) m link centres; ``in_contact`` (N, L) bool."""
+
+    q: F64
+    dq: F64
+    tau: F64
+    qcmd: F64
+    head_p: F64
+    head_quat: F64
+    links: F64
+    in_contact: NDArray[np.bool_]
+
+
+class RowSpool:
+    """Arrays of fixed row shapes, appended a block of rows at a time to temporary files (one
+    per array) and read back whole once (:meth:`read`): the bytes written are the bytes read,
+    so the arrays come back bit for bit, C-contiguous, of the dtypes given.
+
+    Parameters
+    ----------
+    rows : per array name, its row shape and dtype.
+    """
+
+    def __init__(self, rows: dict[str, tuple[tuple[int, ...], np.dtype[Any]]]) -> None:
+        self._rows = dict(rows)
+        self._files = {name: tempfile.TemporaryFile(prefix="cobra-twin-view-") for name in self._rows}
+        self._n = 0
+        # a spool never read back (its recorder dropped, e.g. when the twin diverged) closes its files
+        self._closer = weakref.finalize(self, RowSpool._close_all, list(self._files.values()))
+
+    @staticmethod
+    def _close_all(files: list[IO[bytes]]) -> None:
+        for f in files:
+            f.close()
+
+    def append(self, block: dict[str, NDArray[Any]]) -> None:
+        """Append ``block`` (every array of the spool, the same number of rows each)."""
+        n = {a.shape[0] for a in block.values()}
+        if len(n) != 1 or set(block) != set(self._rows):
+            raise ValueError(f"a spool block needs rows of each of {sorted(self._rows)}, the same number each")
+        for name, a in block.items():
+            self._files[name].write(np.ascontiguousarray(a, self._rows[name][1]).data.cast("B"))
+        self._n += n.pop()
+
+    def read(self) -> dict[str, NDArray[Any]]:
+        """Every array appended, (N, *row shape), in one piece; the files are closed."""
+        out: dict[str, NDArray[Any]] = {}
+        try:
+            for name, (shape, dtype) in self._rows.items():
+                f = self._files[name]
+                a = np.empty((self._n, *shape), dtype)
+                f.seek(0)
+                got = f.readinto(a.data.cast("B"))
+                if got != a.nbytes:
+                    raise OSError(f"the view spool's {name} file gave {got} of its {a.nbytes} bytes")
+                out[name] = a
+        finally:
+            self._closer()
+        return out
+
+
 class ViewRecorder(BlockRecorder):
     """Records a twin run's view directly: every ``every`` steps the joint state, torque and
     goal, the head pose, the link centres and the contact states (``in_contact`` (N, L): normal
-    force above the tables' threshold), into the view's own arrays.
+    force above the tables' threshold).
+
+    The view's rows of the block being simulated are held in memory; at each block's end they
+    go to a :class:`RowSpool` on disk, read back whole by :meth:`finish` once the twin's run is
+    over: the view (0.08 MB per simulated second at 100 Hz) is then never in memory beside the
+    physics client's own heap (some 40 MB, freed at its disconnect), and the twin's peak does
+    not grow with the run's length. The arrays are those recorded, bit for bit.
 
     Parameters
     ----------
@@ -115,30 +186,38 @@ class ViewRecorder(BlockRecorder):
         super().__init__(spec, n_steps, every, block_steps)
         nj, nl = spec.n_joints, spec.n_modules
         self.t_s = np.arange(0, n_steps, every).astype(np.float64) * dt_s
-        n = self.t_s.size
-        self.q_v, self.dq_v, self.tau_v, self.qcmd_v = (np.empty((n, nj)) for _ in range(4))
-        self.head_p = np.empty((n, 3))
-        self.head_quat = np.empty((n, 4))
-        self.links = np.empty((n, nl, 3))
-        self._link_rows = self.links.reshape(n, nl * 3)  # a view: a sample writes one row
+        f64, rows = np.dtype(np.float64), self.block // every  # a block is whole sample intervals
+        shapes: dict[str, tuple[tuple[int, ...], np.dtype[Any]]] = {
+            "q": ((nj,), f64), "dq": ((nj,), f64), "tau": ((nj,), f64), "qcmd": ((nj,), f64),
+            "head_p": ((3,), f64), "head_quat": ((4,), f64), "links": ((nl, 3), f64),
+            "in_contact": ((nl,), np.dtype(bool))}
+        self._block = {name: np.zeros((rows, *shape), dtype) for name, (shape, dtype) in shapes.items()}
+        self._spool = RowSpool(shapes)
+        self._link_rows = self._block["links"].reshape(rows, nl * 3)  # a view: a sample writes one row
         self._fn = np.zeros(nl)  # a sample's normal forces, N
-        self.in_contact = np.zeros((n, nl), dtype=bool)
 
     def sample(self, i: int, cid: int, robot: int, ground: int, links: list[int]) -> None:
-        k = i // self.every
+        k = i // self.every - self._k0  # the sample's row in the block
+        b = self._block
         pos, orn = p.getBasePositionAndOrientation(robot, physicsClientId=cid)
-        self.head_p[k] = pos
-        self.head_quat[k] = orn
+        b["head_p"][k] = pos
+        b["head_quat"][k] = orn
         ls = p.getLinkStates(robot, links, physicsClientId=cid)
         self._link_rows[k] = pos + tuple(chain.from_iterable([s[0] for s in ls]))
         fn = self._fn
         fn[:] = 0.0
         read_contact_forces(cid, robot, ground, fn)
-        np.greater(fn, CONTACT_FORCE_THRESHOLD_N, out=self.in_contact[k])
+        np.greater(fn, CONTACT_FORCE_THRESHOLD_N, out=b["in_contact"][k])
 
     def _reduce(self, rows: slice, q: F64, dq: F64, tau: F64, qcmd: F64) -> None:
-        for out, x in ((self.q_v, q), (self.dq_v, dq), (self.tau_v, tau), (self.qcmd_v, qcmd)):
-            out[rows] = x[::self.every]
+        b, n = self._block, rows.stop - rows.start
+        for name, x in (("q", q), ("dq", dq), ("tau", tau), ("qcmd", qcmd)):
+            b[name][:n] = x[::self.every]
+        self._spool.append({name: a[:n] for name, a in b.items()})
+
+    def finish(self) -> ViewArrays:
+        """The view's arrays, whole (read back from the spool: call once, after the run)."""
+        return ViewArrays(**self._spool.read())
 
 
 def record_view(twin: Twin, gait: Any, duration_s: float, *, rate_hz: float | None = 100.0,
@@ -156,9 +235,10 @@ def record_view(twin: Twin, gait: Any, duration_s: float, *, rate_hz: float | No
         t_rec = np.arange(0, n_steps, cfg.record_every).astype(np.float64) * cfg.dt_s
         return ViewRecorder(spec, n_steps, cfg.record_every * view_stride(t_rec, rate_hz), cfg.dt_s)
 
-    rec, _ = twin.record(gait, duration_s, make, seed=seed)
+    rec, _ = twin.record(gait, duration_s, make, seed=seed)  # the physics client is gone here
+    v = rec.finish()
     terrain = str(twin.terrain.info().get("terrain", ""))
-    run = _view(spec, rec.t_s, rec.q_v, rec.dq_v, rec.tau_v, rec.qcmd_v, rec.head_p, rec.head_quat, rec.links,
+    run = _view(spec, rec.t_s, v.q, v.dq, v.tau, v.qcmd, v.head_p, v.head_quat, v.links,
                 t0_ns=t0_ns, servo=servo, v_bus_v=v_bus_v,
                 name=name or f"twin:{getattr(gait, 'name', type(gait).__name__)}@{terrain}")
-    return run, rec.in_contact
+    return run, v.in_contact

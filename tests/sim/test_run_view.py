@@ -36,3 +36,20 @@ def test_recorded_view_equals_the_view_of_the_tables(monkeypatch: pytest.MonkeyP
             np.testing.assert_array_equal(a, b, err_msg=f.name)
         else:
             assert a == b, f.name
+
+
+def test_row_spool_gives_back_the_blocks_appended_in_one_piece() -> None:
+    from cobra_twin.sim.run_view import RowSpool
+
+    rng = np.random.default_rng(3)
+    spool = RowSpool({"x": ((4, 3), np.dtype(np.float64)), "on": ((4,), np.dtype(bool))})
+    xs = [rng.standard_normal((n, 4, 3)) for n in (5, 1, 7)]
+    ons = [rng.random((n, 4)) > 0.5 for n in (5, 1, 7)]
+    for x, on in zip(xs, ons, strict=True):
+        spool.append({"x": x[:, :, :], "on": on})
+    with pytest.raises(ValueError):
+        spool.append({"x": xs[0]})
+    out = spool.read()
+    assert out["x"].flags.c_contiguous and out["on"].dtype == bool
+    np.testing.assert_array_equal(out["x"], np.concatenate(xs))
+    np.testing.assert_array_equal(out["on"], np.concatenate(ons))
