@@ -270,8 +270,8 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     The trial is the analysis's: each of its tables is let go (:meth:`Trial.let_go`) once its
     last reader is done with it (the truth but the contacts' once the reference is resolved,
     before the estimate; the contact truth after the contacts, set aside on disk until their
-    scoring (:meth:`Trial.set_aside`); every table but the commands before the replay), and
-    the caller's trial has them no more."""
+    scoring (:meth:`Trial.set_aside`); every table but the commands before the replay, the
+    commands once the replay has read them), and the caller's trial has them no more."""
     notes: list[str] = []
     metadata = dict(trial.metadata)
     progress = reporting_to(progress)
@@ -326,7 +326,7 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     progress.stage("replay")
     replay = replay_stage(trial, head_run, head_loc.segmentation if head_loc is not None else None,
                           _contacts_on(head_run, contacts) if head_run is not None else None,
-                          profile=cfg.replay_profile, skip=cfg.replay_skip, spec=spec)
+                          profile=cfg.replay_profile, skip=cfg.replay_skip, spec=spec, last_reader=True)
     release_freed()  # the twin's per-step buffers
     return TrialAnalysis(source=str(trial.source), metadata=metadata, estimate=est, evaluation=evaluation,
                          contacts=contacts, contact_score=score, pose_source=pose_source, runs=runs,

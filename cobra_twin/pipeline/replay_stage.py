@@ -64,7 +64,7 @@ def _terrain(metadata: Mapping[str, str], override: str | None = None) -> str:
 
 def replay_stage(trial: Trial, run: Run | None, segmentation: Segmentation | None,
                  hw_contacts: NDArray[np.bool_] | None, *, profile: str = "nominal", skip: str = "",
-                 spec: CobraSpec = COBRA) -> ReplayOutcome:
+                 spec: CobraSpec = COBRA, last_reader: bool = False) -> ReplayOutcome:
     """The replay stage of ``analyze`` on the headline run (never raises for a trial it cannot replay).
 
     Parameters
@@ -74,6 +74,9 @@ def replay_stage(trial: Trial, run: Run | None, segmentation: Segmentation | Non
     hw_contacts : (N, L) inferred contact states on ``run``'s samples, or None.
     profile : twin profile name or file.
     skip : a non-empty reason skips the stage (said in the outcome).
+    last_reader : the stage is the last reader of ``trial``'s commands (the analysis): it lets
+        them go (:meth:`Trial.let_go`) once it has read them, before the twin runs (their table,
+        13 columns at the command rate, 0.011 MB per log second, sat under the twin's peak).
     """
     if skip:
         return ReplayOutcome("skipped", skip)
@@ -86,6 +89,8 @@ def replay_stage(trial: Trial, run: Run | None, segmentation: Segmentation | Non
 
         case = ReplayCase(str(trial.metadata.get("trial_id", trial.source)), _terrain(trial.metadata), run,
                           CommandTrack.from_trial(trial, spec.n_joints), segmentation, hw_contacts)
+        if last_reader:
+            trial.let_go(("joint_commands",))
         twin_profile = load_profile(profile)
         # the analysis keeps the twin's run view and the gap: the twin records only its view and
         # contact states (its tables would sit in memory under the gap), and the view is what is kept

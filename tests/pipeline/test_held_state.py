@@ -162,3 +162,28 @@ def test_past_their_stage_the_filter_states_and_the_fit_detail_are_let_go(rigid_
     ids = [k.split("_")[-1] for k in contacts.link_names]
     assert [c for c in timeline.columns if c.startswith("fn_")] == [f"fn_{i}_n" for i in ids]
     assert np.array_equal(timeline.filter(like="fn_").to_numpy(), contacts.signal)
+
+
+def test_the_replay_lets_go_of_the_commands_once_read(rigid_analysis: Any, rigid_trial: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The replay stage, the commands' last reader in the analysis, lets them go before the twin runs."""
+    import cobra_twin.replay.session as session
+    from cobra_twin.errors import ReplayError
+    from cobra_twin.pipeline.replay_stage import replay_stage
+
+    seen: list[bool] = []
+
+    def drive_case(case: Any, *args: Any, **kwargs: Any) -> Any:
+        seen.append(len(case.track.t_ns) > 1)
+        with pytest.raises(MissingRoleError):
+            trial.table("joint_commands")
+        raise ReplayError("stopped before the twin runs")
+
+    monkeypatch.setattr(session, "drive_case", drive_case)
+    trial = open_trial(rigid_trial)
+    try:
+        out = replay_stage(trial, rigid_analysis.run, rigid_analysis.locomotion.segmentation, None, last_reader=True)
+    finally:
+        if trial.images is not None:
+            trial.images.close()
+    assert seen == [True] and out.status == "failed" and "stopped" in out.reason
