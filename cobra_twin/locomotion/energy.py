@@ -21,6 +21,8 @@ for it, so both sides pass through the same servo model once.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.signal import butter, filtfilt
@@ -37,6 +39,11 @@ F64 = NDArray[np.float64]
 GAIT_HARMONICS = 10.0
 #: The band's edge where the gait frequency is unknown, Hz.
 DEFAULT_BAND_HZ = 5.0
+#: Samples per block of the per-sample powers (:func:`mechanical_power_w`,
+#: :func:`electrical_power_w`): a sample's sum over the joints depends on its own row alone, so
+#: any block gives the same powers, bit for bit, with one block's (rows, J) temporaries alive
+#: instead of the run's (2.6 MB each over a 300 s run of 11 joints at 100 Hz, four or five at once).
+POWER_BLOCK_ROWS = 4096
 
 
 def gait_band(run: Run, cutoff_hz: float = DEFAULT_BAND_HZ) -> tuple[F64, F64]:
@@ -56,9 +63,30 @@ def gait_band(run: Run, cutoff_hz: float = DEFAULT_BAND_HZ) -> tuple[F64, F64]:
     tau, q = run.tau_nm, run.q_rad
     if cutoff_hz < 0.5 * fs and len(t) > 15:
         b, a = butter(2, cutoff_hz / (0.5 * fs))
-        tau, q = filtfilt(b, a, tau, axis=0), filtfilt(b, a, q, axis=0)
+        tau, q = _zero_phase(b, a, tau), _zero_phase(b, a, q)
     dq: F64 = np.gradient(q, t, axis=0)
     return np.asarray(tau, np.float64), dq
+
+
+def _zero_phase(b: F64, a: F64, x: F64) -> F64:
+    """``filtfilt(b, a, x, axis=0)`` of ``x`` (N, J), a column at a time into one (N, J) array:
+    each column is filtered on its own either way (the same values, bit for bit), and the
+    filter's padded copies and passes (several (N + pad, J) arrays at once for the whole) are
+    one column's."""
+    out = np.empty(x.shape, np.float64)
+    for j in range(x.shape[1]):
+        out[:, j] = filtfilt(b, a, x[:, j])
+    return out
+
+
+def _row_sums(n: int, per_joint: Callable[[slice], F64]) -> F64:
+    """(n,) the row sums of ``per_joint(rows)`` ((rows, J)), :data:`POWER_BLOCK_ROWS` rows at a time."""
+    block = POWER_BLOCK_ROWS
+    out = np.empty(n, np.float64)
+    for a in range(0, n, block):
+        rows = slice(a, min(a + block, n))
+        out[rows] = per_joint(rows).sum(axis=1)
+    return out
 
 
 def mechanical_power_w(run: Run, cutoff_hz: float = DEFAULT_BAND_HZ) -> F64:
@@ -69,8 +97,7 @@ def mechanical_power_w(run: Run, cutoff_hz: float = DEFAULT_BAND_HZ) -> F64:
     LocomotionError if the run carries no joint torques.
     """
     tau, dq = gait_band(run, cutoff_hz)
-    p: F64 = np.abs(tau * dq).sum(axis=1)
-    return p
+    return _row_sums(len(tau), lambda r: np.abs(tau[r] * dq[r]))
 
 
 def electrical_power_w(run: Run, servo: ServoModel) -> tuple[F64, bool]:
@@ -87,9 +114,14 @@ def electrical_power_w(run: Run, servo: ServoModel) -> tuple[F64, bool]:
         raise LocomotionError(f"run {run.name}: no servo currents; cannot compute electrical power")
     logged = run.v_pack_v is not None
     v = run.v_pack_v if run.v_pack_v is not None else np.full(len(run.t_ns), NOMINAL_PACK_VOLTAGE_V)
-    winding = np.maximum(servo.applied_voltage_v(run.i_a, run.dq_radps) * run.i_a, 0.0)
-    p: F64 = (winding + servo.standby_power_w(v[:, None])).sum(axis=1)
-    return p, logged
+    i_a, dq = run.i_a, run.dq_radps
+
+    def per_joint(r: slice) -> F64:
+        winding = np.maximum(servo.applied_voltage_v(i_a[r], dq[r]) * i_a[r], 0.0)
+        out: F64 = winding + servo.standby_power_w(v[r, None])
+        return out
+
+    return _row_sums(len(i_a), per_joint), logged
 
 
 def energy_between_j(t_s: F64, p_w: F64, t_from_s: float, t_to_s: float) -> float:

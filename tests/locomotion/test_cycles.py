@@ -137,3 +137,27 @@ def test_com_blockwise_is_the_whole_array_result_bit_for_bit() -> None:
         assert np.array_equal(parts[0], whole[0]) and np.array_equal(parts[1], whole[1])
     with pytest.raises(LocomotionError):
         com_from_kinematics(COBRA, q, head, quat, block=0)
+
+
+def test_power_blockwise_is_the_whole_array_result_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The powers are summed a block of samples at a time and the band filter runs a joint at a
+    time: the numbers are those of the whole arrays (filtfilt along the samples, then the sums)."""
+    from scipy.signal import butter, filtfilt
+
+    import cobra_twin.locomotion.energy as energy
+
+    rng = np.random.default_rng(5)
+    base = _run(duration_s=3.0)
+    n, j = base.q_rad.shape
+    run = replace(base, q_rad=rng.normal(0.0, 0.5, (n, j)), tau_nm=rng.normal(0.0, 1.0, (n, j)),
+                  i_a=rng.normal(0.0, 0.8, (n, j)), dq_radps=rng.normal(0.0, 2.0, (n, j)))
+    servo = ServoModel()
+    b, a = butter(2, 4.0 / (0.5 / float(np.median(np.diff(run.t_s)))))  # as the band's filter
+    tau, q = filtfilt(b, a, run.tau_nm, axis=0), filtfilt(b, a, run.q_rad, axis=0)
+    whole_mech = np.abs(tau * np.gradient(q, run.t_s, axis=0)).sum(axis=1)
+    winding = np.maximum(servo.applied_voltage_v(run.i_a, run.dq_radps) * run.i_a, 0.0)
+    whole_elec = (winding + servo.standby_power_w(run.v_pack_v[:, None])).sum(axis=1)
+    for block in (7, 64, n):
+        monkeypatch.setattr(energy, "POWER_BLOCK_ROWS", block)
+        assert np.array_equal(energy.mechanical_power_w(run, 4.0), whole_mech), block
+        assert np.array_equal(energy.electrical_power_w(run, servo)[0], whole_elec), block
