@@ -63,20 +63,22 @@ def gait_band(run: Run, cutoff_hz: float = DEFAULT_BAND_HZ) -> tuple[F64, F64]:
     tau, q = run.tau_nm, run.q_rad
     if cutoff_hz < 0.5 * fs and len(t) > 15:
         b, a = butter(2, cutoff_hz / (0.5 * fs))
-        tau, q = _zero_phase(b, a, tau), _zero_phase(b, a, q)
+        return _band_by_joint(b, a, tau, q, t)
     dq: F64 = np.gradient(q, t, axis=0)
     return np.asarray(tau, np.float64), dq
 
 
-def _zero_phase(b: F64, a: F64, x: F64) -> F64:
-    """``filtfilt(b, a, x, axis=0)`` of ``x`` (N, J), a column at a time into one (N, J) array:
-    each column is filtered on its own either way (the same values, bit for bit), and the
-    filter's padded copies and passes (several (N + pad, J) arrays at once for the whole) are
-    one column's."""
-    out = np.empty(x.shape, np.float64)
-    for j in range(x.shape[1]):
-        out[:, j] = filtfilt(b, a, x[:, j])
-    return out
+def _band_by_joint(b: F64, a: F64, tau: F64, q: F64, t: F64) -> tuple[F64, F64]:
+    """``filtfilt(b, a, tau, axis=0)`` and ``np.gradient(filtfilt(b, a, q, axis=0), t, axis=0)``
+    ((N, J) each), a joint at a time into the two results: each column is filtered and
+    differentiated on its own either way (the same values, bit for bit), and the filter's padded
+    copies and passes and the derivative's weighted terms (several (N, J) arrays at once for
+    the whole) are one column's; the filtered angles are never held whole."""
+    tau_band, dq = np.empty(tau.shape, np.float64), np.empty(q.shape, np.float64)
+    for j in range(q.shape[1]):
+        tau_band[:, j] = filtfilt(b, a, tau[:, j])
+        dq[:, j] = np.gradient(filtfilt(b, a, q[:, j]), t)
+    return tau_band, dq
 
 
 def _row_sums(n: int, per_joint: Callable[[slice], F64]) -> F64:

@@ -107,8 +107,11 @@ class Run:
 
 
 def interp_columns(t: NDArray[np.floating], t_from: NDArray[np.floating], values: F64) -> F64:
-    """Each column of ``values`` (N, K), sampled at ``t_from`` (N,), linearly at ``t`` (M,) -> (M, K)."""
-    out: F64 = np.column_stack([np.interp(t, t_from, values[:, k]) for k in range(values.shape[1])])
+    """Each column of ``values`` (N, K), sampled at ``t_from`` (N,), linearly at ``t`` (M,) -> (M, K)
+    (C order), each column interpolated straight into the result (no column list beside it)."""
+    out: F64 = np.empty((np.size(t), values.shape[1]), np.float64)
+    for k in range(values.shape[1]):
+        out[:, k] = np.interp(t, t_from, values[:, k])
     return out
 
 

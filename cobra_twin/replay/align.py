@@ -74,9 +74,11 @@ def residual_lag_s(hw: Run, twin: Run, seg: Segmentation, max_lag_s: float = 0.2
     a = a - a.mean(axis=0)
     t_core = t[core]
 
-    def cost(lag: float) -> float:
+    def cost(lag: float) -> float:  # sum((a - (b - mean(b)))**2), its steps in place in b
         b = interp_columns(t_core - lag, twin.t_s, twin.q_rad)
-        return float(np.sum((a - (b - b.mean(axis=0))) ** 2))
+        b -= b.mean(axis=0)
+        np.subtract(a, b, out=b)
+        return float(np.sum(np.square(b, out=b)))
 
     lags = np.arange(-max_lag_s, max_lag_s + 0.5 * dt, dt)
     k = int(np.argmin([cost(float(x)) for x in lags]))

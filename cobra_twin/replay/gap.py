@@ -108,6 +108,11 @@ def _rms(x: F64, axis: int | None = None) -> Any:
     return np.sqrt(np.mean(np.square(x), axis=axis))
 
 
+def _rms_consuming(x: F64, axis: int | None = None) -> Any:
+    """:func:`_rms` of ``x``, squared in place (``x`` is the caller's own temporary, spent here)."""
+    return np.sqrt(np.mean(np.square(x, out=x), axis=axis))
+
+
 def _opt(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
@@ -170,10 +175,14 @@ def contact_gap(hw: Run, twin: Run, seg: Segmentation, hw_contacts: BoolArray, t
 def _joint_errors(hw: Run, twin: Run, seg: Segmentation, lag_s: float) -> tuple[F64, float]:
     """Per-joint RMS angle error (deg) as aligned by the commands, and the overall one with the lag removed."""
     mask = steady_mask(hw, seg)
-    t_ns = hw.t_ns[mask]
-    err = on_samples(t_ns, twin, twin.q_rad) - hw.q_rad[mask]
-    shifted = on_samples(t_ns - int(round(lag_s * 1e9)), twin, twin.q_rad) - hw.q_rad[mask]
-    return np.degrees(_rms(err, axis=0)), math.degrees(float(_rms(shifted)))
+    t_ns, q_hw = hw.t_ns[mask], hw.q_rad[mask]
+    err = on_samples(t_ns, twin, twin.q_rad)
+    err -= q_hw  # the error in place: one (N, J) array beside the hardware's, each in turn
+    per_joint = np.degrees(_rms_consuming(err, axis=0))
+    del err
+    shifted = on_samples(t_ns - int(round(lag_s * 1e9)), twin, twin.q_rad)
+    shifted -= q_hw
+    return per_joint, math.degrees(float(_rms_consuming(shifted)))
 
 
 def _signal_rms(hw: Run, twin: Run, seg: Segmentation, attr: str) -> F64 | None:
@@ -181,7 +190,9 @@ def _signal_rms(hw: Run, twin: Run, seg: Segmentation, attr: str) -> F64 | None:
     if a is None or b is None:
         return None
     mask = steady_mask(hw, seg)
-    err: F64 = _rms(on_samples(hw.t_ns[mask], twin, b) - a[mask], axis=0)
+    diff = on_samples(hw.t_ns[mask], twin, b)
+    diff -= a[mask]
+    err: F64 = _rms_consuming(diff, axis=0)
     return err
 
 
