@@ -110,6 +110,7 @@ class TrialAnalysis:
     replay: ReplayOutcome | None = None
     # scoring only (simulated logs, mocap): the reference the estimate was scored against and
     # the contact truth at the detector's stamps, kept for the report's error and gait plots
+    # (the reference None where a mocap run stands for it: the error series read that run)
     reference: Trajectory | None = None
     contact_truth: pd.DataFrame | None = None
 
@@ -318,6 +319,8 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     verdicts = {src: assess(trial, est, src, locs.get(src), cfg.max_unaided_s, cfg.sensors, failures.get(src, ""))
                 for src in heads}
     del heads  # motion capture's head track (the runs hold theirs at the joint stamps): not past here
+    if "mocap" in runs:  # the error series' reference is then the mocap run (pipeline.series), not ``ref``
+        ref = None  # (the reference's own track, 0.008 MB per log second, held to the end otherwise)
     # the replay reads only the commands: the other tables (the IMU, the joint states, motion
     # capture, 0.07 MB per log second) leave the trial before it, not after the analysis
     _keep_only(trial, REPLAY_ROLES)

@@ -187,3 +187,12 @@ def test_the_replay_lets_go_of_the_commands_once_read(rigid_analysis: Any, rigid
         if trial.images is not None:
             trial.images.close()
     assert seen == [True] and out.status == "failed" and "stopped" in out.reason
+
+
+def test_the_reference_is_not_held_where_the_mocap_run_stands_for_it(rigid_analysis: Any) -> None:
+    """The error series take the mocap run as their reference: the analysis hands on no other."""
+    from cobra_twin.pipeline.series import report_series
+
+    assert "mocap" in rigid_analysis.runs and rigid_analysis.evaluation is not None
+    assert rigid_analysis.reference is None
+    assert report_series(rigid_analysis)["estimate_error"]["reference"].iloc[0] == "mocap"
