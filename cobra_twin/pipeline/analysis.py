@@ -62,6 +62,10 @@ BoolArray = NDArray[np.bool_]
 CONTACT_TRUTH_ROLE = "groundtruth_contacts"
 #: the roles the replay stage reads of the trial (the last stage to read its tables)
 REPLAY_ROLES = ("joint_commands",)
+#: the roles read after the estimate next by the locomotion (the run model: commands, motion
+#: capture's head, the pack voltage) and the replay, not by the contacts: set aside on disk over
+#: the contacts stage (:meth:`Trial.set_aside`; read back, bit for bit, by their next reader)
+PAST_CONTACTS_ROLES = ("joint_commands", "mocap", "battery")
 
 
 @dataclass(frozen=True)
@@ -271,8 +275,9 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
     The trial is the analysis's: each of its tables is let go (:meth:`Trial.let_go`) once its
     last reader is done with it (the truth but the contacts' once the reference is resolved,
     before the estimate; the contact truth after the contacts, set aside on disk until their
-    scoring (:meth:`Trial.set_aside`); every table but the commands before the replay, the
-    commands once the replay has read them), and the caller's trial has them no more."""
+    scoring (:meth:`Trial.set_aside`); the commands, motion capture and the battery, read next
+    by the locomotion, set aside over the contacts; every table but the commands before the
+    replay, the commands once the replay has read them), and the caller's trial has them no more."""
     notes: list[str] = []
     metadata = dict(trial.metadata)
     progress = reporting_to(progress)
@@ -294,6 +299,8 @@ def analyze(trial: Trial, cfg: AnalysisConfig, *, progress: StageProgress | None
         evaluation = evaluate(est.head, ref, max_diff_s=0.01, align="se3", clock_offset_s="auto",
                               gait_cycle_s=1.0 / hint if hint else None)
     est = estimate_past_estimate(est)  # the filter's position, accel bias, 1-sigma: read by none past here
+    # the commands and motion capture (6.2 MB over a 300 s trial) sat under the contacts' peak
+    trial.set_aside(PAST_CONTACTS_ROLES)
     release_freed()  # VO's frames and the filter's and the smoother's per-step temporaries
     # the contact detector is fed the estimator's attitude and rates: one head filter per analysis
     progress.stage("contacts")

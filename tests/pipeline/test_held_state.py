@@ -196,3 +196,32 @@ def test_the_reference_is_not_held_where_the_mocap_run_stands_for_it(rigid_analy
     assert "mocap" in rigid_analysis.runs and rigid_analysis.evaluation is not None
     assert rigid_analysis.reference is None
     assert report_series(rigid_analysis)["estimate_error"]["reference"].iloc[0] == "mocap"
+
+
+def test_the_contacts_run_with_the_locomotions_tables_set_aside(rigid_trial: Path,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """The commands, motion capture and battery are on disk over the contacts stage, in memory
+    again for the locomotion that reads them next."""
+    import cobra_twin.pipeline.analysis as analysis
+
+    seen: dict[str, set[str]] = {}
+    infer, hardware = analysis.infer_contacts, analysis.hardware_run
+
+    def contacts(trial: Any, *args: Any, **kwargs: Any) -> Any:
+        seen["contacts"] = set(trial._aside)
+        return infer(trial, *args, **kwargs)
+
+    def run(trial: Any, *args: Any, **kwargs: Any) -> Any:
+        out = hardware(trial, *args, **kwargs)
+        seen["locomotion"] = set(trial._aside)
+        return out
+
+    monkeypatch.setattr(analysis, "infer_contacts", contacts)
+    monkeypatch.setattr(analysis, "hardware_run", run)
+    analysis.analyze_trial(rigid_trial, analysis.AnalysisConfig(replay_skip="not under test"))
+    trial = open_trial(rigid_trial)
+    topics = {trial.roles[r] for r in analysis.PAST_CONTACTS_ROLES if r in trial.roles}
+    if trial.images is not None:
+        trial.images.close()
+    assert "/joint_commands" in topics and "/mocap/pose" in topics
+    assert topics <= seen["contacts"] and not topics & seen["locomotion"]
