@@ -140,8 +140,8 @@ def test_com_blockwise_is_the_whole_array_result_bit_for_bit() -> None:
 
 
 def test_power_blockwise_is_the_whole_array_result_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The powers are summed a block of samples at a time and the band filter runs a joint at a
-    time: the numbers are those of the whole arrays (filtfilt along the samples, then the sums)."""
+    """The powers are summed a block of samples at a time and the band filter runs a few joints at
+    a time: the numbers are those of the whole arrays (filtfilt along the samples, then the sums)."""
     from scipy.signal import butter, filtfilt
 
     import cobra_twin.locomotion.energy as energy
@@ -157,7 +157,8 @@ def test_power_blockwise_is_the_whole_array_result_bit_for_bit(monkeypatch: pyte
     whole_mech = np.abs(tau * np.gradient(q, run.t_s, axis=0)).sum(axis=1)
     winding = np.maximum(servo.applied_voltage_v(run.i_a, run.dq_radps) * run.i_a, 0.0)
     whole_elec = (winding + servo.standby_power_w(run.v_pack_v[:, None])).sum(axis=1)
-    for block in (7, 64, n):
+    for block, joints in ((7, 1), (64, 3), (n, j)):
         monkeypatch.setattr(energy, "POWER_BLOCK_ROWS", block)
-        assert np.array_equal(energy.mechanical_power_w(run, 4.0), whole_mech), block
+        monkeypatch.setattr(energy, "JOINTS_PER_PASS", joints)
+        assert np.array_equal(energy.mechanical_power_w(run, 4.0), whole_mech), (block, joints)
         assert np.array_equal(energy.electrical_power_w(run, servo)[0], whole_elec), block
