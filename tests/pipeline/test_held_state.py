@@ -162,3 +162,66 @@ def test_past_their_stage_the_filter_states_and_the_fit_detail_are_let_go(rigid_
     ids = [k.split("_")[-1] for k in contacts.link_names]
     assert [c for c in timeline.columns if c.startswith("fn_")] == [f"fn_{i}_n" for i in ids]
     assert np.array_equal(timeline.filter(like="fn_").to_numpy(), contacts.signal)
+
+
+def test_the_replay_lets_go_of_the_commands_once_read(rigid_analysis: Any, rigid_trial: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The replay stage, the commands' last reader in the analysis, lets them go before the twin runs."""
+    import cobra_twin.replay.session as session
+    from cobra_twin.errors import ReplayError
+    from cobra_twin.pipeline.replay_stage import replay_stage
+
+    seen: list[bool] = []
+
+    def drive_case(case: Any, *args: Any, **kwargs: Any) -> Any:
+        seen.append(len(case.track.t_ns) > 1)
+        with pytest.raises(MissingRoleError):
+            trial.table("joint_commands")
+        raise ReplayError("stopped before the twin runs")
+
+    monkeypatch.setattr(session, "drive_case", drive_case)
+    trial = open_trial(rigid_trial)
+    try:
+        out = replay_stage(trial, rigid_analysis.run, rigid_analysis.locomotion.segmentation, None, last_reader=True)
+    finally:
+        if trial.images is not None:
+            trial.images.close()
+    assert seen == [True] and out.status == "failed" and "stopped" in out.reason
+
+
+def test_the_reference_is_not_held_where_the_mocap_run_stands_for_it(rigid_analysis: Any) -> None:
+    """The error series take the mocap run as their reference: the analysis hands on no other."""
+    from cobra_twin.pipeline.series import report_series
+
+    assert "mocap" in rigid_analysis.runs and rigid_analysis.evaluation is not None
+    assert rigid_analysis.reference is None
+    assert report_series(rigid_analysis)["estimate_error"]["reference"].iloc[0] == "mocap"
+
+
+def test_the_contacts_run_with_the_locomotions_tables_set_aside(rigid_trial: Path,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """The commands, motion capture and battery are on disk over the contacts stage, in memory
+    again for the locomotion that reads them next."""
+    import cobra_twin.pipeline.analysis as analysis
+
+    seen: dict[str, set[str]] = {}
+    infer, hardware = analysis.infer_contacts, analysis.hardware_run
+
+    def contacts(trial: Any, *args: Any, **kwargs: Any) -> Any:
+        seen["contacts"] = set(trial._aside)
+        return infer(trial, *args, **kwargs)
+
+    def run(trial: Any, *args: Any, **kwargs: Any) -> Any:
+        out = hardware(trial, *args, **kwargs)
+        seen["locomotion"] = set(trial._aside)
+        return out
+
+    monkeypatch.setattr(analysis, "infer_contacts", contacts)
+    monkeypatch.setattr(analysis, "hardware_run", run)
+    analysis.analyze_trial(rigid_trial, analysis.AnalysisConfig(replay_skip="not under test"))
+    trial = open_trial(rigid_trial)
+    topics = {trial.roles[r] for r in analysis.PAST_CONTACTS_ROLES if r in trial.roles}
+    if trial.images is not None:
+        trial.images.close()
+    assert "/joint_commands" in topics and "/mocap/pose" in topics
+    assert topics <= seen["contacts"] and not topics & seen["locomotion"]
