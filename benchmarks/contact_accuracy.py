@@ -262,13 +262,14 @@ def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth
                     protocol: str = "leave-one-out", rigid_calibration: bool = False,
                     shipped_blend: str | None = None, play_sigma: bool = False, play_gate: bool = False,
                     shipped_play_gate: float | None = None, play_fit: bool = False,
-                    shipped_play_fit: float | None = None, play_fit_plane: str = "level") -> dict[str, Any]:
+                    shipped_play_fit: float | None = None, play_fit_plane: str = "level",
+                    play_fit_guard: bool = False, shipped_play_fit_guard: float | None = None) -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_study import leave_out_study as study
     from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 
     blend = PLAY_BLEND_PERIODS if shipped_blend is None else hand_over(shipped_blend)
     return study(logs, rows, motion, joint_truth, protocol, rigid_calibration, blend, play_sigma, play_gate,
-                 shipped_play_gate, play_fit, shipped_play_fit, play_fit_plane)
+                 shipped_play_gate, play_fit, shipped_play_fit, play_fit_plane, play_fit_guard, shipped_play_fit_guard)
 
 
 def hand_over(text: str) -> float | None:
@@ -343,6 +344,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shipped-play-fit", type=float, default=None, metavar="GAP_M",
                     help="--leave-out: score the shipped detector (the JSON's 'shipped') with the contact "
                          "constraint's link angles at this gap scatter (m)")
+    ap.add_argument("--play-fit-guard", action="store_true",
+                    help="--leave-out, with --play-fit: the grid also offers each gap scatter with each guard of "
+                         "score_family.FIT_GUARDS (back to the first pass where the loaded links lie further off the "
+                         "plane after the fit, in gap scatters: play_fit.falls_back)")
+    ap.add_argument("--shipped-play-fit-guard", type=float, default=None, metavar="GAP_SCATTERS",
+                    help="--leave-out, with --shipped-play-fit: the shipped detector's play fit with this guard")
     ap.add_argument("--play-fit-plane", choices=("level", "trial", "joint"), default="level",
                     help="--leave-out: the plane of every play fit (--play-fit, --shipped-play-fit): level in the head "
                          "attitude's world frame, or tilted as the trial's loaded links show (trial: play_fit.plane_tilt; "
@@ -352,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
         summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth, args.protocol,
                                   args.rigid_calibration, args.shipped_blend_periods, args.play_sigma,
                                   args.play_gate, args.shipped_play_gate, args.play_fit, args.shipped_play_fit,
-                                  args.play_fit_plane)
+                                  args.play_fit_plane, args.play_fit_guard, args.shipped_play_fit_guard)
         print(json.dumps(summary, default=float))
         return 0
     with tempfile.TemporaryDirectory(prefix="cobra_contacts_bench_") as tmp:

@@ -51,14 +51,14 @@ from cobra_twin.estimation.contacts.events import (
 from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, backlash_corrected, condition_motion
 from cobra_twin.estimation.contacts.isolate import ForceEstimate, IsolationConfig, isolate
 from cobra_twin.estimation.contacts.play_gap import gap_play_sigma
-from cobra_twin.estimation.contacts.play_fit import PLANES, PlayFit, fit_play
+from cobra_twin.estimation.contacts.play_fit import (PLANES, PlayFit, falls_back, fit_from_first, fit_thresholds,
+                                                    guard_statistic)
 from cobra_twin.estimation.contacts.play_models import load_gated_angles
 from cobra_twin.estimation.contacts.still import (
     PLAY_BLEND_PERIODS,
     PLAY_FRACTION,
     StillStart,
     find_still_start,
-    hand_over_share,
     play_operator_angles,
 )
 from cobra_twin.estimation.contacts.residual import (
@@ -161,8 +161,10 @@ class ForceFit:
     depth: StanceDepth | None
     compliance: JointCompliance | None = None
     gap_sigma_m: FloatArray | None = None
-    # the contact constraint's plane slopes (dz/dx, dz/dy) where its plane is the trial's (``play_fit``)
+    # the contact constraint's plane slopes (dz/dx, dz/dy) where its plane is the trial's, and where
+    # it ran its loaded links' misfit to the plane after it (gap scatters; ``play_fit.guard_statistic``)
     play_tilt: FloatArray | None = None
+    play_misfit: float | None = None
 
 
 @dataclass(frozen=True)
@@ -212,12 +214,17 @@ class ResidualDetector:
     # loaded links show (``trial``: ``play_fit.plane_tilt``; ``joint``: that tilt fitted with the
     # play offsets); neither tilted plane did better on slopes or held out (see ``play_fit``)
     play_fit_plane: str = "level"
+    # fall back to the first pass where its loaded links lie off the plane by more than this many
+    # gap scatters after the fit (``play_fit.falls_back``: ripples, slopes); None: no guard
+    play_fit_guard: float | None = None
 
     def __post_init__(self) -> None:
         if self.play_fit_plane not in PLANES:
             raise ContactError(f"play fit plane {self.play_fit_plane!r}; use one of {', '.join(PLANES)}")
         if self.play_fit_gap_m is not None and not self.play_fit_gap_m > 0:
             raise ContactError(f"play fit gap scatter {self.play_fit_gap_m} m must be > 0 (None: off)")
+        if self.play_fit_guard is not None and not self.play_fit_guard > 0:
+            raise ContactError(f"play fit guard {self.play_fit_guard} gap scatters must be > 0 (None: no guard)")
         if self.play_gate_take_ups is not None and not self.play_gate_take_ups > 0:
             raise ContactError(f"play gate {self.play_gate_take_ups} take-ups must be > 0 (None: the torque-sign "
                                "model)")
@@ -254,19 +261,18 @@ class ResidualDetector:
         # the stance depth stays the first pass's: the constraint lays the loaded links onto one
         # plane, so the second pass's gaps no longer show how far they sink below one another
         fitted = self._play_fit(motion, corrected, out)
+        misfit = guard_statistic(fitted)
+        if falls_back(misfit, self.play_fit_guard):  # the ground evidently not one plane: the first pass
+            return replace(out, play_misfit=misfit)
         again = self._fit_angles(motion, replace(corrected, q_rad=fitted.q_link_rad), out.depth)
-        return again if self.play_fit_plane == "level" else replace(again, play_tilt=fitted.tilt)
+        return replace(again, play_misfit=misfit, play_tilt=None if self.play_fit_plane == "level" else fitted.tilt)
 
     def _play_fit(self, motion: MotionInput, corrected: MotionInput, first: ForceFit) -> PlayFit:
-        """The link angles of the contact constraint in place of ``corrected``'s (``play_fit.fit_play``)
-        from the links ``first`` finds loaded (``compliance.loaded_links``), the still start's play
-        operator's angles taken as known in its share (:func:`still.hand_over_share`)."""
-        weight = self.model.total_mass_kg * abs(float(G_WORLD_MPS2[2]))
+        """The contact constraint's link angles from ``first``'s loaded links (``play_fit.fit_from_first``)."""
         hand = None if self.play_gate_take_ups is not None else self._operator_hand_over(motion)
-        known = None if hand is None else 1.0 - hand_over_share(motion.t_s, *hand)
-        return fit_play(self.model, corrected, motion.q_rad, loaded_links(first.forces.fn_n, weight),
-                        float(self.backlash_rad or 0.0), self.isolation, self.motion_cutoff_hz,
-                        float(self.play_fit_gap_m or 0.0), known=known, plane=self.play_fit_plane)
+        return fit_from_first(self.model, motion, corrected, first.forces.fn_n, hand, float(self.backlash_rad or 0.0),
+                              self.isolation, self.motion_cutoff_hz, float(self.play_fit_gap_m or 0.0),
+                              self.play_fit_plane)
 
     def _fit_angles(self, motion: MotionInput, corrected: MotionInput, depth: StanceDepth | None = None) -> ForceFit:
         """The whole of :meth:`fit` on the link angles ``corrected`` (with the stance depth
@@ -405,11 +411,9 @@ class ResidualDetector:
                # the load-gated play operator's gate (take-ups), only where it is used
                **({"play_gate_take_ups": self.play_gate_take_ups}
                   if self.play_gate_take_ups is not None and self.backlash_rad else {}),
-               # the contact constraint's gap scatter (m), only where the play fit is used
-               **({"play_fit_gap_m": self.play_fit_gap_m} if self.play_fit_gap_m is not None and self.backlash_rad
-                  else {}),
-               # the slopes (dz/dx, dz/dy) of its plane where that is the trial's
-               **({"play_fit_tilt": [float(v) for v in fit.play_tilt]} if fit.play_tilt is not None else {}),
+               # the contact constraint's gap scatter (m), its plane's slopes, its guard (where used)
+               **fit_thresholds(self.play_fit_gap_m if self.backlash_rad else None, fit.play_tilt, fit.play_misfit,
+                                self.play_fit_guard),
                # the joints' compliance read from the trial (rad/N m; None: not read)
                "joint_compliance_rad_per_nm": None if fit.compliance is None else fit.compliance.c_rad_per_nm,
                # the loaded links' mean gap at it (m; the force fit's gap prior scale; None: not read)

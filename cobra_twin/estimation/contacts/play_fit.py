@@ -189,15 +189,18 @@ slope runs had shown ``trial``'s bias).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from cobra_twin.errors import ContactError
-from cobra_twin.estimation.contacts.dynamics import ChainModel, ChainState
+from cobra_twin.estimation.contacts.compliance import loaded_links
+from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState
 from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, condition_motion
 from cobra_twin.estimation.contacts.isolate import IsolationConfig, shell_points
 from cobra_twin.estimation.contacts.residual import MotionInput, prepare
+from cobra_twin.estimation.contacts.still import StillStart, hand_over_share
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -219,6 +222,11 @@ TILT_MIN_LOADED = 3
 #: loaded links further than this many robust SDs (1.4826 MAD) off the first tilt's plane are
 #: left out of the second (a link wrongly taken as loaded)
 TILT_OUTLIER_SD = 3.0
+#: a sample tells how well the loaded links lie on one plane only with at least this many (a
+#: level plane of free height is fitted: two links over-determine it by one)
+MISFIT_MIN_LOADED = 3
+#: the guard's statistics (:meth:`PlaneMisfit.statistic`)
+GUARDS = ("after", "ratio")
 
 
 @dataclass(frozen=True)
@@ -242,6 +250,26 @@ class PlayFit:
     gap_sigma_m: float
     iterations: int
     tilt: FloatArray = field(default_factory=lambda: np.zeros(2))
+    misfit: PlaneMisfit | None = None
+
+
+class PlaneMisfit(NamedTuple):
+    """How well the loaded links lie on the constraint's plane over a trial (:func:`plane_misfit`):
+    the robust RMS (1.4826 MAD, m) of the loaded link-samples' heights about each sample's plane
+    height, on the prior's angles (``before_m``) and on the fitted ones (``after_m``, the last
+    Gauss-Newton step taken as linear), over the samples with at least :data:`MISFIT_MIN_LOADED`
+    loaded links (``n_samples`` link-samples of them, after the fit; NaN where none)."""
+
+    before_m: float
+    after_m: float
+    n_samples: int
+
+    def statistic(self, kind: str, gap_sigma_m: float) -> float:
+        """The guard's statistic: ``after`` the fit's misfit in units of ``gap_sigma_m``, or
+        ``ratio`` of the misfit after the fit to before it."""
+        if kind not in GUARDS:
+            raise ContactError(f"play fit guard {kind!r}; use one of {', '.join(GUARDS)}")
+        return self.after_m / gap_sigma_m if kind == "after" else self.after_m / max(self.before_m, 1e-12)
 
 
 def prior_sigma(tau_nm: FloatArray, play_rad: float, take_up_nm: float = TAKE_UP_NM) -> FloatArray:
@@ -403,24 +431,94 @@ def fit_play(model: ChainModel, corrected: MotionInput, shaft_rad: FloatArray, l
         sigma = (1.0 - share) * sigma + share * (PRIOR_FLOOR_FRACTION * 0.5 * play_rad)
     lo, hi = shaft_rad - 0.5 * play_rad, shaft_rad + 0.5 * play_rad
     q = corrected.q_rad
+    before: list[FloatArray] = []  # the loaded links' residuals about their plane: prior angles
+    after: list[FloatArray] = []  # ... and fitted (the last step linear)
     prep = prepare(model, condition_motion(corrected, cutoff_hz))  # the first step's, on the prior's angles
     tilt = None if plane == "level" else plane_tilt(
         np.concatenate([lowest_points(model, prep.state_rows(rows), isolation) for rows in prep.blocks()]), loaded)
     for k in range(iterations):
         if k:
             prep = prepare(model, condition_motion(replace(corrected, q_rad=q), cutoff_hz))
-        offset = q - corrected.q_rad
+        offset, last = q - corrected.q_rad, k == iterations - 1
         if plane == "joint" and tilt is not None:
             parts = [_heights(model, prep.state_rows(rows), isolation, tilt) for rows in prep.blocks()]
-            step, dt = _joint_step(np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts]),
-                                   loaded, offset, sigma, gap_sigma_m)
+            points, jac = np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts])
+            step, dt = _joint_step(points, jac, loaded, offset, sigma, gap_sigma_m)
             tilt = tilt + dt
+            moved = np.clip(q + step, lo, hi) - q
+            before += [_plane_residuals(points[..., 2], loaded)] if not k else []
+            after += [_plane_residuals(points[..., 2] + np.einsum("nlj,nj->nl", jac, moved)
+                                       - points[..., :2] @ dt, loaded)] if last else []
         else:
             step = np.empty_like(q)
             for rows in prep.blocks():
                 points, jac = _heights(model, prep.state_rows(rows), isolation, tilt)
                 step[rows] = _step(points, jac, loaded[rows], offset[rows], sigma[rows], gap_sigma_m)
+                moved = np.clip(q[rows] + step[rows], lo[rows], hi[rows]) - q[rows]
+                before += [_plane_residuals(points[..., 2], loaded[rows])] if not k else []
+                after += [_plane_residuals(points[..., 2] + np.einsum("nlj,nj->nl", jac, moved),
+                                           loaded[rows])] if last else []
         q = np.clip(q + step, lo, hi)
     return PlayFit(q, q - corrected.q_rad, loaded.sum(axis=1).astype(np.int64), gap_sigma_m, iterations,
-                   np.zeros(2) if tilt is None else tilt)
+                   np.zeros(2) if tilt is None else tilt, plane_misfit(before, after))
 
+
+def _plane_residuals(height_m: FloatArray, loaded: BoolArray) -> FloatArray:
+    """The loaded links' heights (n, L) m about each sample's mean over its loaded links (the
+    level plane's free height), flat, from the samples with at least :data:`MISFIT_MIN_LOADED`."""
+    use = loaded & (loaded.sum(axis=1) >= MISFIT_MIN_LOADED)[:, None]
+    w = use.astype(float)
+    mean = (w * height_m).sum(axis=1) / np.maximum(w.sum(axis=1), 1.0)
+    out: FloatArray = (height_m - mean[:, None])[use]
+    return out
+
+
+def plane_misfit(before: list[FloatArray], after: list[FloatArray]) -> PlaneMisfit:
+    """:class:`PlaneMisfit` from the loaded links' residuals about their plane (each a flat
+    array, m; :func:`_plane_residuals`) before and after the fit, pooled over the trial."""
+    def robust_rms(parts: list[FloatArray]) -> float:
+        r = np.concatenate(parts) if parts else np.zeros(0)
+        return 1.4826 * float(np.median(np.abs(r))) if r.size else float("nan")
+
+    n = int(sum(len(r) for r in after))
+    return PlaneMisfit(robust_rms(before), robust_rms(after), n)
+
+
+
+def fit_from_first(model: ChainModel, motion: MotionInput, corrected: MotionInput, fn_n: FloatArray,
+                   hand: tuple[StillStart, float] | None, play_rad: float, isolation: IsolationConfig,
+                   cutoff_hz: float | None, gap_sigma_m: float, plane: str = "level") -> PlayFit:
+    """:func:`fit_play` as the detector runs it (``ResidualDetector.play_fit_gap_m``): the loaded
+    links those a first force fit's normal forces ``fn_n`` (N, L) N show (``compliance.loaded_links``),
+    the shafts ``motion``'s, the prior ``corrected``'s; ``hand``: the straight still start and
+    its play operator's hand-over (s) whose angles are known in its share
+    (``still.hand_over_share``; None: nowhere)."""
+    weight = model.total_mass_kg * abs(float(G_WORLD_MPS2[2]))
+    known = None if hand is None else 1.0 - hand_over_share(motion.t_s, *hand)
+    return fit_play(model, corrected, motion.q_rad, loaded_links(fn_n, weight), play_rad, isolation, cutoff_hz,
+                    gap_sigma_m, known=known, plane=plane)
+
+
+def guard_statistic(fit: PlayFit) -> float | None:
+    """The guard's statistic of a fit: how far its loaded links still lie off one level plane
+    after it, in units of its gap scatter (:meth:`PlaneMisfit.statistic` ``after``; None: no misfit)."""
+    return None if fit.misfit is None else fit.misfit.statistic("after", fit.gap_sigma_m)
+
+
+def falls_back(statistic: float | None, guard: float | None) -> bool:
+    """Whether the guard ``guard`` (gap scatters; None: no guard) refuses a fit of this
+    :func:`guard_statistic`: the loaded links still lie further off one level plane after it
+    (the ground evidently not one plane, e.g. ripples or a slope)."""
+    return bool(guard is not None and statistic is not None and np.isfinite(statistic) and statistic > guard)
+
+
+def fit_thresholds(gap_m: float | None, tilt: FloatArray | None, misfit: float | None,
+                   guard: float | None) -> dict[str, Any]:
+    """The play fit's entries of a detector's ``thresholds``: its gap scatter (m), its plane's
+    slopes where that is the trial's, and with a guard the statistic (gap scatters) and whether
+    the fit fell back to the torque-sign angles; each only where set (``gap_m`` None: none)."""
+    if gap_m is None:
+        return {}
+    return {"play_fit_gap_m": gap_m, **({} if tilt is None else {"play_fit_tilt": [float(v) for v in tilt]}),
+            **({} if guard is None else {"play_fit_guard": guard, "play_fit_misfit": misfit,
+                                         "play_fit_fell_back": falls_back(misfit, guard)})}

@@ -77,7 +77,11 @@ GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.002, 0.003, 0.004, 
                                       "play_gate_take_ups": (None, 1.0, 2.0),
                                       # the contact constraint's gap scatter (m; ``play_fit``; None
                                       # first: the torque-sign model, ties keep it)
-                                      "play_fit_gap_m": (None, 0.005, 0.01)}
+                                      "play_fit_gap_m": (None, 0.005, 0.01),
+                                      # its guard: back to the first pass where the loaded links lie
+                                      # further off the plane after it, in gap scatters (``play_fit``;
+                                      # None last: see ``FIT_GUARDS``)
+                                      "play_fit_guard": (0.6, 1.0, None)}
 #: why these hand-overs: None is the detector without the play operator (the torque-sign model
 #: throughout, as before it); 1/4, 1/3 and 1/2 of a period are the values first compared on the
 #: held-out figures (1/3 shipped), kept so the folds can confirm or move that choice on training
@@ -95,6 +99,14 @@ PLAY_GATES = GRID["play_gate_take_ups"]
 #: scatter, a diagnosis against the truth, see ``play_fit``); 1 cm a softer constraint for grounds
 #: that are less of a plane (ripples, sand)
 PLAY_FITS = GRID["play_fit_gap_m"]
+#: why these guards: the statistic (``play_fit.guard_statistic``) on the family's level members
+#: is 0.28-0.93 at 5 mm and 0.22-0.50 at 1 cm, on ``ripples`` 1.15 and 0.70, on the 10 deg slopes
+#: 1.05-1.96 and 0.74-1.27 (``benchmarks/play_fit_guard.py``): 1.0 parts them at 5 mm, 0.6 at
+#: 1 cm. The guard comes before None: a guard that leaves every training member's fit in place
+#: scores exactly as no guard, and such a tie keeps it (the check of the fit's own assumption
+#: stands where the training members give no evidence against it); None is chosen only where it
+#: scores strictly better on the training members
+FIT_GUARDS = GRID["play_fit_guard"]
 #: kinds of ground whose gap mid-point may also be a fraction of the trial's own stance depth
 #: (see ``depth``): the grid then offers ``depth_fraction`` in place of a fixed mid-point
 DEPTH_GROUNDS = ("deformable",)
@@ -189,15 +201,18 @@ def true_link_angles(trial: Any, t_s: FloatArray, n_joints: int) -> FloatArray:
 def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
            play_fraction: float | None = None, fit: ForceFit | None = None,
            blend_periods: float | None = PLAY_BLEND_PERIODS,
-           play_gate: float | None = None, play_fit: float | None = None) -> tuple[ContactEstimate, float]:
+           play_gate: float | None = None, play_fit: float | None = None,
+           play_fit_guard: float | None = None) -> tuple[ContactEstimate, float]:
     """Run one detector on a member (``play_fraction``: the still start's hold, see
     ``still``; None: the detector's default; ``blend_periods``: the play operator's hand-over,
     None: no operator); the estimate and its CPU time (s). ``fit``: the member's force fit
     (:func:`force_fit`, of the same hold and hand-over) to decide from instead of fitting
     again (the grid's fusions differ only in how they decide); ``play_gate``: the load-gated
     play operator's gate (take-ups; None: the torque-sign model); ``play_fit``: the contact
-    constraint's gap scatter (m; None: off; see ``play_fit``)."""
-    params = {} if method == BASELINE else {**_fit_params(run, play_fraction, blend_periods, play_gate, play_fit),
+    constraint's gap scatter (m; None: off; see ``play_fit``); ``play_fit_guard``: its guard
+    (gap scatters; None: none)."""
+    params = {} if method == BASELINE else {**_fit_params(run, play_fraction, blend_periods, play_gate, play_fit,
+                                                          play_fit_guard),
                                            **({"fusion": fusion} if fusion else {})}
     c0 = time.process_time()
     detector = make_detector(method, run.model, **params)
@@ -209,20 +224,23 @@ def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
 
 
 def _fit_params(run: MemberRun, play_fraction: float | None, blend_periods: float | None,
-                play_gate: float | None = None, play_fit: float | None = None) -> dict[str, Any]:
+                play_gate: float | None = None, play_fit: float | None = None,
+                play_fit_guard: float | None = None) -> dict[str, Any]:
     # the member's detector parameters with the still start's hold, the play operator's hand-over
     # and the load-gated operator's gate (only where set: the shipped detector's parameters unchanged)
     return {**run.params, **({} if play_fraction is None else {"still_play_fraction": play_fraction}),
             "still_play_blend_periods": blend_periods,
             **({} if play_gate is None else {"play_gate_take_ups": play_gate}),
-            **({} if play_fit is None else {"play_fit_gap_m": play_fit})}
+            **({} if play_fit is None else {"play_fit_gap_m": play_fit}),
+            **({} if play_fit_guard is None else {"play_fit_guard": play_fit_guard})}
 
 
 def timed(run: MemberRun, method: str, fusion: GapFusion | None = None, play_fraction: float | None = None,
           blend_periods: float | None = PLAY_BLEND_PERIODS,
-          play_gate: float | None = None, play_fit: float | None = None) -> tuple[ContactEstimate, float]:
+          play_gate: float | None = None, play_fit: float | None = None,
+          play_fit_guard: float | None = None) -> tuple[ContactEstimate, float]:
     """:func:`detect` run :data:`TIMING_REPEATS` times: the estimate and the least CPU time (s)."""
-    runs = [detect(run, method, fusion, play_fraction, None, blend_periods, play_gate, play_fit)
+    runs = [detect(run, method, fusion, play_fraction, None, blend_periods, play_gate, play_fit, play_fit_guard)
             for _ in range(TIMING_REPEATS)]
     return runs[0][0], min(cpu for _, cpu in runs)
 
@@ -326,7 +344,7 @@ def fusion_of(c: dict[str, Any]) -> GapFusion:
 
 
 def grid(levels: bool = False, blends: bool = False, plays: bool = False, gates: bool = False,
-         fits: bool = False) -> Grid:
+         fits: bool = False, guards: bool = False) -> Grid:
     """The study's candidates (:data:`GRID`) for :func:`score_folds.choose_kind`; ``levels``:
     also mid-points as fractions of the gap level on :data:`LEVEL_GROUNDS` (whose fits then
     read it); ``blends``: the play operator's hand-overs (:data:`HAND_OVERS`) chosen with the
@@ -335,12 +353,15 @@ def grid(levels: bool = False, blends: bool = False, plays: bool = False, gates:
     (:func:`play_sigmas`; the fits then carry it, see :func:`force_fit`); ``gates``: the
     load-gated play operator's gates (:data:`PLAY_GATES`, None the torque-sign model), each
     with its own fits (see ``score_folds.choose_kind``); ``fits``: the contact constraint's gap
-    scatters (:data:`PLAY_FITS`, None off), each with its own fits."""
+    scatters (:data:`PLAY_FITS`, None off), each with its own fits; ``guards``: with ``fits``,
+    each scatter also with each guard (:data:`FIT_GUARDS`, None none; its fit the scatter's or
+    its first pass)."""
     settings = play_sigmas() if plays else [False]
     return Grid(fixed_candidates(settings), functools.partial(depth_candidates, plays=settings),
                 DEPTH_GROUNDS + (LEVEL_GROUNDS if levels else ()),
                 grid_values("still_play_fraction"), PLAY_FRACTION, HAND_OVERS if blends else (),
-                PLAY_BLEND_PERIODS, PLAY_GATES if gates else (None,), PLAY_FITS if fits else (None,))
+                PLAY_BLEND_PERIODS, PLAY_GATES if gates else (None,), PLAY_FITS if fits else (None,),
+                FIT_GUARDS if fits and guards else (None,))
 
 
 def fusion_for(choice: dict[str, Any], run: MemberRun) -> GapFusion | None:
@@ -382,6 +403,12 @@ def play_fit_for(choice: dict[str, Any], run: MemberRun) -> float | None:
     """The chosen gap scatter of the contact constraint (m; None: off, also where none was
     chosen) for a member's kind of ground."""
     return _chosen_number(choice, run, "play_fit_gap_m")
+
+
+def play_fit_guard_for(choice: dict[str, Any], run: MemberRun) -> float | None:
+    """The chosen guard of the play fit (gap scatters; None: none, also where none was chosen)
+    for a member's kind of ground."""
+    return _chosen_number(choice, run, "play_fit_guard")
 
 
 def _chosen_number(choice: dict[str, Any], run: MemberRun, key: str) -> float | None:

@@ -36,7 +36,8 @@ from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 #: the fourth argument (the play operator's hand-over in gait periods, None: no operator; the
 #: detector's default where not given) only where the grid has ``blends``; a fifth (the load-gated
 #: play operator's gate in take-ups, None: the torque-sign model) only where the grid has ``gates``
-#: (or ``play_fits``); a sixth (the contact constraint's gap scatter in m) only where a play fit is chosen
+#: (or ``play_fits``); a sixth (the contact constraint's gap scatter in m) only where a play fit is chosen;
+#: a seventh (its guard in gap scatters, ``play_fit.falls_back``) only where a guard is
 RowOf = Callable[..., float]
 PROTOCOLS = ("leave-one-out", "single-train")
 
@@ -69,6 +70,8 @@ class Grid(NamedTuple):
     default_blend: float | None = PLAY_BLEND_PERIODS
     gates: Sequence[float | None] = (None,)
     play_fits: Sequence[float | None] = (None,)
+    # the play fit's guards (gap scatters; None: no guard), each with every gap scatter
+    fit_guards: Sequence[float | None] = (None,)
 
 
 class KindChoice(NamedTuple):
@@ -78,7 +81,7 @@ class KindChoice(NamedTuple):
     grid's ``blends`` also ``still_play_blend_periods``), and the play operator's hand-over
     (gait periods; None: no operator; the detector's default where the grid has no ``blends``), and
     the load-gated play operator's gate (take-ups; None: the torque-sign model), and the
-    contact constraint's gap scatter (m; None: no play fit)."""
+    contact constraint's gap scatter (m; None: no play fit), and its guard (gap scatters; None: none)."""
 
     members: tuple[str, ...]
     fusion: GapFusion
@@ -87,6 +90,7 @@ class KindChoice(NamedTuple):
     blend_periods: float | None = PLAY_BLEND_PERIODS
     play_gate: float | None = None
     play_fit: float | None = None
+    play_fit_guard: float | None = None
 
 
 def leave_one_out_folds(members: Sequence[tuple[str, str]]) -> list[Fold]:
@@ -149,14 +153,18 @@ def choose_kind(kind: str, names: Sequence[str], grid: Grid, row_of: RowOf) -> K
     choices compete on their mean hold objective, a tie to the first (None first in
     :data:`score_family.PLAY_GATES`); the choice's row then has ``play_gate_take_ups``. With
     ``play_fits`` each (gate, gap scatter) pair likewise, the scatter ``row_of``'s sixth argument
-    (given only where set), the row's ``play_fit_gap_m`` (None first: ties keep it off)."""
+    (given only where set), the row's ``play_fit_gap_m`` (None first: ties keep it off); with
+    ``fit_guards`` each scatter also with each guard (``row_of``'s seventh argument, the row's
+    ``play_fit_guard``), in the grid's order (``score_family.FIT_GUARDS``)."""
     if tuple(grid.gates) == (None,) and tuple(grid.play_fits) == (None,):
         return choose_one(kind, names, grid, row_of)
     choices = []
-    for gate, play_fit in itertools.product(grid.gates, grid.play_fits):
-        sub = grid._replace(gates=(None,), play_fits=(None,)) if gate is None else \
-            grid._replace(gates=(None,), play_fits=(None,), blends=(None,), default_blend=None)
-        extra = (gate,) if play_fit is None else (gate, play_fit)
+    settings = [(g, f, guard) for g, f in itertools.product(grid.gates, grid.play_fits)
+                for guard in (grid.fit_guards if f is not None else (None,))]
+    for gate, play_fit, guard in settings:
+        sub = grid._replace(gates=(None,), play_fits=(None,), fit_guards=(None,)) if gate is None else \
+            grid._replace(gates=(None,), play_fits=(None,), fit_guards=(None,), blends=(None,), default_blend=None)
+        extra = (gate,) if play_fit is None else (gate, play_fit) if guard is None else (gate, play_fit, guard)
 
         def setting(n: str, f: GapFusion, h: float | None, b: float | None = PLAY_BLEND_PERIODS,
                     more: tuple[float | None, ...] = extra) -> float:
@@ -164,7 +172,8 @@ def choose_kind(kind: str, names: Sequence[str], grid: Grid, row_of: RowOf) -> K
 
         c = choose_one(kind, names, sub, setting)
         fitted = {} if tuple(grid.play_fits) == (None,) else {"play_fit_gap_m": play_fit}
-        choices.append(c._replace(play_gate=gate, play_fit=play_fit,
+        fitted.update({} if tuple(grid.fit_guards) == (None,) else {"play_fit_guard": guard})
+        choices.append(c._replace(play_gate=gate, play_fit=play_fit, play_fit_guard=guard,
                                   chosen={**c.chosen, "play_gate_take_ups": gate, **fitted}))
     # max() keeps the first of equal objectives: a tie goes to the grid's order
     return max(choices, key=lambda c: float(c.chosen["hold_objective"]))
@@ -217,12 +226,13 @@ def stability(choices: Sequence[tuple[str, KindChoice]]) -> dict[str, dict[str, 
     out: dict[str, dict[str, Any]] = {}
     for kind in sorted({k for k, _ in choices}):
         mine = [c for k, c in choices if k == kind]
-        keys = [(c.fusion, c.play_fraction, c.blend_periods, c.play_gate, c.play_fit) for c in mine]
+        keys = [(c.fusion, c.play_fraction, c.blend_periods, c.play_gate, c.play_fit, c.play_fit_guard) for c in mine]
         common, n_common = Counter(keys).most_common(1)[0]
         rows = [{**fusion_fields(c.fusion), "still_play_fraction": c.play_fraction,
                  "still_play_blend_periods": c.blend_periods,
                  **({} if c.play_gate is None else {"play_gate_take_ups": c.play_gate}),
-                 **({} if c.play_fit is None else {"play_fit_gap_m": c.play_fit})} for c in mine]
+                 **({} if c.play_fit is None else {"play_fit_gap_m": c.play_fit}),
+                 **({} if c.play_fit_guard is None else {"play_fit_guard": c.play_fit_guard})} for c in mine]
         # every constant any fold's fusion has (a fusion type of the study may add some; None where absent)
         names = dict.fromkeys(name for r in rows for name in r)
         per_constant = {name: dict(Counter(str(r.get(name)) for r in rows)) for name in names}
@@ -230,7 +240,8 @@ def stability(choices: Sequence[tuple[str, KindChoice]]) -> dict[str, dict[str, 
                      "most_common": {**fusion_fields(common[0]), "still_play_fraction": common[1],
                                      "still_play_blend_periods": common[2],
                                      **({} if common[3] is None else {"play_gate_take_ups": common[3]}),
-                                     **({} if common[4] is None else {"play_fit_gap_m": common[4]})},
+                                     **({} if common[4] is None else {"play_fit_gap_m": common[4]}),
+                                     **({} if common[5] is None else {"play_fit_guard": common[5]})},
                      "per_constant": per_constant}
     return out
 

@@ -53,6 +53,7 @@ from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.detect import ContactEstimate, ForceFit, make_detector
 from cobra_twin.estimation.contacts.events import GAP_FUSION, GapFusion
+from cobra_twin.estimation.contacts.play_fit import falls_back
 from cobra_twin.estimation.contacts.score_family import (
     BASELINE,
     GRID,
@@ -68,6 +69,7 @@ from cobra_twin.estimation.contacts.score_family import (
     blend_for,
     gate_for,
     play_fit_for,
+    play_fit_guard_for,
     grid,
     hold_objective,
     member_line,
@@ -150,14 +152,22 @@ class GridRows:
         self._play_gap_sigma = play_gap_sigma  # the fits carry the gaps' play uncertainty (``play_sigma`` rows)
         self._fits: dict[tuple[str, float | None, float | None, float | None, float | None], ForceFit] = {}
         self._true: dict[str, BoolArray] = {}
-        self._rows: dict[tuple[str, GapFusion, float | None, float | None, float | None, float | None], float] = {}
+        self._rows: dict[tuple[str, GapFusion, float | None, float | None, float | None, float | None,
+                               float | None], float] = {}
         self.cpu_s = 0.0
 
     def fit(self, name: str, play_fraction: float | None, blend_periods: float | None,
-            play_gate: float | None = None, play_fit: float | None = None) -> ForceFit:
+            play_gate: float | None = None, play_fit: float | None = None,
+            play_fit_guard: float | None = None) -> ForceFit:
         """The member's force fit with this hold and hand-over (with a load-gated operator's
         ``play_gate``: neither is read, one fit per gate; with the contact constraint's
-        ``play_fit``, a second pass from the fit without it), once per fit setting."""
+        ``play_fit``, a second pass from the fit without it; with its guard ``play_fit_guard``,
+        that second pass or, where the guard refuses it, the first: ``play_fit.falls_back``),
+        once per fit setting."""
+        if play_fit is not None and play_fit_guard is not None:
+            full = self.fit(name, play_fraction, blend_periods, play_gate, play_fit)
+            return self.fit(name, play_fraction, blend_periods, play_gate) \
+                if falls_back(full.play_misfit, play_fit_guard) else full
         if self._fit_of is not None and (blend_periods != PLAY_BLEND_PERIODS or play_gate is not None
                                          or play_fit is not None):
             raise ContactError(f"hand-over {blend_periods} with a study's own fit; its rows are for the detector's "
@@ -178,15 +188,16 @@ class GridRows:
 
     def __call__(self, name: str, fusion: GapFusion, play_fraction: float | None,
                  blend_periods: float | None = PLAY_BLEND_PERIODS, play_gate: float | None = None,
-                 play_fit: float | None = None) -> float:
+                 play_fit: float | None = None, play_fit_guard: float | None = None) -> float:
         c0, run = time.process_time(), self._runs[name]
-        fit = self.fit(name, play_fraction, blend_periods, play_gate, play_fit)
-        key = (name, _decided_as(fusion, fit), play_fraction, blend_periods, play_gate, play_fit)
+        fit = self.fit(name, play_fraction, blend_periods, play_gate, play_fit, play_fit_guard)
+        key = (name, _decided_as(fusion, fit), play_fraction, blend_periods, play_gate, play_fit, play_fit_guard)
         if key not in self._rows:
             # the gate passed only where set: without one, detect is called as before the option
             est, _ = detect(run, MAIN, fusion, play_fraction, fit, blend_periods,
                             **({} if play_gate is None else {"play_gate": play_gate}),
-                            **({} if play_fit is None else {"play_fit": play_fit}))
+                            **({} if play_fit is None else {"play_fit": play_fit}),
+                            **({} if play_fit_guard is None else {"play_fit_guard": play_fit_guard}))
             if name not in self._true:
                 self._true[name] = true_stance(run.truth, est.t_s, run.mass_kg * GRAVITY_MPS2, OBJECTIVE_RULE)
             figures = objective_figures(run, est, self._true[name], play_fraction is not None)
@@ -241,7 +252,7 @@ def score_member(run: MemberRun, choice: dict[str, Any]) -> tuple[dict[str, Any]
     its per-member entry (checks, observer and baseline figures, onset misses, the truth's
     ceiling) and its two rows (observer, baseline); the lines printed on stderr."""
     est, cpu = timed(run, MAIN, fusion_for(choice, run), play_fraction_for(choice, run), blend_for(choice, run),
-                     gate_for(choice, run), play_fit_for(choice, run))
+                     gate_for(choice, run), play_fit_for(choice, run), play_fit_guard_for(choice, run))
     main = scores(run, est, cpu)
     base = scores(run, *detect(run, BASELINE))
     misses = diagnose_onsets(est.state, est.t_s, run.truth, run.mass_kg, run.period_s, t_from_s=SKIP_S)
@@ -265,7 +276,8 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
                     shipped_blend_periods: float | None = PLAY_BLEND_PERIODS, play_sigma: bool = False,
                     play_gate: bool = False, shipped_play_gate: float | None = None,
                     play_fit: bool = False, shipped_play_fit: float | None = None,
-                    play_fit_plane: str = "level") -> dict[str, Any]:
+                    play_fit_plane: str = "level", play_fit_guard: bool = False,
+                    shipped_play_fit_guard: float | None = None) -> dict[str, Any]:
     """The whole study (see module doc) under ``protocol`` (one of ``score_folds.PROTOCOLS``):
     one JSON-able summary; ``joint_truth``: the oracle of :func:`read_member` (constants
     chosen and members scored on the true link angles); ``rigid_calibration``: every rigid
@@ -281,13 +293,16 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     ``play_fit``: the grid also offers the contact constraint's link angles at each of
     ``score_family.PLAY_FITS`` (``play_fit``; off by default, not shipped); ``shipped_play_fit``:
     the ``shipped`` part scored with the contact constraint at that gap scatter (m; None: as shipped);
-    ``play_fit_plane``: the plane of every play fit (``level``, or ``trial``: ``play_fit.plane_tilt``)."""
+    ``play_fit_plane``: the plane of every play fit (``level``, or ``trial``: ``play_fit.plane_tilt``);
+    ``play_fit_guard``: with ``play_fit`` the grid also offers each scatter with each guard of
+    ``score_family.FIT_GUARDS`` (``play_fit.falls_back``); ``shipped_play_fit_guard``: the
+    ``shipped`` part's play fit with that guard (gap scatters; None: none)."""
     c0 = time.process_time()
     runs = _read_all(logs, motion_source, joint_truth, rigid_calibration, play_fit_plane)
     by_name = {r.member.name: r for r in runs}
     folds = folds_for(protocol, [(r.member.name, kind_of(r), r.member.train) for r in runs])
     c_read, rows_of, the_grid = time.process_time(), GridRows(runs, play_gap_sigma=play_sigma), \
-        grid(rigid_calibration, blends=True, plays=play_sigma, gates=play_gate, fits=play_fit)
+        grid(rigid_calibration, blends=True, plays=play_sigma, gates=play_gate, fits=play_fit, guards=play_fit_guard)
     rows, per_member, fold_choices = [], {}, []
     for fold in folds:
         choice = choose_fold(fold, the_grid, rows_of)
@@ -306,7 +321,8 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     if rows_path is not None:
         rows_path.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     summary = summarize_study(logs, protocol, list(zip(folds, fold_choices)), per_member, on_all)
-    summary["shipped"] = score_shipped(runs, per_member, shipped_blend_periods, shipped_play_gate, shipped_play_fit)
+    summary["shipped"] = score_shipped(runs, per_member, shipped_blend_periods, shipped_play_gate, shipped_play_fit,
+                                       shipped_play_fit_guard)
     for ground, o in summary["hold_objective"].items():
         print(f"{ground}: hold objective chosen by {o['train_mean']:.3f} on the training members, "
               f"{o['held_out_mean']:.3f} held out (mean over {o['members']} held-out members)", file=sys.stderr)
@@ -328,7 +344,7 @@ SHIPPED_FIGURES = ("state_f1_1pct", "state_f1_2pct", "state_f1_5pct", "onset_f1_
 
 def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
                   blend_periods: float | None = PLAY_BLEND_PERIODS, play_gate: float | None = None,
-                  play_fit: float | None = None) -> dict[str, Any]:
+                  play_fit: float | None = None, play_fit_guard: float | None = None) -> dict[str, Any]:
     """Every member scored with the detector as ``analyze`` runs it: the built-in fusion
     constants (``events.GAP_FUSION``), the default still-start hold, none of the study's
     options. Held out wherever those constants were not chosen on the member (the rigid ones
@@ -337,13 +353,15 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
     ``blend_periods``: the play operator's hand-over (the detector's default
     ``still.PLAY_BLEND_PERIODS``; another to score the shipped detector with it); ``play_gate``:
     the shipped detector with the load-gated play operator at that gate (take-ups; None: off);
-    ``play_fit``: with the contact constraint's link angles at that gap scatter (m; None: off)."""
+    ``play_fit``: with the contact constraint's link angles at that gap scatter (m; None: off);
+    ``play_fit_guard``: its guard (gap scatters; None: none)."""
     out: dict[str, Any] = {}
     for run in runs:
         params = {**{k: v for k, v in run.params.items() if k != "rigid_calibration"},
                   "still_play_blend_periods": blend_periods,
                   **({} if play_gate is None else {"play_gate_take_ups": play_gate}),
-                  **({} if play_fit is None else {"play_fit_gap_m": play_fit})}
+                  **({} if play_fit is None else {"play_fit_gap_m": play_fit}),
+                  **({} if play_fit_guard is None else {"play_fit_guard": play_fit_guard})}
         c0 = time.process_time()
         est = make_detector(MAIN, run.model, **params).detect(run.motion, run.period_s)
         row = scores(run, est, time.process_time() - c0)
@@ -352,7 +370,8 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
         out[name] = {"ground": run.member.ground, "checks": checks(row, base), "hold_objective": hold_objective(row),
                      **{k: row[k] for k in SHIPPED_FIGURES}}
         tag = ('' if blend_periods == PLAY_BLEND_PERIODS else f' @{blend_periods}') + \
-            ('' if play_gate is None else f' gate {play_gate:g}') + ('' if play_fit is None else f' fit {play_fit:g}')
+            ('' if play_gate is None else f' gate {play_gate:g}') + ('' if play_fit is None else f' fit {play_fit:g}') + \
+            ('' if play_fit_guard is None else f' guard {play_fit_guard:g}')
         print(f"shipped{tag}   " + member_line(row),
               file=sys.stderr)
     means = {g: float(np.mean([d["hold_objective"] for d in out.values() if d["ground"] == g]))
@@ -360,6 +379,7 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
     return {"constants": {kind: fusion_fields(f) for kind, f in GAP_FUSION.items()},
             "still_play_fraction": PLAY_FRACTION, "still_play_blend_periods": blend_periods,
             "play_gate_take_ups": play_gate, **({} if play_fit is None else {"play_fit_gap_m": play_fit}),
+            **({} if play_fit_guard is None else {"play_fit_guard": play_fit_guard}),
             "per_member": out,
             # per member's ground, beside the study's own held-out mean (``hold_objective``)
             "hold_objective_mean": means,

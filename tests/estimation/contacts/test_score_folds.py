@@ -226,3 +226,33 @@ def test_the_play_fits_compete_on_their_hold_objective_and_a_tie_keeps_them_off(
     assert st["per_constant"]["play_fit_gap_m"] == {"0.005": 1, "None": 1} and st["distinct"] == 2
     plain = choose_kind("rigid", ("a",), GRID, FakeRows({}, {}))
     assert plain.play_fit is None and "play_fit_gap_m" not in plain.chosen
+
+
+class GuardedRows:
+    """Objectives of (gap scatter, guard) settings (the sixth and seventh arguments, each given
+    only where set); records the settings read."""
+
+    def __init__(self, by_setting: Mapping[tuple[float | None, float | None], float]) -> None:
+        self.by_setting = by_setting
+        self.settings: set[tuple[float | None, ...]] = set()
+
+    def __call__(self, name: str, fusion: GapFusion, play: float | None, blend: float | None = None,
+                 *more: float | None) -> float:
+        self.settings.add(more)
+        fit, guard = (more[1] if len(more) > 1 else None), (more[2] if len(more) > 2 else None)
+        return self.by_setting[(fit, guard)]
+
+
+def test_the_play_fits_guards_compete_a_tie_keeps_the_guard_and_none_wins_only_when_better() -> None:
+    grid = GRID._replace(blends=(None, PLAY_BLEND_PERIODS), play_fits=(None, 0.005), fit_guards=(0.6, 1.0, None))
+    tie = GuardedRows({(None, None): 0.5, (0.005, 0.6): 0.6, (0.005, 1.0): 0.7, (0.005, None): 0.7})
+    c = choose_kind("rigid", ("a",), grid, tie)
+    assert (c.play_fit, c.play_fit_guard, c.chosen["play_fit_guard"]) == (0.005, 1.0, 1.0)
+    assert tie.settings == {(None,), (None, 0.005, 0.6), (None, 0.005, 1.0), (None, 0.005)}  # no guard without a fit
+    better = choose_kind("rigid", ("a",), grid, GuardedRows({(None, None): 0.5, (0.005, 0.6): 0.6,
+                                                             (0.005, 1.0): 0.7, (0.005, None): 0.71}))
+    assert better.play_fit_guard is None and better.chosen["play_fit_guard"] is None
+    st = stability([("rigid", c), ("rigid", better)])["rigid"]
+    assert st["per_constant"]["play_fit_guard"] == {"1.0": 1, "None": 1} and st["distinct"] == 2
+    plain = choose_kind("rigid", ("a",), GRID._replace(play_fits=(None, 0.005)), FittedRows({None: 0.5, 0.005: 0.7}))
+    assert plain.play_fit_guard is None and "play_fit_guard" not in plain.chosen
