@@ -28,7 +28,9 @@ first lift-off after the still start), in these variants:
   as ``contact_accuracy.py --shipped-play-fit 0.005``), the plane level;
 - ``+fit tilt``: the same with the plane tilted as the trial's loaded links show
   (``play_fit_plane="trial"``, see ``play_fit.plane_tilt``), and ``+fit joint`` with that tilt
-  fitted together with the play offsets (``play_fit_plane="joint"``).
+  fitted together with the play offsets (``play_fit_plane="joint"``);
+- ``+fit guard``: ``+fit`` with the guard at :data:`PLAY_FIT_GUARD` m (back to the first pass
+  where the loaded links lie further off one plane through the still start: ``play_fit.still_misfit``).
 
 Beside the scores, from the truth (evaluation only): the still start's creep (the centre of
 mass's displacement from 0.5 s to the end of the still start, mm: the robot must not slide
@@ -58,11 +60,17 @@ SLOPES_DEG = (0.0, 5.0, 10.0)
 #: 22 -> -100.2, 7 -> +99.5, 19 -> -78.8, 9 -> +100.4 deg (``TrialConfig.seeds_of``: the trial draws its heading)
 HEADING_SEEDS = {"a": 22, "b": 7, "c": 19, "d": 9}
 PLAY_FIT_GAP_M = 0.005
-#: (label, kind of ground in place of the log's, play fit gap scatter m, play fit plane)
-VARIANTS = (("shipped", None, None, "level"), ("shipped+fit", None, PLAY_FIT_GAP_M, "level"),
-            ("shipped+fit tilt", None, PLAY_FIT_GAP_M, "trial"), ("shipped+fit joint", None, PLAY_FIT_GAP_M, "joint"),
-            ("rigid", "rigid", None, "level"), ("rigid+fit", "rigid", PLAY_FIT_GAP_M, "level"),
-            ("rigid+fit tilt", "rigid", PLAY_FIT_GAP_M, "trial"), ("rigid+fit joint", "rigid", PLAY_FIT_GAP_M, "joint"))
+#: the play fit's guard of the ``+fit guard`` variants (m; ``play_fit.still_misfit``, ``falls_back``)
+PLAY_FIT_GUARD = 0.012
+#: (label, kind of ground in place of the log's, play fit gap scatter m, play fit plane, guard)
+VARIANTS = (("shipped", None, None, "level", None), ("shipped+fit", None, PLAY_FIT_GAP_M, "level", None),
+            ("shipped+fit guard", None, PLAY_FIT_GAP_M, "level", PLAY_FIT_GUARD),
+            ("shipped+fit tilt", None, PLAY_FIT_GAP_M, "trial", None),
+            ("shipped+fit joint", None, PLAY_FIT_GAP_M, "joint", None),
+            ("rigid", "rigid", None, "level", None), ("rigid+fit", "rigid", PLAY_FIT_GAP_M, "level", None),
+            ("rigid+fit guard", "rigid", PLAY_FIT_GAP_M, "level", PLAY_FIT_GUARD),
+            ("rigid+fit tilt", "rigid", PLAY_FIT_GAP_M, "trial", None),
+            ("rigid+fit joint", "rigid", PLAY_FIT_GAP_M, "joint", None))
 #: the still start's first part, settling from the start pose, not counted in its creep (s)
 SETTLE_S = 0.5
 
@@ -108,14 +116,14 @@ def score_variants(runs: list[Any], planes: tuple[str, ...]) -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_study import score_shipped
 
     out: dict[str, Any] = {}
-    for label, ground, gap_m, plane in VARIANTS:
+    for label, ground, gap_m, plane, guard in VARIANTS:
         if plane != "level" and plane not in planes:
             continue
         print(f"-- {label}", file=sys.stderr)
         over = {**({} if ground is None else {"ground": ground}),
                 **({} if plane == "level" else {"play_fit_plane": plane})}
         shaped = [replace(r, params={**r.params, **over}) for r in runs]
-        out[label] = score_shipped(shaped, {}, play_fit=gap_m)["per_member"]
+        out[label] = score_shipped(shaped, {}, play_fit=gap_m, play_fit_guard=guard)["per_member"]
     return out
 
 

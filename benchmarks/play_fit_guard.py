@@ -2,15 +2,16 @@
 
 The contact constraint (``estimation/contacts/play_fit.py``) puts the loaded links onto one
 level plane. Its guard (``ResidualDetector.play_fit_guard``) falls back to the first pass's
-torque-sign angles where the loaded links still lie off that plane after the fit by more than
-a number of gap scatters (``play_fit.guard_statistic``: the robust RMS of the loaded
-link-samples' heights about each sample's plane height, over the samples with at least three
-loaded links, in units of the fit's ``gap_sigma_m``). This script prints, per member with gear
-play and per gap scatter of ``score_family.PLAY_FITS``, that misfit before the fit (on the
-torque-sign angles, mm), after it (mm), the statistic, and the ratio after / before: a figure of
-the log alone (no truth is read), from the detector's own first force fit and play fit, the
-kind of ground as the stage reads it (the slope members, whose logs name no kind of ground,
-also decoded as rigid ground: the loaded links are the same, so are the figures).
+torque-sign angles where the loaded links lie further off one level plane through the straight
+still start (``play_fit.still_misfit``, m: the robust RMS of the loaded link-samples' heights
+about each sample's plane height, on the still start's play operator's angles, which are exact
+while the robot lies straight and still). Beside it this script prints the fit's own misfit
+(``play_fit.plane_misfit``: over the whole trial, on the torque-sign angles before the fit and
+on the fitted ones after it, mm; the statistic ``after`` in units of the gap scatter and the
+ratio after / before), per member with gear play and per gap scatter of
+``score_family.PLAY_FITS``: figures of the log alone (no truth is read), from the detector's
+own first force fit and play fit as the stage reads the log (the slope members, whose logs name
+no kind of ground, decoded as rigid ground; their loaded links are the same either way).
 
 Run: ``PYTHONPATH=. .venv/bin/python benchmarks/play_fit_guard.py [--no-slopes]`` (about 1 min
 of CPU; the family's and slopes' logs cached by ``contact_accuracy.py`` and ``contact_slopes.py``);
@@ -47,7 +48,8 @@ def misfits(run: Any, gaps: tuple[float, ...]) -> dict[str, dict[str, float]]:
         fitted = det._play_fit(run.motion, det._link_angles(run.motion), out_first)
         m = fitted.misfit
         assert m is not None
-        out[f"{gap:g}"] = {"before_mm": 1000 * m.before_m, "after_mm": 1000 * m.after_m,
+        out[f"{gap:g}"] = {"still_misfit_mm": 1000 * fitted.still_misfit_m,
+                           "before_mm": 1000 * m.before_m, "after_mm": 1000 * m.after_m,
                            "statistic": float(guard_statistic(fitted) or float("nan")),
                            "ratio": m.statistic("ratio", gap), "link_samples": m.n_samples}
     return out
@@ -74,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
             continue  # without play there is no play fit
         table[m.name] = misfits(run, gaps)
         for gap, r in table[m.name].items():
-            print(f"{m.name:20s} fit {gap:6s} misfit before {r['before_mm']:5.2f} mm after {r['after_mm']:5.2f} mm "
+            print(f"{m.name:20s} fit {gap:6s} still start misfit {r['still_misfit_mm']:5.2f} mm | misfit before {r['before_mm']:5.2f} mm after {r['after_mm']:5.2f} mm "
                   f"statistic {r['statistic']:.2f} ratio {r['ratio']:.3f}", file=sys.stderr)
     print(json.dumps({"members": table, "cpu_s": time.process_time() - c0}, default=float))
     return 0

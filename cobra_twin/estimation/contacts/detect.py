@@ -51,8 +51,7 @@ from cobra_twin.estimation.contacts.events import (
 from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, backlash_corrected, condition_motion
 from cobra_twin.estimation.contacts.isolate import ForceEstimate, IsolationConfig, isolate
 from cobra_twin.estimation.contacts.play_gap import gap_play_sigma
-from cobra_twin.estimation.contacts.play_fit import (PLANES, PlayFit, falls_back, fit_from_first, fit_thresholds,
-                                                    guard_statistic)
+from cobra_twin.estimation.contacts.play_fit import (PLANES, PlayFit, falls_back, fit_from_first, fit_thresholds)
 from cobra_twin.estimation.contacts.play_models import load_gated_angles
 from cobra_twin.estimation.contacts.still import (
     PLAY_BLEND_PERIODS,
@@ -162,7 +161,7 @@ class ForceFit:
     compliance: JointCompliance | None = None
     gap_sigma_m: FloatArray | None = None
     # the contact constraint's plane slopes (dz/dx, dz/dy) where its plane is the trial's, and where
-    # it ran its loaded links' misfit to the plane after it (gap scatters; ``play_fit.guard_statistic``)
+    # it ran its loaded links' misfit to one plane through the still start (m; ``play_fit.still_misfit``)
     play_tilt: FloatArray | None = None
     play_misfit: float | None = None
 
@@ -214,8 +213,8 @@ class ResidualDetector:
     # loaded links show (``trial``: ``play_fit.plane_tilt``; ``joint``: that tilt fitted with the
     # play offsets); neither tilted plane did better on slopes or held out (see ``play_fit``)
     play_fit_plane: str = "level"
-    # fall back to the first pass where its loaded links lie off the plane by more than this many
-    # gap scatters after the fit (``play_fit.falls_back``: ripples, slopes); None: no guard
+    # fall back to the first pass where the loaded links lie further off one plane through the still
+    # start (m; ``play_fit.still_misfit``, ``falls_back``: ripples, steep slopes); None: no guard
     play_fit_guard: float | None = None
 
     def __post_init__(self) -> None:
@@ -224,7 +223,7 @@ class ResidualDetector:
         if self.play_fit_gap_m is not None and not self.play_fit_gap_m > 0:
             raise ContactError(f"play fit gap scatter {self.play_fit_gap_m} m must be > 0 (None: off)")
         if self.play_fit_guard is not None and not self.play_fit_guard > 0:
-            raise ContactError(f"play fit guard {self.play_fit_guard} gap scatters must be > 0 (None: no guard)")
+            raise ContactError(f"play fit guard {self.play_fit_guard} m must be > 0 (None: no guard)")
         if self.play_gate_take_ups is not None and not self.play_gate_take_ups > 0:
             raise ContactError(f"play gate {self.play_gate_take_ups} take-ups must be > 0 (None: the torque-sign "
                                "model)")
@@ -261,7 +260,7 @@ class ResidualDetector:
         # the stance depth stays the first pass's: the constraint lays the loaded links onto one
         # plane, so the second pass's gaps no longer show how far they sink below one another
         fitted = self._play_fit(motion, corrected, out)
-        misfit = guard_statistic(fitted)
+        misfit = fitted.still_misfit_m
         if falls_back(misfit, self.play_fit_guard):  # the ground evidently not one plane: the first pass
             return replace(out, play_misfit=misfit)
         again = self._fit_angles(motion, replace(corrected, q_rad=fitted.q_link_rad), out.depth)
@@ -272,7 +271,7 @@ class ResidualDetector:
         hand = None if self.play_gate_take_ups is not None else self._operator_hand_over(motion)
         return fit_from_first(self.model, motion, corrected, first.forces.fn_n, hand, float(self.backlash_rad or 0.0),
                               self.isolation, self.motion_cutoff_hz, float(self.play_fit_gap_m or 0.0),
-                              self.play_fit_plane)
+                              self.play_fit_plane, self._still(motion))
 
     def _fit_angles(self, motion: MotionInput, corrected: MotionInput, depth: StanceDepth | None = None) -> ForceFit:
         """The whole of :meth:`fit` on the link angles ``corrected`` (with the stance depth

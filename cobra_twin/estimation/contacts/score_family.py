@@ -79,9 +79,9 @@ GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.002, 0.003, 0.004, 
                                       # first: the torque-sign model, ties keep it)
                                       "play_fit_gap_m": (None, 0.005, 0.01),
                                       # its guard: back to the first pass where the loaded links lie
-                                      # further off the plane after it, in gap scatters (``play_fit``;
+                                      # further off one plane through the still start (m; ``play_fit``;
                                       # None last: see ``FIT_GUARDS``)
-                                      "play_fit_guard": (0.6, 1.0, None)}
+                                      "play_fit_guard": (0.012, 0.006, None)}
 #: why these hand-overs: None is the detector without the play operator (the torque-sign model
 #: throughout, as before it); 1/4, 1/3 and 1/2 of a period are the values first compared on the
 #: held-out figures (1/3 shipped), kept so the folds can confirm or move that choice on training
@@ -99,10 +99,12 @@ PLAY_GATES = GRID["play_gate_take_ups"]
 #: scatter, a diagnosis against the truth, see ``play_fit``); 1 cm a softer constraint for grounds
 #: that are less of a plane (ripples, sand)
 PLAY_FITS = GRID["play_fit_gap_m"]
-#: why these guards: the statistic (``play_fit.guard_statistic``) on the family's level members
-#: is 0.28-0.93 at 5 mm and 0.22-0.50 at 1 cm, on ``ripples`` 1.15 and 0.70, on the 10 deg slopes
-#: 1.05-1.96 and 0.74-1.27 (``benchmarks/play_fit_guard.py``): 1.0 parts them at 5 mm, 0.6 at
-#: 1 cm. The guard comes before None: a guard that leaves every training member's fit in place
+#: why these guards: the statistic (``play_fit.still_misfit``: the loaded links' robust RMS off
+#: one level plane through the still start) is 0.9-3.8 mm on the family's level members but
+#: ``sand_g2_play`` (8.1 mm), 16.5 mm on ``ripples``, 6.6-10.7 mm on the 5 deg slopes, 14.0-23.1 mm
+#: on the 10 deg ones (``benchmarks/play_fit_guard.py``): 12 mm parts ripples and the steep slopes
+#: from every level member, 6 mm is stricter. The guard comes before None: a guard that leaves
+#: every training member's fit in place
 #: scores exactly as no guard, and such a tie keeps it (the check of the fit's own assumption
 #: stands where the training members give no evidence against it); None is chosen only where it
 #: scores strictly better on the training members
@@ -210,7 +212,7 @@ def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
     again (the grid's fusions differ only in how they decide); ``play_gate``: the load-gated
     play operator's gate (take-ups; None: the torque-sign model); ``play_fit``: the contact
     constraint's gap scatter (m; None: off; see ``play_fit``); ``play_fit_guard``: its guard
-    (gap scatters; None: none)."""
+    (m; None: none)."""
     params = {} if method == BASELINE else {**_fit_params(run, play_fraction, blend_periods, play_gate, play_fit,
                                                           play_fit_guard),
                                            **({"fusion": fusion} if fusion else {})}
@@ -406,7 +408,7 @@ def play_fit_for(choice: dict[str, Any], run: MemberRun) -> float | None:
 
 
 def play_fit_guard_for(choice: dict[str, Any], run: MemberRun) -> float | None:
-    """The chosen guard of the play fit (gap scatters; None: none, also where none was chosen)
+    """The chosen guard of the play fit (m; None: none, also where none was chosen)
     for a member's kind of ground."""
     return _chosen_number(choice, run, "play_fit_guard")
 

@@ -37,7 +37,7 @@ from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 #: detector's default where not given) only where the grid has ``blends``; a fifth (the load-gated
 #: play operator's gate in take-ups, None: the torque-sign model) only where the grid has ``gates``
 #: (or ``play_fits``); a sixth (the contact constraint's gap scatter in m) only where a play fit is chosen;
-#: a seventh (its guard in gap scatters, ``play_fit.falls_back``) only where a guard is
+#: a seventh (its guard in m, ``play_fit.falls_back``) only where a guard is
 RowOf = Callable[..., float]
 PROTOCOLS = ("leave-one-out", "single-train")
 
@@ -70,7 +70,7 @@ class Grid(NamedTuple):
     default_blend: float | None = PLAY_BLEND_PERIODS
     gates: Sequence[float | None] = (None,)
     play_fits: Sequence[float | None] = (None,)
-    # the play fit's guards (gap scatters; None: no guard), each with every gap scatter
+    # the play fit's guards (m; None: no guard), each with every gap scatter
     fit_guards: Sequence[float | None] = (None,)
 
 
@@ -81,7 +81,7 @@ class KindChoice(NamedTuple):
     grid's ``blends`` also ``still_play_blend_periods``), and the play operator's hand-over
     (gait periods; None: no operator; the detector's default where the grid has no ``blends``), and
     the load-gated play operator's gate (take-ups; None: the torque-sign model), and the
-    contact constraint's gap scatter (m; None: no play fit), and its guard (gap scatters; None: none)."""
+    contact constraint's gap scatter (m; None: no play fit), and its guard (m; None: none)."""
 
     members: tuple[str, ...]
     fusion: GapFusion

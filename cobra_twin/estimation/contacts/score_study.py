@@ -296,7 +296,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     ``play_fit_plane``: the plane of every play fit (``level``, or ``trial``: ``play_fit.plane_tilt``);
     ``play_fit_guard``: with ``play_fit`` the grid also offers each scatter with each guard of
     ``score_family.FIT_GUARDS`` (``play_fit.falls_back``); ``shipped_play_fit_guard``: the
-    ``shipped`` part's play fit with that guard (gap scatters; None: none)."""
+    ``shipped`` part's play fit with that guard (m; None: none)."""
     c0 = time.process_time()
     runs = _read_all(logs, motion_source, joint_truth, rigid_calibration, play_fit_plane)
     by_name = {r.member.name: r for r in runs}
@@ -354,7 +354,7 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
     ``still.PLAY_BLEND_PERIODS``; another to score the shipped detector with it); ``play_gate``:
     the shipped detector with the load-gated play operator at that gate (take-ups; None: off);
     ``play_fit``: with the contact constraint's link angles at that gap scatter (m; None: off);
-    ``play_fit_guard``: its guard (gap scatters; None: none)."""
+    ``play_fit_guard``: its guard (m; None: none)."""
     out: dict[str, Any] = {}
     for run in runs:
         params = {**{k: v for k, v in run.params.items() if k != "rigid_calibration"},

@@ -1,4 +1,5 @@
-"""The play fit's guard: back to the torque-sign angles where the loaded links lie off one plane."""
+"""The play fit's guard: back to the torque-sign angles where the loaded links lie off one plane
+(``play_fit.still_misfit``), and the fit's own misfit beside it (``play_fit.plane_misfit``)."""
 
 from __future__ import annotations
 
@@ -11,8 +12,10 @@ from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.detect import make_detector
 from cobra_twin.estimation.contacts.dynamics import ChainModel
 from cobra_twin.estimation.contacts.isolate import IsolationConfig
-from cobra_twin.estimation.contacts.play_fit import PlaneMisfit, falls_back, fit_play, guard_statistic, plane_misfit
+from cobra_twin.estimation.contacts.play_fit import (PlaneMisfit, falls_back, fit_play, guard_statistic, plane_misfit,
+                                                    still_misfit)
 from cobra_twin.estimation.contacts.residual import MotionInput
+from cobra_twin.estimation.contacts.still import StillStart
 from cobra_twin.model.spec import COBRA
 
 
@@ -29,21 +32,22 @@ def _bent(n: int, deg: float) -> np.ndarray:
     return shaft
 
 
-def test_links_the_play_can_put_on_one_plane_keep_the_fit() -> None:
+def test_the_fits_own_misfit_falls_where_the_play_can_put_the_links_on_one_plane() -> None:
     """6 deg of play, the shaft 2.5 deg inside it: the fit lays every loaded link onto the
-    plane (misfit 17 mm -> under 1 mm), far under one gap scatter: the guard keeps it."""
+    plane (misfit 17 mm -> under 1 mm), far under one gap scatter."""
     model = ChainModel.from_spec(COBRA)
     shaft = _bent(40, 2.5)
     out = fit_play(model, _lying(shaft), shaft, np.ones((40, 12), bool), math.radians(6.0), IsolationConfig(), None,
                    0.005)
     assert out.misfit is not None and out.misfit.before_m > 0.01 and out.misfit.after_m < 1e-3
     stat = guard_statistic(out)
-    assert stat is not None and stat < 0.2 and not falls_back(stat, 1.0) and not falls_back(stat, None)
+    assert stat is not None and stat < 0.2
 
 
-def test_links_off_one_plane_the_play_cannot_explain_fall_back() -> None:
+def test_the_fits_own_misfit_stays_where_the_play_cannot_explain_the_heights() -> None:
     """0.5 deg of play, the shaft bent 5 deg: the loaded links stay centimetres off one plane
-    after the fit (as on a rippled ground): the statistic is several gap scatters, the guard falls back."""
+    after the fit (as on a rippled ground): several gap scatters. The guard's comparison:
+    above it falls back, NaN (nothing read) or no guard keeps the fit."""
     model = ChainModel.from_spec(COBRA)
     shaft = _bent(40, 5.0)
     out = fit_play(model, _lying(shaft), shaft, np.ones((40, 12), bool), math.radians(0.5), IsolationConfig(), None,
@@ -51,7 +55,7 @@ def test_links_off_one_plane_the_play_cannot_explain_fall_back() -> None:
     stat = guard_statistic(out)
     assert out.misfit is not None and out.misfit.after_m > 0.02 and stat is not None and stat > 4.0
     assert falls_back(stat, 1.0) and not falls_back(stat, 10.0) and not falls_back(stat, None)
-    assert not falls_back(float("nan"), 1.0)  # no sample with three loaded links: nothing to refuse
+    assert not falls_back(float("nan"), 1.0)  # no still start or loaded links: nothing to judge by
 
 
 def test_the_misfit_is_the_robust_rms_about_each_samples_plane() -> None:
@@ -70,26 +74,49 @@ def test_the_misfit_is_the_robust_rms_about_each_samples_plane() -> None:
         PlaneMisfit(0.0, 0.0, 0).statistic("nope", 0.005)
 
 
+def _still_then_moving(tilt_deg: float, n: int = 400) -> MotionInput:
+    """A straight robot lying still for 2 s, then two yaw joints swinging, its head pitched
+    ``tilt_deg`` (a straight robot on a plane that tilt off level: its links' lowest points
+    lie off one level plane; 0: on it), torques zero."""
+    t = np.arange(n) * 0.01
+    q = np.zeros((n, 11))
+    move = t > 2.0
+    q[move, 1] = 0.3 * np.sin(np.pi * (t[move] - 2.0))
+    q[move, 3] = 0.3 * np.sin(np.pi * (t[move] - 2.0) + 1.0)
+    a = math.radians(tilt_deg)
+    R = np.array([[math.cos(a), 0.0, math.sin(a)], [0.0, 1.0, 0.0], [-math.sin(a), 0.0, math.cos(a)]])
+    z = np.zeros((n, 3))
+    return MotionInput(t, q, np.gradient(q, t, axis=0), np.zeros_like(q), np.tile(R, (n, 1, 1)), z, z)
+
+
+def test_the_still_starts_misfit_reads_the_grounds_shape() -> None:
+    """Level: the straight still robot's loaded links lie on one plane (misfit ~0); pitched 3 deg
+    they lie centimetres off a level one; without a straight still start nothing is read (NaN)."""
+    model = ChainModel.from_spec(COBRA)
+    play, iso = math.radians(6.0), IsolationConfig()
+    still = StillStart(2.0, True, 0.01, hold_s=2.2)
+    fn = np.full((400, 12), 10.0)  # every link carries load
+    assert still_misfit(model, _still_then_moving(0.0), still, play, fn, iso, 3.0) < 1e-6
+    assert 0.02 < still_misfit(model, _still_then_moving(3.0), still, play, fn, iso, 3.0) < 0.05
+    assert np.isnan(still_misfit(model, _still_then_moving(3.0), StillStart(0.0, False, 0.01), play, fn, iso, 3.0))
+    assert np.isnan(still_misfit(model, _still_then_moving(3.0), still, play, np.zeros((400, 12)), iso, 3.0))
+
+
 def test_the_detector_falls_back_to_its_first_pass_only_with_the_guard() -> None:
     model = ChainModel.from_spec(COBRA)
-    motion = _lying(_bent(200, 5.0))
-    play = math.radians(0.5)
-    plain = make_detector("observer", model, backlash_rad=play, still_start=False)
-    fitted = make_detector("observer", model, backlash_rad=play, still_start=False, play_fit_gap_m=0.005)
-    guarded = make_detector("observer", model, backlash_rad=play, still_start=False, play_fit_gap_m=0.005,
-                            play_fit_guard=1.0)
-    first, again, back = plain.fit(motion), fitted.fit(motion), guarded.fit(motion)  # type: ignore[attr-defined]
-    np.testing.assert_array_equal(back.forces.fn_n, first.forces.fn_n)  # the first pass's fit
-    assert not np.array_equal(again.forces.fn_n, first.forces.fn_n)  # the unguarded fit moved
-    thr = guarded.decide(back).thresholds  # type: ignore[attr-defined]
-    assert thr["play_fit_fell_back"] is True and thr["play_fit_misfit"] > 1.0 and thr["play_fit_guard"] == 1.0
-    # no guard: the play fit's thresholds as before it, no guard's keys
-    assert not any(k in fitted.decide(again).thresholds for k in ("play_fit_guard", "play_fit_misfit"))  # type: ignore[attr-defined]
-    # a guard the misfit stays under keeps the fit
-    loose = make_detector("observer", model, backlash_rad=play, still_start=False, play_fit_gap_m=0.005,
-                          play_fit_guard=50.0)
-    kept = loose.fit(motion)  # type: ignore[attr-defined]
-    np.testing.assert_array_equal(kept.forces.fn_n, again.forces.fn_n)
-    assert loose.decide(kept).thresholds["play_fit_fell_back"] is False  # type: ignore[attr-defined]
+    play = math.radians(6.0)
+    for tilt, falls in ((0.0, False), (3.0, True)):
+        motion = _still_then_moving(tilt)
+        plain = make_detector("observer", model, backlash_rad=play)
+        fitted = make_detector("observer", model, backlash_rad=play, play_fit_gap_m=0.005)
+        guarded = make_detector("observer", model, backlash_rad=play, play_fit_gap_m=0.005, play_fit_guard=0.012)
+        first, again, out = plain.fit(motion), fitted.fit(motion), guarded.fit(motion)  # type: ignore[attr-defined]
+        assert not np.array_equal(again.forces.fn_n, first.forces.fn_n)  # the unguarded fit moved the forces
+        np.testing.assert_array_equal(out.forces.fn_n, (first if falls else again).forces.fn_n)
+        thr = guarded.decide(out).thresholds  # type: ignore[attr-defined]
+        assert thr["play_fit_fell_back"] is falls and thr["play_fit_guard"] == 0.012
+        assert (thr["play_fit_misfit"] > 0.012) is falls
+        # no guard: the play fit's thresholds as before it, none of the guard's keys
+        assert not {"play_fit_guard", "play_fit_misfit"} & set(fitted.decide(again).thresholds)  # type: ignore[attr-defined]
     with pytest.raises(ContactError, match="guard"):
         make_detector("observer", model, play_fit_gap_m=0.005, play_fit_guard=0.0)
