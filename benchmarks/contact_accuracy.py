@@ -347,7 +347,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--play-fit-guard", action="store_true",
                     help="--leave-out, with --play-fit: the grid also offers each gap scatter with each guard of "
                          "score_family.FIT_GUARDS (back to the first pass where the loaded links lie further off one "
-                         "plane through the still start, in m: play_fit.still_misfit, falls_back)")
+                         "plane through the still start, in m: play_fit_guard.still_misfit, falls_back)")
     ap.add_argument("--shipped-play-fit-guard", type=float, default=None, metavar="MISFIT_M",
                     help="--leave-out, with --shipped-play-fit: the shipped detector's play fit with this guard")
     ap.add_argument("--play-fit-plane", choices=("level", "trial", "joint"), default="level",

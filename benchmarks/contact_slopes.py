@@ -30,7 +30,7 @@ first lift-off after the still start), in these variants:
   (``play_fit_plane="trial"``, see ``play_fit.plane_tilt``), and ``+fit joint`` with that tilt
   fitted together with the play offsets (``play_fit_plane="joint"``);
 - ``+fit guard``: ``+fit`` with the guard at :data:`PLAY_FIT_GUARD` m (back to the first pass
-  where the loaded links lie further off one plane through the still start: ``play_fit.still_misfit``).
+  where the loaded links lie further off one plane through the still start: ``play_fit_guard.still_misfit``).
 
 Beside the scores, from the truth (evaluation only): the still start's creep (the centre of
 mass's displacement from 0.5 s to the end of the still start, mm: the robot must not slide
@@ -60,7 +60,7 @@ SLOPES_DEG = (0.0, 5.0, 10.0)
 #: 22 -> -100.2, 7 -> +99.5, 19 -> -78.8, 9 -> +100.4 deg (``TrialConfig.seeds_of``: the trial draws its heading)
 HEADING_SEEDS = {"a": 22, "b": 7, "c": 19, "d": 9}
 PLAY_FIT_GAP_M = 0.005
-#: the play fit's guard of the ``+fit guard`` variants (m; ``play_fit.still_misfit``, ``falls_back``)
+#: the play fit's guard of the ``+fit guard`` variants (m; ``play_fit_guard.still_misfit``, ``falls_back``)
 PLAY_FIT_GUARD = 0.012
 #: (label, kind of ground in place of the log's, play fit gap scatter m, play fit plane, guard)
 VARIANTS = (("shipped", None, None, "level", None), ("shipped+fit", None, PLAY_FIT_GAP_M, "level", None),

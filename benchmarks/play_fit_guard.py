@@ -3,7 +3,7 @@
 The contact constraint (``estimation/contacts/play_fit.py``) puts the loaded links onto one
 level plane. Its guard (``ResidualDetector.play_fit_guard``) falls back to the first pass's
 torque-sign angles where the loaded links lie further off one level plane through the straight
-still start (``play_fit.still_misfit``, m: the robust RMS of the loaded link-samples' heights
+still start (``play_fit_guard.still_misfit``, m: the robust RMS of the loaded link-samples' heights
 about each sample's plane height, on the still start's play operator's angles, which are exact
 while the robot lies straight and still). Beside it this script prints the fit's own misfit
 (``play_fit.plane_misfit``: over the whole trial, on the torque-sign angles before the fit and

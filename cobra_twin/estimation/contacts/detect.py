@@ -51,7 +51,8 @@ from cobra_twin.estimation.contacts.events import (
 from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, backlash_corrected, condition_motion
 from cobra_twin.estimation.contacts.isolate import ForceEstimate, IsolationConfig, isolate
 from cobra_twin.estimation.contacts.play_gap import gap_play_sigma
-from cobra_twin.estimation.contacts.play_fit import (PLANES, PlayFit, falls_back, fit_from_first, fit_thresholds)
+from cobra_twin.estimation.contacts.play_fit import PLANES, PlayFit
+from cobra_twin.estimation.contacts.play_fit_guard import falls_back, fit_from_first, fit_thresholds
 from cobra_twin.estimation.contacts.play_models import load_gated_angles
 from cobra_twin.estimation.contacts.still import (
     PLAY_BLEND_PERIODS,
@@ -161,7 +162,7 @@ class ForceFit:
     compliance: JointCompliance | None = None
     gap_sigma_m: FloatArray | None = None
     # the contact constraint's plane slopes (dz/dx, dz/dy) where its plane is the trial's, and where
-    # it ran its loaded links' misfit to one plane through the still start (m; ``play_fit.still_misfit``)
+    # it ran its loaded links' misfit to one plane through the still start (m; ``play_fit_guard.still_misfit``)
     play_tilt: FloatArray | None = None
     play_misfit: float | None = None
 
@@ -214,7 +215,7 @@ class ResidualDetector:
     # play offsets); neither tilted plane did better on slopes or held out (see ``play_fit``)
     play_fit_plane: str = "level"
     # fall back to the first pass where the loaded links lie further off one plane through the still
-    # start (m; ``play_fit.still_misfit``, ``falls_back``: ripples, steep slopes); None: no guard
+    # start (m; ``play_fit_guard.still_misfit``, ``falls_back``: ripples, steep slopes); None: no guard
     play_fit_guard: float | None = None
 
     def __post_init__(self) -> None:
@@ -267,7 +268,7 @@ class ResidualDetector:
         return replace(again, play_misfit=misfit, play_tilt=None if self.play_fit_plane == "level" else fitted.tilt)
 
     def _play_fit(self, motion: MotionInput, corrected: MotionInput, first: ForceFit) -> PlayFit:
-        """The contact constraint's link angles from ``first``'s loaded links (``play_fit.fit_from_first``)."""
+        """The contact constraint's link angles from ``first``'s loaded links (``play_fit_guard.fit_from_first``)."""
         hand = None if self.play_gate_take_ups is not None else self._operator_hand_over(motion)
         return fit_from_first(self.model, motion, corrected, first.forces.fn_n, hand, float(self.backlash_rad or 0.0),
                               self.isolation, self.motion_cutoff_hz, float(self.play_fit_gap_m or 0.0),

@@ -189,18 +189,16 @@ slope runs had shown ``trial``'s bias).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from cobra_twin.errors import ContactError
-from cobra_twin.estimation.contacts.compliance import loaded_links
-from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState
-from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, backlash_corrected, condition_motion
+from cobra_twin.estimation.contacts.dynamics import ChainModel, ChainState
+from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, condition_motion
 from cobra_twin.estimation.contacts.isolate import IsolationConfig, shell_points
-from cobra_twin.estimation.contacts.residual import MotionInput, motion_rows, prepare
-from cobra_twin.estimation.contacts.still import StillStart, hand_over_share, play_operator_angles
+from cobra_twin.estimation.contacts.residual import MotionInput, prepare
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -225,10 +223,8 @@ TILT_OUTLIER_SD = 3.0
 #: a sample tells how well the loaded links lie on one plane only with at least this many (a
 #: level plane of free height is fitted: two links over-determine it by one)
 MISFIT_MIN_LOADED = 3
-#: the statistics of :meth:`PlaneMisfit.statistic` (diagnostics; the guard reads :func:`still_misfit`)
+#: the statistics of :meth:`PlaneMisfit.statistic` (diagnostics; the guard reads ``play_fit_guard.still_misfit``)
 GUARDS = ("after", "ratio")
-#: the still start's misfit is read from this time on (s): the drop onto the ground before it
-STILL_MISFIT_FROM_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -245,7 +241,7 @@ class PlayFit:
     tilt : (2,) the plane's slopes ``(dz/dx, dz/dy)`` in the head attitude's world frame
         (zeros: the level plane).
     misfit : the loaded links' misfit to the plane before and after the fit (:func:`plane_misfit`).
-    still_misfit_m : the guard's statistic, m (:func:`still_misfit`; NaN: not read).
+    still_misfit_m : the guard's statistic, m (``play_fit_guard.still_misfit``; NaN: not read).
     """
 
     q_link_rad: FloatArray
@@ -451,8 +447,8 @@ def fit_play(model: ChainModel, corrected: MotionInput, shaft_rad: FloatArray, l
             step, dt = _joint_step(points, jac, loaded, offset, sigma, gap_sigma_m)
             tilt = tilt + dt
             moved = np.clip(q + step, lo, hi) - q
-            before += [_plane_residuals(points[..., 2], loaded)] if not k else []
-            after += [_plane_residuals(points[..., 2] + np.einsum("nlj,nj->nl", jac, moved)
+            before += [plane_residuals(points[..., 2], loaded)] if not k else []
+            after += [plane_residuals(points[..., 2] + np.einsum("nlj,nj->nl", jac, moved)
                                        - points[..., :2] @ dt, loaded)] if last else []
         else:
             step = np.empty_like(q)
@@ -460,15 +456,15 @@ def fit_play(model: ChainModel, corrected: MotionInput, shaft_rad: FloatArray, l
                 points, jac = _heights(model, prep.state_rows(rows), isolation, tilt)
                 step[rows] = _step(points, jac, loaded[rows], offset[rows], sigma[rows], gap_sigma_m)
                 moved = np.clip(q[rows] + step[rows], lo[rows], hi[rows]) - q[rows]
-                before += [_plane_residuals(points[..., 2], loaded[rows])] if not k else []
-                after += [_plane_residuals(points[..., 2] + np.einsum("nlj,nj->nl", jac, moved),
+                before += [plane_residuals(points[..., 2], loaded[rows])] if not k else []
+                after += [plane_residuals(points[..., 2] + np.einsum("nlj,nj->nl", jac, moved),
                                            loaded[rows])] if last else []
         q = np.clip(q + step, lo, hi)
     return PlayFit(q, q - corrected.q_rad, loaded.sum(axis=1).astype(np.int64), gap_sigma_m, iterations,
                    np.zeros(2) if tilt is None else tilt, plane_misfit(before, after))
 
 
-def _plane_residuals(height_m: FloatArray, loaded: BoolArray) -> FloatArray:
+def plane_residuals(height_m: FloatArray, loaded: BoolArray) -> FloatArray:
     """The loaded links' heights (n, L) m about each sample's mean over its loaded links (the
     level plane's free height), flat, from the samples with at least :data:`MISFIT_MIN_LOADED`."""
     use = loaded & (loaded.sum(axis=1) >= MISFIT_MIN_LOADED)[:, None]
@@ -480,7 +476,7 @@ def _plane_residuals(height_m: FloatArray, loaded: BoolArray) -> FloatArray:
 
 def plane_misfit(before: list[FloatArray], after: list[FloatArray]) -> PlaneMisfit:
     """:class:`PlaneMisfit` from the loaded links' residuals about their plane (each a flat
-    array, m; :func:`_plane_residuals`) before and after the fit, pooled over the trial."""
+    array, m; :func:`plane_residuals`) before and after the fit, pooled over the trial."""
     def robust_rms(parts: list[FloatArray]) -> float:
         r = np.concatenate(parts) if parts else np.zeros(0)
         return 1.4826 * float(np.median(np.abs(r))) if r.size else float("nan")
@@ -490,73 +486,8 @@ def plane_misfit(before: list[FloatArray], after: list[FloatArray]) -> PlaneMisf
 
 
 
-def fit_from_first(model: ChainModel, motion: MotionInput, corrected: MotionInput, fn_n: FloatArray,
-                   hand: tuple[StillStart, float] | None, play_rad: float, isolation: IsolationConfig,
-                   cutoff_hz: float | None, gap_sigma_m: float, plane: str = "level",
-                   still: StillStart | None = None) -> PlayFit:
-    """:func:`fit_play` as the detector runs it (``ResidualDetector.play_fit_gap_m``): the loaded
-    links those a first force fit's normal forces ``fn_n`` (N, L) N show (``compliance.loaded_links``),
-    the shafts ``motion``'s, the prior ``corrected``'s; ``hand``: the straight still start and
-    its play operator's hand-over (s) whose angles are known in its share
-    (``still.hand_over_share``; None: nowhere); ``still``: the trial's still start, through which
-    the guard's statistic is read (:func:`still_misfit`; None: not read)."""
-    weight = model.total_mass_kg * abs(float(G_WORLD_MPS2[2]))
-    known = None if hand is None else 1.0 - hand_over_share(motion.t_s, *hand)
-    fit = fit_play(model, corrected, motion.q_rad, loaded_links(fn_n, weight), play_rad, isolation, cutoff_hz,
-                   gap_sigma_m, known=known, plane=plane)
-    return fit if still is None else replace(fit, still_misfit_m=still_misfit(model, motion, still, play_rad, fn_n,
-                                                                              isolation, cutoff_hz))
-
-
 def guard_statistic(fit: PlayFit) -> float | None:
     """How far a fit's loaded links still lie off one level plane after it, in units of its gap
     scatter (:meth:`PlaneMisfit.statistic` ``after``; None: no misfit): a diagnostic beside the
-    guard's own statistic (:func:`still_misfit`)."""
+    guard's own statistic (``play_fit_guard.still_misfit``)."""
     return None if fit.misfit is None else fit.misfit.statistic("after", fit.gap_sigma_m)
-
-
-def still_misfit(model: ChainModel, motion: MotionInput, still: StillStart, play_rad: float, fn_n: FloatArray,
-                 isolation: IsolationConfig, cutoff_hz: float | None) -> float:
-    """The guard's statistic (m): the robust RMS (1.4826 MAD) of the loaded links' lowest points'
-    heights about each sample's plane height (:func:`_plane_residuals`) through a straight still
-    start, from :data:`STILL_MISFIT_FROM_S` to its end, on the still start's play operator's
-    angles (``still.play_operator_angles``: exact while the robot lies straight and still, so the
-    heights there show the ground's own shape, whatever hand-over the detector uses). NaN where
-    there is no straight still start or no sample there with :data:`MISFIT_MIN_LOADED` loaded links.
-
-    Parameters
-    ----------
-    motion : the measured motion (shaft angles), (N, J) rad.
-    fn_n : (N, L) N a first force fit's normal forces (its loaded links: ``compliance.loaded_links``).
-    """
-    rows = np.flatnonzero((motion.t_s >= STILL_MISFIT_FROM_S) & (motion.t_s < still.end_s))
-    if not (still.found and still.straight and rows.size):
-        return float("nan")
-    corrected = backlash_corrected(motion, play_rad)
-    q = play_operator_angles(motion.t_s, motion.q_rad, corrected.q_rad, still, play_rad, 0.0)
-    conditioned = motion_rows(condition_motion(replace(corrected, q_rad=q), cutoff_hz), rows)
-    prep = prepare(model, conditioned)
-    loaded = loaded_links(fn_n[rows], model.total_mass_kg * abs(float(G_WORLD_MPS2[2])))
-    res = [_plane_residuals(lowest_points(model, prep.state_rows(b), isolation)[..., 2], loaded[b])
-           for b in prep.blocks()]
-    r = np.concatenate(res)
-    return 1.4826 * float(np.median(np.abs(r))) if r.size else float("nan")
-
-
-def falls_back(statistic: float | None, guard: float | None) -> bool:
-    """Whether the guard ``guard`` (m; None: no guard) refuses the play fit of a trial whose
-    loaded links lie this far (``statistic``, m: :func:`still_misfit`) off one level plane: the
-    ground evidently not one plane (ripples, a steep slope). NaN or None: nothing to judge by, kept."""
-    return bool(guard is not None and statistic is not None and np.isfinite(statistic) and statistic > guard)
-
-
-def fit_thresholds(gap_m: float | None, tilt: FloatArray | None, misfit: float | None,
-                   guard: float | None) -> dict[str, Any]:
-    """The play fit's entries of a detector's ``thresholds``: its gap scatter (m), its plane's
-    slopes where that is the trial's, and with a guard the statistic (m) and whether
-    the fit fell back to the torque-sign angles; each only where set (``gap_m`` None: none)."""
-    if gap_m is None:
-        return {}
-    return {"play_fit_gap_m": gap_m, **({} if tilt is None else {"play_fit_tilt": [float(v) for v in tilt]}),
-            **({} if guard is None else {"play_fit_guard": guard, "play_fit_misfit": misfit,
-                                         "play_fit_fell_back": falls_back(misfit, guard)})}

@@ -99,7 +99,7 @@ PLAY_GATES = GRID["play_gate_take_ups"]
 #: scatter, a diagnosis against the truth, see ``play_fit``); 1 cm a softer constraint for grounds
 #: that are less of a plane (ripples, sand)
 PLAY_FITS = GRID["play_fit_gap_m"]
-#: why these guards: the statistic (``play_fit.still_misfit``: the loaded links' robust RMS off
+#: why these guards: the statistic (``play_fit_guard.still_misfit``: the loaded links' robust RMS off
 #: one level plane through the still start) is 0.9-3.8 mm on the family's level members but
 #: ``sand_g2_play`` (8.1 mm), 16.5 mm on ``ripples``, 6.6-10.7 mm on the 5 deg slopes, 14.0-23.1 mm
 #: on the 10 deg ones (``benchmarks/play_fit_guard.py``): 12 mm parts ripples and the steep slopes

@@ -37,7 +37,7 @@ from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 #: detector's default where not given) only where the grid has ``blends``; a fifth (the load-gated
 #: play operator's gate in take-ups, None: the torque-sign model) only where the grid has ``gates``
 #: (or ``play_fits``); a sixth (the contact constraint's gap scatter in m) only where a play fit is chosen;
-#: a seventh (its guard in m, ``play_fit.falls_back``) only where a guard is
+#: a seventh (its guard in m, ``play_fit_guard.falls_back``) only where a guard is
 RowOf = Callable[..., float]
 PROTOCOLS = ("leave-one-out", "single-train")
 

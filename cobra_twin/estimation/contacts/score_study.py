@@ -53,7 +53,7 @@ from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.detect import ContactEstimate, ForceFit, make_detector
 from cobra_twin.estimation.contacts.events import GAP_FUSION, GapFusion
-from cobra_twin.estimation.contacts.play_fit import falls_back
+from cobra_twin.estimation.contacts.play_fit_guard import falls_back
 from cobra_twin.estimation.contacts.score_family import (
     BASELINE,
     GRID,
@@ -162,7 +162,7 @@ class GridRows:
         """The member's force fit with this hold and hand-over (with a load-gated operator's
         ``play_gate``: neither is read, one fit per gate; with the contact constraint's
         ``play_fit``, a second pass from the fit without it; with its guard ``play_fit_guard``,
-        that second pass or, where the guard refuses it, the first: ``play_fit.falls_back``),
+        that second pass or, where the guard refuses it, the first: ``play_fit_guard.falls_back``),
         once per fit setting."""
         if play_fit is not None and play_fit_guard is not None:
             full = self.fit(name, play_fraction, blend_periods, play_gate, play_fit)
@@ -295,7 +295,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     the ``shipped`` part scored with the contact constraint at that gap scatter (m; None: as shipped);
     ``play_fit_plane``: the plane of every play fit (``level``, or ``trial``: ``play_fit.plane_tilt``);
     ``play_fit_guard``: with ``play_fit`` the grid also offers each scatter with each guard of
-    ``score_family.FIT_GUARDS`` (``play_fit.falls_back``); ``shipped_play_fit_guard``: the
+    ``score_family.FIT_GUARDS`` (``play_fit_guard.falls_back``); ``shipped_play_fit_guard``: the
     ``shipped`` part's play fit with that guard (m; None: none)."""
     c0 = time.process_time()
     runs = _read_all(logs, motion_source, joint_truth, rigid_calibration, play_fit_plane)

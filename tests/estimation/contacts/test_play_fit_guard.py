@@ -1,5 +1,5 @@
-"""The play fit's guard: back to the torque-sign angles where the loaded links lie off one plane
-(``play_fit.still_misfit``), and the fit's own misfit beside it (``play_fit.plane_misfit``)."""
+"""The play fit's guard (``play_fit_guard``): back to the torque-sign angles where the loaded links
+lie off one plane through the still start, and the fit's own misfit beside it (``play_fit.plane_misfit``)."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.detect import make_detector
 from cobra_twin.estimation.contacts.dynamics import ChainModel
 from cobra_twin.estimation.contacts.isolate import IsolationConfig
-from cobra_twin.estimation.contacts.play_fit import (PlaneMisfit, falls_back, fit_play, guard_statistic, plane_misfit,
-                                                    still_misfit)
+from cobra_twin.estimation.contacts.play_fit import PlaneMisfit, fit_play, guard_statistic, plane_misfit, plane_residuals
+from cobra_twin.estimation.contacts.play_fit_guard import falls_back, still_misfit
 from cobra_twin.estimation.contacts.residual import MotionInput
 from cobra_twin.estimation.contacts.still import StillStart
 from cobra_twin.model.spec import COBRA
@@ -59,11 +59,9 @@ def test_the_fits_own_misfit_stays_where_the_play_cannot_explain_the_heights() -
 
 
 def test_the_misfit_is_the_robust_rms_about_each_samples_plane() -> None:
-    from cobra_twin.estimation.contacts.play_fit import _plane_residuals
-
     h = np.array([[0.0, 0.002, -0.002, 9.0], [0.0, 0.01, 0.0, 0.0]])
     loaded = np.array([[True, True, True, False], [True, True, False, False]])  # the second: two links only
-    r = _plane_residuals(h, loaded)
+    r = plane_residuals(h, loaded)
     np.testing.assert_allclose(r, [0.0, 0.002, -0.002])
     m = plane_misfit([r], [r / 2])
     assert m.before_m == pytest.approx(1.4826 * 0.002) and m.after_m == pytest.approx(1.4826 * 0.001)
