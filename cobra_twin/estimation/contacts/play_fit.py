@@ -87,7 +87,8 @@ The shipped detector (built-in ``events.GAP_FUSION``) with the option at 5 mm
 1 / 2 / 5 % 11 / 11 / 9 -> 11 / 11 / 9, onset 1 -> 5, duty 7 -> 7, first lift-off 10 -> 9
 (``ripples`` +80 -> +120 ms), beats the baseline 8 -> 7; mean hold objective rigid 1.909 -> 1.994,
 sand 2.028 -> 2.170. ``analyze`` does not ship the option: held out the duty count falls by one
-(``ripples``), shipped the first lift-off and baseline counts by one each.
+(``ripples``), shipped the first lift-off and baseline counts by one each. Its guard, back to the
+first pass where the ground is evidently not one plane, and its held-out table: ``play_fit_guard``.
 
 Tried with the shipped fusion in a scratch script and not kept: the constraint's plane tilted
 as the gaps' plane is (``isolate.kinematic_gap``'s 0.05 rad tilt prior; ``ripples`` better, hold
