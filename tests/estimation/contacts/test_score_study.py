@@ -124,3 +124,38 @@ def test_the_shipped_row_is_the_detector_analyze_runs(rigid_trial: Path) -> None
         {k: want[k] for k in ss.SHIPPED_FIGURES if k != "rtf_cpu"}
     assert set(got["checks"]) >= {"state_f1_2pct", "duty_error", "beats_baseline"}
     assert shipped["constants"]["rigid"]["gap_mid_m"] == sf.GAP_FUSION["rigid"].gap_mid_m
+
+
+def test_a_guarded_play_fits_row_decides_from_the_fit_or_its_first_pass(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With a guard, a member's fit is its play fit where the still start's misfit is within the
+    guard, else the fit without the play fit (its first pass): no fit of its own, and the guard
+    passed to the decision."""
+    misfit = {"a": 0.004, "b": 0.02}  # a on one plane, b off it (m)
+    fits: list[tuple[str, float | None]] = []
+    decided: list[tuple[str, str, float | None]] = []
+
+    def fake_fit(run: SimpleNamespace, play: float | None, blend: float | None, sigma: bool,
+                 play_fit: float | None = None, first: SimpleNamespace | None = None) -> SimpleNamespace:
+        fits.append((run.member.name, play_fit))
+        kind = "first" if play_fit is None else "fitted"
+        return SimpleNamespace(kind=kind, depth=None, play_misfit=None if play_fit is None else misfit[run.member.name])
+
+    def fake_detect(run: SimpleNamespace, method: str, fusion: GapFusion, play: float | None,
+                    fit: SimpleNamespace, blend: float | None, **more: float) -> tuple[SimpleNamespace, float]:
+        decided.append((run.member.name, fit.kind, more.get("play_fit_guard")))
+        return SimpleNamespace(t_s=np.zeros(3), mid=fusion.gap_mid_m), 0.0
+
+    monkeypatch.setattr(ss, "force_fit", fake_fit)
+    monkeypatch.setattr(ss, "detect", fake_detect)
+    monkeypatch.setattr(ss, "true_stance", lambda *a: None)
+    monkeypatch.setattr(ss, "objective_figures", lambda run, est, true, hold: {
+        "state_f1_2pct": est.mid, "onset_f1_5pct_2pct": 0.0, "liftoff_f1_5pct_2pct": 0.0, "duty_error_2pct": 0.0,
+        "first_liftoff_error_s": 0.0})
+    runs = [SimpleNamespace(member=SimpleNamespace(name=n), truth=None, mass_kg=1.0) for n in ("a", "b")]
+    rows = ss.GridRows(runs)  # type: ignore[arg-type]
+    f1 = GapFusion(gap_mid_m=0.01, gap_scale_m=0.006)
+    for name in ("a", "b"):
+        rows(name, f1, None, 0.5, None, 0.005, 0.012)
+        rows(name, f1, None, 0.5, None, 0.005)
+    assert fits == [("a", None), ("a", 0.005), ("b", None), ("b", 0.005)]  # the guard fits nothing of its own
+    assert decided == [("a", "fitted", 0.012), ("a", "fitted", None), ("b", "first", 0.012), ("b", "fitted", None)]
