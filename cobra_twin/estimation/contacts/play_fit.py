@@ -87,7 +87,8 @@ The shipped detector (built-in ``events.GAP_FUSION``) with the option at 5 mm
 1 / 2 / 5 % 11 / 11 / 9 -> 11 / 11 / 9, onset 1 -> 5, duty 7 -> 7, first lift-off 10 -> 9
 (``ripples`` +80 -> +120 ms), beats the baseline 8 -> 7; mean hold objective rigid 1.909 -> 1.994,
 sand 2.028 -> 2.170. ``analyze`` does not ship the option: held out the duty count falls by one
-(``ripples``), shipped the first lift-off and baseline counts by one each.
+(``ripples``), shipped the first lift-off and baseline counts by one each. Its guard, back to the
+first pass where the ground is evidently not one plane, and its held-out table: ``play_fit_guard``.
 
 Tried with the shipped fusion in a scratch script and not kept: the constraint's plane tilted
 as the gaps' plane is (``isolate.kinematic_gap``'s 0.05 rad tilt prior; ``ripples`` better, hold
@@ -189,6 +190,7 @@ slope runs had shown ``trial``'s bias).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -219,6 +221,11 @@ TILT_MIN_LOADED = 3
 #: loaded links further than this many robust SDs (1.4826 MAD) off the first tilt's plane are
 #: left out of the second (a link wrongly taken as loaded)
 TILT_OUTLIER_SD = 3.0
+#: a sample tells how well the loaded links lie on one plane only with at least this many (a
+#: level plane of free height is fitted: two links over-determine it by one)
+MISFIT_MIN_LOADED = 3
+#: the statistics of :meth:`PlaneMisfit.statistic` (diagnostics; the guard reads ``play_fit_guard.still_misfit``)
+GUARDS = ("after", "ratio")
 
 
 @dataclass(frozen=True)
@@ -234,6 +241,8 @@ class PlayFit:
     iterations : Gauss-Newton steps taken.
     tilt : (2,) the plane's slopes ``(dz/dx, dz/dy)`` in the head attitude's world frame
         (zeros: the level plane).
+    misfit : the loaded links' misfit to the plane before and after the fit (:func:`plane_misfit`).
+    still_misfit_m : the guard's statistic, m (``play_fit_guard.still_misfit``; NaN: not read).
     """
 
     q_link_rad: FloatArray
@@ -242,6 +251,27 @@ class PlayFit:
     gap_sigma_m: float
     iterations: int
     tilt: FloatArray = field(default_factory=lambda: np.zeros(2))
+    misfit: PlaneMisfit | None = None
+    still_misfit_m: float = float("nan")
+
+
+class PlaneMisfit(NamedTuple):
+    """How well the loaded links lie on the constraint's plane over a trial (:func:`plane_misfit`):
+    the robust RMS (1.4826 MAD, m) of the loaded link-samples' heights about each sample's plane
+    height, on the prior's angles (``before_m``) and on the fitted ones (``after_m``, the last
+    Gauss-Newton step taken as linear), over the samples with at least :data:`MISFIT_MIN_LOADED`
+    loaded links (``n_samples`` link-samples of them, after the fit; NaN where none)."""
+
+    before_m: float
+    after_m: float
+    n_samples: int
+
+    def statistic(self, kind: str, gap_sigma_m: float) -> float:
+        """The guard's statistic: ``after`` the fit's misfit in units of ``gap_sigma_m``, or
+        ``ratio`` of the misfit after the fit to before it."""
+        if kind not in GUARDS:
+            raise ContactError(f"play fit guard {kind!r}; use one of {', '.join(GUARDS)}")
+        return self.after_m / gap_sigma_m if kind == "after" else self.after_m / max(self.before_m, 1e-12)
 
 
 def prior_sigma(tau_nm: FloatArray, play_rad: float, take_up_nm: float = TAKE_UP_NM) -> FloatArray:
@@ -403,24 +433,62 @@ def fit_play(model: ChainModel, corrected: MotionInput, shaft_rad: FloatArray, l
         sigma = (1.0 - share) * sigma + share * (PRIOR_FLOOR_FRACTION * 0.5 * play_rad)
     lo, hi = shaft_rad - 0.5 * play_rad, shaft_rad + 0.5 * play_rad
     q = corrected.q_rad
+    before: list[FloatArray] = []  # the loaded links' residuals about their plane: prior angles
+    after: list[FloatArray] = []  # ... and fitted (the last step linear)
     prep = prepare(model, condition_motion(corrected, cutoff_hz))  # the first step's, on the prior's angles
     tilt = None if plane == "level" else plane_tilt(
         np.concatenate([lowest_points(model, prep.state_rows(rows), isolation) for rows in prep.blocks()]), loaded)
     for k in range(iterations):
         if k:
             prep = prepare(model, condition_motion(replace(corrected, q_rad=q), cutoff_hz))
-        offset = q - corrected.q_rad
+        offset, last = q - corrected.q_rad, k == iterations - 1
         if plane == "joint" and tilt is not None:
             parts = [_heights(model, prep.state_rows(rows), isolation, tilt) for rows in prep.blocks()]
-            step, dt = _joint_step(np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts]),
-                                   loaded, offset, sigma, gap_sigma_m)
+            points, jac = np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts])
+            step, dt = _joint_step(points, jac, loaded, offset, sigma, gap_sigma_m)
             tilt = tilt + dt
+            moved = np.clip(q + step, lo, hi) - q
+            before += [plane_residuals(points[..., 2], loaded)] if not k else []
+            after += [plane_residuals(points[..., 2] + np.einsum("nlj,nj->nl", jac, moved)
+                                       - points[..., :2] @ dt, loaded)] if last else []
         else:
             step = np.empty_like(q)
             for rows in prep.blocks():
                 points, jac = _heights(model, prep.state_rows(rows), isolation, tilt)
                 step[rows] = _step(points, jac, loaded[rows], offset[rows], sigma[rows], gap_sigma_m)
+                moved = np.clip(q[rows] + step[rows], lo[rows], hi[rows]) - q[rows]
+                before += [plane_residuals(points[..., 2], loaded[rows])] if not k else []
+                after += [plane_residuals(points[..., 2] + np.einsum("nlj,nj->nl", jac, moved),
+                                           loaded[rows])] if last else []
         q = np.clip(q + step, lo, hi)
     return PlayFit(q, q - corrected.q_rad, loaded.sum(axis=1).astype(np.int64), gap_sigma_m, iterations,
-                   np.zeros(2) if tilt is None else tilt)
+                   np.zeros(2) if tilt is None else tilt, plane_misfit(before, after))
 
+
+def plane_residuals(height_m: FloatArray, loaded: BoolArray) -> FloatArray:
+    """The loaded links' heights (n, L) m about each sample's mean over its loaded links (the
+    level plane's free height), flat, from the samples with at least :data:`MISFIT_MIN_LOADED`."""
+    use = loaded & (loaded.sum(axis=1) >= MISFIT_MIN_LOADED)[:, None]
+    w = use.astype(float)
+    mean = (w * height_m).sum(axis=1) / np.maximum(w.sum(axis=1), 1.0)
+    out: FloatArray = (height_m - mean[:, None])[use]
+    return out
+
+
+def plane_misfit(before: list[FloatArray], after: list[FloatArray]) -> PlaneMisfit:
+    """:class:`PlaneMisfit` from the loaded links' residuals about their plane (each a flat
+    array, m; :func:`plane_residuals`) before and after the fit, pooled over the trial."""
+    def robust_rms(parts: list[FloatArray]) -> float:
+        r = np.concatenate(parts) if parts else np.zeros(0)
+        return 1.4826 * float(np.median(np.abs(r))) if r.size else float("nan")
+
+    n = int(sum(len(r) for r in after))
+    return PlaneMisfit(robust_rms(before), robust_rms(after), n)
+
+
+
+def guard_statistic(fit: PlayFit) -> float | None:
+    """How far a fit's loaded links still lie off one level plane after it, in units of its gap
+    scatter (:meth:`PlaneMisfit.statistic` ``after``; None: no misfit): a diagnostic beside the
+    guard's own statistic (``play_fit_guard.still_misfit``)."""
+    return None if fit.misfit is None else fit.misfit.statistic("after", fit.gap_sigma_m)
