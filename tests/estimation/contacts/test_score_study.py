@@ -17,9 +17,9 @@ from cobra_twin.estimation.contacts.events import GapFusion
 
 
 def _grid_rows(monkeypatch: pytest.MonkeyPatch, fake_fit: Callable[..., SimpleNamespace],
-               fake_detect: Callable[..., tuple[SimpleNamespace, float]]) -> ss.GridRows:
-    """The study's grid rows over members ``a`` and ``b`` with the fit and the decision faked
-    and every row's objective its fusion's gap mid-point."""
+               fake_detect: Callable[..., tuple[SimpleNamespace, float]]) -> tuple[ss.GridRows, list[SimpleNamespace]]:
+    """The study's grid rows over members ``a`` and ``b`` (and those members' runs) with the fit
+    and the decision faked and every row's objective its fusion's gap mid-point."""
     monkeypatch.setattr(ss, "force_fit", fake_fit)
     monkeypatch.setattr(ss, "detect", fake_detect)
     monkeypatch.setattr(ss, "true_stance", lambda *a: None)
@@ -27,7 +27,7 @@ def _grid_rows(monkeypatch: pytest.MonkeyPatch, fake_fit: Callable[..., SimpleNa
         "state_f1_2pct": est.mid, "onset_f1_5pct_2pct": 0.0, "liftoff_f1_5pct_2pct": 0.0, "duty_error_2pct": 0.0,
         "first_liftoff_error_s": 0.0})
     runs = [SimpleNamespace(member=SimpleNamespace(name=n), truth=None, mass_kg=1.0) for n in ("a", "b")]
-    return ss.GridRows(runs)  # type: ignore[arg-type]
+    return ss.GridRows(runs), runs  # type: ignore[arg-type]
 
 
 def test_grid_rows_fit_each_member_once_and_decide_each_candidate_once(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -86,7 +86,7 @@ def test_grid_rows_fit_once_per_member_hold_and_hand_over(monkeypatch: pytest.Mo
         decided.append((run.member.name, play, blend, fit.key))
         return SimpleNamespace(t_s=np.zeros(3), mid=fusion.gap_mid_m), 0.0
 
-    rows = _grid_rows(monkeypatch, fake_fit, fake_detect)
+    rows, runs = _grid_rows(monkeypatch, fake_fit, fake_detect)
     f1, f2 = GapFusion(gap_mid_m=0.01, gap_scale_m=0.006), GapFusion(gap_mid_m=0.02, gap_scale_m=0.012)
     for name, fusion, play, blend in [("a", f1, None, None), ("a", f2, None, None), ("a", f1, 0.0, None),
                                       ("a", f1, 1.0, 0.5), ("a", f2, 1.0, 0.5), ("a", f1, 0.0, 0.5),
@@ -153,7 +153,7 @@ def test_a_guarded_play_fits_row_decides_from_the_fit_or_its_first_pass(monkeypa
         decided.append((run.member.name, fit.kind, more.get("play_fit_guard")))
         return SimpleNamespace(t_s=np.zeros(3), mid=fusion.gap_mid_m), 0.0
 
-    rows = _grid_rows(monkeypatch, fake_fit, fake_detect)
+    rows, runs = _grid_rows(monkeypatch, fake_fit, fake_detect)
     f1 = GapFusion(gap_mid_m=0.01, gap_scale_m=0.006)
     for name in ("a", "b"):
         rows(name, f1, None, 0.5, None, 0.005, 0.012)
