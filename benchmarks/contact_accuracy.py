@@ -90,10 +90,12 @@ def _logs(campaign: Path) -> list[Path]:
 
 
 def evaluate_log(path: Path, skip_s: float, backlash_deg: float = 5.0,
-                 fusions: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+                 fusions: dict[str, Any] | None = None, play_fit: dict[str, float] | None = None) -> list[dict[str, Any]]:
     """Every detector on one log; one row per detector (or one error row). ``fusions``: per
     kind of ground the residual detectors' gap fusion (``events.GapFusion``) in place of the
-    built-in one (``--constants-from``)."""
+    built-in one (``--constants-from``); ``play_fit``: the residual detectors' play-fit
+    parameters (``play_fit_gap_m``, ``play_fit_guard``; ``--shipped-play-fit`` and
+    ``--shipped-play-fit-guard`` on the campaign)."""
     from cobra_twin.errors import CobraTwinError
     from cobra_twin.estimation.contacts.detect import ground_kind, make_detector
     from cobra_twin.estimation.contacts.dynamics import ChainModel
@@ -124,6 +126,8 @@ def evaluate_log(path: Path, skip_s: float, backlash_deg: float = 5.0,
         ground = ground_kind(trial.metadata)
         if method != BASELINE and fusions and ground in fusions:
             params["fusion"] = fusions[ground]
+        if method != BASELINE and play_fit:
+            params.update(play_fit)
         est = make_detector(method, model, **params).detect(motion, period)
         detect_s, detect_cpu_s = time.perf_counter() - t1, time.process_time() - c1
         sc = score_trial(trial, est, t_from_s=skip_s)
@@ -343,13 +347,15 @@ def main(argv: list[str] | None = None) -> int:
                          "off by default: analyze does not ship it")
     ap.add_argument("--shipped-play-fit", type=float, default=None, metavar="GAP_M",
                     help="--leave-out: score the shipped detector (the JSON's 'shipped') with the contact "
-                         "constraint's link angles at this gap scatter (m)")
+                         "constraint's link angles at this gap scatter (m); without --leave-out: the campaign's "
+                         "residual detectors with it")
     ap.add_argument("--play-fit-guard", action="store_true",
                     help="--leave-out, with --play-fit: the grid also offers each gap scatter with each guard of "
                          "score_family.FIT_GUARDS (back to the first pass where the loaded links lie further off one "
                          "plane through the still start, in m: play_fit_guard.still_misfit, falls_back)")
     ap.add_argument("--shipped-play-fit-guard", type=float, default=None, metavar="MISFIT_M",
-                    help="--leave-out, with --shipped-play-fit: the shipped detector's play fit with this guard")
+                    help="with --shipped-play-fit: that play fit with this guard (m; the still start's misfit, "
+                         "estimation/contacts/play_fit_guard.py)")
     ap.add_argument("--play-fit-plane", choices=("level", "trial", "joint"), default="level",
                     help="--leave-out: the plane of every play fit (--play-fit, --shipped-play-fit): level in the head "
                          "attitude's world frame, or tilted as the trial's loaded links show (trial: play_fit.plane_tilt; "
@@ -369,13 +375,16 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps({"error": f"no logs under {campaign}", "pass": False}))
             return 1
         fusions = constants_from(args.constants_from) if args.constants_from is not None else None
-        rows = [row for log in logs for row in evaluate_log(log, args.skip, args.backlash_deg, fusions)]
+        play_fit = {k: v for k, v in (("play_fit_gap_m", args.shipped_play_fit),
+                                      ("play_fit_guard", args.shipped_play_fit_guard)) if v is not None}
+        rows = [row for log in logs for row in evaluate_log(log, args.skip, args.backlash_deg, fusions, play_fit)]
     if args.rows is not None:
         args.rows.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     summary = summarize(rows)
     summary["detector_backlash_deg"] = args.backlash_deg
     summary["gap_fusion"] = {k: vars(v) for k, v in fusions.items()} if fusions else "built-in (events.GAP_FUSION)"
     summary["campaign"] = str(args.campaign) if args.campaign else f"generated paper campaign, {args.duration:.0f} s"
+    summary["play_fit"] = play_fit or None
     print(json.dumps(summary, default=float))
     return 0
 
