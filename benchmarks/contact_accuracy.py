@@ -12,6 +12,10 @@ and scored against the truth:
 - onset F1 with a +-50 ms tolerance, target >= 0.85; median onset latency <= 30 ms;
 - the residual method (observer) must beat the baseline in every (terrain, figure) cell;
 - normal-force RMSE and correlation per terrain; duty factor within 0.05 of truth per trial;
+- beside these raw per-sample figures (the truth's own contact flags), the stance phases as gait
+  analysis counts them (issue 12; ``score_stance``: force above 2 % of the weight, gaps under
+  30 ms merged, episodes under 100 ms dropped): state F1, onset F1 within 5 % of the period and
+  the duty error (``stance_*`` keys; reported, not held to the issue-6 targets);
 - speed: detection alone (ingest excluded) >= 10x real time for 11 joints at 100 Hz, on one
   core (``rtf``: process CPU time; ``rtf_wall``: wall clock, stretched by other jobs).
 
@@ -26,8 +30,8 @@ term's mid-point as a share of the robot's weight or from the noise alone, a cap
 evidence (with ``--play-sigma`` also whether the gap's evidence is weighed down where the gear
 play leaves it uncertain, ``estimation/contacts/play_gap.py``; with ``--play-gate`` also the link
 angles behind the play from the load-gated play operator at a gate, ``estimation/contacts/play_models.py``;
-with ``--play-fit`` also the link angles refitted to the contact constraint at a gap scatter,
-``estimation/contacts/play_fit.py``), per kind of ground; on sand also the mid-point as a fraction of the trial's own
+by default (``--no-play-fit`` without) also the link angles refitted to the contact constraint at a
+gap scatter, ``estimation/contacts/play_fit.py``, each with a guard, ``play_fit_guard.py``), per kind of ground; on sand also the mid-point as a fraction of the trial's own
 stance depth, see ``estimation/contacts/depth.py``), then the still start's hold (the share of
 the gear play a shaft turns before the links move, see ``estimation/contacts/still.py``) are
 chosen by a grid search on the training members of a fold, and
@@ -66,6 +70,8 @@ from typing import Any
 import numpy as np
 
 METHODS = ("observer", "inverse-dynamics", "quasi-static", "threshold")
+#: the campaign path's stance phases (gait analysis, issue 12) at this fraction of the weight
+CAMPAIGN_STANCE_FRACTION = 0.02
 MAIN = "observer"
 BASELINE = "threshold"
 TARGETS = {"state_f1": 0.85, "onset_f1": 0.85, "median_onset_latency_ms": 30.0,
@@ -100,7 +106,8 @@ def evaluate_log(path: Path, skip_s: float, backlash_deg: float = 5.0,
     from cobra_twin.estimation.contacts.detect import ground_kind, make_detector
     from cobra_twin.estimation.contacts.dynamics import ChainModel
     from cobra_twin.estimation.contacts.inputs import motion_from_trial
-    from cobra_twin.estimation.contacts.score import score_trial
+    from cobra_twin.estimation.contacts.score import score_trial, truth_from_trial
+    from cobra_twin.estimation.contacts.score_stance import score_stance
     from cobra_twin.ingest import open_trial
     from cobra_twin.model.spec import COBRA
 
@@ -133,15 +140,22 @@ def evaluate_log(path: Path, skip_s: float, backlash_deg: float = 5.0,
         sc = score_trial(trial, est, t_from_s=skip_s)
         if sc is None:  # pragma: no cover - the truth role was checked above
             return [{"log": path.name, "error": "no /groundtruth/contacts"}]
+        # the stance phases as gait analysis counts them (issue 12), beside the raw figures
+        st = score_stance(est.state, est.t_s, truth_from_trial(trial, COBRA.n_modules), COBRA.total_mass_kg,
+                          period, t_from_s=skip_s, fractions=(CAMPAIGN_STANCE_FRACTION,))[0]
         row = {"log": path.name, "terrain": trial.metadata.get("terrain", "?"),
                "gait": trial.metadata.get("gait", "?"), "freq_hz": freq, "method": method,
                "duration_s": motion.duration_s, "detect_s": detect_s, "ingest_s": ingest_s,
                "detect_cpu_s": detect_cpu_s, "rtf": motion.duration_s / detect_s,
-               "rtf_cpu": motion.duration_s / max(detect_cpu_s, 1e-9), **sc.to_dict()}
+               "rtf_cpu": motion.duration_s / max(detect_cpu_s, 1e-9), **sc.to_dict(),
+               "stance_state_f1": st.state_f1, "stance_onset_f1_5pct": st.onset_f1.get("5pct", float("nan")),
+               "stance_duty_error": st.duty_error}
         rows.append(row)
         print(f"{path.name:28s} {method:17s} F1 {sc.state_f1:.3f} onset F1 {sc.onset_f1:.3f} "
               f"lat {1000 * sc.median_onset_latency_s:5.0f} ms rmse {sc.force_rmse_n:5.1f} N "
-              f"duty {sc.duty_est:.3f}/{sc.duty_true:.3f} rtf {row['rtf']:.1f} (cpu {row['rtf_cpu']:.1f})",
+              f"duty {sc.duty_est:.3f}/{sc.duty_true:.3f} rtf {row['rtf']:.1f} (cpu {row['rtf_cpu']:.1f}) | "
+              f"stance {100 * CAMPAIGN_STANCE_FRACTION:g} %: F1 {st.state_f1:.3f} onset F1 5 % {st.onset_f1.get('5pct', float('nan')):.2f} "
+              f"duty {st.duty_est:.3f}/{st.duty_true:.3f}",
               file=sys.stderr)
     return rows
 
@@ -166,6 +180,8 @@ def _cell(rows: list[dict[str, Any]]) -> dict[str, float]:
         "duty_error_max": float(max(r["duty_error"] for r in rows)),
         "duty_error_mean": mean("duty_error"),
         "truth_short_episode_fraction": mean("truth_short_episode_fraction"),
+        "stance_state_f1": mean("stance_state_f1"), "stance_onset_f1_5pct": mean("stance_onset_f1_5pct"),
+        "stance_duty_error_max": float(max(r["stance_duty_error"] for r in rows)),
         "rtf_min": float(min(r["rtf"] for r in rows)),
         "rtf_cpu_min": float(min(r["rtf_cpu"] for r in rows)),
     }
@@ -182,7 +198,8 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     for terrain, by_method in cells.items():
         main, base = by_method[MAIN], by_method[BASELINE]
         for key in ("state_f1", "onset_f1", "median_onset_latency_ms", "force_rmse_n", "force_corr",
-                    "duty_error_max", "truth_short_episode_fraction"):
+                    "duty_error_max", "truth_short_episode_fraction", "stance_state_f1", "stance_onset_f1_5pct",
+                    "stance_duty_error_max"):
             out[f"{terrain}_{key}"] = main[key]
         out[f"{terrain}_baseline_state_f1"] = base["state_f1"]
         out[f"{terrain}_baseline_onset_f1"] = base["onset_f1"]
@@ -265,9 +282,9 @@ def constants_from(path: Path) -> dict[str, Any]:
 def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth: bool = False,
                     protocol: str = "leave-one-out", rigid_calibration: bool = False,
                     shipped_blend: str | None = None, play_sigma: bool = False, play_gate: bool = False,
-                    shipped_play_gate: float | None = None, play_fit: bool = False,
+                    shipped_play_gate: float | None = None, play_fit: bool = True,
                     shipped_play_fit: float | None = None, play_fit_plane: str = "level",
-                    play_fit_guard: bool = False, shipped_play_fit_guard: float | None = None) -> dict[str, Any]:
+                    play_fit_guard: bool = True, shipped_play_fit_guard: float | None = None) -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_study import leave_out_study as study
     from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 
@@ -289,6 +306,26 @@ def hand_over(text: str) -> float | None:
     if value < 0:
         raise SystemExit(f"--shipped-blend-periods {text!r}: a hand-over is at least 0 periods")
     return value
+
+
+def metres_or_none(text: str) -> float | str | None:
+    """A play-fit length from the command line: metres (> 0), ``none`` (off) or ``shipped``
+    (the value ``analyze`` ships, resolved by :func:`shipped_or`)."""
+    word = text.strip().lower()
+    if word in ("none", "shipped"):
+        return None if word == "none" else "shipped"
+    try:
+        value = float(word)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give metres (0.005), none or shipped") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: a length is > 0 m (none: off)")
+    return value
+
+
+def shipped_or(value: float | str | None, shipped: float) -> float | None:
+    """``value`` of :func:`metres_or_none`, with ``shipped`` for the word ``shipped``."""
+    return shipped if value == "shipped" else None if value is None else float(value)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -340,27 +377,33 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shipped-play-gate", type=float, default=None, metavar="TAKE_UPS",
                     help="--leave-out: score the shipped detector (the JSON's 'shipped') with the load-gated play "
                          "operator at this gate (in take-ups of inputs.TAKE_UP_NM) in place of the torque-sign model")
-    ap.add_argument("--play-fit", action="store_true",
+    ap.add_argument("--play-fit", action=argparse.BooleanOptionalAction, default=True,
                     help="--leave-out: the grid also offers the link angles behind the play refitted to the contact "
                          "constraint (the links a first fit finds loaded put onto the ground plane; "
-                         "estimation/contacts/play_fit.py) at each gap scatter of score_family.PLAY_FITS, off first; "
-                         "off by default: analyze does not ship it")
-    ap.add_argument("--shipped-play-fit", type=float, default=None, metavar="GAP_M",
-                    help="--leave-out: score the shipped detector (the JSON's 'shipped') with the contact "
-                         "constraint's link angles at this gap scatter (m); without --leave-out: the campaign's "
-                         "residual detectors with it")
-    ap.add_argument("--play-fit-guard", action="store_true",
+                         "estimation/contacts/play_fit.py) at each gap scatter of score_family.PLAY_FITS, off first "
+                         "(on by default; --no-play-fit: the grid without it)")
+    ap.add_argument("--shipped-play-fit", type=metres_or_none, default="shipped", metavar="GAP_M",
+                    help="the shipped detector (--leave-out: the JSON's 'shipped'; without: the campaign's residual "
+                         "detectors) with the contact constraint's link angles at this gap scatter (m), none (off) "
+                         "or shipped (the default: detect.SHIPPED_PLAY_FIT_GAP_M, as analyze runs it)")
+    ap.add_argument("--play-fit-guard", action=argparse.BooleanOptionalAction, default=True,
                     help="--leave-out, with --play-fit: the grid also offers each gap scatter with each guard of "
                          "score_family.FIT_GUARDS (back to the first pass where the loaded links lie further off one "
-                         "plane through the still start, in m: play_fit_guard.still_misfit, falls_back)")
-    ap.add_argument("--shipped-play-fit-guard", type=float, default=None, metavar="MISFIT_M",
-                    help="with --shipped-play-fit: that play fit with this guard (m; the still start's misfit, "
-                         "estimation/contacts/play_fit_guard.py)")
+                         "plane through the still start, or where there is no straight still start, in m: "
+                         "play_fit_guard.still_misfit, falls_back; on by default)")
+    ap.add_argument("--shipped-play-fit-guard", type=metres_or_none, default="shipped", metavar="MISFIT_M",
+                    help="that shipped play fit with this guard (m; the still start's misfit, "
+                         "estimation/contacts/play_fit_guard.py), none or shipped (the default: "
+                         "detect.SHIPPED_PLAY_FIT_GUARD_M)")
     ap.add_argument("--play-fit-plane", choices=("level", "trial", "joint"), default="level",
                     help="--leave-out: the plane of every play fit (--play-fit, --shipped-play-fit): level in the head "
                          "attitude's world frame, or tilted as the trial's loaded links show (trial: play_fit.plane_tilt; "
                          "joint: that tilt fitted with the play offsets)")
     args = ap.parse_args(argv)
+    from cobra_twin.estimation.contacts.detect import SHIPPED_PLAY_FIT_GAP_M, SHIPPED_PLAY_FIT_GUARD_M
+
+    args.shipped_play_fit = shipped_or(args.shipped_play_fit, SHIPPED_PLAY_FIT_GAP_M)
+    args.shipped_play_fit_guard = shipped_or(args.shipped_play_fit_guard, SHIPPED_PLAY_FIT_GUARD_M)
     if args.leave_out:
         summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth, args.protocol,
                                   args.rigid_calibration, args.shipped_blend_periods, args.play_sigma,

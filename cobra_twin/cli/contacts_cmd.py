@@ -57,6 +57,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--backlash-deg", type=float, default=None, metavar="DEG",
                    help="servo play the joint encoders see (default 5, half the paper's 'up to "
                         "10 deg'); 0 for logs of the ideal twin")
+    p.add_argument("--play-fit", action=argparse.BooleanOptionalAction, default=True,
+                   help="refit the link angles behind the play so the links found loaded lie on one ground "
+                        "plane, then fit the forces again (default on; only where a straight still start "
+                        "shows the ground one plane, see the README); --no-play-fit: the torque-sign "
+                        "model's link angles alone")
     p.add_argument("--skip", type=float, default=1.0, metavar="S",
                    help="seconds at the start left out of the scores (settling; default 1)")
     add_strict(p)
@@ -83,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     if args.skip < 0:
         raise ConfigError(f"--skip is {args.skip} s; give a non-negative number of seconds")
     try:
-        cfg = ContactConfig(args.method, args.ground, args.backlash_deg)
+        cfg = ContactConfig(args.method, args.ground, args.backlash_deg, play_fit=args.play_fit)
     except ContactError as err:
         raise ConfigError(f"--backlash-deg / --ground: {err}") from err
     check_out_dir(args.out)

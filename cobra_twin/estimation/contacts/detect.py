@@ -52,7 +52,7 @@ from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, backlash_corrected
 from cobra_twin.estimation.contacts.isolate import ForceEstimate, IsolationConfig, isolate
 from cobra_twin.estimation.contacts.play_gap import gap_play_sigma
 from cobra_twin.estimation.contacts.play_fit import PLANES, PlayFit
-from cobra_twin.estimation.contacts.play_fit_guard import falls_back, fit_from_first, fit_thresholds
+from cobra_twin.estimation.contacts.play_fit_guard import falls_back, fit_from_first, fit_thresholds, still_misfit
 from cobra_twin.estimation.contacts.play_models import load_gated_angles
 from cobra_twin.estimation.contacts.still import (
     PLAY_BLEND_PERIODS,
@@ -167,6 +167,21 @@ class ForceFit:
     play_misfit: float | None = None
 
 
+#: the play fit as ``analyze`` ships it (``stage.ContactConfig.play_fit``; the detector's own
+#: defaults leave it off): the contact constraint's gap scatter and its guard, m. Held out on the
+#: stand-in family (``benchmarks/contact_accuracy.py --leave-out``) the folds chose a guard in all
+#: 11 and 5 mm with 12 mm in most; with them the built-in fusion meets the onset target on 5
+#: members against 1 and no count falls (see ``play_fit_guard``). Off where the trial has no
+#: straight still start (``play_fit_guard.falls_back``)
+SHIPPED_PLAY_FIT_GAP_M = 0.005
+SHIPPED_PLAY_FIT_GUARD_M = 0.012
+
+
+def shipped_play_fit() -> dict[str, float]:
+    """The residual detectors' keyword arguments of the play fit as shipped (see above)."""
+    return {"play_fit_gap_m": SHIPPED_PLAY_FIT_GAP_M, "play_fit_guard": SHIPPED_PLAY_FIT_GUARD_M}
+
+
 @dataclass(frozen=True)
 class ResidualDetector:
     """Residual (observer or inverse dynamics) + force isolation + hysteresis."""
@@ -215,7 +230,8 @@ class ResidualDetector:
     # play offsets); neither tilted plane did better on slopes or held out (see ``play_fit``)
     play_fit_plane: str = "level"
     # fall back to the first pass where the loaded links lie further off one plane through the still
-    # start (m; ``play_fit_guard.still_misfit``, ``falls_back``: ripples, steep slopes); None: no guard
+    # start (m; ``play_fit_guard.still_misfit``, ``falls_back``: ripples, steep slopes) or where the
+    # trial has no straight still start to show it; None: no guard
     play_fit_guard: float | None = None
 
     def __post_init__(self) -> None:
@@ -258,12 +274,13 @@ class ResidualDetector:
         if self.play_fit_gap_m is None or not self.backlash_rad:
             return self._fit_angles(motion, corrected)
         out = self._fit_angles(motion, corrected) if first is None else first
+        misfit = still_misfit(self.model, motion, self._still(motion), float(self.backlash_rad or 0.0), out.forces.fn_n,
+                              self.isolation, self.motion_cutoff_hz)
+        if falls_back(misfit, self.play_fit_guard):  # the ground not shown to be one plane: the first pass
+            return replace(out, play_misfit=misfit)
         # the stance depth stays the first pass's: the constraint lays the loaded links onto one
         # plane, so the second pass's gaps no longer show how far they sink below one another
         fitted = self._play_fit(motion, corrected, out)
-        misfit = fitted.still_misfit_m
-        if falls_back(misfit, self.play_fit_guard):  # the ground evidently not one plane: the first pass
-            return replace(out, play_misfit=misfit)
         again = self._fit_angles(motion, replace(corrected, q_rad=fitted.q_link_rad), out.depth)
         return replace(again, play_misfit=misfit, play_tilt=None if self.play_fit_plane == "level" else fitted.tilt)
 
@@ -272,7 +289,7 @@ class ResidualDetector:
         hand = None if self.play_gate_take_ups is not None else self._operator_hand_over(motion)
         return fit_from_first(self.model, motion, corrected, first.forces.fn_n, hand, float(self.backlash_rad or 0.0),
                               self.isolation, self.motion_cutoff_hz, float(self.play_fit_gap_m or 0.0),
-                              self.play_fit_plane, self._still(motion))
+                              self.play_fit_plane)
 
     def _fit_angles(self, motion: MotionInput, corrected: MotionInput, depth: StanceDepth | None = None) -> ForceFit:
         """The whole of :meth:`fit` on the link angles ``corrected`` (with the stance depth

@@ -160,8 +160,14 @@ def still_misfit(model: ChainModel, motion: MotionInput, still: StillStart, play
 def falls_back(statistic: float | None, guard: float | None) -> bool:
     """Whether the guard ``guard`` (m; None: no guard) refuses the play fit of a trial whose
     loaded links lie this far (``statistic``, m: :func:`still_misfit`) off one level plane: the
-    ground evidently not one plane (ripples, a steep slope). NaN or None: nothing to judge by, kept."""
-    return bool(guard is not None and statistic is not None and np.isfinite(statistic) and statistic > guard)
+    ground evidently not one plane (ripples, a steep slope), or (NaN, None) nothing to show that it
+    is one: no straight still start, or no sample of it with enough links loaded. There the fit
+    lacks both its check and the still start's known link angles; on the paper campaign, whose
+    trials start moving, it raised state F1 (rigid .871 -> .905) but also the duty error over its
+    target (rigid worst .023 -> .067 at 2 % of the weight), so a guarded detector keeps the first pass."""
+    if guard is None:
+        return False
+    return statistic is None or not np.isfinite(statistic) or statistic > guard
 
 
 def fit_thresholds(gap_m: float | None, tilt: FloatArray | None, misfit: float | None,

@@ -51,7 +51,13 @@ from numpy.typing import NDArray
 
 from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.errors import ContactError
-from cobra_twin.estimation.contacts.detect import ContactEstimate, ForceFit, make_detector
+from cobra_twin.estimation.contacts.detect import (
+    SHIPPED_PLAY_FIT_GAP_M,
+    SHIPPED_PLAY_FIT_GUARD_M,
+    ContactEstimate,
+    ForceFit,
+    make_detector,
+)
 from cobra_twin.estimation.contacts.events import GAP_FUSION, GapFusion
 from cobra_twin.estimation.contacts.play_fit_guard import falls_back
 from cobra_twin.estimation.contacts.score_family import (
@@ -275,9 +281,9 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
                     rigid_calibration: bool = False,
                     shipped_blend_periods: float | None = PLAY_BLEND_PERIODS, play_sigma: bool = False,
                     play_gate: bool = False, shipped_play_gate: float | None = None,
-                    play_fit: bool = False, shipped_play_fit: float | None = None,
-                    play_fit_plane: str = "level", play_fit_guard: bool = False,
-                    shipped_play_fit_guard: float | None = None) -> dict[str, Any]:
+                    play_fit: bool = True, shipped_play_fit: float | None = SHIPPED_PLAY_FIT_GAP_M,
+                    play_fit_plane: str = "level", play_fit_guard: bool = True,
+                    shipped_play_fit_guard: float | None = SHIPPED_PLAY_FIT_GUARD_M) -> dict[str, Any]:
     """The whole study (see module doc) under ``protocol`` (one of ``score_folds.PROTOCOLS``):
     one JSON-able summary; ``joint_truth``: the oracle of :func:`read_member` (constants
     chosen and members scored on the true link angles); ``rigid_calibration``: every rigid
@@ -291,12 +297,13 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     ``score_family.PLAY_GATES`` (``play_models``; off by default, not shipped);
     ``shipped_play_gate``: the ``shipped`` part scored with that gate (take-ups; None: as shipped);
     ``play_fit``: the grid also offers the contact constraint's link angles at each of
-    ``score_family.PLAY_FITS`` (``play_fit``; off by default, not shipped); ``shipped_play_fit``:
-    the ``shipped`` part scored with the contact constraint at that gap scatter (m; None: as shipped);
-    ``play_fit_plane``: the plane of every play fit (``level``, or ``trial``: ``play_fit.plane_tilt``);
-    ``play_fit_guard``: with ``play_fit`` the grid also offers each scatter with each guard of
-    ``score_family.FIT_GUARDS`` (``play_fit_guard.falls_back``); ``shipped_play_fit_guard``: the
-    ``shipped`` part's play fit with that guard (m; None: none)."""
+    ``score_family.PLAY_FITS`` (``play_fit``, off among them); ``shipped_play_fit``: the
+    ``shipped`` part scored with the contact constraint at that gap scatter (m; None: off; the
+    default as shipped); ``play_fit_plane``: the plane of every play fit (``level``, or ``trial``:
+    ``play_fit.plane_tilt``); ``play_fit_guard``: with ``play_fit`` the grid also offers each
+    scatter with each guard of ``score_family.FIT_GUARDS`` (``play_fit_guard.falls_back``);
+    ``shipped_play_fit_guard``: the ``shipped`` part's play fit with that guard (m; None: none;
+    the default as shipped)."""
     c0 = time.process_time()
     runs = _read_all(logs, motion_source, joint_truth, rigid_calibration, play_fit_plane)
     by_name = {r.member.name: r for r in runs}
@@ -344,17 +351,21 @@ SHIPPED_FIGURES = ("state_f1_1pct", "state_f1_2pct", "state_f1_5pct", "onset_f1_
 
 def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
                   blend_periods: float | None = PLAY_BLEND_PERIODS, play_gate: float | None = None,
-                  play_fit: float | None = None, play_fit_guard: float | None = None) -> dict[str, Any]:
+                  play_fit: float | None = SHIPPED_PLAY_FIT_GAP_M,
+                  play_fit_guard: float | None = SHIPPED_PLAY_FIT_GUARD_M) -> dict[str, Any]:
     """Every member scored with the detector as ``analyze`` runs it: the built-in fusion
-    constants (``events.GAP_FUSION``), the default still-start hold, none of the study's
-    options. Held out wherever those constants were not chosen on the member (the rigid ones
-    on the twin's paper campaigns, the sand ones on ``sand_nominal``: see ``GAP_FUSION``).
+    constants (``events.GAP_FUSION``), the default still-start hold, the play fit with its guard
+    as shipped (``detect.shipped_play_fit``), none of the study's other options. Held out
+    wherever those constants were not chosen on the member (the rigid ones on the twin's paper
+    campaigns, the sand ones on ``sand_nominal``: see ``GAP_FUSION``; the play fit's read off the
+    family's figures, see ``play_fit_guard``).
     ``per_member``: the study's entries, whose baseline rows are reused where present;
     ``blend_periods``: the play operator's hand-over (the detector's default
     ``still.PLAY_BLEND_PERIODS``; another to score the shipped detector with it); ``play_gate``:
     the shipped detector with the load-gated play operator at that gate (take-ups; None: off);
     ``play_fit``: with the contact constraint's link angles at that gap scatter (m; None: off);
-    ``play_fit_guard``: its guard (m; None: none)."""
+    ``play_fit_guard``: its guard (m; None: none). The tag of each printed line names only what
+    differs from the shipped detector."""
     out: dict[str, Any] = {}
     for run in runs:
         params = {**{k: v for k, v in run.params.items() if k != "rigid_calibration"},
@@ -370,8 +381,9 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
         out[name] = {"ground": run.member.ground, "checks": checks(row, base), "hold_objective": hold_objective(row),
                      **{k: row[k] for k in SHIPPED_FIGURES}}
         tag = ('' if blend_periods == PLAY_BLEND_PERIODS else f' @{blend_periods}') + \
-            ('' if play_gate is None else f' gate {play_gate:g}') + ('' if play_fit is None else f' fit {play_fit:g}') + \
-            ('' if play_fit_guard is None else f' guard {play_fit_guard:g}')
+            ('' if play_gate is None else f' gate {play_gate:g}') + \
+            ('' if play_fit == SHIPPED_PLAY_FIT_GAP_M else f' fit {play_fit}') + \
+            ('' if play_fit_guard == SHIPPED_PLAY_FIT_GUARD_M else f' guard {play_fit_guard}')
         print(f"shipped{tag}   " + member_line(row),
               file=sys.stderr)
     means = {g: float(np.mean([d["hold_objective"] for d in out.values() if d["ground"] == g]))

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from cobra_twin.errors import ContactError
-from cobra_twin.estimation.contacts.detect import DETECTORS, ContactEstimate, ground_kind, make_detector
+from cobra_twin.estimation.contacts.detect import DETECTORS, ContactEstimate, ground_kind, make_detector, shipped_play_fit
 from cobra_twin.estimation.contacts.dynamics import ChainModel, quat_xyzw_to_matrix
 from cobra_twin.estimation.contacts.inputs import (
     IMU_RATE_COLUMNS,
@@ -38,13 +38,17 @@ class ContactConfig:
     ``none`` (force alone). ``backlash_deg``: servo play the encoders see; None takes the
     robot description's, else the detector's default (5 deg, half the paper's "up to 10 deg").
     ``body``: ``auto`` (the body model from the log's ``/robot_description`` where it has
-    one, else the spec given) or ``built-in`` (always the spec given).
+    one, else the spec given) or ``built-in`` (always the spec given). ``play_fit``: the link
+    angles behind the play refitted to the contact constraint, with its guard
+    (``detect.shipped_play_fit``: only where a straight still start shows the ground one plane);
+    False: the torque-sign model's angles alone.
     """
 
     method: str = "observer"
     ground: str = "auto"
     backlash_deg: float | None = None
     body: str = "auto"
+    play_fit: bool = True
 
     def __post_init__(self) -> None:
         if self.method not in DETECTORS:
@@ -89,7 +93,7 @@ def body_model(trial: Trial, config: ContactConfig, spec: CobraSpec) -> RobotMod
 
 def detector_params(config: ContactConfig, trial: Trial, body: RobotModel) -> dict[str, Any]:
     """Keyword arguments of the residual detectors: backlash (config, else the description's,
-    else the detector's default) and the kind of ground."""
+    else the detector's default), the kind of ground and the play fit as shipped (``config.play_fit``)."""
     params: dict[str, Any] = {}
     if config.method == "threshold":
         return params
@@ -98,6 +102,8 @@ def detector_params(config: ContactConfig, trial: Trial, body: RobotModel) -> di
         params["backlash_rad"] = backlash if backlash > 0 else None
     params["ground"] = (ground_kind(trial.metadata) if config.ground == "auto"
                         else None if config.ground == "none" else config.ground)
+    if config.play_fit:
+        params.update(shipped_play_fit())
     return params
 
 

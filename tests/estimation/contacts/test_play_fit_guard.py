@@ -47,7 +47,7 @@ def test_the_fits_own_misfit_falls_where_the_play_can_put_the_links_on_one_plane
 def test_the_fits_own_misfit_stays_where_the_play_cannot_explain_the_heights() -> None:
     """0.5 deg of play, the shaft bent 5 deg: the loaded links stay centimetres off one plane
     after the fit (as on a rippled ground): several gap scatters. The guard's comparison:
-    above it falls back, NaN (nothing read) or no guard keeps the fit."""
+    above it falls back, and so does NaN (nothing read); no guard keeps the fit."""
     model = ChainModel.from_spec(COBRA)
     shaft = _bent(40, 5.0)
     out = fit_play(model, _lying(shaft), shaft, np.ones((40, 12), bool), math.radians(0.5), IsolationConfig(), None,
@@ -55,7 +55,8 @@ def test_the_fits_own_misfit_stays_where_the_play_cannot_explain_the_heights() -
     stat = guard_statistic(out)
     assert out.misfit is not None and out.misfit.after_m > 0.02 and stat is not None and stat > 4.0
     assert falls_back(stat, 1.0) and not falls_back(stat, 10.0) and not falls_back(stat, None)
-    assert not falls_back(float("nan"), 1.0)  # no still start or loaded links: nothing to judge by
+    # no still start or loaded links: nothing shows the ground one plane, a guard keeps the first pass
+    assert falls_back(float("nan"), 1.0) and falls_back(None, 1.0) and not falls_back(float("nan"), None)
 
 
 def test_the_misfit_is_the_robust_rms_about_each_samples_plane() -> None:
@@ -118,3 +119,25 @@ def test_the_detector_falls_back_to_its_first_pass_only_with_the_guard() -> None
         assert not {"play_fit_guard", "play_fit_misfit"} & set(fitted.decide(again).thresholds)  # type: ignore[attr-defined]
     with pytest.raises(ContactError, match="guard"):
         make_detector("observer", model, play_fit_gap_m=0.005, play_fit_guard=0.0)
+
+
+def _moving_from_the_start(n: int = 400) -> MotionInput:
+    """The same robot swinging from its first sample: no still start to read the ground by."""
+    m = _still_then_moving(0.0, n + 200)
+    rows = slice(200, 200 + n)
+    return MotionInput(m.t_s[:n], m.q_rad[rows], m.dq_radps[rows], m.tau_nm[rows], m.R_world_head[rows],
+                       m.w_world_radps[rows], m.v_world_mps[rows])
+
+
+def test_without_a_still_start_the_guarded_detector_keeps_its_first_pass() -> None:
+    """No straight still start: the guard has nothing that shows the ground one plane, so the
+    guarded detector's forces are the plain detector's, bit for bit, and it says it fell back."""
+    model = ChainModel.from_spec(COBRA)
+    motion = _moving_from_the_start()
+    plain = make_detector("observer", model, backlash_rad=math.radians(6.0))
+    guarded = make_detector("observer", model, backlash_rad=math.radians(6.0), play_fit_gap_m=0.005,
+                            play_fit_guard=0.012)
+    first, out = plain.fit(motion), guarded.fit(motion)  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(out.forces.fn_n, first.forces.fn_n)
+    thr = guarded.decide(out).thresholds  # type: ignore[attr-defined]
+    assert thr["play_fit_fell_back"] is True and np.isnan(thr["play_fit_misfit"])
