@@ -26,27 +26,27 @@ the reported sigmas stay the forward filter's (the sigmas are then upper bounds)
 
 The tape grows with the log (0.24 MB per second of a 200 Hz COBRA log: 72 MB for 5 minutes),
 so it is held in memory only up to :data:`TAPE_WINDOW_BYTES`: each full window goes to an
-anonymous temporary file (packed into a few flat arrays by :mod:`~cobra_twin.estimation.tape_window`
+anonymous temporary file (a :class:`~cobra_twin.spool.Spool`; packed into a few flat arrays by :mod:`~cobra_twin.estimation.tape_window`
 and pickled: exact to the bit, every array read back in its own memory layout), and
 the backward sweep, which visits the tape newest first, reads the windows back one at a time
 (newest first). The estimate's memory is then flat in the trial's length, for about 0.1 s of
 CPU per window to pack and read back (one window per ~68 s of log past the first), plus the
 file write, whose system time varied from 5 to 300 ms per window on the shared test machine;
-where no temporary file can be made the tape stays in memory whole.
+where no temporary file can be made the tape stays in memory whole (its windows packed, as
+the spool holds them then).
 """
 
 from __future__ import annotations
 
-import pickle
-import tempfile
 from collections.abc import Iterator
-from typing import IO, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from cobra_twin.estimation import so3, tape_window
 from cobra_twin.estimation.measurements import BA_, BG_, CP_, CTH_, N_ERR, P_, TH_, V_
+from cobra_twin.spool import Spool
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -108,8 +108,8 @@ class SmootherTape:
         self.ops: list[_Op] = []  # the newest window, in memory
         self.window_bytes = TAPE_WINDOW_BYTES if window_bytes is None else window_bytes
         self._held = 0  # bytes of the arrays in ``ops``
-        self._file: IO[bytes] | None = None
-        self._windows: list[int] = []  # offsets of the spilled windows in the file, oldest first
+        self._spool: Spool | None = None  # made at the first spill
+        self._windows: list[int] = []  # the spilled windows' keys in the spool, oldest first
 
     def step(self, dt: float, FA: F64, FR: F64, dRT: F64) -> None:
         """One IMU step (or part of one, up to a measurement) not followed by a record."""
@@ -140,21 +140,16 @@ class SmootherTape:
             self._spill()
 
     def _spill(self) -> None:
-        """The ops in memory to the temporary file as one window (kept in memory where none can be made)."""
-        if self._file is None:
-            try:
-                self._file = tempfile.TemporaryFile(prefix="cobra-twin-smoother-")
-            except OSError:
-                self.window_bytes = np.iinfo(np.int64).max  # no file: the tape stays in memory whole
-                return
-        self._file.seek(0, 2)
-        self._windows.append(self._file.tell())
-        pickle.dump(tape_window.pack(self.ops, _OP_CLASSES), self._file, protocol=pickle.HIGHEST_PROTOCOL)
+        """The ops in memory to the spool as one packed window (pickled into its temporary file;
+        held in memory, packed, where no temporary file can be made)."""
+        if self._spool is None:
+            self._spool = Spool("cobra-twin-smoother-", in_memory_fallback=True)
+        self._windows.append(self._spool.dump(tape_window.pack(self.ops, _OP_CLASSES)))
         self.ops, self._held = [], 0
 
     def _newest_first(self) -> Iterator[_Op]:
         """Every op, newest first: the window in memory, then the spilled ones read back in turn;
-        the file is closed (and gone) at the end.
+        the spool is closed (its file gone) at the end.
 
         A window read back keeps each array's values and, for a C- or F-ordered one, its layout
         (which decides the summation order of a product): the F blocks are kept as such, ``dR``
@@ -162,17 +157,17 @@ class SmootherTape:
         the strides the sweep's products have always read)."""
         yield from reversed(self.ops)
         self.ops, self._held = [], 0
-        if self._file is None:
+        spool = self._spool
+        if spool is None:
             return
         try:
-            for offset in reversed(self._windows):
-                self._file.seek(offset)
-                window: list[_Op] = tape_window.unpack(pickle.load(self._file), _OP_CLASSES)
+            for key in reversed(self._windows):
+                window: list[_Op] = tape_window.unpack(spool.load(key), _OP_CLASSES)
                 yield from reversed(window)
                 del window
         finally:
-            self._file.close()
-            self._file, self._windows = None, []
+            spool.close()
+            self._spool, self._windows = None, []
 
     def corrections(self, n_records: int, n_end: int) -> F64:
         """(n_records, 9) smoothed corrections [dp m, dv m/s, dtheta rad (local)] of the recorded

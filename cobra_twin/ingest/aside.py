@@ -3,24 +3,24 @@
 For a table one late reader wants and the stages before it do not: an analysis's contact truth
 (the simulator's 1 kHz per-link states and forces, 0.12 MB per log second) is read only by the
 contact scoring, after the estimate and the contacts, and held in memory it sat under both
-stages' peaks. Each column is written as it is (``numpy.save``: dtype, shape and bytes), so the
-table read back is the one set aside, bit for bit; only tables of plain numeric and bool
-columns on a default index can be set aside (:func:`can_set_aside`). A reader that wants a few
-of its columns as one array (the scoring: the states and the forces) reads them from the file
-one at a time into that array (:meth:`AsideTable.stacked`), the table staying aside: neither
-the table nor a copy of it is ever in memory.
+stages' peaks. Each column is written as it is (its dtype and bytes, to a
+:class:`~cobra_twin.spool.Spool`), so the table read back is the one set aside, bit for bit;
+only tables of plain numeric and bool columns on a default index can be set aside
+(:func:`can_set_aside`). A reader that wants a few of its columns as one array (the scoring:
+the states and the forces) reads them from the file one at a time into that array
+(:meth:`AsideTable.stacked`), the table staying aside: neither the table nor a copy of it is
+ever in memory.
 """
 
 from __future__ import annotations
 
-import tempfile
-import weakref
 from collections.abc import Callable, Mapping, Sequence
-from typing import IO
 
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, DTypeLike, NDArray
+
+from cobra_twin.spool import Rows, Spool
 
 
 def can_set_aside(df: pd.DataFrame) -> bool:
@@ -37,29 +37,32 @@ class AsideTable:
     """One table in a temporary file (removed when read back or closed): :meth:`take_back` once.
 
     Made from a table in memory (``AsideTable(df)``), or from one written block by block
-    without ever being whole in memory (:class:`AsideSpool`)."""
+    without ever being whole in memory (:class:`AsideSpool`: ``spooled``, its spool and its
+    columns' rows in the table's order)."""
 
     def __init__(self, df: pd.DataFrame | None,
-                 write: Callable[[IO[bytes]], dict[str, int]] | None = None) -> None:
-        if df is not None and not can_set_aside(df):
-            raise ValueError("only tables of numeric or bool columns on a default index can be set aside")
-        self._file: IO[bytes] | None = tempfile.TemporaryFile(prefix="cobra-twin-aside-")
-        # a table never taken back (its trial dropped, e.g. when a stage raised) closes its file
-        self._closer = weakref.finalize(self, self._file.close)
-        # where each column's .npy record starts in the file, in the table's column order
-        self._offsets: dict[str, int] = {}
+                 spooled: tuple[Spool, dict[str, Rows]] | None = None) -> None:
         if df is not None:
-            for name in (str(c) for c in df.columns):
-                self._offsets[name] = self._file.tell()
-                np.save(self._file, df[name].to_numpy(), allow_pickle=False)
-        elif write is not None:
-            self._offsets = write(self._file)
-        self._names = list(self._offsets)
+            if not can_set_aside(df):
+                raise ValueError("only tables of numeric or bool columns on a default index can be set aside")
+            spool = Spool("cobra-twin-aside-")
+            cols = {}
+            for name in (str(c) for c in df.columns):  # a column at a time, as it is
+                col = df[name].to_numpy()
+                cols[name] = Rows(spool, (), col.dtype)
+                cols[name].append(col)
+            spooled = spool, cols
+        elif spooled is None:
+            raise ValueError("an aside table is made of a table or of a spool's columns")
+        # (a table never taken back, its trial dropped, e.g. when a stage raised: the spool's
+        # finalizer closes its file)
+        self._spool: Spool | None = spooled[0]
+        self._cols = spooled[1]
 
     @property
     def columns(self) -> tuple[str, ...]:
         """The table's column names, in order."""
-        return tuple(self._names)
+        return tuple(self._cols)
 
     def stacked(self, names: Sequence[str], dtype: DTypeLike,
                 rows: tuple[int, int] | None = None) -> NDArray[np.generic]:
@@ -71,47 +74,30 @@ class AsideTable:
         Raises
         ------
         ValueError
-            The table was taken back or closed.
+            The table was taken back or closed, or ``rows`` are outside the table's.
         KeyError
             A name is not one of :attr:`columns`.
         """
-        f = self._file
-        if f is None:
+        if self._spool is None:
             raise ValueError("this table was already taken back")
-
-        def column(name: str) -> NDArray[np.generic]:
-            f.seek(self._offsets[name])
-            if rows is None:
-                col: NDArray[np.generic] = np.lib.format.read_array(f, allow_pickle=False)
-                return col
-            version = np.lib.format.read_magic(f)
-            fmt = np.lib.format
-            shape, _, dt = (fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0)(f)
-            a, b = rows
-            if not 0 <= a <= b <= shape[0]:
-                raise ValueError(f"rows {a}:{b} are outside the table's {shape[0]} rows")
-            f.seek(a * dt.itemsize, 1)
-            return np.frombuffer(f.read((b - a) * dt.itemsize), dtype=dt)
-
-        return stack_columns(column, names, dtype)
+        return stack_columns(lambda name: self._cols[name].read(rows), names, dtype)
 
     def take_back(self) -> pd.DataFrame:
         """The table as it was set aside (its columns read back in order); the file is removed."""
-        if self._file is None:
+        if self._spool is None:
             raise ValueError("this table was already taken back")
-        f, self._file = self._file, None
+        spool, self._spool = self._spool, None
         try:
-            f.seek(0)
-            cols = {name: np.load(f, allow_pickle=False) for name in self._names}
+            cols = {name: rows.read() for name, rows in self._cols.items()}
         finally:
-            f.close()
+            spool.close()
         return pd.DataFrame(cols, copy=False)
 
     def close(self) -> None:
         """Drop the table without reading it back."""
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        if self._spool is not None:
+            self._spool.close()
+            self._spool = None
 
 
 def stack_columns(column: Callable[[str], NDArray[np.generic]], names: Sequence[str],
@@ -135,84 +121,53 @@ class AsideSpool:
     then made an :class:`AsideTable` (:meth:`finish`): the same table, bit for bit, as
     ``AsideTable(df)`` of the blocks' columns concatenated.
 
-    The blocks go to a spool file as they come (each column's bytes of a block one after the
-    other); :meth:`finish` copies each column's pieces, in block order, into the table's file
-    behind one ``.npy`` header, :data:`COPY_BYTES` at most in memory at a time, and removes
-    the spool. Only 1-D numeric or bool columns of one dtype across the blocks are taken
-    (:meth:`append` says False, and keeps nothing of the block, otherwise).
+    The blocks go to the spool's file as they come (each column's bytes of a block one after
+    the other); the table made by :meth:`finish` reads each column back from its pieces, in
+    block order, from that same file. Only 1-D numeric or bool columns of one dtype across the
+    blocks are taken (:meth:`append` says False, and keeps nothing of the block, otherwise).
     """
 
     def __init__(self) -> None:
-        self._file: IO[bytes] | None = tempfile.TemporaryFile(prefix="cobra-twin-spool-")
-        self._closer = weakref.finalize(self, self._file.close)
-        self._dtypes: dict[str, np.dtype[np.generic]] = {}
-        self._pieces: dict[str, list[tuple[int, int]]] = {}  # per column: (offset, bytes) per block
+        self._spool: Spool | None = Spool("cobra-twin-spool-")
+        self._cols: dict[str, Rows] = {}  # per column, its rows, in the first block's order
         self.rows = 0
 
     @property
     def columns(self) -> tuple[str, ...]:
         """The spooled columns' names, in the first block's order."""
-        return tuple(self._dtypes)
+        return tuple(self._cols)
 
     def append(self, block: Mapping[str, ArrayLike]) -> bool:
         """Write one block (name -> (m,) array, all of one length m) after the others; False
         when its columns, their dtypes or their shapes are not those of the first block's."""
-        f = self._file
-        if f is None:
+        spool = self._spool
+        if spool is None:
             raise ValueError("this spool was already finished")
         cols = {str(k): np.ascontiguousarray(v) for k, v in block.items()}
         m = len(next(iter(cols.values()))) if cols else 0
         kinds = {k: a.dtype for k, a in cols.items()}
+        known = {k: r.dtype for k, r in self._cols.items()}
         if not cols or any(a.shape != (m,) or a.dtype.kind not in "biuf" for a in cols.values()) or (
-                self._dtypes and kinds != self._dtypes) or (self._dtypes and list(kinds) != list(self._dtypes)):
+                known and kinds != known) or (known and list(kinds) != list(known)):
             return False
-        self._dtypes = self._dtypes or kinds
-        f.seek(0, 2)
         for k, a in cols.items():
-            self._pieces.setdefault(k, []).append((f.tell(), a.nbytes))
-            f.write(a.data)
+            self._cols.setdefault(k, Rows(spool, (), a.dtype)).append(a)
         self.rows += m
         return True
 
     def finish(self, names: Sequence[str]) -> AsideTable:
         """The table of the blocks' columns in the order ``names`` (the columns appended, each
-        once), set aside; the spool file is removed.
+        once), set aside; the spool hands its file to the table.
 
         Raises
         ------
         ValueError
             ``names`` are not the blocks' columns, or the spool was finished already.
         """
-        f = self._file
-        if f is None:
+        spool = self._spool
+        if spool is None:
             raise ValueError("this spool was already finished")
-        if sorted(names) != sorted(self._dtypes) or len(set(names)) != len(names):
-            raise ValueError(f"columns {list(names)} are not the spooled {list(self._dtypes)}")
-        self._file = None
-        try:
-            return AsideTable(None, lambda out: self._copy_columns(f, out, names))
-        finally:
-            f.close()
-
-    def _copy_columns(self, spool: IO[bytes], out: IO[bytes], names: Sequence[str]) -> dict[str, int]:
-        fmt = np.lib.format
-        offsets = {}
-        for name in names:
-            dtype = self._dtypes[name]
-            offsets[name] = out.tell()
-            header = {"descr": fmt.dtype_to_descr(dtype), "fortran_order": False, "shape": (self.rows,)}
-            try:
-                fmt.write_array_header_1_0(out, header)
-            except ValueError:  # a header too long for format 1.0 (as numpy.save falls back)
-                fmt.write_array_header_2_0(out, header)
-            for at, size in self._pieces[name]:
-                spool.seek(at)
-                while size > 0:
-                    part = spool.read(min(size, COPY_BYTES))
-                    out.write(part)
-                    size -= len(part)
-        return offsets
-
-
-#: bytes of a spooled column copied at a time into its table's file (:meth:`AsideSpool.finish`)
-COPY_BYTES = 1 << 20
+        if sorted(names) != sorted(self._cols) or len(set(names)) != len(names):
+            raise ValueError(f"columns {list(names)} are not the spooled {list(self._cols)}")
+        self._spool = None
+        return AsideTable(None, (spool, {name: self._cols[name] for name in names}))

@@ -13,10 +13,8 @@ Both give the same arrays, bit for bit (tests/sim/test_run_view.py).
 
 from __future__ import annotations
 
-import tempfile
-import weakref
 from itertools import chain
-from typing import IO, TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -29,6 +27,7 @@ from cobra_twin.model.servo import ServoModel
 from cobra_twin.model.spec import CobraSpec
 from cobra_twin.sim import recording
 from cobra_twin.sim.recording import CONTACT_FORCE_THRESHOLD_N, BlockRecorder, SimRun, read_contact_forces
+from cobra_twin.spool import RowSpool
 
 if TYPE_CHECKING:  # the twin imports the recorders; the view only needs it to run one
     from cobra_twin.sim.twin import Twin
@@ -115,61 +114,13 @@ class ViewArrays(NamedTuple):
     in_contact: NDArray[np.bool_]
 
 
-class RowSpool:
-    """Arrays of fixed row shapes, appended a block of rows at a time to temporary files (one
-    per array) and read back whole once (:meth:`read`): the bytes written are the bytes read,
-    so the arrays come back bit for bit, C-contiguous, of the dtypes given.
-
-    Parameters
-    ----------
-    rows : per array name, its row shape and dtype.
-    """
-
-    def __init__(self, rows: dict[str, tuple[tuple[int, ...], np.dtype[Any]]]) -> None:
-        self._rows = dict(rows)
-        self._files = {name: tempfile.TemporaryFile(prefix="cobra-twin-view-") for name in self._rows}
-        self._n = 0
-        # a spool never read back (its recorder dropped, e.g. when the twin diverged) closes its files
-        self._closer = weakref.finalize(self, RowSpool._close_all, list(self._files.values()))
-
-    @staticmethod
-    def _close_all(files: list[IO[bytes]]) -> None:
-        for f in files:
-            f.close()
-
-    def append(self, block: dict[str, NDArray[Any]]) -> None:
-        """Append ``block`` (every array of the spool, the same number of rows each)."""
-        n = {a.shape[0] for a in block.values()}
-        if len(n) != 1 or set(block) != set(self._rows):
-            raise ValueError(f"a spool block needs rows of each of {sorted(self._rows)}, the same number each")
-        for name, a in block.items():
-            self._files[name].write(np.ascontiguousarray(a, self._rows[name][1]).data.cast("B"))
-        self._n += n.pop()
-
-    def read(self) -> dict[str, NDArray[Any]]:
-        """Every array appended, (N, *row shape), in one piece; the files are closed."""
-        out: dict[str, NDArray[Any]] = {}
-        try:
-            for name, (shape, dtype) in self._rows.items():
-                f = self._files[name]
-                a = np.empty((self._n, *shape), dtype)
-                f.seek(0)
-                got = f.readinto(a.data.cast("B"))
-                if got != a.nbytes:
-                    raise OSError(f"the view spool's {name} file gave {got} of its {a.nbytes} bytes")
-                out[name] = a
-        finally:
-            self._closer()
-        return out
-
-
 class ViewRecorder(BlockRecorder):
     """Records a twin run's view directly: every ``every`` steps the joint state, torque and
     goal, the head pose, the link centres and the contact states (``in_contact`` (N, L): normal
     force above the tables' threshold).
 
     The view's rows of the block being simulated are held in memory; at each block's end they
-    go to a :class:`RowSpool` on disk, read back whole by :meth:`finish` once the twin's run is
+    go to a :class:`~cobra_twin.spool.RowSpool` on disk, read back whole by :meth:`finish` once the twin's run is
     over: the view (0.08 MB per simulated second at 100 Hz) is then never in memory beside the
     physics client's own heap (some 40 MB, freed at its disconnect), and the twin's peak does
     not grow with the run's length. The arrays are those recorded, bit for bit.
@@ -192,7 +143,7 @@ class ViewRecorder(BlockRecorder):
             "head_p": ((3,), f64), "head_quat": ((4,), f64), "links": ((nl, 3), f64),
             "in_contact": ((nl,), np.dtype(bool))}
         self._block = {name: np.zeros((rows, *shape), dtype) for name, (shape, dtype) in shapes.items()}
-        self._spool = RowSpool(shapes)
+        self._spool = RowSpool(shapes, prefix="cobra-twin-view-")
         self._link_rows = self._block["links"].reshape(rows, nl * 3)  # a view: a sample writes one row
         self._fn = np.zeros(nl)  # a sample's normal forces, N
 

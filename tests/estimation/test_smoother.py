@@ -164,11 +164,8 @@ def test_adjoint_sweep_is_the_batch_smoother() -> None:
     np.testing.assert_allclose(np.asarray(filtered) + corr, smoothed, atol=1e-7, rtol=1e-5)
 
 
-def test_tape_spilled_in_small_windows_gives_the_same_bits(monkeypatch) -> None:
-    """The tape written to its temporary file a few hundred bytes at a time (many windows, each
-    read back newest first) smooths to exactly the states of the tape held in memory whole."""
-    from cobra_twin.estimation import smoother
-
+def _windowed_problem():
+    """A 4 s trajectory, its IMU, relative poses every 13 samples and absolute ones every 170."""
     tr = simulate(6, duration_s=4.0)
     rng = np.random.default_rng(11)
     idx = np.arange(0, len(tr.t_s), 13)
@@ -178,7 +175,15 @@ def test_tape_spilled_in_small_windows_gives_the_same_bits(monkeypatch) -> None:
           for i0, i1 in zip(idx[:-1], idx[1:], strict=True)]
     ms += [AbsolutePose(tr.t_s[i], tr.p[i], so3.matrix_to_quat(tr.R[i]), np.diag([1e-4] * 3 + [1e-5] * 3))
            for i in range(50, len(tr.t_s), 170)]
-    imu = ImuArrays(tr.t_s, tr.accel, tr.gyro)
+    return tr, ImuArrays(tr.t_s, tr.accel, tr.gyro), ms
+
+
+def test_tape_spilled_in_small_windows_gives_the_same_bits(monkeypatch) -> None:
+    """The tape written to its temporary file a few hundred bytes at a time (many windows, each
+    read back newest first) smooths to exactly the states of the tape held in memory whole."""
+    from cobra_twin.estimation import smoother
+
+    tr, imu, ms = _windowed_problem()
     cfg = EskfConfig(static_init_s=0.0, gate_probability=1.0)
     spills: list[int] = []
     real_spill = smoother.SmootherTape._spill
@@ -199,3 +204,34 @@ def test_tape_spilled_in_small_windows_gives_the_same_bits(monkeypatch) -> None:
     unsmoothed = run_eskf(imu, ms, EskfConfig(static_init_s=0.0, gate_probability=1.0, smooth=False),
                           R0=tr.R[0], p0=tr.p[0], v0=tr.v[0])
     assert not np.array_equal(unsmoothed.p_m, whole.p_m)  # the windows carried a real sweep
+
+
+def test_tape_without_a_temporary_file_stays_in_memory_and_gives_the_same_bits(monkeypatch) -> None:
+    """Where no temporary file can be made, the spilled windows are held in memory (packed, by
+    the spool) and the smoothed states are still those of the tape held whole."""
+    import tempfile
+
+    from cobra_twin import spool as spool_mod
+    from cobra_twin.estimation import smoother
+
+    tr, imu, ms = _windowed_problem()
+    cfg = EskfConfig(static_init_s=0.0, gate_probability=1.0)
+    monkeypatch.setattr(smoother, "TAPE_WINDOW_BYTES", 1 << 62)
+    whole = run_eskf(imu, ms, cfg, R0=tr.R[0], p0=tr.p[0], v0=tr.v[0])
+    made: list[bool] = []
+    real_init = spool_mod.Spool.__init__
+
+    def no_file(*args, **kw):
+        raise OSError("no temporary file here")
+
+    def counted(self, *args, **kw):
+        real_init(self, *args, **kw)
+        made.append(self.on_disk)
+
+    monkeypatch.setattr(tempfile, "TemporaryFile", no_file)
+    monkeypatch.setattr(spool_mod.Spool, "__init__", counted)
+    monkeypatch.setattr(smoother, "TAPE_WINDOW_BYTES", 600)
+    held = run_eskf(imu, ms, cfg, R0=tr.R[0], p0=tr.p[0], v0=tr.v[0])
+    assert made and not any(made)  # the tape spilled, to memory
+    for name in ("p_m", "v_mps", "quat_xyzw", "ba_mps2", "bg_radps", "sigma"):
+        np.testing.assert_array_equal(getattr(held, name), getattr(whole, name), err_msg=name)

@@ -38,7 +38,8 @@ def test_a_table_dropped_unread_closes_its_file() -> None:
     import warnings
 
     aside = AsideTable(pd.DataFrame({"x": [1.0, 2.0]}))
-    f = aside._file
+    assert aside._spool is not None
+    f = aside._spool._file  # the file only: the spool goes with the table
     with warnings.catch_warnings():
         warnings.simplefilter("error", ResourceWarning)
         del aside
@@ -80,10 +81,9 @@ def _blocks(rng: np.random.Generator, sizes: tuple[int, ...]) -> list[dict[str, 
 
 
 def test_a_table_spooled_block_by_block_is_the_whole_table_set_aside() -> None:
-    """:class:`AsideSpool`'s table (blocks written as they come, one column's pieces joined at
-    the end, copied a few bytes at a time) is ``AsideTable`` of the blocks concatenated: the
-    same columns in the order asked for, dtypes and bits, whole and by rows."""
-    import cobra_twin.ingest.aside as aside_mod
+    """:class:`AsideSpool`'s table (blocks written as they come, one column's pieces joined as
+    it is read back, a row range from the pieces holding it) is ``AsideTable`` of the blocks
+    concatenated: the same columns in the order asked for, dtypes and bits, whole and by rows."""
     from cobra_twin.ingest.aside import AsideSpool
 
     rng = np.random.default_rng(6)
@@ -94,14 +94,9 @@ def test_a_table_spooled_block_by_block_is_the_whole_table_set_aside() -> None:
     for b in blocks:
         assert spool.append(b)
     assert spool.rows == len(whole) and spool.columns == ("t_ns", "fn_00_n", "contact_00", "u8", "log_t_ns")
-    old = aside_mod.COPY_BYTES
-    aside_mod.COPY_BYTES = 24  # a column copied in many pieces
-    try:
-        table = spool.finish(names)
-    finally:
-        aside_mod.COPY_BYTES = old
+    table = spool.finish(names)
     assert table.columns == tuple(names)
-    for rows in (None, (0, 372), (5, 9), (371, 372)):
+    for rows in (None, (0, 372), (5, 9), (7, 8), (8, 308), (371, 372), (9, 9)):  # in and across pieces
         got, want = table.stacked(["fn_00_n", "u8"], float, rows), whole[["fn_00_n", "u8"]].to_numpy(float)
         assert np.array_equal(got, want if rows is None else want[rows[0]:rows[1]])
     back = table.take_back()
