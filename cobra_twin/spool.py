@@ -190,8 +190,8 @@ class Rows:
             A row of ``block`` is not of the row shape.
         """
         a = np.ascontiguousarray(block, self.dtype)
-        if a.shape[1:] != self.row_shape:
-            raise ValueError(f"a block of rows {a.shape[1:]} cannot join rows {self.row_shape}")
+        if a.ndim != 1 + len(self.row_shape) or a.shape[1:] != self.row_shape:
+            raise ValueError(f"a block of shape {a.shape} is not rows of shape {self.row_shape}")
         self._pieces.append(self.spool.write(a))
         self.n += a.shape[0]
 

@@ -26,8 +26,9 @@ the reported sigmas stay the forward filter's (the sigmas are then upper bounds)
 
 The tape grows with the log (0.24 MB per second of a 200 Hz COBRA log: 72 MB for 5 minutes),
 so it is held in memory only up to :data:`TAPE_WINDOW_BYTES`: each full window goes to an
-anonymous temporary file (a :class:`~cobra_twin.spool.Spool`; packed into a few flat arrays by :mod:`~cobra_twin.estimation.tape_window`
-and pickled: exact to the bit, every array read back in its own memory layout), and
+anonymous temporary file (a :class:`~cobra_twin.spool.Spool`'s; packed into a few flat arrays
+by :mod:`~cobra_twin.estimation.tape_window` and pickled: exact to the bit, every array read
+back in its own memory layout), and
 the backward sweep, which visits the tape newest first, reads the windows back one at a time
 (newest first). The estimate's memory is then flat in the trial's length, for about 0.1 s of
 CPU per window to pack and read back (one window per ~68 s of log past the first), plus the
