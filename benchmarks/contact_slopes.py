@@ -19,8 +19,10 @@ the built-in fusion constants, every figure of ``score_family.scores``: stance s
 2 / 5 % of the weight, onset and lift-off F1 within 5 % of the gait period, duty error, the
 first lift-off after the still start), in these variants:
 
-- ``shipped``: as ``analyze`` runs it on these logs, whose metadata names the terrain ``slope``:
-  no kind of ground (``detect.GROUND_OF_TERRAIN``), so the force alone decides;
+- ``shipped``: as ``analyze`` ran it on these logs before the play fit shipped, whose metadata
+  names the terrain ``slope``: no kind of ground (``detect.GROUND_OF_TERRAIN``), so the force
+  alone decides, on the torque-sign model's link angles (``shipped+fit guard`` below is how
+  ``analyze`` runs it now: ``detect.shipped_play_fit``);
 - ``rigid``: the log taken as rigid ground (``ground="rigid"``: force and kinematic gap fused
   with the rigid constants), as on the family's rigid members and as a field log of an
   inclined rigid ground labelled ``rigid`` would be read;

@@ -4,6 +4,7 @@ folds, a fusion's objective equal to the objective of every figure."""
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -13,6 +14,7 @@ import pytest
 from cobra_twin.estimation.contacts import score_family as sf
 from cobra_twin.estimation.contacts import score_study as ss
 from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.detect import shipped_play_fit
 from cobra_twin.estimation.contacts.events import GapFusion
 
 
@@ -125,7 +127,8 @@ def test_the_shipped_row_is_the_detector_analyze_runs(rigid_trial: Path) -> None
     plain, calibrated = sf.read_member(member), sf.read_member(member, rigid_calibration=True)
     assert calibrated.params["rigid_calibration"] is True and "rigid_calibration" not in plain.params
     shipped = ss.score_shipped([calibrated], {})
-    est, _ = sf.detect(plain, sf.MAIN)
+    # analyze's detector: the plain read's parameters with the play fit as shipped (ContactConfig())
+    est, _ = sf.detect(replace(plain, params={**plain.params, **shipped_play_fit()}), sf.MAIN)
     want = sf.scores(plain, est, 1.0)
     got = shipped["per_member"]["fixture"]
     assert {k: got[k] for k in ss.SHIPPED_FIGURES if k != "rtf_cpu"} == \
