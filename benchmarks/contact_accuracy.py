@@ -267,13 +267,15 @@ def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth
                     shipped_blend: str | None = None, play_sigma: bool = False, play_gate: bool = False,
                     shipped_play_gate: float | None = None, play_fit: bool = False,
                     shipped_play_fit: float | None = None, play_fit_plane: str = "level",
-                    play_fit_guard: bool = False, shipped_play_fit_guard: float | None = None) -> dict[str, Any]:
+                    play_fit_guard: bool = False, shipped_play_fit_guard: float | None = None,
+                    junction: bool = False, shipped_junction: float | None = None) -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_study import leave_out_study as study
     from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 
     blend = PLAY_BLEND_PERIODS if shipped_blend is None else hand_over(shipped_blend)
     return study(logs, rows, motion, joint_truth, protocol, rigid_calibration, blend, play_sigma, play_gate,
-                 shipped_play_gate, play_fit, shipped_play_fit, play_fit_plane, play_fit_guard, shipped_play_fit_guard)
+                 shipped_play_gate, play_fit, shipped_play_fit, play_fit_plane, play_fit_guard, shipped_play_fit_guard,
+                 junction, shipped_junction)
 
 
 def hand_over(text: str) -> float | None:
@@ -360,12 +362,20 @@ def main(argv: list[str] | None = None) -> int:
                     help="--leave-out: the plane of every play fit (--play-fit, --shipped-play-fit): level in the head "
                          "attitude's world frame, or tilted as the trial's loaded links show (trial: play_fit.plane_tilt; "
                          "joint: that tilt fitted with the play offsets)")
+    ap.add_argument("--junction", action="store_true",
+                    help="--leave-out: the folds also choose the junction model's margin (on a round shell only the "
+                         "lower link's point at a joint loaded; estimation/contacts/junction.py) among "
+                         "score_family.JUNCTIONS, off first; off by default: analyze does not ship it")
+    ap.add_argument("--shipped-junction", type=float, default=None, metavar="MARGIN_M",
+                    help="--leave-out: score the shipped detector (the JSON's 'shipped') with the junction model at "
+                         "this margin (m)")
     args = ap.parse_args(argv)
     if args.leave_out:
         summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth, args.protocol,
                                   args.rigid_calibration, args.shipped_blend_periods, args.play_sigma,
                                   args.play_gate, args.shipped_play_gate, args.play_fit, args.shipped_play_fit,
-                                  args.play_fit_plane, args.play_fit_guard, args.shipped_play_fit_guard)
+                                  args.play_fit_plane, args.play_fit_guard, args.shipped_play_fit_guard,
+                                  args.junction, args.shipped_junction)
         print(json.dumps(summary, default=float))
         return 0
     with tempfile.TemporaryDirectory(prefix="cobra_contacts_bench_") as tmp:

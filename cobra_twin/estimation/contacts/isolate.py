@@ -29,6 +29,7 @@ from cobra_twin.estimation.contacts.active_set import nnls_warm as nnls_warm  # 
 from cobra_twin.estimation.contacts.active_set import solve_sample
 from cobra_twin.estimation.contacts.dual_nnls import scaled_dual_nnls
 from cobra_twin.estimation.contacts.dynamics import G_WORLD_MPS2, ChainModel, ChainState, cross3
+from cobra_twin.estimation.contacts.junction import is_round_shell, junction_keep
 from cobra_twin.estimation.contacts.residual import Prepared, Residual
 
 FloatArray = NDArray[np.float64]
@@ -65,6 +66,9 @@ class IsolationConfig:
         small forces they take soak up model error that would otherwise be put on the
         links at the ground (paper campaign seed 0, state F1 rigid/sand 0.856/0.866 ->
         0.854/0.863 with 5).
+    junction_margin_m : on a round shell, at each joint only the lower of the two links' points
+        there may carry load where the other lies more than this much (m) higher (see
+        :mod:`~cobra_twin.estimation.contacts.junction`); None (default): off.
     """
 
     points_per_link: int = 2
@@ -76,6 +80,7 @@ class IsolationConfig:
     fit_ground_plane: bool = True
     smooth_force_n: float | None = None
     drop_gap_factor: float | None = None
+    junction_margin_m: float | None = None
 
     def __post_init__(self) -> None:
         if self.points_per_link < 1:
@@ -84,6 +89,8 @@ class IsolationConfig:
             raise ContactError(f"friction coefficient mu is {self.mu}; it must be positive")
         if self.gap_scale_m is not None and self.gap_scale_m <= 0:
             raise ContactError(f"gap_scale_m is {self.gap_scale_m}; give a positive length or None")
+        if self.junction_margin_m is not None and not self.junction_margin_m >= 0:
+            raise ContactError(f"junction_margin_m is {self.junction_margin_m}; give a length >= 0 m or None (off)")
 
 
 @dataclass(frozen=True)
@@ -370,6 +377,8 @@ def _block_design(prob: _Problem, rows: slice) -> _BlockDesign:
         keep = np.ones((len(gap), gap.shape[1] * PG), bool)
     else:  # links far above the ground would take no load anyway: leave them out
         keep = np.repeat(gap <= cfg.drop_gap_factor * cfg.gap_scale_m, PG, axis=1)
+    if cfg.junction_margin_m is not None and is_round_shell(prob.model):  # see ``junction``
+        keep = keep & np.repeat(junction_keep(pts, gap, cfg.junction_margin_m).reshape(len(gap), -1), len(prob.gens), 1)
     return _BlockDesign(rows, _design(prob.model, st, pts, prob.gens), gap, np.repeat(ridge, PG, axis=1), keep)
 
 

@@ -81,7 +81,10 @@ GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.002, 0.003, 0.004, 
                                       # its guard: back to the first pass where the loaded links lie
                                       # further off one plane through the still start (m; ``play_fit``;
                                       # None last: see ``FIT_GUARDS``)
-                                      "play_fit_guard": (0.012, 0.006, None)}
+                                      "play_fit_guard": (0.012, 0.006, None),
+                                      # on a round shell, only the lower link's point at a joint loaded
+                                      # (m; ``junction``; None first: ties keep it off)
+                                      "junction_margin_m": (None, 0.0005, 0.001, 0.002)}
 #: why these hand-overs: None is the detector without the play operator (the torque-sign model
 #: throughout, as before it); 1/4, 1/3 and 1/2 of a period are the values first compared on the
 #: held-out figures (1/3 shipped), kept so the folds can confirm or move that choice on training
@@ -109,6 +112,9 @@ PLAY_FITS = GRID["play_fit_gap_m"]
 #: stands where the training members give no evidence against it); None is chosen only where it
 #: scores strictly better on the training members
 FIT_GUARDS = GRID["play_fit_guard"]
+#: why these margins: the loaded end at a joint of ``rigid_stiff_round`` lay 1-1.5 mm below the
+#: hovering one, the kinematic gap's error is about 2 mm (``junction``); 0.5-2 mm bracket both
+JUNCTIONS = GRID["junction_margin_m"]
 #: kinds of ground whose gap mid-point may also be a fraction of the trial's own stance depth
 #: (see ``depth``): the grid then offers ``depth_fraction`` in place of a fixed mid-point
 DEPTH_GROUNDS = ("deformable",)

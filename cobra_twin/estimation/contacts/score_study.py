@@ -92,6 +92,8 @@ from cobra_twin.estimation.contacts.score_folds import (
     stability,
 )
 from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS, PLAY_FRACTION
+from cobra_twin.estimation.contacts.isolate import IsolationConfig
+from cobra_twin.estimation.contacts.score_junction import JunctionRows, choose_fold_junction
 from cobra_twin.estimation.contacts.score_offsets import diagnose_offsets, offsets_line
 from cobra_twin.estimation.contacts.score_stance import (
     StanceRule,
@@ -277,7 +279,8 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
                     play_gate: bool = False, shipped_play_gate: float | None = None,
                     play_fit: bool = False, shipped_play_fit: float | None = None,
                     play_fit_plane: str = "level", play_fit_guard: bool = False,
-                    shipped_play_fit_guard: float | None = None) -> dict[str, Any]:
+                    shipped_play_fit_guard: float | None = None, junction: bool = False,
+                    shipped_junction: float | None = None) -> dict[str, Any]:
     """The whole study (see module doc) under ``protocol`` (one of ``score_folds.PROTOCOLS``):
     one JSON-able summary; ``joint_truth``: the oracle of :func:`read_member` (constants
     chosen and members scored on the true link angles); ``rigid_calibration``: every rigid
@@ -296,33 +299,41 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     ``play_fit_plane``: the plane of every play fit (``level``, or ``trial``: ``play_fit.plane_tilt``);
     ``play_fit_guard``: with ``play_fit`` the grid also offers each scatter with each guard of
     ``score_family.FIT_GUARDS`` (``play_fit_guard.falls_back``); ``shipped_play_fit_guard``: the
-    ``shipped`` part's play fit with that guard (m; None: none)."""
+    ``shipped`` part's play fit with that guard (m; None: none); ``junction``: the folds also choose the
+    junction model's margin (``score_junction``; off by default, not shipped); ``shipped_junction``:
+    the ``shipped`` part with the junction model at that margin (m; None: off)."""
     c0 = time.process_time()
     runs = _read_all(logs, motion_source, joint_truth, rigid_calibration, play_fit_plane)
     by_name = {r.member.name: r for r in runs}
     folds = folds_for(protocol, [(r.member.name, kind_of(r), r.member.train) for r in runs])
     c_read, rows_of, the_grid = time.process_time(), GridRows(runs, play_gap_sigma=play_sigma), \
         grid(rigid_calibration, blends=True, plays=play_sigma, gates=play_gate, fits=play_fit, guards=play_fit_guard)
+    jrows = JunctionRows(runs, lambda rs: GridRows(rs, play_gap_sigma=play_sigma)) if junction else None
+    rows_of = rows_of if jrows is None else jrows.rows[None]  # the rows without the model: the margin None's
+
+    def choose(fold: Fold) -> dict[str, KindChoice]:
+        return choose_fold(fold, the_grid, rows_of) if jrows is None else choose_fold_junction(fold, the_grid, jrows)
+
     rows, per_member, fold_choices = [], {}, []
     for fold in folds:
-        choice = choose_fold(fold, the_grid, rows_of)
+        choice = choose(fold)
         for kind, c in choice.items():
             print(f"chosen on {list(c.members)} ({kind}): {c.chosen}", file=sys.stderr)
         fold_choices.append(choice)
         for name in fold.held_out:
-            per_member[name], pair = score_member(by_name[name], _json_choice(choice))
+            run = by_name[name] if jrows is None else jrows.run_of(by_name[name], _json_choice(choice))
+            per_member[name], pair = score_member(run, _json_choice(choice))
             rows += pair
     # what every member of a kind would choose (the constants a default would ship; no held-out score)
-    on_all = choose_fold(all_members_fold([(r.member.name, kind_of(r)) for r in runs]), the_grid, rows_of) \
-        if protocol == "leave-one-out" else None
-    cpu = {"read_s": c_read - c0, "choose_s": rows_of.cpu_s, "total_s": time.process_time() - c0, **rows_of.counts}
+    on_all = choose(all_members_fold([(r.member.name, kind_of(r)) for r in runs])) if protocol == "leave-one-out" else None
+    cpu = {"read_s": c_read - c0, "choose_s": (jrows or rows_of).cpu_s, "total_s": time.process_time() - c0, **rows_of.counts}
     print(f"study CPU {cpu['total_s']:.1f} s: reading {cpu['read_s']:.1f} s, choosing {cpu['choose_s']:.1f} s "
           f"({cpu['fits']} force fits, {cpu['rows']} candidate rows), scoring the rest", file=sys.stderr)
     if rows_path is not None:
         rows_path.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     summary = summarize_study(logs, protocol, list(zip(folds, fold_choices)), per_member, on_all)
     summary["shipped"] = score_shipped(runs, per_member, shipped_blend_periods, shipped_play_gate, shipped_play_fit,
-                                       shipped_play_fit_guard)
+                                       shipped_play_fit_guard, shipped_junction)
     for ground, o in summary["hold_objective"].items():
         print(f"{ground}: hold objective chosen by {o['train_mean']:.3f} on the training members, "
               f"{o['held_out_mean']:.3f} held out (mean over {o['members']} held-out members)", file=sys.stderr)
@@ -331,7 +342,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
               f"({st['distinct']} distinct choices); on all members: {summary['choice_on_all'][kind]['chosen']}",
               file=sys.stderr)
     summary.update({"motion_source": motion_source, "cpu_s": cpu, "rigid_calibration": rigid_calibration,
-                    "play_fit_plane": play_fit_plane,
+                    "play_fit_plane": play_fit_plane, "junction": junction,
                     "joint_angles": "truth (oracle: /groundtruth/joint_states, no backlash correction)" if joint_truth
                     else "measured (shaft angles, backlash-corrected)"})
     return summary
@@ -344,7 +355,8 @@ SHIPPED_FIGURES = ("state_f1_1pct", "state_f1_2pct", "state_f1_5pct", "onset_f1_
 
 def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
                   blend_periods: float | None = PLAY_BLEND_PERIODS, play_gate: float | None = None,
-                  play_fit: float | None = None, play_fit_guard: float | None = None) -> dict[str, Any]:
+                  play_fit: float | None = None, play_fit_guard: float | None = None,
+                  junction: float | None = None) -> dict[str, Any]:
     """Every member scored with the detector as ``analyze`` runs it: the built-in fusion
     constants (``events.GAP_FUSION``), the default still-start hold, none of the study's
     options. Held out wherever those constants were not chosen on the member (the rigid ones
@@ -354,14 +366,16 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
     ``still.PLAY_BLEND_PERIODS``; another to score the shipped detector with it); ``play_gate``:
     the shipped detector with the load-gated play operator at that gate (take-ups; None: off);
     ``play_fit``: with the contact constraint's link angles at that gap scatter (m; None: off);
-    ``play_fit_guard``: its guard (m; None: none)."""
+    ``play_fit_guard``: its guard (m; None: none); ``junction``: with the junction model at that
+    margin (m; None: off; ``junction``)."""
     out: dict[str, Any] = {}
     for run in runs:
         params = {**{k: v for k, v in run.params.items() if k != "rigid_calibration"},
                   "still_play_blend_periods": blend_periods,
                   **({} if play_gate is None else {"play_gate_take_ups": play_gate}),
                   **({} if play_fit is None else {"play_fit_gap_m": play_fit}),
-                  **({} if play_fit_guard is None else {"play_fit_guard": play_fit_guard})}
+                  **({} if play_fit_guard is None else {"play_fit_guard": play_fit_guard}),
+                  **({} if junction is None else {"isolation": IsolationConfig(junction_margin_m=junction)})}
         c0 = time.process_time()
         est = make_detector(MAIN, run.model, **params).detect(run.motion, run.period_s)
         row = scores(run, est, time.process_time() - c0)
@@ -371,7 +385,8 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
                      **{k: row[k] for k in SHIPPED_FIGURES}}
         tag = ('' if blend_periods == PLAY_BLEND_PERIODS else f' @{blend_periods}') + \
             ('' if play_gate is None else f' gate {play_gate:g}') + ('' if play_fit is None else f' fit {play_fit:g}') + \
-            ('' if play_fit_guard is None else f' guard {play_fit_guard:g}')
+            ('' if play_fit_guard is None else f' guard {play_fit_guard:g}') + \
+            ('' if junction is None else f' junction {junction:g}')
         print(f"shipped{tag}   " + member_line(row),
               file=sys.stderr)
     means = {g: float(np.mean([d["hold_objective"] for d in out.values() if d["ground"] == g]))
@@ -380,6 +395,7 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
             "still_play_fraction": PLAY_FRACTION, "still_play_blend_periods": blend_periods,
             "play_gate_take_ups": play_gate, **({} if play_fit is None else {"play_fit_gap_m": play_fit}),
             **({} if play_fit_guard is None else {"play_fit_guard": play_fit_guard}),
+            **({} if junction is None else {"junction_margin_m": junction}),
             "per_member": out,
             # per member's ground, beside the study's own held-out mean (``hold_objective``)
             "hold_objective_mean": means,

@@ -1,0 +1,109 @@
+"""The junction model of a round shell: a load at a joint belongs to the link whose shell is lower there.
+
+What it is for (issue 12, the stand-in ``rigid_stiff_round``: round shells, stiff ground, no gear
+play). Held out, the observer's onsets on links 5, 7, 9 (0-based; ``link_05``, ``link_07``,
+``link_09``) came 240, 545 and 585 ms before the truth's force passed 2 % of the weight, cycle
+after cycle, while the other links were within 30 ms. Measured against the truth (the true head
+pose and link angles put through the detector's own shell geometry, a diagnostic script, not this
+module): in the samples the estimate has those links down and the truth has them up, the link is
+pitched with the end of its shell at the joint with its lower neighbour 1.8-2.4 mm above the
+ground (its far end 25-31 mm up) while that neighbour's end at the same joint is 0.6-0.8 mm up and
+carries 46-71 % of the weight (medians). Every true load of that member sits on a shell's END
+(the lowest of 9 stations along a loaded link is always one of the two ends): the round shells
+rest on their end rims at the joints, the joints between pitched links touching the ground like
+knees. The residual cannot tell the two ends at one joint apart (they are nearly the same point:
+a force there has no lever arm about the joint between them and the same one about every other),
+and the kinematic gap's error (about 2 mm) is larger than the 1-1.5 mm by which the loaded end is
+lower; so the force fit split the joint's load between the two links (neighbour 17-21 %, the
+hovering link 16-22 % of the weight), and the hovering link's share passed the decoder's force
+mid-point (2 % of the weight) half a second before it truly came down. The gap evidence was
+right that the link was near (its gap 5-6 mm against a mid-point of 4-6 mm); the force fit had to
+tell, and could not.
+
+The model: at each joint, of the two candidate points nearest it (the stations of the two links
+that meet there, see ``isolate.candidate_points``), only the lower may carry load where the other
+lies more than ``margin_m`` above it (both where they lie within ``margin_m`` of each other: a
+robot lying straight). Its scope is the round shell (:func:`is_round_shell`: the flat of its
+cross-section narrower than its radius, from the robot description's shell mesh): a flat-bottomed
+link rests on its face, whose centre of pressure is the support point the fit already uses (the
+flat's soft minimum), and on the flat-shelled members (held out at margins 0.5 and 1 mm, all
+shells) the rule made onsets 100-500 ms later and the duty error 2-5 times larger; the margin is
+chosen by the leave-out study (``score_junction``).
+
+Measured (each member with its own fold's fusion from ``/work/wt/leave_out_s8b.json``, main
+c8ab9e7, margin 0.5 mm, all shells: these ARE held-out figures, looked at while designing): state
+F1 / onset F1 (5 % of the period) / duty error, off -> on: ``rigid_stiff_round`` 0.876/0.59/0.085
+-> 0.896/0.72/0.034 (links 5, 7, 9 at +10, -50, -120 ms), ``rigid_heavy_play_g2`` (round, 8-10 deg
+of play) 0.895/0.59/0.035 -> 0.908/0.69/0.004; flat shells: ``rigid_nominal``
+0.925/0.52/0.043 -> 0.881/0.39/0.103, ``rigid_soft_light`` 0.920/0.45/0.068 -> 0.862/0.38/0.131,
+``sand_nominal`` 0.947/0.59/0.022 -> 0.892/0.38/0.125. The candidate points at the shells' very ends
+(``point_spread`` 0.5) did worse than at the default stations (``rigid_stiff_round`` onset 0.63,
+duty 0.093 at 0.5 mm). Held-out study: ``benchmarks/contact_accuracy.py --leave-out --junction``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.dynamics import ChainModel
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: vertices within this height (m) of a profile's lowest one make its flat
+FLAT_TOLERANCE_M = 1e-6
+
+
+def flat_chord_m(profile_yz: FloatArray) -> float:
+    """Width (m) of the flat underside of a shell cross-section ``profile_yz`` (K, 2) (link y, z):
+    the span in y of the vertices at its lowest z (0 for a single lowest vertex)."""
+    prof = np.asarray(profile_yz, float)
+    if prof.ndim != 2 or prof.shape[1] != 2 or len(prof) < 3:
+        raise ContactError(f"shell profile of shape {prof.shape}; give (K >= 3, 2) vertices (y, z) in m")
+    low = prof[:, 1] <= prof[:, 1].min() + FLAT_TOLERANCE_M
+    return float(prof[low, 0].max() - prof[low, 0].min())
+
+
+def is_round_shell(model: ChainModel) -> bool:
+    """Whether the model's shell rolls on a round underside: its flat narrower than its radius
+    (a round shell of ``radius_m`` where the model has no profile). The family's round shell has a
+    1.4 cm flat, the paper's flat-bottomed one 6 cm, on a 5 cm radius."""
+    if model.shell_profile_yz is None:
+        return True
+    return flat_chord_m(model.shell_profile_yz) < model.radius_m
+
+
+def junction_pairs(points: FloatArray) -> NDArray[np.int64]:
+    """For each joint k (between links k and k + 1), the stations (a of link k, b of link k + 1)
+    nearest each other, (L - 1, 2), from candidate points ``points`` (n, L, P, 3) m (their mean
+    distance over the samples)."""
+    n, L, P, _ = points.shape
+    if n == 0 or L < 2:
+        return np.zeros((max(L - 1, 0), 2), np.int64)
+    d = np.linalg.norm(points[:, :-1, :, None, :] - points[:, 1:, None, :, :], axis=-1).mean(axis=0)  # (L-1, P, P)
+    flat = d.reshape(L - 1, P * P).argmin(axis=1)
+    return np.stack([flat // P, flat % P], axis=1).astype(np.int64)
+
+
+def junction_keep(points: FloatArray, gap_m: FloatArray, margin_m: float) -> BoolArray:
+    """Which candidate points (n, L, P) may carry load under the junction model (module doc).
+
+    Parameters
+    ----------
+    points : (n, L, P, 3) candidate points, world axes, m (``isolate.shell_points``).
+    gap_m : (n, L) each link's kinematic gap (its lowest point's, ``isolate.link_gaps``), m; a
+        point's own gap is its link's plus its height above the link's lowest point.
+    margin_m : how much higher (m) the other point at a joint must lie to lose its load.
+    """
+    if not margin_m >= 0:
+        raise ContactError(f"junction margin {margin_m} m must be >= 0 (None in the fit's config: off)")
+    z = points[..., 2]
+    point_gap = gap_m[:, :, None] + (z - z.min(axis=2, keepdims=True))
+    keep = np.ones(z.shape, bool)
+    for k, (a, b) in enumerate(junction_pairs(points)):
+        ga, gb = point_gap[:, k, a], point_gap[:, k + 1, b]
+        keep[:, k, a] &= ~(ga > gb + margin_m)
+        keep[:, k + 1, b] &= ~(gb > ga + margin_m)
+    return keep
