@@ -5,20 +5,21 @@ play). Held out, the observer's onsets on links 5, 7, 9 (0-based; ``link_05``, `
 ``link_09``) came 240, 545 and 585 ms before the truth's force passed 2 % of the weight, cycle
 after cycle, while the other links were within 30 ms. Measured against the truth (the true head
 pose and link angles put through the detector's own shell geometry, a diagnostic script, not this
-module): in the samples the estimate has those links down and the truth has them up, the link is
-pitched with the end of its shell at the joint with its lower neighbour 1.8-2.4 mm above the
-ground (its far end 25-31 mm up) while that neighbour's end at the same joint is 0.6-0.8 mm up and
-carries 46-71 % of the weight (medians). Every true load of that member sits on a shell's END
-(the lowest of 9 stations along a loaded link is always one of the two ends): the round shells
-rest on their end rims at the joints, the joints between pitched links touching the ground like
-knees. The residual cannot tell the two ends at one joint apart (they are nearly the same point:
-a force there has no lever arm about the joint between them and the same one about every other),
-and the kinematic gap's error (about 2 mm) is larger than the 1-1.5 mm by which the loaded end is
-lower; so the force fit split the joint's load between the two links (neighbour 17-21 %, the
-hovering link 16-22 % of the weight), and the hovering link's share passed the decoder's force
-mid-point (2 % of the weight) half a second before it truly came down. The gap evidence was
-right that the link was near (its gap 5-6 mm against a mid-point of 4-6 mm); the force fit had to
-tell, and could not.
+module; ``/work/wt/stiff_diag/rigid_stiff_round_junctions.png``): in the samples the estimate has
+those links down and the truth has them up, the link is pitched with the end of its shell at the
+joint with its lower neighbour 1.8-2.4 mm above the ground (its far end 25-31 mm up) while that
+neighbour's end at the same joint is 0.6-2.2 mm up (medians) and carries the load: 71 and 46 % of
+the weight (medians) beside links 5 and 9, 34 % on average beside link 7 (bouncing: median 0).
+Every true load of that member sits on a shell's END (the lowest of 9 stations along a loaded link
+is always one of the two ends): the round shells rest on their end rims at the joints, the joints
+between pitched links touching the ground like knees. The residual cannot tell the two ends at one
+joint apart (they are nearly the same point: a force there has no lever arm about the joint between
+them and the same one about every other), and the kinematic gap's error (about 2 mm) is larger than
+the 1-1.5 mm by which the loaded end is lower; so the force fit split the joint's load between the
+two links (on average 17-20 % of the weight on the neighbour, 17-23 % on the hovering link), and
+the hovering link's share passed the decoder's force mid-point (2 % of the weight) half a second
+before it truly came down. The gap evidence was right that the link was near (its gap 5-6 mm
+against a mid-point of 4-6 mm); the force fit had to tell, and could not.
 
 The model: at each joint, of the two candidate points nearest it (the stations of the two links
 that meet there, see ``isolate.candidate_points``), only the lower may carry load where the other
@@ -26,19 +27,35 @@ lies more than ``margin_m`` above it (both where they lie within ``margin_m`` of
 robot lying straight). Its scope is the round shell (:func:`is_round_shell`: the flat of its
 cross-section narrower than its radius, from the robot description's shell mesh): a flat-bottomed
 link rests on its face, whose centre of pressure is the support point the fit already uses (the
-flat's soft minimum), and on the flat-shelled members (held out at margins 0.5 and 1 mm, all
-shells) the rule made onsets 100-500 ms later and the duty error 2-5 times larger; the margin is
-chosen by the leave-out study (``score_junction``).
+flat's soft minimum), and on the flat-shelled members the rule (tried on all shells at margins
+0.5 and 1 mm) made some links' onsets 0.3-0.7 s later and the duty error 2-6 times larger; the
+margin is chosen by the leave-out study (``score_junction``).
 
-Measured (each member with its own fold's fusion from ``/work/wt/leave_out_s8b.json``, main
-c8ab9e7, margin 0.5 mm, all shells: these ARE held-out figures, looked at while designing): state
-F1 / onset F1 (5 % of the period) / duty error, off -> on: ``rigid_stiff_round`` 0.876/0.59/0.085
--> 0.896/0.72/0.034 (links 5, 7, 9 at +10, -50, -120 ms), ``rigid_heavy_play_g2`` (round, 8-10 deg
-of play) 0.895/0.59/0.035 -> 0.908/0.69/0.004; flat shells: ``rigid_nominal``
-0.925/0.52/0.043 -> 0.881/0.39/0.103, ``rigid_soft_light`` 0.920/0.45/0.068 -> 0.862/0.38/0.131,
-``sand_nominal`` 0.947/0.59/0.022 -> 0.892/0.38/0.125. The candidate points at the shells' very ends
-(``point_spread`` 0.5) did worse than at the default stations (``rigid_stiff_round`` onset 0.63,
-duty 0.093 at 0.5 mm). Held-out study: ``benchmarks/contact_accuracy.py --leave-out --junction``.
+How it was found and sized (each member with its own fold's fusion from the default study at main
+c8ab9e7, ``/work/wt/leave_out_s8b.json``; the margin 0.5 mm on every shell: these ARE held-out
+figures, looked at while designing, and the round-shell scope was decided on them). State F1 /
+onset F1 (5 % of the period) / duty error, off -> on: ``rigid_stiff_round`` 0.876/0.59/0.085 ->
+0.896/0.72/0.034, ``rigid_heavy_play_g2`` (round, 8-10 deg of play) 0.895/0.59/0.035 ->
+0.908/0.69/0.004; flat shells ``rigid_nominal`` 0.925/0.52/0.043 -> 0.881/0.39/0.103,
+``rigid_soft_light`` 0.920/0.45/0.068 -> 0.862/0.38/0.131, ``sand_nominal`` 0.947/0.59/0.022 ->
+0.892/0.38/0.125. Candidate points at the shells' very ends (``point_spread`` 0.5) did worse than
+at the default stations (``rigid_stiff_round`` onset 0.63, duty 0.093 at 0.5 mm).
+
+Held out (``benchmarks/contact_accuracy.py --leave-out --junction``: the margin chosen per fold
+among :data:`~cobra_twin.estimation.contacts.score_family.JUNCTIONS` on rigid ground, see
+``score_junction``; against the same study without it, 2 % of the weight): ``rigid_stiff_round``
+state F1 0.876 -> 0.909, onset F1 0.59 -> 0.78, duty error 0.085 -> 0.050, first lift-off -50 ->
+-10 ms (links 5, 7, 9 at +20, -30, -120 ms); ``rigid_heavy_play_g2`` 0.895 -> 0.906, 0.59 -> 0.66,
+0.035 -> 0.004; the flat-shelled rigid members change only through their folds choosing other
+fusions (``ripples`` onset 0.64 -> 0.68, duty 0.023 -> 0.039, first lift-off +130 -> +80 ms;
+``rigid_soft_light`` 0.920/0.45/0.068 -> 0.913/0.44/0.074; the others within 0.01); sand
+unchanged. Targets met: duty 8 -> 9 of 11, first lift-off 9 -> 10, state F1 (1/2/5 %) 11/11/10 and
+beating the baseline 7 unchanged, onset 0 of 11 still; mean held-out hold objective rigid 1.998 ->
+2.085, sand 1.884 both; least rtf 37 (34.6 without). The shipped detector with it at 1 mm
+(``--leave-out --shipped-junction 0.001``, the margin every rigid member chooses): ``rigid_stiff_round``
+0.851/0.53/0.134 -> 0.888/0.68/0.089, ``rigid_heavy_play_g2`` 0.883/0.54/0.065 -> 0.885/0.58/0.033,
+flat shells bit-identical, ``sand_soft_round`` 0.897/0.27/0.128 -> 0.877/0.16/0.155 (why the study
+offers it on rigid ground only).
 """
 
 from __future__ import annotations

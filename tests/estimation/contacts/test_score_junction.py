@@ -5,7 +5,7 @@ member is read from the rows without it."""
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from types import SimpleNamespace
 from typing import Any
 
@@ -98,3 +98,10 @@ def test_a_tie_keeps_the_model_off_and_none_must_come_first() -> None:
         choose_fold_junction(Fold(("round",), {"rigid": ("round",)}), GRID, rows)
     with pytest.raises(ContactError, match="None"):
         JunctionRows(runs, lambda these: FakeRows(these, {}), (0.001,))
+
+
+def test_off_rigid_ground_only_the_model_off_is_offered() -> None:
+    runs = [replace(_run(n, ROUND), params={"ground": "deformable"}) for n in ("round", "held")]
+    rows = _rows({None: {"round": 1.0, "held": 0.0}, 0.001: {"round": 5.0, "held": 0.0}}, runs)
+    choice = choose_fold_junction(Fold(("held",), {"deformable": ("round",)}), GRID, rows)["deformable"]
+    assert choice.chosen[KEY] is None and choice.chosen["hold_objective"] == 1.0
