@@ -29,7 +29,15 @@ cross-section narrower than its radius, from the robot description's shell mesh)
 link rests on its face, whose centre of pressure is the support point the fit already uses (the
 flat's soft minimum), and on the flat-shelled members the rule (tried on all shells at margins
 0.5 and 1 mm) made some links' onsets 0.3-0.7 s later and the duty error 2-6 times larger; the
-margin is chosen by the leave-out study (``score_junction``).
+margin is chosen by the leave-out study (``score_junction``). Why, measured against the truth
+(``/work/wt/stiff_diag/d8.py``): where the truth loads one link at a joint and not the other, the
+detector's points there are ordered as the truth loads them in 97 % of the samples on
+``rigid_stiff_round`` (no play; height error MAD 0.8 mm) and 98 % on ``rigid_nominal`` (flat, 5 deg
+play; 0.9 mm), so the rule drops the unloaded point in 94 / 97 % at 0.5 mm and a loaded one in 1-2 %;
+but both links at a joint are loaded in 2546 samples of ``rigid_nominal`` against 872 of
+``rigid_stiff_round`` (flat-bottomed links lie down together across a joint, round ones meet the
+ground at a knee), and there the points differ by more than 0.5 / 2 mm in 87 / 62 % of them
+(76 / 25 % on ``rigid_stiff_round``): one of two loaded points is dropped.
 
 How it was found and sized (each member with its own fold's fusion from the default study at main
 c8ab9e7, ``/work/wt/leave_out_s8b.json``; the margin 0.5 mm on every shell: these ARE held-out
