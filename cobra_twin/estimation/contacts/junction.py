@@ -37,7 +37,10 @@ play; 0.9 mm), so the rule drops the unloaded point in 94 / 97 % at 0.5 mm and a
 but both links at a joint are loaded in 2546 samples of ``rigid_nominal`` against 872 of
 ``rigid_stiff_round`` (flat-bottomed links lie down together across a joint, round ones meet the
 ground at a knee), and there the points differ by more than 0.5 / 2 mm in 87 / 62 % of them
-(76 / 25 % on ``rigid_stiff_round``): one of two loaded points is dropped.
+(76 / 25 % on ``rigid_stiff_round``): one of two loaded points is dropped. A knee condition (the
+higher point dropped only where its own link rises away from the joint by more than the margin,
+``/work/wt/stiff_diag/exp2.py``) did not spare the flat shells: ``rigid_nominal`` 0.881/0.41/0.100
+at 0.5 mm (its odd links' onsets 0.4-0.9 s late), as without it.
 
 How it was found and sized (each member with its own fold's fusion from the default study at main
 c8ab9e7, ``/work/wt/leave_out_s8b.json``; the margin 0.5 mm on every shell: these ARE held-out
