@@ -28,8 +28,7 @@ grounds of :mod:`cobra_twin.datasets.standin_family` (logs cached in ``--cache``
 residual detector's gap-fusion constants (gap mid-point, scale, switch cost, the force
 term's mid-point as a share of the robot's weight or from the noise alone, a cap on the gap's
 evidence (with ``--play-sigma`` also whether the gap's evidence is weighed down where the gear
-play leaves it uncertain, ``estimation/contacts/play_gap.py``; with ``--play-gate`` also the link
-angles behind the play from the load-gated play operator at a gate, ``estimation/contacts/play_models.py``;
+play leaves it uncertain, ``estimation/contacts/play_gap.py``;
 by default (``--no-play-fit`` without) also the link angles refitted to the contact constraint at a
 gap scatter, ``estimation/contacts/play_fit.py``, each with a guard, ``play_fit_guard.py``), per kind of ground; on sand also the mid-point as a fraction of the trial's own
 stance depth, see ``estimation/contacts/depth.py``), then the still start's hold (the share of
@@ -281,8 +280,7 @@ def constants_from(path: Path) -> dict[str, Any]:
 
 def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth: bool = False,
                     protocol: str = "leave-one-out", rigid_calibration: bool = False,
-                    shipped_blend: str | None = None, play_sigma: bool = False, play_gate: bool = False,
-                    shipped_play_gate: float | None = None, play_fit: bool = True,
+                    shipped_blend: str | None = None, play_sigma: bool = False, play_fit: bool = True,
                     shipped_play_fit: float | None = None, play_fit_plane: str = "level",
                     play_fit_guard: bool = True, shipped_play_fit_guard: float | None = None,
                     junction: bool = False, shipped_junction: float | None = None) -> dict[str, Any]:
@@ -290,9 +288,8 @@ def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth
     from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 
     blend = PLAY_BLEND_PERIODS if shipped_blend is None else hand_over(shipped_blend)
-    return study(logs, rows, motion, joint_truth, protocol, rigid_calibration, blend, play_sigma, play_gate,
-                 shipped_play_gate, play_fit, shipped_play_fit, play_fit_plane, play_fit_guard, shipped_play_fit_guard,
-                 junction, shipped_junction)
+    return study(logs, rows, motion, joint_truth, protocol, rigid_calibration, blend, play_sigma, play_fit,
+                 shipped_play_fit, play_fit_plane, play_fit_guard, shipped_play_fit_guard, junction, shipped_junction)
 
 
 def hand_over(text: str) -> float | None:
@@ -371,14 +368,6 @@ def main(argv: list[str] | None = None) -> int:
                     help="--leave-out: the grid also offers every fusion with the gap's evidence weighed down where "
                          "the gear play leaves it uncertain (estimation/contacts/play_gap.py); off by default: "
                          "analyze does not ship it (its figures held out and shipped are in play_gap's module doc)")
-    ap.add_argument("--play-gate", action="store_true",
-                    help="--leave-out: the grid also offers the load-gated play operator (the link kept inside the "
-                         "play while the joint's torque is small, on the loaded side past the gate; "
-                         "estimation/contacts/play_models.py) at each gate of score_family.PLAY_GATES, the "
-                         "torque-sign model first; off by default: analyze does not ship it")
-    ap.add_argument("--shipped-play-gate", type=float, default=None, metavar="TAKE_UPS",
-                    help="--leave-out: score the shipped detector (the JSON's 'shipped') with the load-gated play "
-                         "operator at this gate (in take-ups of inputs.TAKE_UP_NM) in place of the torque-sign model")
     ap.add_argument("--play-fit", action=argparse.BooleanOptionalAction, default=True,
                     help="--leave-out: the grid also offers the link angles behind the play refitted to the contact "
                          "constraint (the links a first fit finds loaded put onto the ground plane; "
@@ -416,7 +405,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.leave_out:
         summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth, args.protocol,
                                   args.rigid_calibration, args.shipped_blend_periods, args.play_sigma,
-                                  args.play_gate, args.shipped_play_gate, args.play_fit, args.shipped_play_fit,
+                                  args.play_fit, args.shipped_play_fit,
                                   args.play_fit_plane, args.play_fit_guard, args.shipped_play_fit_guard,
                                   args.junction, args.shipped_junction)
         print(json.dumps(summary, default=float))

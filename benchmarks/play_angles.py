@@ -1,11 +1,11 @@
 """Link angles behind the gear play: the RMS error of each model against the truth (issue 12).
 
 For every member of the stand-in family with play (logs cached in ``--cache``), the link
-angles of the torque-sign model (``inputs.backlash_corrected``), the play operator over the
-whole trial and the load-gated operator at several gates (``estimation/contacts/play_models.py``),
-each also with the rotor's inertia taken out of the torque, are compared with the true link
-angles over the gait after the still start's hand-over, overall and within 0.3 s of the true
-stance onsets, raw and low-passed as the detector conditions them (see
+angles of the torque-sign model (``inputs.backlash_corrected``) and the play operator over the
+whole trial (``estimation/contacts/still.py``), the first also with the rotor's inertia taken out
+of the torque, are compared with the true link angles over the gait after the still start's
+hand-over, overall and within 0.3 s of the true stance onsets, raw and low-passed as the detector
+conditions them (see
 ``estimation/contacts/score_play.py``). With ``--play-fit``: the torque-sign model against the
 contact constraint's link angles at several gap scatters (``estimation/contacts/play_fit.py``),
 in angle and in the kinematic gaps the decoder reads (``estimation/contacts/score_play_fit.py``).

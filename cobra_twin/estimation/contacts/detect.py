@@ -48,12 +48,11 @@ from cobra_twin.estimation.contacts.events import (
     hysteresis,
     lowpass,
 )
-from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, backlash_corrected, condition_motion
+from cobra_twin.estimation.contacts.inputs import backlash_corrected, condition_motion
 from cobra_twin.estimation.contacts.isolate import ForceEstimate, IsolationConfig, isolate
 from cobra_twin.estimation.contacts.play_gap import gap_play_sigma
 from cobra_twin.estimation.contacts.play_fit import PLANES, PlayFit
 from cobra_twin.estimation.contacts.play_fit_guard import falls_back, fit_from_first, fit_thresholds, still_misfit
-from cobra_twin.estimation.contacts.play_models import load_gated_angles
 from cobra_twin.estimation.contacts.still import (
     PLAY_BLEND_PERIODS,
     PLAY_FRACTION,
@@ -215,12 +214,6 @@ class ResidualDetector:
     # the fit also gives the gaps' uncertainty from the gear play (``play_gap``): True always
     # (a study whose candidate fusions may read it), None where the fusion reads it
     play_gap_sigma: bool | None = None
-    # the link angles of the load-gated play operator over the whole trial (``play_models``):
-    # the link on the loaded side once |tau| passes this many take-ups (``inputs.TAKE_UP_NM``),
-    # else kept where it lies inside the play, from the links lying straight at a straight still
-    # start (the still start's own operator and hand-over then unused); None: the torque-sign
-    # model (with the still start's operator, see ``still_play_blend_periods``)
-    play_gate_take_ups: float | None = None
     # the link angles behind the play refitted to the contact constraint (``play_fit``): after a
     # first fit, the links it finds loaded put onto a level ground plane up to this scatter (m),
     # then the fit run again on those angles; None: off
@@ -241,9 +234,6 @@ class ResidualDetector:
             raise ContactError(f"play fit gap scatter {self.play_fit_gap_m} m must be > 0 (None: off)")
         if self.play_fit_guard is not None and not self.play_fit_guard > 0:
             raise ContactError(f"play fit guard {self.play_fit_guard} m must be > 0 (None: no guard)")
-        if self.play_gate_take_ups is not None and not self.play_gate_take_ups > 0:
-            raise ContactError(f"play gate {self.play_gate_take_ups} take-ups must be > 0 (None: the torque-sign "
-                               "model)")
         if self.ground is not None and self.ground not in GAP_FUSION:
             raise ContactError(f"unknown ground {self.ground!r}; use one of {list(GAP_FUSION)} or None")
 
@@ -286,8 +276,8 @@ class ResidualDetector:
 
     def _play_fit(self, motion: MotionInput, corrected: MotionInput, first: ForceFit) -> PlayFit:
         """The contact constraint's link angles from ``first``'s loaded links (``play_fit_guard.fit_from_first``)."""
-        hand = None if self.play_gate_take_ups is not None else self._operator_hand_over(motion)
-        return fit_from_first(self.model, motion, corrected, first.forces.fn_n, hand, float(self.backlash_rad or 0.0),
+        return fit_from_first(self.model, motion, corrected, first.forces.fn_n, self._operator_hand_over(motion),
+                              float(self.backlash_rad or 0.0),
                               self.isolation, self.motion_cutoff_hz, float(self.play_fit_gap_m or 0.0),
                               self.play_fit_plane)
 
@@ -316,15 +306,9 @@ class ResidualDetector:
 
     def _link_angles(self, motion: MotionInput) -> MotionInput:
         """``motion`` with its shaft angles turned into link angles behind the gear play: the
-        torque-sign model with the still start's play taken up (:meth:`_play_taken_up`), or
-        with ``play_gate_take_ups`` the load-gated operator over the whole trial; ``motion``
-        without play."""
-        if self.play_gate_take_ups is None or not self.backlash_rad:
-            return self._play_taken_up(motion, backlash_corrected(motion, self.backlash_rad))
-        still = self._still(motion)
-        link0 = np.zeros(motion.q_rad.shape[1]) if still.found and still.straight else None
-        return replace(motion, q_rad=load_gated_angles(motion.q_rad, motion.tau_nm, self.backlash_rad,
-                                                       self.play_gate_take_ups * TAKE_UP_NM, link0))
+        torque-sign model with the still start's play taken up (:meth:`_play_taken_up`);
+        ``motion`` without play."""
+        return self._play_taken_up(motion, backlash_corrected(motion, self.backlash_rad))
 
     def _play_taken_up(self, motion: MotionInput, corrected: MotionInput) -> MotionInput:
         """``corrected`` (the torque-sign model's link angles) with a straight still start's
@@ -424,10 +408,7 @@ class ResidualDetector:
                "still_hold_s": still.hold_s,
                # the gait periods over which the fit's play operator hands over (None: not used)
                "still_play_blend_periods": self.still_play_blend_periods
-               if still.found and still.straight and self.backlash_rad and self.play_gate_take_ups is None else None,
-               # the load-gated play operator's gate (take-ups), only where it is used
-               **({"play_gate_take_ups": self.play_gate_take_ups}
-                  if self.play_gate_take_ups is not None and self.backlash_rad else {}),
+               if still.found and still.straight and self.backlash_rad else None,
                # the contact constraint's gap scatter (m), its plane's slopes, its guard (where used)
                **fit_thresholds(self.play_fit_gap_m if self.backlash_rad else None, fit.play_tilt, fit.play_misfit,
                                 self.play_fit_guard),

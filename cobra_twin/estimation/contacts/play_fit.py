@@ -43,7 +43,7 @@ move little (RMS over the gait 0.0-0.14 deg nearer the truth; pitch joints near 
 0.0-0.4 deg), but the kinematic gaps the decoder reads come 2-3 times nearer to those of the
 true angles (RMS 15-18 mm -> 5-9 mm on every member with 6-9 deg of play; just before the true
 onsets their mean bias +5..+10 mm -> +2..+4 mm), where the load-gated operator
-(``play_models``), 0.1-0.5 deg nearer in angle, put the gaps further off (16-29 mm; a scratch
+(removed; its record is in ``still``), 0.1-0.5 deg nearer in angle, put the gaps further off (16-29 mm; a scratch
 measurement, see ``score_play_fit``).
 
 Held out (``benchmarks/contact_accuracy.py --leave-out --play-fit``, branch playfit from main

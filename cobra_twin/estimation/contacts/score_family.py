@@ -72,9 +72,6 @@ GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.002, 0.003, 0.004, 
                                       # the gap's evidence weighed down where the gear play leaves
                                       # it uncertain (``play_gap``; False first: ties keep it off)
                                       "play_sigma": (False, True),
-                                      # the load-gated play operator's gate in take-ups (``play_models``;
-                                      # None first: the torque-sign model, ties keep it)
-                                      "play_gate_take_ups": (None, 1.0, 2.0),
                                       # the contact constraint's gap scatter (m; ``play_fit``; None
                                       # first: the torque-sign model, ties keep it)
                                       "play_fit_gap_m": (None, 0.005, 0.01),
@@ -91,12 +88,6 @@ GRID: dict[str, tuple[float | None, ...]] = {"gap_mid_m": (0.002, 0.003, 0.004, 
 #: members alone; 1 period brackets them from above, towards the 1-2 s blends the family's true
 #: link angles favour (``still.play_operator_angles``: 0.3-0.6 periods of gait 1, 0.5 of gait 2)
 HAND_OVERS = GRID["still_play_blend_periods"]
-#: why these gates: 1 take-up is the torque-sign model's own; 2 the least at which the torque's
-#: sign matched the side of the play the link sits on in every sample of ``rigid_nominal``
-#: (``score_play``: 78 % at 1-2 take-ups, 100 % above); 0.5 and 4 were further from the true
-#: angles on every member with play (a diagnosis against the truth of every member, not a
-#: held-out score: the folds choose among these on their training members' objectives)
-PLAY_GATES = GRID["play_gate_take_ups"]
 #: why these scatters: 5 mm is how far the links the truth has in stance lie from their mean
 #: height at the true link angles (4.5 mm on ``rigid_nominal``: the shell and contact model's own
 #: scatter, a diagnosis against the truth, see ``play_fit``); 1 cm a softer constraint for grounds
@@ -208,19 +199,16 @@ def true_link_angles(trial: Any, t_s: FloatArray, n_joints: int) -> FloatArray:
 
 def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
            play_fraction: float | None = None, fit: ForceFit | None = None,
-           blend_periods: float | None = PLAY_BLEND_PERIODS,
-           play_gate: float | None = None, play_fit: float | None = None,
+           blend_periods: float | None = PLAY_BLEND_PERIODS, play_fit: float | None = None,
            play_fit_guard: float | None = None) -> tuple[ContactEstimate, float]:
     """Run one detector on a member (``play_fraction``: the still start's hold, see
     ``still``; None: the detector's default; ``blend_periods``: the play operator's hand-over,
     None: no operator); the estimate and its CPU time (s). ``fit``: the member's force fit
     (:func:`force_fit`, of the same hold and hand-over) to decide from instead of fitting
-    again (the grid's fusions differ only in how they decide); ``play_gate``: the load-gated
-    play operator's gate (take-ups; None: the torque-sign model); ``play_fit``: the contact
+    again (the grid's fusions differ only in how they decide); ``play_fit``: the contact
     constraint's gap scatter (m; None: off; see ``play_fit``); ``play_fit_guard``: its guard
     (m; None: none)."""
-    params = {} if method == BASELINE else {**_fit_params(run, play_fraction, blend_periods, play_gate, play_fit,
-                                                          play_fit_guard),
+    params = {} if method == BASELINE else {**_fit_params(run, play_fraction, blend_periods, play_fit, play_fit_guard),
                                            **({"fusion": fusion} if fusion else {})}
     c0 = time.process_time()
     detector = make_detector(method, run.model, **params)
@@ -232,39 +220,35 @@ def detect(run: MemberRun, method: str, fusion: GapFusion | None = None,
 
 
 def _fit_params(run: MemberRun, play_fraction: float | None, blend_periods: float | None,
-                play_gate: float | None = None, play_fit: float | None = None,
-                play_fit_guard: float | None = None) -> dict[str, Any]:
+                play_fit: float | None = None, play_fit_guard: float | None = None) -> dict[str, Any]:
     # the member's detector parameters with the still start's hold, the play operator's hand-over
-    # and the load-gated operator's gate (only where set: the shipped detector's parameters unchanged)
+    # and the play fit (only where set: the shipped detector's parameters unchanged)
     return {**run.params, **({} if play_fraction is None else {"still_play_fraction": play_fraction}),
             "still_play_blend_periods": blend_periods,
-            **({} if play_gate is None else {"play_gate_take_ups": play_gate}),
             **({} if play_fit is None else {"play_fit_gap_m": play_fit}),
             **({} if play_fit_guard is None else {"play_fit_guard": play_fit_guard})}
 
 
 def timed(run: MemberRun, method: str, fusion: GapFusion | None = None, play_fraction: float | None = None,
-          blend_periods: float | None = PLAY_BLEND_PERIODS,
-          play_gate: float | None = None, play_fit: float | None = None,
+          blend_periods: float | None = PLAY_BLEND_PERIODS, play_fit: float | None = None,
           play_fit_guard: float | None = None) -> tuple[ContactEstimate, float]:
     """:func:`detect` run :data:`TIMING_REPEATS` times: the estimate and the least CPU time (s)."""
-    runs = [detect(run, method, fusion, play_fraction, None, blend_periods, play_gate, play_fit, play_fit_guard)
+    runs = [detect(run, method, fusion, play_fraction, None, blend_periods, play_fit, play_fit_guard)
             for _ in range(TIMING_REPEATS)]
     return runs[0][0], min(cpu for _, cpu in runs)
 
 
 def force_fit(run: MemberRun, play_fraction: float | None = None,
               blend_periods: float | None = PLAY_BLEND_PERIODS, play_gap_sigma: bool = False,
-              play_gate: float | None = None, play_fit: float | None = None,
-              first: ForceFit | None = None) -> ForceFit:
+              play_fit: float | None = None, first: ForceFit | None = None) -> ForceFit:
     """The main detector's force fit of a member (with its stance depth where its ground's
     fusion reads one), for the grid's candidates to decide from; ``play_fraction`` and
     ``blend_periods`` as in :func:`detect` (the play operator runs until the hold ends);
     ``play_gap_sigma``: the fit also carries the gaps' play uncertainty, which the grid's
-    ``play_sigma`` candidates read (see :func:`grid`); ``play_gate`` and ``play_fit`` as in
+    ``play_sigma`` candidates read (see :func:`grid`); ``play_fit`` as in
     :func:`detect`; ``first``: with ``play_fit``, the fit of the same settings without it (its
     first pass, reused)."""
-    detector = make_detector(MAIN, run.model, **_fit_params(run, play_fraction, blend_periods, play_gate, play_fit),
+    detector = make_detector(MAIN, run.model, **_fit_params(run, play_fraction, blend_periods, play_fit),
                              play_gap_sigma=play_gap_sigma)
     if not isinstance(detector, ResidualDetector):  # pragma: no cover - MAIN is a residual detector
         raise ContactError(f"{MAIN} is not a residual detector")
@@ -351,25 +335,22 @@ def fusion_of(c: dict[str, Any]) -> GapFusion:
     return GapFusion(**{f.name: c[f.name] for f in fields(GapFusion) if f.name in c})
 
 
-def grid(levels: bool = False, blends: bool = False, plays: bool = False, gates: bool = False,
-         fits: bool = False, guards: bool = False) -> Grid:
+def grid(levels: bool = False, blends: bool = False, plays: bool = False, fits: bool = False,
+         guards: bool = False) -> Grid:
     """The study's candidates (:data:`GRID`) for :func:`score_folds.choose_kind`; ``levels``:
     also mid-points as fractions of the gap level on :data:`LEVEL_GROUNDS` (whose fits then
     read it); ``blends``: the play operator's hand-overs (:data:`HAND_OVERS`) chosen with the
     hold (their rows need a force fit per hold and hand-over: ``score_study.GridRows``);
     ``plays``: every fusion also with the gap weighed by the play's uncertainty
-    (:func:`play_sigmas`; the fits then carry it, see :func:`force_fit`); ``gates``: the
-    load-gated play operator's gates (:data:`PLAY_GATES`, None the torque-sign model), each
-    with its own fits (see ``score_folds.choose_kind``); ``fits``: the contact constraint's gap
-    scatters (:data:`PLAY_FITS`, None off), each with its own fits; ``guards``: with ``fits``,
-    each scatter also with each guard (:data:`FIT_GUARDS`, None none; its fit the scatter's or
-    its first pass)."""
+    (:func:`play_sigmas`; the fits then carry it, see :func:`force_fit`); ``fits``: the contact
+    constraint's gap scatters (:data:`PLAY_FITS`, None off), each with its own fits (see
+    ``score_folds.choose_kind``); ``guards``: with ``fits``, each scatter also with each guard
+    (:data:`FIT_GUARDS`, None none; its fit the scatter's or its first pass)."""
     settings = play_sigmas() if plays else [False]
     return Grid(fixed_candidates(settings), functools.partial(depth_candidates, plays=settings),
                 DEPTH_GROUNDS + (LEVEL_GROUNDS if levels else ()),
                 grid_values("still_play_fraction"), PLAY_FRACTION, HAND_OVERS if blends else (),
-                PLAY_BLEND_PERIODS, PLAY_GATES if gates else (None,), PLAY_FITS if fits else (None,),
-                FIT_GUARDS if fits and guards else (None,))
+                PLAY_BLEND_PERIODS, PLAY_FITS if fits else (None,), FIT_GUARDS if fits and guards else (None,))
 
 
 def fusion_for(choice: dict[str, Any], run: MemberRun) -> GapFusion | None:
@@ -399,12 +380,6 @@ def blend_for(choice: dict[str, Any], run: MemberRun) -> float | None:
         return PLAY_BLEND_PERIODS
     b = c["still_play_blend_periods"]
     return None if b is None else float(b)
-
-
-def gate_for(choice: dict[str, Any], run: MemberRun) -> float | None:
-    """The chosen gate of the load-gated play operator (take-ups; None: the torque-sign model,
-    also where none was chosen) for a member's kind of ground."""
-    return _chosen_number(choice, run, "play_gate_take_ups")
 
 
 def play_fit_for(choice: dict[str, Any], run: MemberRun) -> float | None:

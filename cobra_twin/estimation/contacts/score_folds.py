@@ -18,7 +18,6 @@ its tests use fake rows.
 
 from __future__ import annotations
 
-import itertools
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
@@ -34,10 +33,9 @@ from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 #: hand-over periods])`` -> the fusion's objective where the play fraction is None (the detector's
 #: default hold), else the hold's objective (which also weighs the still start's first lift-off);
 #: the fourth argument (the play operator's hand-over in gait periods, None: no operator; the
-#: detector's default where not given) only where the grid has ``blends``; a fifth (the load-gated
-#: play operator's gate in take-ups, None: the torque-sign model) only where the grid has ``gates``
-#: (or ``play_fits``); a sixth (the contact constraint's gap scatter in m) only where a play fit is chosen;
-#: a seventh (its guard in m, ``play_fit_guard.falls_back``) only where a guard is
+#: detector's default where not given) only where the grid has ``blends`` (or ``play_fits``); a
+#: fifth (the contact constraint's gap scatter in m) only where a play fit is chosen; a sixth (its
+#: guard in m, ``play_fit_guard.falls_back``) only where a guard is
 RowOf = Callable[..., float]
 PROTOCOLS = ("leave-one-out", "single-train")
 
@@ -56,10 +54,9 @@ class Grid(NamedTuple):
     the kind and the best fixed mid-point as fallback (``depth``), then the still start's play fractions (``holds``;
     ``default_hold`` wins a tie); with ``blends``, the play operator's hand-overs (gait periods,
     None: no operator) chosen with the hold, the pair (``default_hold``, ``default_blend``)
-    winning a tie (see :func:`choose_kind`); with ``gates`` other than ``(None,)``, the load-gated
-    play operator's gates (take-ups; None: the torque-sign model, first in a tie), each a choice
-    of its own; so too with ``play_fits`` other than ``(None,)``, the contact constraint's gap
-    scatters (m; None: off, first in a tie; ``play_fit``), with every gate."""
+    winning a tie (see :func:`choose_kind`); with ``play_fits`` other than ``(None,)``, the
+    contact constraint's gap scatters (m; None: off, first in a tie; ``play_fit``), each a
+    choice of its own."""
 
     fixed: Sequence[GapFusion]
     depth: Callable[[str, float], Sequence[GapFusion]]
@@ -68,7 +65,6 @@ class Grid(NamedTuple):
     default_hold: float
     blends: Sequence[float | None] = ()
     default_blend: float | None = PLAY_BLEND_PERIODS
-    gates: Sequence[float | None] = (None,)
     play_fits: Sequence[float | None] = (None,)
     # the play fit's guards (m; None: no guard), each with every gap scatter
     fit_guards: Sequence[float | None] = (None,)
@@ -80,15 +76,13 @@ class KindChoice(NamedTuple):
     ``still_play_fraction``, ``hold_objective``: mean objectives over ``members``; with the
     grid's ``blends`` also ``still_play_blend_periods``), and the play operator's hand-over
     (gait periods; None: no operator; the detector's default where the grid has no ``blends``), and
-    the load-gated play operator's gate (take-ups; None: the torque-sign model), and the
-    contact constraint's gap scatter (m; None: no play fit), and its guard (m; None: none)."""
+    the contact constraint's gap scatter (m; None: no play fit), and its guard (m; None: none)."""
 
     members: tuple[str, ...]
     fusion: GapFusion
     play_fraction: float
     chosen: dict[str, Any]
     blend_periods: float | None = PLAY_BLEND_PERIODS
-    play_gate: float | None = None
     play_fit: float | None = None
     play_fit_guard: float | None = None
 
@@ -146,35 +140,28 @@ def _pick(table: Sequence[tuple[Any, float]], default: Any) -> tuple[Any, float]
 
 
 def choose_kind(kind: str, names: Sequence[str], grid: Grid, row_of: RowOf) -> KindChoice:
-    """The best choice of :func:`choose_one` over ``names`` for each of the grid's gates (only
-    ``(None,)``: that one alone, ``row_of`` read without a gate); per gate ``row_of`` gets it
-    as its fifth argument, and a gate's choice is made as :func:`choose_one` makes it (with a
-    gate the operator runs from the still start, so no hand-over is chosen: None). The gates'
-    choices compete on their mean hold objective, a tie to the first (None first in
-    :data:`score_family.PLAY_GATES`); the choice's row then has ``play_gate_take_ups``. With
-    ``play_fits`` each (gate, gap scatter) pair likewise, the scatter ``row_of``'s sixth argument
-    (given only where set), the row's ``play_fit_gap_m`` (None first: ties keep it off); with
-    ``fit_guards`` each scatter also with each guard (``row_of``'s seventh argument, the row's
-    ``play_fit_guard``), in the grid's order (``score_family.FIT_GUARDS``)."""
-    if tuple(grid.gates) == (None,) and tuple(grid.play_fits) == (None,):
+    """The best choice of :func:`choose_one` over ``names`` for each of the grid's gap scatters
+    (only ``(None,)``: that one alone, ``row_of`` read without a scatter), each made as
+    :func:`choose_one` makes it, the scatter ``row_of``'s fifth argument (given only where set);
+    the choices compete on their mean hold objective, a tie to the first (None first in
+    :data:`score_family.PLAY_FITS`: ties keep the play fit off), the choice's row then has
+    ``play_fit_gap_m``; with ``fit_guards`` each scatter also with each guard (``row_of``'s sixth
+    argument, the row's ``play_fit_guard``), in the grid's order (``score_family.FIT_GUARDS``)."""
+    if tuple(grid.play_fits) == (None,):
         return choose_one(kind, names, grid, row_of)
     choices = []
-    settings = [(g, f, guard) for g, f in itertools.product(grid.gates, grid.play_fits)
-                for guard in (grid.fit_guards if f is not None else (None,))]
-    for gate, play_fit, guard in settings:
-        sub = grid._replace(gates=(None,), play_fits=(None,), fit_guards=(None,)) if gate is None else \
-            grid._replace(gates=(None,), play_fits=(None,), fit_guards=(None,), blends=(None,), default_blend=None)
-        extra = (gate,) if play_fit is None else (gate, play_fit) if guard is None else (gate, play_fit, guard)
+    settings = [(f, guard) for f in grid.play_fits for guard in (grid.fit_guards if f is not None else (None,))]
+    for play_fit, guard in settings:
+        sub = grid._replace(play_fits=(None,), fit_guards=(None,))
+        extra = () if play_fit is None else (play_fit,) if guard is None else (play_fit, guard)
 
         def setting(n: str, f: GapFusion, h: float | None, b: float | None = PLAY_BLEND_PERIODS,
                     more: tuple[float | None, ...] = extra) -> float:
             return row_of(n, f, h, b, *more)
 
         c = choose_one(kind, names, sub, setting)
-        fitted = {} if tuple(grid.play_fits) == (None,) else {"play_fit_gap_m": play_fit}
-        fitted.update({} if tuple(grid.fit_guards) == (None,) else {"play_fit_guard": guard})
-        choices.append(c._replace(play_gate=gate, play_fit=play_fit, play_fit_guard=guard,
-                                  chosen={**c.chosen, "play_gate_take_ups": gate, **fitted}))
+        fitted = {"play_fit_gap_m": play_fit, **({} if tuple(grid.fit_guards) == (None,) else {"play_fit_guard": guard})}
+        choices.append(c._replace(play_fit=play_fit, play_fit_guard=guard, chosen={**c.chosen, **fitted}))
     # max() keeps the first of equal objectives: a tie goes to the grid's order
     return max(choices, key=lambda c: float(c.chosen["hold_objective"]))
 
@@ -226,11 +213,10 @@ def stability(choices: Sequence[tuple[str, KindChoice]]) -> dict[str, dict[str, 
     out: dict[str, dict[str, Any]] = {}
     for kind in sorted({k for k, _ in choices}):
         mine = [c for k, c in choices if k == kind]
-        keys = [(c.fusion, c.play_fraction, c.blend_periods, c.play_gate, c.play_fit, c.play_fit_guard) for c in mine]
+        keys = [(c.fusion, c.play_fraction, c.blend_periods, c.play_fit, c.play_fit_guard) for c in mine]
         common, n_common = Counter(keys).most_common(1)[0]
         rows = [{**fusion_fields(c.fusion), "still_play_fraction": c.play_fraction,
                  "still_play_blend_periods": c.blend_periods,
-                 **({} if c.play_gate is None else {"play_gate_take_ups": c.play_gate}),
                  **({} if c.play_fit is None else {"play_fit_gap_m": c.play_fit}),
                  **({} if c.play_fit_guard is None else {"play_fit_guard": c.play_fit_guard})} for c in mine]
         # every constant any fold's fusion has (a fusion type of the study may add some; None where absent)
@@ -239,9 +225,8 @@ def stability(choices: Sequence[tuple[str, KindChoice]]) -> dict[str, dict[str, 
         out[kind] = {"folds": len(mine), "distinct": len(set(keys)), "same_as_most_common": n_common,
                      "most_common": {**fusion_fields(common[0]), "still_play_fraction": common[1],
                                      "still_play_blend_periods": common[2],
-                                     **({} if common[3] is None else {"play_gate_take_ups": common[3]}),
-                                     **({} if common[4] is None else {"play_fit_gap_m": common[4]}),
-                                     **({} if common[5] is None else {"play_fit_guard": common[5]})},
+                                     **({} if common[3] is None else {"play_fit_gap_m": common[3]}),
+                                     **({} if common[4] is None else {"play_fit_guard": common[4]})},
                      "per_constant": per_constant}
     return out
 

@@ -91,7 +91,7 @@ the per-link gap bias was not built into the detector (no ``link_bias`` module, 
 field, no study option: the truth-free offset loses on the shipped and on the folds' detectors
 alike, and even the truth's own offset brings one member to 0.8 at the cost of state F1 and duty
 on most): what the onsets need is the link angle at the touch-down, a model of
-the play over time (``play_models``), not a constant per link.
+the play over time (``play_fit``), not a constant per link.
 """
 
 from __future__ import annotations

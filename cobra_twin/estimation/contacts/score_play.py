@@ -1,16 +1,18 @@
 """How far each model of the gear play leaves the link angles from the truth (scoring only).
 
 Reads the family's true link angles (``score_family.true_link_angles``) and true stance: an
-evaluation module. :func:`angle_errors` gives, per model of ``play_models`` (and the
-torque-sign model of ``inputs.backlash_corrected``), the RMS link-angle error over the gait
+evaluation module. :func:`angle_errors` gives, for the torque-sign model of
+``inputs.backlash_corrected`` and the play operator over the whole trial (``still.play_operator``),
+each also with the rotor's inertia taken out of the torque (:func:`gear_torque`), the RMS link-angle error over the gait
 after the still start's play operator has handed over (``still.hold_s`` plus a quarter
 period on), over all joints, and within ``near_s`` of the true stance onsets of the two links
 a joint joins; raw and low-passed as the detector conditions its motion (3 Hz).
 
 Measured (``benchmarks/play_angles.py``, branch playop from main d7a3225; imu motion; from the
 still start's hold plus a quarter period; RMS deg over the gait / within 0.3 s of the true
-onsets; ``gated_g``: the load-gated operator at ``g`` take-ups, ``g x 0.3`` N m; ``+J``: with the
-argued rotor inertia, :data:`ROTOR_INERTIA_ARGUED_KGM2`, taken out of the torque)::
+onsets; ``gated_g``: the load-gated operator at ``g`` take-ups, ``g x 0.3`` N m, since removed
+(its record is in ``still``; ``git checkout 6568676`` measures these columns again); ``+J``: with
+the argued rotor inertia, :data:`ROTOR_INERTIA_ARGUED_KGM2`, taken out of the torque)::
 
     member (play, deg)      torque-sign  operator   gated_0.5  gated_1    gated_2    gated_4    gated_1+J
     rigid_nominal (6.0)     2.46/2.31    3.45/3.82  2.63/2.47  2.24/2.23  1.98/2.00  2.56/2.69  2.23/2.23
@@ -50,18 +52,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cobra_twin.contract import GRAVITY_MPS2
-from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, backlash_corrected, condition_motion
-from cobra_twin.estimation.contacts.play_models import gear_torque, load_gated_angles, play_operator
+from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.inputs import backlash_corrected, condition_motion
 from cobra_twin.estimation.contacts.residual import MotionInput
 from cobra_twin.estimation.contacts.score_family import FamilyLog, read_member, true_link_angles
 from cobra_twin.estimation.contacts.score_stance import StanceRule, edges, true_stance
-from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS, find_still_start
+from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS, find_still_start, play_operator
 from cobra_twin.ingest import open_trial
 
 FloatArray = NDArray[np.float64]
 
-#: the gates of the load-gated operator measured, in units of the torque-sign model's take-up
-GATE_TAKE_UPS = (0.5, 1.0, 2.0, 4.0)
 #: the reflected rotor inertia of the physical argument (kg m^2): a coreless rotor of ~1e-7
 #: kg m^2 times the gear ratio 272.5 squared; the servo model does not carry one
 ROTOR_INERTIA_ARGUED_KGM2 = 1.0e-7 * 272.5**2
@@ -69,17 +69,27 @@ ROTOR_INERTIA_ARGUED_KGM2 = 1.0e-7 * 272.5**2
 NEAR_ONSET_S = 0.3
 
 
+def gear_torque(t_s: FloatArray, q_shaft_rad: FloatArray, tau_nm: FloatArray, rotor_inertia_kgm2: float) -> FloatArray:
+    """The torque (N, J) N m crossing the gear: ``tau_nm`` less the rotor's inertia (at the
+    output, kg m^2) times the shaft's acceleration (second central difference of the shaft
+    angles at ``t_s`` (N,)). ``tau_nm`` is taken to have the gear friction out already (the log's
+    torque is the motor current's less the servo model's gear friction at the shaft rate,
+    ``ServoModel.torque_from_current``, at ingest; the servo model carries no rotor inertia)."""
+    if rotor_inertia_kgm2 < 0:
+        raise ContactError(f"rotor inertia {rotor_inertia_kgm2} kg m^2 must be >= 0")
+    if rotor_inertia_kgm2 == 0 or len(t_s) < 3:
+        return tau_nm
+    acc = np.gradient(np.gradient(q_shaft_rad, t_s, axis=0), t_s, axis=0)
+    out: FloatArray = tau_nm - rotor_inertia_kgm2 * acc
+    return out
+
+
 def candidate_angles(motion: MotionInput, play_rad: float, link0_rad: FloatArray) -> dict[str, FloatArray]:
     """Link angles (N, J) of every candidate model, by name, from the motion's shafts and torques."""
-    q, tau = motion.q_rad, motion.tau_nm
-    out = {"torque_sign": backlash_corrected(motion, play_rad).q_rad,
-           "operator": play_operator(q, play_rad, link0_rad)}
-    for g in GATE_TAKE_UPS:
-        out[f"gated_{g:g}"] = load_gated_angles(q, tau, play_rad, g * TAKE_UP_NM, link0_rad)
-    tau_gear = gear_torque(motion.t_s, q, tau, ROTOR_INERTIA_ARGUED_KGM2)
-    out["gated_1_inertia"] = load_gated_angles(q, tau_gear, play_rad, TAKE_UP_NM, link0_rad)
-    out["torque_sign_inertia"] = backlash_corrected(replace(motion, tau_nm=tau_gear), play_rad).q_rad
-    return out
+    tau_gear = gear_torque(motion.t_s, motion.q_rad, motion.tau_nm, ROTOR_INERTIA_ARGUED_KGM2)
+    return {"torque_sign": backlash_corrected(motion, play_rad).q_rad,
+            "operator": play_operator(motion.q_rad, play_rad, link0_rad),
+            "torque_sign_inertia": backlash_corrected(replace(motion, tau_nm=tau_gear), play_rad).q_rad}
 
 
 def near_onsets(t_s: FloatArray, onsets: list[FloatArray], n_joints: int, near_s: float) -> NDArray[np.bool_]:

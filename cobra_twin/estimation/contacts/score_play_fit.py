@@ -49,7 +49,7 @@ motion; angles deg, gaps mm; ``fit_s``: the contact constraint at a gap scatter 
 (``rigid_stiff_round`` has no play.) The angles come little nearer (0.0-0.14 deg over all
 joints; the yaw joints, which do not move the heights, hardly at all), the gaps 2-3 times
 nearer on every member with 6-9 deg of play. In a scratch script of the same session (not
-kept), the load-gated operator (``play_models``, 1 and 2 take-ups), 0.1-0.5 deg nearer in
+kept), the load-gated operator (removed, see ``still``; 1 and 2 take-ups), 0.1-0.5 deg nearer in
 angle, put the gaps further from the truth's (RMS 16-29 mm against the torque-sign model's
 15-18): likely why its angle gain did not carry to the onsets; and the true link angles left
 the loaded links' lowest points 4.5 mm apart in height per sample (``rigid_nominal``; 10 mm

@@ -73,7 +73,6 @@ from cobra_twin.estimation.contacts.score_family import (
     force_fit,
     fusion_for,
     blend_for,
-    gate_for,
     play_fit_for,
     play_fit_guard_for,
     grid,
@@ -158,52 +157,44 @@ class GridRows:
         self._runs = {r.member.name: r for r in runs}
         self._fit_of = fit_of
         self._play_gap_sigma = play_gap_sigma  # the fits carry the gaps' play uncertainty (``play_sigma`` rows)
-        self._fits: dict[tuple[str, float | None, float | None, float | None, float | None], ForceFit] = {}
+        self._fits: dict[tuple[str, float | None, float | None, float | None], ForceFit] = {}
         self._true: dict[str, BoolArray] = {}
-        self._rows: dict[tuple[str, GapFusion, float | None, float | None, float | None, float | None,
-                               float | None], float] = {}
+        self._rows: dict[tuple[str, GapFusion, float | None, float | None, float | None, float | None], float] = {}
         self.cpu_s = 0.0
 
     def fit(self, name: str, play_fraction: float | None, blend_periods: float | None,
-            play_gate: float | None = None, play_fit: float | None = None,
-            play_fit_guard: float | None = None) -> ForceFit:
-        """The member's force fit with this hold and hand-over (with a load-gated operator's
-        ``play_gate``: neither is read, one fit per gate; with the contact constraint's
+            play_fit: float | None = None, play_fit_guard: float | None = None) -> ForceFit:
+        """The member's force fit with this hold and hand-over (with the contact constraint's
         ``play_fit``, a second pass from the fit without it; with its guard ``play_fit_guard``,
         that second pass or, where the guard refuses it, the first: ``play_fit_guard.falls_back``),
         once per fit setting."""
         if play_fit is not None and play_fit_guard is not None:
-            full = self.fit(name, play_fraction, blend_periods, play_gate, play_fit)
-            return self.fit(name, play_fraction, blend_periods, play_gate) \
-                if falls_back(full.play_misfit, play_fit_guard) else full
-        if self._fit_of is not None and (blend_periods != PLAY_BLEND_PERIODS or play_gate is not None
-                                         or play_fit is not None):
+            full = self.fit(name, play_fraction, blend_periods, play_fit)
+            return self.fit(name, play_fraction, blend_periods) if falls_back(full.play_misfit, play_fit_guard) \
+                else full
+        if self._fit_of is not None and (blend_periods != PLAY_BLEND_PERIODS or play_fit is not None):
             raise ContactError(f"hand-over {blend_periods} with a study's own fit; its rows are for the detector's "
                                f"default {PLAY_BLEND_PERIODS:.3f} only (use GridRows without fit_of)")
-        if play_gate is not None:
-            blend_periods = None
         hold = None if blend_periods is None or self._fit_of is not None else \
             PLAY_FRACTION if play_fraction is None else play_fraction
-        key = (name, hold, blend_periods, play_gate, play_fit)
+        key = (name, hold, blend_periods, play_fit)
         if key not in self._fits:
             run = self._runs[name]
-            gate: dict[str, Any] = {} if play_gate is None else {"play_gate": play_gate}  # only where set (see __call__)
+            fitted: dict[str, Any] = {}
             if play_fit is not None:  # its first pass is the fit without it
-                gate.update(play_fit=play_fit, first=self.fit(name, play_fraction, blend_periods, play_gate))
+                fitted.update(play_fit=play_fit, first=self.fit(name, play_fraction, blend_periods))
             self._fits[key] = self._fit_of(run) if self._fit_of is not None else force_fit(run, hold, blend_periods,
-                                                                                          self._play_gap_sigma, **gate)
+                                                                                          self._play_gap_sigma, **fitted)
         return self._fits[key]
 
     def __call__(self, name: str, fusion: GapFusion, play_fraction: float | None,
-                 blend_periods: float | None = PLAY_BLEND_PERIODS, play_gate: float | None = None,
-                 play_fit: float | None = None, play_fit_guard: float | None = None) -> float:
+                 blend_periods: float | None = PLAY_BLEND_PERIODS, play_fit: float | None = None,
+                 play_fit_guard: float | None = None) -> float:
         c0, run = time.process_time(), self._runs[name]
-        fit = self.fit(name, play_fraction, blend_periods, play_gate, play_fit, play_fit_guard)
-        key = (name, _decided_as(fusion, fit), play_fraction, blend_periods, play_gate, play_fit, play_fit_guard)
+        fit = self.fit(name, play_fraction, blend_periods, play_fit, play_fit_guard)
+        key = (name, _decided_as(fusion, fit), play_fraction, blend_periods, play_fit, play_fit_guard)
         if key not in self._rows:
-            # the gate passed only where set: without one, detect is called as before the option
             est, _ = detect(run, MAIN, fusion, play_fraction, fit, blend_periods,
-                            **({} if play_gate is None else {"play_gate": play_gate}),
                             **({} if play_fit is None else {"play_fit": play_fit}),
                             **({} if play_fit_guard is None else {"play_fit_guard": play_fit_guard}))
             if name not in self._true:
@@ -260,7 +251,7 @@ def score_member(run: MemberRun, choice: dict[str, Any]) -> tuple[dict[str, Any]
     its per-member entry (checks, observer and baseline figures, onset misses, the truth's
     ceiling) and its two rows (observer, baseline); the lines printed on stderr."""
     est, cpu = timed(run, MAIN, fusion_for(choice, run), play_fraction_for(choice, run), blend_for(choice, run),
-                     gate_for(choice, run), play_fit_for(choice, run), play_fit_guard_for(choice, run))
+                     play_fit_for(choice, run), play_fit_guard_for(choice, run))
     main = scores(run, est, cpu)
     base = scores(run, *detect(run, BASELINE))
     misses = diagnose_onsets(est.state, est.t_s, run.truth, run.mass_kg, run.period_s, t_from_s=SKIP_S)
@@ -282,7 +273,6 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
                     joint_truth: bool = False, protocol: str = "leave-one-out",
                     rigid_calibration: bool = False,
                     shipped_blend_periods: float | None = PLAY_BLEND_PERIODS, play_sigma: bool = False,
-                    play_gate: bool = False, shipped_play_gate: float | None = None,
                     play_fit: bool = True, shipped_play_fit: float | None = SHIPPED_PLAY_FIT_GAP_M,
                     play_fit_plane: str = "level", play_fit_guard: bool = True,
                     shipped_play_fit_guard: float | None = SHIPPED_PLAY_FIT_GUARD_M, junction: bool = False,
@@ -296,9 +286,6 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     hand-over the ``shipped`` part scores (:func:`score_shipped`; the detector's default);
     ``play_sigma``: the grid also offers every fusion with the gaps' play uncertainty
     (``play_gap``; off by default: ``analyze`` does not ship it, see its module doc);
-    ``play_gate``: the grid also offers the load-gated play operator at each of
-    ``score_family.PLAY_GATES`` (``play_models``; off by default, not shipped);
-    ``shipped_play_gate``: the ``shipped`` part scored with that gate (take-ups; None: as shipped);
     ``play_fit``: the grid also offers the contact constraint's link angles at each of
     ``score_family.PLAY_FITS`` (``play_fit``, off among them); ``shipped_play_fit``: the
     ``shipped`` part scored with the contact constraint at that gap scatter (m; None: off; the
@@ -314,7 +301,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     by_name = {r.member.name: r for r in runs}
     folds = folds_for(protocol, [(r.member.name, kind_of(r), r.member.train) for r in runs])
     c_read, rows_of, the_grid = time.process_time(), GridRows(runs, play_gap_sigma=play_sigma), \
-        grid(rigid_calibration, blends=True, plays=play_sigma, gates=play_gate, fits=play_fit, guards=play_fit_guard)
+        grid(rigid_calibration, blends=True, plays=play_sigma, fits=play_fit, guards=play_fit_guard)
     jrows = JunctionRows(runs, lambda rs: GridRows(rs, play_gap_sigma=play_sigma)) if junction else None
     rows_of = rows_of if jrows is None else jrows.rows[None]  # the rows without the model: the margin None's
 
@@ -339,7 +326,7 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     if rows_path is not None:
         rows_path.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     summary = summarize_study(logs, protocol, list(zip(folds, fold_choices)), per_member, on_all)
-    summary["shipped"] = score_shipped(runs, per_member, shipped_blend_periods, shipped_play_gate, shipped_play_fit,
+    summary["shipped"] = score_shipped(runs, per_member, shipped_blend_periods, shipped_play_fit,
                                        shipped_play_fit_guard, shipped_junction)
     for ground, o in summary["hold_objective"].items():
         print(f"{ground}: hold objective chosen by {o['train_mean']:.3f} on the training members, "
@@ -361,7 +348,7 @@ SHIPPED_FIGURES = ("state_f1_1pct", "state_f1_2pct", "state_f1_5pct", "onset_f1_
 
 
 def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
-                  blend_periods: float | None = PLAY_BLEND_PERIODS, play_gate: float | None = None,
+                  blend_periods: float | None = PLAY_BLEND_PERIODS,
                   play_fit: float | None = SHIPPED_PLAY_FIT_GAP_M,
                   play_fit_guard: float | None = SHIPPED_PLAY_FIT_GUARD_M,
                   junction: float | None = None) -> dict[str, Any]:
@@ -373,8 +360,7 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
     family's figures, see ``play_fit_guard``).
     ``per_member``: the study's entries, whose baseline rows are reused where present;
     ``blend_periods``: the play operator's hand-over (the detector's default
-    ``still.PLAY_BLEND_PERIODS``; another to score the shipped detector with it); ``play_gate``:
-    the shipped detector with the load-gated play operator at that gate (take-ups; None: off);
+    ``still.PLAY_BLEND_PERIODS``; another to score the shipped detector with it);
     ``play_fit``: with the contact constraint's link angles at that gap scatter (m; None: off);
     ``play_fit_guard``: its guard (m; None: none); ``junction``: with the junction model at that
     margin (m; None: off; ``junction``). The tag of each printed line names only what differs
@@ -383,7 +369,6 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
     for run in runs:
         params = {**{k: v for k, v in run.params.items() if k != "rigid_calibration"},
                   "still_play_blend_periods": blend_periods,
-                  **({} if play_gate is None else {"play_gate_take_ups": play_gate}),
                   **({} if play_fit is None else {"play_fit_gap_m": play_fit}),
                   **({} if play_fit_guard is None else {"play_fit_guard": play_fit_guard}),
                   **({} if junction is None else {"isolation": IsolationConfig(junction_margin_m=junction)})}
@@ -395,7 +380,6 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
         out[name] = {"ground": run.member.ground, "checks": checks(row, base), "hold_objective": hold_objective(row),
                      **{k: row[k] for k in SHIPPED_FIGURES}}
         tag = ('' if blend_periods == PLAY_BLEND_PERIODS else f' @{blend_periods}') + \
-            ('' if play_gate is None else f' gate {play_gate:g}') + \
             ('' if play_fit == SHIPPED_PLAY_FIT_GAP_M else f' fit {play_fit}') + \
             ('' if play_fit_guard == SHIPPED_PLAY_FIT_GUARD_M else f' guard {play_fit_guard}') + \
             ('' if junction is None else f' junction {junction:g}')
@@ -405,7 +389,7 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
              for g in sorted({d["ground"] for d in out.values()})}
     return {"constants": {kind: fusion_fields(f) for kind, f in GAP_FUSION.items()},
             "still_play_fraction": PLAY_FRACTION, "still_play_blend_periods": blend_periods,
-            "play_gate_take_ups": play_gate, **({} if play_fit is None else {"play_fit_gap_m": play_fit}),
+            **({} if play_fit is None else {"play_fit_gap_m": play_fit}),
             **({} if play_fit_guard is None else {"play_fit_guard": play_fit_guard}),
             **({} if junction is None else {"junction_margin_m": junction}),
             "per_member": out,

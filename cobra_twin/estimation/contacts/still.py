@@ -22,8 +22,28 @@ them with the shafts, the torques being small: on the stand-in family the kinema
 rises by 1-2 cm on links that are still down and falls again as they lift, and on sand, where
 the gap's mid-point is centimetres, the decoder held stance 0.1-0.3 s past the gait's first
 lift-offs. From a straight still start the detector's force fit reads the link angles of the
-play operator instead (:func:`play_operator_angles`: the links lie straight until their shafts
-meet them), handed back to the torque-sign model after the hold.
+play operator instead (:func:`play_operator_angles`, :func:`play_operator`: the links lie
+straight until their shafts meet them), handed back to the torque-sign model after the hold.
+
+A third model of the play over the whole gait was a study option and is removed: the load-gated
+play operator (the operator while ``|tau|`` is at most a gate, the link on the loaded side
+``q_shaft - (b / 2) sign(tau)`` once ``|tau|`` passes it; the detector's ``play_gate_take_ups``,
+the study's gates None / 1 / 2 take-ups of ``inputs.TAKE_UP_NM``, each with its own force fits).
+Its link angles were the nearest to the family's true ones (0.0-0.5 deg RMS below the torque-sign
+model's 2.1-2.8 deg with 6-9 deg of play; this operator over the whole gait the furthest, 3.4-5.2),
+but held out (branch playop from main d7a3225, leave-one-out) 9 of the 11 folds kept the
+torque-sign model on their training members; the ``ripples`` and ``sand_firm_light`` folds chose
+1 take-up (training hold objective 2.093 -> 2.119, 2.092 -> 2.233) and held out both fell:
+``ripples`` state F1 at 2 % / onset F1 within 5 % of the period / lift-off F1 / duty error
+.888/.64/.69/.023 -> .867/.50/.63/.010, ``sand_firm_light`` .949/.67/.62/.016 -> .774/.09/.04/.351
+(first lift-off +60 -> +1360 ms). Targets met, of 11 (without -> with): state F1 at 1 / 2 / 5 %
+11 / 11 / 10 -> 10 / 10 / 9, onset 0 -> 0, duty 8 -> 7, first lift-off 9 -> 8, beats the baseline
+7 -> 7; mean held-out hold objective rigid 1.998 -> 1.966, sand 1.884 -> 1.297. The shipped
+detector with the gate on (1 / 2 take-ups) was worse than without: mean hold objective rigid
+1.909 -> 1.875 / 1.766, sand 2.028 -> 1.677 / 1.957; targets met 1 onset, 7 duty, 10 first
+lift-off -> 0 / 1, 6 / 6, 7 / 9. The contact constraint's play fit (``play_fit``, shipped with
+``play_fit_guard``) supersedes it. Removed on branch dropgate; reproduce with ``git checkout 6568676``
+and ``benchmarks/contact_accuracy.py --leave-out --play-gate``.
 """
 
 from __future__ import annotations
@@ -34,7 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from cobra_twin.estimation.contacts.play_models import play_operator
+from cobra_twin.errors import ContactError
 
 FloatArray = NDArray[np.float64]
 
@@ -101,6 +121,28 @@ def play_taken_up_s(t_s: FloatArray, q_rad: FloatArray, rest_rad: FloatArray, th
     after = t_s >= end_s
     moved = np.flatnonzero(after & (np.abs(q_rad - rest_rad) > np.maximum(threshold_rad, play_rad)).any(axis=1))
     return float(t_s[moved[0]]) if moved.size else end_s
+
+
+def play_operator(q_shaft_rad: FloatArray, play_rad: float, link0_rad: FloatArray | None = None) -> FloatArray:
+    """Link angles (N, J) rad of the play (backlash) operator from shaft angles ``q_shaft_rad`` (N, J).
+
+    ``link = clip(link_prev, q_shaft - b/2, q_shaft + b/2)`` with ``b`` = ``play_rad``, from
+    ``link0_rad`` (J,) (None: the first shaft angles, the play centred): the link stays where
+    it lies until its shaft meets it from one side and then is dragged; exact for a link that
+    does not move unless driven (no load, no inertia), as at a straight still start.
+    """
+    if q_shaft_rad.ndim != 2:
+        raise ContactError(f"shaft angles have shape {q_shaft_rad.shape}; give (N, J)")
+    if not 0 <= play_rad < np.radians(20.0):
+        raise ContactError(f"play {np.degrees(play_rad):.1f} deg is outside [0, 20) deg")
+    half = 0.5 * play_rad
+    link = (q_shaft_rad[0] if link0_rad is None else np.asarray(link0_rad, float)).copy()
+    out = np.empty_like(q_shaft_rad)
+    lo, hi = q_shaft_rad - half, q_shaft_rad + half
+    for i in range(len(q_shaft_rad)):
+        link = np.minimum(np.maximum(link, lo[i]), hi[i])
+        out[i] = link
+    return out
 
 
 def play_operator_angles(t_s: FloatArray, q_shaft_rad: FloatArray, q_loaded_rad: FloatArray, still: StillStart,

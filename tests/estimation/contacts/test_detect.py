@@ -128,32 +128,3 @@ def test_blocks_over_time_change_no_bit_of_the_detection(monkeypatch: pytest.Mon
     for k, (a, b) in enumerate(zip(whole, blocked)):
         assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), k
     assert whole[3].any() and not whole[3].all()  # some link-samples in contact, some not
-
-
-def test_the_load_gated_play_operator_is_an_option_off_by_default() -> None:
-    """A still start lying straight, then the shafts turning 2 deg inside 5 deg of play with a
-    small torque, then a large one: the gated detector's link angles stay straight, then sit
-    half the play behind the shafts; the default keeps the torque-sign model."""
-    from cobra_twin.estimation.contacts.inputs import TAKE_UP_NM, backlash_corrected
-    from cobra_twin.estimation.contacts.play_models import load_gated_angles
-
-    model, play = ChainModel.from_spec(COBRA), np.radians(5.0)
-    tau = np.zeros((300, 11))
-    tau[150:200] = 0.1
-    tau[200:] = 3.0
-    motion = _motion(tau)
-    q = np.zeros((300, 11))
-    q[100:] = np.radians(np.linspace(0.0, 2.0, 200))[:, None]
-    motion = MotionInput(motion.t_s, q, np.gradient(q, motion.t_s, axis=0), tau, motion.R_world_head,
-                         motion.w_world_radps, motion.v_world_mps)
-    gated = make_detector("observer", model, backlash_rad=play, play_gate_take_ups=1.0)
-    links = gated._link_angles(motion).q_rad  # type: ignore[attr-defined]
-    np.testing.assert_array_equal(links[:200], 0.0)  # inside the play at small torque: the links stay straight
-    np.testing.assert_allclose(links[200:], q[200:] - 0.5 * play)
-    np.testing.assert_array_equal(links, load_gated_angles(q, tau, play, TAKE_UP_NM, np.zeros(11)))
-    plain = make_detector("observer", model, backlash_rad=play)
-    assert plain.play_gate_take_ups is None  # type: ignore[attr-defined]
-    np.testing.assert_array_equal(plain._link_angles(motion).q_rad,  # type: ignore[attr-defined]
-                                  plain._play_taken_up(motion, backlash_corrected(motion, play)).q_rad)  # type: ignore[attr-defined]
-    with pytest.raises(ContactError, match="play gate"):
-        make_detector("observer", model, play_gate_take_ups=0.0)

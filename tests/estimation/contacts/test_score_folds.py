@@ -173,34 +173,8 @@ def test_the_fusion_is_chosen_without_the_operator_and_the_hold_with_the_hand_ov
     assert "still_play_blend_periods" not in plain.chosen and plain.blend_periods == PLAY_BLEND_PERIODS
 
 
-class GatedRows:
-    """Objectives that depend on the load-gated operator's gate alone (hand-over ignored)."""
-
-    def __init__(self, by_gate: Mapping[float | None, float]) -> None:
-        self.by_gate = by_gate
-        self.blends: set[float | None] = set()
-
-    def __call__(self, name: str, fusion: GapFusion, play: float | None, blend: float | None = None,
-                 gate: float | None = None) -> float:
-        if gate is not None:
-            self.blends.add(blend)
-        return self.by_gate[gate]
-
-
-def test_the_gates_compete_on_their_hold_objective_and_a_tie_keeps_the_torque_sign_model() -> None:
-    grid = GRID._replace(blends=(None, PLAY_BLEND_PERIODS), gates=(None, 1.0, 2.0))
-    rows = GatedRows({None: 0.5, 1.0: 0.7, 2.0: 0.6})
-    c = choose_kind("rigid", ("a", "b"), grid, rows)
-    assert (c.play_gate, c.chosen["play_gate_take_ups"]) == (1.0, 1.0)
-    assert c.blend_periods is None and rows.blends == {None}  # a gated operator chooses no hand-over
-    tie = choose_kind("rigid", ("a",), grid, GatedRows({None: 0.5, 1.0: 0.5, 2.0: 0.5}))
-    assert tie.play_gate is None and tie.chosen["play_gate_take_ups"] is None
-    plain = choose_kind("rigid", ("a",), GRID, FakeRows({}, {}))
-    assert plain.play_gate is None and "play_gate_take_ups" not in plain.chosen
-
-
 class FittedRows:
-    """Objectives that depend on the contact constraint's gap scatter alone (the sixth
+    """Objectives that depend on the contact constraint's gap scatter alone (the fifth
     argument, given only where a play fit is set); records the settings read."""
 
     def __init__(self, by_fit: Mapping[float | None, float]) -> None:
@@ -210,16 +184,16 @@ class FittedRows:
     def __call__(self, name: str, fusion: GapFusion, play: float | None, blend: float | None = None,
                  *more: float | None) -> float:
         self.settings.add(more)
-        return self.by_fit[more[1] if len(more) > 1 else None]
+        return self.by_fit[more[0] if more else None]
 
 
 def test_the_play_fits_compete_on_their_hold_objective_and_a_tie_keeps_them_off() -> None:
     grid = GRID._replace(blends=(None, PLAY_BLEND_PERIODS), play_fits=(None, 0.005, 0.01))
     rows = FittedRows({None: 0.5, 0.005: 0.7, 0.01: 0.6})
     c = choose_kind("rigid", ("a", "b"), grid, rows)
-    assert (c.play_fit, c.chosen["play_fit_gap_m"]) == (0.005, 0.005) and c.play_gate is None
+    assert (c.play_fit, c.chosen["play_fit_gap_m"]) == (0.005, 0.005)
     assert c.blend_periods == PLAY_BLEND_PERIODS  # with a play fit the hand-over is still chosen
-    assert rows.settings == {(None,), (None, 0.005), (None, 0.01)}  # off: read without a scatter
+    assert rows.settings == {(), (0.005,), (0.01,)}  # off: read without a scatter
     tie = choose_kind("rigid", ("a",), grid, FittedRows({None: 0.5, 0.005: 0.5, 0.01: 0.5}))
     assert tie.play_fit is None and tie.chosen["play_fit_gap_m"] is None
     st = stability([("rigid", c), ("rigid", tie)])["rigid"]
@@ -229,7 +203,7 @@ def test_the_play_fits_compete_on_their_hold_objective_and_a_tie_keeps_them_off(
 
 
 class GuardedRows:
-    """Objectives of (gap scatter, guard) settings (the sixth and seventh arguments, each given
+    """Objectives of (gap scatter, guard) settings (the fifth and sixth arguments, each given
     only where set); records the settings read."""
 
     def __init__(self, by_setting: Mapping[tuple[float | None, float | None], float]) -> None:
@@ -239,7 +213,7 @@ class GuardedRows:
     def __call__(self, name: str, fusion: GapFusion, play: float | None, blend: float | None = None,
                  *more: float | None) -> float:
         self.settings.add(more)
-        fit, guard = (more[1] if len(more) > 1 else None), (more[2] if len(more) > 2 else None)
+        fit, guard = (more[0] if more else None), (more[1] if len(more) > 1 else None)
         return self.by_setting[(fit, guard)]
 
 
@@ -248,7 +222,7 @@ def test_the_play_fits_guards_compete_a_tie_keeps_the_guard_and_none_wins_only_w
     tie = GuardedRows({(None, None): 0.5, (0.005, 0.6): 0.6, (0.005, 1.0): 0.7, (0.005, None): 0.7})
     c = choose_kind("rigid", ("a",), grid, tie)
     assert (c.play_fit, c.play_fit_guard, c.chosen["play_fit_guard"]) == (0.005, 1.0, 1.0)
-    assert tie.settings == {(None,), (None, 0.005, 0.6), (None, 0.005, 1.0), (None, 0.005)}  # no guard without a fit
+    assert tie.settings == {(), (0.005, 0.6), (0.005, 1.0), (0.005,)}  # no guard without a fit
     better = choose_kind("rigid", ("a",), grid, GuardedRows({(None, None): 0.5, (0.005, 0.6): 0.6,
                                                              (0.005, 1.0): 0.7, (0.005, None): 0.71}))
     assert better.play_fit_guard is None and better.chosen["play_fit_guard"] is None

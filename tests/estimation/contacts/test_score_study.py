@@ -159,7 +159,7 @@ def test_a_guarded_play_fits_row_decides_from_the_fit_or_its_first_pass(monkeypa
     rows, runs = _grid_rows(monkeypatch, fake_fit, fake_detect)
     f1 = GapFusion(gap_mid_m=0.01, gap_scale_m=0.006)
     for name in ("a", "b"):
-        rows(name, f1, None, 0.5, None, 0.005, 0.012)
-        rows(name, f1, None, 0.5, None, 0.005)
+        rows(name, f1, None, 0.5, 0.005, 0.012)
+        rows(name, f1, None, 0.5, 0.005)
     assert fits == [("a", None), ("a", 0.005), ("b", None), ("b", 0.005)]  # the guard fits nothing of its own
     assert decided == [("a", "fitted", 0.012), ("a", "fitted", None), ("b", "first", 0.012), ("b", "fitted", None)]

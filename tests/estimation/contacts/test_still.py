@@ -5,13 +5,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
+from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.events import GapFusion, HysteresisConfig, fused_contact_state
 from cobra_twin.estimation.contacts.detect import ResidualDetector
 from cobra_twin.estimation.contacts.dynamics import ChainModel
 from cobra_twin.estimation.contacts.inputs import backlash_corrected
 from cobra_twin.estimation.contacts.residual import MotionInput
-from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS, find_still_start, play_operator_angles
+from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS, find_still_start, play_operator, play_operator_angles
 from cobra_twin.model.spec import COBRA
 
 T = np.round(np.arange(0.0, 8.0, 0.01), 6)
@@ -98,6 +100,26 @@ def test_the_play_operator_needs_a_straight_still_start_and_play() -> None:
     assert play_operator_angles(T, q, loaded, s, 0.0, 1.0) is loaded
     bent = find_still_start(T, q + math.radians(20.0), play_rad=play)
     assert not bent.straight and play_operator_angles(T, q, loaded, bent, play, 1.0) is loaded
+
+
+def test_a_shaft_reversing_inside_the_play_leaves_the_operators_link_still() -> None:
+    # the shaft turns +2 deg and back to -2 deg, inside the play (+-3 deg) of a link at 0
+    q = np.radians(np.concatenate([np.linspace(0.0, 2.0, 20), np.linspace(2.0, -2.0, 40)]))[:, None]
+    np.testing.assert_array_equal(play_operator(q, math.radians(6.0), np.zeros(1)), 0.0)
+
+
+def test_a_shaft_past_the_play_drags_the_operators_link_half_the_play_behind() -> None:
+    play = math.radians(6.0)
+    q = np.radians(np.linspace(0.0, 10.0, 101))[:, None]
+    link = play_operator(q, play, np.zeros(1))
+    dragged = q[:, 0] > 0.5 * play
+    np.testing.assert_allclose(link[dragged, 0], q[dragged, 0] - 0.5 * play)
+    np.testing.assert_array_equal(link[~dragged, 0], 0.0)
+    np.testing.assert_allclose(play_operator(np.full((5, 1), 0.1), play), 0.1)  # no start: the play centred
+    with pytest.raises(ContactError, match="play"):
+        play_operator(np.zeros((3, 1)), math.radians(25.0))
+    with pytest.raises(ContactError, match="shape"):
+        play_operator(np.zeros(3), play)
 
 
 def test_the_detector_fits_a_straight_still_starts_links_through_the_play() -> None:
