@@ -42,7 +42,7 @@ torque-sign model on their training members; the ``ripples`` and ``sand_firm_lig
 detector with the gate on (1 / 2 take-ups) was worse than without: mean hold objective rigid
 1.909 -> 1.875 / 1.766, sand 2.028 -> 1.677 / 1.957; targets met 1 onset, 7 duty, 10 first
 lift-off -> 0 / 1, 6 / 6, 7 / 9. The contact constraint's play fit (``play_fit``, shipped with
-``play_fit_guard``) supersedes it. Removed on branch dropgate; reproduce with ``git checkout 6568676``
+``play_fit_guard``) supersedes it. Removed in f29548c; reproduce with ``git checkout 6568676``
 and ``benchmarks/contact_accuracy.py --leave-out --play-gate``.
 """
 
