@@ -7,8 +7,11 @@ held out (duty error .023 -> .058), and on the 10 deg slopes its onsets fell. Th
 torque-sign angles, the fit not applied) where the loaded links lie further off one level plane
 through the trial's straight still start than the guard (:func:`still_misfit`): while a straight
 robot lies still the still start's play operator knows its link angles (``still``), so the
-loaded links' heights there show the ground's own shape. The statistic is a figure of the log
-alone; its threshold is the study's constant (``score_family.FIT_GUARDS``).
+loaded links' heights there show the ground's own shape. Where the trial has no straight still
+start, nothing shows the ground one plane and the guard falls back too (:func:`falls_back`). The
+statistic is a figure of the log alone; its threshold is the study's constant
+(``score_family.FIT_GUARDS``); ``analyze`` ships the fit with the guard at 12 mm
+(``detect.shipped_play_fit``).
 
 The statistic (``benchmarks/play_fit_guard.py``, branch guard from main 0be7440; mm; ``after``:
 the fit's own misfit over the whole trial after it, in gap scatters, ``play_fit.guard_statistic``,
