@@ -96,16 +96,19 @@ def _logs(campaign: Path) -> list[Path]:
 
 
 def evaluate_log(path: Path, skip_s: float, backlash_deg: float = 5.0,
-                 fusions: dict[str, Any] | None = None, play_fit: dict[str, float] | None = None) -> list[dict[str, Any]]:
+                 fusions: dict[str, Any] | None = None, play_fit: dict[str, float] | None = None,
+                 junction_m: float | None = None) -> list[dict[str, Any]]:
     """Every detector on one log; one row per detector (or one error row). ``fusions``: per
     kind of ground the residual detectors' gap fusion (``events.GapFusion``) in place of the
     built-in one (``--constants-from``); ``play_fit``: the residual detectors' play-fit
     parameters (``play_fit_gap_m``, ``play_fit_guard``; ``--shipped-play-fit`` and
-    ``--shipped-play-fit-guard`` on the campaign)."""
+    ``--shipped-play-fit-guard`` on the campaign); ``junction_m``: on rigid ground the junction
+    model's margin (m; ``--shipped-junction``; None: off)."""
     from cobra_twin.errors import CobraTwinError
     from cobra_twin.estimation.contacts.detect import ground_kind, make_detector
     from cobra_twin.estimation.contacts.dynamics import ChainModel
     from cobra_twin.estimation.contacts.inputs import motion_from_trial
+    from cobra_twin.estimation.contacts.isolate import IsolationConfig
     from cobra_twin.estimation.contacts.score import score_trial, truth_from_trial
     from cobra_twin.estimation.contacts.score_stance import score_stance
     from cobra_twin.ingest import open_trial
@@ -135,6 +138,8 @@ def evaluate_log(path: Path, skip_s: float, backlash_deg: float = 5.0,
             params["fusion"] = fusions[ground]
         if method != BASELINE and play_fit:
             params.update(play_fit)
+        if method != BASELINE and junction_m is not None and ground == "rigid":  # as detect.shipped_junction
+            params["isolation"] = IsolationConfig(junction_margin_m=junction_m)
         est = make_detector(method, model, **params).detect(motion, period)
         detect_s, detect_cpu_s = time.perf_counter() - t1, time.process_time() - c1
         sc = score_trial(trial, est, t_from_s=skip_s)
@@ -285,7 +290,7 @@ def leave_out_study(logs: list[Any], rows: Path | None, motion: str, joint_truth
                     shipped_play_gate: float | None = None, play_fit: bool = True,
                     shipped_play_fit: float | None = None, play_fit_plane: str = "level",
                     play_fit_guard: bool = True, shipped_play_fit_guard: float | None = None,
-                    junction: bool = False, shipped_junction: float | None = None) -> dict[str, Any]:
+                    junction: bool = True, shipped_junction: float | None = None) -> dict[str, Any]:
     from cobra_twin.estimation.contacts.score_study import leave_out_study as study
     from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS
 
@@ -401,18 +406,24 @@ def main(argv: list[str] | None = None) -> int:
                     help="--leave-out: the plane of every play fit (--play-fit, --shipped-play-fit): level in the head "
                          "attitude's world frame, or tilted as the trial's loaded links show (trial: play_fit.plane_tilt; "
                          "joint: that tilt fitted with the play offsets)")
-    ap.add_argument("--junction", action="store_true",
-                    help="--leave-out: the folds also choose the junction model's margin (on a round shell only the "
-                         "lower link's point at a joint loaded; estimation/contacts/junction.py) among "
-                         "score_family.JUNCTIONS, off first; off by default: analyze does not ship it")
-    ap.add_argument("--shipped-junction", type=float, default=None, metavar="MARGIN_M",
-                    help="--leave-out: score the shipped detector (the JSON's 'shipped') with the junction model at "
-                         "this margin (m)")
+    ap.add_argument("--junction", action=argparse.BooleanOptionalAction, default=True,
+                    help="--leave-out: the folds also choose the junction model's margin on rigid ground (on a round "
+                         "shell only the lower link's point at a joint loaded; estimation/contacts/junction.py) among "
+                         "score_family.JUNCTIONS, off first (on by default; --no-junction: the grid without it)")
+    ap.add_argument("--shipped-junction", type=metres_or_none, default="shipped", metavar="MARGIN_M",
+                    help="the shipped detector's junction model on rigid ground (--leave-out: the JSON's 'shipped'; "
+                         "without: the campaign's residual detectors) at this margin (m), none (off) or shipped (the "
+                         "default: detect.SHIPPED_JUNCTION_MARGIN_M, as analyze runs it)")
     args = ap.parse_args(argv)
-    from cobra_twin.estimation.contacts.detect import SHIPPED_PLAY_FIT_GAP_M, SHIPPED_PLAY_FIT_GUARD_M
+    from cobra_twin.estimation.contacts.detect import (
+        SHIPPED_JUNCTION_MARGIN_M,
+        SHIPPED_PLAY_FIT_GAP_M,
+        SHIPPED_PLAY_FIT_GUARD_M,
+    )
 
     args.shipped_play_fit = shipped_or(args.shipped_play_fit, SHIPPED_PLAY_FIT_GAP_M)
     args.shipped_play_fit_guard = shipped_or(args.shipped_play_fit_guard, SHIPPED_PLAY_FIT_GUARD_M)
+    args.shipped_junction = shipped_or(args.shipped_junction, SHIPPED_JUNCTION_MARGIN_M)
     if args.leave_out:
         summary = leave_out_study(family_logs(args.cache), args.rows, args.motion, args.joint_truth, args.protocol,
                                   args.rigid_calibration, args.shipped_blend_periods, args.play_sigma,
@@ -430,7 +441,8 @@ def main(argv: list[str] | None = None) -> int:
         fusions = constants_from(args.constants_from) if args.constants_from is not None else None
         play_fit = {k: v for k, v in (("play_fit_gap_m", args.shipped_play_fit),
                                       ("play_fit_guard", args.shipped_play_fit_guard)) if v is not None}
-        rows = [row for log in logs for row in evaluate_log(log, args.skip, args.backlash_deg, fusions, play_fit)]
+        rows = [row for log in logs
+                for row in evaluate_log(log, args.skip, args.backlash_deg, fusions, play_fit, args.shipped_junction)]
     if args.rows is not None:
         args.rows.write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     summary = summarize(rows)

@@ -62,6 +62,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                         "plane, then fit the forces again (default on; only where a straight still start "
                         "shows the ground one plane, see the README); --no-play-fit: the torque-sign "
                         "model's link angles alone")
+    p.add_argument("--junction", action=argparse.BooleanOptionalAction, default=True,
+                   help="on rigid ground, for a robot whose shells are round underneath (from its robot "
+                        "description), give a load at a joint only to the lower of the two links meeting there "
+                        "(default on; --no-junction: to either)")
     p.add_argument("--skip", type=float, default=1.0, metavar="S",
                    help="seconds at the start left out of the scores (settling; default 1)")
     add_strict(p)
@@ -88,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
     if args.skip < 0:
         raise ConfigError(f"--skip is {args.skip} s; give a non-negative number of seconds")
     try:
-        cfg = ContactConfig(args.method, args.ground, args.backlash_deg, play_fit=args.play_fit)
+        cfg = ContactConfig(args.method, args.ground, args.backlash_deg, play_fit=args.play_fit,
+                            junction=args.junction)
     except ContactError as err:
         raise ConfigError(f"--backlash-deg / --ground: {err}") from err
     check_out_dir(args.out)

@@ -67,15 +67,19 @@ def test_the_contact_stage_says_which_body_model_it_used(described: Trial) -> No
     assert body_model(described, ContactConfig(body="built-in"), COBRA).source == BUILT_IN
 
 
-def test_the_contact_stage_ships_the_guarded_play_fit(described: Trial) -> None:
-    """The play fit with its guard as shipped; the session's trial starts moving at once, so the
-    guard has no still start to judge the ground by and keeps the first pass, and says so."""
+def test_the_contact_stage_ships_the_guarded_play_fit_and_the_junction_model(described: Trial) -> None:
+    """The play fit with its guard and the junction model as shipped. The session's trial starts
+    moving at once, so the guard has no still start to judge the ground by and keeps the first
+    pass, and says so."""
     from cobra_twin.estimation.contacts.detect import shipped_play_fit
     from cobra_twin.estimation.contacts.stage import ContactConfig, body_model, detector_params, infer_contacts
 
     body = body_model(described, ContactConfig(), COBRA)
     assert shipped_play_fit().items() <= detector_params(ContactConfig(), described, body).items()
     assert "play_fit_gap_m" not in detector_params(ContactConfig(play_fit=False), described, body)
+    # the junction model on the rigid ground the trial names (it acts only on a round shell)
+    assert detector_params(ContactConfig(), described, body)["isolation"].junction_margin_m == 0.002
+    assert "isolation" not in detector_params(ContactConfig(junction=False), described, body)
     thr = infer_contacts(described, ContactConfig(), COBRA, 2.5).thresholds
     assert thr["play_fit_gap_m"] == 0.005 and thr["play_fit_guard"] == 0.012
     assert thr["play_fit_fell_back"] is True and thr["still_start_straight"] is False

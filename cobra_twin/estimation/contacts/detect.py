@@ -182,6 +182,21 @@ def shipped_play_fit() -> dict[str, float]:
     return {"play_fit_gap_m": SHIPPED_PLAY_FIT_GAP_M, "play_fit_guard": SHIPPED_PLAY_FIT_GUARD_M}
 
 
+#: the junction model's margin as ``analyze`` ships it on rigid ground (``stage.ContactConfig.junction``;
+#: ``junction``: only where the robot description's shell is round). Held out on the stand-in
+#: family (``benchmarks/contact_accuracy.py --leave-out``, the grid offering it on rigid ground
+#: beside the play fit) every rigid fold chose it (2 mm in 4, 1 mm in 2; 2 mm on all members),
+#: and no rigid member's figure fell; on sand it is not offered (one round member: nothing to
+#: choose it on, and shipped it scored ``sand_soft_round`` lower)
+SHIPPED_JUNCTION_MARGIN_M = 0.002
+
+
+def shipped_junction(ground: str | None) -> dict[str, IsolationConfig]:
+    """The residual detectors' keyword arguments of the junction model as shipped on ``ground``
+    (the kind of ground, ``ground_kind``): rigid ground only, else none."""
+    return {"isolation": IsolationConfig(junction_margin_m=SHIPPED_JUNCTION_MARGIN_M)} if ground == "rigid" else {}
+
+
 @dataclass(frozen=True)
 class ResidualDetector:
     """Residual (observer or inverse dynamics) + force isolation + hysteresis."""

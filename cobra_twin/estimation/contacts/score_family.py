@@ -172,7 +172,7 @@ def read_member(member: FamilyLog, motion_source: str = "imu", joint_truth: bool
     if motion_source not in MOTIONS:
         raise ContactError(f"motion source {motion_source!r}; choose one of {', '.join(MOTIONS)}")
     trial = open_trial(member.path)
-    config = ContactConfig(play_fit=False)  # the study offers the play fit through its grid
+    config = ContactConfig(play_fit=False, junction=False)  # the study offers both through its grid
     body = body_model(trial, config, COBRA)
     if motion_source == "estimate":
         estimate = estimate_trial(trial, EstimateConfig(sensors=("imu",)))

@@ -52,6 +52,7 @@ from numpy.typing import NDArray
 from cobra_twin.contract import GRAVITY_MPS2
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.detect import (
+    SHIPPED_JUNCTION_MARGIN_M,
     SHIPPED_PLAY_FIT_GAP_M,
     SHIPPED_PLAY_FIT_GUARD_M,
     ContactEstimate,
@@ -285,8 +286,8 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
                     play_gate: bool = False, shipped_play_gate: float | None = None,
                     play_fit: bool = True, shipped_play_fit: float | None = SHIPPED_PLAY_FIT_GAP_M,
                     play_fit_plane: str = "level", play_fit_guard: bool = True,
-                    shipped_play_fit_guard: float | None = SHIPPED_PLAY_FIT_GUARD_M, junction: bool = False,
-                    shipped_junction: float | None = None) -> dict[str, Any]:
+                    shipped_play_fit_guard: float | None = SHIPPED_PLAY_FIT_GUARD_M, junction: bool = True,
+                    shipped_junction: float | None = SHIPPED_JUNCTION_MARGIN_M) -> dict[str, Any]:
     """The whole study (see module doc) under ``protocol`` (one of ``score_folds.PROTOCOLS``):
     one JSON-able summary; ``joint_truth``: the oracle of :func:`read_member` (constants
     chosen and members scored on the true link angles); ``rigid_calibration``: every rigid
@@ -306,9 +307,9 @@ def leave_out_study(logs: Sequence[FamilyLog], rows_path: Path | None = None, mo
     ``play_fit.plane_tilt``); ``play_fit_guard``: with ``play_fit`` the grid also offers each
     scatter with each guard of ``score_family.FIT_GUARDS`` (``play_fit_guard.falls_back``);
     ``shipped_play_fit_guard``: the ``shipped`` part's play fit with that guard (m; None: none;
-    the default as shipped); ``junction``: the folds also choose the junction model's margin
-    (``score_junction``; off by default, not shipped); ``shipped_junction``: the ``shipped`` part
-    with the junction model at that margin (m; None: off)."""
+    the default as shipped); ``junction``: the folds also choose the junction model's margin on
+    rigid ground (``score_junction``, off among them); ``shipped_junction``: the ``shipped`` part
+    with the junction model at that margin on rigid ground (m; None: off; the default as shipped)."""
     c0 = time.process_time()
     runs = _read_all(logs, motion_source, joint_truth, rigid_calibration, play_fit_plane)
     by_name = {r.member.name: r for r in runs}
@@ -364,7 +365,7 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
                   blend_periods: float | None = PLAY_BLEND_PERIODS, play_gate: float | None = None,
                   play_fit: float | None = SHIPPED_PLAY_FIT_GAP_M,
                   play_fit_guard: float | None = SHIPPED_PLAY_FIT_GUARD_M,
-                  junction: float | None = None) -> dict[str, Any]:
+                  junction: float | None = SHIPPED_JUNCTION_MARGIN_M) -> dict[str, Any]:
     """Every member scored with the detector as ``analyze`` runs it: the built-in fusion
     constants (``events.GAP_FUSION``), the default still-start hold, the play fit with its guard
     as shipped (``detect.shipped_play_fit``), none of the study's other options. Held out
@@ -376,9 +377,9 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
     ``still.PLAY_BLEND_PERIODS``; another to score the shipped detector with it); ``play_gate``:
     the shipped detector with the load-gated play operator at that gate (take-ups; None: off);
     ``play_fit``: with the contact constraint's link angles at that gap scatter (m; None: off);
-    ``play_fit_guard``: its guard (m; None: none); ``junction``: with the junction model at that
-    margin (m; None: off; ``junction``). The tag of each printed line names only what differs
-    from the shipped detector."""
+    ``play_fit_guard``: its guard (m; None: none); ``junction``: on the rigid members, with the
+    junction model at that margin (m; None: off; ``junction``, ``detect.shipped_junction``). The
+    tag of each printed line names only what differs from the shipped detector."""
     out: dict[str, Any] = {}
     for run in runs:
         params = {**{k: v for k, v in run.params.items() if k != "rigid_calibration"},
@@ -386,7 +387,8 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
                   **({} if play_gate is None else {"play_gate_take_ups": play_gate}),
                   **({} if play_fit is None else {"play_fit_gap_m": play_fit}),
                   **({} if play_fit_guard is None else {"play_fit_guard": play_fit_guard}),
-                  **({} if junction is None else {"isolation": IsolationConfig(junction_margin_m=junction)})}
+                  **({} if junction is None or run.params.get("ground") != "rigid"
+                     else {"isolation": IsolationConfig(junction_margin_m=junction)})}
         c0 = time.process_time()
         est = make_detector(MAIN, run.model, **params).detect(run.motion, run.period_s)
         row = scores(run, est, time.process_time() - c0)
@@ -398,7 +400,7 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
             ('' if play_gate is None else f' gate {play_gate:g}') + \
             ('' if play_fit == SHIPPED_PLAY_FIT_GAP_M else f' fit {play_fit}') + \
             ('' if play_fit_guard == SHIPPED_PLAY_FIT_GUARD_M else f' guard {play_fit_guard}') + \
-            ('' if junction is None else f' junction {junction:g}')
+            ('' if junction == SHIPPED_JUNCTION_MARGIN_M else f' junction {junction}')
         print(f"shipped{tag}   " + member_line(row),
               file=sys.stderr)
     means = {g: float(np.mean([d["hold_objective"] for d in out.values() if d["ground"] == g]))

@@ -10,7 +10,14 @@ from typing import Any
 import numpy as np
 
 from cobra_twin.errors import ContactError
-from cobra_twin.estimation.contacts.detect import DETECTORS, ContactEstimate, ground_kind, make_detector, shipped_play_fit
+from cobra_twin.estimation.contacts.detect import (
+    DETECTORS,
+    ContactEstimate,
+    ground_kind,
+    make_detector,
+    shipped_junction,
+    shipped_play_fit,
+)
 from cobra_twin.estimation.contacts.dynamics import ChainModel, quat_xyzw_to_matrix
 from cobra_twin.estimation.contacts.inputs import (
     IMU_RATE_COLUMNS,
@@ -41,7 +48,9 @@ class ContactConfig:
     one, else the spec given) or ``built-in`` (always the spec given). ``play_fit``: the link
     angles behind the play refitted to the contact constraint, with its guard
     (``detect.shipped_play_fit``: only where a straight still start shows the ground one plane);
-    False: the torque-sign model's angles alone.
+    False: the torque-sign model's angles alone. ``junction``: on rigid ground, on a round shell,
+    a load at a joint given only to the lower of the two links meeting there
+    (``detect.shipped_junction``, ``junction``); False: to either.
     """
 
     method: str = "observer"
@@ -49,6 +58,7 @@ class ContactConfig:
     backlash_deg: float | None = None
     body: str = "auto"
     play_fit: bool = True
+    junction: bool = True
 
     def __post_init__(self) -> None:
         if self.method not in DETECTORS:
@@ -93,7 +103,8 @@ def body_model(trial: Trial, config: ContactConfig, spec: CobraSpec) -> RobotMod
 
 def detector_params(config: ContactConfig, trial: Trial, body: RobotModel) -> dict[str, Any]:
     """Keyword arguments of the residual detectors: backlash (config, else the description's,
-    else the detector's default), the kind of ground and the play fit as shipped (``config.play_fit``)."""
+    else the detector's default), the kind of ground, the play fit and the junction model as
+    shipped (``config.play_fit``, ``config.junction``)."""
     params: dict[str, Any] = {}
     if config.method == "threshold":
         return params
@@ -104,6 +115,8 @@ def detector_params(config: ContactConfig, trial: Trial, body: RobotModel) -> di
                         else None if config.ground == "none" else config.ground)
     if config.play_fit:
         params.update(shipped_play_fit())
+    if config.junction:
+        params.update(shipped_junction(params["ground"]))
     return params
 
 

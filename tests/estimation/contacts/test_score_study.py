@@ -14,7 +14,7 @@ import pytest
 from cobra_twin.estimation.contacts import score_family as sf
 from cobra_twin.estimation.contacts import score_study as ss
 from cobra_twin.errors import ContactError
-from cobra_twin.estimation.contacts.detect import shipped_play_fit
+from cobra_twin.estimation.contacts.detect import shipped_junction, shipped_play_fit
 from cobra_twin.estimation.contacts.events import GapFusion
 
 
@@ -127,8 +127,10 @@ def test_the_shipped_row_is_the_detector_analyze_runs(rigid_trial: Path) -> None
     plain, calibrated = sf.read_member(member), sf.read_member(member, rigid_calibration=True)
     assert calibrated.params["rigid_calibration"] is True and "rigid_calibration" not in plain.params
     shipped = ss.score_shipped([calibrated], {})
-    # analyze's detector: the plain read's parameters with the play fit as shipped (ContactConfig())
-    est, _ = sf.detect(replace(plain, params={**plain.params, **shipped_play_fit()}), sf.MAIN)
+    # analyze's detector: the plain read's parameters with the play fit and the junction model as
+    # shipped (ContactConfig())
+    shipped_params = {**plain.params, **shipped_play_fit(), **shipped_junction(plain.params.get("ground"))}
+    est, _ = sf.detect(replace(plain, params=shipped_params), sf.MAIN)
     want = sf.scores(plain, est, 1.0)
     got = shipped["per_member"]["fixture"]
     assert {k: got[k] for k in ss.SHIPPED_FIGURES if k != "rtf_cpu"} == \
