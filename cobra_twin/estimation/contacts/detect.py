@@ -50,6 +50,7 @@ from cobra_twin.estimation.contacts.events import (
 )
 from cobra_twin.estimation.contacts.inputs import backlash_corrected, condition_motion
 from cobra_twin.estimation.contacts.isolate import ForceEstimate, IsolationConfig, isolate
+from cobra_twin.estimation.contacts.junction import is_round_shell
 from cobra_twin.estimation.contacts.play_gap import gap_play_sigma
 from cobra_twin.estimation.contacts.play_fit import PLANES, PlayFit
 from cobra_twin.estimation.contacts.play_fit_guard import falls_back, fit_from_first, fit_thresholds, still_misfit
@@ -427,6 +428,9 @@ class ResidualDetector:
                # the contact constraint's gap scatter (m), its plane's slopes, its guard (where used)
                **fit_thresholds(self.play_fit_gap_m if self.backlash_rad else None, fit.play_tilt, fit.play_misfit,
                                 self.play_fit_guard),
+               # the junction model's margin (m), only where it acts (a round shell: ``junction``)
+               **({"junction_margin_m": self.isolation.junction_margin_m}
+                  if self.isolation.junction_margin_m is not None and is_round_shell(self.model) else {}),
                # the joints' compliance read from the trial (rad/N m; None: not read)
                "joint_compliance_rad_per_nm": None if fit.compliance is None else fit.compliance.c_rad_per_nm,
                # the loaded links' mean gap at it (m; the force fit's gap prior scale; None: not read)

@@ -119,3 +119,14 @@ def test_on_a_round_shell_a_link_whose_points_all_lose_carries_nothing(round_mod
     assert np.all(on.fn_n[dropped] == 0.0)
     off = isolate(round_model, prep, res, IsolationConfig())
     assert off.fn_n[dropped].max() > 0.0  # without the model those links took load
+
+
+def test_the_detector_says_where_the_junction_model_acts(flat_model: ChainModel, round_model: ChainModel) -> None:
+    """``thresholds`` name the margin only on a round shell, the shell the model acts on."""
+    from cobra_twin.estimation.contacts.detect import make_detector
+
+    motion, _ = _bent_chain()
+    cfg = IsolationConfig(junction_margin_m=0.002)
+    for model, acts in ((flat_model, False), (round_model, True)):
+        thr = make_detector("observer", model, isolation=cfg, backlash_rad=None).detect(motion).thresholds
+        assert thr.get("junction_margin_m") == (0.002 if acts else None)
