@@ -1,0 +1,181 @@
+"""Which link-samples a sand estimate gets wrong, measured with the truth (evaluation only).
+
+Issue 12's worst held-out member, ``sand_soft_round`` (round shells on the softest sand of the
+family, zeta 0.15), diagnosed with the truth: per link-sample after the still start, the true
+normal force, the force fit's force, the kinematic gap, the true link's lowest shell point
+against the undisturbed sand surface (z = 0 in the twin's sand, ``cobra_twin.sim.sand``; from
+the true head pose and the true link angles) and the decoder's state, split by agreement with
+the truth at 2 % of the weight (:func:`breakdown`). Reproduce with
+``benchmarks/sand_light_touch.py sand_soft_round --choice /work/wt/leave_out_s9.json`` (the
+member's held-out fold's constants, from the default study's JSON; main 4ce7ab7).
+
+Findings (held-out fold constants: fixed mid-point 30 mm, since the stance depth search
+finds no depth on this member; gap scale 9 mm, switch cost 20; play fit 10 mm):
+
+- The duty error (0.144) is a DEFICIT of stance, not links held down through swings: the
+  estimate counts 0.595 of the gait's link-samples in stance against 0.769 true at 2 %
+  (0.80 at 1 %, 0.63 at 5 %). Of the 11424 link-samples scored (from 0.2 s after the still
+  start), 2070 are true stance the estimate calls swing and only 78 the reverse.
+- The missed stance is LIGHT TOUCH of a link on the sand surface while the weight sinks a few
+  others deep: true force 3.3 / 4.3 / 6.0 % of the weight (quartiles), the true lowest point
+  2.9 / 5.4 / 9.3 mm below the undisturbed surface, while the correctly found stance links
+  are sunk 17 / 24 / 30 mm (true force 9.7 / 12.9 / 15.5 %). Their kinematic gap (height above the
+  plane of the deepest links) is 28 / 32 / 37 mm, at and above the fixed 30 mm mid-point,
+  and the force fit gives them 0.01 / 0.23 / 0.78 % of the weight: the fit's gap ridge
+  (``IsolationConfig.gap_scale_m``, tenfold at 10 mm, 80-fold at 30 mm) holds their force
+  down, so force and gap both say swing. The correct swings (true force 0 / 0 / 0.2 %) sit at
+  a gap of 40 / 44 / 49 mm, 2-12 mm above the surface.
+- Not the scoring threshold: against the 5 % truth the same estimate has duty error 0.030 and
+  state F1 0.948; the member's stance between 2 % and 5 % of the weight is exactly this light
+  touch, and 1 % vs 2 % differ by 0.03 of duty. The late onsets (+150..+960 ms per link) are
+  the same light touch at the start of each stance: the truth's onset at 2 % is where the
+  link meets the surface, 20-30 mm above the deepest links; the estimate switches when the
+  gap drops under 30 mm and the fit hands the link load.
+- The other sand members (their folds' constants, same command) lose far less light touch,
+  because their loaded links sink less: missed stance 376 / 124 / 337 / 602 link-samples
+  against 2070 here, the correctly found stance links sunk 11.7 / 1.7 / 11.2 / 8.4 mm
+  (median) against 24.2 mm, estimated duty 0.638 / 0.560 / 0.597 / 0.494 against 0.631 /
+  0.519 / 0.594 / 0.537 true (``sand_nominal``, ``sand_firm_light``, ``sand_g2_play``,
+  ``sand_heavy``). The true heights carry an offset of a few mm (the twin's contact margin:
+  ``sand_firm_light``'s missed stance reads +1.7 / +2.8 / +3.6 mm while carrying 5-10 %).
+  The kinematic gap's distribution over the gait is nearly the same on every sand member
+  (median 13-24 mm, 90th percentile 44-60 mm): it is set by the gait, not the sand, so it
+  cannot tell the sinkage; the stance depth search (``depth``) reads it from the prior-free
+  force fit on the other four members (24-58 mm) and not on this one.
+
+Remedies measured on the member's fold force fit (truth only in scoring; figures at 2 %:
+state F1 / onset F1 within 5 % of the period / duty error / first lift-off; HELD-OUT figures
+of ``sand_soft_round``, looked at while diagnosing):
+
+- fixed mid-point 30 / 35 / 40 / 45 / 50 mm: .894/.23/.144/+0, .912/.27/.109/+180,
+  .937/.47/.060/+260, .950/.49/.008/+260, .951/.51/.033/+370 ms. The right mid-point for this
+  member is about 45 mm, but the still start's first lift-off then goes 260 ms late (target
+  100 ms); on the other sand members the best fixed
+  mid-point is 20-40 mm, and the depth fraction the study chooses (0.6-0.7 of their found
+  depths: 14-41 mm) already tracks it there.
+- the force fit's gap ridge lengthened to 20 / 30 mm (the fold's fusion otherwise): here
+  .920/.39/.107/+180 and .925/.42/.093/+170 ms (from .894/.23/.144/+0); on the other four sand
+  members with their folds' constants the objective (``score_family.objective``) moves
+  ``sand_nominal`` 2.379 -> 2.281 / 2.130, ``sand_firm_light`` 2.449 -> 2.362 / 2.258,
+  ``sand_g2_play`` 2.479 -> 2.350 / 2.164, ``sand_heavy`` 2.417 -> 2.596 / 2.543: a fold
+  without ``sand_soft_round`` would choose the shipped 10 mm, so a grid axis for it would
+  not reach the held-out member. Not built.
+
+What would fix it is a per-trial measure of the loaded links' sinkage (the surface's height
+above the deepest links) from what the log measures; the kinematic gap's distribution does
+not carry it (above), and the force-gap relation was tried (``surface``: the support's
+stiffness fitted from the force estimate, not kept) as were the depth search's other criteria
+(``depth``, ``score_depth``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from cobra_twin.errors import ContactError
+from cobra_twin.estimation.contacts.isolate import IsolationConfig, candidate_points
+from cobra_twin.estimation.contacts.residual import prepare
+from cobra_twin.estimation.contacts.score_family import MemberRun, true_link_angles
+from cobra_twin.ingest import open_trial
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: the quartiles every class's figures are given at
+QUARTILES = (25.0, 50.0, 75.0)
+#: the classes of link-samples, (estimate, truth): stance True / swing False
+CLASSES = {"missed stance": (False, True), "false stance": (True, False),
+           "stance": (True, True), "swing": (False, False)}
+
+
+class ClassFigures(NamedTuple):
+    """One class of link-samples: how many, and the quartiles (:data:`QUARTILES`) of each figure."""
+
+    n: int
+    true_force_pct: tuple[float, ...]  # true normal force, % of the weight
+    fit_force_pct: tuple[float, ...]  # the force fit's normal force, % of the weight
+    gap_mm: tuple[float, ...]  # kinematic gap above the plane under the body, mm
+    lowest_mm: tuple[float, ...]  # true lowest shell point, mm above the undisturbed surface
+
+
+class Breakdown(NamedTuple):
+    """The estimate's duty and its truth's, and the figures of each class of :data:`CLASSES`."""
+
+    est_duty: float
+    true_duty: float
+    classes: dict[str, ClassFigures]
+
+
+def breakdown(est: BoolArray, truth: BoolArray, true_fn_n: FloatArray, fit_fn_n: FloatArray, gap_m: FloatArray,
+              lowest_m: FloatArray, weight_n: float, rows: BoolArray) -> Breakdown:
+    """Split a trial's link-samples by estimate and truth and describe each class.
+
+    Parameters
+    ----------
+    est, truth : (N, L) bool, stance per sample and link (the decoder's; the truth's at a weight fraction).
+    true_fn_n, fit_fn_n : (N, L) N, the true and the fitted normal force.
+    gap_m : (N, L) m, the kinematic gap; lowest_m : (N, L) m, the true lowest point above the surface.
+    weight_n : the robot's weight, N; rows : (N,) bool, the samples scored (after the still start).
+    """
+    shapes = {a.shape for a in (est, truth, true_fn_n, fit_fn_n, gap_m, lowest_m)}
+    if len(shapes) != 1 or rows.shape != est.shape[:1]:
+        raise ContactError(f"breakdown: arrays of shapes {sorted(shapes)} and rows {rows.shape}; "
+                           "give (N, L) arrays and (N,) rows")
+    if not rows.any():
+        raise ContactError("breakdown: no sample scored; give rows with at least one True")
+    sel = np.broadcast_to(rows[:, None], est.shape)
+
+    def quart(a: FloatArray, m: BoolArray, unit: float) -> tuple[float, ...]:
+        return tuple(float(v) for v in np.percentile(a[m] * unit, QUARTILES)) if m.any() else (np.nan,) * 3
+
+    classes = {}
+    for name, (e, t) in CLASSES.items():
+        m = sel & (est == e) & (truth == t)
+        classes[name] = ClassFigures(int(m.sum()), quart(true_fn_n, m, 100.0 / weight_n),
+                                     quart(fit_fn_n, m, 100.0 / weight_n), quart(gap_m, m, 1e3), quart(lowest_m, m, 1e3))
+    return Breakdown(float(est[rows].mean()), float(truth[rows].mean()), classes)
+
+
+def true_lowest_m(run: MemberRun, isolation: IsolationConfig | None = None) -> FloatArray:
+    """Each link's lowest shell point (N, L), m above z = 0 (the twin's undisturbed sand surface), at
+    the detector's stamps (``run.motion.t_s``, s since the first ``joint_states`` stamp), from the
+    log's true head pose and true link angles and the member's body model (its shell)."""
+    t_s = run.motion.t_s
+    trial = open_trial(run.member.path)
+    if "groundtruth_head_pose" not in trial.roles:
+        raise ContactError(f"{trial.source}: no /groundtruth/head_pose role; the true heights need one "
+                           "(a simulated log of the stand-in family has it)")
+    hp = trial.table("groundtruth_head_pose")
+    t0 = int(trial.table("joint_states")["t_ns"].iloc[0])
+    th = (hp["t_ns"].to_numpy(np.int64) - t0) * 1e-9
+    z = np.interp(t_s, th, hp["z_m"].to_numpy())
+    idx = np.clip(np.searchsorted(th, t_s), 0, len(th) - 1)
+    rot = Rotation.from_quat(hp[["qx", "qy", "qz", "qw"]].to_numpy()[idx]).as_matrix()
+    motion = replace(run.motion, q_rad=true_link_angles(trial, t_s, run.model.n_joints), R_world_head=rot)
+    pts = candidate_points(run.model, prepare(run.model, motion), isolation or IsolationConfig())
+    out: FloatArray = pts[..., 2].min(axis=2) + z[:, None]
+    return out
+
+
+def figures_json(b: Breakdown) -> dict[str, Any]:
+    """A :class:`Breakdown` as JSON-able figures."""
+    return {"est_duty": b.est_duty, "true_duty": b.true_duty,
+            "classes": {k: c._asdict() for k, c in b.classes.items()}}
+
+
+def breakdown_lines(b: Breakdown) -> list[str]:
+    """A :class:`Breakdown` as printable lines (quartiles)."""
+    lines = [f"duty: estimate {b.est_duty:.3f}, truth {b.true_duty:.3f}"]
+    for name, c in b.classes.items():
+        lines.append(f"{name:14s} n {c.n:6d} | true force %W {_q(c.true_force_pct)} | fitted %W {_q(c.fit_force_pct)}"
+                     f" | gap mm {_q(c.gap_mm)} | true lowest point mm {_q(c.lowest_mm)}")
+    return lines
+
+
+def _q(v: tuple[float, ...]) -> str:
+    return " / ".join(f"{x:.1f}" for x in v)
