@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from cobra_twin.estimation.contacts import score_family as sf
     from cobra_twin.estimation.contacts import score_light_touch as lt
-    from cobra_twin.estimation.contacts.score_stance import StanceRule, true_stance
+    from cobra_twin.estimation.contacts.score_stance import StanceRule, clean_phases, true_stance
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("member")
@@ -99,6 +99,10 @@ def main(argv: list[str] | None = None) -> int:
                      rows)
     print(figures_line(f"{args.member} fold constants {fusion}", fold), file=sys.stderr)
     print("\n".join(lt.breakdown_lines(b)), file=sys.stderr)
+    sw = lt.short_swings(est.state, clean_phases(truth, t, StanceRule(WEIGHT_FRACTION)), t, rows)
+    print(f"true swings < 0.5 s: {sw.n}; the estimate holds {sw.held_down} down (lengths "
+          f"{', '.join(f'{x:.2f}' for x in sw.held_lengths_s)} s); of the rest {sw.swing_through_stance} sit in "
+          "swing through the whole true stance before or after", file=sys.stderr)
     mids = {}
     for mm in args.mids:
         fu = replace(fusion, gap_mid_m=mm * 1e-3, gap_scale_m=SCALE_OF_MID * mm * 1e-3, depth_fraction=None)
@@ -108,7 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     for mm in args.ridges:
         ridges[mm] = decide(run, fusion, *member_fit(run, choice, mm * 1e-3))[1]
         print(figures_line(f"gap ridge {mm:.0f} mm", ridges[mm]), file=sys.stderr)
-    print(json.dumps({"member": args.member, "fold": fold, "breakdown": lt.figures_json(b), "mids_mm": mids,
+    print(json.dumps({"member": args.member, "fold": fold, "breakdown": lt.figures_json(b), "short_swings": sw._asdict(),
+                      "mids_mm": mids,
                       "ridges_mm": ridges, "cpu_s": time.process_time() - c0}, default=float))
     return 0
 

@@ -25,6 +25,11 @@ finds no depth on this member; gap scale 9 mm, switch cost 20; play fit 10 mm):
   (``IsolationConfig.gap_scale_m``, tenfold at 10 mm, 80-fold at 30 mm) holds their force
   down, so force and gap both say swing. The correct swings (true force 0 / 0 / 0.2 %) sit at
   a gap of 40 / 44 / 49 mm, 2-12 mm above the surface.
+- The onset misses ("merged", "missed") are the same light touch, not links held down: of
+  the 21 true swings under 0.5 s after the still start (:func:`short_swings`) the estimate
+  holds 4 down (0.05-0.16 s long); it is in swing over the other 17, and for 14 of them in
+  swing through the whole true (light-touch) stance before or after, so the swing and that
+  stance merge into one estimated swing and the stance's onset is missed.
 - Not the scoring threshold: against the 5 % truth the same estimate has duty error 0.030 and
   state F1 0.948; the member's stance between 2 % and 5 % of the weight is exactly this light
   touch, and 1 % vs 2 % differ by 0.03 of duty. The late onsets (+150..+960 ms per link) are
@@ -139,6 +144,47 @@ def breakdown(est: BoolArray, truth: BoolArray, true_fn_n: FloatArray, fit_fn_n:
         classes[name] = ClassFigures(int(m.sum()), quart(true_fn_n, m, 100.0 / weight_n),
                                      quart(fit_fn_n, m, 100.0 / weight_n), quart(gap_m, m, 1e3), quart(lowest_m, m, 1e3))
     return Breakdown(float(est[rows].mean()), float(truth[rows].mean()), classes)
+
+
+class ShortSwings(NamedTuple):
+    """The truth's short swings and what the estimate does over them (:func:`short_swings`)."""
+
+    n: int  # true swings shorter than the limit, starting in the scored rows
+    held_down: int  # of them, those the estimate calls stance over at least half of
+    swing_through_stance: int  # of the others, those next to a true stance the estimate calls swing throughout
+    held_lengths_s: tuple[float, ...]  # the held-down swings' lengths, s
+
+
+def short_swings(est: BoolArray, truth: BoolArray, t_s: FloatArray, rows: BoolArray,
+                 max_s: float = 0.5) -> ShortSwings:
+    """Whether the estimate holds a link down through the truth's short swings or sits in swing
+    across them and a neighbouring true stance (both make a "merged" or "missed" onset).
+
+    ``est``, ``truth`` : (N, L) bool stance (the truth cleaned by the scoring rule); ``t_s`` : (N,) s;
+    ``rows`` : (N,) bool, the samples a swing may start in; ``max_s`` : the longest swing counted, s.
+    """
+    n = held = through = 0
+    lengths = []
+    for j in range(est.shape[1]):
+        for a, b in _runs(~truth[:, j]):
+            if not rows[a] or b >= len(t_s) or t_s[b] - t_s[a] >= max_s or a == 0:
+                continue
+            n += 1
+            if est[a:b, j].mean() >= 0.5:
+                held += 1
+                lengths.append(float(t_s[b] - t_s[a]))
+                continue
+            before = [r for r in _runs(truth[:, j]) if r[1] == a]
+            after = [r for r in _runs(truth[:, j]) if r[0] == b]
+            if any(not est[p:q, j].any() for p, q in before + after):
+                through += 1
+    return ShortSwings(n, held, through, tuple(lengths))
+
+
+def _runs(x: BoolArray) -> list[tuple[int, int]]:
+    # the [start, end) index ranges where x is True
+    d = np.diff(np.concatenate([[0], x.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
 
 
 def true_lowest_m(run: MemberRun, isolation: IsolationConfig | None = None) -> FloatArray:

@@ -47,3 +47,18 @@ def test_true_lowest_point_on_rigid_ground(rigid_trial: Path) -> None:
     assert low.shape == (run.motion.t_s.size, run.model.n_links)
     assert abs(float(np.median(low.min(axis=1)))) < 0.005
     assert float(np.percentile(low.max(axis=1), 90)) > 0.01
+
+
+def test_short_swings_tell_held_down_from_merged() -> None:
+    t = np.arange(40) * 0.05
+    truth = np.ones((40, 3), dtype=bool)
+    truth[10:14, :] = False  # a 0.2 s swing on every link
+    truth[20:34, 2] = False  # a 0.7 s swing: too long to count
+    est = truth.copy()
+    est[10:14, 0] = True  # link 0: held down through it
+    est[0:14, 1] = False  # link 1: in swing through the stance before it
+    sw = lt.short_swings(est, truth, t, np.ones(40, dtype=bool))
+    assert sw == lt.ShortSwings(3, 1, 1, (pytest.approx(0.2),))  # type: ignore[arg-type]
+    late = np.zeros(40, dtype=bool)
+    late[15:] = True  # swings must start in the scored rows
+    assert lt.short_swings(est, truth, t, late).n == 0
