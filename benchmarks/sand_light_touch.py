@@ -11,7 +11,7 @@ fixed mid-points (mm); ``--ridges``: the force fit run again with the gap ridge'
 (held-out figures of the member).
 
 Usage: ``python benchmarks/sand_light_touch.py sand_soft_round --choice /work/wt/leave_out_s9.json
---mids 30 40 45 --ridges 20 30``. Figures on stderr; the last stdout line is one JSON object.
+--mids 30 40 45 --ridges 20 30 --free``. Figures on stderr; the last stdout line is one JSON object.
 """
 
 from __future__ import annotations
@@ -76,6 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "cobra-twin" / "contact_family")
     ap.add_argument("--mids", type=float, nargs="*", default=[], metavar="MM")
     ap.add_argument("--ridges", type=float, nargs="*", default=[], metavar="MM")
+    ap.add_argument("--free", action="store_true",
+                    help="also the breakdown with the prior-free fit's forces (depth.free_fit, every 2nd sample)")
     args = ap.parse_args(argv)
     c0 = time.process_time()
     logs = {m.name: m for m in family_logs(args.cache)}
@@ -95,14 +97,22 @@ def main(argv: list[str] | None = None) -> int:
     true_fn = np.stack([np.interp(t, run.truth.t_s, tf[:, j]) for j in range(tf.shape[1])], axis=1)
     truth = true_stance(run.truth, t, weight, StanceRule(WEIGHT_FRACTION))
     rows = t > float(est.thresholds["still_start_end_s"]) + 0.2
-    b = lt.breakdown(est.state, truth, true_fn, fit.forces.fn_n, fit.forces.gap_m, lt.true_lowest_m(run), weight,
-                     rows)
+    low = lt.true_lowest_m(run)
+    b = lt.breakdown(est.state, truth, true_fn, fit.forces.fn_n, fit.forces.gap_m, low, weight, rows)
     print(figures_line(f"{args.member} fold constants {fusion}", fold), file=sys.stderr)
     print("\n".join(lt.breakdown_lines(b)), file=sys.stderr)
     sw = lt.short_swings(est.state, clean_phases(truth, t, StanceRule(WEIGHT_FRACTION)), t, rows)
     print(f"true swings < 0.5 s: {sw.n}; the estimate holds {sw.held_down} down (lengths "
           f"{', '.join(f'{x:.2f}' for x in sw.held_lengths_s)} s); of the rest {sw.swing_through_stance} sit in "
           "swing through the whole true stance before or after", file=sys.stderr)
+    free = None
+    if args.free:
+        from cobra_twin.estimation.contacts.depth import STRIDE
+        from cobra_twin.estimation.contacts.score_depth import member_free_fit
+
+        ff, k = member_free_fit(run, fit), slice(None, None, STRIDE)
+        free = lt.breakdown(est.state[k], truth[k], true_fn[k], ff.fn_n, fit.forces.gap_m[k], low[k], weight, rows[k])
+        print("with the prior-free fit's forces as 'fitted':\n" + "\n".join(lt.breakdown_lines(free)), file=sys.stderr)
     mids = {}
     for mm in args.mids:
         fu = replace(fusion, gap_mid_m=mm * 1e-3, gap_scale_m=SCALE_OF_MID * mm * 1e-3, depth_fraction=None)
@@ -113,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         ridges[mm] = decide(run, fusion, *member_fit(run, choice, mm * 1e-3))[1]
         print(figures_line(f"gap ridge {mm:.0f} mm", ridges[mm]), file=sys.stderr)
     print(json.dumps({"member": args.member, "fold": fold, "breakdown": lt.figures_json(b), "short_swings": sw._asdict(),
+                      "free": lt.figures_json(free) if free else None,
                       "mids_mm": mids,
                       "ridges_mm": ridges, "cpu_s": time.process_time() - c0}, default=float))
     return 0

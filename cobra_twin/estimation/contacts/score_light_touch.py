@@ -6,8 +6,9 @@ normal force, the force fit's force, the kinematic gap, the true link's lowest s
 against the undisturbed sand surface (z = 0 in the twin's sand, ``cobra_twin.sim.sand``; from
 the true head pose and the true link angles) and the decoder's state, split by agreement with
 the truth at 2 % of the weight (:func:`breakdown`). Reproduce with
-``benchmarks/sand_light_touch.py sand_soft_round --choice /work/wt/leave_out_s9.json`` (the
-member's held-out fold's constants, from the default study's JSON; main 4ce7ab7).
+``benchmarks/sand_light_touch.py sand_soft_round --choice /work/wt/leave_out_s9.json --mids 30 35 40
+45 50 55 60 70 --ridges 20 30 --free`` (the member's held-out fold's constants, from the default
+study's JSON; main 4ce7ab7); the other members' figures below by the same command with their names.
 
 Findings (held-out fold constants: fixed mid-point 30 mm, since the stance depth search
 finds no depth on this member; gap scale 9 mm, switch cost 20; play fit 10 mm):
@@ -65,6 +66,19 @@ of ``sand_soft_round``, looked at while diagnosing):
   ``sand_g2_play`` 2.479 -> 2.350 / 2.164, ``sand_heavy`` 2.417 -> 2.596 / 2.543: a fold
   without ``sand_soft_round`` would choose the shipped 10 mm, so a grid axis for it would
   not reach the held-out member. Not built.
+
+- the depth search's top (the shell's diameter, 100 mm) taken as the depth where the search
+  finds none: at the folds' depth fractions (0.6-0.7) that puts the mid-point at 60-70 mm,
+  and fixed mid-points 55 / 60 / 70 mm give .916/.22/.137/+670, .903/.12/.174/+3770,
+  .894/.00/.191/(no lift-off found) ms: the useful mid-point is narrow (40-50 mm). Not built.
+- the force without the gap ridge (the depth search's prior-free fit, ``--free``): it gives the
+  missed light touch 0 / 0.4 / 4.4 % of the weight (quartiles) and the true swings
+  0 / 0.2 / 2.9 %: the joint torques alone do not place 2-4 N on the right link, so the
+  ridge is not all that hides the light touch's force, and a stance read from the prior-free
+  force would add about as many false stances as it finds (a diagnostic script, not kept:
+  estimate OR prior-free force above 2 % moved state F1 on every 2nd sample .862 -> .873
+  here and .944 -> .905, .941 -> .878, .939 -> .875 on ``sand_nominal``,
+  ``sand_firm_light``, ``sand_heavy``). Not built.
 
 What would fix it is a per-trial measure of the loaded links' sinkage (the surface's height
 above the deepest links) from what the log measures; the kinematic gap's distribution does
