@@ -80,7 +80,17 @@ of ``sand_soft_round``, looked at while diagnosing):
   here and .944 -> .905, .941 -> .878, .939 -> .875 on ``sand_nominal``,
   ``sand_firm_light``, ``sand_heavy``). Not built.
 
-What would fix it is a per-trial measure of the loaded links' sinkage (the surface's height
+- the sinkage from the IMU (a diagnostic script, not kept): the world height of the deepest
+  links' plane, head height from the IMU's velocity integrated minus the head's height above
+  its lowest shell point from the measured joints, band-passed 0.1-3 Hz, varies by 11-68 mm
+  (SD) where the truth's varies by 1.4-4.1 mm (correlation 0.28-0.68): the integration and
+  the joint angles behind the play swamp it, and the sinkage's variation is small beside its
+  mean anyway.
+
+The best fixed mid-point follows the deepest link's true sinkage (median, truth): 45 mm
+against 34 mm here, 30 against 20 (``sand_nominal``), 20 against 5 (``sand_firm_light``), 40
+against 21 (``sand_g2_play``, gait 2), 20 against 14 (``sand_heavy``): the mid-point must sit
+about a sinkage plus 10-20 mm above the deepest links, where the surface is. What would fix it is a per-trial measure of the loaded links' sinkage (the surface's height
 above the deepest links) from what the log measures; the kinematic gap's distribution does
 not carry it (above), and the force-gap relation was tried (``surface``: the support's
 stiffness fitted from the force estimate, not kept) as were the depth search's other criteria
