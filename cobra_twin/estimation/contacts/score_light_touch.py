@@ -87,7 +87,8 @@ of ``sand_soft_round``, looked at while diagnosing):
   the joint angles behind the play swamp it, and the sinkage's variation is small beside its
   mean anyway.
 
-The best fixed mid-point follows the deepest link's true sinkage (median, truth): 45 mm
+The best fixed mid-point follows the deepest link's true sinkage (median, truth; the IMU check
+and these sinkages by ``/work/wt/softround_diag/d8.py``, outside the repo): 45 mm
 against 34 mm here, 30 against 20 (``sand_nominal``), 20 against 5 (``sand_firm_light``), 40
 against 21 (``sand_g2_play``, gait 2), 20 against 14 (``sand_heavy``): the mid-point must sit
 about a sinkage plus 10-20 mm above the deepest links, where the surface is. What would fix it is a per-trial measure of the loaded links' sinkage (the surface's height
