@@ -183,16 +183,29 @@ def read_member(member: FamilyLog, motion_source: str = "imu", joint_truth: bool
                      body.source)
 
 
+def truth_table(trial: Any, role: str, needs: str) -> tuple[Any, FloatArray]:
+    """A log's truth table ``role`` (``groundtruth_...``) and its stamps in s since the first
+    ``joint_states`` stamp (the detector's clock); ``needs``: who needs it, for the error.
+
+    Raises
+    ------
+    ContactError
+        The log has no such role (only a simulated log has truth).
+    """
+    if role not in trial.roles:
+        topic = "/" + role.replace("groundtruth_", "groundtruth/", 1)
+        raise ContactError(f"{trial.source}: no {topic} role; {needs} (a simulated log of the stand-in family "
+                           "has it)")
+    table = trial.table(role)
+    t0 = int(trial.table("joint_states")["t_ns"].iloc[0])
+    return table, (table["t_ns"].to_numpy(np.int64) - t0) * 1e-9
+
+
 def true_link_angles(trial: Any, t_s: FloatArray, n_joints: int) -> FloatArray:
     """The log's true link angles (``groundtruth_joint_states``, the simulator's joints behind
     the gear play) at the detector's stamps ``t_s`` (s since the first ``joint_states``
     stamp), (N, J) rad: how much of a miss the joint-angle error behind the play makes."""
-    if "groundtruth_joint_states" not in trial.roles:
-        raise ContactError(f"{trial.source}: no /groundtruth/joint_states role; the joint-truth oracle needs one "
-                           "(a simulated log of the stand-in family has it)")
-    js = trial.table("groundtruth_joint_states")
-    t0 = int(trial.table("joint_states")["t_ns"].iloc[0])
-    t_true = (js["t_ns"].to_numpy(np.int64) - t0) * 1e-9
+    js, t_true = truth_table(trial, "groundtruth_joint_states", "the joint-truth oracle needs one")
     q, _, _ = joint_arrays(js, n_joints)
     return np.stack([np.interp(t_s, t_true, q[:, k]) for k in range(n_joints)], axis=1)
 

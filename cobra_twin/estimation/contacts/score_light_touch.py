@@ -110,7 +110,7 @@ from scipy.spatial.transform import Rotation
 from cobra_twin.errors import ContactError
 from cobra_twin.estimation.contacts.isolate import IsolationConfig, candidate_points
 from cobra_twin.estimation.contacts.residual import prepare
-from cobra_twin.estimation.contacts.score_family import MemberRun, true_link_angles
+from cobra_twin.estimation.contacts.score_family import MemberRun, true_link_angles, truth_table
 from cobra_twin.ingest import open_trial
 
 FloatArray = NDArray[np.float64]
@@ -218,12 +218,7 @@ def true_lowest_m(run: MemberRun, isolation: IsolationConfig | None = None) -> F
     log's true head pose and true link angles and the member's body model (its shell)."""
     t_s = run.motion.t_s
     trial = open_trial(run.member.path)
-    if "groundtruth_head_pose" not in trial.roles:
-        raise ContactError(f"{trial.source}: no /groundtruth/head_pose role; the true heights need one "
-                           "(a simulated log of the stand-in family has it)")
-    hp = trial.table("groundtruth_head_pose")
-    t0 = int(trial.table("joint_states")["t_ns"].iloc[0])
-    th = (hp["t_ns"].to_numpy(np.int64) - t0) * 1e-9
+    hp, th = truth_table(trial, "groundtruth_head_pose", "the true heights need one")
     z = np.interp(t_s, th, hp["z_m"].to_numpy())
     idx = np.clip(np.searchsorted(th, t_s), 0, len(th) - 1)
     rot = Rotation.from_quat(hp[["qx", "qy", "qz", "qw"]].to_numpy()[idx]).as_matrix()
