@@ -65,10 +65,15 @@ def test_the_same_quantity_has_the_same_name_in_every_verb(folders: dict[str, Pa
     contacts = _metrics(folders["contacts"])["contacts"]
     analyze = _metrics(folders["analyze"])["contacts"]
     assert isinstance(contacts, dict) and isinstance(analyze, dict)
-    shared = {"method", "duty_factor", "duty_per_link", "n_events", "score"}
+    shared = {"method", "duty_factor", "duty_per_link", "n_events", "score", "thresholds"}
     assert shared <= set(contacts) and shared <= set(analyze)
     # one stage in both verbs; analyze feeds it the estimator's attitude, the verb the IMU alone
     assert contacts["duty_factor"] == pytest.approx(analyze["duty_factor"], abs=0.03)
+    # both say which body model and which of the shipped models acted (a trial without a still start:
+    # the guard keeps the play fit off and says so)
+    for section in (contacts, analyze):
+        thr = section["thresholds"]
+        assert thr["body_model"]["source"] and thr["play_fit_fell_back"] is True
     estimate = _metrics(folders["estimate"])["estimate"]
     assert isinstance(estimate, dict) and {"sensors", "n_poses"} <= set(estimate)
     for verb in ("estimate", "analyze"):

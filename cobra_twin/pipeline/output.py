@@ -31,9 +31,13 @@ def locomotion_metrics(a: TrialAnalysis) -> dict[str, Any]:
 
 
 def contact_metrics(a: TrialAnalysis) -> dict[str, Any]:
+    """The ``contacts`` section, named as the ``contacts`` verb names it; ``thresholds``: what the
+    detector decided with and which of its models acted (the body model, the play fit and
+    whether it fell back, the junction model's margin where it acted)."""
     c = a.contacts
     out: dict[str, Any] = {"method": c.method, "duty_factor": c.duty_factor, "n_events": int(len(c.events)),
-                           "duty_per_link": dict(zip(c.link_names, map(float, c.duty_per_link), strict=True))}
+                           "duty_per_link": dict(zip(c.link_names, map(float, c.duty_per_link), strict=True)),
+                           "thresholds": c.thresholds}
     if a.contact_score is not None:
         out["score"] = a.contact_score.to_dict()
     return out
