@@ -104,10 +104,9 @@ def evaluate_log(path: Path, skip_s: float, backlash_deg: float = 5.0,
     ``--shipped-play-fit-guard`` on the campaign); ``junction_m``: on rigid ground the junction
     model's margin (m; ``--shipped-junction``; None: off)."""
     from cobra_twin.errors import CobraTwinError
-    from cobra_twin.estimation.contacts.detect import ground_kind, make_detector
+    from cobra_twin.estimation.contacts.detect import ground_kind, make_detector, shipped_junction
     from cobra_twin.estimation.contacts.dynamics import ChainModel
     from cobra_twin.estimation.contacts.inputs import motion_from_trial
-    from cobra_twin.estimation.contacts.isolate import IsolationConfig
     from cobra_twin.estimation.contacts.score import score_trial, truth_from_trial
     from cobra_twin.estimation.contacts.score_stance import score_stance
     from cobra_twin.ingest import open_trial
@@ -137,8 +136,8 @@ def evaluate_log(path: Path, skip_s: float, backlash_deg: float = 5.0,
             params["fusion"] = fusions[ground]
         if method != BASELINE and play_fit:
             params.update(play_fit)
-        if method != BASELINE and junction_m is not None and ground == "rigid":  # as detect.shipped_junction
-            params["isolation"] = IsolationConfig(junction_margin_m=junction_m)
+        if method != BASELINE:
+            params.update(shipped_junction(ground, junction_m))
         est = make_detector(method, model, **params).detect(motion, period)
         detect_s, detect_cpu_s = time.perf_counter() - t1, time.process_time() - c1
         sc = score_trial(trial, est, t_from_s=skip_s)

@@ -191,10 +191,14 @@ def shipped_play_fit() -> dict[str, float]:
 SHIPPED_JUNCTION_MARGIN_M = 0.002
 
 
-def shipped_junction(ground: str | None) -> dict[str, IsolationConfig]:
+def shipped_junction(ground: str | None, margin_m: float | None = SHIPPED_JUNCTION_MARGIN_M
+                     ) -> dict[str, IsolationConfig]:
     """The residual detectors' keyword arguments of the junction model as shipped on ``ground``
-    (the kind of ground, ``ground_kind``): rigid ground only, else none."""
-    return {"isolation": IsolationConfig(junction_margin_m=SHIPPED_JUNCTION_MARGIN_M)} if ground == "rigid" else {}
+    (the kind of ground, ``ground_kind``): rigid ground only, else none; ``margin_m``: in place of
+    the shipped margin (None: off), for a study scoring the shipped detector with another."""
+    if ground != "rigid" or margin_m is None:
+        return {}
+    return {"isolation": IsolationConfig(junction_margin_m=margin_m)}
 
 
 @dataclass(frozen=True)

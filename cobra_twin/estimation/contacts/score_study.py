@@ -58,6 +58,7 @@ from cobra_twin.estimation.contacts.detect import (
     ContactEstimate,
     ForceFit,
     make_detector,
+    shipped_junction,
 )
 from cobra_twin.estimation.contacts.events import GAP_FUSION, GapFusion
 from cobra_twin.estimation.contacts.play_fit_guard import falls_back
@@ -98,7 +99,6 @@ from cobra_twin.estimation.contacts.score_folds import (
     stability,
 )
 from cobra_twin.estimation.contacts.still import PLAY_BLEND_PERIODS, PLAY_FRACTION
-from cobra_twin.estimation.contacts.isolate import IsolationConfig
 from cobra_twin.estimation.contacts.score_junction import JunctionRows, choose_fold_junction
 from cobra_twin.estimation.contacts.score_offsets import diagnose_offsets, offsets_line
 from cobra_twin.estimation.contacts.score_stance import (
@@ -372,8 +372,7 @@ def score_shipped(runs: Sequence[MemberRun], per_member: dict[str, Any],
                   "still_play_blend_periods": blend_periods,
                   **({} if play_fit is None else {"play_fit_gap_m": play_fit}),
                   **({} if play_fit_guard is None else {"play_fit_guard": play_fit_guard}),
-                  **({} if junction is None or run.params.get("ground") != "rigid"
-                     else {"isolation": IsolationConfig(junction_margin_m=junction)})}
+                  **shipped_junction(run.params.get("ground"), junction)}
         c0 = time.process_time()
         est = make_detector(MAIN, run.model, **params).detect(run.motion, run.period_s)
         row = scores(run, est, time.process_time() - c0)
